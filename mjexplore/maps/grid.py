@@ -69,7 +69,7 @@ class GridMap:
 
     @property
     def free(self) -> np.ndarray:
-        """(H, W) bool, True where a robot may drive (read-only view)."""
+        """(H, W) bool, True where a robot may drive (a new array)."""
         return ~self.occupied
 
     @property
