@@ -1,0 +1,42 @@
+"""Atomic file writes: a crash mid-write leaves the old file (or none), never a truncated one."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path: str | Path, obj) -> Path:
+    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+def atomic_write_png(path: str | Path, rgb) -> Path:
+    """Write an (H, W, 3) uint8 RGB image as PNG."""
+    import cv2
+
+    ok, buf = cv2.imencode(".png", rgb[..., ::-1])
+    if not ok:
+        raise OSError(f"could not encode PNG for {path}")
+    return atomic_write_bytes(path, buf.tobytes())

@@ -1,0 +1,169 @@
+"""LiDAR: a ring of MuJoCo rangefinders, the `Scan` it produces, and seeded sensor noise.
+
+Each beam is a site on the robot base whose +z axis points along the beam, with a ``rangefinder``
+sensor on it. MuJoCo reads -1 when nothing is hit within the cutoff; that becomes a max-range return
+(``hit=False``), which the mapper uses to clear free space without marking an obstacle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from mjexplore import names
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """A planar LiDAR ring."""
+
+    n_beams: int = 360
+    max_range_m: float = 25.0
+    rate_hz: float = 10.0
+    fov_rad: float = 2 * np.pi
+    """Angular span of the ring, centred on the robot's heading (2*pi: all around)."""
+
+    def __post_init__(self) -> None:
+        if self.n_beams < 1:
+            raise ValueError(f"LidarConfig.n_beams must be >= 1, got {self.n_beams}")
+        if not self.max_range_m > 0 or not self.rate_hz > 0 or not 0 < self.fov_rad <= 2 * np.pi:
+            raise ValueError(f"invalid LidarConfig {self}")
+
+    @property
+    def angles_rad(self) -> np.ndarray:
+        """(n_beams,) float64 beam angles in the robot frame (0 = forward, counter-clockwise)."""
+        if np.isclose(self.fov_rad, 2 * np.pi):
+            return np.arange(self.n_beams) * (2 * np.pi / self.n_beams)
+        return np.linspace(-self.fov_rad / 2, self.fov_rad / 2, self.n_beams)
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+def add_lidar_ring(spec: mujoco.MjSpec, config: LidarConfig) -> None:
+    """Add one site + rangefinder per beam to a robot spec, at the position of its ``lidar`` site."""
+    base = spec.body(names.BASE_BODY)
+    origin = np.array(spec.site(names.LIDAR_SITE).pos, dtype=float)
+    for i, angle in enumerate(config.angles_rad):
+        # Rotate about z by the beam angle, then tilt the site's z axis onto the body's x axis.
+        qz = np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
+        qy = np.array([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])
+        quat = np.empty(4)
+        mujoco.mju_mulQuat(quat, qz, qy)
+        name = names.beam_name(i)
+        base.add_site(name=name, pos=origin, quat=quat, size=[0.005, 0, 0], group=5)
+        spec.add_sensor(
+            name=name,
+            type=mujoco.mjtSensor.mjSENS_RANGEFINDER,
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            objname=name,
+            cutoff=config.max_range_m,
+            intprm=[1 << int(mujoco.mjtRayDataField.mjRAYDATA_DIST), 0, 0],  # distance only
+        )
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One LiDAR sweep of one robot, in the robot frame at ``pose``.
+
+    Attributes:
+        ranges_m: (B,) float32 measured range; max range where ``hit`` is False.
+        angles_rad: (B,) float32 beam angles in the robot frame, as the sensor reports them (with jitter).
+        hit: (B,) bool, True where the beam returned from an obstacle.
+        valid: (B,) bool, False for dropped beams (no information at all).
+        pose: (x_m, y_m, yaw_rad) of the sensor when it scanned, as the robot believes it (odometry/noise).
+        time_s: simulation time of the sweep.
+        max_range_m: the sensor's range.
+    """
+
+    ranges_m: np.ndarray
+    angles_rad: np.ndarray
+    hit: np.ndarray
+    valid: np.ndarray
+    pose: tuple[float, float, float]
+    time_s: float
+    max_range_m: float
+
+    def endpoints_world(self) -> np.ndarray:
+        """(B, 2) float64 world (x, y) of each beam's end (hit point or max-range point)."""
+        x, y, yaw = self.pose
+        a = yaw + self.angles_rad.astype(np.float64)
+        r = self.ranges_m.astype(np.float64)
+        return np.stack([x + r * np.cos(a), y + r * np.sin(a)], axis=1)
+
+
+@dataclass(frozen=True)
+class LidarNoise:
+    """Seeded sensor noise for robustness studies; the default is a perfect sensor."""
+
+    range_sigma_m: float = 0.0
+    """Gaussian range noise, absolute part (m)."""
+    range_sigma_frac: float = 0.0
+    """Gaussian range noise, proportional part (fraction of the true range)."""
+    dropout_prob: float = 0.0
+    """Probability that a beam returns nothing (``valid=False``)."""
+    spurious_prob: float = 0.0
+    """Probability that a beam reports a short return uniformly in (0, true range) (dust, glass)."""
+    angle_sigma_rad: float = 0.0
+    """Gaussian jitter of the reported beam angle."""
+
+    def __post_init__(self) -> None:
+        for f in ("range_sigma_m", "range_sigma_frac", "angle_sigma_rad"):
+            if getattr(self, f) < 0:
+                raise ValueError(f"LidarNoise.{f} must be >= 0, got {getattr(self, f)}")
+        for f in ("dropout_prob", "spurious_prob"):
+            if not 0.0 <= getattr(self, f) <= 1.0:
+                raise ValueError(f"LidarNoise.{f} must be in [0, 1], got {getattr(self, f)}")
+
+    @property
+    def is_perfect(self) -> bool:
+        return not any((self.range_sigma_m, self.range_sigma_frac, self.dropout_prob, self.spurious_prob,
+                        self.angle_sigma_rad))
+
+
+def make_scan(
+    raw: np.ndarray,
+    config: LidarConfig,
+    pose: tuple[float, float, float],
+    time_s: float,
+    noise: LidarNoise,
+    rng: np.random.Generator,
+) -> Scan:
+    """Turn raw rangefinder readings (-1 = no hit) into a `Scan`, applying ``noise``.
+
+    Args:
+        raw: (B,) float64 sensordata of the beams.
+    """
+    raw = np.asarray(raw, dtype=np.float64)
+    max_r = config.max_range_m
+    hit = raw >= 0.0
+    true_r = np.where(hit, raw, max_r)
+    ranges = true_r.copy()
+    angles = config.angles_rad.copy()
+    valid = np.ones(raw.shape, dtype=bool)
+    if not noise.is_perfect:
+        n = raw.shape[0]
+        sigma = noise.range_sigma_m + noise.range_sigma_frac * true_r
+        noisy = ranges + sigma * rng.standard_normal(n)
+        ranges = np.where(hit, noisy, ranges)  # a max-range "no return" stays a no-return
+        if noise.spurious_prob > 0:
+            spurious = rng.random(n) < noise.spurious_prob
+            ranges = np.where(spurious, rng.random(n) * true_r, ranges)
+            hit = hit | spurious
+        if noise.dropout_prob > 0:
+            valid = rng.random(n) >= noise.dropout_prob
+        if noise.angle_sigma_rad > 0:
+            angles = angles + noise.angle_sigma_rad * rng.standard_normal(n)
+        ranges = np.clip(ranges, 0.0, max_r)
+    return Scan(
+        ranges_m=ranges.astype(np.float32),
+        angles_rad=angles.astype(np.float32),
+        hit=hit,
+        valid=valid,
+        pose=(float(pose[0]), float(pose[1]), float(pose[2])),
+        time_s=float(time_s),
+        max_range_m=max_r,
+    )

@@ -1,0 +1,28 @@
+"""Names of model elements, in one place: the MJCF asset, the world builder and the simulation agree here."""
+
+ROBOT_ASSET = "diffdrive.xml"
+BASE_BODY = "base"
+ROOT_JOINT = "root"
+CHASSIS_GEOM = "chassis"
+LEFT_WHEEL_BODY = "left_wheel"
+RIGHT_WHEEL_BODY = "right_wheel"
+LEFT_WHEEL_JOINT = "left_wheel"
+RIGHT_WHEEL_JOINT = "right_wheel"
+LEFT_WHEEL_GEOM = "left_wheel"
+RIGHT_WHEEL_GEOM = "right_wheel"
+LEFT_MOTOR = "left_motor"
+RIGHT_MOTOR = "right_motor"
+LIDAR_SITE = "lidar"
+BEAM_SITE = "beam"  # beam sites and rangefinders are "beam_000", "beam_001", ...
+FLOOR_GEOM = "floor"
+WALL_GEOM = "wall"  # wall boxes are "wall_0", "wall_1", ...
+TOPDOWN_CAMERA = "topdown"
+
+
+def robot_prefix(index: int) -> str:
+    """Prefix of every element of robot ``index`` once attached to a world ("r0/", "r1/", ...)."""
+    return f"r{index}/"
+
+
+def beam_name(index: int) -> str:
+    return f"{BEAM_SITE}_{index:03d}"

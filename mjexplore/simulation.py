@@ -1,0 +1,219 @@
+"""`Simulation`: owns MjData; steps the physics with wheel commands, scans at the LiDAR rate, tracks truth.
+
+Rangefinders would otherwise be evaluated on every ``mj_step``; they are disabled during stepping and
+evaluated once per LiDAR period (kinematics + position-stage sensors), which makes LiDAR cost scale with
+the scan rate rather than the physics rate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from mjexplore.errors import PhysicsError
+from mjexplore.lidar import LidarNoise, Scan, make_scan
+from mjexplore.spawn import Pose2D
+from mjexplore.world import World
+
+_SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+
+
+@dataclass(frozen=True)
+class OdometryNoise:
+    """Wheel-odometry drift (Thrun's motion model): noise grows with distance and rotation.
+
+    With both zero the odometry is exact wheel dead-reckoning (still drifts if wheels slip).
+    """
+
+    trans_sigma_frac: float = 0.0
+    """Std of the translation error per metre driven."""
+    rot_sigma_frac: float = 0.0
+    """Std of the heading error per radian turned (plus the same per metre driven, scaled by 0.1)."""
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Sensing options of a simulation run."""
+
+    lidar_noise: LidarNoise = field(default_factory=LidarNoise)
+    pose_source: str = "truth"
+    """Pose attached to scans: "truth" (perfect localisation, as in the paper) or "odometry"."""
+    odometry_noise: OdometryNoise = field(default_factory=OdometryNoise)
+    max_tilt_rad: float = 0.6
+    """A robot tilted more than this (about 34 degrees) has flipped."""
+
+    def __post_init__(self) -> None:
+        if self.pose_source not in ("truth", "odometry"):
+            raise ValueError(f"SimConfig.pose_source must be 'truth' or 'odometry', got {self.pose_source!r}")
+
+
+class Simulation:
+    """The physics of one world: reset, step with wheel commands, scans, truth, odometry, collisions."""
+
+    def __init__(self, world: World, config: SimConfig = SimConfig(), seed: int = 0):
+        self.world = world
+        self.config = config
+        self.model = world.model
+        self.data = mujoco.MjData(self.model)
+        self._seed = seed
+        n = world.n_robots
+        self._qpos_xy = np.array([h.qpos_adr for h in world.robots], dtype=np.int64)
+        self._act = np.array([h.actuators for h in world.robots], dtype=np.int64).reshape(n, 2)
+        self._wheel_qpos = np.array([h.wheel_qpos_adr for h in world.robots], dtype=np.int64).reshape(n, 2)
+        self._beams = [slice(h.beam_adr, h.beam_adr + world.lidar.n_beams) for h in world.robots]
+        self._base = np.array([h.base_body for h in world.robots], dtype=np.int64)
+        # Owner of each geom: robot index, or -1 for walls/static, -2 for the floor (contacts ignored).
+        owner = np.full(self.model.ngeom, -1, dtype=np.int64)
+        for h in world.robots:
+            owner[list(h.geom_ids)] = h.index
+        floor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        if floor >= 0:
+            owner[floor] = -2
+        self._geom_owner = owner
+        self._scan_period_steps = max(1, int(round(world.lidar.period_s / self.model.opt.timestep)))
+        self.reset()
+
+    # ----------------------------------------------------------------------------------------- state
+    def reset(self, poses: list[Pose2D] | None = None, seed: int | None = None) -> list[Scan]:
+        """Put robots at ``poses`` (default: the world's start poses), at rest; return the first scans."""
+        poses = list(self.world.start_poses if poses is None else poses)
+        if len(poses) != self.world.n_robots:
+            raise ValueError(f"{len(poses)} poses for {self.world.n_robots} robots")
+        if seed is not None:
+            self._seed = seed
+        self.rng = np.random.default_rng(self._seed)
+        mujoco.mj_resetData(self.model, self.data)
+        for h, p in zip(self.world.robots, poses):
+            a = h.qpos_adr
+            self.data.qpos[a : a + 3] = (p[0], p[1], self.world.robot_params.wheel_radius_m)
+            self.data.qpos[a + 3 : a + 7] = (np.cos(p[2] / 2), 0.0, 0.0, np.sin(p[2] / 2))
+        self.model.opt.disableflags |= _SENSOR_OFF
+        mujoco.mj_forward(self.model, self.data)
+        self._steps_since_scan = 0
+        self.collisions = np.zeros(self.world.n_robots, dtype=np.int64)
+        self._in_contact = np.zeros(self.world.n_robots, dtype=bool)
+        self.distance_m = np.zeros(self.world.n_robots)
+        self._last_xy = self.true_poses()[:, :2].copy()
+        self._last_wheels = self.data.qpos[self._wheel_qpos].copy()
+        self.odometry = np.array([list(p) for p in poses], dtype=np.float64).reshape(-1, 3)
+        self.scans = self.scan()
+        return self.scans
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def true_poses(self) -> np.ndarray:
+        """(N, 3) float64 ground-truth (x, y, yaw) of every robot base."""
+        xpos = self.data.xpos[self._base]
+        xmat = self.data.xmat[self._base]
+        yaw = np.arctan2(xmat[:, 3], xmat[:, 0])
+        return np.column_stack([xpos[:, 0], xpos[:, 1], yaw])
+
+    def estimated_poses(self) -> np.ndarray:
+        """(N, 3) poses the robots believe they have (truth, or odometry when so configured)."""
+        return self.odometry.copy() if self.config.pose_source == "odometry" else self.true_poses()
+
+    # ------------------------------------------------------------------------------------------ step
+    def step(self, wheel_speeds: np.ndarray, duration_s: float, lidar: bool = True) -> list[list[Scan]]:
+        """Hold wheel speed commands for ``duration_s`` of simulated time.
+
+        Args:
+            wheel_speeds: (N, 2) float wheel speed targets in rad/s (left, right), clipped to the motors' range.
+            duration_s: simulated seconds; rounded to whole physics steps (at least one).
+            lidar: False skips the sweeps (bare physics, for benchmarks and for backends that scan themselves).
+
+        Returns:
+            The scans taken meanwhile, one list of N scans per LiDAR sweep (usually ``duration * rate``).
+
+        Raises:
+            PhysicsError: NaN state, a flipped or airborne robot, or a robot inside a wall.
+        """
+        cmd = np.asarray(wheel_speeds, dtype=np.float64).reshape(self.world.n_robots, 2)
+        if not np.isfinite(cmd).all():
+            raise ValueError(f"wheel speeds must be finite, got {cmd.tolist()}")
+        self.data.ctrl[self._act.reshape(-1)] = cmd.reshape(-1)
+        remaining = max(1, int(round(duration_s / self.model.opt.timestep)))
+        sweeps: list[list[Scan]] = []
+        while remaining > 0:
+            k = min(remaining, self._scan_period_steps - self._steps_since_scan)
+            mujoco.mj_step(self.model, self.data, nstep=k)
+            remaining -= k
+            self._steps_since_scan += k
+            self._after_physics()
+            if self._steps_since_scan >= self._scan_period_steps:
+                self._steps_since_scan = 0
+                if not lidar:
+                    continue
+                self.scans = self.scan()
+                sweeps.append(self.scans)
+        return sweeps
+
+    def _after_physics(self) -> None:
+        """Bookkeeping after a chunk of steps: health checks, distance, odometry, collision onsets."""
+        d = self.data
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            raise PhysicsError(f"simulation state became NaN/inf at t={d.time:.2f} s")
+        poses = self.true_poses()
+        tilt_cos = d.xmat[self._base, 8]
+        z = d.xpos[self._base, 2]
+        r = self.world.robot_params.wheel_radius_m
+        for i in range(self.world.n_robots):
+            if tilt_cos[i] < np.cos(self.config.max_tilt_rad):
+                raise PhysicsError(f"robot {i} flipped at t={d.time:.2f} s (tilt {np.degrees(np.arccos(tilt_cos[i])):.0f} deg)")
+            if z[i] > r + 0.25 or z[i] < r - 0.1:
+                raise PhysicsError(f"robot {i} left the floor at t={d.time:.2f} s (base height {z[i]:.2f} m)")
+        inside = ~self.world.grid.is_free_world(poses[:, 0], poses[:, 1])
+        if inside.any():
+            i = int(np.flatnonzero(inside)[0])
+            raise PhysicsError(f"robot {i} is inside a wall at ({poses[i, 0]:.2f}, {poses[i, 1]:.2f}), t={d.time:.2f} s")
+        step = np.linalg.norm(poses[:, :2] - self._last_xy, axis=1)
+        self.distance_m += step
+        self._last_xy = poses[:, :2].copy()
+        self._update_odometry()
+        self._count_collisions()
+
+    def _update_odometry(self) -> None:
+        wheels = self.data.qpos[self._wheel_qpos]
+        dl, dr = (wheels - self._last_wheels).T * self.world.robot_params.wheel_radius_m
+        self._last_wheels = wheels.copy()
+        ds = 0.5 * (dl + dr)
+        dth = (dr - dl) / self.world.robot_params.track_width_m
+        n = self.config.odometry_noise
+        if n.trans_sigma_frac > 0 or n.rot_sigma_frac > 0:
+            ds = ds + self.rng.standard_normal(ds.shape) * n.trans_sigma_frac * np.abs(ds)
+            dth = dth + self.rng.standard_normal(dth.shape) * n.rot_sigma_frac * (np.abs(dth) + 0.1 * np.abs(ds))
+        mid = self.odometry[:, 2] + 0.5 * dth
+        self.odometry[:, 0] += ds * np.cos(mid)
+        self.odometry[:, 1] += ds * np.sin(mid)
+        self.odometry[:, 2] = np.arctan2(np.sin(self.odometry[:, 2] + dth), np.cos(self.odometry[:, 2] + dth))
+
+    def _count_collisions(self) -> None:
+        ncon = self.data.ncon
+        touching = np.zeros(self.world.n_robots, dtype=bool)
+        if ncon:
+            g = self.data.contact.geom[:ncon]
+            a, b = self._geom_owner[g[:, 0]], self._geom_owner[g[:, 1]]
+            # A robot touching a wall (-1) or another robot; the floor (-2) and its own geoms do not count.
+            real = (a != -2) & (b != -2) & (a != b)
+            for side, other in ((a, b), (b, a)):
+                sel = real & (side >= 0)
+                touching[side[sel]] = True
+        self.collisions += touching & ~self._in_contact
+        self._in_contact = touching
+
+    # ------------------------------------------------------------------------------------------ scan
+    def scan(self) -> list[Scan]:
+        """One LiDAR sweep for every robot at the current state."""
+        m, d = self.model, self.data
+        m.opt.disableflags &= ~_SENSOR_OFF
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_sensorPos(m, d)
+        m.opt.disableflags |= _SENSOR_OFF
+        poses = self.estimated_poses()
+        lidar = self.world.lidar
+        noise = self.config.lidar_noise
+        return [make_scan(d.sensordata[s], lidar, tuple(poses[i]), d.time, noise, self.rng)
+                for i, s in enumerate(self._beams)]

@@ -1,0 +1,237 @@
+"""`World`: a grid map extruded into a MuJoCo model, with robots attached, built in memory with MjSpec."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from mjexplore import names
+from mjexplore.covering import cover_walls
+from mjexplore.errors import WorldError
+from mjexplore.lidar import LidarConfig, add_lidar_ring
+from mjexplore.maps.grid import GridMap
+from mjexplore.robot import RobotParams, robot_spec
+from mjexplore.spawn import Pose2D, check_poses, sample_poses
+
+ROBOT_COLORS = (
+    (0.90, 0.30, 0.20), (0.20, 0.60, 0.90), (0.30, 0.75, 0.30), (0.85, 0.60, 0.10),
+    (0.60, 0.35, 0.80), (0.10, 0.75, 0.75), (0.90, 0.45, 0.65), (0.50, 0.50, 0.50),
+)
+MAX_ROBOTS = 8
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """How a map becomes a world."""
+
+    wall_height_m: float = 1.0
+    timestep_s: float = 0.01
+    spawn_clearance_m: float = 0.15
+    """Gap kept between a spawned robot's body and the nearest wall."""
+    spawn_separation_m: float = 1.0
+    """Minimum distance between spawned robots' centres."""
+    render_size_px: int = 1024
+    """Offscreen framebuffer side, the largest frame the renderer can draw."""
+
+    def __post_init__(self) -> None:
+        if not self.wall_height_m > 0 or not self.timestep_s > 0:
+            raise ValueError(f"invalid WorldConfig {self}")
+
+
+@dataclass(frozen=True)
+class RobotHandles:
+    """Indices of one robot's elements in the compiled model, so hot loops never look names up."""
+
+    index: int
+    prefix: str
+    base_body: int
+    qpos_adr: int
+    """Start of the free joint's 7 qpos (x, y, z, qw, qx, qy, qz)."""
+    qvel_adr: int
+    wheel_qpos_adr: tuple[int, int]
+    """(left, right)."""
+    wheel_qvel_adr: tuple[int, int]
+    actuators: tuple[int, int]
+    beam_adr: int
+    """Start of the beams' readings in sensordata (consecutive, one value each)."""
+    geom_ids: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class World:
+    """A compiled model of the building and its robots, plus what produced it."""
+
+    model: mujoco.MjModel
+    spec: mujoco.MjSpec
+    grid: GridMap
+    config: WorldConfig
+    robot_params: RobotParams
+    lidar: LidarConfig
+    robots: tuple[RobotHandles, ...]
+    start_poses: tuple[Pose2D, ...]
+    wall_rects: np.ndarray
+    """(N, 4) int64 ``(row, col, n_rows, n_cols)``, one per wall box geom."""
+    wall_geom_adr: int
+    """Id of the first wall geom; wall geoms are consecutive."""
+    build_time_s: float
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.robots)
+
+    def to_xml(self) -> str:
+        """The compiled model as MJCF, for MuJoCo's viewer (``python -m mujoco.viewer --mjcf=F``)."""
+        return self.spec.to_xml()
+
+    def summary(self) -> dict:
+        return {
+            "map": self.grid.name,
+            "map_shape": list(self.grid.shape),
+            "cell_size_m": self.grid.cell_size_m,
+            "robots": self.n_robots,
+            "ngeom": int(self.model.ngeom),
+            "nbody": int(self.model.nbody),
+            "nsensor": int(self.model.nsensor),
+            "n_wall_boxes": int(self.wall_rects.shape[0]),
+            "free_area_m2": float(self.grid.free_area_m2),
+            "build_time_s": round(self.build_time_s, 4),
+            "start_poses": [[round(v, 3) for v in p] for p in self.start_poses],
+        }
+
+
+def _yaw_quat(yaw: float) -> list[float]:
+    return [float(np.cos(yaw / 2)), 0.0, 0.0, float(np.sin(yaw / 2))]
+
+
+def _add_walls(spec: mujoco.MjSpec, grid: GridMap, rects: np.ndarray, height: float) -> None:
+    cell = grid.cell_size_m
+    rows = rects[:, 0] + (rects[:, 2] - 1) / 2.0
+    cols = rects[:, 1] + (rects[:, 3] - 1) / 2.0
+    xs, ys = grid.cell_to_world(rows, cols)
+    spec.add_material(name="wall", rgba=[0.62, 0.58, 0.52, 1.0])
+    for k in range(rects.shape[0]):
+        spec.worldbody.add_geom(
+            name=f"{names.WALL_GEOM}_{k}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=[float(xs[k]), float(ys[k]), height / 2],
+            size=[rects[k, 3] * cell / 2, rects[k, 2] * cell / 2, height / 2],
+            material="wall",
+        )
+
+
+def _add_scenery(spec: mujoco.MjSpec, grid: GridMap, config: WorldConfig) -> None:
+    width_m, height_m = grid.size_m
+    cx = grid.origin_xy_m[0] + width_m / 2
+    cy = grid.origin_xy_m[1] + height_m / 2
+    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                     rgb1=[0.32, 0.34, 0.36], rgb2=[0.28, 0.30, 0.32], width=64, height=64)
+    spec.add_material(name="floor", textures=["", "grid"], texrepeat=[width_m / (2 * grid.cell_size_m),
+                                                                       height_m / (2 * grid.cell_size_m)])
+    spec.worldbody.add_geom(name=names.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[cx, cy, 0],
+                            size=[width_m / 2 + 1, height_m / 2 + 1, 0.1], material="floor",
+                            friction=[1.0, 0.005, 0.0001])
+    spec.worldbody.add_light(name="sun", pos=[cx, cy, 50], dir=[0.2, 0.3, -1],
+                             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.45, 0.45, 0.45],
+                             specular=[0.05, 0.05, 0.05], castshadow=0)
+    spec.visual.headlight.ambient = [0.25, 0.25, 0.25]
+    spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
+    fovy = 45.0
+    z = max(width_m, height_m) / 2 / np.tan(np.radians(fovy / 2)) * 1.02 + config.wall_height_m
+    spec.worldbody.add_camera(name=names.TOPDOWN_CAMERA, pos=[cx, cy, z], quat=[1, 0, 0, 0], fovy=fovy)
+    spec.visual.global_.offwidth = config.render_size_px
+    spec.visual.global_.offheight = config.render_size_px
+    spec.visual.map.zfar = 4 * z
+    spec.stat.extent = max(width_m, height_m)
+    spec.stat.center = [cx, cy, 0]
+
+
+def build_world(
+    grid: GridMap,
+    n_robots: int = 1,
+    *,
+    seed: int = 0,
+    poses: list[Pose2D] | None = None,
+    config: WorldConfig = WorldConfig(),
+    robot: RobotParams = RobotParams(),
+    lidar: LidarConfig = LidarConfig(),
+) -> World:
+    """Extrude ``grid`` into walls, add floor, lights, a top-down camera and ``n_robots`` LiDAR robots.
+
+    Start poses are ``poses`` if given (checked), else drawn from ``seed`` on free cells with clearance.
+
+    Raises:
+        WorldError: too many robots, or given poses that are invalid.
+    """
+    t0 = time.perf_counter()
+    if not 0 <= n_robots <= MAX_ROBOTS:
+        raise WorldError(f"robots must be between 0 and {MAX_ROBOTS}, got {n_robots}")
+    if grid.free_count == 0:
+        raise WorldError(f"map {grid.name or '?'} has no free cell")
+    clearance = robot.body_radius_m + config.spawn_clearance_m
+    separation = max(config.spawn_separation_m, 2 * robot.body_radius_m + 0.1)
+    if poses is not None:
+        if len(poses) != n_robots:
+            raise WorldError(f"{len(poses)} poses given for {n_robots} robots")
+        poses = [Pose2D(*p) for p in poses]
+        check_poses(grid, poses, clearance, separation)
+    else:
+        poses = sample_poses(grid, n_robots, np.random.default_rng(seed), clearance, separation)
+
+    spec = mujoco.MjSpec()
+    spec.modelname = f"mjexplore-{grid.name or 'map'}"
+    spec.option.timestep = config.timestep_s
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.compiler.degree = False
+    _add_scenery(spec, grid, config)
+    rects = cover_walls(grid.occupied)
+    _add_walls(spec, grid, rects, config.wall_height_m)
+
+    template = robot_spec(robot)
+    add_lidar_ring(template, lidar)
+    for i, pose in enumerate(poses):
+        frame = spec.worldbody.add_frame(pos=[pose.x, pose.y, 0.0], quat=_yaw_quat(pose.yaw))
+        # Attaching moves the body out of its spec, so each robot gets its own copy of the template.
+        frame.attach_body(template.copy().body(names.BASE_BODY), names.robot_prefix(i), "")
+        spec.geom(names.robot_prefix(i) + names.CHASSIS_GEOM).rgba = [*ROBOT_COLORS[i % len(ROBOT_COLORS)], 1.0]
+    model = spec.compile()
+    handles = tuple(_robot_handles(model, i, lidar.n_beams) for i in range(n_robots))
+    first_wall = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{names.WALL_GEOM}_0") if len(rects) else -1
+    return World(
+        model=model, spec=spec, grid=grid, config=config, robot_params=robot, lidar=lidar, robots=handles,
+        start_poses=tuple(poses), wall_rects=rects, wall_geom_adr=first_wall,
+        build_time_s=time.perf_counter() - t0,
+    )
+
+
+def _robot_handles(model: mujoco.MjModel, i: int, n_beams: int) -> RobotHandles:
+    p = names.robot_prefix(i)
+
+    def oid(obj: mujoco.mjtObj, name: str) -> int:
+        k = mujoco.mj_name2id(model, obj, p + name)
+        if k < 0:
+            raise WorldError(f"robot model has no element {p + name!r}")
+        return k
+
+    J = mujoco.mjtObj.mjOBJ_JOINT
+    root = oid(J, names.ROOT_JOINT)
+    lw, rw = oid(J, names.LEFT_WHEEL_JOINT), oid(J, names.RIGHT_WHEEL_JOINT)
+    base = oid(mujoco.mjtObj.mjOBJ_BODY, names.BASE_BODY)
+    beam0 = oid(mujoco.mjtObj.mjOBJ_SENSOR, names.beam_name(0))
+    last = oid(mujoco.mjtObj.mjOBJ_SENSOR, names.beam_name(n_beams - 1))
+    adr0, adr_last = int(model.sensor_adr[beam0]), int(model.sensor_adr[last])
+    if adr_last - adr0 != n_beams - 1:
+        raise WorldError(f"robot {i}: beam readings are not consecutive in sensordata")
+    # Every geom of the base body and of its descendants (the wheels).
+    bodies = {base} | {b for b in range(model.nbody) if model.body_rootid[b] == model.body_rootid[base]}
+    geoms = tuple(int(g) for g in range(model.ngeom) if int(model.geom_bodyid[g]) in bodies)
+    return RobotHandles(
+        index=i, prefix=p, base_body=base,
+        qpos_adr=int(model.jnt_qposadr[root]), qvel_adr=int(model.jnt_dofadr[root]),
+        wheel_qpos_adr=(int(model.jnt_qposadr[lw]), int(model.jnt_qposadr[rw])),
+        wheel_qvel_adr=(int(model.jnt_dofadr[lw]), int(model.jnt_dofadr[rw])),
+        actuators=(oid(mujoco.mjtObj.mjOBJ_ACTUATOR, names.LEFT_MOTOR), oid(mujoco.mjtObj.mjOBJ_ACTUATOR, names.RIGHT_MOTOR)),
+        beam_adr=adr0, geom_ids=geoms,
+    )
