@@ -1,0 +1,70 @@
+"""Simulation throughput: steps/s and real-time factor with LiDAR on and off, in one run."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from mjexplore.simulation import Simulation
+from mjexplore.wander import wander_wheel_speeds
+from mjexplore.world import World
+
+CONTROL_PERIOD_S = 0.1
+
+
+@dataclass(frozen=True)
+class SimBenchResult:
+    map: str
+    robots: int
+    beams: int
+    lidar_rate_hz: float
+    timestep_s: float
+    sim_seconds: float
+    wall_time_s: float
+    steps_per_s: float
+    real_time_factor: float
+    """Physics + LiDAR at its rate + wander control, single thread."""
+    bare_physics_wall_time_s: float
+    bare_physics_real_time_factor: float
+    """The same wheel commands replayed with LiDAR off."""
+    lidar_share: float
+    """Fraction of the LiDAR-on wall time not explained by bare physics."""
+    ngeom: int
+    n_wall_boxes: int
+    collisions: int
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def bench_sim(world: World, seconds: float = 20.0, seed: int = 0) -> SimBenchResult:
+    """Drive the world's robots with the wanderer for ``seconds``, then replay the commands without LiDAR."""
+    sim = Simulation(world, seed=seed)
+    n_ctrl = max(1, int(round(seconds / CONTROL_PERIOD_S)))
+    commands = []
+    t0 = time.perf_counter()
+    for _ in range(n_ctrl):
+        cmd = wander_wheel_speeds(sim.scans, world.robot_params)
+        commands.append(cmd)
+        sim.step(cmd, CONTROL_PERIOD_S)
+    wall = time.perf_counter() - t0
+    sim_seconds = sim.time_s
+    collisions = int(sim.collisions.sum())
+
+    sim.reset()
+    t0 = time.perf_counter()
+    for cmd in commands:
+        sim.step(cmd, CONTROL_PERIOD_S, lidar=False)
+    bare = time.perf_counter() - t0
+    steps = sim_seconds / world.model.opt.timestep
+    return SimBenchResult(
+        map=world.grid.name, robots=world.n_robots, beams=world.lidar.n_beams, lidar_rate_hz=world.lidar.rate_hz,
+        timestep_s=float(world.model.opt.timestep), sim_seconds=round(sim_seconds, 3),
+        wall_time_s=round(wall, 4), steps_per_s=round(steps / wall, 1),
+        real_time_factor=round(sim_seconds / wall, 2), bare_physics_wall_time_s=round(bare, 4),
+        bare_physics_real_time_factor=round(sim_seconds / bare, 2),
+        lidar_share=round(max(0.0, 1 - bare / wall), 3), ngeom=int(world.model.ngeom),
+        n_wall_boxes=int(world.wall_rects.shape[0]), collisions=collisions,
+    )

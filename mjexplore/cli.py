@@ -1,0 +1,131 @@
+"""The ``mjexplore`` command line. Bad input ends in one line on stderr and exit status 2, never a traceback."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import mjexplore  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+from mjexplore.cli_args import add_dataclass_args, dataclass_from_args
+from mjexplore.errors import MjexploreError
+from mjexplore.lidar import LidarConfig, LidarNoise
+from mjexplore.robot import RobotParams
+from mjexplore.simulation import SimConfig
+from mjexplore.world import WorldConfig
+
+
+def _add_world_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("map", metavar="MAP", help="map file, bundled map name (e.g. room-64-64-8), or maze:SEED / rooms:SEED")
+    p.add_argument("--robots", type=int, default=1, help="number of robots (0-8)")
+    p.add_argument("--seed", type=int, default=0, help="seed for start poses and noise")
+    p.add_argument("--cell-size", type=float, default=None, metavar="M", help="metres per map cell (default: 1.0)")
+    add_dataclass_args(p, WorldConfig, "world")
+    add_dataclass_args(p, RobotParams, "robot")
+    add_dataclass_args(p, LidarConfig, "lidar")
+
+
+def _add_noise_args(p: argparse.ArgumentParser) -> None:
+    add_dataclass_args(p, LidarNoise, "lidar-noise")
+
+
+def _build_world(ns: argparse.Namespace):
+    from mjexplore.maps.catalog import resolve_map
+    from mjexplore.world import build_world
+
+    if ns.cell_size is not None and not ns.cell_size > 0:
+        raise MjexploreError(f"--cell-size must be positive, got {ns.cell_size}")
+    grid = resolve_map(ns.map, cell_size_m=ns.cell_size)
+    try:
+        configs = dict(
+            config=dataclass_from_args(ns, WorldConfig, "world"),
+            robot=dataclass_from_args(ns, RobotParams, "robot"),
+            lidar=dataclass_from_args(ns, LidarConfig, "lidar"),
+        )
+    except ValueError as exc:
+        raise MjexploreError(str(exc)) from None
+    return build_world(grid, ns.robots, seed=ns.seed, **configs)
+
+
+def _sim_config(ns: argparse.Namespace) -> SimConfig:
+    try:
+        return SimConfig(lidar_noise=dataclass_from_args(ns, LidarNoise, "lidar_noise"))
+    except ValueError as exc:
+        raise MjexploreError(str(exc)) from None
+
+
+def cmd_world(ns: argparse.Namespace) -> int:
+    world = _build_world(ns)
+    summary = world.summary()
+    if ns.save_xml:
+        from mjexplore.fileio import atomic_write_text
+
+        atomic_write_text(ns.save_xml, world.to_xml())
+        summary["xml"] = str(ns.save_xml)
+    print(json.dumps(summary))
+    return 0
+
+
+def cmd_bench_sim(ns: argparse.Namespace) -> int:
+    from mjexplore.bench import bench_sim
+
+    if not ns.seconds > 0:
+        raise MjexploreError(f"--seconds must be positive, got {ns.seconds}")
+    print(json.dumps(bench_sim(_build_world(ns), seconds=ns.seconds, seed=ns.seed).to_dict()))
+    return 0
+
+
+def cmd_demo(ns: argparse.Namespace) -> int:
+    from mjexplore.demo import run_demo
+
+    world = _build_world(ns)
+    result = run_demo(world, ns.seconds, Path(ns.out), seed=ns.seed, sim_config=_sim_config(ns), size_px=ns.size)
+    print(json.dumps({"picture": str(result.picture), "summary": str(result.summary),
+                      "sim_time_s": round(result.sim_time_s, 3), "distance_m": result.distance_m,
+                      "collisions": result.collisions}))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mjexplore", description=__doc__.splitlines()[0] if __doc__ else None)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("world", help="build a world from a map and print a JSON summary")
+    _add_world_args(p)
+    p.add_argument("--save-xml", type=Path, default=None, metavar="F", help="write the compiled model's MJCF to F")
+    p.set_defaults(func=cmd_world)
+
+    p = sub.add_parser("demo", help="let robots wander a few seconds and write a rendered picture")
+    _add_world_args(p)
+    _add_noise_args(p)
+    p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds")
+    p.add_argument("--out", default="out/demo", help="output folder (world.png, summary.json)")
+    p.add_argument("--size", type=int, default=768, help="picture side in pixels")
+    p.set_defaults(func=cmd_demo)
+
+    bench = sub.add_parser("bench", help="benchmarks (print JSON)")
+    bsub = bench.add_subparsers(dest="bench", required=True, metavar="WHAT")
+    p = bsub.add_parser("sim", help="physics + LiDAR throughput: steps/s and real-time factor, LiDAR on and off")
+    _add_world_args(p)
+    p.add_argument("--seconds", type=float, default=20.0, help="simulated seconds")
+    p.set_defaults(func=cmd_bench_sim)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    ns = parser.parse_args(argv)
+    try:
+        return ns.func(ns)
+    except (MjexploreError, OSError) as exc:
+        msg = str(exc) if isinstance(exc, MjexploreError) else f"{exc.strerror or exc}: {exc.filename or ''}".rstrip(": ")
+        print(f"mjexplore: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mjexplore: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
