@@ -15,7 +15,7 @@
 
   <default>
     <default class="diffdrive">
-      <joint damping="0.01" armature="0.002"/>
+      <joint damping="0.005" armature="0.002"/>
       <geom rgba="0.2 0.45 0.8 1"/>
       <default class="wheel">
         <geom type="cylinder" size="0.05 0.015" mass="0.4" friction="1.2 0.02 0.001" condim="3"
@@ -49,7 +49,7 @@
   </worldbody>
 
   <actuator>
-    <velocity name="left_motor" joint="left_wheel" kv="0.6" ctrlrange="-20 20" forcerange="-1.5 1.5"/>
-    <velocity name="right_motor" joint="right_wheel" kv="0.6" ctrlrange="-20 20" forcerange="-1.5 1.5"/>
+    <velocity name="left_motor" joint="left_wheel" kv="2.0" ctrlrange="-20 20" forcerange="-1.5 1.5"/>
+    <velocity name="right_motor" joint="right_wheel" kv="2.0" ctrlrange="-20 20" forcerange="-1.5 1.5"/>
   </actuator>
 </mujoco>

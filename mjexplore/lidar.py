@@ -7,12 +7,23 @@ sensor on it. MuJoCo reads -1 when nothing is hit within the cutoff; that become
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from mjexplore import names
+
+
+@functools.lru_cache(maxsize=32)
+def _beam_angles(n_beams: int, fov_rad: float) -> np.ndarray:
+    if np.isclose(fov_rad, 2 * np.pi):
+        angles = np.arange(n_beams) * (2 * np.pi / n_beams)
+    else:
+        angles = np.linspace(-fov_rad / 2, fov_rad / 2, n_beams)
+    angles.setflags(write=False)
+    return angles
 
 
 @dataclass(frozen=True)
@@ -33,10 +44,8 @@ class LidarConfig:
 
     @property
     def angles_rad(self) -> np.ndarray:
-        """(n_beams,) float64 beam angles in the robot frame (0 = forward, counter-clockwise)."""
-        if np.isclose(self.fov_rad, 2 * np.pi):
-            return np.arange(self.n_beams) * (2 * np.pi / self.n_beams)
-        return np.linspace(-self.fov_rad / 2, self.fov_rad / 2, self.n_beams)
+        """(n_beams,) float64 beam angles in the robot frame (0 = forward, counter-clockwise); a fresh copy."""
+        return _beam_angles(self.n_beams, self.fov_rad).copy()
 
     @property
     def period_s(self) -> float:
@@ -139,10 +148,11 @@ def make_scan(
     """
     raw = np.asarray(raw, dtype=np.float64)
     max_r = config.max_range_m
-    hit = raw >= 0.0
+    # MuJoCo reports -1 for no hit and clamps readings to the cutoff: both are "no return".
+    hit = (raw >= 0.0) & (raw < max_r)
     true_r = np.where(hit, raw, max_r)
     ranges = true_r.copy()
-    angles = config.angles_rad.copy()
+    angles = _beam_angles(config.n_beams, config.fov_rad)
     valid = np.ones(raw.shape, dtype=bool)
     if not noise.is_perfect:
         n = raw.shape[0]

@@ -26,7 +26,7 @@ class RobotParams:
     max_speed_mps: float = 1.0
     max_turn_rate_radps: float = 2.0
     wheel_torque_limit_nm: float = 1.5
-    motor_gain: float = 0.6
+    motor_gain: float = 2.0
     """Velocity-actuator gain kv (N m per rad/s of wheel speed error)."""
     chassis_mass_kg: float = 8.0
 

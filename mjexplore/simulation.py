@@ -73,6 +73,10 @@ class Simulation:
             owner[floor] = -2
         self._geom_owner = owner
         self._scan_period_steps = max(1, int(round(world.lidar.period_s / self.model.opt.timestep)))
+        walls = np.arange(world.wall_geom_adr, world.wall_geom_adr + len(world.wall_rects))
+        self._walls = walls if world.wall_geom_adr >= 0 else np.zeros(0, dtype=np.int64)
+        self._wall_xy = self.model.geom_pos[self._walls, :2].copy()
+        self._wall_reach = self.model.geom_rbound[self._walls] + world.lidar.max_range_m
         self.reset()
 
     # ----------------------------------------------------------------------------------------- state
@@ -205,13 +209,31 @@ class Simulation:
         self._in_contact = touching
 
     # ------------------------------------------------------------------------------------------ scan
+    def _walls_out_of_reach(self) -> np.ndarray:
+        """Ids of wall geoms whose bounding sphere is beyond LiDAR range of every robot."""
+        if self._walls.size == 0:
+            return self._walls
+        xy = self.data.xpos[self._base, :2]
+        d2 = ((self._wall_xy[None, :, :] - xy[:, None, :]) ** 2).sum(-1).min(axis=0)
+        return self._walls[d2 > self._wall_reach**2]
+
     def scan(self) -> list[Scan]:
-        """One LiDAR sweep for every robot at the current state."""
+        """One LiDAR sweep for every robot at the current state.
+
+        MuJoCo's ray casting tests every geom, so walls that no beam can reach (farther than the range
+        from every robot) are hidden from the rays for the duration of the sweep (alpha 0 is skipped by
+        rangefinders). Readings are identical; on large maps the sweep gets several times cheaper.
+        """
         m, d = self.model, self.data
-        m.opt.disableflags &= ~_SENSOR_OFF
         mujoco.mj_kinematics(m, d)
-        mujoco.mj_sensorPos(m, d)
-        m.opt.disableflags |= _SENSOR_OFF
+        far = self._walls_out_of_reach()
+        m.geom_rgba[far, 3] = 0.0
+        m.opt.disableflags &= ~_SENSOR_OFF
+        try:
+            mujoco.mj_sensorPos(m, d)
+        finally:
+            m.opt.disableflags |= _SENSOR_OFF
+            m.geom_rgba[far, 3] = 1.0
         poses = self.estimated_poses()
         lidar = self.world.lidar
         noise = self.config.lidar_noise

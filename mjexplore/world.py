@@ -21,6 +21,7 @@ ROBOT_COLORS = (
     (0.60, 0.35, 0.80), (0.10, 0.75, 0.75), (0.90, 0.45, 0.65), (0.50, 0.50, 0.50),
 )
 MAX_ROBOTS = 8
+WALL_RGBA = (0.62, 0.58, 0.52, 1.0)
 
 
 @dataclass(frozen=True)
@@ -111,14 +112,15 @@ def _add_walls(spec: mujoco.MjSpec, grid: GridMap, rects: np.ndarray, height: fl
     rows = rects[:, 0] + (rects[:, 2] - 1) / 2.0
     cols = rects[:, 1] + (rects[:, 3] - 1) / 2.0
     xs, ys = grid.cell_to_world(rows, cols)
-    spec.add_material(name="wall", rgba=[0.62, 0.58, 0.52, 1.0])
+    # Colour by geom rgba, not a shared material: Simulation hides out-of-range walls from the LiDAR per
+    # geom (rangefinders skip alpha-0 geoms), which a shared material's alpha could not do.
     for k in range(rects.shape[0]):
         spec.worldbody.add_geom(
             name=f"{names.WALL_GEOM}_{k}",
             type=mujoco.mjtGeom.mjGEOM_BOX,
             pos=[float(xs[k]), float(ys[k]), height / 2],
             size=[rects[k, 3] * cell / 2, rects[k, 2] * cell / 2, height / 2],
-            material="wall",
+            rgba=WALL_RGBA,
         )
 
 
@@ -184,6 +186,8 @@ def build_world(
     spec.modelname = f"mjexplore-{grid.name or 'map'}"
     spec.option.timestep = config.timestep_s
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # MuJoCo would silently reset diverged state; keep it so Simulation reports the trouble instead.
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
     spec.compiler.degree = False
     _add_scenery(spec, grid, config)
     rects = cover_walls(grid.occupied)

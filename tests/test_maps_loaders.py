@@ -32,8 +32,9 @@ BUNDLED_PASSABLE = {
     "room-32-32-4.map": 682,
     "room-64-64-8.map": 3232,
     "warehouse-10-20-10-2-1.map": 5699,
+    "Berlin_1_256.map": 47540,
 }
-BUNDLED_SHAPES = {"warehouse-10-20-10-2-1.map": (63, 161), "den312d.map": (81, 65), "ht_chantry.map": (141, 162)}
+BUNDLED_SHAPES = {"warehouse-10-20-10-2-1.map": (63, 161), "Berlin_1_256.map": (256, 256), "den312d.map": (81, 65), "ht_chantry.map": (141, 162)}
 
 
 def write(directory: Path, name: str, content: str | bytes) -> Path:

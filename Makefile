@@ -1,0 +1,37 @@
+# One entry point. `make demo` and `make test` set up .venv themselves on a fresh machine.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+MAP    ?= room-64-64-8
+ROBOTS ?= 3
+OUT    ?= out/demo
+
+.PHONY: setup demo test bench clean
+
+setup: $(STAMP)
+
+# EGL (Mesa) renders offscreen without a display; install it when missing and we may (root, apt).
+$(STAMP): pyproject.toml
+	@if ! ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1'; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libgl1 libgl1-mesa-dri >/dev/null; \
+	  else echo "warning: libEGL not found; offscreen rendering needs Mesa EGL (apt-get install libegl1 libgl1-mesa-dri)"; fi; \
+	fi
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e '.[test,plots]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/mjexplore demo $(MAP) --robots $(ROBOTS) --seconds 30 --seed 0 --out $(OUT)
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) benchmarks/run_all.py
+
+clean:
+	rm -rf $(VENV) out .pytest_cache
