@@ -1,0 +1,27 @@
+"""Occupancy mapping: log-odds grids from LiDAR scans, merging between teammates, coverage against truth."""
+
+from mjexplore.mapping.occupancy import (
+    FREE,
+    OCCUPIED,
+    UNKNOWN,
+    OccupancyConfig,
+    OccupancyMap,
+    coverage,
+    fine_factor,
+    merge,
+    reachable_free_truth,
+    world_to_fractional_cell,
+)
+
+__all__ = [
+    "FREE",
+    "OCCUPIED",
+    "UNKNOWN",
+    "OccupancyConfig",
+    "OccupancyMap",
+    "coverage",
+    "fine_factor",
+    "merge",
+    "reachable_free_truth",
+    "world_to_fractional_cell",
+]

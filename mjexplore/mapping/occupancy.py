@@ -1,0 +1,423 @@
+"""Log-odds occupancy grid built from `Scan`s, merged between teammates, scored against ground truth.
+
+The map's cells are finer than the `GridMap` truth (0.25 m against 1 m by default) so that the LiDAR's view
+of a wall is not quantised to whole metres. Its cell <-> world convention is that of `GridMap`: the map holds
+a `GridMap` of its own shape as ``frame`` and every conversion goes through it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numba import njit
+
+from mjexplore.lidar import Scan
+from mjexplore.maps.grid import GridMap
+
+UNKNOWN = 0
+"""Class of a cell with too little evidence either way (``classes()`` value)."""
+FREE = 1
+"""Class of a cell the LiDAR saw through."""
+OCCUPIED = 2
+"""Class of a cell the LiDAR hit."""
+
+_SURFACE_EPS_CELLS = 1e-2
+"""A hit lies on the obstacle's surface, which in a grid-aligned building is a cell boundary; the end point is
+pushed this far (in cells) along the beam so that it falls into the obstacle's cell, not the free one before it."""
+
+
+@dataclass(frozen=True)
+class OccupancyConfig:
+    """Resolution and the inverse sensor model of the occupancy map (log-odds ``l = log(p / (1 - p))``)."""
+
+    resolution_m: float = 0.25
+    """Side of a map cell; the truth map's cell size must be an integer multiple of it."""
+    l_hit: float = 0.85
+    """Added to the cell a beam ended on (p = 0.7)."""
+    l_miss: float = -0.4
+    """Added to each cell a beam passed through (p = 0.4)."""
+    l_min: float = -2.0
+    """Lower clamp (p = 0.12): a cell seen free many times still flips after a few hits (moving teammates)."""
+    l_max: float = 3.5
+    """Upper clamp (p = 0.97)."""
+    occupied_above: float = 0.5
+    """Cells with log-odds above this are `OCCUPIED`: one hit suffices, a hit then a miss does not."""
+    free_below: float = -0.2
+    """Cells with log-odds below this are `FREE`: one miss suffices."""
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.resolution_m) and self.resolution_m > 0):
+            raise ValueError(f"OccupancyConfig.resolution_m must be a positive length (m), got {self.resolution_m}")
+        if not self.l_miss < 0 < self.l_hit:
+            raise ValueError(f"OccupancyConfig needs l_miss < 0 < l_hit, got l_miss={self.l_miss}, l_hit={self.l_hit}")
+        if not self.l_min < self.free_below < self.occupied_above < self.l_max:
+            raise ValueError(
+                "OccupancyConfig needs l_min < free_below < occupied_above < l_max, got "
+                f"{self.l_min} < {self.free_below} < {self.occupied_above} < {self.l_max}"
+            )
+
+
+class OccupancyMap:
+    """One robot's belief about a building: a log-odds grid over the truth map's rectangle.
+
+    Attributes:
+        frame: a `GridMap` of the map's shape, resolution and origin; only its cell <-> world conversion is used
+            (its ``occupied`` is all False and means nothing).
+        config: the sensor model and thresholds.
+        logodds: (H, W) float32, 0 where nothing is known.
+    """
+
+    def __init__(self, frame: GridMap, config: OccupancyConfig | None = None, logodds: np.ndarray | None = None):
+        self.frame = frame
+        self.config = config if config is not None else OccupancyConfig()
+        if not np.isclose(frame.cell_size_m, self.config.resolution_m, rtol=1e-9, atol=0.0):
+            raise ValueError(
+                f"frame cell size {frame.cell_size_m} m differs from OccupancyConfig.resolution_m "
+                f"{self.config.resolution_m} m"
+            )
+        if logodds is None:
+            self.logodds = np.zeros(frame.shape, dtype=np.float32)
+        else:
+            logodds = np.asarray(logodds)
+            if logodds.shape != frame.shape:
+                raise ValueError(f"logodds has shape {logodds.shape}, the frame {frame.shape}")
+            self.logodds = np.array(logodds, dtype=np.float32, copy=True)
+
+    @classmethod
+    def for_grid(cls, grid: GridMap, config: OccupancyConfig | None = None) -> "OccupancyMap":
+        """An empty map covering exactly ``grid``'s rectangle at ``config.resolution_m``.
+
+        Raises:
+            ValueError: the grid's cell size is not an integer multiple of the resolution.
+        """
+        config = config if config is not None else OccupancyConfig()
+        factor = fine_factor(grid.cell_size_m, config.resolution_m)
+        shape = (grid.height * factor, grid.width * factor)
+        return cls(GridMap(np.zeros(shape, dtype=bool), config.resolution_m, grid.origin_xy_m, grid.name), config)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) in map cells."""
+        return self.frame.shape
+
+    @property
+    def resolution_m(self) -> float:
+        return self.frame.cell_size_m
+
+    def copy(self) -> "OccupancyMap":
+        return OccupancyMap(self.frame, self.config, self.logodds)
+
+    def update(self, scan: Scan) -> np.ndarray:
+        """Integrate one sweep; return the (H, W) bool mask of cells it observed (free or hit).
+
+        Each cell changes at most once per sweep: by ``l_hit`` if any beam ended on it with a hit, else by
+        ``l_miss`` if any beam passed through it (or ended on it without a hit). That keeps a wall cell that
+        grazing beams also cross from being cleared by its own sweep, and makes the result independent of beam
+        order. A hit's end is pushed 1% of a cell along its beam, into the obstacle whose surface it lies on.
+        Dropped beams (``valid`` False) and non-finite ranges are skipped; end cells off the map are not marked.
+        """
+        use = np.asarray(scan.valid, dtype=bool) & np.isfinite(scan.ranges_m) & (scan.ranges_m >= 0)
+        hit = np.ascontiguousarray(np.asarray(scan.hit, dtype=bool)[use])
+        start = world_to_fractional_cell(self.frame, np.array([scan.pose[:2]], dtype=np.float64))[0]
+        ends = world_to_fractional_cell(self.frame, scan.endpoints_world()[use])
+        along = ends - start
+        length = np.hypot(along[:, 0], along[:, 1])
+        push = np.where(hit & (length > 0), _SURFACE_EPS_CELLS / np.maximum(length, 1e-12), 0.0)
+        ends = np.ascontiguousarray(ends + along * push[:, None])
+        c = self.config
+        mark = _integrate_scan(self.logodds, start, ends, hit, c.l_hit, c.l_miss, c.l_min, c.l_max)
+        return mark != 0
+
+    def classes(self) -> np.ndarray:
+        """(H, W) int8 of `UNKNOWN`, `FREE`, `OCCUPIED`."""
+        out = np.full(self.shape, UNKNOWN, dtype=np.int8)
+        out[self.logodds < self.config.free_below] = FREE
+        out[self.logodds > self.config.occupied_above] = OCCUPIED
+        return out
+
+    @property
+    def free(self) -> np.ndarray:
+        """(H, W) bool."""
+        return self.logodds < self.config.free_below
+
+    @property
+    def occupied(self) -> np.ndarray:
+        """(H, W) bool."""
+        return self.logodds > self.config.occupied_above
+
+    @property
+    def unknown(self) -> np.ndarray:
+        """(H, W) bool."""
+        return ~self.known_mask
+
+    @property
+    def known_mask(self) -> np.ndarray:
+        """(H, W) bool, free or occupied."""
+        return (self.logodds < self.config.free_below) | (self.logodds > self.config.occupied_above)
+
+    def explored_free_area_m2(self) -> float:
+        return float(np.count_nonzero(self.free)) * self.resolution_m**2
+
+    def absorb(self, other: "OccupancyMap") -> None:
+        """Take in a teammate's map, in place, with the rule of `merge`."""
+        _check_same_frame([self, other])
+        self.logodds = _merge_logodds(self.logodds, other.logodds)
+
+    @property
+    def nbytes(self) -> int:
+        """Size of `to_bytes`, what a map message costs a communication model."""
+        return self.logodds.nbytes
+
+    def to_bytes(self) -> bytes:
+        """The log-odds grid, float32 row-major (the frame and config travel out of band)."""
+        return self.logodds.tobytes()
+
+    @classmethod
+    def from_bytes(cls, data: bytes, frame: GridMap, config: OccupancyConfig | None = None) -> "OccupancyMap":
+        """Inverse of `to_bytes` for a map of ``frame``'s shape."""
+        logodds = np.frombuffer(data, dtype=np.float32)
+        if logodds.size != frame.height * frame.width:
+            raise ValueError(f"{len(data)} bytes do not hold a float32 grid of shape {frame.shape}")
+        return cls(frame, config, logodds.reshape(frame.shape))
+
+
+def merge(maps: Sequence[OccupancyMap]) -> OccupancyMap:
+    """Fuse maps of the same frame and config into a new one.
+
+    Per cell, the log-odds of largest magnitude wins (the larger value on a tie): it is a maximum under a total
+    order, so it is commutative, associative and idempotent. Idempotence matters because teammates exchange
+    maps again and again: receiving the same evidence twice must not count it twice, as summing would.
+    """
+    if not maps:
+        raise ValueError("merge needs at least one map")
+    _check_same_frame(maps)
+    logodds = maps[0].logodds
+    for other in maps[1:]:
+        logodds = _merge_logodds(logodds, other.logodds)
+    return OccupancyMap(maps[0].frame, maps[0].config, logodds)
+
+
+def fine_factor(cell_size_m: float, resolution_m: float) -> int:
+    """How many map cells span one truth cell.
+
+    Raises:
+        ValueError: ``cell_size_m`` is not an integer multiple of ``resolution_m``.
+    """
+    ratio = cell_size_m / resolution_m
+    factor = int(round(ratio))
+    if factor < 1 or abs(ratio - factor) > 1e-9 * max(ratio, 1.0):
+        raise ValueError(
+            f"the map's cell size {cell_size_m} m is not an integer multiple of the occupancy resolution "
+            f"{resolution_m} m; pick a resolution that divides it (e.g. {cell_size_m / max(factor, 1)} m)"
+        )
+    return factor
+
+
+def reachable_free_truth(
+    grid: GridMap, starts_xy: np.ndarray, resolution_m: float = 0.25, connectivity: int = 4
+) -> np.ndarray:
+    """Free truth cells a robot can drive to from any start, at the occupancy map's resolution.
+
+    Coverage counts only these: a sealed-off room is not something a team fails to explore. The default
+    4-connectivity keeps robots from squeezing between two walls that only touch at a corner.
+
+    Args:
+        grid: ground truth.
+        starts_xy: (N, 2) float world positions of the robots.
+        resolution_m: the occupancy map's resolution.
+        connectivity: 4 or 8.
+
+    Returns:
+        (H * f, W * f) bool on the frame of ``OccupancyMap.for_grid(grid)``, ``f = cell_size / resolution``.
+
+    Raises:
+        ValueError: a start lies outside the map or on a wall.
+    """
+    if connectivity not in (4, 8):
+        raise ValueError(f"connectivity must be 4 or 8, got {connectivity}")
+    factor = fine_factor(grid.cell_size_m, resolution_m)
+    starts = np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2)
+    rows, cols = grid.world_to_cell(starts[:, 0], starts[:, 1])
+    inside = grid.in_bounds(rows, cols)
+    if not np.all(inside) or np.any(grid.occupied[rows, cols]):
+        raise ValueError(f"every start must lie on a free cell of map {grid.name!r}, got {starts.tolist()}")
+    _, labels = cv2.connectedComponents(grid.free.astype(np.uint8), connectivity=connectivity)
+    reachable = np.isin(labels, np.unique(labels[rows, cols]))
+    return np.repeat(np.repeat(reachable, factor, axis=0), factor, axis=1)
+
+
+def coverage(occ_free_mask: np.ndarray, reachable_truth: np.ndarray) -> float:
+    """Fraction of the reachable free truth that the map knows to be free.
+
+    Args:
+        occ_free_mask: (H, W) bool, `OccupancyMap.free`.
+        reachable_truth: (H, W) bool, from `reachable_free_truth`.
+    """
+    if occ_free_mask.shape != reachable_truth.shape:
+        raise ValueError(f"mask shapes differ: {occ_free_mask.shape} vs {reachable_truth.shape}")
+    total = np.count_nonzero(reachable_truth)
+    if total == 0:
+        raise ValueError("reachable_truth has no cell; coverage is undefined")
+    return np.count_nonzero(occ_free_mask & reachable_truth) / total
+
+
+def world_to_fractional_cell(frame: GridMap, xy: np.ndarray) -> np.ndarray:
+    """Continuous (row, col) of world points: ``floor`` gives ``frame.world_to_cell``; cell centres are at +0.5.
+
+    Ray traversal needs sub-cell positions. The affine map is read off ``frame.cell_to_world`` rather than
+    restated, so the convention stays on `GridMap`.
+
+    Args:
+        xy: (N, 2) float64 world points.
+
+    Returns:
+        (N, 2) float64.
+    """
+    p00 = np.array(frame.cell_to_world(0, 0))
+    basis = np.stack([np.array(frame.cell_to_world(1, 0)) - p00, np.array(frame.cell_to_world(0, 1)) - p00], axis=1)
+    rc = np.linalg.solve(basis, (np.asarray(xy, dtype=np.float64) - p00).T).T
+    return rc + 0.5
+
+
+@njit(cache=True)
+def _trace_cells(r0, c0, r1, c1, height, width, out):  # pragma: no cover - compiled
+    """Cells a beam crosses, in order (Amanatides & Woo traversal).
+
+    Where the beam passes exactly through a cell corner it steps diagonally: it only touches the cells beside.
+
+    Args:
+        r0, c0, r1, c1: float64 fractional (row, col) of the ends (see `world_to_fractional_cell`).
+        height, width: grid shape; cells outside it are skipped.
+        out: (n, 2) int64 buffer, ``n >= _trace_buffer_size(r0, c0, r1, c1)``.
+
+    Returns:
+        (count, end_inside): rows ``out[:count]`` hold the in-grid cells; when ``end_inside`` the last is the end's.
+    """
+    row = int(np.floor(r0))
+    col = int(np.floor(c0))
+    end_row = int(np.floor(r1))
+    end_col = int(np.floor(c1))
+    dr = r1 - r0
+    dc = c1 - c0
+    inf = np.inf
+    step_r = 1 if dr > 0 else -1
+    step_c = 1 if dc > 0 else -1
+    t_delta_r = 1.0 / abs(dr) if dr != 0 else inf
+    t_delta_c = 1.0 / abs(dc) if dc != 0 else inf
+    if dr > 0:
+        t_max_r = (row + 1 - r0) * t_delta_r
+    elif dr < 0:
+        t_max_r = (r0 - row) * t_delta_r
+    else:
+        t_max_r = inf
+    if dc > 0:
+        t_max_c = (col + 1 - c0) * t_delta_c
+    elif dc < 0:
+        t_max_c = (c0 - col) * t_delta_c
+    else:
+        t_max_c = inf
+    n = 0
+    if 0 <= row < height and 0 <= col < width:
+        out[n, 0] = row
+        out[n, 1] = col
+        n += 1
+    # Each step moves row or col (or both) towards the end cell, so the loop ends exactly there.
+    while row != end_row or col != end_col:
+        if row == end_row:
+            col += step_c
+            t_max_c += t_delta_c
+        elif col == end_col:
+            row += step_r
+            t_max_r += t_delta_r
+        elif abs(t_max_r - t_max_c) <= 1e-12 * max(t_max_r, 1.0):
+            row += step_r
+            col += step_c
+            t_max_r += t_delta_r
+            t_max_c += t_delta_c
+        elif t_max_r < t_max_c:
+            row += step_r
+            t_max_r += t_delta_r
+        else:
+            col += step_c
+            t_max_c += t_delta_c
+        if 0 <= row < height and 0 <= col < width:
+            out[n, 0] = row
+            out[n, 1] = col
+            n += 1
+    end_inside = 0 <= end_row < height and 0 <= end_col < width
+    return n, end_inside
+
+
+@njit(cache=True)
+def _trace_buffer_size(r0, c0, r1, c1):  # pragma: no cover - compiled
+    """Rows of the ``out`` buffer `_trace_cells` needs for this segment."""
+    return abs(int(np.floor(r1)) - int(np.floor(r0))) + abs(int(np.floor(c1)) - int(np.floor(c0))) + 1
+
+
+@njit(cache=True)
+def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max):  # pragma: no cover - compiled
+    """Trace all beams into a per-cell mark (1 passed, 2 hit), then update each marked cell once.
+
+    Args:
+        logodds: (H, W) float32, updated in place.
+        start: (2,) float64 fractional (row, col) of the sensor.
+        ends: (B, 2) float64 fractional (row, col) of the beam ends.
+        hit: (B,) bool.
+
+    Returns:
+        (H, W) uint8 mark: 0 unobserved, 1 passed through, 2 hit.
+    """
+    height, width = logodds.shape
+    mark = np.zeros((height, width), dtype=np.uint8)
+    size = 1
+    for b in range(ends.shape[0]):
+        size = max(size, _trace_buffer_size(start[0], start[1], ends[b, 0], ends[b, 1]))
+    buf = np.empty((size, 2), dtype=np.int64)
+    touched = np.empty(ends.shape[0] * size, dtype=np.int64)
+    n_touched = 0
+    for b in range(ends.shape[0]):
+        n, end_inside = _trace_cells(start[0], start[1], ends[b, 0], ends[b, 1], height, width, buf)
+        for i in range(n):
+            r = buf[i, 0]
+            c = buf[i, 1]
+            value = 2 if (end_inside and i == n - 1 and hit[b]) else 1
+            if mark[r, c] == 0:
+                touched[n_touched] = r * width + c
+                n_touched += 1
+            if value > mark[r, c]:
+                mark[r, c] = value
+    for k in range(n_touched):
+        r = touched[k] // width
+        c = touched[k] % width
+        delta = l_hit if mark[r, c] == 2 else l_miss
+        logodds[r, c] = min(max(logodds[r, c] + delta, l_min), l_max)
+    return mark
+
+
+def _merge_logodds(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per cell, the value of larger magnitude; on equal magnitude the larger value (a total order's maximum)."""
+    abs_a = np.abs(a)
+    abs_b = np.abs(b)
+    take_b = (abs_b > abs_a) | ((abs_b == abs_a) & (b > a))
+    return np.where(take_b, b, a).astype(np.float32)
+
+
+def _check_same_frame(maps: Sequence[OccupancyMap]) -> None:
+    first = maps[0]
+    for other in maps[1:]:
+        same = (
+            other.shape == first.shape
+            and other.frame.cell_size_m == first.frame.cell_size_m
+            and other.frame.origin_xy_m == first.frame.origin_xy_m
+        )
+        if not same:
+            raise ValueError(
+                f"cannot merge maps of different frames: shape {other.shape} at {other.frame.origin_xy_m}, "
+                f"{other.frame.cell_size_m} m vs shape {first.shape} at {first.frame.origin_xy_m}, "
+                f"{first.frame.cell_size_m} m"
+            )
+        if other.config != first.config:
+            raise ValueError(f"cannot merge maps of different configs: {other.config} vs {first.config}")

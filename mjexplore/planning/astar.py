@@ -1,0 +1,311 @@
+"""8-connected A* on a `Costmap`, compiled with numba, and line-of-sight waypoint simplification."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from mjexplore.planning.costmap import Costmap
+
+_SQRT2 = float(np.sqrt(2.0))
+_MAX_CELLS = 2**31 - 1
+"""Parents are int32 flat indices (half the memory of int64), which bounds the map size."""
+
+
+@dataclass(frozen=True)
+class Path:
+    """A planned path.
+
+    Attributes:
+        cells: (K, 2) int64 (row, col) from start to goal, consecutive cells 8-neighbours.
+        cost: sum over steps of length in cells (1 or sqrt 2) times (1 + extra cost of the entered cell).
+        length_m: geometric length of ``cells`` in metres.
+        waypoints_xy: (M, 2) float64 world points, start and goal included, such that each straight segment
+            between consecutive waypoints crosses only traversable cells; what a waypoint controller follows.
+    """
+
+    cells: np.ndarray
+    cost: float
+    length_m: float
+    waypoints_xy: np.ndarray
+
+
+def astar(costmap: Costmap, start_rc: tuple[int, int], goal_rc: tuple[int, int]) -> Path | None:
+    """Cheapest 8-connected path, or None when the start or goal is not traversable or no path exists.
+
+    A diagonal step needs both cells beside it traversable (no corner cutting past an obstacle). The octile
+    heuristic is admissible and consistent because every step costs at least its length, so the path is optimal.
+    Equal-f ties favour the deeper node, which keeps open-space searches narrow.
+
+    Raises:
+        ValueError: start or goal outside the map.
+    """
+    height, width = costmap.shape
+    if height * width > _MAX_CELLS:
+        raise ValueError(f"costmap of {height}x{width} cells is too large for A* (at most {_MAX_CELLS} cells)")
+    for label, rc in (("start", start_rc), ("goal", goal_rc)):
+        if not (0 <= rc[0] < height and 0 <= rc[1] < width):
+            raise ValueError(f"{label} cell {tuple(rc)} is outside the {height}x{width} costmap")
+    if not (costmap.traversable[start_rc[0], start_rc[1]] and costmap.traversable[goal_rc[0], goal_rc[1]]):
+        return None
+    cells, total = _astar(costmap.cost, int(start_rc[0]), int(start_rc[1]), int(goal_rc[0]), int(goal_rc[1]))
+    if cells.shape[0] == 0:
+        return None
+    steps = np.abs(np.diff(cells, axis=0)).sum(axis=1)
+    length_cells = float(np.count_nonzero(steps == 1) + _SQRT2 * np.count_nonzero(steps == 2))
+    keep = _line_of_sight_waypoints(costmap.traversable, cells)
+    x, y = costmap.frame.cell_to_world(cells[keep, 0], cells[keep, 1])
+    waypoints = np.stack([np.atleast_1d(x), np.atleast_1d(y)], axis=1).astype(np.float64)
+    length_m = length_cells * costmap.frame.cell_size_m
+    return Path(cells=cells, cost=float(total), length_m=length_m, waypoints_xy=waypoints)
+
+
+def nearest_traversable(costmap: Costmap, rc: tuple[int, int], max_radius_cells: int) -> tuple[int, int] | None:
+    """The traversable cell nearest ``rc`` (Euclidean, ties in raster order) within a radius, or None.
+
+    For a robot that stands slightly inside the inflated zone (it brushed a wall, or the map just grew a wall
+    next to it): plan from the nearest cell it may occupy instead of failing.
+    """
+    r, c = int(rc[0]), int(rc[1])
+    height, width = costmap.shape
+    r_lo, r_hi = max(r - max_radius_cells, 0), min(r + max_radius_cells + 1, height)
+    c_lo, c_hi = max(c - max_radius_cells, 0), min(c + max_radius_cells + 1, width)
+    if r_lo >= r_hi or c_lo >= c_hi:
+        return None
+    window = costmap.traversable[r_lo:r_hi, c_lo:c_hi]
+    rows, cols = np.nonzero(window)
+    dist2 = (rows + r_lo - r) ** 2 + (cols + c_lo - c) ** 2
+    ok = dist2 <= max_radius_cells**2
+    if not ok.any():
+        return None
+    best = np.flatnonzero(ok)[np.argmin(dist2[ok])]  # nonzero is raster order; argmin takes the first
+    return int(rows[best] + r_lo), int(cols[best] + c_lo)
+
+
+def segment_is_traversable(traversable: np.ndarray, a_rc: np.ndarray, b_rc: np.ndarray) -> bool:
+    """True when the straight segment between two cell centres crosses only traversable cells.
+
+    Where it passes exactly through a cell corner, both cells beside the corner must be traversable too,
+    matching A*'s no-corner-cutting rule.
+    """
+    grid = np.ascontiguousarray(traversable, dtype=np.bool_).view()
+    grid.setflags(write=False)  # the type the planner compiled for
+    return bool(_segment_clear(grid, int(a_rc[0]), int(a_rc[1]), int(b_rc[0]), int(b_rc[1])))
+
+
+@njit(cache=True)
+def _heap_push(heap, size, f, g, node):  # pragma: no cover - compiled
+    """Push onto a binary min-heap of rows (f, g, node) ordered by (f, -g); ``heap`` has room for one more.
+
+    One interleaved (cap, 3) float64 array: a sift step touches one cache line instead of three.
+    """
+    i = size
+    while i > 0:
+        parent = (i - 1) >> 1
+        pf = heap[parent, 0]
+        if pf < f or (pf == f and heap[parent, 1] >= g):
+            break
+        heap[i, 0] = pf
+        heap[i, 1] = heap[parent, 1]
+        heap[i, 2] = heap[parent, 2]
+        i = parent
+    heap[i, 0] = f
+    heap[i, 1] = g
+    heap[i, 2] = node
+    return size + 1
+
+
+@njit(cache=True)
+def _heap_pop(heap, size):  # pragma: no cover - compiled
+    """Pop the minimum; returns (node, new size)."""
+    node = int(heap[0, 2])
+    size -= 1
+    f = heap[size, 0]
+    g = heap[size, 1]
+    last = heap[size, 2]
+    i = 0
+    while True:
+        child = 2 * i + 1
+        if child >= size:
+            break
+        right = child + 1
+        if right < size and (
+            heap[right, 0] < heap[child, 0] or (heap[right, 0] == heap[child, 0] and heap[right, 1] > heap[child, 1])
+        ):
+            child = right
+        if f < heap[child, 0] or (f == heap[child, 0] and g >= heap[child, 1]):
+            break
+        heap[i, 0] = heap[child, 0]
+        heap[i, 1] = heap[child, 1]
+        heap[i, 2] = heap[child, 2]
+        i = child
+    if size > 0:
+        heap[i, 0] = f
+        heap[i, 1] = g
+        heap[i, 2] = last
+    return node, size
+
+
+@njit(cache=True)
+def _octile(r, c, gr, gc):  # pragma: no cover - compiled
+    dr = abs(r - gr)
+    dc = abs(c - gc)
+    return max(dr, dc) + (np.sqrt(2.0) - 1.0) * min(dr, dc)
+
+
+@njit(cache=True)
+def _astar(cost, sr, sc, gr, gc):  # pragma: no cover - compiled
+    """A* with a lazy-deletion binary heap (a node is expanded once, at its first pop).
+
+    Args:
+        cost: (H, W) float32 extra cost per unit length, inf where lethal.
+
+    Returns:
+        ((K, 2) int64 cells start..goal, or (0, 2) when unreachable; total cost).
+    """
+    height, width = cost.shape
+    inf = np.inf
+    g = np.full(height * width, inf)
+    parent = np.full(height * width, -1, dtype=np.int32)
+    closed = np.zeros(height * width, dtype=np.bool_)
+    cap = 1024
+    heap = np.empty((cap, 3))
+    start = sr * width + sc
+    goal = gr * width + gc
+    g[start] = 0.0
+    size = _heap_push(heap, 0, _octile(sr, sc, gr, gc), 0.0, start)
+    sqrt2 = np.sqrt(2.0)
+    found = False
+    while size > 0:
+        node, size = _heap_pop(heap, size)
+        if closed[node]:
+            continue
+        closed[node] = True
+        if node == goal:
+            found = True
+            break
+        g_node = g[node]
+        r = node // width
+        c = node % width
+        for k in range(8):
+            if k < 4:
+                dr = -1 if k == 0 else (1 if k == 1 else 0)
+                dc = -1 if k == 2 else (1 if k == 3 else 0)
+            else:
+                dr = -1 if k < 6 else 1
+                dc = -1 if (k & 1) == 0 else 1
+            nr = r + dr
+            nc = c + dc
+            if nr < 0 or nr >= height or nc < 0 or nc >= width:
+                continue
+            extra = cost[nr, nc]
+            if extra == inf:
+                continue
+            nb = nr * width + nc
+            if closed[nb]:
+                continue
+            if k >= 4:  # diagonal: no cutting past a lethal cell
+                if cost[nr, c] == inf or cost[r, nc] == inf:
+                    continue
+                step = sqrt2
+            else:
+                step = 1.0
+            g_new = g_node + step * (1.0 + extra)
+            if g_new < g[nb]:
+                g[nb] = g_new
+                parent[nb] = node
+                if size == cap:
+                    cap *= 2
+                    grown = np.empty((cap, 3))
+                    grown[:size] = heap[:size]
+                    heap = grown
+                size = _heap_push(heap, size, g_new + _octile(nr, nc, gr, gc), g_new, nb)
+    if not found:
+        return np.empty((0, 2), dtype=np.int64), inf
+    count = 1
+    node = goal
+    while node != start:
+        node = parent[node]
+        count += 1
+    cells = np.empty((count, 2), dtype=np.int64)
+    node = goal
+    for i in range(count - 1, -1, -1):
+        cells[i, 0] = node // width
+        cells[i, 1] = node % width
+        node = parent[node]
+    return cells, g[goal]
+
+
+@njit(cache=True)
+def _segment_clear(traversable, r0, c0, r1, c1):  # pragma: no cover - compiled
+    """Walk the cells between two cell centres; False at the first one not traversable.
+
+    Between centres, the k-th row boundary is crossed at t = (2k - 1) / (2 |dr|) and the k-th column boundary
+    at (2k - 1) / (2 |dc|), so integer cross-multiplication orders the crossings exactly and finds every corner.
+    (A walk of its own rather than the mapper's: numba's cache does not see changes to functions of other files.)
+    """
+    if not traversable[r0, c0]:
+        return False
+    n_r = abs(r1 - r0)
+    n_c = abs(c1 - c0)
+    step_r = 1 if r1 > r0 else -1
+    step_c = 1 if c1 > c0 else -1
+    row = r0
+    col = c0
+    i = 0  # row boundaries crossed
+    j = 0  # column boundaries crossed
+    while i < n_r or j < n_c:
+        if i == n_r:
+            col += step_c
+            j += 1
+        elif j == n_c:
+            row += step_r
+            i += 1
+        else:
+            when_r = (2 * i + 1) * n_c  # both scaled by 2 * n_r * n_c
+            when_c = (2 * j + 1) * n_r
+            if when_r == when_c:  # through a corner: the cells beside it must be clear too
+                if not (traversable[row + step_r, col] and traversable[row, col + step_c]):
+                    return False
+                row += step_r
+                col += step_c
+                i += 1
+                j += 1
+            elif when_r < when_c:
+                row += step_r
+                i += 1
+            else:
+                col += step_c
+                j += 1
+        if not traversable[row, col]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _line_of_sight_waypoints(traversable, cells):  # pragma: no cover - compiled
+    """Indices into ``cells`` of the waypoints: from each anchor, go as far along the path as stays in sight.
+
+    Returns:
+        (M,) int64 increasing indices, first 0 and last K - 1.
+    """
+    k = cells.shape[0]
+    keep = np.empty(k, dtype=np.int64)
+    m = 0
+    keep[m] = 0
+    m += 1
+    anchor = 0
+    j = 1
+    while j < k:
+        # Extend while the next cell stays in sight of the anchor.
+        while j + 1 < k and _segment_clear(
+            traversable, cells[anchor, 0], cells[anchor, 1], cells[j + 1, 0], cells[j + 1, 1]
+        ):
+            j += 1
+        keep[m] = j
+        m += 1
+        anchor = j
+        j += 1
+    return keep[:m]

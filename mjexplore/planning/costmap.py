@@ -1,0 +1,109 @@
+"""Costmap: where the robot's centre may go, and what it costs to pass close to walls."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from mjexplore.mapping.occupancy import OCCUPIED, UNKNOWN
+from mjexplore.maps.grid import GridMap
+
+
+@dataclass(frozen=True)
+class CostmapConfig:
+    """Inflation of obstacles by the robot's footprint, and a soft cost that keeps paths off walls.
+
+    Distances are from a cell's centre to the nearest obstacle cell's face (centre distance minus half a cell).
+    """
+
+    robot_radius_m: float = 0.2
+    """Radius of the robot's footprint."""
+    inflation_margin_m: float = 0.1
+    """Extra clearance on top of the radius; cells closer than radius + margin to an obstacle are lethal."""
+    clearance_cost_weight: float = 1.0
+    """Extra cost per unit length at the edge of the lethal zone, falling linearly to 0 at
+    ``clearance_cost_range_m``; 1 makes a step there cost twice its length."""
+    clearance_cost_range_m: float = 1.0
+    """Cells closer than this to an obstacle (and not lethal) cost extra."""
+    unknown_is_free: bool = True
+    """Plan through unknown cells as if free: exploration goals lie at the edge of the unknown, and the robot
+    replans as the LiDAR reveals it. False treats unknown as obstacle (safe, for known-map navigation)."""
+
+    def __post_init__(self) -> None:
+        for name in ("robot_radius_m", "inflation_margin_m", "clearance_cost_weight", "clearance_cost_range_m"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"CostmapConfig.{name} must be a finite number >= 0, got {value}")
+
+    @property
+    def lethal_radius_m(self) -> float:
+        return self.robot_radius_m + self.inflation_margin_m
+
+
+@dataclass(frozen=True)
+class Costmap:
+    """What the planner reads.
+
+    Attributes:
+        traversable: (H, W) bool, cells the robot's centre may occupy.
+        cost: (H, W) float32 extra cost per unit length of entering a cell: >= 0, inf where not traversable.
+        frame: the map's frame, for world coordinates.
+    """
+
+    traversable: np.ndarray
+    cost: np.ndarray
+    frame: GridMap
+
+    def __post_init__(self) -> None:
+        if self.traversable.shape != self.frame.shape or self.cost.shape != self.frame.shape:
+            raise ValueError(
+                f"traversable {self.traversable.shape} and cost {self.cost.shape} must both have the frame's shape "
+                f"{self.frame.shape}"
+            )
+        # Read-only views (no copy): a costmap is a value, and the compiled planner then sees one array type.
+        for name, dtype in (("traversable", np.bool_), ("cost", np.float32)):
+            view = np.ascontiguousarray(getattr(self, name), dtype=dtype).view()
+            view.setflags(write=False)
+            object.__setattr__(self, name, view)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.traversable.shape  # type: ignore[return-value]
+
+
+def build_costmap(classes: np.ndarray, frame: GridMap, config: CostmapConfig | None = None) -> Costmap:
+    """Inflate obstacles of a classified map into a `Costmap`.
+
+    Args:
+        classes: (H, W) int8 of `UNKNOWN`, `FREE`, `OCCUPIED` (`OccupancyMap.classes`).
+        frame: the map's frame (`OccupancyMap.frame`); its cell size is the resolution.
+        config: inflation and clearance cost.
+    """
+    config = config if config is not None else CostmapConfig()
+    if classes.shape != frame.shape:
+        raise ValueError(f"classes has shape {classes.shape}, the frame {frame.shape}")
+    obstacle = classes == OCCUPIED
+    if not config.unknown_is_free:
+        obstacle |= classes == UNKNOWN
+    if obstacle.any():
+        # Exact Euclidean distance between cell centres (in cells, float32), turned in place into metres of
+        # clearance: in-place steps keep a 1024 x 1024 costmap at a few temporaries.
+        clearance_m = cv2.distanceTransform((~obstacle).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        clearance_m -= 0.5
+        np.maximum(clearance_m, 0.0, out=clearance_m)
+        clearance_m *= np.float32(frame.cell_size_m)
+    else:
+        clearance_m = np.full(classes.shape, np.inf, dtype=np.float32)
+    lethal = clearance_m < config.lethal_radius_m
+    lethal |= obstacle
+    band = config.clearance_cost_range_m - config.lethal_radius_m
+    if band > 0 and config.clearance_cost_weight > 0:
+        cost = np.subtract(np.float32(config.clearance_cost_range_m), clearance_m, dtype=np.float32)
+        cost *= np.float32(config.clearance_cost_weight / band)
+        np.clip(cost, 0.0, config.clearance_cost_weight, out=cost)
+    else:
+        cost = np.zeros(classes.shape, dtype=np.float32)
+    cost[lethal] = np.inf
+    return Costmap(traversable=~lethal, cost=cost, frame=frame)

@@ -1,0 +1,216 @@
+"""Costmap inflation and A*: optimal against Dijkstra, valid paths, safe waypoints, None when no path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from mjexplore.mapping import FREE, OCCUPIED, UNKNOWN
+from mjexplore.maps import GridMap
+from mjexplore.planning import (
+    Costmap,
+    CostmapConfig,
+    astar,
+    build_costmap,
+    nearest_traversable,
+    segment_is_traversable,
+)
+
+SQRT2 = np.sqrt(2.0)
+STEPS = [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)]
+
+
+def frame_for(shape: tuple[int, int], resolution_m: float = 0.25) -> GridMap:
+    return GridMap(np.zeros(shape, dtype=bool), resolution_m, (3.0, -1.0))
+
+
+def random_costmap(rng: np.random.Generator) -> Costmap:
+    shape = tuple(rng.integers(2, 30, size=2))
+    lethal = rng.random(shape) < rng.uniform(0.0, 0.4)
+    cost = rng.choice([0.0, 0.0, 0.5, 1.0, 3.0], size=shape).astype(np.float32)  # ties of path cost included
+    cost[lethal] = np.inf
+    return Costmap(traversable=~lethal, cost=cost, frame=frame_for(shape))
+
+
+def reference_costs(costmap: Costmap, start: tuple[int, int]) -> np.ndarray:
+    """(H, W) cheapest cost from ``start`` by Dijkstra on the same 8-connected graph (no corner cutting)."""
+    h, w = costmap.shape
+    ok = costmap.traversable
+    src, dst, weight = [], [], []
+    rows, cols = np.nonzero(ok)
+    for dr, dc in STEPS:
+        nr, nc = rows + dr, cols + dc
+        inside = (nr >= 0) & (nr < h) & (nc >= 0) & (nc < w)
+        r, c, nr, nc = rows[inside], cols[inside], nr[inside], nc[inside]
+        allowed = ok[nr, nc]
+        if dr and dc:
+            allowed &= ok[nr, c] & ok[r, nc]
+        r, c, nr, nc = r[allowed], c[allowed], nr[allowed], nc[allowed]
+        length = SQRT2 if dr and dc else 1.0
+        src.append(r * w + c)
+        dst.append(nr * w + nc)
+        weight.append(length * (1.0 + costmap.cost[nr, nc].astype(np.float64)))
+    graph = coo_matrix((np.concatenate(weight), (np.concatenate(src), np.concatenate(dst))), shape=(h * w, h * w))
+    return dijkstra(graph.tocsr(), indices=start[0] * w + start[1]).reshape(h, w)
+
+
+def check_path_cells(costmap: Costmap, cells: np.ndarray) -> None:
+    assert cells.dtype == np.int64 and cells.ndim == 2 and cells.shape[1] == 2
+    assert costmap.traversable[cells[:, 0], cells[:, 1]].all()
+    steps = np.diff(cells, axis=0)
+    assert (np.abs(steps).max(axis=1) == 1).all()  # 8-neighbours, never standing still
+    diagonal = np.abs(steps).sum(axis=1) == 2
+    before = cells[:-1][diagonal]
+    after = cells[1:][diagonal]
+    assert costmap.traversable[before[:, 0], after[:, 1]].all()  # no corner cutting
+    assert costmap.traversable[after[:, 0], before[:, 1]].all()
+
+
+def check_waypoints(costmap: Costmap, waypoints_xy: np.ndarray, cells: np.ndarray) -> None:
+    """Start and goal included; dense samples of every straight segment lie on traversable cells."""
+    x, y = costmap.frame.cell_to_world(cells[[0, -1], 0], cells[[0, -1], 1])
+    np.testing.assert_allclose(waypoints_xy[[0, -1]], np.stack([x, y], axis=1))
+    t = np.linspace(0.0, 1.0, 400)[:, None]
+    for a, b in zip(waypoints_xy[:-1], waypoints_xy[1:]):
+        points = a + t * (b - a)
+        rows, cols = costmap.frame.world_to_cell(points[:, 0], points[:, 1])
+        assert costmap.traversable[rows, cols].all()
+
+
+def test_paths_are_optimal_and_valid_on_random_grids():
+    rng = np.random.default_rng(0)
+    n_paths = n_none = 0
+    for _ in range(120):
+        costmap = random_costmap(rng)
+        free = np.argwhere(costmap.traversable)
+        if len(free) == 0:
+            continue
+        start = tuple(free[rng.integers(len(free))])
+        reference = reference_costs(costmap, start)
+        for goal in free[rng.integers(len(free), size=4)]:
+            goal = tuple(goal)
+            path = astar(costmap, start, goal)
+            if not np.isfinite(reference[goal]):
+                assert path is None
+                n_none += 1
+                continue
+            n_paths += 1
+            assert path.cost == pytest.approx(reference[goal], rel=1e-9, abs=1e-9)
+            assert tuple(path.cells[0]) == start and tuple(path.cells[-1]) == goal
+            check_path_cells(costmap, path.cells)
+            steps = np.abs(np.diff(path.cells, axis=0)).sum(axis=1)
+            lengths = np.where(steps == 2, SQRT2, 1.0)
+            entered = costmap.cost[path.cells[1:, 0], path.cells[1:, 1]].astype(np.float64)
+            assert path.cost == pytest.approx(float(np.sum(lengths * (1.0 + entered))), rel=1e-9, abs=1e-12)
+            assert path.length_m == pytest.approx(float(lengths.sum()) * 0.25)
+            check_waypoints(costmap, path.waypoints_xy, path.cells)
+    assert n_paths > 200 and n_none > 10  # both outcomes were exercised
+
+
+def test_blocked_start_or_goal_gives_none_and_outside_cells_raise():
+    costmap = build_costmap(np.full((10, 10), FREE, dtype=np.int8), frame_for((10, 10)))
+    walled = np.full((10, 10), FREE, dtype=np.int8)
+    walled[:, 5] = OCCUPIED
+    split = build_costmap(walled, frame_for((10, 10)))
+    assert astar(split, (2, 1), (2, 8)) is None  # the wall cuts the map in two
+    assert astar(split, (2, 5), (2, 1)) is None  # start on the wall
+    assert astar(split, (2, 1), (2, 4)) is None  # goal inside the inflated zone
+    assert astar(costmap, (0, 0), (9, 9)) is not None
+    with pytest.raises(ValueError, match="outside"):
+        astar(costmap, (0, 0), (10, 3))
+
+
+def test_start_equals_goal():
+    costmap = build_costmap(np.full((4, 4), FREE, dtype=np.int8), frame_for((4, 4)))
+    path = astar(costmap, (1, 2), (1, 2))
+    assert path.cost == 0.0 and path.length_m == 0.0
+    np.testing.assert_array_equal(path.cells, [[1, 2]])
+    np.testing.assert_allclose(path.waypoints_xy, [costmap.frame.cell_to_world(1, 2)])
+
+
+def test_open_space_path_is_one_straight_segment():
+    costmap = build_costmap(np.full((30, 40), FREE, dtype=np.int8), frame_for((30, 40)))
+    path = astar(costmap, (3, 2), (25, 37))
+    assert len(path.waypoints_xy) == 2
+    assert path.length_m == pytest.approx((22 * SQRT2 + 13) * 0.25)
+
+
+def test_costmap_inflates_obstacles_by_the_robot_radius_and_charges_clearance():
+    classes = np.full((40, 40), FREE, dtype=np.int8)
+    classes[:, 20] = OCCUPIED
+    config = CostmapConfig(robot_radius_m=0.2, inflation_margin_m=0.3, clearance_cost_weight=2.0,
+                           clearance_cost_range_m=1.5)
+    costmap = build_costmap(classes, frame_for(classes.shape), config)
+    # Face distance from column c's centre to the wall at column 20: (|c - 20| - 0.5) * 0.25 m.
+    face_m = (np.abs(np.arange(40) - 20) - 0.5).clip(0) * 0.25
+    np.testing.assert_array_equal(costmap.traversable[7], face_m >= 0.5)
+    row = costmap.cost[7].astype(np.float64)
+    ok = costmap.traversable[7]
+    np.testing.assert_allclose(row[ok], 2.0 * np.clip((1.5 - face_m[ok]) / 1.0, 0.0, 1.0), rtol=1e-6)
+    assert np.isinf(row[~ok]).all()
+    assert costmap.cost.dtype == np.float32 and costmap.traversable.dtype == bool
+
+
+def test_unknown_space_is_free_or_an_obstacle_as_configured():
+    classes = np.full((20, 20), UNKNOWN, dtype=np.int8)
+    classes[5:15, 5:15] = FREE
+    frame = frame_for(classes.shape)
+    optimistic = build_costmap(classes, frame)
+    assert optimistic.traversable.all() and (optimistic.cost == 0).all()
+    cautious = build_costmap(classes, frame, CostmapConfig(unknown_is_free=False))
+    assert not cautious.traversable[classes == UNKNOWN].any()
+    assert cautious.traversable[7:13, 7:13].all() and not cautious.traversable[5].any()
+    assert astar(optimistic, (0, 0), (19, 19)) is not None
+    assert astar(cautious, (8, 8), (0, 0)) is None
+
+
+def test_path_keeps_off_walls_when_clearance_costs():
+    classes = np.full((24, 60), FREE, dtype=np.int8)
+    classes[[0, -1], :] = OCCUPIED
+    classes[:, [0, -1]] = OCCUPIED
+    frame = frame_for(classes.shape)
+    cheap = build_costmap(classes, frame, CostmapConfig(clearance_cost_weight=0.0))
+    careful = build_costmap(classes, frame, CostmapConfig(clearance_cost_weight=3.0, clearance_cost_range_m=2.0))
+    hugging = astar(cheap, (2, 2), (2, 57))
+    centred = astar(careful, (2, 2), (2, 57))
+    assert hugging.cells[:, 0].max() == 2  # nothing to gain by leaving the wall
+    assert centred.cells[:, 0].max() >= 8  # drifts towards the middle, 2 m from the wall
+
+
+def test_config_is_validated():
+    with pytest.raises(ValueError, match="robot_radius_m"):
+        CostmapConfig(robot_radius_m=-0.1)
+
+
+def test_nearest_traversable_snaps_a_start_out_of_the_inflated_zone():
+    classes = np.full((20, 20), FREE, dtype=np.int8)
+    classes[:, 10] = OCCUPIED
+    costmap = build_costmap(classes, frame_for(classes.shape))
+    assert not costmap.traversable[5, 11]
+    assert nearest_traversable(costmap, (5, 11), 3) == (5, 12)
+    assert nearest_traversable(costmap, (5, 13), 3) == (5, 13)
+    assert nearest_traversable(costmap, (5, 10), 1) is None  # both sides are two cells away
+    assert nearest_traversable(costmap, (5, 10), 2) == (5, 8)  # a tie: raster order picks the left
+
+
+def test_segment_check_agrees_with_dense_sampling_and_guards_corners():
+    rng = np.random.default_rng(7)
+    frame = frame_for((25, 25))
+    t = np.linspace(0.0, 1.0, 2000)[:, None]
+    for _ in range(300):
+        traversable = rng.random((25, 25)) > 0.15
+        a, b = rng.integers(0, 25, size=(2, 2))
+        xy = np.array(frame.cell_to_world(a[0], a[1])) + t * (
+            np.array(frame.cell_to_world(b[0], b[1])) - np.array(frame.cell_to_world(a[0], a[1]))
+        )
+        rows, cols = frame.world_to_cell(xy[:, 0], xy[:, 1])
+        sampled_clear = bool(traversable[rows, cols].all())
+        if segment_is_traversable(traversable, a, b):
+            assert sampled_clear
+        if not sampled_clear:
+            assert not segment_is_traversable(traversable, a, b)
+    corner = np.array([[True, False], [True, True]])
+    assert not segment_is_traversable(corner, (0, 0), (1, 1))  # only touches (0, 1) at a corner: still refused
+    assert segment_is_traversable(corner, (0, 0), (1, 0))
