@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 import mjexplore  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 from mjexplore.cli_args import add_dataclass_args, dataclass_from_args
 from mjexplore.errors import MjexploreError
@@ -87,6 +89,41 @@ def cmd_demo(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_xy(text: str, flag: str, allow_yaw: bool = False) -> tuple[float, ...]:
+    parts = text.split(",")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) not in ((2, 3) if allow_yaw else (2,)) or not all(map(np.isfinite, values)):
+        shape = "X,Y[,YAW] in metres (YAW in radians)" if allow_yaw else "X,Y in metres"
+        raise MjexploreError(f"{flag} must be {shape}, got {text!r}")
+    return values
+
+
+def cmd_goto(ns: argparse.Namespace) -> int:
+    from mjexplore.goto import goto
+    from mjexplore.spawn import Pose2D
+
+    start = _parse_xy(ns.start, "--start", allow_yaw=True)
+    goal = _parse_xy(ns.goal, "--goal")
+    ns.robots = 1
+    from mjexplore.maps.catalog import resolve_map
+    from mjexplore.world import build_world
+
+    grid = resolve_map(ns.map, cell_size_m=ns.cell_size)
+    try:
+        robot = dataclass_from_args(ns, RobotParams, "robot")
+        world = build_world(grid, 1, poses=[Pose2D(start[0], start[1], start[2] if len(start) == 3 else 0.0)],
+                            config=dataclass_from_args(ns, WorldConfig, "world"), robot=robot,
+                            lidar=dataclass_from_args(ns, LidarConfig, "lidar"))
+    except ValueError as exc:
+        raise MjexploreError(str(exc)) from None
+    result = goto(world, goal, seed=ns.seed, time_limit_s=ns.time_limit, sim_config=_sim_config(ns))
+    print(json.dumps(result.to_dict()))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mjexplore", description=__doc__.splitlines()[0] if __doc__ else None)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -103,6 +140,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/demo", help="output folder (world.png, summary.json)")
     p.add_argument("--size", type=int, default=768, help="picture side in pixels")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("goto", help="one robot maps and drives to a goal in the physics world (prints JSON)")
+    p.add_argument("map", metavar="MAP", help="map file, bundled map name, or maze:SEED / rooms:SEED")
+    p.add_argument("--start", required=True, metavar="X,Y[,YAW]", help="start pose in world metres")
+    p.add_argument("--goal", required=True, metavar="X,Y", help="goal position in world metres")
+    p.add_argument("--seed", type=int, default=0, help="seed for sensor noise")
+    p.add_argument("--time-limit", type=float, default=300.0, metavar="S", help="simulated seconds before giving up")
+    p.add_argument("--cell-size", type=float, default=None, metavar="M", help="metres per map cell (default: 1.0)")
+    add_dataclass_args(p, WorldConfig, "world")
+    add_dataclass_args(p, RobotParams, "robot")
+    add_dataclass_args(p, LidarConfig, "lidar")
+    _add_noise_args(p)
+    p.set_defaults(func=cmd_goto)
 
     bench = sub.add_parser("bench", help="benchmarks (print JSON)")
     bsub = bench.add_subparsers(dest="bench", required=True, metavar="WHAT")

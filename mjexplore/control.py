@@ -1,0 +1,166 @@
+"""Waypoint controller: pure pursuit along a path to wheel commands, with goal and stuck detection."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjexplore.robot import RobotParams
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Path following of one robot."""
+
+    lookahead_m: float = 0.5
+    """Pure-pursuit lookahead distance along the path."""
+    goal_tolerance_m: float = 0.35
+    """The goal counts as reached within this distance."""
+    cruise_speed_mps: float = 0.8
+    """Target speed on straight path segments (capped by the robot's max speed)."""
+    heading_gain: float = 2.5
+    """Turn rate per radian of heading error."""
+    turn_in_place_rad: float = 1.0
+    """Heading errors larger than this stop the robot and turn it in place."""
+    slow_down_m: float = 1.0
+    """Start slowing down this far from the goal."""
+    stuck_time_s: float = 6.0
+    """No progress for this long means stuck."""
+    stuck_progress_m: float = 0.3
+    """Progress smaller than this (towards the goal or along the path) is no progress."""
+
+    def __post_init__(self) -> None:
+        for name in ("lookahead_m", "goal_tolerance_m", "cruise_speed_mps", "heading_gain", "turn_in_place_rad",
+                     "stuck_time_s", "stuck_progress_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ControllerConfig.{name} must be positive, got {getattr(self, name)}")
+
+
+class Status(enum.Enum):
+    DRIVING = "driving"
+    REACHED = "reached"
+    STUCK = "stuck"
+    IDLE = "idle"
+
+
+@dataclass(frozen=True)
+class Command:
+    """One control decision: body twist, the wheel speeds that realise it, and the controller's status."""
+
+    linear_mps: float
+    angular_radps: float
+    wheels_radps: tuple[float, float]
+    status: Status
+
+
+def _wrap(angle: float) -> float:
+    return float((angle + np.pi) % (2 * np.pi) - np.pi)
+
+
+class WaypointController:
+    """Follows a polyline of world waypoints (pure pursuit with turn-in-place for sharp corners)."""
+
+    def __init__(self, robot: RobotParams, config: ControllerConfig = ControllerConfig()):
+        self.robot = robot
+        self.config = config
+        self._path = np.zeros((0, 2))
+        self._seg = 0
+        self._best_remaining = np.inf
+        self._progress_time = 0.0
+
+    @property
+    def path(self) -> np.ndarray:
+        return self._path
+
+    @property
+    def goal_xy(self) -> np.ndarray | None:
+        return self._path[-1] if len(self._path) else None
+
+    def set_path(self, waypoints_xy: np.ndarray, now_s: float) -> None:
+        """Start following ``waypoints_xy`` ((M, 2) world points, the last one the goal)."""
+        pts = np.asarray(waypoints_xy, dtype=np.float64).reshape(-1, 2)
+        if len(pts) == 0:
+            raise ValueError("a path needs at least one waypoint")
+        self._path = pts
+        self._seg = 0
+        self._best_remaining = np.inf
+        self._progress_time = now_s
+
+    def clear(self) -> None:
+        self._path = np.zeros((0, 2))
+
+    def remaining_m(self, xy: np.ndarray) -> float:
+        """Path length left from the robot's projection on its current segment to the goal."""
+        p = self._path
+        if len(p) == 1:
+            return float(np.linalg.norm(p[0] - xy))
+        a, b = p[self._seg], p[self._seg + 1]
+        t = np.clip(np.dot(xy - a, b - a) / max(np.dot(b - a, b - a), 1e-12), 0.0, 1.0)
+        rest = np.linalg.norm(np.diff(p[self._seg + 1 :], axis=0), axis=1).sum()
+        return float(np.linalg.norm(b - (a + t * (b - a))) + rest)
+
+    def _advance_segment(self, xy: np.ndarray) -> None:
+        """Move past segments whose end the robot has passed (projection beyond the end) or reached."""
+        p = self._path
+        while self._seg < len(p) - 2:
+            a, b = p[self._seg], p[self._seg + 1]
+            ab = b - a
+            t = np.dot(xy - a, ab) / max(np.dot(ab, ab), 1e-12)
+            if t >= 1.0 or np.linalg.norm(b - xy) < self.config.lookahead_m * 0.5:
+                self._seg += 1
+            else:
+                break
+
+    def _lookahead_point(self, xy: np.ndarray) -> np.ndarray:
+        p = self._path
+        if len(p) == 1:
+            return p[0]
+        a, b = p[self._seg], p[self._seg + 1]
+        ab = b - a
+        t = np.clip(np.dot(xy - a, ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0)
+        point = a + t * ab
+        budget = self.config.lookahead_m
+        k = self._seg + 1
+        cur = point
+        while k < len(p):
+            step = np.linalg.norm(p[k] - cur)
+            if step >= budget:
+                return cur + (p[k] - cur) * (budget / max(step, 1e-12))
+            budget -= step
+            cur = p[k]
+            k += 1
+        return p[-1]
+
+    def command(self, pose: np.ndarray, now_s: float, speed_scale: float = 1.0) -> Command:
+        """Wheel command for the robot at ``pose`` = (x, y, yaw) at time ``now_s``.
+
+        ``speed_scale`` in (0, 1] lets the caller slow the robot where it is tight (near walls).
+        """
+        if len(self._path) == 0:
+            return Command(0.0, 0.0, (0.0, 0.0), Status.IDLE)
+        cfg = self.config
+        xy = np.asarray(pose[:2], dtype=np.float64)
+        goal = self._path[-1]
+        to_goal = float(np.linalg.norm(goal - xy))
+        if to_goal <= cfg.goal_tolerance_m:
+            return Command(0.0, 0.0, (0.0, 0.0), Status.REACHED)
+        self._advance_segment(xy)
+        remaining = self.remaining_m(xy)
+        if remaining < self._best_remaining - cfg.stuck_progress_m:
+            self._best_remaining = remaining
+            self._progress_time = now_s
+        elif now_s - self._progress_time > cfg.stuck_time_s:
+            return Command(0.0, 0.0, (0.0, 0.0), Status.STUCK)
+        target = self._lookahead_point(xy)
+        err = _wrap(float(np.arctan2(target[1] - xy[1], target[0] - xy[0])) - float(pose[2]))
+        turn = float(np.clip(cfg.heading_gain * err, -self.robot.max_turn_rate_radps, self.robot.max_turn_rate_radps))
+        if abs(err) > cfg.turn_in_place_rad:
+            speed = 0.0
+        else:
+            speed = min(cfg.cruise_speed_mps, self.robot.max_speed_mps)
+            speed *= max(0.0, np.cos(err)) ** 2  # slow down while the heading is off
+            speed *= min(1.0, max(0.25, to_goal / cfg.slow_down_m)) * float(np.clip(speed_scale, 0.1, 1.0))
+        wheels = self.robot.wheel_speeds(speed, turn)
+        return Command(speed, turn, wheels, Status.DRIVING)

@@ -1,0 +1,160 @@
+"""`Navigator`: one robot's pursuit of one goal on its own map — plan with A*, follow, replan, give up.
+
+Reused by every planner (classic or learned): a goal selector hands out goals, the navigator turns them
+into wheel commands and reports when a goal is reached, unreachable or hopeless (stuck too often).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mjexplore.control import ControllerConfig, Status, WaypointController
+from mjexplore.mapping.occupancy import OCCUPIED
+from mjexplore.maps.grid import GridMap
+from mjexplore.planning import Costmap, CostmapConfig, Path, astar, build_costmap, nearest_traversable
+from mjexplore.robot import RobotParams
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    """Replanning and give-up rules of goal pursuit."""
+
+    replan_period_s: float = 2.0
+    """Replan on the grown map this often (new walls, shortcuts through newly known space)."""
+    max_stuck_replans: int = 3
+    """Stuck this many times on one goal and the goal is given up (the selector blacklists it)."""
+    snap_radius_m: float = 1.0
+    """A start or goal inside the inflated zone is moved to the nearest traversable cell within this radius."""
+    costmap: CostmapConfig = field(default_factory=CostmapConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+
+    def __post_init__(self) -> None:
+        if not self.replan_period_s > 0 or self.max_stuck_replans < 0 or not self.snap_radius_m >= 0:
+            raise ValueError(f"invalid NavigatorConfig {self}")
+
+
+class NavStatus(enum.Enum):
+    IDLE = "idle"
+    DRIVING = "driving"
+    REACHED = "reached"
+    UNREACHABLE = "unreachable"
+    """No path on the robot's current map."""
+    STUCK = "stuck"
+    """No progress after ``max_stuck_replans`` replans."""
+
+
+@dataclass(frozen=True)
+class NavOutput:
+    wheels_radps: tuple[float, float]
+    status: NavStatus
+
+
+STOP = (0.0, 0.0)
+
+
+class Navigator:
+    """Goal pursuit state of one robot."""
+
+    def __init__(self, robot: RobotParams, config: NavigatorConfig = NavigatorConfig()):
+        self.robot = robot
+        self.config = config
+        self.controller = WaypointController(robot, config.controller)
+        self.goal_xy: np.ndarray | None = None
+        self.path: Path | None = None
+        self.status = NavStatus.IDLE
+        self.stuck_count = 0
+        self.plans = 0
+        self._last_plan_s = -np.inf
+        self._costmap: Costmap | None = None
+
+    def set_goal(self, goal_xy, classes: np.ndarray, frame: GridMap, pose: np.ndarray, now_s: float) -> NavStatus:
+        """Plan to ``goal_xy`` on the map ``classes`` (int8, `OccupancyMap.classes`); start driving if possible."""
+        self.goal_xy = np.asarray(goal_xy, dtype=np.float64).reshape(2)
+        self.stuck_count = 0
+        self.status = NavStatus.DRIVING
+        return self._plan(classes, frame, pose, now_s)
+
+    def cancel(self) -> None:
+        self.goal_xy = None
+        self.path = None
+        self.controller.clear()
+        self.status = NavStatus.IDLE
+
+    def _plan(self, classes: np.ndarray, frame: GridMap, pose: np.ndarray, now_s: float) -> NavStatus:
+        self._last_plan_s = now_s
+        self.plans += 1
+        costmap = build_costmap(classes, frame, self.config.costmap)
+        path = plan_path(costmap, pose[:2], self.goal_xy, self.config.snap_radius_m)
+        if path is None:
+            self.path = None
+            self.controller.clear()
+            self.status = NavStatus.UNREACHABLE
+            return self.status
+        self.path = path
+        self._costmap = costmap
+        # Follow the dense A* cells, not the line-of-sight waypoints: the cells carry the clearance cost
+        # that keeps the robot off walls, which straightened segments would throw away at every corner.
+        xs, ys = frame.cell_to_world(path.cells[:, 0], path.cells[:, 1])
+        dense = np.column_stack([np.atleast_1d(xs), np.atleast_1d(ys)])
+        self.controller.set_path(dense[1:] if len(dense) > 1 else dense, now_s)
+        self.status = NavStatus.DRIVING
+        return self.status
+
+    def _path_blocked(self, classes: np.ndarray) -> bool:
+        if self.path is None:
+            return False
+        cells = self.path.cells
+        return bool((classes[cells[:, 0], cells[:, 1]] == OCCUPIED).any())
+
+    def update(self, pose: np.ndarray, classes: np.ndarray, frame: GridMap, now_s: float) -> NavOutput:
+        """Wheel speeds for this control tick, replanning when due, blocked or stuck."""
+        if self.status is not NavStatus.DRIVING:
+            return NavOutput(STOP, self.status)
+        if now_s - self._last_plan_s >= self.config.replan_period_s or self._path_blocked(classes):
+            if self._plan(classes, frame, pose, now_s) is not NavStatus.DRIVING:
+                return NavOutput(STOP, self.status)
+        cmd = self.controller.command(pose, now_s, self._speed_scale(pose))
+        if cmd.status is Status.REACHED:
+            self.status = NavStatus.REACHED
+            return NavOutput(STOP, self.status)
+        if cmd.status is Status.STUCK:
+            self.stuck_count += 1
+            if self.stuck_count > self.config.max_stuck_replans:
+                self.status = NavStatus.STUCK
+                return NavOutput(STOP, self.status)
+            if self._plan(classes, frame, pose, now_s) is not NavStatus.DRIVING:
+                return NavOutput(STOP, self.status)
+            cmd = self.controller.command(pose, now_s, self._speed_scale(pose))
+        return NavOutput(cmd.wheels_radps, self.status)
+
+    def _speed_scale(self, pose: np.ndarray) -> float:
+        """Slow down in the clearance band near walls: 1 in the open, 0.4 at the edge of the lethal zone."""
+        cm = self._costmap
+        if cm is None:
+            return 1.0
+        rc = cm.frame.world_to_cell(float(pose[0]), float(pose[1]))
+        if not cm.frame.in_bounds(*rc):
+            return 1.0
+        extra = float(cm.cost[rc])
+        weight = max(self.config.costmap.clearance_cost_weight, 1e-9)
+        return 1.0 - 0.6 * min(extra / weight, 1.0) if np.isfinite(extra) else 0.4
+
+
+def plan_path(costmap: Costmap, start_xy, goal_xy, snap_radius_m: float) -> Path | None:
+    """A* between world points, snapping either end out of the inflated zone; None when impossible."""
+    frame = costmap.frame
+    radius = int(np.ceil(snap_radius_m / frame.cell_size_m))
+    ends = []
+    for xy in (start_xy, goal_xy):
+        rc = frame.world_to_cell(float(xy[0]), float(xy[1]))
+        if not frame.in_bounds(*rc):
+            return None
+        if not costmap.traversable[rc]:
+            rc = nearest_traversable(costmap, rc, radius)
+            if rc is None:
+                return None
+        ends.append(rc)
+    return astar(costmap, ends[0], ends[1])

@@ -1,0 +1,98 @@
+"""Waypoint controller and closed-loop navigation in the physics world."""
+
+import json
+
+import numpy as np
+import pytest
+
+from mjexplore.cli import main
+from mjexplore.control import ControllerConfig, Status, WaypointController
+from mjexplore.errors import MjexploreError
+from mjexplore.goto import goto
+from mjexplore.maps import parse_ascii
+from mjexplore.robot import RobotParams
+from mjexplore.spawn import Pose2D
+from mjexplore.world import build_world
+
+ROBOT = RobotParams()
+
+# Start on the left; the goal is behind the dividing wall, through a door at the bottom.
+BEHIND_A_WALL = """
+############
+#....#.....#
+#....#.....#
+#....#.....#
+#....#.....#
+#..........#
+#..........#
+############
+"""
+
+SEALED = """
+#########
+#...#...#
+#...#...#
+#...#...#
+#########
+"""
+
+
+def test_controller_steers_towards_the_path_and_respects_limits():
+    ctl = WaypointController(ROBOT)
+    ctl.set_path(np.array([[5.0, 0.0]]), 0.0)
+    straight = ctl.command(np.array([0.0, 0.0, 0.0]), 0.0)
+    assert straight.status is Status.DRIVING and straight.linear_mps > 0.5 and abs(straight.angular_radps) < 1e-9
+    left = ctl.command(np.array([0.0, 0.0, -0.5]), 0.1)  # heading right of the goal: turn left
+    assert left.angular_radps > 0 and left.linear_mps > 0
+    behind = ctl.command(np.array([0.0, 0.0, np.pi]), 0.2)  # facing away: turn in place
+    assert behind.linear_mps == 0.0 and abs(behind.angular_radps) == pytest.approx(ROBOT.max_turn_rate_radps)
+    for cmd in (straight, left, behind):
+        wl, wr = cmd.wheels_radps
+        assert max(abs(wl), abs(wr)) <= ROBOT.max_wheel_speed_radps + 1e-9
+
+
+def test_controller_reaches_and_detects_stuck():
+    cfg = ControllerConfig(goal_tolerance_m=0.3, stuck_time_s=2.0)
+    ctl = WaypointController(ROBOT, cfg)
+    ctl.set_path(np.array([[1.0, 0.0], [3.0, 0.0]]), 0.0)
+    assert ctl.command(np.array([2.8, 0.05, 0.0]), 0.0).status is Status.REACHED
+    ctl.set_path(np.array([[1.0, 0.0], [3.0, 0.0]]), 0.0)
+    statuses = [ctl.command(np.array([0.0, 0.0, 0.0]), t).status for t in np.arange(0.0, 3.0, 0.1)]
+    assert statuses[0] is Status.DRIVING and statuses[-1] is Status.STUCK
+    assert WaypointController(ROBOT).command(np.zeros(3), 0.0).status is Status.IDLE
+
+
+def test_robot_reaches_a_goal_behind_a_wall_without_collisions():
+    grid = parse_ascii(BEHIND_A_WALL, name="behind")
+    world = build_world(grid, 1, poses=[Pose2D(2.5, 5.5, 0.0)])
+    result = goto(world, (8.5, 5.5), time_limit_s=60.0)
+    assert result.reached and result.reason == "reached"
+    assert result.collisions == 0
+    assert result.sim_time_s < 40.0  # ~11 m of path at up to 0.8 m/s
+    assert result.path_length_m > 9.0  # it went round the wall, not through it
+
+
+def test_goto_is_deterministic():
+    grid = parse_ascii(BEHIND_A_WALL, name="behind")
+    world = build_world(grid, 1, poses=[Pose2D(2.5, 5.5, 0.0)])
+    assert goto(world, (8.5, 5.5), seed=1).to_dict() | {"wall_time_s": 0} == goto(
+        world, (8.5, 5.5), seed=1).to_dict() | {"wall_time_s": 0}
+
+
+def test_invalid_and_unreachable_goals_are_clear_errors():
+    world = build_world(parse_ascii(SEALED, name="sealed"), 1, poses=[Pose2D(2.5, 2.5, 0.0)])
+    with pytest.raises(MjexploreError, match="unreachable"):
+        goto(world, (6.5, 2.5))
+    with pytest.raises(MjexploreError, match="inside a wall"):
+        goto(world, (4.5, 2.5))
+    with pytest.raises(MjexploreError, match="outside the map"):
+        goto(world, (20.0, 2.5))
+
+
+def test_goto_cli_prints_the_contract(capsys):
+    assert main(["goto", "tiny/two_rooms", "--start", "2.5,4.5", "--goal", "9.5,4.5"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result) >= {"reached", "sim_time_s", "path_length_m", "collisions", "reason"}
+    assert result["reached"] is True
+    assert main(["goto", "tiny/two_rooms", "--start", "2.5,4.5", "--goal", "nope"]) == 2
+    assert "--goal must be X,Y" in capsys.readouterr().err
