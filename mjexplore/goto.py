@@ -71,13 +71,13 @@ def goto(
     for scan in sim.scans:
         occ.update(scan)
     nav = Navigator(world.robot_params, nav_config)
-    nav.set_goal(goal_xy, occ.classes(), occ.frame, sim.estimated_poses()[0], sim.time_s)
+    nav.set_goal(goal_xy, occ, sim.estimated_poses()[0], sim.time_s)
     planned = nav.path.length_m if nav.path is not None else 0.0
     wheels = np.zeros((world.n_robots, 2))
     reason = "timeout"
     try:
         while sim.time_s < time_limit_s:
-            out = nav.update(sim.estimated_poses()[0], occ.classes(), occ.frame, sim.time_s)
+            out = nav.update(sim.estimated_poses()[0], occ, sim.time_s)
             if out.status is not NavStatus.DRIVING:
                 reason = out.status.value
                 break

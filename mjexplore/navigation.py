@@ -12,8 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mjexplore.control import ControllerConfig, Status, WaypointController
-from mjexplore.mapping.occupancy import OCCUPIED
-from mjexplore.maps.grid import GridMap
+from mjexplore.mapping.occupancy import OccupancyMap
 from mjexplore.planning import Costmap, CostmapConfig, Path, astar, build_costmap, nearest_traversable
 from mjexplore.robot import RobotParams
 
@@ -70,12 +69,12 @@ class Navigator:
         self._last_plan_s = -np.inf
         self._costmap: Costmap | None = None
 
-    def set_goal(self, goal_xy, classes: np.ndarray, frame: GridMap, pose: np.ndarray, now_s: float) -> NavStatus:
-        """Plan to ``goal_xy`` on the map ``classes`` (int8, `OccupancyMap.classes`); start driving if possible."""
+    def set_goal(self, goal_xy, occ: OccupancyMap, pose: np.ndarray, now_s: float) -> NavStatus:
+        """Plan to ``goal_xy`` on the robot's map; start driving if a path exists."""
         self.goal_xy = np.asarray(goal_xy, dtype=np.float64).reshape(2)
         self.stuck_count = 0
         self.status = NavStatus.DRIVING
-        return self._plan(classes, frame, pose, now_s)
+        return self._plan(occ, pose, now_s)
 
     def cancel(self) -> None:
         self.goal_xy = None
@@ -83,10 +82,11 @@ class Navigator:
         self.controller.clear()
         self.status = NavStatus.IDLE
 
-    def _plan(self, classes: np.ndarray, frame: GridMap, pose: np.ndarray, now_s: float) -> NavStatus:
+    def _plan(self, occ: OccupancyMap, pose: np.ndarray, now_s: float) -> NavStatus:
         self._last_plan_s = now_s
         self.plans += 1
-        costmap = build_costmap(classes, frame, self.config.costmap)
+        frame = occ.frame
+        costmap = build_costmap(occ.classes(), frame, self.config.costmap)
         path = plan_path(costmap, pose[:2], self.goal_xy, self.config.snap_radius_m)
         if path is None:
             self.path = None
@@ -103,18 +103,19 @@ class Navigator:
         self.status = NavStatus.DRIVING
         return self.status
 
-    def _path_blocked(self, classes: np.ndarray) -> bool:
+    def _path_blocked(self, occ: OccupancyMap) -> bool:
+        """A wall appeared on the planned cells (read from log-odds there, without classifying the map)."""
         if self.path is None:
             return False
         cells = self.path.cells
-        return bool((classes[cells[:, 0], cells[:, 1]] == OCCUPIED).any())
+        return bool((occ.logodds[cells[:, 0], cells[:, 1]] > occ.config.occupied_above).any())
 
-    def update(self, pose: np.ndarray, classes: np.ndarray, frame: GridMap, now_s: float) -> NavOutput:
+    def update(self, pose: np.ndarray, occ: OccupancyMap, now_s: float) -> NavOutput:
         """Wheel speeds for this control tick, replanning when due, blocked or stuck."""
         if self.status is not NavStatus.DRIVING:
             return NavOutput(STOP, self.status)
-        if now_s - self._last_plan_s >= self.config.replan_period_s or self._path_blocked(classes):
-            if self._plan(classes, frame, pose, now_s) is not NavStatus.DRIVING:
+        if now_s - self._last_plan_s >= self.config.replan_period_s or self._path_blocked(occ):
+            if self._plan(occ, pose, now_s) is not NavStatus.DRIVING:
                 return NavOutput(STOP, self.status)
         cmd = self.controller.command(pose, now_s, self._speed_scale(pose))
         if cmd.status is Status.REACHED:
@@ -125,7 +126,7 @@ class Navigator:
             if self.stuck_count > self.config.max_stuck_replans:
                 self.status = NavStatus.STUCK
                 return NavOutput(STOP, self.status)
-            if self._plan(classes, frame, pose, now_s) is not NavStatus.DRIVING:
+            if self._plan(occ, pose, now_s) is not NavStatus.DRIVING:
                 return NavOutput(STOP, self.status)
             cmd = self.controller.command(pose, now_s, self._speed_scale(pose))
         return NavOutput(cmd.wheels_radps, self.status)

@@ -214,3 +214,25 @@ def test_segment_check_agrees_with_dense_sampling_and_guards_corners():
     corner = np.array([[True, False], [True, True]])
     assert not segment_is_traversable(corner, (0, 0), (1, 1))  # only touches (0, 1) at a corner: still refused
     assert segment_is_traversable(corner, (0, 0), (1, 0))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_distance_field_matches_astar_costs(seed):
+    from mjexplore.planning import distance_field
+
+    rng = np.random.default_rng(100 + seed)
+    classes = np.where(rng.random((30, 30)) < 0.2, OCCUPIED, FREE).astype(np.int8)
+    frame = GridMap(np.zeros(classes.shape, bool), 0.25)
+    cm = build_costmap(classes, frame, CostmapConfig(robot_radius_m=0.0, inflation_margin_m=0.0))
+    free = np.argwhere(cm.traversable)
+    start = tuple(free[rng.integers(len(free))])
+    field = distance_field(cm, start)
+    for goal in free[rng.choice(len(free), 10, replace=False)]:
+        path = astar(cm, start, tuple(goal))
+        if path is None:
+            assert np.isinf(field[tuple(goal)])
+        else:
+            assert field[tuple(goal)] == pytest.approx(path.cost * 0.25, rel=1e-5)
+    assert np.isinf(field[~cm.traversable]).all()
+    capped = distance_field(cm, start, max_cost_m=1.0)
+    assert np.all(np.isinf(capped) | (capped <= 1.0 + 1e-6))

@@ -309,3 +309,82 @@ def _line_of_sight_waypoints(traversable, cells):  # pragma: no cover - compiled
         anchor = j
         j += 1
     return keep[:m]
+
+
+def distance_field(costmap: Costmap, start_rc: tuple[int, int], max_cost_m: float = np.inf) -> np.ndarray:
+    """Path cost in metres from ``start_rc`` to every cell (Dijkstra, A*'s step costs), inf where unreached.
+
+    One search gives a robot's distance to every frontier at once, which goal selectors need for each robot
+    (and, for MinPos, for each teammate); ``max_cost_m`` stops it early.
+
+    Returns:
+        (H, W) float32; inf for cells not reached, lethal cells, or when the start is not traversable.
+    """
+    height, width = costmap.shape
+    r, c = int(start_rc[0]), int(start_rc[1])
+    if not (0 <= r < height and 0 <= c < width) or not costmap.traversable[r, c]:
+        return np.full(costmap.shape, np.inf, dtype=np.float32)
+    res = costmap.frame.cell_size_m
+    cost = np.ascontiguousarray(costmap.cost, dtype=np.float32)
+    g = _dijkstra(cost, r, c, max_cost_m / res if np.isfinite(max_cost_m) else np.inf)
+    return (g * res).astype(np.float32).reshape(costmap.shape)
+
+
+@njit(cache=True)
+def _dijkstra(cost, sr, sc, max_g):  # pragma: no cover - compiled
+    height, width = cost.shape
+    inf = np.inf
+    g = np.full(height * width, inf)
+    closed = np.zeros(height * width, dtype=np.bool_)
+    cap = 1024
+    heap = np.empty((cap, 3))
+    start = sr * width + sc
+    g[start] = 0.0
+    size = _heap_push(heap, 0, 0.0, 0.0, start)
+    sqrt2 = np.sqrt(2.0)
+    while size > 0:
+        node, size = _heap_pop(heap, size)
+        if closed[node]:
+            continue
+        closed[node] = True
+        g_node = g[node]
+        if g_node > max_g:
+            break
+        r = node // width
+        c = node % width
+        for k in range(8):
+            if k < 4:
+                dr = -1 if k == 0 else (1 if k == 1 else 0)
+                dc = -1 if k == 2 else (1 if k == 3 else 0)
+            else:
+                dr = -1 if k < 6 else 1
+                dc = -1 if (k & 1) == 0 else 1
+            nr = r + dr
+            nc = c + dc
+            if nr < 0 or nr >= height or nc < 0 or nc >= width:
+                continue
+            extra = cost[nr, nc]
+            if extra == inf:
+                continue
+            nb = nr * width + nc
+            if closed[nb]:
+                continue
+            if k >= 4:
+                if cost[nr, c] == inf or cost[r, nc] == inf:
+                    continue
+                step = sqrt2
+            else:
+                step = 1.0
+            g_new = g_node + step * (1.0 + extra)
+            if g_new < g[nb]:
+                g[nb] = g_new
+                if size == cap:
+                    cap *= 2
+                    grown = np.empty((cap, 3))
+                    grown[:size] = heap[:size]
+                    heap = grown
+                size = _heap_push(heap, size, g_new, g_new, nb)
+    for i in range(height * width):
+        if g[i] > max_g:
+            g[i] = inf
+    return g
