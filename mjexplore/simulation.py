@@ -43,6 +43,8 @@ class SimConfig:
     odometry_noise: OdometryNoise = field(default_factory=OdometryNoise)
     max_tilt_rad: float = 0.6
     """A robot tilted more than this (about 34 degrees) has flipped."""
+    collision_gap_s: float = 1.0
+    """Contact that resumes within this time of the last one is the same collision (scraping flickers)."""
 
     def __post_init__(self) -> None:
         if self.pose_source not in ("truth", "odometry"):
@@ -97,7 +99,7 @@ class Simulation:
         mujoco.mj_forward(self.model, self.data)
         self._steps_since_scan = 0
         self.collisions = np.zeros(self.world.n_robots, dtype=np.int64)
-        self._in_contact = np.zeros(self.world.n_robots, dtype=bool)
+        self._last_contact_s = np.full(self.world.n_robots, -np.inf)
         self.distance_m = np.zeros(self.world.n_robots)
         self._last_xy = self.true_poses()[:, :2].copy()
         self._last_wheels = self.data.qpos[self._wheel_qpos].copy()
@@ -205,8 +207,10 @@ class Simulation:
             for side, other in ((a, b), (b, a)):
                 sel = real & (side >= 0)
                 touching[side[sel]] = True
-        self.collisions += touching & ~self._in_contact
-        self._in_contact = touching
+        now = self.data.time
+        onset = touching & (now - self._last_contact_s > self.config.collision_gap_s)
+        self.collisions += onset
+        self._last_contact_s[touching] = now
 
     # ------------------------------------------------------------------------------------------ scan
     def _walls_out_of_reach(self) -> np.ndarray:

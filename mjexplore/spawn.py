@@ -32,8 +32,12 @@ def sample_poses(
     rng: np.random.Generator,
     clearance: float,
     separation: float,
+    cluster_radius_m: float | None = None,
 ) -> list[Pose2D]:
     """``n`` poses at cell centres with at least ``clearance`` m to walls and ``separation`` m between them.
+
+    With ``cluster_radius_m`` the team starts together: the first robot anywhere, the others within that
+    radius of it and connected to it through free space (a team that enters a building together).
 
     Raises:
         WorldError: when fewer than ``n`` such poses exist (after trying every candidate once).
@@ -49,17 +53,33 @@ def sample_poses(
     xs, ys = grid.cell_to_world(rows, cols)
     order = rng.permutation(rows.size)
     chosen: list[Pose2D] = []
+    if cluster_radius_m is None or n == 0:
+        chosen = _greedy(xs, ys, order, n, separation, rng)
+    else:
+        labels, _ = ndimage.label(grid.free)
+        for first in order[:20]:  # a few team start points, in case the first one is cramped
+            near = (xs - xs[first]) ** 2 + (ys - ys[first]) ** 2 <= cluster_radius_m**2
+            near &= labels[rows, cols] == labels[rows[first], cols[first]]
+            rest = order[near[order] & (order != first)]
+            chosen = _greedy(xs, ys, np.concatenate([[first], rest]), n, separation, rng)
+            if len(chosen) == n:
+                break
+    if len(chosen) < n:
+        raise WorldError(
+            f"map {grid.name or '?'}: only {len(chosen)} robots fit with {clearance:.2f} m clearance "
+            f"and {separation:.2f} m between them, asked for {n}"
+        )
+    return chosen
+
+
+def _greedy(xs, ys, order, n, separation, rng) -> list[Pose2D]:
+    chosen: list[Pose2D] = []
     for k in order:
         if len(chosen) == n:
             break
         x, y = float(xs[k]), float(ys[k])
         if all((x - p.x) ** 2 + (y - p.y) ** 2 >= separation**2 for p in chosen):
             chosen.append(Pose2D(x, y, float(rng.uniform(-np.pi, np.pi))))
-    if len(chosen) < n:
-        raise WorldError(
-            f"map {grid.name or '?'}: only {len(chosen)} robots fit with {clearance:.2f} m clearance "
-            f"and {separation:.2f} m between them, asked for {n}"
-        )
     return chosen
 
 

@@ -34,6 +34,9 @@ class WorldConfig:
     """Gap kept between a spawned robot's body and the nearest wall."""
     spawn_separation_m: float = 1.0
     """Minimum distance between spawned robots' centres."""
+    spawn_cluster_radius_m: float = 3.0
+    """If > 0, the team starts together (it enters the building as a group): every robot within this
+    radius of the first; 0 scatters them anywhere."""
     render_size_px: int = 1024
     """Offscreen framebuffer side, the largest frame the renderer can draw."""
 
@@ -180,7 +183,8 @@ def build_world(
         poses = [Pose2D(*p) for p in poses]
         check_poses(grid, poses, clearance, separation)
     else:
-        poses = sample_poses(grid, n_robots, np.random.default_rng(seed), clearance, separation)
+        cluster = config.spawn_cluster_radius_m if config.spawn_cluster_radius_m > 0 else None
+        poses = sample_poses(grid, n_robots, np.random.default_rng(seed), clearance, separation, cluster)
 
     spec = mujoco.MjSpec()
     spec.modelname = f"mjexplore-{grid.name or 'map'}"

@@ -1,0 +1,464 @@
+"""Team exploration in the physics world: robots map, talk when links allow, and get frontier goals.
+
+`Exploration` is the orchestrator: it wires Simulation -> per-robot OccupancyMap -> comm exchanges ->
+goal selector -> Navigator and holds no mapping, planning or frontier logic itself. It advances from
+decision to decision (`run_until_decision`), which is also what the RL environment steps on.
+
+Decision rule (paper 3.3.3): when any robot reaches its goal, or its goal becomes unreachable, hopeless
+(stuck) or explored (no frontier left near it), every robot is given a goal again, in index order. Each
+robot decides from what it knows: its own map (its scans plus what teammates sent), teammates' last
+known positions and goals. A robot's new goal is announced at once to the teammates it is linked to in
+the latest exchange round (all of them with full communication), so later robots avoid it. When there
+are fewer open frontiers than robots, a robot keeps its position; idle robots re-decide every
+``idle_redecide_s``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from mjexplore.comm import CommConfig, CommModel, CommRound
+from mjexplore.errors import PhysicsError
+from mjexplore.frontiers import find_frontiers, frontier_mask
+from mjexplore.mapping import OccupancyConfig, OccupancyMap, coverage, merge, reachable_free_truth
+from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
+from mjexplore.planning import build_costmap, distance_field
+from mjexplore.selectors.base import Goal, GoalSelector, RobotView
+from mjexplore.simulation import SimConfig, Simulation
+from mjexplore.traffic import TrafficConfig, give_way
+from mjexplore.world import World
+
+COVERAGE_MARKS = (0.8, 0.9, 0.95, 0.99)
+POSE_BYTES = 3 * 8
+GOAL_BYTES = 2 * 8
+
+
+@dataclass(frozen=True)
+class ExploreConfig:
+    """One exploration mission; each component gets its own config."""
+
+    time_limit_s: float = 900.0
+    coverage_goal: float = 0.99
+    """Done when the team knows this fraction of the free area reachable from the start."""
+    control_period_s: float = 0.1
+    goal_check_period_s: float = 0.5
+    """How often goals are checked for having been explored meanwhile."""
+    idle_redecide_s: float = 5.0
+    goal_explored_radius_m: float = 1.0
+    """A goal with no frontier cell within this radius has been explored: re-decide."""
+    blacklist_radius_m: float = 1.0
+    """Frontiers this close to a goal a robot gave up on are not offered to it again."""
+    frontier_min_size_cells: int = 4
+    curve_period_s: float = 1.0
+    trail_period_s: float = 0.5
+    comm: CommConfig = field(default_factory=CommConfig)
+    occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
+    navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)
+
+    def __post_init__(self) -> None:
+        if not self.time_limit_s > 0 or not 0 < self.coverage_goal <= 1:
+            raise ValueError(f"invalid ExploreConfig time limit / coverage goal: {self.time_limit_s}, {self.coverage_goal}")
+
+
+@dataclass(frozen=True)
+class StepReport:
+    """What happened between two decisions (the RL environment's reward terms are built from it).
+
+    Attributes:
+        duration_s: simulated time of the step.
+        distance_m: (N,) distance each robot drove.
+        new_area_m2: area unknown to the team before the step and scanned by some robot during it.
+        scanned: (N, H, W) bool, cells each robot's own LiDAR observed during the step.
+        triggers: why the step ended, e.g. ["r0:reached", "r2:explored"], or ["done"].
+    """
+
+    duration_s: float
+    distance_m: np.ndarray
+    new_area_m2: float
+    scanned: np.ndarray
+    triggers: list[str]
+
+
+class Exploration:
+    """State of one exploration episode."""
+
+    def __init__(self, world: World, selector: GoalSelector, config: ExploreConfig = ExploreConfig(), seed: int = 0):
+        self.world = world
+        self.selector = selector
+        self.config = config
+        self.seed = seed
+        self.reset()
+
+    # ----------------------------------------------------------------------------------------- setup
+    def reset(self) -> None:
+        w, cfg = self.world, self.config
+        n = w.n_robots
+        seeds = np.random.SeedSequence(self.seed).spawn(3)
+        self.sim = Simulation(w, cfg.sim, seed=int(seeds[0].generate_state(1)[0]))
+        self.comm = CommModel(n, cfg.comm, np.random.default_rng(seeds[1]))
+        self.rng = np.random.default_rng(seeds[2])
+        self.selector.reset(n, self.rng)
+        self.maps = [OccupancyMap.for_grid(w.grid, cfg.occupancy) for _ in range(n)]
+        self.frame = self.maps[0].frame
+        self.navigators = [Navigator(w.robot_params, cfg.navigator) for _ in range(n)]
+        self.goals: list[Goal | None] = [None] * n
+        self.blacklist: list[list[np.ndarray]] = [[] for _ in range(n)]
+        # known[i, j]: what robot i last heard of robot j (its own row is always current).
+        self.known_xy = np.full((n, n, 2), np.nan)
+        self.known_goal = np.full((n, n, 2), np.nan)
+        start_xy = np.array([p[:2] for p in w.start_poses]).reshape(n, 2)
+        self.reachable = reachable_free_truth(w.grid, start_xy, cfg.occupancy.resolution_m)
+        self.reachable_cells = int(self.reachable.sum())
+        self.cell_area_m2 = cfg.occupancy.resolution_m**2
+        shape = self.frame.shape
+        self.seen_bits = np.zeros(shape, dtype=np.uint8)
+        self.step_scanned = np.zeros((n, *shape), dtype=bool)
+        self.decisions = 0
+        self.done = False
+        self.termination_reason = ""
+        self.time_to: dict[float, float | None] = {m: None for m in COVERAGE_MARKS}
+        self.curve_t: list[float] = []
+        self.curve_cov: list[float] = []
+        self.curve_area: list[float] = []
+        self.trails: list[list[tuple[float, float]]] = [[] for _ in range(n)]
+        self.timing = {"physics_lidar": 0.0, "mapping": 0.0, "comm": 0.0, "frontiers": 0.0, "planning": 0.0,
+                       "control": 0.0}
+        self._wall0 = time.perf_counter()
+        self._next_goal_check = 0.0
+        self._next_curve = 0.0
+        self._next_trail = 0.0
+        self._idle_since = np.zeros(n)
+        self._integrate(self.sim.scans)
+        self._exchange()
+        self._sample_curve(force=True)
+        self.needs_decision = True
+        self._triggers: list[str] = ["start"]
+
+    # ------------------------------------------------------------------------------------- knowledge
+    def team_map(self) -> OccupancyMap:
+        """What the team knows together (every robot's map merged): the global, communication-free view."""
+        return merge(self.maps)
+
+    def coverage(self) -> float:
+        return coverage(self.team_map().free, self.reachable)
+
+    def _integrate(self, scans) -> None:
+        t0 = time.perf_counter()
+        for i, scan in enumerate(scans):
+            mask = self.maps[i].update(scan)
+            self.step_scanned[i] |= mask
+            self.seen_bits[mask] |= np.uint8(1 << i)
+        self.timing["mapping"] += time.perf_counter() - t0
+
+    def _exchange(self) -> CommRound:
+        """One comm round: linked robots swap maps (as they were before the round), poses and goals."""
+        t0 = time.perf_counter()
+        poses = self.sim.estimated_poses()
+        rnd = self.comm.round(self.sim.time_s, poses[:, :2])
+        n = self.world.n_robots
+        for i in range(n):
+            self.known_xy[i, i] = poses[i, :2]
+        pairs = rnd.pairs()
+        if pairs:
+            before = [m.logodds.copy() for m in self.maps]
+            map_bytes = self.maps[0].nbytes
+            for i, j in pairs:
+                for a, b in ((i, j), (j, i)):
+                    self.maps[a].absorb(OccupancyMap(self.frame, self.config.occupancy, before[b]))
+                    self.known_xy[a, b] = poses[b, :2]
+                    self.known_goal[a, b] = self._goal_xy(b)
+            self.comm.count(2 * len(pairs), 2 * len(pairs) * (map_bytes + POSE_BYTES + GOAL_BYTES))
+        self.timing["comm"] += time.perf_counter() - t0
+        return rnd
+
+    def _goal_xy(self, j: int) -> np.ndarray:
+        g = self.goals[j]
+        return np.array(g.xy) if g is not None else np.full(2, np.nan)
+
+    def _announce(self, i: int) -> None:
+        """Robot i's new goal reaches the teammates it is linked to now."""
+        rnd = self.comm.last_round
+        n = self.world.n_robots
+        linked = np.ones(n, dtype=bool) if self.config.comm.full else (
+            rnd.links[i] if rnd is not None else np.zeros(n, dtype=bool))
+        for j in np.flatnonzero(linked):
+            self.known_goal[j, i] = self._goal_xy(i)
+
+    # -------------------------------------------------------------------------------------- decision
+    def view(self, i: int, ignore_claims: bool = False) -> RobotView:
+        """What robot i knows now, with its reachable frontiers and their path costs."""
+        t0 = time.perf_counter()
+        occ = self.maps[i]
+        classes = occ.classes()
+        costmap = build_costmap(classes, self.frame, self.config.navigator.costmap)
+        pose = self.sim.estimated_poses()[i]
+        start = self._snap(costmap, pose[:2])
+        field_i = distance_field(costmap, start) if start is not None else np.full(classes.shape, np.inf, np.float32)
+        t1 = time.perf_counter()
+        frontiers = find_frontiers(classes, self.frame, self.config.frontier_min_size_cells,
+                                   reachable=np.isfinite(field_i), max_range_m=self.world.lidar.max_range_m)
+        if self.blacklist[i]:
+            bad = np.array(self.blacklist[i])
+            frontiers = [f for f in frontiers
+                         if np.min(np.linalg.norm(bad - np.array(f.centre_xy), axis=1)) > self.config.blacklist_radius_m]
+        cells = np.array([f.centre_cell for f in frontiers], dtype=np.int64).reshape(-1, 2)
+        path_cost = field_i[cells[:, 0], cells[:, 1]].astype(np.float64)
+        self.timing["frontiers"] += time.perf_counter() - t1
+
+        def costs_from(xy: np.ndarray) -> np.ndarray:
+            rc = self._snap(costmap, xy)
+            if rc is None:
+                return np.full(len(cells), np.inf)
+            return distance_field(costmap, rc)[cells[:, 0], cells[:, 1]].astype(np.float64)
+
+        goals = self.known_goal[i].copy()
+        goals[i] = np.nan
+        if ignore_claims:
+            goals[:] = np.nan
+        self.timing["planning"] += t1 - t0
+        return RobotView(index=i, time_s=self.sim.time_s, pose=pose, classes=classes, frame=self.frame,
+                         frontiers=frontiers, path_cost_m=path_cost, teammate_xy=self.known_xy[i].copy(),
+                         teammate_goal_xy=goals, costs_from=costs_from, max_range_m=self.world.lidar.max_range_m)
+
+    def _snap(self, costmap, xy) -> tuple[int, int] | None:
+        from mjexplore.planning import nearest_traversable
+
+        rc = self.frame.world_to_cell(float(xy[0]), float(xy[1]))
+        if not self.frame.in_bounds(*rc):
+            return None
+        if costmap.traversable[rc]:
+            return rc
+        return nearest_traversable(costmap, rc, int(np.ceil(self.config.navigator.snap_radius_m / self.frame.cell_size_m)))
+
+    def decide(self) -> list[Goal | None]:
+        """Give every robot a goal with the selector (the classic path; the RL env calls `apply_goals`)."""
+        n = self.world.n_robots
+        for attempt in range(2):
+            if self.selector.joint:
+                views = [self.view(i, ignore_claims=attempt > 0) for i in range(n)]
+                goals = self.selector.choose_team(views)
+                any_frontier = any(v.frontiers for v in views)
+                self.apply_goals(goals)
+            else:
+                goals, any_frontier = [], False
+                for i in range(n):
+                    v = self.view(i, ignore_claims=attempt > 0)
+                    any_frontier |= bool(v.frontiers)
+                    goals.append(self.selector.choose(v))
+                    self._set_goal(i, goals[-1])
+                self._after_decision()
+            # Everyone idle with frontiers left means stale claims (teammates' goals heard long ago): retry.
+            if any(g is not None for g in goals) or not any_frontier:
+                break
+        if all(g is None for g in goals) and not any_frontier and not self.done:
+            self._finish("no_frontiers")
+        return goals
+
+    def apply_goals(self, goals: list[Goal | None]) -> None:
+        """Assign a goal (or None: stay) to every robot at once."""
+        if len(goals) != self.world.n_robots:
+            raise ValueError(f"{len(goals)} goals for {self.world.n_robots} robots")
+        for i, g in enumerate(goals):
+            self._set_goal(i, g)
+        self._after_decision()
+
+    def _set_goal(self, i: int, goal: Goal | None) -> None:
+        nav = self.navigators[i]
+        self.goals[i] = goal
+        if goal is None:
+            nav.cancel()
+            self._idle_since[i] = self.sim.time_s
+        else:
+            t0 = time.perf_counter()
+            status = nav.set_goal(goal.xy, self.maps[i], self.sim.estimated_poses()[i], self.sim.time_s)
+            self.timing["planning"] += time.perf_counter() - t0
+            if status is NavStatus.UNREACHABLE:
+                self.blacklist[i].append(np.array(goal.xy))
+                self.goals[i] = None
+                nav.cancel()
+                self._idle_since[i] = self.sim.time_s
+        self._announce(i)
+
+    def _after_decision(self) -> None:
+        self.decisions += 1
+        self.needs_decision = False
+        self.step_scanned[:] = False
+        self._team_unknown_at_decision = self.team_map().unknown
+
+    # ------------------------------------------------------------------------------------------- run
+    def run_until_decision(self) -> StepReport:
+        """Drive until a decision is due or the episode ends."""
+        if self.needs_decision and not self.done:
+            raise RuntimeError("a decision is due: call decide() or apply_goals() first")
+        t_start = self.sim.time_s
+        dist_start = self.sim.distance_m.copy()
+        cfg = self.config
+        n = self.world.n_robots
+        wheels = np.zeros((n, 2))
+        triggers: list[str] = []
+        while not self.done and not triggers:
+            t0 = time.perf_counter()
+            poses = self.sim.estimated_poses()
+            now = self.sim.time_s
+            for i, nav in enumerate(self.navigators):
+                out = nav.update(poses[i], self.maps[i], now)
+                wheels[i] = out.wheels_radps
+                if out.status in (NavStatus.REACHED, NavStatus.UNREACHABLE, NavStatus.STUCK) and self.goals[i] is not None:
+                    if out.status is not NavStatus.REACHED:
+                        self.blacklist[i].append(np.array(self.goals[i].xy))
+                    triggers.append(f"r{i}:{out.status.value}")
+            if triggers:
+                self.timing["control"] += time.perf_counter() - t0
+                break
+            moving = np.array([nav.status is NavStatus.DRIVING for nav in self.navigators])
+            wheels = give_way(self.sim.true_poses(), wheels, moving, self.world.robot_params, cfg.traffic)
+            self.timing["control"] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            try:
+                sweeps = self.sim.step(wheels, cfg.control_period_s)
+            except PhysicsError as exc:
+                self.timing["physics_lidar"] += time.perf_counter() - t0
+                self._finish(f"physics_error: {exc}")
+                break
+            self.timing["physics_lidar"] += time.perf_counter() - t0
+            for sweep in sweeps:
+                self._integrate(sweep)
+            now = self.sim.time_s
+            if self.comm.due(now):
+                self._exchange()
+            if now + 1e-9 >= self._next_trail:
+                self._next_trail = now + cfg.trail_period_s
+                for i, p in enumerate(self.sim.true_poses()):
+                    self.trails[i].append((float(p[0]), float(p[1])))
+            if now + 1e-9 >= self._next_goal_check:
+                self._next_goal_check = now + cfg.goal_check_period_s
+                triggers += self._explored_goals()
+                idle = [i for i in range(n) if self.goals[i] is None and now - self._idle_since[i] >= cfg.idle_redecide_s]
+                if idle:
+                    triggers += [f"r{i}:idle" for i in idle]
+            if self._sample_curve():
+                break
+            if now >= cfg.time_limit_s:
+                self._finish("time_limit")
+        if not self.done:
+            self.needs_decision = True
+        else:
+            triggers.append("done")
+        self._triggers = triggers
+        scanned = self.step_scanned.copy()
+        union = scanned.any(axis=0)
+        new_area = float(np.count_nonzero(union & self._team_unknown_at_decision)) * self.cell_area_m2
+        return StepReport(self.sim.time_s - t_start, self.sim.distance_m - dist_start, new_area, scanned, triggers)
+
+    def _explored_goals(self) -> list[str]:
+        """Robots whose goal has no frontier cell near it on their own map any more."""
+        out = []
+        r = int(np.ceil(self.config.goal_explored_radius_m / self.frame.cell_size_m))
+        h, w = self.frame.shape
+        for i, g in enumerate(self.goals):
+            if g is None:
+                continue
+            row, col = self.frame.world_to_cell(*g.xy)
+            r0, r1, c0, c1 = max(row - r - 1, 0), min(row + r + 2, h), max(col - r - 1, 0), min(col + r + 2, w)
+            occ = self.maps[i]
+            window = np.zeros((r1 - r0, c1 - c0), dtype=np.int8)
+            lo = occ.logodds[r0:r1, c0:c1]
+            window[lo < occ.config.free_below] = 1
+            window[lo > occ.config.occupied_above] = 2
+            if not frontier_mask(window)[1:-1, 1:-1].any():
+                out.append(f"r{i}:explored")
+        return out
+
+    def _sample_curve(self, force: bool = False) -> bool:
+        """Record coverage at the curve period; end the episode at the coverage goal. True when done."""
+        now = self.sim.time_s
+        if not force and now + 1e-9 < self._next_curve:
+            return False
+        self._next_curve = now + self.config.curve_period_s
+        team = self.team_map()
+        cov = coverage(team.free, self.reachable)
+        self.curve_t.append(round(now, 3))
+        self.curve_cov.append(round(cov, 5))
+        self.curve_area.append(round(team.explored_free_area_m2(), 3))
+        for mark in COVERAGE_MARKS:
+            if self.time_to[mark] is None and cov >= mark:
+                self.time_to[mark] = round(now, 3)
+        if cov >= self.config.coverage_goal and not self.done:
+            self._finish("coverage")
+            return True
+        return False
+
+    def _finish(self, reason: str) -> None:
+        self.done = True
+        self.termination_reason = reason
+        self._sample_curve(force=True) if reason != "coverage" else None
+
+    # --------------------------------------------------------------------------------------- metrics
+    def overlap(self) -> dict[str, float]:
+        """Redundant scanning over the episode, by the two usual definitions.
+
+        ``sum_minus_one``: sum over robots of the area each scanned, over the area scanned by anyone, minus
+        one (0 = no cell seen twice; n - 1 = every robot saw everything). ``multi_seen``: fraction of the
+        scanned area that more than one robot scanned.
+        """
+        bits = self.seen_bits
+        counts = np.unpackbits(bits[..., None], axis=-1).sum(axis=-1)
+        union = np.count_nonzero(counts)
+        if union == 0:
+            return {"sum_minus_one": 0.0, "multi_seen": 0.0}
+        return {"sum_minus_one": round(float(counts.sum()) / union - 1.0, 5),
+                "multi_seen": round(float(np.count_nonzero(counts >= 2)) / union, 5)}
+
+    def metrics(self) -> dict:
+        wall = time.perf_counter() - self._wall0
+        sim_t = self.sim.time_s
+        completed = self.termination_reason in ("coverage", "no_frontiers")
+        return {
+            "map": self.world.grid.name,
+            "robots": self.world.n_robots,
+            "planner": self.selector.name,
+            "seed": self.seed,
+            "completed": completed,
+            "termination_reason": self.termination_reason or "running",
+            "coverage": self.curve_cov[-1] if self.curve_cov else 0.0,
+            "sim_time_s": round(sim_t, 3),
+            "time_to_coverage_s": {str(m): t for m, t in self.time_to.items()},
+            "distance_m": [round(float(d), 3) for d in self.sim.distance_m],
+            "overlap": self.overlap(),
+            "decisions": self.decisions,
+            "collisions": int(self.sim.collisions.sum()),
+            "collisions_per_robot": self.sim.collisions.tolist(),
+            "comm_messages": self.comm.messages,
+            "comm_bytes": self.comm.bytes,
+            "comm_attempts": self.comm.attempts,
+            "comm_failures": self.comm.failures,
+            "wall_time_s": round(wall, 3),
+            "real_time_factor": round(sim_t / wall, 2) if wall > 0 else None,
+            "time_split_s": {k: round(v, 4) for k, v in self.timing.items()},
+            "free_area_m2": round(self.reachable_cells * self.cell_area_m2, 3),
+            "explored_m2": self.curve_area[-1] if self.curve_area else 0.0,
+            "curve": {"t_s": self.curve_t, "coverage": self.curve_cov, "explored_m2": self.curve_area},
+            "config": _config_dict(self.config),
+        }
+
+
+def _config_dict(config: ExploreConfig) -> dict:
+    return asdict(config)
+
+
+def explore(exp: Exploration, on_step=None) -> dict:
+    """Run an episode to its end with the exploration's own selector; return its metrics."""
+    while not exp.done:
+        if exp.needs_decision:
+            exp.decide()
+            if exp.done:
+                break
+        report = exp.run_until_decision()
+        if on_step is not None:
+            on_step(exp, report)
+    return exp.metrics()

@@ -1,0 +1,44 @@
+"""Goal selectors: one protocol (`GoalSelector`) for classic and learned planners, looked up by name."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from mjexplore.errors import MjexploreError
+from mjexplore.selectors.base import Goal, GoalSelector, RobotView
+from mjexplore.selectors.infogain import InformationGain
+from mjexplore.selectors.minpos import MinPos
+from mjexplore.selectors.nearest import NearestFrontier
+from mjexplore.selectors.random_frontier import RandomFrontier
+
+_REGISTRY: dict[str, Callable[..., GoalSelector]] = {
+    "nearest": NearestFrontier,
+    "infogain": InformationGain,
+    "minpos": MinPos,
+    "random": RandomFrontier,
+}
+
+
+def register(name: str, factory: Callable[..., GoalSelector]) -> None:
+    """Make a selector available by name (learned planners register themselves this way)."""
+    _REGISTRY[name] = factory
+
+
+def planner_names() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def make_selector(name: str, **kwargs) -> GoalSelector:
+    """The selector called ``name``.
+
+    Raises:
+        MjexploreError: unknown name, listing the valid ones.
+    """
+    try:
+        factory = _REGISTRY[name]
+    except KeyError:
+        raise MjexploreError(f"unknown planner {name!r}; valid planners: {', '.join(planner_names())}") from None
+    return factory(**kwargs)
+
+
+__all__ = ["Goal", "GoalSelector", "RobotView", "make_selector", "planner_names", "register"]

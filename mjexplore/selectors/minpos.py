@@ -1,0 +1,31 @@
+"""MinPos (Bautin, Simonin & Charpillet, 2012): go where you are the closest robot, or nearly so.
+
+For robot i and frontier f, the rank is the number of teammates closer to f than i (path costs on i's
+own map, from the teammates' last known positions). The robot takes the frontier of lowest rank, ties
+broken by its own path cost. It spreads the team without negotiation and needs only positions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjexplore.selectors.base import Goal, GoalSelector, RobotView, goal_at
+
+
+class MinPos(GoalSelector):
+    name = "minpos"
+
+    def choose(self, view: RobotView) -> Goal | None:
+        open_ = self.open_frontiers(view)
+        if open_.size == 0:
+            return None
+        mine = view.path_cost_m[open_]
+        rank = np.zeros(open_.size, dtype=np.int64)
+        for j in view.others():
+            xy = view.teammate_xy[j]
+            if not np.isfinite(xy).all():
+                continue
+            theirs = view.costs_from(xy)[open_]
+            rank += theirs < mine
+        best = np.lexsort((mine, rank))[0]
+        return goal_at(view, int(open_[best]))

@@ -1,0 +1,63 @@
+"""Right of way between teammates: a short-range rule that keeps robots from pushing each other.
+
+Teammates are invisible to the maps (the scan plane passes above them, so maps stay free of moving
+obstacles), so path planning ignores them. Like a bumper ring or a short-range proximity sensor would,
+each robot notices teammates within ``sense_m``: a robot with a teammate close ahead waits when the
+teammate has priority (lower index, or not moving), and backs off when they are nose to nose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjexplore.robot import RobotParams
+
+
+@dataclass(frozen=True)
+class TrafficConfig:
+    sense_m: float = 1.0
+    """Gap between two robots' bodies below which the rule acts."""
+    ahead_rad: float = 1.2
+    """A teammate within this angle of the heading counts as ahead."""
+    back_off_mps: float = 0.15
+    """Reverse speed of the robot that gives way nose to nose."""
+
+
+def give_way(poses: np.ndarray, wheels: np.ndarray, moving: np.ndarray, robot: RobotParams,
+             config: TrafficConfig = TrafficConfig()) -> np.ndarray:
+    """Wheel commands with the right-of-way rule applied.
+
+    Args:
+        poses: (N, 3) true (x, y, yaw) — what a proximity sensor measures at this range.
+        wheels: (N, 2) wheel commands from the navigators.
+        moving: (N,) bool, robots that are pursuing a goal.
+
+    Returns:
+        (N, 2) float64 adjusted wheel commands.
+    """
+    out = np.array(wheels, dtype=np.float64, copy=True)
+    n = len(poses)
+    if n < 2:
+        return out
+    xy = poses[:, :2]
+    delta = xy[None, :, :] - xy[:, None, :]  # [i, j] = j - i
+    gap = np.linalg.norm(delta, axis=-1) - 2 * robot.body_radius_m
+    bearing = np.arctan2(delta[..., 1], delta[..., 0]) - poses[:, 2:3]
+    bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
+    ahead = (np.abs(bearing) < config.ahead_rad) & (gap < config.sense_m)
+    np.fill_diagonal(ahead, False)
+    for i in range(n):
+        if not moving[i]:
+            continue
+        for j in np.flatnonzero(ahead[i]):
+            has_priority = (j < i) or not moving[j]
+            if ahead[j, i] and not has_priority:
+                continue  # nose to nose and i has priority: j backs off, i goes on
+            if ahead[j, i] and gap[i, j] < 0.5 * config.sense_m:
+                out[i] = robot.wheel_speeds(-config.back_off_mps, 0.0)
+            elif has_priority:
+                out[i] = 0.0
+            break
+    return out
