@@ -124,6 +124,79 @@ def cmd_goto(ns: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_explore(ns: argparse.Namespace) -> int:
+    import dataclasses
+
+    from mjexplore.comm import CommConfig
+    from mjexplore.explore import Exploration, ExploreConfig, explore
+    from mjexplore.fileio import atomic_write_json
+    from mjexplore.selectors import make_selector
+
+    selector = make_selector(ns.planner)  # an unknown name fails before the world is built
+    if not ns.time_limit > 0:
+        raise MjexploreError(f"--time-limit must be positive, got {ns.time_limit}")
+    if ns.video is not None and ns.video.suffix.lower() != ".mp4":
+        raise MjexploreError(f"--video must name an .mp4 file, got {ns.video}")
+    world = _build_world(ns)
+    try:
+        comm = dataclass_from_args(ns, CommConfig, "comm", success_prob=ns.comm_success, full=ns.full_comm)
+        config = dataclass_from_args(ns, ExploreConfig, "explore", time_limit_s=ns.time_limit, comm=comm,
+                                     sim=_sim_config(ns))
+    except ValueError as exc:
+        raise MjexploreError(str(exc)) from None
+    out = Path(ns.out)
+    out.mkdir(parents=True, exist_ok=True)
+    exp = Exploration(world, selector, config, seed=ns.seed)
+    recorder = None
+    if ns.video is not None:
+        from mjexplore.recorder import ExplorationRecorder
+
+        recorder = ExplorationRecorder(exp, ns.video, frame_period_s=ns.frame_period, size_px=ns.frame_size)
+        exp.tick_hooks.append(recorder)
+    bar = _progress(exp, config.time_limit_s)
+    try:
+        metrics = explore(exp)
+    except BaseException:
+        if recorder is not None:
+            recorder.discard()
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    if recorder is not None:
+        recorder.close(png_path=out / "final.png")
+        metrics["video"] = str(ns.video)
+        metrics["picture"] = str(out / "final.png")
+    metrics["world"] = world.summary()
+    metrics["config"]["world"] = dataclasses.asdict(world.config)
+    metrics["config"]["robot"] = dataclasses.asdict(world.robot_params)
+    metrics["config"]["lidar"] = dataclasses.asdict(world.lidar)
+    atomic_write_json(out / "metrics.json", metrics)
+    keys = ("completed", "termination_reason", "coverage", "sim_time_s", "decisions", "collisions",
+            "real_time_factor")
+    print(json.dumps({k: metrics[k] for k in keys} | {"metrics": str(out / "metrics.json")}))
+    return 0
+
+
+def _progress(exp, total_s: float):
+    """A tqdm bar over simulated time on a terminal (tqdm stays silent when stderr is not one)."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(total_s), unit="sim s", desc=f"exploring {exp.world.grid.name}", disable=None,
+               mininterval=0.5, leave=False)
+    state = {"shown": 0}
+
+    def hook(e) -> None:
+        now = int(e.sim.time_s)
+        if now > state["shown"]:
+            bar.update(now - state["shown"])
+            state["shown"] = now
+            bar.set_postfix(coverage=f"{100 * (e.curve_cov[-1] if e.curve_cov else 0):.1f}%", refresh=False)
+
+    exp.tick_hooks.append(hook)
+    return bar
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mjexplore", description=__doc__.splitlines()[0] if __doc__ else None)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -153,6 +226,31 @@ def build_parser() -> argparse.ArgumentParser:
     add_dataclass_args(p, LidarConfig, "lidar")
     _add_noise_args(p)
     p.set_defaults(func=cmd_goto)
+
+    p = sub.add_parser("explore", help="a team explores a map; writes DIR/metrics.json (and a video with --video)")
+    _add_world_args(p)
+    _add_noise_args(p)
+    from mjexplore.comm import CommConfig
+    from mjexplore.explore import ExploreConfig
+    from mjexplore.selectors import planner_names
+
+    p.add_argument("--planner", default="nearest", help=f"goal selector: {', '.join(planner_names())}")
+    p.add_argument("--comm-success", type=float, default=0.8, metavar="P", help="link attempt success rate")
+    p.add_argument("--full-comm", action="store_true", help="every pair always linked (centralized case)")
+    p.add_argument("--time-limit", type=float, default=900.0, metavar="S", help="simulated seconds at most")
+    p.add_argument("--out", required=True, help="output folder (metrics.json, final.png)")
+    p.add_argument("--video", type=Path, default=None, metavar="FILE.mp4", help="write an H.264 video here")
+    p.add_argument("--frame-period", type=float, default=0.5, metavar="S", help="simulated seconds per video frame")
+    p.add_argument("--frame-size", type=int, default=512, metavar="PX", help="side of each video half")
+    add_dataclass_args(p, CommConfig, "comm", exclude=("success_prob", "full"))
+    add_dataclass_args(p, ExploreConfig, "explore", exclude=("time_limit_s",))
+    p.set_defaults(func=cmd_explore)
+
+    from mjexplore import sweep
+
+    p = sub.add_parser("benchmark", help="sweep maps x planners x team sizes x comm rates x seeds in parallel")
+    sweep.add_arguments(p)
+    p.set_defaults(func=sweep.cmd_benchmark)
 
     bench = sub.add_parser("bench", help="benchmarks (print JSON)")
     bsub = bench.add_subparsers(dest="bench", required=True, metavar="WHAT")

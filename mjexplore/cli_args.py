@@ -60,11 +60,17 @@ def _parse_bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true/false, got {text!r}")
 
 
-def add_dataclass_args(parser: argparse.ArgumentParser, cls: type, prefix: str = "", title: str | None = None) -> None:
-    """Add one flag per scalar field of ``cls`` (default None: keep the dataclass default)."""
+def add_dataclass_args(parser: argparse.ArgumentParser, cls: type, prefix: str = "", title: str | None = None,
+                       exclude: tuple[str, ...] = ()) -> None:
+    """Add one flag per scalar field of ``cls`` (default None: keep the dataclass default).
+
+    ``exclude`` names fields that the command exposes under a contract name of its own.
+    """
     group = parser.add_argument_group(title or f"{cls.__name__} options")
     docs = _field_docs(cls)
     for f, tp in _scalar_fields(cls):
+        if f.name in exclude:
+            continue
         default = f.default if f.default is not dataclasses.MISSING else None
         group.add_argument(
             _flag(prefix, f.name), dest=_dest(prefix, f.name), type=_parse_bool if tp is bool else tp,

@@ -133,6 +133,7 @@ class Exploration:
         self._next_curve = 0.0
         self._next_trail = 0.0
         self._idle_since = np.zeros(n)
+        self.tick_hooks: list = getattr(self, "tick_hooks", [])
         self._integrate(self.sim.scans)
         self._exchange()
         self._sample_curve(force=True)
@@ -341,6 +342,8 @@ class Exploration:
                 idle = [i for i in range(n) if self.goals[i] is None and now - self._idle_since[i] >= cfg.idle_redecide_s]
                 if idle:
                     triggers += [f"r{i}:idle" for i in idle]
+            for hook in self.tick_hooks:
+                hook(self)
             if self._sample_curve():
                 break
             if now >= cfg.time_limit_s:
@@ -383,7 +386,7 @@ class Exploration:
         team = self.team_map()
         cov = coverage(team.free, self.reachable)
         self.curve_t.append(round(now, 3))
-        self.curve_cov.append(round(cov, 5))
+        self.curve_cov.append(round(float(cov), 5))
         self.curve_area.append(round(team.explored_free_area_m2(), 3))
         for mark in COVERAGE_MARKS:
             if self.time_to[mark] is None and cov >= mark:
@@ -400,19 +403,7 @@ class Exploration:
 
     # --------------------------------------------------------------------------------------- metrics
     def overlap(self) -> dict[str, float]:
-        """Redundant scanning over the episode, by the two usual definitions.
-
-        ``sum_minus_one``: sum over robots of the area each scanned, over the area scanned by anyone, minus
-        one (0 = no cell seen twice; n - 1 = every robot saw everything). ``multi_seen``: fraction of the
-        scanned area that more than one robot scanned.
-        """
-        bits = self.seen_bits
-        counts = np.unpackbits(bits[..., None], axis=-1).sum(axis=-1)
-        union = np.count_nonzero(counts)
-        if union == 0:
-            return {"sum_minus_one": 0.0, "multi_seen": 0.0}
-        return {"sum_minus_one": round(float(counts.sum()) / union - 1.0, 5),
-                "multi_seen": round(float(np.count_nonzero(counts >= 2)) / union, 5)}
+        return overlap_metrics(self.seen_bits)
 
     def metrics(self) -> dict:
         wall = time.perf_counter() - self._wall0
@@ -447,6 +438,25 @@ class Exploration:
         }
 
 
+def overlap_metrics(seen_bits: np.ndarray) -> dict[str, float]:
+    """Redundant scanning over an episode, by the two usual definitions.
+
+    Args:
+        seen_bits: (H, W) uint8, bit i set where robot i's own LiDAR observed the cell.
+
+    Returns:
+        ``sum_minus_one``: the sum over robots of the area each scanned, over the area scanned by anyone,
+        minus one (0: no cell seen twice; n - 1: every robot saw everything). ``multi_seen``: the fraction
+        of the scanned area that more than one robot scanned.
+    """
+    counts = np.unpackbits(np.asarray(seen_bits, dtype=np.uint8)[..., None], axis=-1).sum(axis=-1)
+    union = np.count_nonzero(counts)
+    if union == 0:
+        return {"sum_minus_one": 0.0, "multi_seen": 0.0}
+    return {"sum_minus_one": round(float(counts.sum()) / union - 1.0, 5),
+            "multi_seen": round(float(np.count_nonzero(counts >= 2)) / union, 5)}
+
+
 def _config_dict(config: ExploreConfig) -> dict:
     return asdict(config)
 
@@ -462,3 +472,15 @@ def explore(exp: Exploration, on_step=None) -> dict:
         if on_step is not None:
             on_step(exp, report)
     return exp.metrics()
+
+
+def run_episode(spec) -> dict:
+    """One sweep run: ``spec`` has ``map, planner, robots, comm_success, seed, time_limit_s`` (a `RunSpec`)."""
+    from mjexplore.maps.catalog import resolve_map
+    from mjexplore.selectors import make_selector
+    from mjexplore.world import build_world
+
+    world = build_world(resolve_map(spec.map), spec.robots, seed=spec.seed)
+    config = ExploreConfig(time_limit_s=spec.time_limit_s, comm=CommConfig(success_prob=spec.comm_success))
+    exp = Exploration(world, make_selector(spec.planner), config, seed=spec.seed)
+    return explore(exp)
