@@ -3,11 +3,12 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-MAP    ?= room-64-64-8
-ROBOTS ?= 3
-OUT    ?= out/demo
+MAP     ?= room-32-32-4
+ROBOTS  ?= 3
+PLANNER ?= minpos
+OUT     ?= out/explore
 
-.PHONY: setup demo test bench clean
+.PHONY: setup explore demo test bench clean
 
 setup: $(STAMP)
 
@@ -24,8 +25,13 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[test,plots]'
 	@touch $(STAMP)
 
+# The main job: a team explores a bundled map; writes $(OUT)/metrics.json, exploration.mp4 and final.png.
+explore: $(STAMP)
+	$(VENV)/bin/mjexplore explore $(MAP) --robots $(ROBOTS) --planner $(PLANNER) --comm-success 0.8 --seed 0 \
+	  --out $(OUT) --video $(OUT)/exploration.mp4
+
 demo: $(STAMP)
-	$(VENV)/bin/mjexplore demo $(MAP) --robots $(ROBOTS) --seconds 30 --seed 0 --out $(OUT)
+	$(VENV)/bin/mjexplore demo $(MAP) --robots $(ROBOTS) --seconds 30 --seed 0 --out out/demo
 
 test: $(STAMP)
 	$(PY) -m pytest -q

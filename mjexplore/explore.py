@@ -18,6 +18,7 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass, field
 
+import cv2
 import numpy as np
 
 from mjexplore.comm import CommConfig, CommModel, CommRound
@@ -25,13 +26,15 @@ from mjexplore.errors import PhysicsError
 from mjexplore.frontiers import find_frontiers, frontier_mask
 from mjexplore.mapping import OccupancyConfig, OccupancyMap, coverage, merge, reachable_free_truth
 from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
-from mjexplore.planning import build_costmap, distance_field
+from mjexplore.planning import Costmap, build_costmap, coarsen, nearest_traversable, path_costs_to
 from mjexplore.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.simulation import SimConfig, Simulation
 from mjexplore.traffic import TrafficConfig, give_way
 from mjexplore.world import World
 
 COVERAGE_MARKS = (0.8, 0.9, 0.95, 0.99)
+COARSE_FACTOR = 2
+"""Teammates' path costs (MinPos) are searched on a map this many times coarser."""
 POSE_BYTES = 3 * 8
 GOAL_BYTES = 2 * 8
 
@@ -152,8 +155,8 @@ class Exploration:
         t0 = time.perf_counter()
         for i, scan in enumerate(scans):
             mask = self.maps[i].update(scan)
-            self.step_scanned[i] |= mask
-            self.seen_bits[mask] |= np.uint8(1 << i)
+            np.logical_or(self.step_scanned[i], mask, out=self.step_scanned[i])
+            np.bitwise_or(self.seen_bits, mask.view(np.uint8) << np.uint8(i), out=self.seen_bits)
         self.timing["mapping"] += time.perf_counter() - t0
 
     def _exchange(self) -> CommRound:
@@ -199,42 +202,48 @@ class Exploration:
         costmap = build_costmap(classes, self.frame, self.config.navigator.costmap)
         pose = self.sim.estimated_poses()[i]
         start = self._snap(costmap, pose[:2])
-        field_i = distance_field(costmap, start) if start is not None else np.full(classes.shape, np.inf, np.float32)
+        reachable = reachable_from(costmap, start)
         t1 = time.perf_counter()
         frontiers = find_frontiers(classes, self.frame, self.config.frontier_min_size_cells,
-                                   reachable=np.isfinite(field_i), max_range_m=self.world.lidar.max_range_m)
+                                   reachable=reachable, max_range_m=self.world.lidar.max_range_m)
         if self.blacklist[i]:
             bad = np.array(self.blacklist[i])
             frontiers = [f for f in frontiers
                          if np.min(np.linalg.norm(bad - np.array(f.centre_xy), axis=1)) > self.config.blacklist_radius_m]
         cells = np.array([f.centre_cell for f in frontiers], dtype=np.int64).reshape(-1, 2)
-        path_cost = field_i[cells[:, 0], cells[:, 1]].astype(np.float64)
         self.timing["frontiers"] += time.perf_counter() - t1
+        t2 = time.perf_counter()
+        path_cost = path_costs_to(costmap, start, cells) if start is not None else np.full(len(cells), np.inf)
 
-        def costs_from(xy: np.ndarray) -> np.ndarray:
-            rc = self._snap(costmap, xy)
+        coarse = None
+
+        def costs_from(xy: np.ndarray, max_cost_m: float = np.inf) -> np.ndarray:
+            # Approximate (0.5 m cells, 4x fewer nodes): selectors call this for every teammate.
+            nonlocal coarse
+            if coarse is None:
+                coarse = coarsen(costmap, COARSE_FACTOR)
+            rc = self._snap(coarse, xy)
             if rc is None:
                 return np.full(len(cells), np.inf)
-            return distance_field(costmap, rc)[cells[:, 0], cells[:, 1]].astype(np.float64)
+            return path_costs_to(coarse, rc, cells // COARSE_FACTOR, max_cost_m)
 
         goals = self.known_goal[i].copy()
         goals[i] = np.nan
         if ignore_claims:
             goals[:] = np.nan
-        self.timing["planning"] += t1 - t0
+        self.timing["planning"] += (t1 - t0) + (time.perf_counter() - t2)
         return RobotView(index=i, time_s=self.sim.time_s, pose=pose, classes=classes, frame=self.frame,
                          frontiers=frontiers, path_cost_m=path_cost, teammate_xy=self.known_xy[i].copy(),
                          teammate_goal_xy=goals, costs_from=costs_from, max_range_m=self.world.lidar.max_range_m)
 
-    def _snap(self, costmap, xy) -> tuple[int, int] | None:
-        from mjexplore.planning import nearest_traversable
-
-        rc = self.frame.world_to_cell(float(xy[0]), float(xy[1]))
-        if not self.frame.in_bounds(*rc):
+    def _snap(self, costmap: Costmap, xy) -> tuple[int, int] | None:
+        frame = costmap.frame
+        rc = frame.world_to_cell(float(xy[0]), float(xy[1]))
+        if not frame.in_bounds(*rc):
             return None
         if costmap.traversable[rc]:
             return rc
-        return nearest_traversable(costmap, rc, int(np.ceil(self.config.navigator.snap_radius_m / self.frame.cell_size_m)))
+        return nearest_traversable(costmap, rc, int(np.ceil(self.config.navigator.snap_radius_m / frame.cell_size_m)))
 
     def decide(self) -> list[Goal | None]:
         """Give every robot a goal with the selector (the classic path; the RL env calls `apply_goals`)."""
@@ -436,6 +445,17 @@ class Exploration:
             "curve": {"t_s": self.curve_t, "coverage": self.curve_cov, "explored_m2": self.curve_area},
             "config": _config_dict(self.config),
         }
+
+
+def reachable_from(costmap: Costmap, start_rc: tuple[int, int] | None) -> np.ndarray:
+    """(H, W) bool: traversable cells 4-connected to ``start_rc`` (all False without a start).
+
+    4-connectivity never joins cells that only A*'s forbidden corner cuts would connect.
+    """
+    if start_rc is None:
+        return np.zeros(costmap.shape, dtype=bool)
+    _, labels = cv2.connectedComponents(costmap.traversable.astype(np.uint8), connectivity=4)
+    return labels == labels[start_rc]
 
 
 def overlap_metrics(seen_bits: np.ndarray) -> dict[str, float]:

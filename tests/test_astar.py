@@ -236,3 +236,22 @@ def test_distance_field_matches_astar_costs(seed):
     assert np.isinf(field[~cm.traversable]).all()
     capped = distance_field(cm, start, max_cost_m=1.0)
     assert np.all(np.isinf(capped) | (capped <= 1.0 + 1e-6))
+
+
+def test_path_costs_to_agrees_with_the_full_field():
+    from mjexplore.planning import distance_field, path_costs_to
+
+    rng = np.random.default_rng(7)
+    classes = np.where(rng.random((40, 40)) < 0.2, OCCUPIED, FREE).astype(np.int8)
+    frame = GridMap(np.zeros(classes.shape, bool), 0.25)
+    cm = build_costmap(classes, frame, CostmapConfig(robot_radius_m=0.0, inflation_margin_m=0.0))
+    free = np.argwhere(cm.traversable)
+    start = tuple(free[0])
+    targets = np.concatenate([free[rng.choice(len(free), 12, replace=False)], [[-1, 3]]])
+    field = distance_field(cm, start)
+    got = path_costs_to(cm, start, targets)
+    assert np.isinf(got[-1])  # outside the map
+    assert np.allclose(got[:-1], field[targets[:-1, 0], targets[:-1, 1]], equal_nan=False)
+    capped = path_costs_to(cm, start, targets[:-1], max_cost_m=2.0)
+    expect = np.where(field[targets[:-1, 0], targets[:-1, 1]] <= 2.0, field[targets[:-1, 0], targets[:-1, 1]], np.inf)
+    assert np.allclose(capped, expect)

@@ -7,6 +7,7 @@ a `GridMap` of its own shape as ``frame`` and every conversion goes through it.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -276,10 +277,17 @@ def world_to_fractional_cell(frame: GridMap, xy: np.ndarray) -> np.ndarray:
     Returns:
         (N, 2) float64.
     """
+    p00, inverse = _world_to_cell_affine(frame.cell_size_m, frame.origin_xy_m, frame.height, frame.width)
+    return (np.asarray(xy, dtype=np.float64) - p00) @ inverse.T + 0.5
+
+
+@functools.lru_cache(maxsize=64)
+def _world_to_cell_affine(cell_size_m: float, origin_xy_m: tuple[float, float], height: int, width: int):
+    """(p00, inverse basis) of the frame's affine world -> cell map, read off ``GridMap.cell_to_world`` once."""
+    frame = GridMap(np.zeros((height, width), dtype=bool), cell_size_m, origin_xy_m)
     p00 = np.array(frame.cell_to_world(0, 0))
     basis = np.stack([np.array(frame.cell_to_world(1, 0)) - p00, np.array(frame.cell_to_world(0, 1)) - p00], axis=1)
-    rc = np.linalg.solve(basis, (np.asarray(xy, dtype=np.float64) - p00).T).T
-    return rc + 0.5
+    return p00, np.linalg.inv(basis)
 
 
 @njit(cache=True)

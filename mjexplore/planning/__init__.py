@@ -1,7 +1,14 @@
 """Path planning: inflated costmaps and A* on them."""
 
-from mjexplore.planning.astar import Path, astar, distance_field, nearest_traversable, segment_is_traversable
-from mjexplore.planning.costmap import Costmap, CostmapConfig, build_costmap
+from mjexplore.planning.astar import (
+    Path,
+    astar,
+    distance_field,
+    nearest_traversable,
+    path_costs_to,
+    segment_is_traversable,
+)
+from mjexplore.planning.costmap import Costmap, CostmapConfig, build_costmap, coarsen
 
 __all__ = [
     "Costmap",
@@ -10,6 +17,8 @@ __all__ = [
     "astar",
     "distance_field",
     "build_costmap",
+    "coarsen",
     "nearest_traversable",
+    "path_costs_to",
     "segment_is_traversable",
 ]

@@ -326,13 +326,50 @@ def distance_field(costmap: Costmap, start_rc: tuple[int, int], max_cost_m: floa
         return np.full(costmap.shape, np.inf, dtype=np.float32)
     res = costmap.frame.cell_size_m
     cost = np.ascontiguousarray(costmap.cost, dtype=np.float32)
-    g = _dijkstra(cost, r, c, max_cost_m / res if np.isfinite(max_cost_m) else np.inf)
+    g = _dijkstra(cost, r, c, max_cost_m / res if np.isfinite(max_cost_m) else np.inf, np.zeros(0, dtype=np.int64))
     return (g * res).astype(np.float32).reshape(costmap.shape)
 
 
+def path_costs_to(costmap: Costmap, start_rc: tuple[int, int], targets_rc: np.ndarray,
+                  max_cost_m: float = np.inf) -> np.ndarray:
+    """Path cost in metres from ``start_rc`` to each target cell, inf where unreachable.
+
+    The same search as `distance_field`, stopped as soon as every target is settled: goal selectors need
+    costs to a handful of frontier centres, usually far fewer cells than the whole map.
+
+    Args:
+        targets_rc: (K, 2) int (row, col).
+        max_cost_m: stop searching beyond this cost; targets farther away come back inf.
+
+    Returns:
+        (K,) float64.
+    """
+    targets = np.asarray(targets_rc, dtype=np.int64).reshape(-1, 2)
+    height, width = costmap.shape
+    r, c = int(start_rc[0]), int(start_rc[1])
+    out = np.full(len(targets), np.inf)
+    if len(targets) == 0 or not (0 <= r < height and 0 <= c < width) or not costmap.traversable[r, c]:
+        return out
+    inside = (targets[:, 0] >= 0) & (targets[:, 0] < height) & (targets[:, 1] >= 0) & (targets[:, 1] < width)
+    flat = np.where(inside, targets[:, 0] * width + targets[:, 1], -1)
+    reachable = inside.copy()
+    reachable[inside] = costmap.traversable[targets[inside, 0], targets[inside, 1]]
+    cost = np.ascontiguousarray(costmap.cost, dtype=np.float32)
+    res = costmap.frame.cell_size_m
+    g = _dijkstra(cost, r, c, max_cost_m / res if np.isfinite(max_cost_m) else np.inf, flat[reachable])
+    out[reachable] = g[flat[reachable]] * res
+    return out
+
+
 @njit(cache=True)
-def _dijkstra(cost, sr, sc, max_g):  # pragma: no cover - compiled
+def _dijkstra(cost, sr, sc, max_g, targets):  # pragma: no cover - compiled
+    """Dijkstra from (sr, sc); stops beyond ``max_g`` or once every flat index in ``targets`` is settled
+    (an empty ``targets`` means: search everything)."""
     height, width = cost.shape
+    is_target = np.zeros(height * width, dtype=np.bool_)
+    for t in targets:
+        is_target[t] = True
+    remaining = len(targets)
     inf = np.inf
     g = np.full(height * width, inf)
     closed = np.zeros(height * width, dtype=np.bool_)
@@ -350,6 +387,11 @@ def _dijkstra(cost, sr, sc, max_g):  # pragma: no cover - compiled
         g_node = g[node]
         if g_node > max_g:
             break
+        if is_target[node]:
+            is_target[node] = False
+            remaining -= 1
+            if remaining == 0:
+                break
         r = node // width
         c = node % width
         for k in range(8):

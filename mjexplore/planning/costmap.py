@@ -107,3 +107,26 @@ def build_costmap(classes: np.ndarray, frame: GridMap, config: CostmapConfig | N
         cost = np.zeros(classes.shape, dtype=np.float32)
     cost[lethal] = np.inf
     return Costmap(traversable=~lethal, cost=cost, frame=frame)
+
+
+def coarsen(costmap: Costmap, factor: int) -> Costmap:
+    """A ``factor`` times coarser costmap for fast approximate path costs (goal selection, not driving).
+
+    A coarse cell is traversable when any of its fine cells is, at the cheapest of their costs: narrow
+    doors stay open, and walls (lethal bands wider than ``factor`` fine cells) stay closed.
+
+    Raises:
+        ValueError: the map's sides are not multiples of ``factor``.
+    """
+    h, w = costmap.shape
+    if factor < 1 or h % factor or w % factor:
+        raise ValueError(f"cannot coarsen a {h}x{w} costmap by {factor}")
+    if factor == 1:
+        return costmap
+    cost = costmap.cost.reshape(h // factor, factor, w // factor, factor).min(axis=(1, 3)).astype(np.float32)
+    traversable = np.isfinite(cost)
+    frame = GridMap(np.zeros(traversable.shape, dtype=bool), costmap.frame.cell_size_m * factor,
+                    costmap.frame.origin_xy_m, costmap.frame.name)
+    traversable.setflags(write=False)
+    cost.setflags(write=False)
+    return Costmap(traversable=traversable, cost=cost, frame=frame)

@@ -34,7 +34,8 @@ class RobotView:
         path_cost_m: (F,) float64 path cost from the robot to each frontier centre.
         teammate_xy: (N, 2) float64 last known positions (its own row is exact; NaN if never heard from).
         teammate_goal_xy: (N, 2) float64 last known goals (NaN where none is known; its own row is NaN).
-        costs_from: path cost (F,) from any world point to each frontier centre on this robot's map (MinPos).
+        costs_from: ``costs_from(xy, max_cost_m=inf)`` -> (F,) path costs from any world point to each frontier
+            centre on this robot's map, inf beyond ``max_cost_m`` (MinPos ranks teammates with it).
         max_range_m: LiDAR range.
     """
 
@@ -47,7 +48,7 @@ class RobotView:
     path_cost_m: np.ndarray
     teammate_xy: np.ndarray
     teammate_goal_xy: np.ndarray
-    costs_from: Callable[[np.ndarray], np.ndarray]
+    costs_from: Callable[..., np.ndarray]
     max_range_m: float
 
     @property

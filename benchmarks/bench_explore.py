@@ -1,0 +1,55 @@
+"""Exploration throughput on room-64-64-8 with 4 robots (360 beams, 10 Hz, mapping, planning; no rendering).
+
+Run: ``python benchmarks/bench_explore.py [--planners ...] [--seeds K]``. Prints one JSON line per run with the
+real-time factor and the wall-time split per stage (physics + LiDAR, mapping, comm, frontiers, planning,
+control), and writes ``benchmarks/results/explore.json``. Single process: the figures are per core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+from pathlib import Path
+
+import mjexplore  # noqa: F401
+from mjexplore.explore import Exploration, ExploreConfig, explore
+from mjexplore.fileio import atomic_write_json
+from mjexplore.maps.catalog import resolve_map
+from mjexplore.selectors import make_selector
+from mjexplore.world import build_world
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--map", default="room-64-64-8")
+    ap.add_argument("--robots", type=int, default=4)
+    ap.add_argument("--planners", nargs="+", default=["nearest", "infogain", "minpos"])
+    ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--time-limit", type=float, default=900.0)
+    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "explore.json")
+    args = ap.parse_args(argv)
+    rows = []
+    for planner in args.planners:
+        for seed in range(args.seeds):
+            world = build_world(resolve_map(args.map), args.robots, seed=seed)
+            exp = Exploration(world, make_selector(planner), ExploreConfig(time_limit_s=args.time_limit), seed=seed)
+            m = explore(exp)
+            split = m["time_split_s"]
+            wall = m["wall_time_s"]
+            row = {
+                "map": args.map, "robots": args.robots, "planner": planner, "seed": seed,
+                "termination_reason": m["termination_reason"], "coverage": m["coverage"],
+                "sim_time_s": m["sim_time_s"], "wall_time_s": wall, "real_time_factor": m["real_time_factor"],
+                "time_split_s": split | {"other": round(wall - sum(split.values()), 4)},
+                "time_split_share": {k: round(v / wall, 3) for k, v in split.items()},
+            }
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    atomic_write_json(args.out, {"machine": platform.processor() or platform.machine(), "results": rows})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
