@@ -29,7 +29,9 @@ class ControllerConfig:
     stuck_time_s: float = 6.0
     """No progress for this long means stuck."""
     stuck_progress_m: float = 0.3
-    """Progress smaller than this (towards the goal or along the path) is no progress."""
+    """Moving less than this from where the robot last made progress is no progress. Measured as
+    displacement, not path length left, so replanning (which changes the path) does not hide a robot
+    that is pinned or oscillating."""
 
     def __post_init__(self) -> None:
         for name in ("lookahead_m", "goal_tolerance_m", "cruise_speed_mps", "heading_gain", "turn_in_place_rad",
@@ -67,7 +69,7 @@ class WaypointController:
         self.config = config
         self._path = np.zeros((0, 2))
         self._seg = 0
-        self._best_remaining = np.inf
+        self._anchor_xy: np.ndarray | None = None
         self._progress_time = 0.0
 
     @property
@@ -78,15 +80,19 @@ class WaypointController:
     def goal_xy(self) -> np.ndarray | None:
         return self._path[-1] if len(self._path) else None
 
-    def set_path(self, waypoints_xy: np.ndarray, now_s: float) -> None:
-        """Start following ``waypoints_xy`` ((M, 2) world points, the last one the goal)."""
+    def set_path(self, waypoints_xy: np.ndarray, now_s: float, reset_progress: bool = True) -> None:
+        """Start following ``waypoints_xy`` ((M, 2) world points, the last one the goal).
+
+        A replan towards the same goal passes ``reset_progress=False`` so stuck detection carries on.
+        """
         pts = np.asarray(waypoints_xy, dtype=np.float64).reshape(-1, 2)
         if len(pts) == 0:
             raise ValueError("a path needs at least one waypoint")
         self._path = pts
         self._seg = 0
-        self._best_remaining = np.inf
-        self._progress_time = now_s
+        if reset_progress or self._anchor_xy is None:
+            self._anchor_xy = None
+            self._progress_time = now_s
 
     def clear(self) -> None:
         self._path = np.zeros((0, 2))
@@ -147,9 +153,8 @@ class WaypointController:
         if to_goal <= cfg.goal_tolerance_m:
             return Command(0.0, 0.0, (0.0, 0.0), Status.REACHED)
         self._advance_segment(xy)
-        remaining = self.remaining_m(xy)
-        if remaining < self._best_remaining - cfg.stuck_progress_m:
-            self._best_remaining = remaining
+        if self._anchor_xy is None or np.hypot(*(xy - self._anchor_xy)) >= cfg.stuck_progress_m:
+            self._anchor_xy = xy.copy()
             self._progress_time = now_s
         elif now_s - self._progress_time > cfg.stuck_time_s:
             return Command(0.0, 0.0, (0.0, 0.0), Status.STUCK)

@@ -29,7 +29,7 @@ from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
 from mjexplore.planning import Costmap, build_costmap, coarsen, nearest_traversable, path_costs_to
 from mjexplore.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.simulation import SimConfig, Simulation
-from mjexplore.traffic import TrafficConfig, give_way
+from mjexplore.traffic import TrafficConfig, blockers, give_way
 from mjexplore.world import World
 
 COVERAGE_MARKS = (0.8, 0.9, 0.95, 0.99)
@@ -62,8 +62,12 @@ class ExploreConfig:
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
+    backend: str = "physics"
+    """"physics" (MuJoCo dynamics, the reference) or "kinematic" (poses set directly; for training)."""
 
     def __post_init__(self) -> None:
+        if self.backend not in ("physics", "kinematic"):
+            raise ValueError(f"ExploreConfig.backend must be 'physics' or 'kinematic', got {self.backend!r}")
         if not self.time_limit_s > 0 or not 0 < self.coverage_goal <= 1:
             raise ValueError(f"invalid ExploreConfig time limit / coverage goal: {self.time_limit_s}, {self.coverage_goal}")
 
@@ -102,7 +106,7 @@ class Exploration:
         w, cfg = self.world, self.config
         n = w.n_robots
         seeds = np.random.SeedSequence(self.seed).spawn(3)
-        self.sim = Simulation(w, cfg.sim, seed=int(seeds[0].generate_state(1)[0]))
+        self.sim = make_simulation(w, cfg, seed=int(seeds[0].generate_state(1)[0]))
         self.comm = CommModel(n, cfg.comm, np.random.default_rng(seeds[1]))
         self.rng = np.random.default_rng(seeds[2])
         self.selector.reset(n, self.rng)
@@ -154,6 +158,8 @@ class Exploration:
     def _integrate(self, scans) -> None:
         t0 = time.perf_counter()
         for i, scan in enumerate(scans):
+            if scan is None:  # the kinematic backend's distance-triggered LiDAR: this robot did not scan
+                continue
             mask = self.maps[i].update(scan)
             np.logical_or(self.step_scanned[i], mask, out=self.step_scanned[i])
             np.bitwise_or(self.seen_bits, mask.view(np.uint8) << np.uint8(i), out=self.seen_bits)
@@ -206,10 +212,7 @@ class Exploration:
         t1 = time.perf_counter()
         frontiers = find_frontiers(classes, self.frame, self.config.frontier_min_size_cells,
                                    reachable=reachable, max_range_m=self.world.lidar.max_range_m)
-        if self.blacklist[i]:
-            bad = np.array(self.blacklist[i])
-            frontiers = [f for f in frontiers
-                         if np.min(np.linalg.norm(bad - np.array(f.centre_xy), axis=1)) > self.config.blacklist_radius_m]
+        frontiers = self.drop_blacklisted(frontiers, self.blacklist[i])
         cells = np.array([f.centre_cell for f in frontiers], dtype=np.int64).reshape(-1, 2)
         self.timing["frontiers"] += time.perf_counter() - t1
         t2 = time.perf_counter()
@@ -235,6 +238,15 @@ class Exploration:
         return RobotView(index=i, time_s=self.sim.time_s, pose=pose, classes=classes, frame=self.frame,
                          frontiers=frontiers, path_cost_m=path_cost, teammate_xy=self.known_xy[i].copy(),
                          teammate_goal_xy=goals, costs_from=costs_from, max_range_m=self.world.lidar.max_range_m)
+
+    def drop_blacklisted(self, frontiers: list, blacklist: list[np.ndarray]) -> list:
+        """Frontiers farther than ``blacklist_radius_m`` from every given-up goal."""
+        if not blacklist or not frontiers:
+            return frontiers
+        bad = np.array(blacklist).reshape(-1, 2)
+        centres = np.array([f.centre_xy for f in frontiers])
+        far = (np.linalg.norm(centres[:, None, :] - bad[None, :, :], axis=-1) > self.config.blacklist_radius_m).all(axis=1)
+        return [f for f, keep in zip(frontiers, far) if keep]
 
     def _snap(self, costmap: Costmap, xy) -> tuple[int, int] | None:
         frame = costmap.frame
@@ -279,6 +291,11 @@ class Exploration:
 
     def _set_goal(self, i: int, goal: Goal | None) -> None:
         nav = self.navigators[i]
+        current = self.goals[i]
+        if (goal is not None and current is not None and nav.status is NavStatus.DRIVING
+                and np.hypot(goal.xy[0] - current.xy[0], goal.xy[1] - current.xy[1]) < 0.1):
+            self._announce(i)  # same goal again: keep the plan and its progress (and stuck) history
+            return
         self.goals[i] = goal
         if goal is None:
             nav.cancel()
@@ -314,19 +331,23 @@ class Exploration:
         while not self.done and not triggers:
             t0 = time.perf_counter()
             poses = self.sim.estimated_poses()
+            truth = self.sim.true_poses()
             now = self.sim.time_s
+            moving = np.array([nav.status is NavStatus.DRIVING for nav in self.navigators])
             for i, nav in enumerate(self.navigators):
+                nav.blockers_xy = blockers(truth, moving, i, cfg.traffic.blocker_range_m)
                 out = nav.update(poses[i], self.maps[i], now)
                 wheels[i] = out.wheels_radps
                 if out.status in (NavStatus.REACHED, NavStatus.UNREACHABLE, NavStatus.STUCK) and self.goals[i] is not None:
-                    if out.status is not NavStatus.REACHED:
-                        self.blacklist[i].append(np.array(self.goals[i].xy))
+                    # Unreachable and hopeless goals are given up; a reached goal whose frontier is still
+                    # there cannot be cleared by going there again. Either way, not this robot's goal again.
+                    self.blacklist[i].append(np.array(self.goals[i].xy))
                     triggers.append(f"r{i}:{out.status.value}")
             if triggers:
                 self.timing["control"] += time.perf_counter() - t0
                 break
             moving = np.array([nav.status is NavStatus.DRIVING for nav in self.navigators])
-            wheels = give_way(self.sim.true_poses(), wheels, moving, self.world.robot_params, cfg.traffic)
+            wheels = give_way(truth, wheels, moving, self.world.robot_params, cfg.traffic)
             self.timing["control"] += time.perf_counter() - t0
             t0 = time.perf_counter()
             try:
@@ -445,6 +466,15 @@ class Exploration:
             "curve": {"t_s": self.curve_t, "coverage": self.curve_cov, "explored_m2": self.curve_area},
             "config": _config_dict(self.config),
         }
+
+
+def make_simulation(world: World, config: ExploreConfig, seed: int):
+    """The simulation backend the config asks for (same interface either way)."""
+    if config.backend == "kinematic":
+        from mjexplore.kinematic import KinematicSimulation
+
+        return KinematicSimulation(world, config.sim, seed=seed)
+    return Simulation(world, config.sim, seed=seed)
 
 
 def reachable_from(costmap: Costmap, start_rc: tuple[int, int] | None) -> np.ndarray:

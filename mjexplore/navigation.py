@@ -13,7 +13,7 @@ import numpy as np
 
 from mjexplore.control import ControllerConfig, Status, WaypointController
 from mjexplore.mapping.occupancy import OccupancyMap
-from mjexplore.planning import Costmap, CostmapConfig, Path, astar, build_costmap, nearest_traversable
+from mjexplore.planning import Costmap, CostmapConfig, Path, astar, build_costmap, nearest_traversable, with_discs
 from mjexplore.robot import RobotParams
 
 
@@ -68,13 +68,15 @@ class Navigator:
         self.plans = 0
         self._last_plan_s = -np.inf
         self._costmap: Costmap | None = None
+        self.blockers_xy = np.zeros((0, 2))
+        """Teammates standing still nearby, set by the caller before each update; planned around."""
 
     def set_goal(self, goal_xy, occ: OccupancyMap, pose: np.ndarray, now_s: float) -> NavStatus:
         """Plan to ``goal_xy`` on the robot's map; start driving if a path exists."""
         self.goal_xy = np.asarray(goal_xy, dtype=np.float64).reshape(2)
         self.stuck_count = 0
         self.status = NavStatus.DRIVING
-        return self._plan(occ, pose, now_s)
+        return self._plan(occ, pose, now_s, new_goal=True)
 
     def cancel(self) -> None:
         self.goal_xy = None
@@ -82,11 +84,15 @@ class Navigator:
         self.controller.clear()
         self.status = NavStatus.IDLE
 
-    def _plan(self, occ: OccupancyMap, pose: np.ndarray, now_s: float) -> NavStatus:
+    def _plan(self, occ: OccupancyMap, pose: np.ndarray, now_s: float, new_goal: bool = False) -> NavStatus:
         self._last_plan_s = now_s
         self.plans += 1
         frame = occ.frame
         costmap = build_costmap(occ.classes(), frame, self.config.costmap)
+        if len(self.blockers_xy):
+            # A teammate standing still is a disc of twice the footprint radius for this robot's centre.
+            costmap = with_discs(costmap, self.blockers_xy, 2 * self.config.costmap.robot_radius_m
+                                 + self.config.costmap.inflation_margin_m)
         path = plan_path(costmap, pose[:2], self.goal_xy, self.config.snap_radius_m)
         if path is None:
             self.path = None
@@ -99,7 +105,7 @@ class Navigator:
         # that keeps the robot off walls, which straightened segments would throw away at every corner.
         xs, ys = frame.cell_to_world(path.cells[:, 0], path.cells[:, 1])
         dense = np.column_stack([np.atleast_1d(xs), np.atleast_1d(ys)])
-        self.controller.set_path(dense[1:] if len(dense) > 1 else dense, now_s)
+        self.controller.set_path(dense[1:] if len(dense) > 1 else dense, now_s, reset_progress=new_goal)
         self.status = NavStatus.DRIVING
         return self.status
 
@@ -126,7 +132,7 @@ class Navigator:
             if self.stuck_count > self.config.max_stuck_replans:
                 self.status = NavStatus.STUCK
                 return NavOutput(STOP, self.status)
-            if self._plan(occ, pose, now_s) is not NavStatus.DRIVING:
+            if self._plan(occ, pose, now_s, new_goal=True) is not NavStatus.DRIVING:  # a fresh start
                 return NavOutput(STOP, self.status)
             cmd = self.controller.command(pose, now_s, self._speed_scale(pose))
         return NavOutput(cmd.wheels_radps, self.status)

@@ -2,8 +2,9 @@
 
 Teammates are invisible to the maps (the scan plane passes above them, so maps stay free of moving
 obstacles), so path planning ignores them. Like a bumper ring or a short-range proximity sensor would,
-each robot notices teammates within ``sense_m``: a robot with a teammate close ahead waits when the
-teammate has priority (lower index, or not moving), and backs off when they are nose to nose.
+each robot notices teammates within ``sense_m``: a robot with a moving teammate close ahead waits when
+the teammate has priority (lower index), and backs off when they are nose to nose. Teammates that stand
+still are not waited for (that could be forever): `blockers` hands them to the planner as obstacles.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ from mjexplore.robot import RobotParams
 class TrafficConfig:
     sense_m: float = 1.0
     """Gap between two robots' bodies below which the rule acts."""
+    blocker_range_m: float = 3.0
+    """Teammates standing still within this distance are obstacles for the planner."""
     ahead_rad: float = 1.2
     """A teammate within this angle of the heading counts as ahead."""
     back_off_mps: float = 0.15
@@ -51,13 +54,20 @@ def give_way(poses: np.ndarray, wheels: np.ndarray, moving: np.ndarray, robot: R
     for i in range(n):
         if not moving[i]:
             continue
-        for j in np.flatnonzero(ahead[i]):
-            has_priority = (j < i) or not moving[j]
-            if ahead[j, i] and not has_priority:
-                continue  # nose to nose and i has priority: j backs off, i goes on
+        for j in np.flatnonzero(ahead[i] & moving):
+            if j > i:
+                continue  # i has priority over j
             if ahead[j, i] and gap[i, j] < 0.5 * config.sense_m:
-                out[i] = robot.wheel_speeds(-config.back_off_mps, 0.0)
-            elif has_priority:
+                out[i] = robot.wheel_speeds(-config.back_off_mps, 0.0)  # nose to nose: i gives way
+            else:
                 out[i] = 0.0
             break
     return out
+
+
+def blockers(poses: np.ndarray, moving: np.ndarray, i: int, sense_m: float) -> np.ndarray:
+    """(K, 2) positions of teammates of robot i that stand still within ``sense_m`` of it."""
+    d = np.linalg.norm(poses[:, :2] - poses[i, :2], axis=1)
+    near = (d < sense_m) & ~moving
+    near[i] = False
+    return poses[near, :2]

@@ -8,7 +8,7 @@ from mjexplore.planning.astar import (
     path_costs_to,
     segment_is_traversable,
 )
-from mjexplore.planning.costmap import Costmap, CostmapConfig, build_costmap, coarsen
+from mjexplore.planning.costmap import Costmap, CostmapConfig, build_costmap, coarsen, with_discs
 
 __all__ = [
     "Costmap",
@@ -21,4 +21,5 @@ __all__ = [
     "nearest_traversable",
     "path_costs_to",
     "segment_is_traversable",
+    "with_discs",
 ]

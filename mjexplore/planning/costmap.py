@@ -130,3 +130,29 @@ def coarsen(costmap: Costmap, factor: int) -> Costmap:
     traversable.setflags(write=False)
     cost.setflags(write=False)
     return Costmap(traversable=traversable, cost=cost, frame=frame)
+
+
+def with_discs(costmap: Costmap, centres_xy: np.ndarray, radius_m: float) -> Costmap:
+    """The costmap with discs made lethal (teammates standing still, which the maps do not hold)."""
+    centres = np.asarray(centres_xy, dtype=np.float64).reshape(-1, 2)
+    if len(centres) == 0:
+        return costmap
+    frame = costmap.frame
+    res = frame.cell_size_m
+    r_cells = int(np.ceil(radius_m / res))
+    cost = np.array(costmap.cost, copy=True)
+    h, w = cost.shape
+    for x, y in centres:
+        row, col = frame.world_to_cell(float(x), float(y))
+        r0, r1 = max(row - r_cells, 0), min(row + r_cells + 1, h)
+        c0, c1 = max(col - r_cells, 0), min(col + r_cells + 1, w)
+        if r0 >= r1 or c0 >= c1:
+            continue
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        cx, cy = frame.cell_to_world(rr, cc)
+        inside = (cx - x) ** 2 + (cy - y) ** 2 <= radius_m**2
+        cost[r0:r1, c0:c1][inside] = np.inf
+    traversable = np.isfinite(cost)
+    traversable.setflags(write=False)
+    cost.setflags(write=False)
+    return Costmap(traversable=traversable, cost=cost, frame=frame)

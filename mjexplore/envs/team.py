@@ -1,0 +1,289 @@
+"""`TeamExploreEnv`: the team as one agent (MR-SAC's view), a thin gymnasium adapter over `Exploration`.
+
+One env step is one decision: every robot gets a goal (a pixel of the observation that is a frontier
+centre), then the world runs, with physics, until the next decision or the end. Travel distance and
+time therefore come from the simulation itself.
+
+Reward per step (paper 3.3.3)::
+
+    r = s_cell * |U_t ∩ ∪ E_i|  -  0.3 * s_cell * sum_{i<j} |E_i ∩ E_j|  -  sum_i d_i  -  Δt  -  5
+
+U_t: cells unknown to the team at the decision, E_i: cells robot i scanned during the step, d_i its
+distance driven, Δt the step's duration; each term is in ``info["reward_terms"]``.
+
+Actions: ``MultiDiscrete([S*S] * n)``, row-major pixels. ``info["action_mask"]`` (n, S*S) allows the
+frontier centres' pixels (and, when there are fewer frontiers than robots, each robot's own pixel: stay).
+Two robots choosing the same frontier: the first keeps it, the later one is sent to the nearest frontier
+no one took (or stays); ``info["executed_action"]`` holds what was executed. An action off the mask raises
+`InvalidActionError`, unless ``invalid_action="nearest"`` (then it snaps to the nearest allowed pixel;
+for random-action tools such as gymnasium's env checker).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+
+from mjexplore.comm import CommConfig
+from mjexplore.errors import MjexploreError
+from mjexplore.explore import Exploration, ExploreConfig, reachable_from
+from mjexplore.frontiers import find_frontiers
+from mjexplore.lidar import LidarNoise
+from mjexplore.observation import OBS_SIZE, Observation, build_observation
+from mjexplore.planning import build_costmap, nearest_traversable
+from mjexplore.selectors.base import Goal, GoalSelector, RobotView
+from mjexplore.simulation import SimConfig
+
+
+MAX_SCALE_M_PER_PX = 1000.0
+"""Metres per pixel at most: a 100 km map on 100 pixels."""
+
+
+class InvalidActionError(MjexploreError, ValueError):
+    """An action outside the action mask."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Options of the team environment."""
+
+    maps: tuple[str, ...] = ("tiny/four_rooms",)
+    """Map specs (bundled names, files, maze:SEED, rooms:SEED); episodes cycle through them."""
+    map_order: str = "cycle"
+    """"cycle" through ``maps`` in order, or "random"."""
+    robots: int = 3
+    backend: str = "physics"
+    """"physics" (the reference) or "kinematic" (fast, for training)."""
+    full_comm: bool = True
+    """The teacher decides for the team with every map shared (the centralized case)."""
+    comm_success: float = 0.8
+    time_limit_s: float = 900.0
+    max_decisions: int = 400
+    """Episodes are truncated after this many decisions."""
+    obs_size: int = OBS_SIZE
+    overlap_weight: float = 0.3
+    decision_penalty: float = 5.0
+    invalid_action: str = "raise"
+    """"raise" or "nearest"."""
+    lidar_noise: LidarNoise = field(default_factory=LidarNoise)
+
+    def __post_init__(self) -> None:
+        if not self.maps:
+            raise ValueError("EnvConfig.maps needs at least one map")
+        if self.map_order not in ("cycle", "random") or self.invalid_action not in ("raise", "nearest"):
+            raise ValueError(f"invalid EnvConfig {self}")
+        if self.backend not in ("physics", "kinematic"):
+            raise ValueError(f"EnvConfig.backend must be 'physics' or 'kinematic', got {self.backend!r}")
+
+
+class _ExternalGoals(GoalSelector):
+    """Placeholder selector: the agent chooses goals through `apply_goals`."""
+
+    name = "external"
+
+    def choose(self, view: RobotView) -> Goal | None:  # pragma: no cover - never called
+        raise RuntimeError("goals come from env.step")
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """The team's choices at a decision: frontiers and where they land in the observation."""
+
+    obs: Observation
+    frontier_xy: np.ndarray
+    mask: np.ndarray
+    """(n, S*S) bool."""
+    pixel_to_frontier: dict[int, int]
+    robot_pixel: np.ndarray
+    """(n,) flat pixel of each robot."""
+
+
+class TeamExploreEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None, **overrides):
+        super().__init__()
+        if config is None:
+            config = EnvConfig(**overrides)
+        elif overrides:
+            raise TypeError("pass either an EnvConfig or keyword overrides, not both")
+        self.config = config
+        self.render_mode = render_mode
+        n, s = config.robots, config.obs_size
+        self.observation_space = gym.spaces.Dict({
+            "map": gym.spaces.Box(0, 1, shape=(4 + n, s, s), dtype=np.uint8),
+            "scale": gym.spaces.Box(0.0, MAX_SCALE_M_PER_PX, shape=(1,), dtype=np.float32),
+        })
+        self.action_space = gym.spaces.MultiDiscrete(np.full(n, s * s, dtype=np.int64))
+        self.exp: Exploration | None = None
+        self._episode = 0
+        self._cand: Candidates | None = None
+
+    # ------------------------------------------------------------------------------------------ reset
+    def _explore_config(self) -> ExploreConfig:
+        c = self.config
+        return ExploreConfig(time_limit_s=c.time_limit_s, backend=c.backend,
+                             comm=CommConfig(success_prob=c.comm_success, full=c.full_comm),
+                             sim=SimConfig(lidar_noise=c.lidar_noise))
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        from mjexplore.maps.catalog import resolve_map
+        from mjexplore.world import build_world
+
+        options = options or {}
+        c = self.config
+        if "map" in options:
+            spec = options["map"]
+        elif c.map_order == "random":
+            spec = c.maps[int(self.np_random.integers(len(c.maps)))]
+        else:
+            spec = c.maps[self._episode % len(c.maps)]
+        self._episode += 1
+        episode_seed = int(self.np_random.integers(2**31 - 1))
+        world = build_world(resolve_map(spec), c.robots, seed=episode_seed)
+        self.exp = Exploration(world, _ExternalGoals(), self._explore_config(), seed=episode_seed)
+        self.map_spec = spec
+        self._cand = self._candidates()
+        scanned = self.exp.step_scanned.copy()
+        return self._obs(), self._info(scanned=scanned, terms=None, executed=None)
+
+    # ----------------------------------------------------------------------------------- candidates
+    def _candidates(self) -> Candidates:
+        exp = self.exp
+        team = exp.team_map()
+        classes = team.classes()
+        costmap = build_costmap(classes, exp.frame, exp.config.navigator.costmap)
+        poses = exp.sim.estimated_poses()
+        reachable = np.zeros(classes.shape, dtype=bool)
+        radius = int(np.ceil(exp.config.navigator.snap_radius_m / exp.frame.cell_size_m))
+        for p in poses:
+            rc = exp.frame.world_to_cell(float(p[0]), float(p[1]))
+            if exp.frame.in_bounds(*rc) and not costmap.traversable[rc]:
+                rc = nearest_traversable(costmap, rc, radius)
+            if rc is not None and exp.frame.in_bounds(*rc):
+                reachable |= reachable_from(costmap, rc)
+        frontiers = find_frontiers(classes, exp.frame, exp.config.frontier_min_size_cells, reachable=reachable,
+                                   max_range_m=exp.world.lidar.max_range_m, n_rays=8)
+        frontiers = exp.drop_blacklisted(frontiers, [b for bl in exp.blacklist for b in bl])
+        fxy = np.array([f.centre_xy for f in frontiers], dtype=np.float64).reshape(-1, 2)
+        obs = build_observation(classes, exp.frame, fxy, poses[:, :2], self.config.obs_size)
+        s = self.config.obs_size
+        flat_f = obs.frontier_px[:, 0] * s + obs.frontier_px[:, 1]
+        pixel_to_frontier: dict[int, int] = {}
+        for k, px in enumerate(flat_f.tolist()):
+            pixel_to_frontier.setdefault(px, k)  # several frontiers in one pixel: the largest (listed first)
+        n = self.config.robots
+        mask = np.zeros((n, s * s), dtype=bool)
+        mask[:, list(pixel_to_frontier)] = True
+        robot_pixel = obs.robot_px[:, 0] * s + obs.robot_px[:, 1]
+        if len(pixel_to_frontier) < n:
+            mask[np.arange(n), robot_pixel] = True  # too few frontiers: a robot may stay where it is
+        return Candidates(obs, fxy, mask, pixel_to_frontier, robot_pixel)
+
+    def _obs(self) -> dict:
+        obs = self._cand.obs
+        return {"map": obs.layers, "scale": np.array([obs.scale_m_per_px], dtype=np.float32)}
+
+    def action_mask(self) -> np.ndarray:
+        return self._cand.mask.copy()
+
+    # ------------------------------------------------------------------------------------------- step
+    def _snap_action(self, i: int, a: int) -> int:
+        allowed = np.flatnonzero(self._cand.mask[i])
+        s = self.config.obs_size
+        d = (allowed // s - a // s) ** 2 + (allowed % s - a % s) ** 2
+        return int(allowed[np.argmin(d)])
+
+    def _goals_from_action(self, action) -> tuple[list[Goal | None], np.ndarray]:
+        c, cand = self.config, self._cand
+        n, s = c.robots, c.obs_size
+        action = np.asarray(action, dtype=np.int64).reshape(-1)
+        if action.shape != (n,):
+            raise InvalidActionError(f"action must hold {n} pixel indices, got shape {np.shape(action)}")
+        executed = np.empty(n, dtype=np.int64)
+        taken: set[int] = set()
+        goals: list[Goal | None] = []
+        for i in range(n):
+            a = int(action[i])
+            if not (0 <= a < s * s) or not cand.mask[i, a]:
+                if c.invalid_action == "raise":
+                    where = f"pixel {a}" + (f" (row {a // s}, col {a % s})" if 0 <= a < s * s else "")
+                    raise InvalidActionError(f"robot {i}: action {where} is not a frontier centre allowed by "
+                                             f"info['action_mask']")
+                a = self._snap_action(i, a)
+            if a in taken:
+                free = np.array([p for p in cand.pixel_to_frontier if p not in taken], dtype=np.int64)
+                if free.size:
+                    a = int(free[np.argmin((free // s - a // s) ** 2 + (free % s - a % s) ** 2)])
+                else:
+                    a = int(cand.robot_pixel[i])
+            executed[i] = a
+            k = cand.pixel_to_frontier.get(a)
+            if k is None:
+                goals.append(None)  # its own pixel: stay
+            else:
+                taken.add(a)
+                goals.append(Goal(tuple(map(float, cand.frontier_xy[k])), k))
+        return goals, executed
+
+    def step(self, action):
+        if self.exp is None:
+            raise RuntimeError("call reset() before step()")
+        exp, c = self.exp, self.config
+        if exp.done:
+            raise RuntimeError("the episode has ended: call reset()")
+        goals, executed = self._goals_from_action(action)
+        exp.apply_goals(goals)
+        report = exp.run_until_decision()
+        cell_area = exp.cell_area_m2
+        sc = report.scanned.reshape(len(goals), -1)
+        counts = sc.sum(axis=0, dtype=np.int64)
+        pairwise = float(((counts * (counts - 1)) // 2).sum()) * cell_area  # sum over i<j of |E_i ∩ E_j|
+        terms = {
+            "explored_m2": report.new_area_m2,
+            "overlap": -c.overlap_weight * pairwise,
+            "distance": -float(report.distance_m.sum()),
+            "time": -report.duration_s,
+            "decision": -c.decision_penalty,
+        }
+        reward = float(sum(terms.values()))
+        terminated = exp.done and exp.termination_reason in ("coverage", "no_frontiers")
+        truncated = (exp.done and not terminated) or exp.decisions >= c.max_decisions
+        self._cand = self._candidates()
+        if not terminated and not self._cand.pixel_to_frontier and not exp.done:
+            exp._finish("no_frontiers")  # the team view has no frontier left: the mission is over
+            terminated = True
+        return self._obs(), reward, terminated, truncated, self._info(report.scanned, terms, executed)
+
+    def _info(self, scanned: np.ndarray, terms: dict | None, executed: np.ndarray | None) -> dict:
+        exp = self.exp
+        return {
+            "action_mask": self._cand.mask.copy(),
+            "reward_terms": terms or {},
+            "executed_action": executed,
+            "coverage": exp.curve_cov[-1] if exp.curve_cov else 0.0,
+            "sim_time_s": exp.sim.time_s,
+            "frontiers": len(self._cand.frontier_xy),
+            "poses": exp.sim.true_poses(),
+            "scanned": scanned,
+            "termination_reason": exp.termination_reason,
+            "map": self.map_spec,
+        }
+
+    def metrics(self) -> dict:
+        return self.exp.metrics()
+
+    def render(self):
+        from mjexplore.video import RobotMarker, draw_map_panel
+        from mjexplore.world import ROBOT_COLORS
+
+        exp = self.exp
+        poses = exp.sim.true_poses()
+        robots = [RobotMarker(xy=tuple(p[:2]), yaw=float(p[2]), color=ROBOT_COLORS[i % len(ROBOT_COLORS)],
+                              goal_xy=None if exp.goals[i] is None else exp.goals[i].xy)
+                  for i, p in enumerate(poses)]
+        lines = [f"t = {exp.sim.time_s:.1f} s", f"decisions {exp.decisions}"]
+        return draw_map_panel(exp.team_map().classes(), exp.frame, 256, robots, self._cand.frontier_xy, [], lines)

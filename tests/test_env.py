@@ -1,0 +1,115 @@
+"""The gymnasium view: observation builder, action mask, reward terms, env checker."""
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from mjexplore.envs import ENV_ID, EnvConfig, TeamExploreEnv
+from mjexplore.envs.team import InvalidActionError
+from mjexplore.mapping import FREE, OCCUPIED, UNKNOWN
+from mjexplore.maps.grid import GridMap
+from mjexplore.observation import FREE_LAYER, FRONTIER_LAYER, OBSTACLE_LAYER, UNKNOWN_LAYER, build_observation
+
+
+def test_observation_crops_scales_and_pads_a_hand_made_map():
+    classes = np.zeros((80, 120), np.int8)  # 0.25 m cells: 20 x 30 m
+    classes[20:40, 10:90] = FREE  # known block: 20 rows x 80 cols
+    classes[20, 10:90] = OCCUPIED  # a wall along its top
+    frame = GridMap(np.zeros(classes.shape, bool), 0.25)
+    x, y = frame.cell_to_world(30, 50)  # a robot in the middle of the block
+    fx, fy = frame.cell_to_world(39, 89)  # a frontier at its corner
+    obs = build_observation(classes, frame, np.array([[fx, fy]]), np.array([[x, y]]), size=100)
+    assert obs.layers.shape == (5, 100, 100) and obs.layers.dtype == np.uint8
+    assert set(np.unique(obs.layers)) <= {0, 1}
+    # The long side (80 cells) becomes 100 px: 0.8 cells = 0.2 m per pixel; 20 rows -> 25 px, centred.
+    assert obs.scale_m_per_px == pytest.approx(0.2)
+    rows_with_known = np.flatnonzero((obs.layers[FREE_LAYER] | obs.layers[OBSTACLE_LAYER]).any(axis=1))
+    assert rows_with_known.min() == 37 and rows_with_known.max() == 61  # (100 - 25) / 2 = 37
+    # The 1-cell wall (0.8 cells per pixel) touches pixel rows 37 and 38, and nothing below.
+    assert obs.layers[OBSTACLE_LAYER, 37].all() and not obs.layers[OBSTACLE_LAYER, 39:].any()
+    # Exactly one class per pixel, unknown in the padding.
+    classes_sum = obs.layers[UNKNOWN_LAYER] + obs.layers[FREE_LAYER] + obs.layers[OBSTACLE_LAYER]
+    assert (classes_sum == 1).all() and obs.layers[UNKNOWN_LAYER, :37].all()
+    assert obs.layers[FRONTIER_LAYER].sum() == 1 and obs.layers[4].sum() == 1
+    # Pixels map back to the world within a pixel.
+    assert np.allclose(obs.world_of(obs.robot_px)[0], (x, y), atol=0.2)
+    assert tuple(obs.frontier_px[0]) == (61, 99)
+
+
+def test_small_maps_are_scaled_up_without_losing_walls():
+    classes = np.full((10, 10), FREE, np.int8)
+    classes[0, :] = OCCUPIED
+    frame = GridMap(np.zeros(classes.shape, bool), 0.25)
+    obs = build_observation(classes, frame, np.zeros((0, 2)), np.array(frame.cell_to_world(5, 5)).reshape(1, 2))
+    assert obs.scale_m_per_px == pytest.approx(0.025)
+    assert obs.layers[OBSTACLE_LAYER, :10].all() and obs.layers[FREE_LAYER, 10:].all()
+
+
+@pytest.fixture(scope="module")
+def env():
+    return TeamExploreEnv(EnvConfig(maps=("tiny/four_rooms",), robots=3))
+
+
+def test_mask_only_allows_frontier_centres(env):
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    frontier_pixels = np.flatnonzero(obs["map"][FRONTIER_LAYER].reshape(-1))
+    for i in range(3):
+        allowed = np.flatnonzero(info["action_mask"][i])
+        assert len(allowed) > 0
+        assert set(allowed) <= set(frontier_pixels) | {int(np.flatnonzero(obs["map"][4 + i].reshape(-1))[0])}
+
+
+def test_off_mask_action_is_a_clear_error(env):
+    _, info = env.reset(seed=3)
+    bad = int(np.flatnonzero(~info["action_mask"][0])[0])
+    good = [int(np.flatnonzero(info["action_mask"][i])[0]) for i in range(3)]
+    with pytest.raises(InvalidActionError, match="robot 0: action pixel"):
+        env.step([bad, good[1], good[2]])
+
+
+def test_reward_terms_on_a_scripted_episode(env):
+    obs, info = env.reset(seed=5)
+    total, steps, done = 0.0, 0, False
+    while not done:
+        mask = info["action_mask"]
+        action = [int(np.flatnonzero(mask[i])[i % mask[i].sum()]) for i in range(3)]
+        obs, reward, terminated, truncated, info = env.step(action)
+        terms = info["reward_terms"]
+        assert set(terms) == {"explored_m2", "overlap", "distance", "time", "decision"}
+        assert reward == pytest.approx(sum(terms.values()))
+        assert terms["explored_m2"] >= 0 and terms["overlap"] <= 0 and terms["distance"] <= 0
+        assert terms["time"] < 0 and terms["decision"] == -5.0
+        assert len(set(info["executed_action"].tolist())) == 3 or info["frontiers"] < 3  # distinct goals
+        assert info["scanned"].shape[0] == 3 and info["poses"].shape == (3, 3)
+        total += reward
+        steps += 1
+        done = terminated or truncated
+    assert terminated and info["termination_reason"] in ("coverage", "no_frontiers")
+    m = env.metrics()
+    assert m["decisions"] == steps and m["coverage"] >= 0.95
+
+
+def test_env_is_deterministic_for_a_seed():
+    def rollout(seed):
+        e = TeamExploreEnv(EnvConfig(maps=("tiny/four_rooms",), robots=2))
+        obs, info = e.reset(seed=seed)
+        out = [obs["map"].copy()]
+        for _ in range(2):
+            mask = info["action_mask"]
+            obs, r, term, trunc, info = e.step([int(np.flatnonzero(mask[i])[-1]) for i in range(2)])
+            out.append((obs["map"].copy(), r))
+            if term or trunc:
+                break
+        return out
+
+    a, b = rollout(11), rollout(11)
+    assert np.array_equal(a[0], b[0])
+    assert all(np.array_equal(x[0], y[0]) and x[1] == y[1] for x, y in zip(a[1:], b[1:]))
+
+
+def test_gymnasium_env_checker_passes():
+    env = gymnasium.make(ENV_ID, config=EnvConfig(maps=("tiny/four_rooms",), robots=2, invalid_action="nearest"),
+                         disable_env_checker=True)
+    check_env(env.unwrapped, skip_render_check=False)
