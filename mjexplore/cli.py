@@ -197,6 +197,18 @@ def _progress(exp, total_s: float):
     return bar
 
 
+def cmd_train_sac(ns: argparse.Namespace) -> int:
+    try:
+        from training.config import load_config
+        from training.train_sac import train
+    except ImportError as exc:  # training/ lives beside the package in a source checkout
+        raise MjexploreError(f"training code not found ({exc}); run from a source checkout of mjexplore") from None
+    result = train(load_config(ns.config), ns.out, resume=ns.resume)
+    print(json.dumps({"out": str(result.out_dir), "checkpoint": str(result.checkpoint), "env_steps": result.env_steps,
+                      "updates": result.updates, "episodes": result.episodes, "wall_time_s": result.wall_time_s}))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mjexplore", description=__doc__.splitlines()[0] if __doc__ else None)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -251,6 +263,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("benchmark", help="sweep maps x planners x team sizes x comm rates x seeds in parallel")
     sweep.add_arguments(p)
     p.set_defaults(func=sweep.cmd_benchmark)
+
+    train = sub.add_parser("train", help="train learned planners")
+    tsub = train.add_subparsers(dest="algorithm", required=True, metavar="ALGO")
+    p = tsub.add_parser("sac", help="MR-SAC: the team as one agent (training/configs/*.yaml)")
+    p.add_argument("--config", required=True, metavar="F", help="YAML config (e.g. training/configs/smoke.yaml)")
+    p.add_argument("--out", required=True, metavar="DIR", help="run folder: checkpoint, replay, logs")
+    p.add_argument("--resume", action="store_true", help="continue the run in DIR from its last checkpoint")
+    p.set_defaults(func=cmd_train_sac)
 
     bench = sub.add_parser("bench", help="benchmarks (print JSON)")
     bsub = bench.add_subparsers(dest="bench", required=True, metavar="WHAT")

@@ -1,0 +1,181 @@
+"""Physics vs kinematic backend: the same explorations on both, wall time and completion-time gap.
+
+Run: ``python benchmarks/bench_backends.py [--maps ...] [--planners ...] [--seeds K]``. For every (map, planner,
+seed) the mission runs once per backend: ``physics`` (`Simulation`, the reference), ``kinematic-rate`` and
+``kinematic-distance`` (`KinematicSimulation` with that scan mode; ``--kinematic-*`` flags set the rest of its
+`KinematicConfig`). Prints one JSON line per run and per (map, planner) summary, writes
+``benchmarks/results/backends.json`` and ends with a markdown table. Single process: the figures are per core.
+
+Summary fields per backend: mean wall time and process CPU time (steadier on a shared machine), real-time
+factor, the sim stage's own wall time (physics or kinematics, plus LiDAR), speed ratios over physics (end to
+end by wall and by CPU time, and of the sim stage alone), and the completion-time gap
+(backend minus physics simulated time to the end of the mission, mean over seeds, and relative to physics).
+The issue's targets: kinematic >= 10x faster than physics, completion within 10 %.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+from unittest import mock
+
+import numpy as np
+
+import mjexplore.explore
+from mjexplore.cli_args import add_dataclass_args, dataclass_from_args
+from mjexplore.explore import Exploration, ExploreConfig, explore
+from mjexplore.fileio import atomic_write_json
+from mjexplore.kinematic import KinematicConfig, KinematicSimulation
+from mjexplore.maps.catalog import resolve_map
+from mjexplore.selectors import make_selector
+from mjexplore.world import build_world
+
+BACKENDS = ("physics", "kinematic-rate", "kinematic-distance")
+TARGET_SPEEDUP = 10.0
+TARGET_GAP_PCT = 10.0
+
+
+class _CountingExploration(Exploration):
+    """Counts the scans it maps, and skips the None entries of "distance" sweeps.
+
+    The override repeats `Exploration._integrate` with a None check; drop it once explore.py skips None.
+    """
+
+    def _integrate(self, scans) -> None:
+        t0 = time.perf_counter()
+        for i, scan in enumerate(scans):
+            if scan is None:
+                continue
+            self.scans_mapped = getattr(self, "scans_mapped", 0) + 1
+            mask = self.maps[i].update(scan)
+            np.logical_or(self.step_scanned[i], mask, out=self.step_scanned[i])
+            np.bitwise_or(self.seen_bits, mask.view(np.uint8) << np.uint8(i), out=self.seen_bits)
+        self.timing["mapping"] += time.perf_counter() - t0
+
+
+def run_one(map_name: str, robots: int, planner: str, seed: int, backend: str, config: ExploreConfig,
+            kinematic: KinematicConfig) -> dict:
+    """One mission on one backend; the kinematic backend replaces the runner's `Simulation` for its duration."""
+    world = build_world(resolve_map(map_name), robots, seed=seed)
+    selector = make_selector(planner)
+    if backend == "physics":
+        exp = _CountingExploration(world, selector, config, seed=seed)
+    else:
+        mode = backend.removeprefix("kinematic-")
+        kc = dataclasses.replace(kinematic, scan_mode=mode)
+
+        def factory(w, sim_config, seed=0):
+            return KinematicSimulation(w, sim_config, seed=seed, kinematic=kc)
+
+        with mock.patch.object(mjexplore.explore, "Simulation", factory):
+            exp = _CountingExploration(world, selector, config, seed=seed)
+    cpu0 = time.process_time()
+    m = explore(exp)
+    cpu = time.process_time() - cpu0
+    split = m["time_split_s"]
+    return {
+        "map": map_name, "robots": robots, "planner": planner, "seed": seed, "backend": backend,
+        "completed": m["completed"], "termination_reason": m["termination_reason"], "coverage": m["coverage"],
+        "sim_time_s": m["sim_time_s"], "time_to_coverage_s": m["time_to_coverage_s"],
+        "wall_time_s": m["wall_time_s"], "real_time_factor": m["real_time_factor"],
+        "cpu_time_s": round(cpu, 3), "sim_stage_wall_s": split["physics_lidar"],
+        "scans_mapped": getattr(exp, "scans_mapped", 0),
+        "distance_m": round(float(sum(m["distance_m"])), 2), "collisions": m["collisions"],
+        "time_split_s": split,
+    }
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Per backend means over seeds, and ratios and gaps against the physics runs of the same seeds."""
+    base = {r["seed"]: r for r in rows if r["backend"] == "physics"}
+    out = {"map": rows[0]["map"], "planner": rows[0]["planner"], "robots": rows[0]["robots"], "seeds": len(base),
+           "backends": {}}
+    for backend in BACKENDS:
+        mine = [r for r in rows if r["backend"] == backend]
+        if not mine:
+            continue
+        wall = float(np.mean([r["wall_time_s"] for r in mine]))
+        cpu = float(np.mean([r["cpu_time_s"] for r in mine]))
+        sim_t = float(np.mean([r["sim_time_s"] for r in mine]))
+        stage = float(np.mean([r["sim_stage_wall_s"] for r in mine]))
+        entry = {
+            "completed": sum(r["completed"] for r in mine), "wall_time_s": round(wall, 3), "cpu_time_s": round(cpu, 3),
+            "sim_time_s": round(sim_t, 2), "real_time_factor": round(sim_t / wall, 2),
+            "sim_stage_wall_s": round(stage, 3), "sim_stage_real_time_factor": round(sim_t / stage, 1),
+            "scans_mapped": round(float(np.mean([r["scans_mapped"] for r in mine])), 1),
+        }
+        if base and backend != "physics":
+            ref = [base[r["seed"]] for r in mine]
+            gap = [r["sim_time_s"] - b["sim_time_s"] for r, b in zip(mine, ref)]
+            ref_wall = float(np.mean([b["wall_time_s"] for b in ref]))
+            ref_cpu = float(np.mean([b["cpu_time_s"] for b in ref]))
+            ref_stage = float(np.mean([b["sim_stage_wall_s"] for b in ref]))
+            ref_time = float(np.mean([b["sim_time_s"] for b in ref]))
+            entry |= {
+                "speedup": round(ref_wall / wall, 2), "cpu_speedup": round(ref_cpu / cpu, 2),
+                "sim_stage_speedup": round(ref_stage / stage, 2),
+                "completion_gap_s": round(float(np.mean(gap)), 2),
+                "completion_gap_pct": round(100 * float(np.mean(gap)) / ref_time, 1),
+                "completion_gap_pct_per_seed": [round(100 * g / b["sim_time_s"], 1) for g, b in zip(gap, ref)],
+            }
+        out["backends"][backend] = entry
+    return out
+
+
+def markdown(summaries: list[dict]) -> str:
+    lines = ["| map | planner | backend | done | sim time s | wall s | RTF | speedup | CPU speedup "
+             "| sim-stage speedup | gap s | gap % |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for s in summaries:
+        for backend, e in s["backends"].items():
+            lines.append(
+                f"| {s['map']} | {s['planner']} | {backend} | {e['completed']}/{s['seeds']} | {e['sim_time_s']} "
+                f"| {e['wall_time_s']} | {e['real_time_factor']} | {e.get('speedup', '-')} "
+                f"| {e.get('cpu_speedup', '-')} "
+                f"| {e.get('sim_stage_speedup', '-')} | {e.get('completion_gap_s', '-')} "
+                f"| {e.get('completion_gap_pct', '-')} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--maps", nargs="+", default=["room-32-32-4", "room-64-64-8"])
+    ap.add_argument("--robots", type=int, default=3)
+    ap.add_argument("--planners", nargs="+", default=["nearest", "infogain", "minpos"])
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--backends", nargs="+", default=list(BACKENDS), choices=BACKENDS)
+    ap.add_argument("--time-limit", type=float, default=900.0)
+    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "backends.json")
+    add_dataclass_args(ap, KinematicConfig, "kinematic", exclude=("scan_mode",))
+    args = ap.parse_args(argv)
+    kinematic = dataclass_from_args(args, KinematicConfig, "kinematic")
+    config = ExploreConfig(time_limit_s=args.time_limit)
+    runs, summaries = [], []
+    for map_name in args.maps:
+        for planner in args.planners:
+            rows = []
+            for seed in range(args.seeds):
+                for backend in args.backends:
+                    row = run_one(map_name, args.robots, planner, seed, backend, config, kinematic)
+                    rows.append(row)
+                    print(json.dumps(row), flush=True)
+            summaries.append(summarise(rows))
+            print(json.dumps({"summary": summaries[-1]}), flush=True)
+            runs += rows
+    atomic_write_json(args.out, {
+        "machine": platform.processor() or platform.machine(), "python": platform.python_version(),
+        "kinematic_config": {k: v if np.isfinite(v) else str(v) if isinstance(v, float) else v
+                             for k, v in dataclasses.asdict(kinematic).items() if k != "scan_mode"},
+        "targets": {"speedup": TARGET_SPEEDUP, "completion_gap_pct": TARGET_GAP_PCT},
+        "summaries": summaries, "runs": runs,
+    })
+    print(markdown(summaries))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,488 @@
+"""`KinematicSimulation`: the same interface as `Simulation`, with robots moved along their commanded arcs.
+
+A speed lever for training, not a second reference: there is no dynamics (no ``mj_step``). Each robot
+follows the unicycle arc of its commanded twist within the robot's speed and turn limits; its pose is
+written into MjData (the free joint's qpos, then ``mj_kinematics``), so the LiDAR is still MuJoCo's ray
+casting along the same beam sites against the same wall geoms, and a `TopDownRenderer` can draw the data.
+Walls and teammates block motion: a move that would put a robot's disc into a wall cell of the truth grid
+or into another robot's disc is cut short, and counted like a contact onset in `Simulation`.
+
+Physics stays the default; compare with it (``benchmarks/bench_backends.py``) before trusting a result.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numba import njit
+
+from mjexplore.lidar import Scan, make_scan
+from mjexplore.maps.grid import GridMap
+from mjexplore.simulation import OdometryNoise, SimConfig
+from mjexplore.spawn import Pose2D
+from mjexplore.world import World
+
+SCAN_MODES = ("rate", "distance")
+_SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+
+
+@dataclass(frozen=True)
+class KinematicConfig:
+    """Options of the kinematic backend (the sensing options stay in `SimConfig`)."""
+
+    scan_mode: str = "rate"
+    """"rate": every robot scans every LiDAR period, as in `Simulation`. "distance": at a LiDAR period a
+    robot scans only if it moved ``scan_distance_m`` or turned ``scan_turn_rad`` since its last scan, or
+    ``max_scan_interval_s`` passed; the others' entries in that sweep are None."""
+    scan_distance_m: float = 0.25
+    """Straight-line displacement since a robot's last scan that makes it scan again ("distance" mode).
+    Measured (bench_backends, 18 missions): 0.5 m left small unseen holes and missions 24 % longer than
+    physics (2 never reached 99 % coverage); 0.25 m, 13 % longer, at about the same speed."""
+    scan_turn_rad: float = 0.5
+    """Heading change since the last scan that makes a robot scan again (inf: never for turning; a full
+    360-degree ring sees little new when it turns in place)."""
+    max_scan_interval_s: float = 5.0
+    """A robot scans at least this often even when standing still ("distance" mode)."""
+    integration_dt_s: float = 0.05
+    """Longest arc integrated at once. Arcs are exact; this is the granularity of the collision check
+    (a robot at full speed moves 5 cm, far less than its radius, so it cannot jump through a wall)."""
+    max_accel_mps2: float = np.inf
+    """Linear acceleration limit; inf: the twist follows the command at once. The physics robot reaches
+    1 m/s from rest in about 0.2 s (about 5 m/s^2, its wheel torque limit)."""
+    max_angular_accel_radps2: float = np.inf
+    """Angular acceleration limit; inf: at once (the physics robot reaches 2 rad/s in about 0.05 s)."""
+    contact_bisections: int = 8
+    """Halvings used to find how far a blocked robot gets before it touches the wall (2^-8 of a substep)."""
+
+    def __post_init__(self) -> None:
+        if self.scan_mode not in SCAN_MODES:
+            raise ValueError(f"KinematicConfig.scan_mode must be one of {SCAN_MODES}, got {self.scan_mode!r}")
+        for name in ("scan_distance_m", "scan_turn_rad", "max_scan_interval_s", "integration_dt_s",
+                     "max_accel_mps2", "max_angular_accel_radps2"):
+            value = getattr(self, name)
+            if not value > 0:
+                raise ValueError(f"KinematicConfig.{name} must be positive (inf to disable), got {value}")
+        if self.contact_bisections < 0:
+            raise ValueError(f"KinematicConfig.contact_bisections must be >= 0, got {self.contact_bisections}")
+
+
+# --------------------------------------------------------------------------------- pure algorithms
+def wall_clearance(grid: GridMap, xy: np.ndarray, reach_m: float) -> np.ndarray:
+    """Exact distance from points to the nearest wall cell (a square), capped at ``reach_m``.
+
+    Only the cells within ``reach_m`` of each point are looked at, so the cost does not grow with the map.
+    Cells outside the map count as walls.
+
+    Args:
+        xy: (N, 2) float64 world points.
+
+    Returns:
+        (N,) float64 distances in metres; 0 for a point inside a wall cell.
+    """
+    xy = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
+    ox, oy = grid.origin_xy_m
+    out = np.empty(len(xy))
+    for i in range(len(xy)):
+        out[i] = _point_clearance(grid.occupied, float(grid.cell_size_m), float(ox), float(oy), xy[i, 0], xy[i, 1],
+                                  float(reach_m))
+    return out
+
+
+@njit(cache=True)
+def _point_clearance(occupied, cell, ox, oy, px, py, reach):
+    h, w = occupied.shape
+    best = reach * reach
+    c0 = int(np.floor((px - reach - ox) / cell))
+    c1 = int(np.floor((px + reach - ox) / cell))
+    u0 = int(np.floor((py - reach - oy) / cell))  # rows counted from the bottom of the map
+    u1 = int(np.floor((py + reach - oy) / cell))
+    for u in range(u0, u1 + 1):
+        y_lo = oy + u * cell
+        gy = max(y_lo - py, py - (y_lo + cell), 0.0)
+        row = h - 1 - u
+        for c in range(c0, c1 + 1):
+            if 0 <= row < h and 0 <= c < w and not occupied[row, c]:
+                continue
+            x_lo = ox + c * cell
+            gx = max(x_lo - px, px - (x_lo + cell), 0.0)
+            d2 = gx * gx + gy * gy
+            if d2 < best:
+                best = d2
+    return np.sqrt(best)
+
+
+@njit(cache=True)
+def _arc_end(x, y, yaw, v, w, dt):
+    """End point of a unicycle arc, exactly: the chord ``v dt sinc(w dt / 2)`` along the mean heading."""
+    half = 0.5 * w * dt
+    chord = v * dt * (np.sin(half) / half if abs(half) > 1e-9 else 1.0)
+    return x + chord * np.cos(yaw + half), y + chord * np.sin(yaw + half)
+
+
+@njit(cache=True)
+def advance_discs(pose, twist, dt, occupied, cell, ox, oy, radius, bisections, travelled, blocked):
+    """Move unicycle discs along their arcs for ``dt``, stopping at walls and at each other.
+
+    A disc whose arc ends inside a wall (and deeper than it started) goes as far as it can (found by
+    bisection) and keeps its full turn; a disc that would end closer than ``2 radius`` to another (and
+    closer than before) does not translate. Grid convention as `GridMap` (row 0 at the top).
+
+    Args:
+        pose: (N, 3) float64 (x, y, yaw), advanced in place (yaw not wrapped).
+        twist: (N, 2) float64 (v m/s, w rad/s) held over ``dt``.
+        occupied: (H, W) bool truth grid; ``cell``, ``ox``, ``oy``: its cell size and origin.
+        travelled: (N,) float64 out, signed arc length driven.
+        blocked: (N,) bool out, True where the motion was cut short.
+    """
+    n = pose.shape[0]
+    reach = radius * 1.01 + 1e-6
+    lim = radius - 1e-9
+    x1 = np.empty(n)
+    y1 = np.empty(n)
+    for i in range(n):
+        x, y, yaw = pose[i, 0], pose[i, 1], pose[i, 2]
+        v, w = twist[i, 0], twist[i, 1]
+        ex, ey = _arc_end(x, y, yaw, v, w, dt)
+        blocked[i] = False
+        travelled[i] = v * dt
+        c1 = _point_clearance(occupied, cell, ox, oy, ex, ey, reach)
+        if c1 < lim and c1 < _point_clearance(occupied, cell, ox, oy, x, y, reach):
+            blocked[i] = True
+            lo, hi = 0.0, 1.0
+            for _ in range(bisections):
+                mid = 0.5 * (lo + hi)
+                mx, my = _arc_end(x, y, yaw, v, w, mid * dt)
+                if _point_clearance(occupied, cell, ox, oy, mx, my, reach) >= lim:
+                    lo = mid
+                else:
+                    hi = mid
+            ex, ey = _arc_end(x, y, yaw, v, w, lo * dt)
+            travelled[i] = v * dt * lo
+        x1[i] = ex
+        y1[i] = ey
+    # Teammates: revert the movers of any pair that ends too close and closer than it was; a few passes
+    # settle, since reverting only restores positions that were acceptable before.
+    gap2 = 4.0 * radius * radius
+    stay = np.zeros(n, dtype=np.bool_)
+    for _ in range(n):
+        changed = False
+        for i in range(n):
+            if stay[i]:
+                continue
+            for j in range(n):
+                if j == i:
+                    continue
+                xj = pose[j, 0] if stay[j] else x1[j]
+                yj = pose[j, 1] if stay[j] else y1[j]
+                d1 = (x1[i] - xj) ** 2 + (y1[i] - yj) ** 2
+                d0 = (pose[i, 0] - pose[j, 0]) ** 2 + (pose[i, 1] - pose[j, 1]) ** 2
+                if d1 < gap2 and d1 < d0 - 1e-12:
+                    stay[i] = True
+                    changed = True
+                    break
+        if not changed:
+            break
+    for i in range(n):
+        if stay[i]:
+            blocked[i] = True
+            travelled[i] = 0.0
+        else:
+            pose[i, 0] = x1[i]
+            pose[i, 1] = y1[i]
+        pose[i, 2] += twist[i, 1] * dt
+
+
+def odometry_step(odometry: np.ndarray, ds: np.ndarray, dth: np.ndarray, noise: OdometryNoise,
+                  rng: np.random.Generator) -> None:
+    """Advance (N, 3) dead-reckoned poses in place by travelled ``ds`` and turned ``dth``, with `OdometryNoise`.
+
+    The same motion model as `Simulation`'s wheel odometry (Thrun's: noise grows with distance and turn).
+    """
+    if noise.trans_sigma_frac > 0 or noise.rot_sigma_frac > 0:
+        ds = ds + rng.standard_normal(ds.shape) * noise.trans_sigma_frac * np.abs(ds)
+        dth = dth + rng.standard_normal(dth.shape) * noise.rot_sigma_frac * (np.abs(dth) + 0.1 * np.abs(ds))
+    mid = odometry[:, 2] + 0.5 * dth
+    odometry[:, 0] += ds * np.cos(mid)
+    odometry[:, 1] += ds * np.sin(mid)
+    odometry[:, 2] = _wrap(odometry[:, 2] + dth)
+
+
+def _wrap(a):
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+# ------------------------------------------------------------------------------------- simulation
+class KinematicSimulation:
+    """`Simulation`'s interface without dynamics: commanded arcs, blocked by walls and teammates.
+
+    Differences from `Simulation`, by design:
+        * Wheel commands are clipped to the motors' range, then the body twist to the robot's speed and turn
+          limits, and followed at once (or within ``max_accel_*`` limits). No slip, no tilt, so no
+          `PhysicsError`.
+        * A robot whose move would put its disc (``body_radius_m``) into a wall stops where it touches (it
+          still turns); into a teammate, it does not move that substep. Each onset of blocked motion is a
+          collision, debounced by ``SimConfig.collision_gap_s`` like contacts.
+        * With ``scan_mode="distance"`` a sweep holds None for robots that did not scan, and ``scans`` holds
+          each robot's latest scan.
+        * ``odometry`` is the truth unless ``SimConfig.odometry_noise`` is set; then it integrates the
+          robot's real motion with the same noise model, once per LiDAR period as `Simulation` does.
+    """
+
+    def __init__(self, world: World, config: SimConfig = SimConfig(), seed: int = 0,
+                 kinematic: KinematicConfig = KinematicConfig()):
+        self.world = world
+        self.config = config
+        self.kinematic = kinematic
+        self.model = world.model
+        self.data = mujoco.MjData(self.model)
+        self._seed = seed
+        m = self.model
+        n, n_beams = world.n_robots, world.lidar.n_beams
+        self._qpos = np.array([h.qpos_adr for h in world.robots], dtype=np.int64)
+        self._qvel = np.array([h.qvel_adr for h in world.robots], dtype=np.int64)
+        self._wheel_qpos = np.array([h.wheel_qpos_adr for h in world.robots], dtype=np.int64).reshape(n, 2)
+        self._act = np.array([h.actuators for h in world.robots], dtype=np.int64).reshape(n, 2)
+        self._base = np.array([h.base_body for h in world.robots], dtype=np.int64)
+        # The beam sites, found through their rangefinders: the rays go where the physics LiDAR's go.
+        sensor = np.array([[h.beam_adr + b for b in range(n_beams)] for h in world.robots], dtype=np.int64)
+        sensor_of_adr = {int(a): s for s, a in enumerate(m.sensor_adr)}
+        self._sites = np.array([[m.sensor_objid[sensor_of_adr[a]] for a in row] for row in sensor],
+                               dtype=np.int64).reshape(n, n_beams)
+        for i in range(n):
+            if not np.allclose(m.site_pos[self._sites[i]], m.site_pos[self._sites[i, 0]]):
+                raise ValueError(f"robot {i}: beam sites do not share one origin; mj_multiRay needs a single point")
+        self._ray_geom = np.zeros(n_beams, dtype=np.int32)
+        self._ray_dist = np.zeros(n_beams, dtype=np.float64)
+        walls = np.arange(world.wall_geom_adr, world.wall_geom_adr + len(world.wall_rects))
+        self._walls = walls if world.wall_geom_adr >= 0 else np.zeros(0, dtype=np.int64)
+        self._wall_xy = m.geom_pos[self._walls, :2].copy()
+        self._wall_reach = m.geom_rbound[self._walls] + world.lidar.max_range_m
+        tick = float(m.opt.timestep)
+        self._tick_s = tick
+        self._scan_period_ticks = max(1, int(round(world.lidar.period_s / tick)))
+        self._substep_ticks = max(1, int(round(kinematic.integration_dt_s / tick)))
+        self._instant = np.isinf(kinematic.max_accel_mps2) and np.isinf(kinematic.max_angular_accel_radps2)
+        self._cell = float(world.grid.cell_size_m)
+        self._ox, self._oy = (float(v) for v in world.grid.origin_xy_m)
+        self._ds = np.zeros(n)
+        self._blocked = np.zeros(n, dtype=bool)
+        self._max_interval_ticks = int(np.ceil(kinematic.max_scan_interval_s / tick)) if np.isfinite(
+            kinematic.max_scan_interval_s) else np.iinfo(np.int64).max
+        self.reset()
+
+    # ----------------------------------------------------------------------------------------- state
+    def reset(self, poses: list[Pose2D] | None = None, seed: int | None = None) -> list[Scan]:
+        """Put robots at ``poses`` (default: the world's start poses), at rest; return the first scans."""
+        poses = list(self.world.start_poses if poses is None else poses)
+        n = self.world.n_robots
+        if len(poses) != n:
+            raise ValueError(f"{len(poses)} poses for {n} robots")
+        if seed is not None:
+            self._seed = seed
+        self.rng = np.random.default_rng(self._seed)
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        self._pose = np.array([list(p) for p in poses], dtype=np.float64).reshape(n, 3)
+        self._pose[:, 2] = _wrap(self._pose[:, 2])
+        self._twist = np.zeros((n, 2))
+        self._ticks = 0
+        self._ticks_since_scan = 0
+        self.collisions = np.zeros(n, dtype=np.int64)
+        self._last_contact_s = np.full(n, -np.inf)
+        self.distance_m = np.zeros(n)
+        self.odometry = self._pose.copy()
+        self._chunk_motion = np.zeros((n, 2))  # (ds, dth) since the last odometry update
+        self._write_poses()
+        # One full forward pass (sensors off) fills what mj_kinematics leaves alone, e.g. cameras for rendering.
+        m.opt.disableflags |= _SENSOR_OFF
+        mujoco.mj_forward(m, d)
+        self._last_scan_pose = self._pose.copy()
+        self._last_scan_tick = np.zeros(n, dtype=np.int64)
+        self.scans = self.scan()
+        return self.scans
+
+    @property
+    def time_s(self) -> float:
+        return self._ticks * self._tick_s
+
+    def true_poses(self) -> np.ndarray:
+        """(N, 3) float64 ground-truth (x, y, yaw) of every robot base."""
+        return self._pose.copy()
+
+    def estimated_poses(self) -> np.ndarray:
+        """(N, 3) poses the robots believe they have (truth, or odometry when so configured)."""
+        return self.odometry.copy() if self.config.pose_source == "odometry" else self.true_poses()
+
+    def _write_poses(self) -> None:
+        """Robot poses and twists into MjData (free joints at wheel height, upright)."""
+        d = self.data
+        x, y, yaw = self._pose.T
+        a = self._qpos
+        d.qpos[a] = x
+        d.qpos[a + 1] = y
+        d.qpos[a + 2] = self.world.robot_params.wheel_radius_m
+        d.qpos[a + 3] = np.cos(yaw / 2)
+        d.qpos[a + 4] = 0.0
+        d.qpos[a + 5] = 0.0
+        d.qpos[a + 6] = np.sin(yaw / 2)
+        v, w = self._twist.T
+        d.qvel[self._qvel] = v * np.cos(yaw)
+        d.qvel[self._qvel + 1] = v * np.sin(yaw)
+        d.qvel[self._qvel + 5] = w
+        d.time = self.time_s
+
+    # ------------------------------------------------------------------------------------------ step
+    def step(self, wheel_speeds: np.ndarray, duration_s: float, lidar: bool = True) -> list[list[Scan | None]]:
+        """Hold wheel speed commands for ``duration_s`` of simulated time.
+
+        Args:
+            wheel_speeds: (N, 2) float wheel speeds in rad/s (left, right), clipped to the motors' range.
+            duration_s: simulated seconds; rounded to whole model timesteps (at least one), as in `Simulation`.
+            lidar: False skips the sweeps.
+
+        Returns:
+            One list of N entries per LiDAR period at which someone scanned. In "rate" mode every period and
+            every entry is a `Scan`; in "distance" mode an entry is None for a robot that did not scan then.
+        """
+        n = self.world.n_robots
+        cmd = np.asarray(wheel_speeds, dtype=np.float64).reshape(n, 2)
+        if not np.isfinite(cmd).all():
+            raise ValueError(f"wheel speeds must be finite, got {cmd.tolist()}")
+        rp = self.world.robot_params
+        wmax = rp.max_wheel_speed_radps
+        cmd = np.clip(cmd, -wmax, wmax)
+        self.data.ctrl[self._act.reshape(-1)] = cmd.reshape(-1)
+        v, w = rp.twist(cmd[:, 0], cmd[:, 1])
+        target = np.column_stack([np.clip(v, -rp.max_speed_mps, rp.max_speed_mps),
+                                  np.clip(w, -rp.max_turn_rate_radps, rp.max_turn_rate_radps)])
+        remaining = max(1, int(round(duration_s / self._tick_s)))
+        sweeps: list[list[Scan | None]] = []
+        while remaining > 0:
+            k = min(remaining, self._scan_period_ticks - self._ticks_since_scan)
+            while k > 0:
+                j = min(k, self._substep_ticks)
+                self._move(target, j)
+                k -= j
+                remaining -= j
+                self._ticks_since_scan += j
+            self._update_odometry()
+            if self._ticks_since_scan >= self._scan_period_ticks:
+                self._ticks_since_scan = 0
+                if lidar:
+                    sweep = self._sweep()
+                    if sweep is not None:
+                        sweeps.append(sweep)
+        self._write_poses()
+        mujoco.mj_kinematics(self.model, self.data)
+        return sweeps
+
+    def _move(self, target: np.ndarray, ticks: int) -> None:
+        """Advance every robot by ``ticks`` timesteps along its arc, stopping at walls and teammates."""
+        kc = self.kinematic
+        h = ticks * self._tick_s
+        rp = self.world.robot_params
+        if self._instant:
+            self._twist = target
+            mean = target
+        else:
+            old = self._twist
+            step = np.array([kc.max_accel_mps2, kc.max_angular_accel_radps2]) * h
+            self._twist = old + np.minimum(np.maximum(target - old, -step), step)
+            mean = 0.5 * (old + self._twist)  # constant acceleration: the mean twist over the substep
+        grid = self.world.grid
+        advance_discs(self._pose, mean, h, grid.occupied, self._cell, self._ox, self._oy, rp.body_radius_m,
+                      kc.contact_bisections, self._ds, self._blocked)
+        ds, dth, touching = self._ds, mean[:, 1] * h, self._blocked
+        self._pose[:, 2] = _wrap(self._pose[:, 2])
+        self.distance_m += np.abs(ds)
+        self._chunk_motion[:, 0] += ds
+        self._chunk_motion[:, 1] += dth
+        half = 0.5 * rp.track_width_m
+        wheels = self._wheel_qpos
+        self.data.qpos[wheels[:, 0]] += (ds - dth * half) / rp.wheel_radius_m
+        self.data.qpos[wheels[:, 1]] += (ds + dth * half) / rp.wheel_radius_m
+        self._ticks += ticks
+        if touching.any():
+            if not self._instant:
+                self._twist = self._twist.copy()
+                self._twist[touching, 0] = 0.0  # a blocked robot has lost its forward speed
+            now = self.time_s
+            onset = touching & (now - self._last_contact_s > self.config.collision_gap_s)
+            self.collisions += onset
+            self._last_contact_s[touching] = now
+
+    def _update_odometry(self) -> None:
+        noise = self.config.odometry_noise
+        if noise.trans_sigma_frac > 0 or noise.rot_sigma_frac > 0:
+            odometry_step(self.odometry, self._chunk_motion[:, 0], self._chunk_motion[:, 1], noise, self.rng)
+        else:
+            self.odometry[:] = self._pose
+        self._chunk_motion[:] = 0.0
+
+    # ------------------------------------------------------------------------------------------ scan
+    def _due(self) -> np.ndarray:
+        """(N,) bool: robots that scan at this LiDAR period."""
+        n = self.world.n_robots
+        kc = self.kinematic
+        if kc.scan_mode == "rate":
+            return np.ones(n, dtype=bool)
+        moved = np.linalg.norm(self._pose[:, :2] - self._last_scan_pose[:, :2], axis=1) >= kc.scan_distance_m
+        turned = np.abs(_wrap(self._pose[:, 2] - self._last_scan_pose[:, 2])) >= kc.scan_turn_rad
+        waited = self._ticks - self._last_scan_tick >= self._max_interval_ticks
+        return moved | turned | waited
+
+    def _sweep(self) -> list[Scan | None] | None:
+        due = self._due()
+        if not due.any():
+            return None
+        self._write_poses()
+        scans = self._scan_robots(np.flatnonzero(due))
+        sweep: list[Scan | None] = [None] * self.world.n_robots
+        latest = list(self.scans)
+        for i, s in scans.items():
+            sweep[i] = latest[i] = s
+        self.scans = latest
+        return sweep
+
+    def scan(self) -> list[Scan]:
+        """One LiDAR sweep for every robot at the current state (also resets the "distance" triggers)."""
+        self._write_poses()
+        scans = self._scan_robots(np.arange(self.world.n_robots))
+        return [scans[i] for i in range(self.world.n_robots)]
+
+    def _walls_out_of_reach(self, robots: np.ndarray) -> np.ndarray:
+        """Ids of wall geoms whose bounding sphere is beyond LiDAR range of every robot in ``robots``."""
+        if self._walls.size == 0:
+            return self._walls
+        xy = self._pose[robots, :2]
+        d2 = ((self._wall_xy[None, :, :] - xy[:, None, :]) ** 2).sum(-1).min(axis=0)
+        return self._walls[d2 > self._wall_reach**2]
+
+    def _scan_robots(self, robots: np.ndarray) -> dict[int, Scan]:
+        """Scans of ``robots`` (indices) at the current state, keyed by robot index.
+
+        ``mj_multiRay`` from each robot's LiDAR origin along its beam sites' z axes, excluding its own body:
+        what its rangefinders would read. Walls out of reach are hidden for the sweep as `Simulation` does.
+        """
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        lidar = self.world.lidar
+        noise = self.config.lidar_noise
+        poses = self.estimated_poses()
+        far = self._walls_out_of_reach(robots)
+        out: dict[int, Scan] = {}
+        m.geom_rgba[far, 3] = 0.0
+        try:
+            for i in robots:
+                sites = self._sites[i]
+                vec = d.site_xmat[sites][:, 2::3].reshape(-1)  # each site's z axis: the beam direction
+                mujoco.mj_multiRay(m, d, d.site_xpos[sites[0]].copy(), vec, None, 1, int(self._base[i]),
+                                   self._ray_geom, self._ray_dist, None, lidar.n_beams, lidar.max_range_m)
+                out[int(i)] = make_scan(self._ray_dist, lidar, tuple(poses[i]), self.time_s, noise, self.rng)
+        finally:
+            m.geom_rgba[far, 3] = 1.0
+        self._last_scan_pose[robots] = self._pose[robots]
+        self._last_scan_tick[robots] = self._ticks
+        return out

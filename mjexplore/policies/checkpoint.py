@@ -1,0 +1,54 @@
+"""Checkpoint files: written atomically, read with ``torch.load(..., weights_only=True)``, checked on load."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import torch
+
+from mjexplore.errors import MjexploreError
+from mjexplore.fileio import atomic_write_bytes
+from mjexplore.policies.networks import Actor, ActorConfig
+
+FORMAT = "mjexplore-mrsac-1"
+
+
+def save_checkpoint(path: str | Path, payload: dict) -> Path:
+    """``payload`` must hold only tensors, containers and plain values (what ``weights_only`` loads)."""
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise MjexploreError(f"{path}: no such checkpoint")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many kinds on a corrupt or foreign file
+        raise MjexploreError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {str(exc)[:200]})") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise MjexploreError(f"{path}: not an mjexplore MR-SAC checkpoint (format {payload.get('format')!r})"
+                             if isinstance(payload, dict) else f"{path}: not an mjexplore checkpoint")
+    return payload
+
+
+def load_actor(path: str | Path, n_robots: int | None = None, actor_config: ActorConfig | None = None) -> Actor:
+    """The trained actor of a checkpoint, in eval mode.
+
+    Raises:
+        MjexploreError: the checkpoint is for another team size or another network config.
+    """
+    payload = load_checkpoint(path)
+    saved = ActorConfig.from_dict(payload["actor_config"])
+    if n_robots is not None and saved.n_robots != n_robots:
+        raise MjexploreError(f"{path}: checkpoint was trained for {saved.n_robots} robots, not {n_robots}; "
+                             f"train one for {n_robots} or pick the matching checkpoint")
+    if actor_config is not None and actor_config != saved:
+        raise MjexploreError(f"{path}: checkpoint's network config {saved} differs from the requested {actor_config}")
+    actor = Actor(saved)
+    actor.load_state_dict(payload["actor"] if "actor" in payload else payload["sac"]["actor"])
+    actor.eval()
+    return actor

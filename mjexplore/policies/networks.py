@@ -1,0 +1,475 @@
+"""MR-SAC teacher networks (paper Figures 3 and 4): a recurrent actor with one policy head per robot, and a critic.
+
+Both read the team observation: a (4 + n, S, S) binary tensor (unknown, free, obstacle, frontier centres, one layer
+per robot position; S = 100) and the map scale in metres per pixel, fed as ``log(scale)``. An action is a pixel of the
+S x S map (S * S = 10 000 choices per robot); a mask restricts each robot to the frontier centres.
+
+The paper gives the layer types and order but few sizes; the sizes chosen here (CPU-friendly, about 1.8 M parameters
+for three robots) are the ``ActorConfig`` / ``CriticConfig`` defaults:
+
+* map feature extractor: three blocks conv3x3 (16, 32, 32 channels) -> BN -> ReLU -> MaxPool2 (100 -> 50 -> 25 -> 12),
+  flatten, concatenate ``log(scale)``, Linear -> 256, ReLU; then a one-layer LSTM with 256 hidden units.
+* policy head (one per robot): the LSTM vector -> Linear -> 16 channels tiled over the 12 x 12 grid, concatenated with
+  the extractor's (32, 12, 12) map; transposed convs 4x4 / stride 2 (32, 16, 8 channels: 12 -> 25 -> 50 -> 100, the
+  paper's zero-Pad replaced by ``output_padding`` where the target size is odd); concatenated with the observation
+  layers (full-resolution skip, so a logit can depend on its own pixel); conv3x3 -> 8, ReLU, conv1x1 -> one logit.
+* critic: the same extractor over the observation plus n action layers, the LSTM, Linear -> Q.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import torch
+from torch import nn
+
+Hidden = torch.Tensor | tuple[torch.Tensor, torch.Tensor]
+"""Recurrent state: ``(h, c)`` for an LSTM, ``h`` for a GRU; each (num_layers, B, hidden) float."""
+
+MASKED_LOGIT = -1e9
+"""Logit given to masked-out actions: softmax gives exactly 0 there, and log-probs stay finite (0 * log p = 0)."""
+
+_MIN_SCALE = 1e-6
+
+_C = TypeVar("_C", bound="SerializableConfig")
+
+
+class SerializableConfig:
+    """Mixin for frozen dataclass configs stored in checkpoints as plain JSON values (tuples become lists)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Field name -> int / float / str / bool / list value."""
+        return {
+            f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
+            for f in dataclasses.fields(self)  # type: ignore[arg-type]
+        }
+
+    @classmethod
+    def from_dict(cls: type[_C], values: dict[str, Any]) -> _C:
+        """Inverse of ``to_dict``; missing keys take their defaults, unknown keys are an error."""
+        fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+        unknown = sorted(set(values) - set(fields))
+        if unknown:
+            raise ValueError(f"{cls.__name__}.from_dict: unknown keys {unknown}; expected a subset of {sorted(fields)}")
+        kwargs = {k: tuple(v) if isinstance(fields[k].default, tuple) else v for k, v in values.items()}
+        return cls(**kwargs)
+
+
+def halving_sizes(map_size: int, n_halvings: int) -> list[int]:
+    """Spatial sizes after 0..n_halvings MaxPool2d(2) layers: ``[100, 50, 25, 12, ...]`` for 100."""
+    sizes = [map_size]
+    for _ in range(n_halvings):
+        sizes.append(sizes[-1] // 2)
+    if sizes[-1] < 1:
+        raise ValueError(f"a {map_size} px map cannot be halved {n_halvings} times; use fewer conv blocks")
+    return sizes
+
+
+def check_shape(name: str, tensor: torch.Tensor, expected: Sequence[int | None]) -> None:
+    """Raise a ValueError naming ``name`` unless ``tensor`` has ``expected`` shape (None: any size)."""
+    if tensor.dim() != len(expected) or any(e is not None and s != e for s, e in zip(tensor.shape, expected)):
+        want = "(" + ", ".join("*" if e is None else str(e) for e in expected) + ")"
+        raise ValueError(f"{name} must have shape {want}, got {tuple(tensor.shape)}")
+
+
+def log_scale(scale: torch.Tensor) -> torch.Tensor:
+    """(N, 1) metres per pixel -> (N, 1) log metres per pixel, the scalar feature the networks read."""
+    return torch.log(scale.clamp_min(_MIN_SCALE))
+
+
+def masked_policy(logits: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The paper's filter + softmax over the last axis.
+
+    Args:
+        logits: (..., A) float raw logits.
+        mask: (..., A) bool, True where the action is allowed. A row with no allowed action (e.g. a padded step)
+            comes out uniform rather than NaN.
+
+    Returns:
+        ``(masked_logits, log_probs, probs)``, each (..., A) float32; off-mask ``masked_logits`` are ``MASKED_LOGIT``,
+        ``probs`` are exactly 0 and ``log_probs`` finite.
+    """
+    masked = logits.float().masked_fill(~mask, MASKED_LOGIT)
+    log_probs = torch.log_softmax(masked, dim=-1)
+    return masked, log_probs, log_probs.exp()
+
+
+def sample_masked(
+    masked_logits: torch.Tensor, mask: torch.Tensor, deterministic: bool, generator: torch.Generator | None
+) -> torch.Tensor:
+    """Sample (or argmax) an allowed action per row with the Gumbel-max trick.
+
+    Gumbel-max rather than ``torch.multinomial``, which is known to return zero-probability entries on rare draws;
+    here a masked-out action can never win.
+
+    Args:
+        masked_logits: (..., A) float masked logits or log-probs, as returned by ``masked_policy``.
+        mask: (..., A) bool; every row must allow at least one action.
+        deterministic: take the most probable action instead of sampling.
+        generator: source of randomness for sampling (on the logits' device); None uses torch's default generator.
+
+    Returns:
+        (...,) int64 action indices, always inside the mask.
+    """
+    if not bool(mask.any(dim=-1).all()):
+        raise ValueError(
+            "every robot needs at least one allowed action in the mask; when there are fewer frontiers than robots,"
+            " add the robot's own cell (paper 3.3.3)"
+        )
+    scores = masked_logits
+    if not deterministic:
+        tiny = torch.finfo(masked_logits.dtype).tiny
+        u = torch.rand(masked_logits.shape, generator=generator, device=masked_logits.device, dtype=masked_logits.dtype)
+        scores = masked_logits - torch.log(-torch.log(u.clamp_(min=tiny)))
+    return scores.masked_fill(~mask, -math.inf).argmax(dim=-1)
+
+
+class MapEncoder(nn.Module):
+    """Map feature extractor: conv blocks (conv, BN, ReLU, MaxPool2d(2)), then flatten + log scale -> Linear, ReLU.
+
+    ``(N, C, S, S), (N, 1) -> spatial (N, channels[-1], g, g), feature (N, feature_dim)``; g = S halved once per
+    block (12 for S = 100 and three blocks), or ``out_grid`` if given (an adaptive max pool brings the map to it, so
+    the linear layer's size does not depend on the number of blocks).
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        channels: Sequence[int],
+        feature_dim: int,
+        map_size: int = 100,
+        kernel_size: int = 3,
+        out_grid: int | None = None,
+    ) -> None:
+        super().__init__()
+        if not channels:
+            raise ValueError("MapEncoder needs at least one conv block")
+        layers: list[nn.Module] = []
+        prev = in_channels
+        for width in channels:
+            layers += [
+                nn.Conv2d(prev, width, kernel_size, padding=kernel_size // 2, bias=False),
+                nn.BatchNorm2d(width),
+                nn.ReLU(inplace=True),
+                nn.MaxPool2d(2),
+            ]
+            prev = width
+        grid = halving_sizes(map_size, len(channels))[-1]
+        if out_grid is not None and out_grid != grid:
+            if out_grid > grid:
+                raise ValueError(
+                    f"MapEncoder out_grid {out_grid} exceeds the {grid} px map left by {len(channels)} blocks"
+                )
+            layers.append(nn.AdaptiveMaxPool2d(out_grid))
+            grid = out_grid
+        self.convs = nn.Sequential(*layers)
+        self.in_channels = in_channels
+        self.map_size = map_size
+        self.out_channels = prev
+        self.grid = grid
+        self.linear = nn.Linear(prev * grid * grid + 1, feature_dim)
+
+    def forward(self, x: torch.Tensor, scale: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """x: (N, C, S, S) float; scale: (N, 1) metres per pixel."""
+        check_shape("MapEncoder input", x, (None, self.in_channels, self.map_size, self.map_size))
+        check_shape("MapEncoder scale", scale, (x.shape[0], 1))
+        spatial = self.convs(x)
+        flat = torch.cat([spatial.flatten(1), log_scale(scale).to(spatial.dtype)], dim=1)
+        return spatial, torch.relu(self.linear(flat))
+
+
+class UpsamplingHead(nn.Module):
+    """Feature grid -> one logit per map pixel: transposed convs up to S x S, optional skip concat, convs.
+
+    ``(N, in_channels, g, g) [, skip (N, skip_channels, S, S)] -> (N, S * S)``. The last transposed convs double the
+    size (kernel 4, stride 2, ``output_padding`` 1 where the target is odd, e.g. 12 -> 25 -> 50 -> 100); any extra
+    ones in front keep it (kernel 3, stride 1). Each is followed by ReLU, as is each of ``conv_channels`` (3x3 convs);
+    a final 1x1 conv gives the logit.
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        in_grid: int,
+        map_size: int,
+        tconv_channels: Sequence[int],
+        conv_channels: Sequence[int],
+        skip_channels: int = 0,
+        kernel_size: int = 3,
+    ) -> None:
+        super().__init__()
+        sizes = [map_size]
+        while sizes[-1] > in_grid:
+            sizes.append(sizes[-1] // 2)
+        if sizes[-1] != in_grid:
+            raise ValueError(f"a {in_grid} px grid is not on the halving chain of a {map_size} px map {sizes}")
+        targets = sizes[::-1][1:]  # e.g. [25, 50, 100] from 12
+        n_keep = len(tconv_channels) - len(targets)
+        if n_keep < 0:
+            raise ValueError(f"{len(tconv_channels)} transposed convs cannot upsample {in_grid} -> {map_size}; "
+                             f"give at least {len(targets)}")
+        layers: list[nn.Module] = []
+        prev, size = in_channels, in_grid
+        for i, width in enumerate(tconv_channels):
+            if i < n_keep:
+                layers.append(nn.ConvTranspose2d(prev, width, 3, stride=1, padding=1))
+            else:
+                target = targets[i - n_keep]
+                layers.append(nn.ConvTranspose2d(prev, width, 4, stride=2, padding=1, output_padding=target - 2 * size))
+                size = target
+            layers.append(nn.ReLU(inplace=True))
+            prev = width
+        self.tconvs = nn.Sequential(*layers)
+        convs: list[nn.Module] = []
+        prev += skip_channels
+        for width in conv_channels:
+            convs += [nn.Conv2d(prev, width, kernel_size, padding=kernel_size // 2), nn.ReLU(inplace=True)]
+            prev = width
+        convs.append(nn.Conv2d(prev, 1, 1))
+        self.convs = nn.Sequential(*convs)
+        self.skip_channels = skip_channels
+
+    def forward(self, x: torch.Tensor, skip: torch.Tensor | None = None) -> torch.Tensor:
+        up = self.tconvs(x)
+        if self.skip_channels:
+            if skip is None:
+                raise ValueError(f"this head concatenates a {self.skip_channels}-channel skip input; pass skip")
+            up = torch.cat([up, skip.to(up.dtype)], dim=1)
+        return self.convs(up).flatten(1)
+
+
+@dataclass(frozen=True)
+class ActorConfig(SerializableConfig):
+    """MR-SAC actor (Figure 3). Sizes the paper leaves open are ours; see the module docstring."""
+
+    n_robots: int
+    """Number of robots n: 4 + n observation layers and n policy heads."""
+    map_size: int = 100
+    """Side S of the square observation, in pixels."""
+    encoder_channels: tuple[int, ...] = (16, 32, 32)
+    """Output channels of the extractor's conv blocks; each block halves the map (100 -> 50 -> 25 -> 12)."""
+    kernel_size: int = 3
+    feature_dim: int = 256
+    """Width of the extractor's linear layer (the LSTM input)."""
+    lstm_hidden: int = 256
+    lstm_layers: int = 1
+    head_vector_channels: int = 16
+    """Channels the LSTM vector is projected to before it is tiled over the extractor's grid in each head."""
+    head_tconv_channels: tuple[int, ...] = (32, 16, 8)
+    """Transposed conv widths of each head; the last len(encoder_channels) of them double the size."""
+    head_conv_channels: tuple[int, ...] = (8,)
+    """3x3 conv widths after the observation skip, before the 1x1 logit conv."""
+
+    def __post_init__(self) -> None:
+        positive = ("n_robots", "map_size", "kernel_size", "feature_dim", "lstm_hidden", "lstm_layers",
+                    "head_vector_channels")
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise ValueError(f"ActorConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if len(self.head_tconv_channels) < len(self.encoder_channels):
+            raise ValueError("ActorConfig.head_tconv_channels needs at least one transposed conv per encoder block "
+                             f"({len(self.encoder_channels)}), got {self.head_tconv_channels}")
+        halving_sizes(self.map_size, len(self.encoder_channels))
+
+    @property
+    def obs_channels(self) -> int:
+        return 4 + self.n_robots
+
+    @property
+    def n_actions(self) -> int:
+        return self.map_size * self.map_size
+
+
+class _ActorHead(nn.Module):
+    """One robot's policy head: tile the LSTM vector over the grid, concat with the map features, upsample."""
+
+    def __init__(self, config: ActorConfig, grid_channels: int, grid: int) -> None:
+        super().__init__()
+        self.vector = nn.Linear(config.lstm_hidden, config.head_vector_channels)
+        self.up = UpsamplingHead(
+            grid_channels + config.head_vector_channels,
+            grid,
+            config.map_size,
+            config.head_tconv_channels,
+            config.head_conv_channels,
+            skip_channels=config.obs_channels,
+            kernel_size=config.kernel_size,
+        )
+
+    def forward(self, spatial: torch.Tensor, vector: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """spatial (N, Ce, g, g), vector (N, H), obs (N, C, S, S) -> logits (N, S * S)."""
+        v = torch.relu(self.vector(vector))[:, :, None, None].expand(-1, -1, *spatial.shape[2:])
+        return self.up(torch.cat([spatial, v], dim=1), skip=obs)
+
+
+class Actor(nn.Module):
+    """Centralised MR-SAC actor: one action distribution over the map's pixels per robot.
+
+    BatchNorm follows the module's train/eval mode; call ``eval()`` before acting in an environment.
+    """
+
+    def __init__(self, config: ActorConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.encoder = MapEncoder(config.obs_channels, config.encoder_channels, config.feature_dim,
+                                  config.map_size, config.kernel_size)
+        self.lstm = nn.LSTM(config.feature_dim, config.lstm_hidden, config.lstm_layers, batch_first=True)
+        self.heads = nn.ModuleList(
+            _ActorHead(config, self.encoder.out_channels, self.encoder.grid) for _ in range(config.n_robots)
+        )
+
+    def initial_hidden(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Zero LSTM state ``(h, c)``, each (lstm_layers, batch, lstm_hidden), on the module's device."""
+        ref = self.lstm.weight_hh_l0
+        shape = (self.config.lstm_layers, batch, self.config.lstm_hidden)
+        return ref.new_zeros(shape), ref.new_zeros(shape)
+
+    def forward(
+        self,
+        obs: torch.Tensor,
+        scale: torch.Tensor,
+        mask: torch.Tensor,
+        hidden: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """Run a batch of decision sequences.
+
+        Args:
+            obs: (B, T, 4 + n, S, S) float binary layers.
+            scale: (B, T, 1) float metres per pixel.
+            mask: (B, T, n, S * S) bool, True where robot i may choose the pixel.
+            hidden: LSTM state from the previous step, or None for zeros.
+
+        Returns:
+            ``(masked_logits, log_probs, probs, new_hidden)``; the first three (B, T, n, S * S) float32 as in
+            ``masked_policy``, probs summing to 1 per robot.
+        """
+        cfg = self.config
+        check_shape("Actor obs", obs, (None, None, cfg.obs_channels, cfg.map_size, cfg.map_size))
+        b, t = obs.shape[:2]
+        check_shape("Actor scale", scale, (b, t, 1))
+        check_shape("Actor mask", mask, (b, t, cfg.n_robots, cfg.n_actions))
+        flat_obs = obs.flatten(0, 1)
+        spatial, feature = self.encoder(flat_obs, scale.flatten(0, 1))
+        seq, new_hidden = self.lstm(feature.view(b, t, -1), hidden)
+        vector = seq.reshape(b * t, -1)
+        logits = torch.stack([head(spatial, vector, flat_obs) for head in self.heads], dim=1)
+        masked, log_probs, probs = masked_policy(logits.view(b, t, cfg.n_robots, cfg.n_actions), mask)
+        return masked, log_probs, probs, new_hidden
+
+    @torch.no_grad()
+    def act(
+        self,
+        obs: torch.Tensor,
+        scale: torch.Tensor,
+        mask: torch.Tensor,
+        hidden: tuple[torch.Tensor, torch.Tensor] | None = None,
+        deterministic: bool = False,
+        generator: torch.Generator | None = None,
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """One decision step for every robot.
+
+        Args:
+            obs: (B, 4 + n, S, S) float (a (B, 1, ...) step axis is also accepted, likewise for scale and mask).
+            scale: (B, 1) float metres per pixel.
+            mask: (B, n, S * S) bool; each robot needs at least one allowed pixel.
+            hidden: LSTM state from the previous step, or None at the start of an episode.
+            deterministic: argmax instead of sampling.
+            generator: randomness for sampling.
+
+        Returns:
+            ``(actions, new_hidden)``: actions (B, n) int64 flat pixel indices (row * S + col), inside the mask.
+            Distinct goals per robot are the environment's business, not enforced here.
+        """
+        obs, scale, mask = as_single_step(obs, scale, mask)
+        masked, _, _, new_hidden = self(obs, scale, mask, hidden)
+        return sample_masked(masked[:, 0], mask[:, 0], deterministic, generator), new_hidden
+
+
+def as_single_step(obs: torch.Tensor, scale: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """Single-step inputs without a T axis -> with T = 1; inputs that already have T = 1 pass through."""
+    if obs.dim() == 5:
+        if obs.shape[1] != 1:
+            raise ValueError(f"act takes one step; got obs with T = {obs.shape[1]} (use forward for sequences)")
+        return obs, scale, mask
+    return obs[:, None], scale[:, None], mask[:, None]
+
+
+@dataclass(frozen=True)
+class CriticConfig(SerializableConfig):
+    """MR-SAC critic (Figure 4): Q of the team observation and every robot's action distribution."""
+
+    n_robots: int
+    """Number of robots n: 4 + n observation layers plus n action layers."""
+    map_size: int = 100
+    encoder_channels: tuple[int, ...] = (16, 32, 32)
+    """Output channels of the conv blocks; each halves the map (100 -> 50 -> 25 -> 12)."""
+    kernel_size: int = 3
+    feature_dim: int = 256
+    lstm_hidden: int = 256
+    lstm_layers: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("n_robots", "map_size", "kernel_size", "feature_dim", "lstm_hidden", "lstm_layers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"CriticConfig.{name} must be >= 1, got {getattr(self, name)}")
+        halving_sizes(self.map_size, len(self.encoder_channels))
+
+    @property
+    def obs_channels(self) -> int:
+        return 4 + self.n_robots
+
+    @property
+    def n_actions(self) -> int:
+        return self.map_size * self.map_size
+
+
+class Critic(nn.Module):
+    """Soft Q-function of a team action distribution; twin critics are two instances."""
+
+    def __init__(self, config: CriticConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.encoder = MapEncoder(config.obs_channels + config.n_robots, config.encoder_channels, config.feature_dim,
+                                  config.map_size, config.kernel_size)
+        self.lstm = nn.LSTM(config.feature_dim, config.lstm_hidden, config.lstm_layers, batch_first=True)
+        self.q = nn.Linear(config.lstm_hidden, 1)
+
+    def initial_hidden(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Zero LSTM state ``(h, c)``, each (lstm_layers, batch, lstm_hidden), on the module's device."""
+        ref = self.lstm.weight_hh_l0
+        shape = (self.config.lstm_layers, batch, self.config.lstm_hidden)
+        return ref.new_zeros(shape), ref.new_zeros(shape)
+
+    def forward(
+        self,
+        obs: torch.Tensor,
+        scale: torch.Tensor,
+        action_dists: torch.Tensor,
+        hidden: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """Q for a batch of decision sequences.
+
+        Args:
+            obs: (B, T, 4 + n, S, S) float binary layers.
+            scale: (B, T, 1) float metres per pixel.
+            action_dists: (B, T, n, S * S) float, each robot's action distribution: one-hot of the taken action for
+                replayed samples, the actor's probabilities for the policy loss (gradients flow through).
+            hidden: LSTM state, or None for zeros.
+
+        Returns:
+            ``(q, new_hidden)`` with q (B, T) float.
+        """
+        cfg = self.config
+        check_shape("Critic obs", obs, (None, None, cfg.obs_channels, cfg.map_size, cfg.map_size))
+        b, t = obs.shape[:2]
+        check_shape("Critic scale", scale, (b, t, 1))
+        check_shape("Critic action_dists", action_dists, (b, t, cfg.n_robots, cfg.n_actions))
+        actions = action_dists.to(obs.dtype).view(b, t, cfg.n_robots, cfg.map_size, cfg.map_size)
+        x = torch.cat([obs, actions], dim=2).flatten(0, 1)
+        _, feature = self.encoder(x, scale.flatten(0, 1))
+        seq, new_hidden = self.lstm(feature.view(b, t, -1), hidden)
+        return self.q(seq).squeeze(-1), new_hidden

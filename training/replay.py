@@ -1,0 +1,193 @@
+"""Replay of whole episodes: the LSTMs train on decision sequences, and distillation replays the records.
+
+Per step it keeps the observation (bit-packed), the scale, the action mask (bit-packed), the executed
+action, the reward and its terms, and — for the distillation step — the robots' poses and the cells each
+robot scanned during the step (bit-packed). Saved as one ``.npz`` per buffer, written atomically.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from mjexplore.fileio import atomic_write_bytes
+
+
+@dataclass
+class Episode:
+    """One episode under construction or stored. ``obs`` etc. have T + 1 entries (the final observation too);
+    ``action``, ``reward``, ``done``, ``poses_after``, ``scanned`` have T."""
+
+    map: str
+    seed: int
+    obs: list[np.ndarray] = field(default_factory=list)
+    """packbits of (C, S, S) uint8 layers."""
+    scale: list[float] = field(default_factory=list)
+    mask: list[np.ndarray] = field(default_factory=list)
+    """packbits of (n, S*S) bool."""
+    action: list[np.ndarray] = field(default_factory=list)
+    reward: list[float] = field(default_factory=list)
+    done: list[bool] = field(default_factory=list)
+    poses: list[np.ndarray] = field(default_factory=list)
+    """(n, 3) poses at each observation (T + 1)."""
+    scanned: list[np.ndarray] = field(default_factory=list)
+    """packbits of (n, H, W) cells each robot scanned during the step before the observation (T + 1; the first
+    is the start's scans)."""
+    terms: list[dict] = field(default_factory=list)
+    metrics: dict = field(default_factory=dict)
+
+    def add_obs(self, obs: dict, info: dict) -> None:
+        self.obs.append(np.packbits(obs["map"]))
+        self.scale.append(float(obs["scale"][0]))
+        self.mask.append(np.packbits(info["action_mask"]))
+        self.poses.append(np.asarray(info["poses"], dtype=np.float32))
+        self.scanned.append(np.packbits(info["scanned"]))
+
+    def add_step(self, action: np.ndarray, reward: float, done: bool, terms: dict) -> None:
+        self.action.append(np.asarray(action, dtype=np.int64))
+        self.reward.append(float(reward))
+        self.done.append(bool(done))
+        self.terms.append(dict(terms))
+
+    def __len__(self) -> int:
+        return len(self.action)
+
+
+class Batch(NamedTuple):
+    """A batch of sequences, T decisions each (obs etc. T + 1)."""
+
+    obs: torch.Tensor
+    """(B, T+1, C, S, S) float32."""
+    scale: torch.Tensor
+    """(B, T+1, 1)."""
+    mask: torch.Tensor
+    """(B, T+1, n, S*S) bool."""
+    action: torch.Tensor
+    """(B, T, n) int64."""
+    reward: torch.Tensor
+    """(B, T)."""
+    done: torch.Tensor
+    """(B, T) float (1 at a terminal step)."""
+    valid: torch.Tensor
+    """(B, T) float (0 past an episode's end)."""
+
+
+class EpisodeBuffer:
+    """A FIFO of whole episodes with the shapes to unpack them."""
+
+    def __init__(self, capacity: int, obs_shape: tuple[int, int, int], n_robots: int, map_shape_cells: dict | None = None):
+        self.capacity = capacity
+        self.obs_shape = tuple(obs_shape)
+        self.n = n_robots
+        self.episodes: list[Episode] = []
+        self.map_shapes: dict[str, tuple[int, int]] = dict(map_shape_cells or {})
+        """(H, W) of each map's occupancy grid, to unpack ``scanned``."""
+
+    def add(self, episode: Episode, map_shape: tuple[int, int]) -> None:
+        if len(episode) == 0:
+            return
+        self.map_shapes[episode.map] = tuple(map_shape)
+        self.episodes.append(episode)
+        if len(self.episodes) > self.capacity:
+            self.episodes.pop(0)
+
+    @property
+    def steps(self) -> int:
+        return sum(len(e) for e in self.episodes)
+
+    def _obs(self, packed: np.ndarray) -> np.ndarray:
+        size = int(np.prod(self.obs_shape))
+        return np.unpackbits(packed, count=size).reshape(self.obs_shape)
+
+    def _mask(self, packed: np.ndarray) -> np.ndarray:
+        a = self.obs_shape[1] * self.obs_shape[2]
+        return np.unpackbits(packed, count=self.n * a).reshape(self.n, a).astype(bool)
+
+    def scanned(self, episode: Episode, t: int) -> np.ndarray:
+        """(n, H, W) bool cells each robot scanned in the step before observation ``t``."""
+        h, w = self.map_shapes[episode.map]
+        return np.unpackbits(episode.scanned[t], count=self.n * h * w).reshape(self.n, h, w).astype(bool)
+
+    def sample(self, batch_size: int, seq_len: int, rng: np.random.Generator) -> Batch:
+        """Sequences starting at uniformly drawn steps (episodes weighted by length), padded past their end."""
+        lengths = np.array([len(e) for e in self.episodes], dtype=np.float64)
+        which = rng.choice(len(self.episodes), size=batch_size, p=lengths / lengths.sum())
+        c, s, _ = self.obs_shape
+        a = s * s
+        obs = np.zeros((batch_size, seq_len + 1, c, s, s), np.float32)
+        scale = np.ones((batch_size, seq_len + 1, 1), np.float32)
+        mask = np.ones((batch_size, seq_len + 1, self.n, a), bool)
+        action = np.zeros((batch_size, seq_len, self.n), np.int64)
+        reward = np.zeros((batch_size, seq_len), np.float32)
+        done = np.zeros((batch_size, seq_len), np.float32)
+        valid = np.zeros((batch_size, seq_len), np.float32)
+        for b, k in enumerate(which):
+            ep = self.episodes[k]
+            start = int(rng.integers(len(ep)))
+            for j in range(seq_len + 1):
+                t = min(start + j, len(ep))
+                obs[b, j] = self._obs(ep.obs[t])
+                scale[b, j, 0] = ep.scale[t]
+                mask[b, j] = self._mask(ep.mask[t])
+                if j < seq_len and start + j < len(ep):
+                    action[b, j] = ep.action[t]
+                    reward[b, j] = ep.reward[t]
+                    done[b, j] = float(ep.done[t])
+                    valid[b, j] = 1.0
+        t = torch.from_numpy
+        return Batch(t(obs), t(scale), t(mask), t(action), t(reward), t(done), t(valid))
+
+    # ------------------------------------------------------------------------------------ persistence
+    def save(self, path: str | Path) -> None:
+        """All episodes in one ``.npz`` (ragged lists flattened with offsets), written atomically."""
+        arrays: dict[str, np.ndarray] = {
+            "meta_obs_shape": np.array(self.obs_shape), "meta_n": np.array(self.n),
+            "meta_capacity": np.array(self.capacity),
+        }
+        for k, ep in enumerate(self.episodes):
+            p = f"e{k}_"
+            arrays[p + "obs"] = np.stack(ep.obs)
+            arrays[p + "scale"] = np.array(ep.scale, np.float32)
+            arrays[p + "mask"] = np.stack(ep.mask)
+            arrays[p + "action"] = np.stack(ep.action)
+            arrays[p + "reward"] = np.array(ep.reward, np.float32)
+            arrays[p + "done"] = np.array(ep.done, bool)
+            arrays[p + "poses"] = np.stack(ep.poses)
+            arrays[p + "scanned"] = np.stack(ep.scanned)
+            arrays[p + "map"] = np.array(ep.map)
+            arrays[p + "seed"] = np.array(ep.seed)
+            arrays[p + "map_shape"] = np.array(self.map_shapes[ep.map])
+            arrays[p + "terms"] = np.array([[t.get(n, 0.0) for n in TERM_NAMES] for t in ep.terms], np.float32)
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)
+        atomic_write_bytes(path, buf.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path) -> "EpisodeBuffer":
+        with np.load(path, allow_pickle=False) as z:
+            buf = cls(int(z["meta_capacity"]), tuple(int(v) for v in z["meta_obs_shape"]), int(z["meta_n"]))
+            k = 0
+            while f"e{k}_obs" in z:
+                p = f"e{k}_"
+                ep = Episode(map=str(z[p + "map"]), seed=int(z[p + "seed"]))
+                ep.obs = list(z[p + "obs"])
+                ep.scale = [float(v) for v in z[p + "scale"]]
+                ep.mask = list(z[p + "mask"])
+                ep.action = list(z[p + "action"])
+                ep.reward = [float(v) for v in z[p + "reward"]]
+                ep.done = [bool(v) for v in z[p + "done"]]
+                ep.poses = list(z[p + "poses"])
+                ep.scanned = list(z[p + "scanned"])
+                ep.terms = [dict(zip(TERM_NAMES, map(float, row))) for row in z[p + "terms"]]
+                buf.episodes.append(ep)
+                buf.map_shapes[ep.map] = tuple(int(v) for v in z[p + "map_shape"])
+                k += 1
+        return buf
+
+
+TERM_NAMES = ("explored_m2", "overlap", "distance", "time", "decision")
