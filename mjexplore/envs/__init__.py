@@ -3,6 +3,7 @@
 import gymnasium
 
 from mjexplore.envs.team import EnvConfig, TeamExploreEnv
+from mjexplore.envs.parallel import ParallelTeamExploreEnv as ParallelTeamExploreEnv  # PettingZoo view
 
 ENV_ID = "mjexplore/TeamExplore-v0"
 if ENV_ID not in gymnasium.registry:

@@ -148,6 +148,34 @@ def _heap_pop(heap, size):  # pragma: no cover - compiled
     return node, size
 
 
+@njit(cache=True, inline="always")
+def _step(cost, r, c, k):  # pragma: no cover - compiled
+    """Neighbour k (0-3 straight, 4-7 diagonal) of (r, c): (flat index, step cost), or (-1, inf) if not allowed.
+
+    The step costs its length times (1 + the entered cell's extra cost); a diagonal step needs both cells
+    beside it passable (no cutting past a lethal corner). Shared by A* and Dijkstra so both search the same graph.
+    """
+    height, width = cost.shape
+    if k < 4:
+        dr = -1 if k == 0 else (1 if k == 1 else 0)
+        dc = -1 if k == 2 else (1 if k == 3 else 0)
+    else:
+        dr = -1 if k < 6 else 1
+        dc = -1 if (k & 1) == 0 else 1
+    nr = r + dr
+    nc = c + dc
+    if nr < 0 or nr >= height or nc < 0 or nc >= width:
+        return -1, np.inf
+    extra = cost[nr, nc]
+    if extra == np.inf:
+        return -1, np.inf
+    if k >= 4:
+        if cost[nr, c] == np.inf or cost[r, nc] == np.inf:
+            return -1, np.inf
+        return nr * width + nc, np.sqrt(2.0) * (1.0 + extra)
+    return nr * width + nc, 1.0 + extra
+
+
 @njit(cache=True)
 def _octile(r, c, gr, gc):  # pragma: no cover - compiled
     dr = abs(r - gr)
@@ -176,7 +204,6 @@ def _astar(cost, sr, sc, gr, gc):  # pragma: no cover - compiled
     goal = gr * width + gc
     g[start] = 0.0
     size = _heap_push(heap, 0, _octile(sr, sc, gr, gc), 0.0, start)
-    sqrt2 = np.sqrt(2.0)
     found = False
     while size > 0:
         node, size = _heap_pop(heap, size)
@@ -190,29 +217,10 @@ def _astar(cost, sr, sc, gr, gc):  # pragma: no cover - compiled
         r = node // width
         c = node % width
         for k in range(8):
-            if k < 4:
-                dr = -1 if k == 0 else (1 if k == 1 else 0)
-                dc = -1 if k == 2 else (1 if k == 3 else 0)
-            else:
-                dr = -1 if k < 6 else 1
-                dc = -1 if (k & 1) == 0 else 1
-            nr = r + dr
-            nc = c + dc
-            if nr < 0 or nr >= height or nc < 0 or nc >= width:
+            nb, step_cost = _step(cost, r, c, k)
+            if nb < 0 or closed[nb]:
                 continue
-            extra = cost[nr, nc]
-            if extra == inf:
-                continue
-            nb = nr * width + nc
-            if closed[nb]:
-                continue
-            if k >= 4:  # diagonal: no cutting past a lethal cell
-                if cost[nr, c] == inf or cost[r, nc] == inf:
-                    continue
-                step = sqrt2
-            else:
-                step = 1.0
-            g_new = g_node + step * (1.0 + extra)
+            g_new = g_node + step_cost
             if g_new < g[nb]:
                 g[nb] = g_new
                 parent[nb] = node
@@ -221,7 +229,7 @@ def _astar(cost, sr, sc, gr, gc):  # pragma: no cover - compiled
                     grown = np.empty((cap, 3))
                     grown[:size] = heap[:size]
                     heap = grown
-                size = _heap_push(heap, size, g_new + _octile(nr, nc, gr, gc), g_new, nb)
+                size = _heap_push(heap, size, g_new + _octile(nb // width, nb % width, gr, gc), g_new, nb)
     if not found:
         return np.empty((0, 2), dtype=np.int64), inf
     count = 1
@@ -378,7 +386,6 @@ def _dijkstra(cost, sr, sc, max_g, targets):  # pragma: no cover - compiled
     start = sr * width + sc
     g[start] = 0.0
     size = _heap_push(heap, 0, 0.0, 0.0, start)
-    sqrt2 = np.sqrt(2.0)
     while size > 0:
         node, size = _heap_pop(heap, size)
         if closed[node]:
@@ -395,29 +402,10 @@ def _dijkstra(cost, sr, sc, max_g, targets):  # pragma: no cover - compiled
         r = node // width
         c = node % width
         for k in range(8):
-            if k < 4:
-                dr = -1 if k == 0 else (1 if k == 1 else 0)
-                dc = -1 if k == 2 else (1 if k == 3 else 0)
-            else:
-                dr = -1 if k < 6 else 1
-                dc = -1 if (k & 1) == 0 else 1
-            nr = r + dr
-            nc = c + dc
-            if nr < 0 or nr >= height or nc < 0 or nc >= width:
+            nb, step_cost = _step(cost, r, c, k)
+            if nb < 0 or closed[nb]:
                 continue
-            extra = cost[nr, nc]
-            if extra == inf:
-                continue
-            nb = nr * width + nc
-            if closed[nb]:
-                continue
-            if k >= 4:
-                if cost[nr, c] == inf or cost[r, nc] == inf:
-                    continue
-                step = sqrt2
-            else:
-                step = 1.0
-            g_new = g_node + step * (1.0 + extra)
+            g_new = g_node + step_cost
             if g_new < g[nb]:
                 g[nb] = g_new
                 if size == cap:

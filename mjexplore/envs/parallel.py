@@ -1,0 +1,231 @@
+"""`ParallelTeamExploreEnv`: the PettingZoo Parallel view of a team exploration, one agent per robot (paper 3.4).
+
+Each robot decides from its own, communication-limited knowledge (decentralized execution); ``state()`` is the
+team view of `TeamExploreEnv` (centralized training: the teacher's observation). The two share one episode:
+this env drives a `TeamExploreEnv` whose only change is how actions become goals, so reward terms, episode
+ends and the team view are the team env's own.
+
+Local observation of robot i (same layout as the team observation, ``(4 + n, S, S)`` uint8 and a scale):
+robot i's own map (``exp.maps[i]``: its scans plus what teammates sent it), the centres of the frontiers of
+its own view (``exp.view(i)``: reachable on its map, minus the goals it gave up on), its own pose in its layer
+and each teammate where robot i last heard it was (``exp.known_xy[i, j]``); a teammate never heard of has an
+empty layer.
+
+Actions: ``Discrete(S*S)`` per agent, a pixel of the agent's own observation. ``infos[agent]["action_mask"]``
+((S*S,) bool) allows its frontier centres' pixels, and its own pixel (stay) when it has fewer frontier pixels
+than there are robots. An action off the mask raises `InvalidActionError` unless ``invalid_action="nearest"``
+(it then snaps to the nearest allowed pixel), as in `TeamExploreEnv`. Goals are not made distinct: robots
+decide independently and may not know of each other, so two robots choosing the same frontier both keep it
+(`TeamExploreEnv` re-assigns the later one because it decides for the whole team).
+
+Rewards: the team reward of the step (paper 3.3.3, see `mjexplore.envs.team`) is given to every agent, a
+shared (cooperative) reward; ``infos[agent]["reward_terms"]`` holds its terms. All agents end together; after
+the end ``agents`` is empty.
+
+Defaults differ from `TeamExploreEnv` in one place: communication is limited (``full_comm=False``,
+``comm_success=0.8``) unless the config says otherwise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from mjexplore.envs.team import MAX_SCALE_M_PER_PX, EnvConfig, InvalidActionError, TeamExploreEnv
+from mjexplore.explore import Exploration
+from mjexplore.observation import N_MAP_LAYERS, Observation, build_observation
+from mjexplore.selectors.base import Goal
+
+LOCAL_DEFAULTS = {"full_comm": False, "comm_success": 0.8}
+"""Config values this env uses where the caller does not set them (limited communication)."""
+
+
+@dataclass(frozen=True)
+class LocalCandidates:
+    """What one robot may choose at a decision, from its own knowledge.
+
+    Attributes:
+        obs: its local observation; ``robot_px`` rows of teammates never heard of are (-1, -1).
+        frontier_xy: (F, 2) float64 frontier centres of its own view (``exp.view(i).frontiers`` order).
+        mask: (S*S,) bool allowed pixels.
+        pixel_to_frontier: flat pixel -> index into ``frontier_xy`` (the largest frontier of a pixel).
+        own_pixel: flat pixel of the robot itself.
+    """
+
+    obs: Observation
+    frontier_xy: np.ndarray
+    mask: np.ndarray
+    pixel_to_frontier: dict[int, int]
+    own_pixel: int
+
+
+def local_candidates(exp: Exploration, i: int, size: int) -> LocalCandidates:
+    """Robot i's local observation and choices: its own map and frontiers, teammates where it last heard of them."""
+    n = exp.world.n_robots
+    view = exp.view(i)
+    frontier_xy = view.centres_xy
+    robot_xy = exp.known_xy[i].copy()
+    robot_xy[i] = view.pose[:2]  # its own position is current (known_xy[i, i] is refreshed at comm rounds only)
+    heard = np.isfinite(robot_xy).all(axis=1)
+    built = build_observation(view.classes, exp.frame, frontier_xy, robot_xy[heard], size)
+    layers = np.zeros((N_MAP_LAYERS + n, size, size), dtype=np.uint8)
+    layers[:N_MAP_LAYERS] = built.layers[:N_MAP_LAYERS]
+    layers[N_MAP_LAYERS + np.flatnonzero(heard)] = built.layers[N_MAP_LAYERS:]
+    robot_px = np.full((n, 2), -1, dtype=np.int64)
+    robot_px[heard] = built.robot_px
+    obs = dataclasses.replace(built, layers=layers, robot_px=robot_px)
+
+    flat_f = obs.frontier_px[:, 0] * size + obs.frontier_px[:, 1]
+    pixel_to_frontier: dict[int, int] = {}
+    for k, px in enumerate(flat_f.tolist()):
+        pixel_to_frontier.setdefault(px, k)  # several frontiers in one pixel: the largest (listed first)
+    own_pixel = int(robot_px[i, 0] * size + robot_px[i, 1])
+    mask = np.zeros(size * size, dtype=bool)
+    mask[list(pixel_to_frontier)] = True
+    if len(pixel_to_frontier) < n:
+        mask[own_pixel] = True  # too few frontiers: the robot may stay where it is
+    return LocalCandidates(obs, frontier_xy, mask, pixel_to_frontier, own_pixel)
+
+
+class _LocallyDecidedTeam(TeamExploreEnv):
+    """`TeamExploreEnv` whose joint action is read robot by robot on each robot's own candidates.
+
+    `_goals_from_action` is the one thing replaced: rewards, episode ends and the team view (the parallel
+    env's state) stay the team env's. ``local`` is refreshed after every reset and step.
+    """
+
+    local: list[LocalCandidates]
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        out = super().reset(seed=seed, options=options)
+        self.local = self._local()
+        return out
+
+    def step(self, action):
+        out = super().step(action)
+        self.local = self._local()
+        return out
+
+    def _local(self) -> list[LocalCandidates]:
+        return [local_candidates(self.exp, i, self.config.obs_size) for i in range(self.config.robots)]
+
+    def _goals_from_action(self, action) -> tuple[list[Goal | None], np.ndarray]:
+        s = self.config.obs_size
+        executed = np.empty(len(action), dtype=np.int64)
+        goals: list[Goal | None] = []
+        for i, (a, cand) in enumerate(zip(action, self.local)):
+            a = int(a)
+            if not (0 <= a < s * s) or not cand.mask[a]:
+                if self.config.invalid_action == "raise":
+                    where = f"pixel {a}" + (f" (row {a // s}, col {a % s})" if 0 <= a < s * s else "")
+                    raise InvalidActionError(f"robot {i}: action {where} is not a frontier centre of its own map "
+                                             f"allowed by infos['robot_{i}']['action_mask']")
+                allowed = np.flatnonzero(cand.mask)
+                a = int(allowed[np.argmin((allowed // s - a // s) ** 2 + (allowed % s - a % s) ** 2)])
+            executed[i] = a
+            k = cand.pixel_to_frontier.get(a)
+            goals.append(None if k is None else Goal(tuple(map(float, cand.frontier_xy[k])), k))  # None: stay
+        return goals, executed
+
+
+class ParallelTeamExploreEnv(ParallelEnv):
+    """One agent per robot ("robot_0" .. "robot_{n-1}"), each seeing only what it knows; see the module docstring."""
+
+    metadata = {"name": "mjexplore_team_explore_parallel", "render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None, **overrides):
+        if config is None:
+            config = EnvConfig(**{**LOCAL_DEFAULTS, **overrides})
+        elif overrides:
+            raise TypeError("pass either an EnvConfig or keyword overrides, not both")
+        self.config = config
+        self.render_mode = render_mode
+        self._team = _LocallyDecidedTeam(config, render_mode=render_mode)
+        self.possible_agents = [f"robot_{i}" for i in range(config.robots)]
+        self.agents: list[str] = []
+        n, s = config.robots, config.obs_size
+        # One space object per agent (PettingZoo asks for the same object on every call; separate ones seed apart).
+        self.observation_spaces = {a: gym.spaces.Dict({
+            "map": gym.spaces.Box(0, 1, shape=(N_MAP_LAYERS + n, s, s), dtype=np.uint8),
+            "scale": gym.spaces.Box(0.0, MAX_SCALE_M_PER_PX, shape=(1,), dtype=np.float32),
+        }) for a in self.possible_agents}
+        self.action_spaces = {a: gym.spaces.Discrete(s * s) for a in self.possible_agents}
+        self.state_space = self._team.observation_space["map"]
+        """Box (4 + n, S, S) uint8 of `state`."""
+        self._ended = True
+
+    # ----------------------------------------------------------------------------------------- spaces
+    def observation_space(self, agent: str) -> gym.spaces.Dict:
+        return self.observation_spaces[self._known(agent)]
+
+    def action_space(self, agent: str) -> gym.spaces.Discrete:
+        return self.action_spaces[self._known(agent)]
+
+    def _known(self, agent: str) -> str:
+        if agent not in self.action_spaces:
+            raise KeyError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+        return agent
+
+    # ------------------------------------------------------------------------------------------- api
+    @property
+    def exp(self) -> Exploration | None:
+        """The running exploration (for inspection and metrics)."""
+        return self._team.exp
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        _, team_info = self._team.reset(seed=seed, options=options)
+        self.agents = list(self.possible_agents)
+        self._ended = False
+        return self._observations(), self._infos(team_info, None)
+
+    def step(self, actions: dict):
+        if self._ended:
+            raise RuntimeError("the episode has ended (or never started): call reset()")
+        missing = [a for a in self.agents if a not in actions]
+        extra = [a for a in actions if a not in self.agents]
+        if missing or extra:
+            raise InvalidActionError(f"actions must hold one pixel for each of {self.agents}; "
+                                     f"missing {missing}, unknown {extra}")
+        joint = [int(np.asarray(actions[a]).reshape(())) for a in self.possible_agents]
+        _, reward, terminated, truncated, team_info = self._team.step(joint)
+        agents = self.agents
+        observations = self._observations()
+        rewards = {a: reward for a in agents}
+        terminations = {a: bool(terminated) for a in agents}
+        truncations = {a: bool(truncated) for a in agents}
+        infos = self._infos(team_info, team_info["executed_action"])
+        if terminated or truncated:
+            self.agents = []
+            self._ended = True
+        return observations, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        """(4 + n, S, S) uint8: the team view (`TeamExploreEnv`'s observation "map"), built from the merged map."""
+        return self._team._obs()["map"].copy()
+
+    def render(self):
+        return self._team.render()
+
+    def metrics(self) -> dict:
+        return self._team.metrics()
+
+    def close(self) -> None:
+        self._team.close()
+
+    # ------------------------------------------------------------------------------------------ parts
+    def _observations(self) -> dict[str, dict]:
+        return {agent: {"map": c.obs.layers.copy(), "scale": np.array([c.obs.scale_m_per_px], dtype=np.float32)}
+                for agent, c in zip(self.possible_agents, self._team.local)}
+
+    def _infos(self, team_info: dict, executed: np.ndarray | None) -> dict[str, dict]:
+        """Per agent: its mask, executed pixel and frontier count; the shared reward terms; monitoring values of
+        the episode (coverage, time, end reason, map) that are not the robot's knowledge and not for its policy."""
+        shared = {k: team_info[k] for k in ("coverage", "sim_time_s", "termination_reason", "map")}
+        return {agent: {"action_mask": c.mask.copy(), "reward_terms": dict(team_info["reward_terms"]),
+                        "executed_action": None if executed is None else int(executed[i]),
+                        "frontiers": len(c.frontier_xy), **shared}
+                for i, (agent, c) in enumerate(zip(self.possible_agents, self._team.local))}
