@@ -39,6 +39,8 @@ class Episode:
     """packbits of (n, H, W) cells each robot scanned during the step before the observation (T + 1; the first
     is the start's scans)."""
     terms: list[dict] = field(default_factory=list)
+    time_s: list[float] = field(default_factory=list)
+    """Simulation time of each observation (T + 1): the comm model's clock when records are replayed."""
     metrics: dict = field(default_factory=dict)
 
     def add_obs(self, obs: dict, info: dict) -> None:
@@ -47,6 +49,7 @@ class Episode:
         self.mask.append(np.packbits(info["action_mask"]))
         self.poses.append(np.asarray(info["poses"], dtype=np.float32))
         self.scanned.append(np.packbits(info["scanned"]))
+        self.time_s.append(float(info["sim_time_s"]))
 
     def add_step(self, action: np.ndarray, reward: float, done: bool, terms: dict) -> None:
         self.action.append(np.asarray(action, dtype=np.int64))
@@ -159,6 +162,7 @@ class EpisodeBuffer:
             arrays[p + "done"] = np.array(ep.done, bool)
             arrays[p + "poses"] = np.stack(ep.poses)
             arrays[p + "scanned"] = np.stack(ep.scanned)
+            arrays[p + "time_s"] = np.array(ep.time_s, np.float64)
             arrays[p + "map"] = np.array(ep.map)
             arrays[p + "seed"] = np.array(ep.seed)
             arrays[p + "map_shape"] = np.array(self.map_shapes[ep.map])
@@ -183,6 +187,7 @@ class EpisodeBuffer:
                 ep.done = [bool(v) for v in z[p + "done"]]
                 ep.poses = list(z[p + "poses"])
                 ep.scanned = list(z[p + "scanned"])
+                ep.time_s = [float(v) for v in z[p + "time_s"]]
                 ep.terms = [dict(zip(TERM_NAMES, map(float, row))) for row in z[p + "terms"]]
                 buf.episodes.append(ep)
                 buf.map_shapes[ep.map] = tuple(int(v) for v in z[p + "map_shape"])
