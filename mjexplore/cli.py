@@ -132,7 +132,12 @@ def cmd_explore(ns: argparse.Namespace) -> int:
     from mjexplore.fileio import atomic_write_json
     from mjexplore.selectors import make_selector
 
-    selector = make_selector(ns.planner)  # an unknown name fails before the world is built
+    from mjexplore.selectors import LEARNED
+
+    if ns.checkpoint is not None and ns.planner not in LEARNED:
+        raise MjexploreError(f"--checkpoint applies to learned planners ({', '.join(LEARNED)}), not {ns.planner!r}")
+    kwargs = {"checkpoint": ns.checkpoint} if ns.checkpoint is not None else {}
+    selector = make_selector(ns.planner, **kwargs)  # an unknown name fails before the world is built
     if not ns.time_limit > 0:
         raise MjexploreError(f"--time-limit must be positive, got {ns.time_limit}")
     if ns.video is not None and ns.video.suffix.lower() != ".mp4":
@@ -247,6 +252,8 @@ def build_parser() -> argparse.ArgumentParser:
     from mjexplore.selectors import planner_names
 
     p.add_argument("--planner", default="nearest", help=f"goal selector: {', '.join(planner_names())}")
+    p.add_argument("--checkpoint", type=Path, default=None, metavar="PATH",
+                   help="trained network for --planner mrsac/student (default: the shipped one for the team size)")
     p.add_argument("--comm-success", type=float, default=0.8, metavar="P", help="link attempt success rate")
     p.add_argument("--full-comm", action="store_true", help="every pair always linked (centralized case)")
     p.add_argument("--time-limit", type=float, default=900.0, metavar="S", help="simulated seconds at most")

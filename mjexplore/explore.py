@@ -212,7 +212,7 @@ class Exploration:
         t1 = time.perf_counter()
         frontiers = find_frontiers(classes, self.frame, self.config.frontier_min_size_cells,
                                    reachable=reachable, max_range_m=self.world.lidar.max_range_m)
-        frontiers = self.drop_blacklisted(frontiers, self.blacklist[i])
+        frontiers = drop_blacklisted(frontiers, self.blacklist[i], self.config.blacklist_radius_m)
         cells = np.array([f.centre_cell for f in frontiers], dtype=np.int64).reshape(-1, 2)
         self.timing["frontiers"] += time.perf_counter() - t1
         t2 = time.perf_counter()
@@ -238,15 +238,6 @@ class Exploration:
         return RobotView(index=i, time_s=self.sim.time_s, pose=pose, classes=classes, frame=self.frame,
                          frontiers=frontiers, path_cost_m=path_cost, teammate_xy=self.known_xy[i].copy(),
                          teammate_goal_xy=goals, costs_from=costs_from, max_range_m=self.world.lidar.max_range_m)
-
-    def drop_blacklisted(self, frontiers: list, blacklist: list[np.ndarray]) -> list:
-        """Frontiers farther than ``blacklist_radius_m`` from every given-up goal."""
-        if not blacklist or not frontiers:
-            return frontiers
-        bad = np.array(blacklist).reshape(-1, 2)
-        centres = np.array([f.centre_xy for f in frontiers])
-        far = (np.linalg.norm(centres[:, None, :] - bad[None, :, :], axis=-1) > self.config.blacklist_radius_m).all(axis=1)
-        return [f for f, keep in zip(frontiers, far) if keep]
 
     def _snap(self, costmap: Costmap, xy) -> tuple[int, int] | None:
         frame = costmap.frame
@@ -466,6 +457,16 @@ class Exploration:
             "curve": {"t_s": self.curve_t, "coverage": self.curve_cov, "explored_m2": self.curve_area},
             "config": _config_dict(self.config),
         }
+
+
+def drop_blacklisted(frontiers: list, blacklist, radius_m: float) -> list:
+    """Frontiers farther than ``radius_m`` from every given-up goal in ``blacklist`` ((K, 2) world points)."""
+    if len(blacklist) == 0 or not frontiers:
+        return frontiers
+    bad = np.asarray(blacklist, dtype=np.float64).reshape(-1, 2)
+    centres = np.array([f.centre_xy for f in frontiers])
+    far = (np.linalg.norm(centres[:, None, :] - bad[None, :, :], axis=-1) > radius_m).all(axis=1)
+    return [f for f, keep in zip(frontiers, far) if keep]
 
 
 def make_simulation(world: World, config: ExploreConfig, seed: int):

@@ -125,3 +125,19 @@ def test_rollout_workers_feed_the_same_learner(tmp_path):
     assert (local.env_steps, local.updates) == (remote.env_steps, remote.updates)
     a, b = _weights(local.checkpoint), _weights(remote.checkpoint)
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_mrsac_planner_runs_a_trained_actor(tmp_path, capsys):
+    train(tiny(total_env_steps=6, learning_starts=2), tmp_path / "run", progress=False)
+    ckpt = tmp_path / "run" / "checkpoint.pt"
+    out = tmp_path / "explore"
+    code = main(["explore", "tiny/four_rooms", "--robots", "2", "--planner", "mrsac", "--checkpoint", str(ckpt),
+                 "--full-comm", "--seed", "1", "--time-limit", "150", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["planner"] == "mrsac" and m["completed"] and m["decisions"] >= 1
+    capsys.readouterr()
+    assert main(["explore", "tiny/four_rooms", "--robots", "3", "--planner", "mrsac", "--checkpoint", str(ckpt),
+                 "--out", str(out)]) == 2
+    assert "trained for 2 robots, not 3" in capsys.readouterr().err
+    assert main(["explore", "tiny/four_rooms", "--planner", "nearest", "--checkpoint", str(ckpt), "--out", str(out)]) == 2

@@ -38,7 +38,7 @@ from pettingzoo import ParallelEnv
 from mjexplore.envs.team import MAX_SCALE_M_PER_PX, EnvConfig, InvalidActionError, TeamExploreEnv
 from mjexplore.explore import Exploration
 from mjexplore.observation import N_MAP_LAYERS, Observation, build_observation
-from mjexplore.selectors.base import Goal
+from mjexplore.selectors.base import Goal, RobotView
 
 LOCAL_DEFAULTS = {"full_comm": False, "comm_success": 0.8}
 """Config values this env uses where the caller does not set them (limited communication)."""
@@ -65,13 +65,17 @@ class LocalCandidates:
 
 def local_candidates(exp: Exploration, i: int, size: int) -> LocalCandidates:
     """Robot i's local observation and choices: its own map and frontiers, teammates where it last heard of them."""
-    n = exp.world.n_robots
-    view = exp.view(i)
+    return candidates_from_view(exp.view(i), size)
+
+
+def candidates_from_view(view: RobotView, size: int) -> LocalCandidates:
+    """`local_candidates` from what a robot knows (its `RobotView`); the student planner uses it directly."""
+    n, i = view.n_robots, view.index
     frontier_xy = view.centres_xy
-    robot_xy = exp.known_xy[i].copy()
-    robot_xy[i] = view.pose[:2]  # its own position is current (known_xy[i, i] is refreshed at comm rounds only)
+    robot_xy = view.teammate_xy.copy()
+    robot_xy[i] = view.pose[:2]  # its own position is current (teammate rows are refreshed at comm rounds only)
     heard = np.isfinite(robot_xy).all(axis=1)
-    built = build_observation(view.classes, exp.frame, frontier_xy, robot_xy[heard], size)
+    built = build_observation(view.classes, view.frame, frontier_xy, robot_xy[heard], size)
     layers = np.zeros((N_MAP_LAYERS + n, size, size), dtype=np.uint8)
     layers[:N_MAP_LAYERS] = built.layers[:N_MAP_LAYERS]
     layers[N_MAP_LAYERS + np.flatnonzero(heard)] = built.layers[N_MAP_LAYERS:]

@@ -28,7 +28,7 @@ import numpy as np
 
 from mjexplore.comm import CommConfig
 from mjexplore.errors import MjexploreError
-from mjexplore.explore import Exploration, ExploreConfig, reachable_from
+from mjexplore.explore import Exploration, ExploreConfig, drop_blacklisted, reachable_from
 from mjexplore.frontiers import find_frontiers
 from mjexplore.lidar import LidarNoise
 from mjexplore.observation import OBS_SIZE, Observation, build_observation
@@ -100,6 +100,40 @@ class Candidates:
     """(n,) flat pixel of each robot."""
 
 
+def candidates_from_classes(
+    classes: np.ndarray, frame, robot_xy: np.ndarray, costmap_config, snap_radius_m: float, min_size_cells: int,
+    max_range_m: float, obs_size: int, blacklist=(), blacklist_radius_m: float = 1.0,
+) -> Candidates:
+    """The team's choices on a classified map: frontiers reachable by some robot, the observation, the mask.
+
+    Shared by the environment (on the team map) and the ``mrsac`` planner (on the robots' merged views).
+    """
+    costmap = build_costmap(classes, frame, costmap_config)
+    reachable = np.zeros(classes.shape, dtype=bool)
+    radius = int(np.ceil(snap_radius_m / frame.cell_size_m))
+    for x, y in np.asarray(robot_xy, dtype=np.float64).reshape(-1, 2):
+        rc = frame.world_to_cell(float(x), float(y))
+        if frame.in_bounds(*rc) and not costmap.traversable[rc]:
+            rc = nearest_traversable(costmap, rc, radius)
+        if rc is not None and frame.in_bounds(*rc):
+            reachable |= reachable_from(costmap, rc)
+    frontiers = find_frontiers(classes, frame, min_size_cells, reachable=reachable, max_range_m=max_range_m, n_rays=8)
+    frontiers = drop_blacklisted(frontiers, blacklist, blacklist_radius_m)
+    fxy = np.array([f.centre_xy for f in frontiers], dtype=np.float64).reshape(-1, 2)
+    obs = build_observation(classes, frame, fxy, robot_xy, obs_size)
+    flat_f = obs.frontier_px[:, 0] * obs_size + obs.frontier_px[:, 1]
+    pixel_to_frontier: dict[int, int] = {}
+    for k, px in enumerate(flat_f.tolist()):
+        pixel_to_frontier.setdefault(px, k)  # several frontiers in one pixel: the largest (listed first)
+    n = len(robot_xy)
+    mask = np.zeros((n, obs_size * obs_size), dtype=bool)
+    mask[:, list(pixel_to_frontier)] = True
+    robot_pixel = obs.robot_px[:, 0] * obs_size + obs.robot_px[:, 1]
+    if len(pixel_to_frontier) < n:
+        mask[np.arange(n), robot_pixel] = True  # too few frontiers: a robot may stay where it is
+    return Candidates(obs, fxy, mask, pixel_to_frontier, robot_pixel)
+
+
 class TeamExploreEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
@@ -153,35 +187,12 @@ class TeamExploreEnv(gym.Env):
     # ----------------------------------------------------------------------------------- candidates
     def _candidates(self) -> Candidates:
         exp = self.exp
-        team = exp.team_map()
-        classes = team.classes()
-        costmap = build_costmap(classes, exp.frame, exp.config.navigator.costmap)
-        poses = exp.sim.estimated_poses()
-        reachable = np.zeros(classes.shape, dtype=bool)
-        radius = int(np.ceil(exp.config.navigator.snap_radius_m / exp.frame.cell_size_m))
-        for p in poses:
-            rc = exp.frame.world_to_cell(float(p[0]), float(p[1]))
-            if exp.frame.in_bounds(*rc) and not costmap.traversable[rc]:
-                rc = nearest_traversable(costmap, rc, radius)
-            if rc is not None and exp.frame.in_bounds(*rc):
-                reachable |= reachable_from(costmap, rc)
-        frontiers = find_frontiers(classes, exp.frame, exp.config.frontier_min_size_cells, reachable=reachable,
-                                   max_range_m=exp.world.lidar.max_range_m, n_rays=8)
-        frontiers = exp.drop_blacklisted(frontiers, [b for bl in exp.blacklist for b in bl])
-        fxy = np.array([f.centre_xy for f in frontiers], dtype=np.float64).reshape(-1, 2)
-        obs = build_observation(classes, exp.frame, fxy, poses[:, :2], self.config.obs_size)
-        s = self.config.obs_size
-        flat_f = obs.frontier_px[:, 0] * s + obs.frontier_px[:, 1]
-        pixel_to_frontier: dict[int, int] = {}
-        for k, px in enumerate(flat_f.tolist()):
-            pixel_to_frontier.setdefault(px, k)  # several frontiers in one pixel: the largest (listed first)
-        n = self.config.robots
-        mask = np.zeros((n, s * s), dtype=bool)
-        mask[:, list(pixel_to_frontier)] = True
-        robot_pixel = obs.robot_px[:, 0] * s + obs.robot_px[:, 1]
-        if len(pixel_to_frontier) < n:
-            mask[np.arange(n), robot_pixel] = True  # too few frontiers: a robot may stay where it is
-        return Candidates(obs, fxy, mask, pixel_to_frontier, robot_pixel)
+        cfg = exp.config
+        return candidates_from_classes(
+            exp.team_map().classes(), exp.frame, exp.sim.estimated_poses()[:, :2], cfg.navigator.costmap,
+            cfg.navigator.snap_radius_m, cfg.frontier_min_size_cells, exp.world.lidar.max_range_m,
+            self.config.obs_size, blacklist=[b for bl in exp.blacklist for b in bl],
+            blacklist_radius_m=cfg.blacklist_radius_m)
 
     def _obs(self) -> dict:
         obs = self._cand.obs

@@ -12,6 +12,7 @@ from mjexplore.fileio import atomic_write_bytes
 from mjexplore.policies.networks import Actor, ActorConfig
 
 FORMAT = "mjexplore-mrsac-1"
+STUDENT_FORMAT = "mjexplore-student-1"
 
 
 def save_checkpoint(path: str | Path, payload: dict) -> Path:
@@ -21,7 +22,7 @@ def save_checkpoint(path: str | Path, payload: dict) -> Path:
     return atomic_write_bytes(path, buf.getvalue())
 
 
-def load_checkpoint(path: str | Path) -> dict:
+def load_checkpoint(path: str | Path, fmt: str = FORMAT) -> dict:
     path = Path(path)
     if not path.is_file():
         raise MjexploreError(f"{path}: no such checkpoint")
@@ -29,8 +30,8 @@ def load_checkpoint(path: str | Path) -> dict:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds on a corrupt or foreign file
         raise MjexploreError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {str(exc)[:200]})") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise MjexploreError(f"{path}: not an mjexplore MR-SAC checkpoint (format {payload.get('format')!r})"
+    if not isinstance(payload, dict) or payload.get("format") != fmt:
+        raise MjexploreError(f"{path}: not a {fmt} checkpoint (format {payload.get('format')!r})"
                              if isinstance(payload, dict) else f"{path}: not an mjexplore checkpoint")
     return payload
 
@@ -52,3 +53,16 @@ def load_actor(path: str | Path, n_robots: int | None = None, actor_config: Acto
     actor.load_state_dict(payload["actor"] if "actor" in payload else payload["sac"]["actor"])
     actor.eval()
     return actor
+
+
+def load_student(path: str | Path, n_robots: int | None = None):
+    """The trained student of a distillation checkpoint, in eval mode (refuses another team size)."""
+    from mjexplore.policies.student import Student, StudentConfig
+
+    payload = load_checkpoint(path, STUDENT_FORMAT)
+    if n_robots is not None and payload["n_robots"] != n_robots:
+        raise MjexploreError(f"{path}: student was distilled for {payload['n_robots']} robots, not {n_robots}")
+    student = Student(StudentConfig.from_dict(payload["student_config"]))
+    student.load_state_dict(payload["student"])
+    student.eval()
+    return student

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from mjexplore.errors import MjexploreError
 from mjexplore.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.selectors.infogain import InformationGain
+from mjexplore.selectors.learned import MrSacPlanner, StudentPlanner
 from mjexplore.selectors.minpos import MinPos
 from mjexplore.selectors.nearest import NearestFrontier
 from mjexplore.selectors.random_frontier import RandomFrontier
@@ -16,7 +17,11 @@ _REGISTRY: dict[str, Callable[..., GoalSelector]] = {
     "infogain": InformationGain,
     "minpos": MinPos,
     "random": RandomFrontier,
+    "mrsac": MrSacPlanner,
+    "student": StudentPlanner,
 }
+LEARNED = ("mrsac", "student")
+"""Planners that take a ``checkpoint`` (by default the shipped one for the team size)."""
 
 
 def register(name: str, factory: Callable[..., GoalSelector]) -> None:

@@ -1,0 +1,125 @@
+"""Learned planners behind the selector protocol: the MR-SAC teacher (``mrsac``) and the students (``student``).
+
+``mrsac`` decides for the whole team at once from the team view (the robots' maps merged: it is meant to
+run with full communication, as it was trained). ``student``: every robot runs its own student network
+on its own local observation (its map, its frontiers, teammates where it last heard of them) with its
+own recurrent state. Re-decision rule (the runner's, shared by every planner): all robots re-decide when
+any robot reaches its goal or its goal becomes unreachable, hopeless or explored, and idle robots every
+few seconds; a robot hears a teammate's new goal when they are linked.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from mjexplore.errors import MjexploreError
+from mjexplore.observation import OBS_SIZE
+from mjexplore.paths import PROJECT_ROOT
+from mjexplore.selectors.base import Goal, GoalSelector, RobotView
+
+CHECKPOINT_DIR = PROJECT_ROOT / "checkpoints"
+"""Shipped checkpoints: ``mrsac-{n}robots.pt`` and ``student-v{variant}-{n}robots.pt``."""
+
+
+def default_checkpoint(kind: str, n_robots: int, variant: int = 6) -> Path:
+    name = f"mrsac-{n_robots}robots.pt" if kind == "mrsac" else f"student-v{variant}-{n_robots}robots.pt"
+    path = CHECKPOINT_DIR / name
+    if not path.exists():
+        raise MjexploreError(f"no shipped {kind} checkpoint for {n_robots} robots ({path}); "
+                             f"train one and pass --checkpoint PATH")
+    return path
+
+
+def _tensor(obs) -> tuple[torch.Tensor, torch.Tensor]:
+    return (torch.from_numpy(obs.layers).float()[None],
+            torch.tensor([[obs.scale_m_per_px]], dtype=torch.float32))
+
+
+class MrSacPlanner(GoalSelector):
+    """The MR-SAC actor choosing every robot's frontier from the merged team view."""
+
+    name = "mrsac"
+    joint = True
+
+    def __init__(self, checkpoint: str | Path | None = None, n_robots: int | None = None, deterministic: bool = True):
+        self._path = checkpoint
+        self._n = n_robots
+        self.deterministic = deterministic
+        self.actor = None
+
+    def reset(self, n_robots: int, rng: np.random.Generator) -> None:
+        from mjexplore.policies import load_actor
+
+        super().reset(n_robots, rng)
+        if self.actor is None or self.actor.config.n_robots != n_robots:
+            path = self._path or default_checkpoint("mrsac", n_robots)
+            self.actor = load_actor(path, n_robots=n_robots)
+        self.hidden = None
+        self.generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
+
+    def choose(self, view: RobotView) -> Goal | None:  # pragma: no cover - joint selector
+        raise RuntimeError("mrsac decides for the team: use choose_team")
+
+    def choose_team(self, views: Sequence[RobotView]) -> list[Goal | None]:
+        from mjexplore.envs.team import candidates_from_classes
+        from mjexplore.planning import CostmapConfig
+
+        classes = np.maximum.reduce([v.classes for v in views])  # occupied > free > unknown
+        robot_xy = np.array([v.pose[:2] for v in views])
+        cand = candidates_from_classes(classes, views[0].frame, robot_xy, CostmapConfig(), 1.0, 4,
+                                       views[0].max_range_m, OBS_SIZE)
+        obs, scale = _tensor(cand.obs)
+        actions, self.hidden = self.actor.act(obs, scale, torch.from_numpy(cand.mask)[None], self.hidden,
+                                              deterministic=self.deterministic, generator=self.generator)
+        goals: list[Goal | None] = []
+        taken: set[int] = set()
+        for a in actions[0].tolist():
+            k = cand.pixel_to_frontier.get(a)
+            if k is None or a in taken:
+                goals.append(None)
+                continue
+            taken.add(a)
+            goals.append(Goal(tuple(map(float, cand.frontier_xy[k])), None))
+        return goals
+
+
+class StudentPlanner(GoalSelector):
+    """Each robot's own student network on its own local observation, with its own recurrent state."""
+
+    name = "student"
+
+    def __init__(self, checkpoint: str | Path | None = None, variant: int = 6, deterministic: bool = True):
+        self._path = checkpoint
+        self.variant = variant
+        self.deterministic = deterministic
+        self.student = None
+        self._n: int | None = None
+
+    def reset(self, n_robots: int, rng: np.random.Generator) -> None:
+        from mjexplore.policies import load_student
+
+        super().reset(n_robots, rng)
+        if self.student is None or self._n != n_robots:
+            path = self._path or default_checkpoint("student", n_robots, self.variant)
+            self.student = load_student(path, n_robots=n_robots)
+            self._n = n_robots
+        self.hidden: list = [None] * n_robots
+        self.generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
+
+    def choose(self, view: RobotView) -> Goal | None:
+        from mjexplore.envs.parallel import candidates_from_view
+
+        cand = candidates_from_view(view, OBS_SIZE)
+        if not cand.pixel_to_frontier:
+            return None
+        obs, scale = _tensor(cand.obs)
+        mask = torch.from_numpy(cand.mask)[None]
+        action, self.hidden[view.index] = self.student.act(obs, scale, mask, self.hidden[view.index],
+                                                           deterministic=self.deterministic,
+                                                           generator=self.generator)
+        k = cand.pixel_to_frontier.get(int(action.reshape(-1)[0]))
+        return None if k is None else Goal(tuple(map(float, cand.frontier_xy[k])), k)
