@@ -214,6 +214,16 @@ def cmd_train_sac(ns: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_distill(ns: argparse.Namespace) -> int:
+    try:
+        from training.distill import main as distill_main
+    except ImportError as exc:
+        raise MjexploreError(f"training code not found ({exc}); run from a source checkout of mjexplore") from None
+    argv = ["--teacher", str(ns.teacher), "--records", str(ns.records), "--variant", str(ns.variant), "--out",
+            str(ns.out)] + (["--config", str(ns.config)] if ns.config else []) + (["--resume"] if ns.resume else [])
+    return distill_main(argv)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mjexplore", description=__doc__.splitlines()[0] if __doc__ else None)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -278,6 +288,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="run folder: checkpoint, replay, logs")
     p.add_argument("--resume", action="store_true", help="continue the run in DIR from its last checkpoint")
     p.set_defaults(func=cmd_train_sac)
+
+    p = sub.add_parser("distill", help="distil an MR-SAC teacher into per-robot students (paper 3.4, Table 1)")
+    p.add_argument("--teacher", required=True, type=Path, metavar="CKPT", help="MR-SAC checkpoint")
+    p.add_argument("--records", required=True, type=Path, metavar="DIR", help="MR-SAC run folder (replay.npz)")
+    p.add_argument("--variant", type=int, default=6, help="Table 1 student variant 1..12 (default 6)")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="run folder")
+    p.add_argument("--config", type=Path, default=None, metavar="F", help="YAML (e.g. training/configs/distill_smoke.yaml)")
+    p.add_argument("--resume", action="store_true", help="continue the run in DIR")
+    p.set_defaults(func=cmd_distill)
 
     bench = sub.add_parser("bench", help="benchmarks (print JSON)")
     bsub = bench.add_subparsers(dest="bench", required=True, metavar="WHAT")

@@ -30,4 +30,4 @@ __all__ = [
     "masked_policy",
     "sample_masked",
 ]
-from mjexplore.policies.checkpoint import load_actor, load_checkpoint, load_student, save_checkpoint  # noqa: E402
+from mjexplore.policies.checkpoint import load_actor, load_checkpoint, load_students, save_checkpoint  # noqa: E402

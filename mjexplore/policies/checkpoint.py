@@ -55,14 +55,22 @@ def load_actor(path: str | Path, n_robots: int | None = None, actor_config: Acto
     return actor
 
 
-def load_student(path: str | Path, n_robots: int | None = None):
-    """The trained student of a distillation checkpoint, in eval mode (refuses another team size)."""
+def load_students(path: str | Path, n_robots: int | None = None) -> list:
+    """The students of a distillation checkpoint (``best.pt`` or ``checkpoint.pt``), one per robot, in eval mode.
+
+    Raises:
+        MjexploreError: not a student checkpoint, or distilled for another team size.
+    """
     from mjexplore.policies.student import Student, StudentConfig
 
     payload = load_checkpoint(path, STUDENT_FORMAT)
     if n_robots is not None and payload["n_robots"] != n_robots:
-        raise MjexploreError(f"{path}: student was distilled for {payload['n_robots']} robots, not {n_robots}")
-    student = Student(StudentConfig.from_dict(payload["student_config"]))
-    student.load_state_dict(payload["student"])
-    student.eval()
-    return student
+        raise MjexploreError(f"{path}: students are for {payload['n_robots']} robots, not {n_robots}")
+    cfg = StudentConfig.from_dict(payload["student_config"])
+    students = []
+    for state in payload["students"]:
+        student = Student(cfg)
+        student.load_state_dict(state)
+        student.eval()
+        students.append(student)
+    return students

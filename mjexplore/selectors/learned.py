@@ -96,16 +96,16 @@ class StudentPlanner(GoalSelector):
         self._path = checkpoint
         self.variant = variant
         self.deterministic = deterministic
-        self.student = None
+        self.students: list = []
         self._n: int | None = None
 
     def reset(self, n_robots: int, rng: np.random.Generator) -> None:
-        from mjexplore.policies import load_student
+        from mjexplore.policies import load_students
 
         super().reset(n_robots, rng)
-        if self.student is None or self._n != n_robots:
+        if not self.students or self._n != n_robots:
             path = self._path or default_checkpoint("student", n_robots, self.variant)
-            self.student = load_student(path, n_robots=n_robots)
+            self.students = load_students(path, n_robots=n_robots)  # one network per robot (paper 3.4)
             self._n = n_robots
         self.hidden: list = [None] * n_robots
         self.generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
@@ -118,7 +118,7 @@ class StudentPlanner(GoalSelector):
             return None
         obs, scale = _tensor(cand.obs)
         mask = torch.from_numpy(cand.mask)[None]
-        action, self.hidden[view.index] = self.student.act(obs, scale, mask, self.hidden[view.index],
+        action, self.hidden[view.index] = self.students[view.index].act(obs, scale, mask, self.hidden[view.index],
                                                            deterministic=self.deterministic,
                                                            generator=self.generator)
         k = cand.pixel_to_frontier.get(int(action.reshape(-1)[0]))
