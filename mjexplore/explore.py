@@ -532,6 +532,9 @@ def run_episode(spec) -> dict:
     from mjexplore.world import build_world
 
     world = build_world(resolve_map(spec.map), spec.robots, seed=spec.seed)
-    config = ExploreConfig(time_limit_s=spec.time_limit_s, comm=CommConfig(success_prob=spec.comm_success))
-    exp = Exploration(world, make_selector(spec.planner), config, seed=spec.seed)
+    selector = make_selector(spec.planner)
+    # The MR-SAC teacher is the centralized reference (paper section 5): it always has full communication.
+    comm = CommConfig(success_prob=spec.comm_success, full=selector.name == "mrsac")
+    config = ExploreConfig(time_limit_s=spec.time_limit_s, comm=comm)
+    exp = Exploration(world, selector, config, seed=spec.seed)
     return explore(exp)

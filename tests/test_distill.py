@@ -360,3 +360,18 @@ def test_table1_script_writes_the_table(teacher_run, tmp_path):
     assert "| 1 | 2 | GRU | 3 | 2 |" in text and "| 6 | 4 | GRU | 4 | 3 |" in text
     rows = (tmp_path / "table1.csv").read_text().splitlines()
     assert len(rows) == 3  # header + one run per variant
+
+
+def test_benchmark_sweep_takes_learned_planners(teacher_run, tmp_path, capsys):
+    from mjexplore.cli import main as cli
+
+    ckpt = teacher_run / "checkpoint.pt"
+    code = cli(["benchmark", "--maps", "tiny/four_rooms", "--planners", "nearest", f"mrsac={ckpt}", "--robots", "2",
+                "--comm-success", "0.8", "--seeds", "1", "--time-limit", "150", "--out", str(tmp_path), "--jobs", "1",
+                "--no-progress"])
+    assert code == 0, capsys.readouterr().err
+    rows = (tmp_path / "results.csv").read_text().splitlines()
+    assert len(rows) == 3 and any("mrsac=" in r for r in rows)
+    assert cli(["benchmark", "--maps", "tiny/four_rooms", "--planners", "student=/nope.pt", "--robots", "2",
+                "--seeds", "1", "--out", str(tmp_path / "x")]) == 2
+    assert "no such checkpoint" in capsys.readouterr().err

@@ -34,11 +34,17 @@ def planner_names() -> list[str]:
 
 
 def make_selector(name: str, **kwargs) -> GoalSelector:
-    """The selector called ``name``.
+    """The selector called ``name``; ``"student=PATH"`` / ``"mrsac=PATH"`` name a learned planner's checkpoint
+    (how sweeps pass checkpoints: ``--planners nearest student=runs/s6/best.pt``).
 
     Raises:
         MjexploreError: unknown name, listing the valid ones.
     """
+    name, sep, checkpoint = name.partition("=")
+    if sep:
+        if name not in LEARNED:
+            raise MjexploreError(f"planner {name!r} takes no checkpoint (only {', '.join(LEARNED)} do)")
+        kwargs = {"checkpoint": checkpoint} | kwargs
     try:
         factory = _REGISTRY[name]
     except KeyError:
