@@ -387,14 +387,14 @@ def _check_inputs(config: SweepConfig, runner: Callable[[RunSpec], dict]) -> Non
 
     for name in config.maps:
         resolve_map(name)
-    from mjexplore.selectors import make_selector
-
-    for planner in config.planners:
-        make_selector(planner)  # unknown names fail here, listing the valid ones
-        _, sep, checkpoint = planner.partition("=")
-        if sep and not Path(checkpoint).is_file():
-            raise MjexploreError(f"planner {planner!r}: no such checkpoint {checkpoint}")
     if runner is _default_runner:
+        from mjexplore.selectors import make_selector
+
+        for planner in config.planners:
+            make_selector(planner)  # unknown names fail here, listing the valid ones
+            _, sep, checkpoint = planner.partition("=")
+            if sep and not Path(checkpoint).is_file():
+                raise MjexploreError(f"planner {planner!r}: no such checkpoint {checkpoint}")
         try:
             from mjexplore.explore import run_episode  # noqa: F401
         except ImportError as exc:
