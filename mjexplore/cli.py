@@ -72,8 +72,10 @@ def cmd_world(ns: argparse.Namespace) -> int:
 def cmd_bench_sim(ns: argparse.Namespace) -> int:
     from mjexplore.bench import bench_sim
 
-    if not ns.seconds > 0:
-        raise MjexploreError(f"--seconds must be positive, got {ns.seconds}")
+    if not (np.isfinite(ns.seconds) and ns.seconds > 0):
+        raise MjexploreError(f"--seconds must be a positive number, got {ns.seconds}")
+    if ns.robots < 1:
+        raise MjexploreError(f"--robots must be at least 1, got {ns.robots}")
     print(json.dumps(bench_sim(_build_world(ns), seconds=ns.seconds, seed=ns.seed).to_dict()))
     return 0
 
@@ -138,8 +140,10 @@ def cmd_explore(ns: argparse.Namespace) -> int:
         raise MjexploreError(f"--checkpoint applies to learned planners ({', '.join(LEARNED)}), not {ns.planner!r}")
     kwargs = {"checkpoint": ns.checkpoint} if ns.checkpoint is not None else {}
     selector = make_selector(ns.planner, **kwargs)  # an unknown name fails before the world is built
-    if not ns.time_limit > 0:
-        raise MjexploreError(f"--time-limit must be positive, got {ns.time_limit}")
+    if not (np.isfinite(ns.time_limit) and ns.time_limit > 0):
+        raise MjexploreError(f"--time-limit must be a positive number of seconds, got {ns.time_limit}")
+    if ns.robots < 1:
+        raise MjexploreError(f"--robots must be at least 1 to explore, got {ns.robots}")
     if ns.video is not None and ns.video.suffix.lower() != ".mp4":
         raise MjexploreError(f"--video must name an .mp4 file, got {ns.video}")
     world = _build_world(ns)

@@ -140,6 +140,7 @@ class Exploration:
         self._next_curve = 0.0
         self._next_trail = 0.0
         self._idle_since = np.zeros(n)
+        self._ever_free = np.zeros(shape, dtype=bool)
         self.tick_hooks: list = getattr(self, "tick_hooks", [])
         self._integrate(self.sim.scans)
         self._exchange()
@@ -256,7 +257,8 @@ class Exploration:
                 views = [self.view(i, ignore_claims=attempt > 0) for i in range(n)]
                 goals = self.selector.choose_team(views)
                 any_frontier = any(v.frontiers for v in views)
-                self.apply_goals(goals)
+                for i, g in enumerate(goals):
+                    self._set_goal(i, g)
             else:
                 goals, any_frontier = [], False
                 for i in range(n):
@@ -264,13 +266,22 @@ class Exploration:
                     any_frontier |= bool(v.frontiers)
                     goals.append(self.selector.choose(v))
                     self._set_goal(i, goals[-1])
-                self._after_decision()
             # Everyone idle with frontiers left means stale claims (teammates' goals heard long ago): retry.
             if any(g is not None for g in goals) or not any_frontier:
                 break
+        self._after_decision()
         if all(g is None for g in goals) and not any_frontier and not self.done:
-            self._finish("no_frontiers")
+            # Frontiers that every robot gave up on (unreachable, hopeless, or reached without clearing them)
+            # are not "no frontier": the mission ends, but not as a completed exploration.
+            self._finish("frontiers_given_up" if self._given_up_frontiers_remain() else "no_frontiers")
         return goals
+
+    def _given_up_frontiers_remain(self) -> bool:
+        """Whether some robot's map still has a frontier that the blacklists hid."""
+        if not any(self.blacklist):
+            return False
+        return any(frontier_mask(m.classes()).any() and bool(find_frontiers(
+            m.classes(), self.frame, self.config.frontier_min_size_cells, n_rays=1)) for m in self.maps)
 
     def apply_goals(self, goals: list[Goal | None]) -> None:
         """Assign a goal (or None: stay) to every robot at once."""
@@ -359,6 +370,8 @@ class Exploration:
                     self.trails[i].append((float(p[0]), float(p[1])))
             if now + 1e-9 >= self._next_goal_check:
                 self._next_goal_check = now + cfg.goal_check_period_s
+                if self._check_coverage(now):
+                    break
                 triggers += self._explored_goals()
                 idle = [i for i in range(n) if self.goals[i] is None and now - self._idle_since[i] >= cfg.idle_redecide_s]
                 if idle:
@@ -367,7 +380,7 @@ class Exploration:
                 hook(self)
             if self._sample_curve():
                 break
-            if now >= cfg.time_limit_s:
+            if now + 1e-9 >= cfg.time_limit_s:
                 self._finish("time_limit")
         if not self.done:
             self.needs_decision = True
@@ -398,17 +411,19 @@ class Exploration:
                 out.append(f"r{i}:explored")
         return out
 
-    def _sample_curve(self, force: bool = False) -> bool:
-        """Record coverage at the curve period; end the episode at the coverage goal. True when done."""
-        now = self.sim.time_s
-        if not force and now + 1e-9 < self._next_curve:
-            return False
-        self._next_curve = now + self.config.curve_period_s
-        team = self.team_map()
-        cov = coverage(team.free, self.reachable)
-        self.curve_t.append(round(now, 3))
-        self.curve_cov.append(round(float(cov), 5))
-        self.curve_area.append(round(team.explored_free_area_m2(), 3))
+    def _team_coverage(self) -> tuple[float, float]:
+        """(coverage, explored free m²) of what the team has ever known free.
+
+        A running union, not the current map: a cell the LiDAR saw free stays explored even if later
+        evidence (a teammate passing by) flips its log-odds, so the curve never goes down.
+        """
+        np.logical_or(self._ever_free, self.team_map().free, out=self._ever_free)
+        known = np.count_nonzero(self._ever_free & self.reachable)
+        return known / self.reachable_cells, float(np.count_nonzero(self._ever_free)) * self.cell_area_m2
+
+    def _check_coverage(self, now: float) -> bool:
+        """Note coverage marks and end the episode at the coverage goal; True when it ends."""
+        cov, _ = self._team_coverage()
         for mark in COVERAGE_MARKS:
             if self.time_to[mark] is None and cov >= mark:
                 self.time_to[mark] = round(now, 3)
@@ -417,10 +432,23 @@ class Exploration:
             return True
         return False
 
+    def _sample_curve(self, force: bool = False) -> bool:
+        """Record coverage at the curve period (and check the goal). True when the episode ended."""
+        now = self.sim.time_s
+        if not force and now + 1e-9 < self._next_curve:
+            return False
+        self._next_curve = now + self.config.curve_period_s
+        ended = self._check_coverage(now) if not self.done else False
+        cov, area = self._team_coverage()
+        self.curve_t.append(round(now, 3))
+        self.curve_cov.append(round(float(cov), 5))
+        self.curve_area.append(round(area, 3))
+        return ended
+
     def _finish(self, reason: str) -> None:
         self.done = True
         self.termination_reason = reason
-        self._sample_curve(force=True) if reason != "coverage" else None
+        self._sample_curve(force=True)
 
     # --------------------------------------------------------------------------------------- metrics
     def overlap(self) -> dict[str, float]:

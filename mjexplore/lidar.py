@@ -16,6 +16,10 @@ import numpy as np
 from mjexplore import names
 
 
+MIN_RANGE_M = 0.05
+"""Noisy returns shorter than this are dropped (``valid=False``)."""
+
+
 @functools.lru_cache(maxsize=32)
 def _beam_angles(n_beams: int, fov_rad: float) -> np.ndarray:
     if np.isclose(fov_rad, 2 * np.pi):
@@ -167,6 +171,10 @@ def make_scan(
             valid = rng.random(n) >= noise.dropout_prob
         if noise.angle_sigma_rad > 0:
             angles = angles + noise.angle_sigma_rad * rng.standard_normal(n)
+        # A return pushed to the range or beyond is no return; one pushed below the minimum is unusable
+        # (clipping it would put an obstacle in the sensor itself).
+        hit = hit & (ranges < max_r)
+        valid = valid & (ranges >= MIN_RANGE_M)
         ranges = np.clip(ranges, 0.0, max_r)
     return Scan(
         ranges_m=ranges.astype(np.float32),

@@ -42,6 +42,8 @@ class Observation:
     frame: GridMap
     frontier_px: np.ndarray
     robot_px: np.ndarray
+    content: tuple[int, int, int, int] = (0, OBS_SIZE, 0, OBS_SIZE)
+    """(top, bottom, left, right) pixel box holding the map (exclusive ends); the rest is padding."""
 
     @property
     def size(self) -> int:
@@ -53,7 +55,9 @@ class Observation:
         fr, fc = rc[:, 0], rc[:, 1]
         pr = np.floor((fr - self.origin_cell[0]) / self.cells_per_px)
         pc = np.floor((fc - self.origin_cell[1]) / self.cells_per_px)
-        return np.clip(np.stack([pr, pc], axis=1), 0, self.size - 1).astype(np.int64)
+        top, bottom, left, right = self.content
+        # Rounding the image size can lose the last partial pixel: keep points on the map, not the padding.
+        return np.stack([np.clip(pr, top, bottom - 1), np.clip(pc, left, right - 1)], axis=1).astype(np.int64)
 
     def world_of(self, pixels: np.ndarray) -> np.ndarray:
         """(K, 2) world (x, y) of pixel centres."""
@@ -128,10 +132,11 @@ def build_observation(
         layers=layers, scale_m_per_px=float(cells_per_px * frame.cell_size_m),
         origin_cell=(r0 - top * cells_per_px, c0 - left * cells_per_px), cells_per_px=float(cells_per_px),
         frame=frame, frontier_px=np.zeros((0, 2), np.int64), robot_px=np.zeros((0, 2), np.int64),
+        content=(top, top + out_h, left, left + out_w),
     )
     fpx = obs.pixel_of(frontier_xy) if len(frontier_xy) else np.zeros((0, 2), np.int64)
     rpx = obs.pixel_of(robot_xy)
     layers[FRONTIER_LAYER, fpx[:, 0], fpx[:, 1]] = 1
     for i in range(n):
         layers[N_MAP_LAYERS + i, rpx[i, 0], rpx[i, 1]] = 1
-    return Observation(layers, obs.scale_m_per_px, obs.origin_cell, obs.cells_per_px, frame, fpx, rpx)
+    return Observation(layers, obs.scale_m_per_px, obs.origin_cell, obs.cells_per_px, frame, fpx, rpx, obs.content)

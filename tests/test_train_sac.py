@@ -78,7 +78,12 @@ def test_resume_continues_identically(tmp_path):
     straight, split = tmp_path / "straight", tmp_path / "split"
     train(tiny(), straight, progress=False)
     train(tiny(), split, progress=False, max_rounds=2)  # "interrupted" after two rounds
+    saved = (split / "checkpoint.pt").read_bytes()
+    # One more round, then a crash that loses its checkpoint but keeps its logs and its newer replay.
+    train(tiny(), split, progress=False, resume=True, max_rounds=1)
+    (split / "checkpoint.pt").write_bytes(saved)
     train(tiny(), split, resume=True, progress=False)
+    assert (straight / "eval_log.csv").read_text().splitlines() == (split / "eval_log.csv").read_text().splitlines()
     a, b = _weights(straight / "checkpoint.pt"), _weights(split / "checkpoint.pt")
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
     log_a = (straight / "train_log.csv").read_text()

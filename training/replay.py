@@ -88,16 +88,28 @@ class EpisodeBuffer:
         self.obs_shape = tuple(obs_shape)
         self.n = n_robots
         self.episodes: list[Episode] = []
+        self.added = 0
+        """Episodes ever added (evicted ones included): what a checkpoint's episode counter is compared to."""
         self.map_shapes: dict[str, tuple[int, int]] = dict(map_shape_cells or {})
         """(H, W) of each map's occupancy grid, to unpack ``scanned``."""
 
     def add(self, episode: Episode, map_shape: tuple[int, int]) -> None:
         if len(episode) == 0:
+            self.added += 1  # counted all the same, so counters agree with the learner's episode index
             return
         self.map_shapes[episode.map] = tuple(map_shape)
         self.episodes.append(episode)
+        self.added += 1
         if len(self.episodes) > self.capacity:
             self.episodes.pop(0)
+
+    def truncate_to(self, added: int) -> None:
+        """Forget the newest episodes beyond ``added`` in all (a replay saved just before a crash, ahead of
+        the checkpoint it belongs with)."""
+        extra = self.added - added
+        if extra > 0:
+            del self.episodes[len(self.episodes) - min(extra, len(self.episodes)):]
+            self.added = added
 
     @property
     def steps(self) -> int:
@@ -150,7 +162,7 @@ class EpisodeBuffer:
         """All episodes in one ``.npz`` (ragged lists flattened with offsets), written atomically."""
         arrays: dict[str, np.ndarray] = {
             "meta_obs_shape": np.array(self.obs_shape), "meta_n": np.array(self.n),
-            "meta_capacity": np.array(self.capacity),
+            "meta_capacity": np.array(self.capacity), "meta_added": np.array(self.added),
         }
         for k, ep in enumerate(self.episodes):
             p = f"e{k}_"
@@ -175,6 +187,7 @@ class EpisodeBuffer:
     def load(cls, path: str | Path) -> "EpisodeBuffer":
         with np.load(path, allow_pickle=False) as z:
             buf = cls(int(z["meta_capacity"]), tuple(int(v) for v in z["meta_obs_shape"]), int(z["meta_n"]))
+            buf.added = int(z["meta_added"]) if "meta_added" in z else 0
             k = 0
             while f"e{k}_obs" in z:
                 p = f"e{k}_"

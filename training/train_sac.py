@@ -57,7 +57,7 @@ def env_config(config: SacConfig, map_spec: str | None = None) -> EnvConfig:
 class _Logs:
     """CSV (always) and TensorBoard (when installed) logs; on resume, rows past the checkpoint are dropped."""
 
-    def __init__(self, out: Path, config: SacConfig, resume_updates: int | None):
+    def __init__(self, out: Path, config: SacConfig, resume_round: int | None):
         self.out = out
         self.fields = (["round", "env_steps", "updates", "episodes", "episode_reward", "completion_time_s",
                         "coverage", "critic_loss", "actor_loss", "q_mean"]
@@ -66,16 +66,20 @@ class _Logs:
                        + [f"target_entropy_{i}" for i in range(config.robots)])
         for name in (LOG, EVAL_LOG):
             path = out / name
-            if resume_updates is not None and path.exists():
+            if resume_round is not None and path.exists():
+                # Rows logged after the checkpoint's round will be logged again by the resumed run.
                 with path.open() as f:
-                    rows = [r for r in csv.DictReader(f) if int(float(r["updates"])) <= resume_updates]
-                fields = self.fields if name == LOG else list(rows[0].keys()) if rows else None
-                if fields:
+                    reader = csv.DictReader(f)
+                    fields = reader.fieldnames or []
+                    rows = [r for r in reader if int(float(r["round"])) <= resume_round]
+                if rows:
                     with path.open("w", newline="") as f:
                         w = csv.DictWriter(f, fieldnames=fields)
                         w.writeheader()
                         w.writerows(rows)
-            elif resume_updates is None and path.exists():
+                else:
+                    path.unlink()
+            elif resume_round is None and path.exists():
                 path.unlink()
         try:
             from torch.utils.tensorboard import SummaryWriter
@@ -150,8 +154,9 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
         rng.bit_generator.state = state["numpy_rng"]
         torch.set_rng_state(state["torch_rng"])
         buffer = EpisodeBuffer.load(out / BUFFER)
+        buffer.truncate_to(episodes)  # the replay is written first: it may hold episodes the checkpoint has not
     atomic_write_json(out / "config.json", config.to_dict())
-    logs = _Logs(out, config, updates if resume else None)
+    logs = _Logs(out, config, rounds if resume else None)
     maps = config.training_maps()
     pool = None
     if config.rollout_workers > 0:
@@ -219,7 +224,7 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
                 for e in range(config.eval_episodes):
                     _, _, m = run_episode(sac.actor, env_config(config, config.validation_map), config.validation_map,
                                           episode_seed(config.seed + 7919, e), deterministic=True)
-                    logs.evaluation({"env_steps": env_steps, "updates": updates, "episode": e,
+                    logs.evaluation({"round": rounds, "env_steps": env_steps, "updates": updates, "episode": e,
                                      "completion_time_s": _completion_time(m), "coverage": m["coverage"],
                                      "sim_time_s": m["sim_time_s"], "completed": m["completed"]})
             # ---- checkpoint

@@ -21,6 +21,7 @@ for random-action tools such as gymnasium's env checker).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -174,6 +175,8 @@ class TeamExploreEnv(gym.Env):
         elif c.map_order == "random":
             spec = c.maps[int(self.np_random.integers(len(c.maps)))]
         else:
+            if seed is not None:
+                self._episode = 0  # a seeded reset starts the map cycle again: same seed, same episode
             spec = c.maps[self._episode % len(c.maps)]
         self._episode += 1
         episode_seed = int(self.np_random.integers(2**31 - 1))
@@ -186,13 +189,25 @@ class TeamExploreEnv(gym.Env):
 
     # ----------------------------------------------------------------------------------- candidates
     def _candidates(self) -> Candidates:
+        """The team's frontiers; each robot's mask row hides the frontiers that robot gave up on."""
         exp = self.exp
         cfg = exp.config
-        return candidates_from_classes(
+        cand = candidates_from_classes(
             exp.team_map().classes(), exp.frame, exp.sim.estimated_poses()[:, :2], cfg.navigator.costmap,
             cfg.navigator.snap_radius_m, cfg.frontier_min_size_cells, exp.world.lidar.max_range_m,
-            self.config.obs_size, blacklist=[b for bl in exp.blacklist for b in bl],
-            blacklist_radius_m=cfg.blacklist_radius_m)
+            self.config.obs_size)
+        mask = cand.mask.copy()
+        for i, bl in enumerate(exp.blacklist):
+            if not bl or not len(cand.frontier_xy):
+                continue
+            bad = np.asarray(bl).reshape(-1, 2)
+            near = (np.linalg.norm(cand.frontier_xy[:, None] - bad[None], axis=-1) <= cfg.blacklist_radius_m).any(1)
+            for px, k in cand.pixel_to_frontier.items():
+                if near[k]:
+                    mask[i, px] = False
+            if not mask[i].any():
+                mask[i, cand.robot_pixel[i]] = True  # nothing left for this robot: it may stay
+        return dataclasses.replace(cand, mask=mask)
 
     def _obs(self) -> dict:
         obs = self._cand.obs
@@ -233,7 +248,8 @@ class TeamExploreEnv(gym.Env):
                     a = int(cand.robot_pixel[i])
             executed[i] = a
             k = cand.pixel_to_frontier.get(a)
-            if k is None:
+            staying_allowed = len(cand.pixel_to_frontier) < n or not cand.mask[i, list(cand.pixel_to_frontier)].any()
+            if k is None or (a == cand.robot_pixel[i] and staying_allowed):
                 goals.append(None)  # its own pixel: stay
             else:
                 taken.add(a)
@@ -264,9 +280,12 @@ class TeamExploreEnv(gym.Env):
         terminated = exp.done and exp.termination_reason in ("coverage", "no_frontiers")
         truncated = (exp.done and not terminated) or exp.decisions >= c.max_decisions
         self._cand = self._candidates()
-        if not terminated and not self._cand.pixel_to_frontier and not exp.done:
+        if not exp.done and not self._cand.pixel_to_frontier:
             exp._finish("no_frontiers")  # the team view has no frontier left: the mission is over
             terminated = True
+        elif not exp.done and not self._cand.mask[:, list(self._cand.pixel_to_frontier)].any():
+            exp._finish("frontiers_given_up")  # frontiers remain, but every robot gave up on all of them
+            truncated = True
         return self._obs(), reward, terminated, truncated, self._info(report.scanned, terms, executed)
 
     def _info(self, scanned: np.ndarray, terms: dict | None, executed: np.ndarray | None) -> dict:
