@@ -43,6 +43,9 @@ def test_config_flags_come_from_the_dataclasses(capsys):
         (["world", "tiny/room5", "--robots", "3", "--world-spawn-separation-m", "5"], "robots fit"),
         (["world", "maze:abc"], "seed must be an integer"),
         (["world", "tiny/room5", "--cell-size", "-1"], "--cell-size"),
+        (["explore", "tiny/room5", "--robots", "0", "--out", "/tmp/never"], "--robots"),
+        (["explore", "tiny/room5", "--time-limit", "inf", "--out", "/tmp/never"], "--time-limit"),
+        (["bench", "sim", "tiny/room5", "--robots", "0"], "--robots"),
     ],
 )
 def test_bad_input_is_one_clear_line(capsys, argv, needle):

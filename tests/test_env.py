@@ -113,3 +113,13 @@ def test_gymnasium_env_checker_passes():
     env = gymnasium.make(ENV_ID, config=EnvConfig(maps=("tiny/four_rooms",), robots=2, invalid_action="nearest"),
                          disable_env_checker=True)
     check_env(env.unwrapped, skip_render_check=False)
+
+
+@pytest.mark.parametrize("shape", [(255, 223), (223, 255), (101, 37), (37, 101), (999, 7)])
+def test_points_at_the_crop_edge_stay_on_the_map_not_the_padding(shape):
+    classes = np.full(shape, FREE, np.int8)
+    frame = GridMap(np.zeros(shape, bool), 0.25)
+    corners = np.array([frame.cell_to_world(r, c) for r in (0, shape[0] - 1) for c in (0, shape[1] - 1)])
+    obs = build_observation(classes, frame, corners, corners[:1])
+    known = obs.layers[FREE_LAYER].astype(bool)
+    assert known[obs.frontier_px[:, 0], obs.frontier_px[:, 1]].all()

@@ -112,3 +112,12 @@ def test_culling_far_walls_leaves_readings_unchanged():
     full = np.where((raw < 0) | (raw >= 25.0), 25.0, raw)
     assert np.allclose(culled, full, atol=1e-5)
     assert (m.geom_rgba[world.wall_geom_adr : world.wall_geom_adr + len(world.wall_rects), 3] == 1).all()
+
+
+def test_noise_never_invents_obstacles_at_range_or_in_the_sensor():
+    rng = np.random.default_rng(2)
+    near_range = make_scan(_raw(24.9), CFG, (0, 0, 0), 0.0, LidarNoise(range_sigma_m=0.5), rng)
+    pushed_out = near_range.ranges_m >= 25.0
+    assert pushed_out.any() and not near_range.hit[pushed_out].any()  # past the range: no return
+    close = make_scan(_raw(0.06), CFG, (0, 0, 0), 0.0, LidarNoise(range_sigma_m=0.05), rng)
+    assert not close.valid[close.ranges_m < 0.05].any()  # below the minimum range: dropped
