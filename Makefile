@@ -22,7 +22,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e '.[test,plots]'
+	$(PY) -m pip install -q -e '.[test,plots,ray]'
 	@touch $(STAMP)
 
 # The main job: a team explores a bundled map; writes $(OUT)/metrics.json, exploration.mp4 and final.png.

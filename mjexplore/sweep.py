@@ -7,6 +7,9 @@ last line from the killed writer is dropped and the file rewritten atomically wi
 raises is recorded as a failed row (``termination_reason="error: ..."``) and is not retried unless asked
 (``retry_errors`` / ``--retry-errors``).
 
+``backend="ray"`` (``--backend ray [--address HOST:6379]``) runs each experiment as a Ray task instead of a
+local process (``mjexplore.sweep_ray``); rows, files and resuming are the same.
+
     python -m mjexplore.sweep --maps tiny/two_rooms --planners nearest --robots 2 --comm-success 0.8 \
         --seeds 2 --out out/sweep --jobs 2 --time-limit 60
 """
@@ -34,6 +37,8 @@ from pathlib import Path
 from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_json, atomic_write_text
 
+BACKENDS = ("local", "ray")
+"""Where the runs execute: local worker processes, or tasks on a Ray cluster."""
 RESULTS_CSV = "results.csv"
 RUNS_DIR = "runs"
 COVERAGE_LEVELS = ("0.8", "0.9", "0.95", "0.99")
@@ -96,7 +101,12 @@ class SweepConfig:
     time_limit_s: float = 1200.0
     """Simulated seconds per episode before it counts as not completed."""
     jobs: int = 1
-    """Worker processes; 1 runs in this process."""
+    """Concurrent runs: local worker processes (1 runs in this process), or the CPUs of the local Ray started
+    without ``address``; a cluster uses all its CPUs."""
+    backend: str = "local"
+    """One of :data:`BACKENDS`."""
+    address: str | None = None
+    """Ray cluster to join (``HOST:6379``); None starts a local Ray for the sweep. Ray backend only."""
     out_dir: Path
 
     def __post_init__(self) -> None:
@@ -124,6 +134,10 @@ class SweepConfig:
             raise MjexploreError(f"seeds must be a positive count, got {self.seeds!r}")
         if not (isinstance(self.jobs, int) and self.jobs >= 1):
             raise MjexploreError(f"jobs must be at least 1, got {self.jobs!r}")
+        if self.backend not in BACKENDS:
+            raise MjexploreError(f"backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
+        if self.address is not None and self.backend != "ray":
+            raise MjexploreError(f"address {self.address!r} is for the Ray backend; add --backend ray")
         try:
             limit = float(self.time_limit_s)
         except (TypeError, ValueError):
@@ -385,6 +399,10 @@ def _check_inputs(config: SweepConfig, runner: Callable[[RunSpec], dict]) -> Non
     """Fail before running anything on a wrong map name or a missing runner, not with one error row per run."""
     from mjexplore.maps.catalog import resolve_map
 
+    if config.backend == "ray":
+        from mjexplore.sweep_ray import require_ray
+
+        require_ray()
     for name in config.maps:
         resolve_map(name)
     if runner is _default_runner:
@@ -407,13 +425,15 @@ def run_sweep(config: SweepConfig, runner: Callable[[RunSpec], dict] = _default_
     """Run the runs of ``config`` not yet in ``results.csv``, recording each as it finishes, then the report.
 
     Args:
-        runner: ``RunSpec -> metrics dict``; with ``jobs > 1`` it must pickle (a module-level function).
+        runner: ``RunSpec -> metrics dict``; with ``jobs > 1`` or the Ray backend it must pickle (a
+            module-level function).
         progress: show a progress bar on stderr.
         retry_errors: run again the runs recorded as errors (their rows are removed first).
 
     Raises:
-        MjexploreError: bad map name, a results file made with other columns or another time limit, or a
-            worker process that died (finished rows are kept; run again to resume).
+        MjexploreError: bad map name, a results file made with other columns or another time limit, a
+            worker process that died (finished rows are kept; run again to resume), or the Ray backend
+            without ray installed or without a reachable cluster.
         KeyboardInterrupt: after cancelling the pending runs; finished rows are kept.
     """
     _check_inputs(config, runner)
@@ -433,7 +453,11 @@ def run_sweep(config: SweepConfig, runner: Callable[[RunSpec], dict] = _default_
             bar.update(1)
 
     try:
-        if config.jobs == 1 or len(todo) <= 1:
+        if config.backend == "ray" and todo:
+            from mjexplore.sweep_ray import run_on_ray
+
+            run_on_ray(config, runner, todo, finished)
+        elif config.jobs == 1 or len(todo) <= 1:
             for spec in todo:
                 finished(spec, _call(runner, spec))
         else:
@@ -502,7 +526,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="output folder (results.csv, runs/, summary.md, figures); reused to resume")
     parser.add_argument("--jobs", type=int, default=_default("jobs"), metavar="J",
-                        help=f"worker processes (default: {_default('jobs')})")
+                        help=f"concurrent runs: local worker processes, or the CPUs of the local Ray a sweep without "
+                             f"--address starts (default: {_default('jobs')})")
+    parser.add_argument("--backend", choices=BACKENDS, default=_default("backend"),
+                        help="local: worker processes here; ray: one Ray task per run, on a local Ray or the "
+                             "cluster at --address (default: %(default)s)")
+    parser.add_argument("--address", default=_default("address"), metavar="HOST:PORT",
+                        help="Ray cluster to join, e.g. HEAD:6379 (default: start a local Ray for the sweep)")
     parser.add_argument("--time-limit", type=float, default=_default("time_limit_s"), metavar="S",
                         help=f"simulated seconds per episode (default: {_default('time_limit_s'):g})")
     parser.add_argument("--retry-errors", action="store_true", help="run again the runs recorded as errors")
@@ -511,7 +541,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def config_from_args(ns: argparse.Namespace) -> SweepConfig:
     return SweepConfig(maps=ns.maps, planners=ns.planners, robots=ns.robots, comm_success=ns.comm_success,
-                       seeds=ns.seeds, time_limit_s=ns.time_limit, jobs=ns.jobs, out_dir=ns.out)
+                       seeds=ns.seeds, time_limit_s=ns.time_limit, jobs=ns.jobs, backend=ns.backend,
+                       address=ns.address, out_dir=ns.out)
 
 
 def cmd_benchmark(ns: argparse.Namespace) -> int:
