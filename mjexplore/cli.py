@@ -212,7 +212,15 @@ def cmd_train_sac(ns: argparse.Namespace) -> int:
         from training.train_sac import train
     except ImportError as exc:  # training/ lives beside the package in a source checkout
         raise MjexploreError(f"training code not found ({exc}); run from a source checkout of mjexplore") from None
-    result = train(load_config(ns.config), ns.out, resume=ns.resume)
+    import dataclasses
+
+    config = load_config(ns.config)
+    if ns.backend is not None or ns.address is not None:
+        if ns.address is not None and ns.backend != "ray":
+            raise MjexploreError("--address needs --backend ray")
+        config = dataclasses.replace(config, rollout_backend=ns.backend or config.rollout_backend,
+                                     ray_address=ns.address or config.ray_address)
+    result = train(config, ns.out, resume=ns.resume)
     print(json.dumps({"out": str(result.out_dir), "checkpoint": str(result.checkpoint), "env_steps": result.env_steps,
                       "updates": result.updates, "episodes": result.episodes, "wall_time_s": result.wall_time_s}))
     return 0
@@ -291,6 +299,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", required=True, metavar="F", help="YAML config (e.g. training/configs/smoke.yaml)")
     p.add_argument("--out", required=True, metavar="DIR", help="run folder: checkpoint, replay, logs")
     p.add_argument("--resume", action="store_true", help="continue the run in DIR from its last checkpoint")
+    p.add_argument("--backend", choices=("local", "ray"), default=None,
+                   help="rollout workers as local processes or Ray tasks (default: the config's rollout_backend)")
+    p.add_argument("--address", default=None, metavar="ADDR", help="Ray cluster address (with --backend ray)")
     p.set_defaults(func=cmd_train_sac)
 
     p = sub.add_parser("distill", help="distil an MR-SAC teacher into per-robot students (paper 3.4, Table 1)")

@@ -47,20 +47,24 @@ def _task(runner: Callable[[RunSpec], dict], spec: RunSpec) -> tuple[dict | None
     return _call(runner, spec)
 
 
-def _connect(ray, config: SweepConfig) -> bool:
-    """Join the cluster at ``config.address`` or start a local Ray; True when this call started it."""
+def connect(ray, address: str | None, num_cpus: int) -> bool:
+    """Join the cluster at ``address`` or start a local Ray with ``num_cpus``; True when this call started it."""
     if ray.is_initialized():
         return False  # the caller's own Ray session (e.g. a notebook, or tests sharing one instance)
     try:
-        if config.address is None:
-            ray.init(num_cpus=config.jobs, include_dashboard=False, log_to_driver=False)
+        if address is None:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
         else:
-            ray.init(address=config.address, log_to_driver=False)
+            ray.init(address=address, log_to_driver=False)
     except (ConnectionError, RuntimeError, ValueError) as exc:
-        where = f"the Ray cluster at {config.address}" if config.address else "a local Ray"
-        hint = "; start it with `ray start --head` on the head node" if config.address else ""
+        where = f"the Ray cluster at {address}" if address else "a local Ray"
+        hint = "; start it with `ray start --head` on the head node" if address else ""
         raise MjexploreError(f"cannot reach {where}: {_one_line(str(exc))}{hint}") from None
     return True
+
+
+def _connect(ray, config: SweepConfig) -> bool:
+    return connect(ray, config.address, config.jobs)
 
 
 def run_on_ray(config: SweepConfig, runner: Callable[[RunSpec], dict], todo: list[RunSpec],

@@ -113,3 +113,22 @@ def test_without_ray_the_backend_says_how_to_install_it(tmp_path, monkeypatch, c
 def test_an_address_needs_the_ray_backend(tmp_path):
     with pytest.raises(MjexploreError, match="--backend ray"):
         config(tmp_path, "addr", address="head:6379")
+
+
+def test_mrsac_rollouts_on_ray_feed_the_same_learner(tmp_path):
+    import torch
+
+    from training.config import SacConfig
+    from training.train_sac import train
+
+    base = dict(maps=("tiny/four_rooms",), validation_map="tiny/two_rooms", robots=2, backend="kinematic",
+                time_limit_s=120.0, max_decisions=12, total_env_steps=8, learning_starts=3, updates_per_step=0.25,
+                batch_size=2, seq_len=2, checkpoint_every=1, eval_every=0, encoder_channels=(4, 4, 4),
+                feature_dim=16, lstm_hidden=16, head_tconv_channels=(4, 4, 4), head_conv_channels=(4,), seed=3,
+                episodes_per_round=2)
+    local = train(SacConfig(**base), tmp_path / "local", progress=False)
+    remote = train(SacConfig(**base, rollout_backend="ray", rollout_workers=2), tmp_path / "ray", progress=False)
+    assert (local.env_steps, local.updates) == (remote.env_steps, remote.updates)
+    a = torch.load(local.checkpoint, weights_only=True)["sac"]["actor"]
+    b = torch.load(remote.checkpoint, weights_only=True)["sac"]["actor"]
+    assert all(torch.equal(a[k], b[k]) for k in a)

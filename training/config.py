@@ -58,6 +58,10 @@ class SacConfig:
     """Parallel rollout processes (0: collect in the learner's process)."""
     episodes_per_round: int = 1
     """Episodes collected between learning phases (by the workers, in parallel)."""
+    rollout_backend: str = "local"
+    """"local" worker processes, or "ray": Ray tasks (``rollout_workers`` CPUs of a local Ray, or a cluster)."""
+    ray_address: str = ""
+    """Ray cluster to join with rollout_backend "ray" (empty: start a local Ray)."""
     seed: int = 0
     encoder_channels: tuple[int, ...] = (16, 32, 32)
     feature_dim: int = 256
@@ -71,6 +75,8 @@ class SacConfig:
             raise ValueError(f"invalid SacConfig {self}")
         if self.backend not in ("physics", "kinematic"):
             raise ValueError(f"SacConfig.backend must be 'physics' or 'kinematic', got {self.backend!r}")
+        if self.rollout_backend not in ("local", "ray"):
+            raise ValueError(f"SacConfig.rollout_backend must be 'local' or 'ray', got {self.rollout_backend!r}")
 
     def training_maps(self) -> tuple[str, ...]:
         return tuple(self.maps) + tuple(f"rooms:{1000 + k}" for k in range(self.procedural_maps))

@@ -33,6 +33,8 @@ from training.rollout import episode_seed, run_episode, worker_episode
 from training.sac import MrSac, UpdateStats, build_networks
 
 CHECKPOINT = "checkpoint.pt"
+EXECUTION_KEYS = ("rollout_backend", "ray_address", "rollout_workers")
+"""Config keys that change where rollouts run, not what is learned: a run may resume with others."""
 BUFFER = "replay.npz"
 LOG = "train_log.csv"
 EVAL_LOG = "eval_log.csv"
@@ -144,8 +146,10 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
         state = load_checkpoint(ckpt_path)
         if state["n_robots"] != config.robots:
             raise MjexploreError(f"{ckpt_path}: run was for {state['n_robots']} robots, the config says {config.robots}")
-        if state["sac_config"] != config.to_dict():
-            changed = sorted(k for k, v in config.to_dict().items() if state["sac_config"].get(k) != v)
+        learning = {k: v for k, v in config.to_dict().items() if k not in EXECUTION_KEYS}
+        saved = {k: v for k, v in state["sac_config"].items() if k not in EXECUTION_KEYS}
+        if saved != learning:
+            changed = sorted(k for k, v in learning.items() if saved.get(k) != v)
             raise MjexploreError(f"{ckpt_path}: config differs from the run's ({', '.join(changed)}); "
                                  "resume with the same config")
         sac.load_state_dict(state["sac"])
@@ -158,8 +162,15 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
     atomic_write_json(out / "config.json", config.to_dict())
     logs = _Logs(out, config, rounds if resume else None)
     maps = config.training_maps()
-    pool = None
-    if config.rollout_workers > 0:
+    pool = ray = ray_task = None
+    ray_started = False
+    if config.rollout_backend == "ray":
+        from mjexplore.sweep_ray import connect, require_ray
+
+        ray = require_ray()
+        ray_started = connect(ray, config.ray_address or None, max(config.rollout_workers, 1))
+        ray_task = ray.remote(num_cpus=1, max_retries=3)(worker_episode)
+    elif config.rollout_workers > 0:
         pool = ProcessPoolExecutor(config.rollout_workers, mp_context=multiprocessing.get_context("spawn"))
     from tqdm import tqdm
 
@@ -183,12 +194,16 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
             indices = list(range(episodes, episodes + config.episodes_per_round))
             jobs = [(k, maps[k % len(maps)], episode_seed(config.seed, k)) for k in indices]
             env_cfg = env_config(config)
-            if pool is None:
+            if pool is None and ray is None:
                 results = [(k, *run_episode(sac.actor, env_cfg, m, s)) for k, m, s in jobs]
             else:
                 state = {k: v.detach().clone() for k, v in sac.actor.state_dict().items()}
-                futures = [pool.submit(worker_episode, (k, actor_cfg.to_dict(), state, env_cfg, m, s)) for k, m, s in jobs]
-                results = sorted((f.result() for f in futures), key=lambda r: r[0])
+                args = [(k, actor_cfg.to_dict(), state, env_cfg, m, s) for k, m, s in jobs]
+                if ray is not None:  # Ray tasks (on a cluster, or a local Ray): same episodes, same order
+                    done = ray.get([ray_task.remote(a) for a in args])
+                else:
+                    done = [f.result() for f in [pool.submit(worker_episode, a) for a in args]]
+                results = sorted(done, key=lambda r: r[0])
             stats: UpdateStats | None = None
             for k, episode, shape, metrics in results:
                 buffer.add(episode, shape)
@@ -237,6 +252,8 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
         logs.close()
         if pool is not None:
             pool.shutdown(cancel_futures=True)
+        if ray_started:
+            ray.shutdown()
     summary = {"env_steps": env_steps, "updates": updates, "episodes": episodes,
                "wall_time_s": round(time.perf_counter() - t_start, 2)}
     atomic_write_json(out / "summary.json", summary)
