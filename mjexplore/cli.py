@@ -300,7 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="run folder: checkpoint, replay, logs")
     p.add_argument("--resume", action="store_true", help="continue the run in DIR from its last checkpoint")
     p.add_argument("--backend", choices=("local", "ray"), default=None,
-                   help="rollout workers as local processes or Ray tasks (default: the config's rollout_backend)")
+                   help="rollout workers as local processes or Ray actors (default: the config's rollout_backend)")
     p.add_argument("--address", default=None, metavar="ADDR", help="Ray cluster address (with --backend ray)")
     p.set_defaults(func=cmd_train_sac)
 

@@ -59,7 +59,7 @@ class SacConfig:
     episodes_per_round: int = 1
     """Episodes collected between learning phases (by the workers, in parallel)."""
     rollout_backend: str = "local"
-    """"local" worker processes, or "ray": Ray tasks (``rollout_workers`` CPUs of a local Ray, or a cluster)."""
+    """"local" worker processes, or "ray": ``rollout_workers`` Ray actors (on a local Ray, or a cluster)."""
     ray_address: str = ""
     """Ray cluster to join with rollout_backend "ray" (empty: start a local Ray)."""
     seed: int = 0

@@ -47,3 +47,19 @@ def worker_episode(args: tuple) -> tuple[int, Episode, tuple[int, int], dict]:
     actor.load_state_dict(actor_state)
     episode, shape, metrics = run_episode(actor, env_config, map_spec, seed)
     return index, episode, shape, metrics
+
+
+class RolloutWorker:
+    """A long-lived rollout worker (wrapped as a Ray actor by `ray_workers`): runs episodes on request."""
+
+    def __init__(self) -> None:
+        torch.set_num_threads(1)
+
+    def run(self, args: tuple) -> tuple[int, Episode, tuple[int, int], dict]:
+        return worker_episode(args)
+
+
+def ray_workers(ray, n: int) -> list:
+    """``n`` Ray actors running `RolloutWorker`; a dead one is restarted and its call retried."""
+    remote = ray.remote(num_cpus=1, max_restarts=3, max_task_retries=3)(RolloutWorker)
+    return [remote.remote() for _ in range(n)]

@@ -29,7 +29,7 @@ from mjexplore.observation import N_MAP_LAYERS
 from mjexplore.policies.checkpoint import FORMAT, load_checkpoint, save_checkpoint
 from training.config import SacConfig
 from training.replay import TERM_NAMES, EpisodeBuffer
-from training.rollout import episode_seed, run_episode, worker_episode
+from training.rollout import episode_seed, ray_workers, run_episode, worker_episode
 from training.sac import MrSac, UpdateStats, build_networks
 
 CHECKPOINT = "checkpoint.pt"
@@ -162,14 +162,14 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
     atomic_write_json(out / "config.json", config.to_dict())
     logs = _Logs(out, config, rounds if resume else None)
     maps = config.training_maps()
-    pool = ray = ray_task = None
+    pool = ray = ray_actors = None
     ray_started = False
     if config.rollout_backend == "ray":
         from mjexplore.sweep_ray import connect, require_ray
 
         ray = require_ray()
         ray_started = connect(ray, config.ray_address or None, max(config.rollout_workers, 1))
-        ray_task = ray.remote(num_cpus=1, max_retries=3)(worker_episode)
+        ray_actors = ray_workers(ray, max(config.rollout_workers, 1))
     elif config.rollout_workers > 0:
         pool = ProcessPoolExecutor(config.rollout_workers, mp_context=multiprocessing.get_context("spawn"))
     from tqdm import tqdm
@@ -199,8 +199,8 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
             else:
                 state = {k: v.detach().clone() for k, v in sac.actor.state_dict().items()}
                 args = [(k, actor_cfg.to_dict(), state, env_cfg, m, s) for k, m, s in jobs]
-                if ray is not None:  # Ray tasks (on a cluster, or a local Ray): same episodes, same order
-                    done = ray.get([ray_task.remote(a) for a in args])
+                if ray is not None:  # Ray actors (on a cluster, or a local Ray): same episodes, same order
+                    done = ray.get([ray_actors[j % len(ray_actors)].run.remote(a) for j, a in enumerate(args)])
                 else:
                     done = [f.result() for f in [pool.submit(worker_episode, a) for a in args]]
                 results = sorted(done, key=lambda r: r[0])
