@@ -149,6 +149,16 @@ def _heap_pop(heap, size):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
+def _push(heap, size, f, g, node):  # pragma: no cover - compiled
+    """`_heap_push` that doubles the heap first when it is full; returns (heap, new size)."""
+    if size == heap.shape[0]:
+        grown = np.empty((2 * heap.shape[0], 3))
+        grown[:size] = heap[:size]
+        heap = grown
+    return heap, _heap_push(heap, size, f, g, node)
+
+
+@njit(cache=True, inline="always")
 def _step(cost, r, c, k):  # pragma: no cover - compiled
     """Neighbour k (0-3 straight, 4-7 diagonal) of (r, c): (flat index, step cost), or (-1, inf) if not allowed.
 
@@ -198,8 +208,7 @@ def _astar(cost, sr, sc, gr, gc):  # pragma: no cover - compiled
     g = np.full(height * width, inf)
     parent = np.full(height * width, -1, dtype=np.int32)
     closed = np.zeros(height * width, dtype=np.bool_)
-    cap = 1024
-    heap = np.empty((cap, 3))
+    heap = np.empty((1024, 3))  # grows by doubling (`_push`)
     start = sr * width + sc
     goal = gr * width + gc
     g[start] = 0.0
@@ -224,12 +233,7 @@ def _astar(cost, sr, sc, gr, gc):  # pragma: no cover - compiled
             if g_new < g[nb]:
                 g[nb] = g_new
                 parent[nb] = node
-                if size == cap:
-                    cap *= 2
-                    grown = np.empty((cap, 3))
-                    grown[:size] = heap[:size]
-                    heap = grown
-                size = _heap_push(heap, size, g_new + _octile(nb // width, nb % width, gr, gc), g_new, nb)
+                heap, size = _push(heap, size, g_new + _octile(nb // width, nb % width, gr, gc), g_new, nb)
     if not found:
         return np.empty((0, 2), dtype=np.int64), inf
     count = 1
@@ -381,8 +385,7 @@ def _dijkstra(cost, sr, sc, max_g, targets):  # pragma: no cover - compiled
     inf = np.inf
     g = np.full(height * width, inf)
     closed = np.zeros(height * width, dtype=np.bool_)
-    cap = 1024
-    heap = np.empty((cap, 3))
+    heap = np.empty((1024, 3))  # grows by doubling (`_push`)
     start = sr * width + sc
     g[start] = 0.0
     size = _heap_push(heap, 0, 0.0, 0.0, start)
@@ -408,12 +411,7 @@ def _dijkstra(cost, sr, sc, max_g, targets):  # pragma: no cover - compiled
             g_new = g_node + step_cost
             if g_new < g[nb]:
                 g[nb] = g_new
-                if size == cap:
-                    cap *= 2
-                    grown = np.empty((cap, 3))
-                    grown[:size] = heap[:size]
-                    heap = grown
-                size = _heap_push(heap, size, g_new, g_new, nb)
+                heap, size = _push(heap, size, g_new, g_new, nb)
     for i in range(height * width):
         if g[i] > max_g:
             g[i] = inf
