@@ -11,7 +11,7 @@ import numpy as np
 
 import mjexplore  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 from mjexplore.cli_args import add_dataclass_args, dataclass_from_args
-from mjexplore.errors import MjexploreError
+from mjexplore.errors import MjexploreError, error_line
 from mjexplore.lidar import LidarConfig, LidarNoise
 from mjexplore.robot import RobotParams
 from mjexplore.simulation import SimConfig
@@ -328,8 +328,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return ns.func(ns)
     except (MjexploreError, OSError) as exc:
-        msg = str(exc) if isinstance(exc, MjexploreError) else f"{exc.strerror or exc}: {exc.filename or ''}".rstrip(": ")
-        print(f"mjexplore: error: {msg}", file=sys.stderr)
+        print(f"mjexplore: error: {error_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("mjexplore: interrupted", file=sys.stderr)

@@ -31,3 +31,10 @@ class WorldError(MjexploreError, ValueError):
 
 class PhysicsError(MjexploreError, RuntimeError):
     """The simulation left the physically sensible regime (NaN, flipped robot, robot in a wall)."""
+
+
+def error_line(exc: BaseException) -> str:
+    """The one line the command line prints for a user error or an OS error (file not found, ...)."""
+    if isinstance(exc, OSError) and not isinstance(exc, MjexploreError):
+        return f"{exc.strerror or exc}: {exc.filename or ''}".rstrip(": ")
+    return str(exc)

@@ -280,8 +280,12 @@ class Exploration:
         """Whether some robot's map still has a frontier that the blacklists hid."""
         if not any(self.blacklist):
             return False
-        return any(frontier_mask(m.classes()).any() and bool(find_frontiers(
-            m.classes(), self.frame, self.config.frontier_min_size_cells, n_rays=1)) for m in self.maps)
+        for m in self.maps:
+            classes = m.classes()
+            if frontier_mask(classes).any() and find_frontiers(classes, self.frame,
+                                                               self.config.frontier_min_size_cells, n_rays=1):
+                return True
+        return False
 
     def apply_goals(self, goals: list[Goal | None]) -> None:
         """Assign a goal (or None: stay) to every robot at once."""

@@ -34,7 +34,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
-from mjexplore.errors import MjexploreError
+from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_json, atomic_write_text
 
 BACKENDS = ("local", "ray")
@@ -559,10 +559,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return cmd_benchmark(ns)
     except (MjexploreError, OSError) as exc:
-        msg = str(exc)
-        if not isinstance(exc, MjexploreError):
-            msg = f"{exc.strerror or exc}: {exc.filename or ''}".rstrip(": ")
-        print(f"mjexplore: error: {msg}", file=sys.stderr)
+        print(f"mjexplore: error: {error_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("mjexplore: interrupted; finished runs are kept, run again to resume", file=sys.stderr)
