@@ -15,6 +15,8 @@ def _current_umask() -> int:
 
 
 _UMASK = _current_umask()
+DEFAULT_FILE_MODE = 0o666 & ~_UMASK
+"""The mode ``open(path, "w")`` would give a new file; temp files made with mkstemp (0600) get it too."""
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
@@ -22,7 +24,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the mode open() would
+        os.fchmod(fd, DEFAULT_FILE_MODE)  # mkstemp makes 0600; give the file the mode open() would
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()

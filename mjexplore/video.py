@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from mjexplore.fileio import atomic_write_png
+from mjexplore.fileio import DEFAULT_FILE_MODE, atomic_write_png
 from mjexplore.mapping.occupancy import FREE, OCCUPIED, UNKNOWN
 from mjexplore.maps.grid import GridMap
 
@@ -329,6 +329,7 @@ class VideoWriter:
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".part.mp4")
+        os.fchmod(fd, DEFAULT_FILE_MODE)
         os.close(fd)
         self._tmp = Path(tmp)
         self._writer = imageio.get_writer(
