@@ -24,6 +24,7 @@ import numpy as np
 from mjexplore.comm import CommConfig, CommModel, CommRound
 from mjexplore.errors import PhysicsError
 from mjexplore.frontiers import find_frontiers, frontier_mask
+from mjexplore.kinematic import KinematicConfig
 from mjexplore.mapping import OccupancyConfig, OccupancyMap, coverage, merge, reachable_free_truth
 from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
 from mjexplore.planning import Costmap, build_costmap, coarsen, nearest_traversable, path_costs_to
@@ -64,6 +65,8 @@ class ExploreConfig:
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
     backend: str = "physics"
     """"physics" (MuJoCo dynamics, the reference) or "kinematic" (poses set directly; for training)."""
+    kinematic: KinematicConfig = field(default_factory=KinematicConfig)
+    """Options of the kinematic backend (its scan mode above all); unused by physics."""
 
     def __post_init__(self) -> None:
         if self.backend not in ("physics", "kinematic"):
@@ -506,7 +509,7 @@ def make_simulation(world: World, config: ExploreConfig, seed: int):
     if config.backend == "kinematic":
         from mjexplore.kinematic import KinematicSimulation
 
-        return KinematicSimulation(world, config.sim, seed=seed)
+        return KinematicSimulation(world, config.sim, seed=seed, kinematic=config.kinematic)
     return Simulation(world, config.sim, seed=seed)
 
 

@@ -25,6 +25,10 @@ class SacConfig:
     robots: int = 3
     backend: str = "kinematic"
     """"kinematic" for speed or "physics" (the reference)."""
+    kinematic_scan_mode: str = "rate"
+    """Kinematic backend only: "rate" (every LiDAR period, as physics) or "distance" (after moving
+    ``kinematic_scan_distance_m``; faster, missions about 13 % longer: benchmarks/bench_backends.py)."""
+    kinematic_scan_distance_m: float = 0.25
     comm_success: float = 0.8
     time_limit_s: float = 300.0
     max_decisions: int = 80
@@ -62,6 +66,14 @@ class SacConfig:
     """"local" worker processes, or "ray": ``rollout_workers`` Ray actors (on a local Ray, or a cluster)."""
     ray_address: str = ""
     """Ray cluster to join with rollout_backend "ray" (empty: start a local Ray)."""
+    demo_planner: str = ""
+    """Classic planner whose episodes seed the replay before learning ("" for none; see training/demos.py)."""
+    demo_episodes: int = 0
+    """Demonstration episodes collected first (they cycle through the training maps like the others)."""
+    bc_updates: int = 0
+    """Behaviour-cloning updates of the actor on the demonstrations before MR-SAC starts."""
+    bc_weight: float = 0.0
+    """Weight of the imitation loss kept in every actor update afterwards (0: pure MR-SAC)."""
     seed: int = 0
     encoder_channels: tuple[int, ...] = (16, 32, 32)
     feature_dim: int = 256
@@ -75,6 +87,12 @@ class SacConfig:
             raise ValueError(f"invalid SacConfig {self}")
         if self.backend not in ("physics", "kinematic"):
             raise ValueError(f"SacConfig.backend must be 'physics' or 'kinematic', got {self.backend!r}")
+        if self.kinematic_scan_mode not in ("rate", "distance"):
+            raise ValueError(f"SacConfig.kinematic_scan_mode must be 'rate' or 'distance', got {self.kinematic_scan_mode!r}")
+        if self.demo_episodes < 0 or self.bc_updates < 0 or self.bc_weight < 0:
+            raise ValueError("SacConfig.demo_episodes, bc_updates and bc_weight must be >= 0")
+        if (self.demo_episodes > 0) != bool(self.demo_planner):
+            raise ValueError("SacConfig.demo_planner and demo_episodes go together (both set, or neither)")
         if self.rollout_backend not in ("local", "ray"):
             raise ValueError(f"SacConfig.rollout_backend must be 'local' or 'ray', got {self.rollout_backend!r}")
 

@@ -58,6 +58,11 @@ class RolloutWorker:
     def run(self, args: tuple) -> tuple[int, Episode, tuple[int, int], dict]:
         return worker_episode(args)
 
+    def demo(self, args: tuple) -> tuple[int, Episode, tuple[int, int], dict]:
+        from training.demos import worker_demo
+
+        return worker_demo(args)
+
 
 def ray_workers(ray, n: int) -> list:
     """``n`` Ray actors running `RolloutWorker`; a dead one is restarted and its call retried."""

@@ -64,7 +64,25 @@ class MrSac:
     def alpha(self) -> torch.Tensor:
         return self.log_alpha.exp()
 
-    def update(self, batch: Batch) -> UpdateStats:
+    def bc_loss(self, batch: Batch) -> torch.Tensor:
+        """Mean negative log-likelihood of the batch's actions under the actor (imitation of demonstrations)."""
+        t = batch.action.shape[1]
+        _, logp, _, _ = self.actor(batch.obs[:, :t], batch.scale[:, :t], batch.mask[:, :t])
+        taken = logp.gather(-1, batch.action[..., None])[..., 0]  # (B, T, n); allowed actions: finite
+        return -(taken.sum(-1) * batch.valid).sum() / batch.valid.sum().clamp(min=1.0) / batch.action.shape[-1]
+
+    def bc_update(self, batch: Batch) -> float:
+        """One behaviour-cloning step of the actor alone (before MR-SAC starts)."""
+        self.actor.train()
+        loss = self.bc_loss(batch)
+        self.actor_opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.actor.parameters(), self.config.grad_clip)
+        self.actor_opt.step()
+        return float(loss.detach())
+
+    def update(self, batch: Batch, demo: Batch | None = None) -> UpdateStats:
+        """One MR-SAC update; with ``demo`` (and ``bc_weight`` > 0) the actor also keeps imitating it."""
         cfg = self.config
         obs, scale, mask = batch.obs, batch.scale, batch.mask
         t = batch.action.shape[1]
@@ -98,6 +116,8 @@ class MrSac:
         for param in self.critics.parameters():
             param.requires_grad_(True)
         actor_loss = (((-(alpha * entropy).sum(-1)) - q_pi) * valid).sum() / denom
+        if demo is not None and cfg.bc_weight > 0:
+            actor_loss = actor_loss + cfg.bc_weight * self.bc_loss(demo)
         self.actor_opt.zero_grad()
         actor_loss.backward()
         torch.nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.grad_clip)

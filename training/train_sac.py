@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -25,10 +26,12 @@ import torch
 from mjexplore.envs import EnvConfig
 from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_json
+from mjexplore.kinematic import KinematicConfig
 from mjexplore.observation import N_MAP_LAYERS
 from mjexplore.policies.checkpoint import FORMAT, load_checkpoint, save_checkpoint
 from training.config import SacConfig
 from training.replay import TERM_NAMES, EpisodeBuffer
+from training.demos import demo_episode, worker_demo
 from training.rollout import episode_seed, ray_workers, run_episode, worker_episode
 from training.sac import MrSac, UpdateStats, build_networks
 
@@ -36,8 +39,14 @@ CHECKPOINT = "checkpoint.pt"
 EXECUTION_KEYS = ("rollout_backend", "ray_address", "rollout_workers")
 """Config keys that change where rollouts run, not what is learned: a run may resume with others."""
 BUFFER = "replay.npz"
+DEMOS = "demos.npz"
+BEST = "best.pt"
+"""The actor alone, at its best validation completion time so far: what gets shipped."""
+DEMO_SEED_OFFSET = 104_729
+"""Demonstration k runs with ``episode_seed(seed + DEMO_SEED_OFFSET, k)``: other starts than the learner's."""
 LOG = "train_log.csv"
 EVAL_LOG = "eval_log.csv"
+BC_LOG = "bc_log.csv"
 
 
 @dataclass(frozen=True)
@@ -51,29 +60,31 @@ class TrainResult:
 
 
 def env_config(config: SacConfig, map_spec: str | None = None) -> EnvConfig:
+    kinematic = KinematicConfig(scan_mode=config.kinematic_scan_mode, scan_distance_m=config.kinematic_scan_distance_m)
     return EnvConfig(maps=(map_spec,) if map_spec else config.training_maps(), robots=config.robots,
                      backend=config.backend, full_comm=True, comm_success=config.comm_success,
-                     time_limit_s=config.time_limit_s, max_decisions=config.max_decisions)
+                     time_limit_s=config.time_limit_s, max_decisions=config.max_decisions, kinematic=kinematic)
 
 
 class _Logs:
     """CSV (always) and TensorBoard (when installed) logs; on resume, rows past the checkpoint are dropped."""
 
-    def __init__(self, out: Path, config: SacConfig, resume_round: int | None):
+    def __init__(self, out: Path, config: SacConfig, resume_round: int | None, resume_bc: int = 0):
         self.out = out
         self.fields = (["round", "env_steps", "updates", "episodes", "episode_reward", "completion_time_s",
                         "coverage", "critic_loss", "actor_loss", "q_mean"]
                        + [f"term_{t}" for t in TERM_NAMES]
                        + [f"alpha_{i}" for i in range(config.robots)] + [f"entropy_{i}" for i in range(config.robots)]
                        + [f"target_entropy_{i}" for i in range(config.robots)])
-        for name in (LOG, EVAL_LOG):
+        for name, key, last in ((LOG, "round", resume_round), (EVAL_LOG, "round", resume_round),
+                                (BC_LOG, "bc_updates", resume_bc)):
             path = out / name
             if resume_round is not None and path.exists():
-                # Rows logged after the checkpoint's round will be logged again by the resumed run.
+                # Rows logged after the checkpoint will be logged again by the resumed run.
                 with path.open() as f:
                     reader = csv.DictReader(f)
                     fields = reader.fieldnames or []
-                    rows = [r for r in reader if int(float(r["round"])) <= resume_round]
+                    rows = [r for r in reader if int(float(r[key])) <= last]
                 if rows:
                     with path.open("w", newline="") as f:
                         w = csv.DictWriter(f, fieldnames=fields)
@@ -106,6 +117,11 @@ class _Logs:
                 if isinstance(v, (int, float)) and k not in ("round", "updates"):
                     self.tb.add_scalar(f"train/{k}", v, row["env_steps"])
 
+    def imitation(self, row: dict) -> None:
+        self._append(BC_LOG, row, ["bc_updates", "bc_loss"])
+        if self.tb is not None:
+            self.tb.add_scalar("imitation/bc_loss", row["bc_loss"], row["bc_updates"])
+
     def evaluation(self, row: dict) -> None:
         self._append(EVAL_LOG, row, list(row))
         if self.tb is not None:
@@ -137,7 +153,10 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
     obs_shape = (N_MAP_LAYERS + config.robots, actor_cfg.map_size, actor_cfg.map_size)
     buffer = EpisodeBuffer(config.buffer_episodes, obs_shape, config.robots)
     rng = np.random.default_rng(config.seed)
+    demo_buffer = EpisodeBuffer(max(config.demo_episodes, 1), obs_shape, config.robots)
     env_steps = updates = episodes = rounds = 0
+    demos = bc_done = 0
+    best_score = math.inf
     last_ckpt = last_eval = 0
     ckpt_path = out / CHECKPOINT
     if resume:
@@ -153,14 +172,21 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
             raise MjexploreError(f"{ckpt_path}: config differs from the run's ({', '.join(changed)}); "
                                  "resume with the same config")
         sac.load_state_dict(state["sac"])
-        env_steps, updates, episodes, rounds = (state["counters"][k] for k in ("env_steps", "updates", "episodes", "rounds"))
-        last_ckpt, last_eval = updates, state["counters"]["last_eval"]
+        counters = state["counters"]
+        env_steps, updates, episodes, rounds = (counters[k] for k in ("env_steps", "updates", "episodes", "rounds"))
+        demos, bc_done = counters.get("demos", 0), counters.get("bc_updates", 0)
+        best_score = counters.get("best_score", math.inf)
+        last_ckpt, last_eval = updates, counters["last_eval"]
         rng.bit_generator.state = state["numpy_rng"]
         torch.set_rng_state(state["torch_rng"])
         buffer = EpisodeBuffer.load(out / BUFFER)
-        buffer.truncate_to(episodes)  # the replay is written first: it may hold episodes the checkpoint has not
+        # The replay is written first: it may hold episodes the checkpoint has not.
+        buffer.truncate_to(episodes + demos)
+        if demos:
+            demo_buffer = EpisodeBuffer.load(out / DEMOS)
+            demo_buffer.truncate_to(demos)
     atomic_write_json(out / "config.json", config.to_dict())
-    logs = _Logs(out, config, rounds if resume else None)
+    logs = _Logs(out, config, rounds if resume else None, bc_done)
     maps = config.training_maps()
     pool = ray = ray_actors = None
     ray_started = False
@@ -178,32 +204,93 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
                or None, leave=False)
     rounds_here = 0
 
-    def checkpoint() -> None:
+    def counters() -> dict:
+        return {"env_steps": env_steps, "updates": updates, "episodes": episodes, "rounds": rounds,
+                "last_eval": last_eval, "demos": demos, "bc_updates": bc_done, "best_score": best_score}
+
+    def checkpoint(save_demos: bool = False) -> None:
         buffer.save(out / BUFFER)  # first: a checkpoint never points at a replay older than itself
+        if save_demos:
+            demo_buffer.save(out / DEMOS)
         save_checkpoint(ckpt_path, {
             "format": FORMAT, "n_robots": config.robots, "actor_config": actor_cfg.to_dict(),
             "critic_config": critic_cfg.to_dict(), "sac_config": config.to_dict(), "sac": sac.state_dict(),
-            "counters": {"env_steps": env_steps, "updates": updates, "episodes": episodes, "rounds": rounds,
-                         "last_eval": last_eval},
-            "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
+            "counters": counters(), "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
         })
 
+    def evaluate() -> None:
+        """Deterministic episodes on the validation map; the best mean completion time so far is kept as best.pt
+        (an unfinished episode counts as the time limit)."""
+        nonlocal best_score
+        times = []
+        for e in range(config.eval_episodes):
+            _, _, m = run_episode(sac.actor, env_config(config, config.validation_map), config.validation_map,
+                                  episode_seed(config.seed + 7919, e), deterministic=True)
+            times.append(float(m["sim_time_s"]) if m["completed"] else config.time_limit_s)
+            logs.evaluation({"round": rounds, "env_steps": env_steps, "updates": updates, "episode": e,
+                             "completion_time_s": _completion_time(m), "coverage": m["coverage"],
+                             "sim_time_s": m["sim_time_s"], "completed": m["completed"]})
+        score = float(np.mean(times))
+        if score < best_score:
+            best_score = score
+            save_checkpoint(out / BEST, {
+                "format": FORMAT, "n_robots": config.robots, "actor_config": actor_cfg.to_dict(),
+                "actor": sac.actor.state_dict(), "sac_config": config.to_dict(), "counters": counters(),
+                "validation": {"map": config.validation_map, "episodes": config.eval_episodes,
+                               "mean_completion_time_s": score},
+            })
+
+    def run_jobs(worker, local, args: list[tuple]) -> list:
+        """Episodes in the rollout workers (or here), returned in index order whatever finished first."""
+        if pool is not None:
+            done = [f.result() for f in [pool.submit(worker, a) for a in args]]
+        elif ray is not None:  # Ray actors (on a cluster, or a local Ray): same episodes, same order
+            method = "run" if worker is worker_episode else "demo"
+            done = ray.get([getattr(ray_actors[j % len(ray_actors)], method).remote(a) for j, a in enumerate(args)])
+        else:
+            done = [local(a) for a in args]
+        return sorted(done, key=lambda r: r[0])
+
+    def demonstrations() -> None:
+        """Seed the replay with the classic planner's episodes, then clone it (SAC from demonstrations)."""
+        nonlocal demos, bc_done
+        chunk = max(config.rollout_workers, 1) * 2
+        while demos < config.demo_episodes:
+            ks = range(demos, min(demos + chunk, config.demo_episodes))
+            args = [(k, config.demo_planner, env_config(config), maps[k % len(maps)],
+                     episode_seed(config.seed + DEMO_SEED_OFFSET, k)) for k in ks]
+            for _, episode, shape, _ in run_jobs(worker_demo, lambda a: (a[0], *demo_episode(*a[1:])), args):
+                buffer.add(episode, shape)
+                demo_buffer.add(episode, shape)
+                demos += 1
+            checkpoint(save_demos=True)
+        if bc_done >= config.bc_updates:
+            return
+        bc_bar = tqdm(total=config.bc_updates, initial=bc_done, unit="update", desc="imitation",
+                      disable=not progress or None, leave=False)
+        while bc_done < config.bc_updates:
+            loss = sac.bc_update(demo_buffer.sample(config.batch_size, config.seq_len, rng))
+            bc_done += 1
+            bc_bar.update(1)
+            logs.imitation({"bc_updates": bc_done, "bc_loss": round(loss, 5)})
+            if bc_done % max(config.checkpoint_every, 1) == 0:
+                checkpoint()
+        bc_bar.close()
+        if config.eval_every:
+            evaluate()  # where imitation left the actor: the validation curve's first point
+        checkpoint()
+
     try:
+        if config.demo_episodes and (demos < config.demo_episodes or bc_done < config.bc_updates):
+            demonstrations()
         while env_steps < config.total_env_steps and (max_rounds is None or rounds_here < max_rounds):
             # ---- collect
             indices = list(range(episodes, episodes + config.episodes_per_round))
             jobs = [(k, maps[k % len(maps)], episode_seed(config.seed, k)) for k in indices]
             env_cfg = env_config(config)
-            if pool is None and ray is None:
-                results = [(k, *run_episode(sac.actor, env_cfg, m, s)) for k, m, s in jobs]
-            else:
-                state = {k: v.detach().clone() for k, v in sac.actor.state_dict().items()}
-                args = [(k, actor_cfg.to_dict(), state, env_cfg, m, s) for k, m, s in jobs]
-                if ray is not None:  # Ray actors (on a cluster, or a local Ray): same episodes, same order
-                    done = ray.get([ray_actors[j % len(ray_actors)].run.remote(a) for j, a in enumerate(args)])
-                else:
-                    done = [f.result() for f in [pool.submit(worker_episode, a) for a in args]]
-                results = sorted(done, key=lambda r: r[0])
+            state = {k: v.detach().clone() for k, v in sac.actor.state_dict().items()}
+            args = [(k, actor_cfg.to_dict(), state, env_cfg, m, s) for k, m, s in jobs]
+            results = run_jobs(worker_episode, lambda a: (a[0], *run_episode(sac.actor, *a[3:])), args)
             stats: UpdateStats | None = None
             for k, episode, shape, metrics in results:
                 buffer.add(episode, shape)
@@ -214,7 +301,9 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
             if env_steps >= config.learning_starts:
                 due = int((env_steps - config.learning_starts) * config.updates_per_step) + 1
                 while updates < due:
-                    stats = sac.update(buffer.sample(config.batch_size, config.seq_len, rng))
+                    demo = (demo_buffer.sample(config.batch_size, config.seq_len, rng)
+                            if config.bc_weight > 0 and demo_buffer.episodes else None)
+                    stats = sac.update(buffer.sample(config.batch_size, config.seq_len, rng), demo)
                     updates += 1
             rounds += 1
             rounds_here += 1
@@ -236,12 +325,7 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
             # ---- evaluate
             if config.eval_every and updates - last_eval >= config.eval_every:
                 last_eval = updates
-                for e in range(config.eval_episodes):
-                    _, _, m = run_episode(sac.actor, env_config(config, config.validation_map), config.validation_map,
-                                          episode_seed(config.seed + 7919, e), deterministic=True)
-                    logs.evaluation({"round": rounds, "env_steps": env_steps, "updates": updates, "episode": e,
-                                     "completion_time_s": _completion_time(m), "coverage": m["coverage"],
-                                     "sim_time_s": m["sim_time_s"], "completed": m["completed"]})
+                evaluate()
             # ---- checkpoint
             if updates - last_ckpt >= config.checkpoint_every:
                 last_ckpt = updates

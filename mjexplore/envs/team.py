@@ -31,6 +31,7 @@ from mjexplore.comm import CommConfig
 from mjexplore.errors import MjexploreError
 from mjexplore.explore import Exploration, ExploreConfig, drop_blacklisted, reachable_from
 from mjexplore.frontiers import find_frontiers
+from mjexplore.kinematic import KinematicConfig
 from mjexplore.lidar import LidarNoise
 from mjexplore.observation import OBS_SIZE, Observation, build_observation
 from mjexplore.planning import build_costmap, nearest_traversable
@@ -69,6 +70,8 @@ class EnvConfig:
     invalid_action: str = "raise"
     """"raise" or "nearest"."""
     lidar_noise: LidarNoise = field(default_factory=LidarNoise)
+    kinematic: KinematicConfig = field(default_factory=KinematicConfig)
+    """Kinematic backend options (scan mode); unused by physics."""
 
     def __post_init__(self) -> None:
         if not self.maps:
@@ -159,7 +162,7 @@ class TeamExploreEnv(gym.Env):
     # ------------------------------------------------------------------------------------------ reset
     def _explore_config(self) -> ExploreConfig:
         c = self.config
-        return ExploreConfig(time_limit_s=c.time_limit_s, backend=c.backend,
+        return ExploreConfig(time_limit_s=c.time_limit_s, backend=c.backend, kinematic=c.kinematic,
                              comm=CommConfig(success_prob=c.comm_success, full=c.full_comm),
                              sim=SimConfig(lidar_noise=c.lidar_noise))
 

@@ -1,0 +1,87 @@
+"""Demonstrations and imitation: a classic planner's episodes seed MR-SAC, and training resumes through them."""
+
+import csv
+
+import numpy as np
+import pytest
+import torch
+
+from mjexplore.envs import TeamExploreEnv
+from mjexplore.selectors import make_selector
+from training.demos import demo_episode, expert_action
+from training.replay import EpisodeBuffer
+from training.sac import MrSac, build_networks
+from training.train_sac import env_config, train
+from test_train_sac import tiny
+
+DEMO = dict(demo_planner="minpos", demo_episodes=2, bc_updates=6, bc_weight=0.5, kinematic_scan_mode="distance")
+
+
+def test_expert_actions_are_allowed_and_follow_the_planner():
+    cfg = tiny()
+    env = TeamExploreEnv(env_config(cfg))
+    env.reset(seed=1, options={"map": "tiny/four_rooms"})
+    selector = make_selector("nearest")
+    selector.reset(cfg.robots, np.random.default_rng(0))
+    for _ in range(4):
+        action = expert_action(env, selector)
+        mask = env.action_mask()
+        assert all(mask[i, a] for i, a in enumerate(action))
+        _, _, terminated, truncated, info = env.step(action)
+        assert np.array_equal(info["executed_action"], action)  # distinct allowed pixels: executed as given
+        if terminated or truncated:
+            break
+
+
+def test_demo_episode_explores_the_map():
+    ep, shape, metrics = demo_episode("minpos", env_config(tiny(max_decisions=40)), "tiny/four_rooms", seed=2)
+    assert metrics["completed"] and metrics["coverage"] >= 0.99
+    assert len(ep) == len(ep.action) and len(ep.obs) == len(ep) + 1 and shape == tuple(shape)
+
+
+def test_behaviour_cloning_fits_the_demonstrations():
+    cfg = tiny(lr_actor=3e-3)
+    sac = MrSac(cfg, *build_networks(cfg))
+    ep, shape, _ = demo_episode("minpos", env_config(cfg), "tiny/four_rooms", seed=2)
+    buf = EpisodeBuffer(4, (4 + cfg.robots, 100, 100), cfg.robots)
+    buf.add(ep, shape)
+    batch = buf.sample(4, 2, np.random.default_rng(0))
+    sac.actor.eval()
+    with torch.no_grad():
+        before = float(sac.bc_loss(batch))
+    for _ in range(40):
+        sac.bc_update(batch)
+    sac.actor.eval()
+    with torch.no_grad():
+        after = float(sac.bc_loss(batch))
+    assert np.isfinite(before) and after < 0.8 * before
+
+
+def test_training_with_demonstrations_resumes_identically(tmp_path, monkeypatch):
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    train(tiny(**DEMO), straight, progress=False)
+    rows = list(csv.DictReader((straight / "bc_log.csv").read_text().splitlines()))
+    assert rows and int(rows[-1]["bc_updates"]) == 6
+    assert (straight / "best.pt").exists() and (straight / "demos.npz").exists()
+    first_eval = (straight / "eval_log.csv").read_text().splitlines()[1]
+    assert first_eval.startswith("0,0,0,")  # the imitated actor is evaluated before any MR-SAC update
+
+    calls = {"n": 0}
+    original = MrSac.bc_update
+
+    def crash_on_fourth(self, batch):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt
+        return original(self, batch)
+
+    monkeypatch.setattr(MrSac, "bc_update", crash_on_fourth)
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny(**DEMO), split, progress=False)
+    monkeypatch.setattr(MrSac, "bc_update", original)
+    train(tiny(**DEMO), split, resume=True, progress=False)
+    a = torch.load(straight / "checkpoint.pt", weights_only=True)["sac"]["actor"]
+    b = torch.load(split / "checkpoint.pt", weights_only=True)["sac"]["actor"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    for name in ("train_log.csv", "eval_log.csv", "bc_log.csv"):
+        assert (straight / name).read_text() == (split / name).read_text()

@@ -1,0 +1,78 @@
+"""Demonstrations: a classic planner drives the team environment, recorded as MR-SAC replay episodes.
+
+Why: on a CPU budget MR-SAC from scratch spends most of its time rediscovering that going to the nearest
+useful frontier beats wandering. Seeding the replay with episodes of a strong classic planner (MinPos by
+default) and pre-training the actor to imitate it (behaviour cloning, `training.sac.MrSac.bc_update`) starts
+the learner where the classic planners are; the soft actor-critic updates then try to improve on it (the
+"SAC from demonstrations" recipe). The paper trains from scratch; this is a documented deviation.
+
+The expert decides exactly as in `Exploration.decide`: one view per robot, each robot hearing the goals
+chosen before it. Its goals (world points on the robot's own map) become the environment's actions: the
+allowed pixel whose frontier centre lies nearest each goal (a robot with no goal stays where allowed).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjexplore.envs import EnvConfig, TeamExploreEnv
+from mjexplore.selectors import make_selector
+from mjexplore.selectors.base import GoalSelector
+from training.replay import Episode
+
+
+def expert_action(env: TeamExploreEnv, selector: GoalSelector) -> np.ndarray:
+    """(n,) pixel actions, all allowed by the current action mask, for the goals ``selector`` picks now."""
+    exp = env.exp
+    n = exp.world.n_robots
+    cand = env._cand
+    mask = env.action_mask()
+    if selector.joint:
+        goals = selector.choose_team([exp.view(i) for i in range(n)])
+    else:
+        goals = []
+        for i in range(n):
+            g = selector.choose(exp.view(i))
+            goals.append(g)
+            if g is not None:  # the next robots hear this goal, as they do in Exploration.decide
+                exp.known_goal[:, i] = g.xy
+    pixels = np.array(list(cand.pixel_to_frontier), dtype=np.int64)
+    centres = cand.frontier_xy[[cand.pixel_to_frontier[p] for p in pixels]] if pixels.size else np.zeros((0, 2))
+    action = np.empty(n, dtype=np.int64)
+    for i, g in enumerate(goals):
+        allowed = pixels[mask[i, pixels]] if pixels.size else pixels
+        if g is None or allowed.size == 0:
+            own = int(cand.robot_pixel[i])
+            action[i] = own if mask[i, own] else int(np.flatnonzero(mask[i])[0])
+            continue
+        d = np.linalg.norm(centres[mask[i, pixels]] - np.asarray(g.xy), axis=1)
+        action[i] = int(allowed[np.argmin(d)])
+    return action
+
+
+def demo_episode(planner: str, env_config: EnvConfig, map_spec: str, seed: int
+                 ) -> tuple[Episode, tuple[int, int], dict]:
+    """One episode driven by the classic ``planner``; returns the record, the grid shape and the metrics."""
+    env = TeamExploreEnv(env_config)
+    obs, info = env.reset(seed=seed, options={"map": map_spec})
+    selector = make_selector(planner)
+    selector.reset(env_config.robots, np.random.default_rng(seed))
+    episode = Episode(map=map_spec, seed=seed)
+    episode.add_obs(obs, info)
+    done = False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(expert_action(env, selector))
+        done = terminated or truncated
+        episode.add_step(info["executed_action"], reward, terminated, info["reward_terms"])
+        episode.add_obs(obs, info)
+    episode.metrics = env.metrics()
+    return episode, env.exp.frame.shape, episode.metrics
+
+
+def worker_demo(args: tuple) -> tuple[int, Episode, tuple[int, int], dict]:
+    """Entry point of a rollout process (same result shape as `training.rollout.worker_episode`)."""
+    import torch
+
+    index, planner, env_config, map_spec, seed = args
+    torch.set_num_threads(1)
+    return (index, *demo_episode(planner, env_config, map_spec, seed))
