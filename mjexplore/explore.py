@@ -25,6 +25,7 @@ from mjexplore.comm import CommConfig, CommModel, CommRound
 from mjexplore.errors import PhysicsError
 from mjexplore.frontiers import find_frontiers, frontier_mask
 from mjexplore.kinematic import KinematicConfig
+from mjexplore.lidar import LidarNoise
 from mjexplore.mapping import OccupancyConfig, OccupancyMap, coverage, merge, reachable_free_truth
 from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
 from mjexplore.planning import Costmap, build_costmap, coarsen, nearest_traversable, path_costs_to
@@ -560,8 +561,9 @@ def explore(exp: Exploration, on_step=None) -> dict:
     return exp.metrics()
 
 
-def run_episode(spec) -> dict:
-    """One sweep run: ``spec`` has ``map, planner, robots, comm_success, seed, time_limit_s`` (a `RunSpec`)."""
+def run_episode(spec, lidar_noise: LidarNoise | None = None) -> dict:
+    """One sweep run: ``spec`` has ``map, planner, robots, comm_success, seed, time_limit_s`` (a `RunSpec`);
+    ``lidar_noise`` perturbs every robot's LiDAR (robustness studies)."""
     from mjexplore.maps.catalog import resolve_map
     from mjexplore.selectors import make_selector
     from mjexplore.world import build_world
@@ -570,6 +572,6 @@ def run_episode(spec) -> dict:
     selector = make_selector(spec.planner)
     # The MR-SAC teacher is the centralized reference (paper section 5): it always has full communication.
     comm = CommConfig(success_prob=spec.comm_success, full=selector.name == "mrsac")
-    config = ExploreConfig(time_limit_s=spec.time_limit_s, comm=comm)
+    config = ExploreConfig(time_limit_s=spec.time_limit_s, comm=comm, sim=SimConfig(lidar_noise=lidar_noise or LidarNoise()))
     exp = Exploration(world, selector, config, seed=spec.seed)
     return explore(exp)

@@ -185,6 +185,46 @@ def _default_runner(spec: RunSpec) -> dict:
     return run_episode(spec)
 
 
+CONDITIONS_JSON = "conditions.json"
+"""What every run of a sweep folder shares beyond its `RunSpec` (sensor noise); a resume must match it."""
+
+
+@dataclass(frozen=True)
+class NoisyRunner:
+    """``run_episode`` with LiDAR noise on every robot (picklable, so it runs in worker processes and on Ray).
+
+    The noise is a property of the whole sweep folder (``conditions.json``), not a column: one folder per
+    noise condition keeps ``results.csv`` and its keys the same as a noise-free sweep's.
+    """
+
+    range_sigma_m: float = 0.0
+    dropout_prob: float = 0.0
+
+    def __call__(self, spec: RunSpec) -> dict:
+        from mjexplore.explore import run_episode
+        from mjexplore.lidar import LidarNoise
+
+        return run_episode(spec, LidarNoise(range_sigma_m=self.range_sigma_m, dropout_prob=self.dropout_prob))
+
+    def conditions(self) -> dict:
+        """{} without noise: such a folder is interchangeable with a plain sweep's."""
+        return {"lidar_noise": dataclasses.asdict(self)} if self.range_sigma_m or self.dropout_prob else {}
+
+
+def _check_conditions(out_dir: Path, runner) -> None:
+    """Record the sweep's shared conditions on its first call; refuse to mix conditions in one folder."""
+    conditions = runner.conditions() if hasattr(runner, "conditions") else {}
+    path = out_dir / CONDITIONS_JSON
+    if path.exists():
+        saved = json.loads(path.read_text())
+        if saved != conditions:
+            raise MjexploreError(f"{path}: this folder's runs were made under {saved}, not {conditions}; "
+                                 "use a new --out folder")
+    elif conditions:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(path, conditions)
+
+
 # --- results.csv ---------------------------------------------------------------------------------------------
 
 def _to_bool(text: str) -> bool:
@@ -405,14 +445,16 @@ def _check_inputs(config: SweepConfig, runner: Callable[[RunSpec], dict]) -> Non
         require_ray()
     for name in config.maps:
         resolve_map(name)
-    if runner is _default_runner:
+    if runner is _default_runner or isinstance(runner, NoisyRunner):
         from mjexplore.selectors import make_selector
 
         for planner in config.planners:
             make_selector(planner)  # unknown names fail here, listing the valid ones
             _, sep, checkpoint = planner.partition("=")
-            if sep and not Path(checkpoint).is_file():
-                raise MjexploreError(f"planner {planner!r}: no such checkpoint {checkpoint}")
+            for n in config.robots if sep else ():
+                path = Path(checkpoint.replace("{n}", str(n)))
+                if not path.is_file():
+                    raise MjexploreError(f"planner {planner!r}: no such checkpoint {path}")
         try:
             from mjexplore.explore import run_episode  # noqa: F401
         except ImportError as exc:
@@ -437,6 +479,7 @@ def run_sweep(config: SweepConfig, runner: Callable[[RunSpec], dict] = _default_
         KeyboardInterrupt: after cancelling the pending runs; finished rows are kept.
     """
     _check_inputs(config, runner)
+    _check_conditions(config.out_dir, runner)
     todo, skipped, dropped = _resume(config, retry_errors)
     recorder = _Recorder(config.out_dir)
     bar = None
@@ -535,6 +578,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Ray cluster to join, e.g. HEAD:6379 (default: start a local Ray for the sweep)")
     parser.add_argument("--time-limit", type=float, default=_default("time_limit_s"), metavar="S",
                         help=f"simulated seconds per episode (default: {_default('time_limit_s'):g})")
+    parser.add_argument("--range-noise", type=float, default=0.0, metavar="M",
+                        help="Gaussian LiDAR range noise, metres (default: 0; kept in DIR/conditions.json)")
+    parser.add_argument("--dropout", type=float, default=0.0, metavar="P",
+                        help="probability that a LiDAR beam returns nothing (default: 0)")
     parser.add_argument("--retry-errors", action="store_true", help="run again the runs recorded as errors")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
@@ -547,7 +594,12 @@ def config_from_args(ns: argparse.Namespace) -> SweepConfig:
 
 def cmd_benchmark(ns: argparse.Namespace) -> int:
     """Run the sweep from parsed flags and print its outcome as one JSON line."""
-    outcome = run_sweep(config_from_args(ns), progress=not ns.no_progress, retry_errors=ns.retry_errors)
+    runner = _default_runner
+    if ns.range_noise or ns.dropout:
+        if ns.range_noise < 0 or not 0 <= ns.dropout <= 1:
+            raise MjexploreError(f"--range-noise must be >= 0 and --dropout in [0, 1], got {ns.range_noise}, {ns.dropout}")
+        runner = NoisyRunner(range_sigma_m=ns.range_noise, dropout_prob=ns.dropout)
+    outcome = run_sweep(config_from_args(ns), runner, progress=not ns.no_progress, retry_errors=ns.retry_errors)
     print(json.dumps(outcome.to_dict()))
     return 0
 

@@ -131,6 +131,18 @@ def write_report(out_dir: str | Path) -> Path:
     order = {m: i for i, m in enumerate(maps)}
     cells.sort(key=lambda c: (order[c.map], c.robots, -c.comm_success, c.planner))
 
+    fig9_title = write_figures(rows, metrics, out_dir / FIG8_PNG, out_dir / FIG9_PNG, planners)
+    return atomic_write_text(out_dir / SUMMARY_MD, _summary(out_dir, rows, cells, maps, areas, fig9_title))
+
+
+def write_figures(rows: list[dict], metrics: dict[str, dict], fig8: Path, fig9: Path,
+                  planners: list[str] | None = None) -> tuple[str, int, float] | None:
+    """Figures 8 and 9 of ``rows`` (results.csv rows, possibly of several sweeps; ``metrics`` by row key), the
+    planners in the order given; returns Figure 9's (map, robots, comm)."""
+    areas = _map_areas(metrics)
+    cells = _cells(rows)
+    maps = sorted({r["map"] for r in rows}, key=lambda m: (areas.get(m, math.inf), m))
+    planners = planners or sorted({r["planner"] for r in rows})
     import matplotlib
 
     matplotlib.use("Agg")
@@ -138,11 +150,11 @@ def write_report(out_dir: str | Path) -> Path:
 
     palette = matplotlib.colormaps["tab10"]
     colors = {p: palette(i % 10) for i, p in enumerate(planners)}
-    _save(out_dir / FIG8_PNG, _figure8(plt, cells, maps, planners, colors))
-    fig9_title = _figure9_choice(rows, areas)
-    _save(out_dir / FIG9_PNG, _figure9(plt, rows, metrics, fig9_title, planners, colors))
+    _save(fig8, _figure8(plt, cells, maps, planners, colors))
+    choice = _figure9_choice(rows, areas)
+    _save(fig9, _figure9(plt, rows, metrics, choice, planners, colors))
     plt.close("all")
-    return atomic_write_text(out_dir / SUMMARY_MD, _summary(out_dir, rows, cells, maps, areas, fig9_title))
+    return choice
 
 
 # --- summary.md ----------------------------------------------------------------------------------------------

@@ -283,3 +283,22 @@ def test_a_killed_sweep_resumes_with_each_run_once(tmp_path):
 def test_a_killed_real_sweep_resumes_with_each_run_once(tmp_path):
     out = tmp_path / "real"
     kill_after_first_row_then_resume([sys.executable, "-m", "mjexplore.sweep", *sweep_flags(out, 2)], out, seeds=2)
+
+
+def test_a_noisy_sweep_records_its_noise_and_refuses_another(tmp_path):
+    from mjexplore.sweep import CONDITIONS_JSON, NoisyRunner
+
+    cfg = SweepConfig(maps=("tiny/room5",), planners=("nearest",), robots=(1,), comm_success=(0.8,), seeds=1,
+                      time_limit_s=60.0, out_dir=tmp_path / "noisy")
+    outcome = run_sweep(cfg, NoisyRunner(range_sigma_m=0.05, dropout_prob=0.2), progress=False)
+    assert outcome.ran == 1 and outcome.failed == 0
+    assert json.loads((cfg.out_dir / CONDITIONS_JSON).read_text()) == {
+        "lidar_noise": {"range_sigma_m": 0.05, "dropout_prob": 0.2}}
+    run = json.loads(next((cfg.out_dir / RUNS_DIR).glob("*.json")).read_text())
+    noise = run["config"]["sim"]["lidar_noise"]
+    assert noise["range_sigma_m"] == 0.05 and noise["dropout_prob"] == 0.2  # the runs really were noisy
+    with pytest.raises(MjexploreError, match="made under"):
+        run_sweep(cfg, NoisyRunner(range_sigma_m=0.1), progress=False)
+    with pytest.raises(MjexploreError, match="made under"):
+        run_sweep(cfg, progress=False)  # noise-free runs do not join a noisy folder either
+    assert NoisyRunner().conditions() == {}  # no noise: interchangeable with a plain sweep

@@ -146,3 +146,20 @@ def test_mrsac_planner_runs_a_trained_actor(tmp_path, capsys):
                  "--out", str(out)]) == 2
     assert "trained for 2 robots, not 3" in capsys.readouterr().err
     assert main(["explore", "tiny/four_rooms", "--planner", "nearest", "--checkpoint", str(ckpt), "--out", str(out)]) == 2
+
+
+def test_a_checkpoint_path_names_the_team_size_with_n(tmp_path):
+    from mjexplore.selectors import make_selector
+
+    train(tiny(total_env_steps=6, learning_starts=2), tmp_path / "run-2robots", progress=False)
+    planner = make_selector(f"mrsac={tmp_path}/run-{{n}}robots/checkpoint.pt")
+    planner.reset(2, np.random.default_rng(0))
+    assert planner.actor.config.n_robots == 2
+    with pytest.raises(MjexploreError, match="run-3robots"):
+        planner.reset(3, np.random.default_rng(0))
+
+
+def test_a_run_resumes_with_another_budget(tmp_path):
+    train(tiny(total_env_steps=6, learning_starts=2), tmp_path, progress=False)
+    longer = train(tiny(total_env_steps=12, learning_starts=2), tmp_path, resume=True, progress=False)
+    assert longer.env_steps >= 12

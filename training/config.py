@@ -74,6 +74,9 @@ class SacConfig:
     """Behaviour-cloning updates of the actor on the demonstrations before MR-SAC starts."""
     bc_weight: float = 0.0
     """Weight of the imitation loss kept in every actor update afterwards (0: pure MR-SAC)."""
+    init_checkpoint: str = ""
+    """Start from this run's checkpoint (a training checkpoint: actor, critics, temperatures, optimisers; or a
+    best.pt: the actor alone) instead of fresh weights: how a physics stage continues a kinematic one."""
     seed: int = 0
     encoder_channels: tuple[int, ...] = (16, 32, 32)
     feature_dim: int = 256

@@ -38,6 +38,8 @@ from training.sac import MrSac, UpdateStats, build_networks
 CHECKPOINT = "checkpoint.pt"
 EXECUTION_KEYS = ("rollout_backend", "ray_address", "rollout_workers")
 """Config keys that change where rollouts run, not what is learned: a run may resume with others."""
+BUDGET_KEYS = ("total_env_steps", "bc_updates")
+"""How long the run goes on: a run may resume with a larger or smaller budget (stop earlier, train longer)."""
 BUFFER = "replay.npz"
 DEMOS = "demos.npz"
 BEST = "best.pt"
@@ -137,6 +139,22 @@ def _completion_time(metrics: dict) -> float:
     return float(metrics["sim_time_s"]) if metrics.get("completed") else float("nan")
 
 
+def _initialise(sac: MrSac, config: SacConfig) -> None:
+    """Start from another run's learner (a later stage, e.g. physics after kinematic): all of it when the file
+    is a training checkpoint, the actor alone when it holds only an actor (best.pt)."""
+    state = load_checkpoint(config.init_checkpoint)
+    if state["n_robots"] != config.robots:
+        raise MjexploreError(f"{config.init_checkpoint}: init checkpoint is for {state['n_robots']} robots, "
+                             f"the config says {config.robots}")
+    actor_cfg, critic_cfg = build_networks(config)
+    if state["actor_config"] != actor_cfg.to_dict():
+        raise MjexploreError(f"{config.init_checkpoint}: init checkpoint's actor differs from the config's network")
+    if "sac" in state:
+        sac.load_state_dict(state["sac"])
+    else:
+        sac.actor.load_state_dict(state["actor"])
+
+
 def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress: bool = True,
           max_rounds: int | None = None) -> TrainResult:
     """Run (or resume) an MR-SAC training run in ``out_dir``.
@@ -165,8 +183,10 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
         state = load_checkpoint(ckpt_path)
         if state["n_robots"] != config.robots:
             raise MjexploreError(f"{ckpt_path}: run was for {state['n_robots']} robots, the config says {config.robots}")
-        learning = {k: v for k, v in config.to_dict().items() if k not in EXECUTION_KEYS}
-        saved = {k: v for k, v in state["sac_config"].items() if k not in EXECUTION_KEYS}
+        free = EXECUTION_KEYS + BUDGET_KEYS
+        learning = {k: v for k, v in config.to_dict().items() if k not in free}
+        # Keys added to SacConfig after the run started read as their defaults.
+        saved = {k: v for k, v in (SacConfig().to_dict() | state["sac_config"]).items() if k not in free}
         if saved != learning:
             changed = sorted(k for k, v in learning.items() if saved.get(k) != v)
             raise MjexploreError(f"{ckpt_path}: config differs from the run's ({', '.join(changed)}); "
@@ -185,6 +205,8 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
         if demos:
             demo_buffer = EpisodeBuffer.load(out / DEMOS)
             demo_buffer.truncate_to(demos)
+    elif config.init_checkpoint:
+        _initialise(sac, config)
     atomic_write_json(out / "config.json", config.to_dict())
     logs = _Logs(out, config, rounds if resume else None, bc_done)
     maps = config.training_maps()
@@ -283,6 +305,8 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
     try:
         if config.demo_episodes and (demos < config.demo_episodes or bc_done < config.bc_updates):
             demonstrations()
+        elif config.init_checkpoint and config.eval_every and not resume:
+            evaluate()  # the inherited actor on this stage's backend: the curve's first point
         while env_steps < config.total_env_steps and (max_rounds is None or rounds_here < max_rounds):
             # ---- collect
             indices = list(range(episodes, episodes + config.episodes_per_round))
@@ -357,3 +381,7 @@ def main(argv: list[str] | None = None) -> int:
     result = train(load_config(ns.config), ns.out, resume=ns.resume)
     print(json.dumps({k: str(v) if isinstance(v, Path) else v for k, v in result.__dict__.items()}))
     return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -34,6 +34,14 @@ def default_checkpoint(kind: str, n_robots: int, variant: int = 6) -> Path:
     return path
 
 
+def checkpoint_for(path: str | Path | None, kind: str, n_robots: int, variant: int = 6) -> Path:
+    """The checkpoint a learned planner loads for a team of ``n_robots``: the shipped one when ``path`` is None;
+    ``{n}`` in ``path`` stands for the team size (``student=runs/s1-{n}robots/best.pt`` in a sweep over sizes)."""
+    if path is None:
+        return default_checkpoint(kind, n_robots, variant)
+    return Path(str(path).replace("{n}", str(n_robots)))
+
+
 def _tensor(obs) -> tuple[torch.Tensor, torch.Tensor]:
     return (torch.from_numpy(obs.layers).float()[None],
             torch.tensor([[obs.scale_m_per_px]], dtype=torch.float32))
@@ -56,8 +64,7 @@ class MrSacPlanner(GoalSelector):
 
         super().reset(n_robots, rng)
         if self.actor is None or self.actor.config.n_robots != n_robots:
-            path = self._path or default_checkpoint("mrsac", n_robots)
-            self.actor = load_actor(path, n_robots=n_robots)
+            self.actor = load_actor(checkpoint_for(self._path, "mrsac", n_robots), n_robots=n_robots)
         self.hidden = None
         self.generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
 
@@ -104,7 +111,7 @@ class StudentPlanner(GoalSelector):
 
         super().reset(n_robots, rng)
         if not self.students or self._n != n_robots:
-            path = self._path or default_checkpoint("student", n_robots, self.variant)
+            path = checkpoint_for(self._path, "student", n_robots, self.variant)
             self.students = load_students(path, n_robots=n_robots)  # one network per robot (paper 3.4)
             self._n = n_robots
         self.hidden: list = [None] * n_robots

@@ -10,7 +10,7 @@ backend: kinematic
 kinematic_scan_mode: distance
 time_limit_s: 900
 max_decisions: 150
-total_env_steps: 1800
+total_env_steps: 900
 buffer_episodes: 200
 batch_size: 8
 seq_len: 4
