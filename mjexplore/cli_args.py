@@ -48,7 +48,8 @@ def _flag(prefix: str, name: str) -> str:
 
 
 def _dest(prefix: str, name: str) -> str:
-    return (f"{prefix}_" if prefix else "") + name
+    """The namespace attribute of a field; ``lidar-noise`` and ``lidar_noise`` name the same prefix."""
+    return (f"{prefix.replace('-', '_')}_" if prefix else "") + name
 
 
 def _parse_bool(text: str) -> bool:

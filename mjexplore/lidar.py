@@ -90,6 +90,8 @@ class Scan:
         pose: (x_m, y_m, yaw_rad) of the sensor when it scanned, as the robot believes it (odometry/noise).
         time_s: simulation time of the sweep.
         max_range_m: the sensor's range.
+        range_sigma_m, range_sigma_frac: the sensor's stated 1-sigma range noise (absolute, and per metre of
+            range), as on a datasheet; the occupancy map sizes its inverse sensor model with it.
     """
 
     ranges_m: np.ndarray
@@ -99,6 +101,8 @@ class Scan:
     pose: tuple[float, float, float]
     time_s: float
     max_range_m: float
+    range_sigma_m: float = 0.0
+    range_sigma_frac: float = 0.0
 
     def endpoints_world(self) -> np.ndarray:
         """(B, 2) float64 world (x, y) of each beam's end (hit point or max-range point)."""
@@ -184,4 +188,6 @@ def make_scan(
         pose=(float(pose[0]), float(pose[1]), float(pose[2])),
         time_s=float(time_s),
         max_range_m=max_r,
+        range_sigma_m=noise.range_sigma_m,
+        range_sigma_frac=noise.range_sigma_frac,
     )

@@ -122,3 +122,14 @@ def test_explore_cli_writes_metrics_video_and_picture(tmp_path, capsys):
     # A frame at t = 0, one per simulated second, and the final state.
     assert frames == int(np.floor(m["sim_time_s"] / 1.0)) + 2
     assert cv2.imread(str(tmp_path / "final.png")).shape[:2] == (128, 256)
+
+
+def test_explore_cli_applies_lidar_noise_and_still_completes(tmp_path, capsys):
+    code = main(["explore", "tiny/offices", "--robots", "2", "--planner", "nearest", "--seed", "0", "--out",
+                 str(tmp_path), "--time-limit", "120", "--lidar-noise-range-sigma-m", "0.05",
+                 "--lidar-noise-dropout-prob", "0.2"])
+    assert code == 0, capsys.readouterr().err
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["config"]["sim"]["lidar_noise"]["range_sigma_m"] == 0.05
+    assert m["config"]["sim"]["lidar_noise"]["dropout_prob"] == 0.2
+    assert m["completed"], m["termination_reason"]  # 5 cm of noise and 20 % dropout do not keep the map from closing

@@ -269,3 +269,29 @@ def test_reachable_connectivity_at_diagonal_gaps():
     four = reachable_free_truth(grid, np.array([[1.5, 2.5]]), connectivity=4)
     eight = reachable_free_truth(grid, np.array([[1.5, 2.5]]), connectivity=8)
     assert np.count_nonzero(four) == 16 and np.count_nonzero(eight) == 3 * 16
+
+
+@pytest.mark.parametrize("push_sigmas, min_free", [(2.0, 0.97), (0.0, None)])
+def test_range_noise_does_not_grow_the_walls(monkeypatch, push_sigmas, min_free):
+    # 40 sweeps with 5 cm Gaussian range noise from a few poses: pushed 2 sigma into the wall, the hits leave
+    # the free cells along the walls free; unpushed (the old model), half the returns mark them occupied.
+    import dataclasses
+
+    import mjexplore.mapping.occupancy as occupancy
+
+    monkeypatch.setattr(occupancy, "HIT_PUSH_SIGMAS", push_sigmas)
+    rng = np.random.default_rng(0)
+    occ = OccupancyMap.for_grid(ROOM)
+    for k in range(40):
+        pose = (2.5 + 3.0 * (k % 3) / 2, 2.0 + (k % 2) * 2.0, 0.1 * k)
+        clean = room_scan(pose)
+        noisy = clean.ranges_m + 0.05 * rng.standard_normal(clean.ranges_m.shape).astype(np.float32)
+        occ.update(dataclasses.replace(clean, ranges_m=noisy, range_sigma_m=0.05))
+    inside = fine(ROOM.free)
+    rim = inside & ndimage.binary_dilation(fine(ROOM.occupied))  # free cells touching a wall
+    free_rim = float((occ.classes()[rim] == FREE).mean())
+    if min_free is not None:
+        assert free_rim >= min_free
+        assert (occ.classes()[fine(ROOM.occupied) & ndimage.binary_dilation(inside)] == OCCUPIED).mean() > 0.95
+    else:
+        assert free_rim < 0.5  # why the push exists

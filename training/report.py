@@ -24,8 +24,7 @@ import json
 import math
 import re
 import sys
-from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -101,7 +100,6 @@ def sweeps(config: ReportConfig) -> dict[str, tuple[SweepConfig, object]]:
         "teacher": (SweepConfig(maps=config.maps, planners=(config.teacher,), robots=config.robots,
                                 comm_success=(1.0,), seeds=config.seeds, out_dir=work / "teacher", **common), None),
     }
-    methods = config.classic + config.students + (config.teacher,)
     conditions = [(r, 0.0) for r in config.range_noise_m] + [(0.0, d) for d in config.dropout]
     for r, d in conditions:
         name = f"noise-r{r:g}-d{d:g}"
@@ -111,7 +109,6 @@ def sweeps(config: ReportConfig) -> dict[str, tuple[SweepConfig, object]]:
                                              robots=(config.noise_robots,), comm_success=(comm,),
                                              seeds=config.noise_seeds, out_dir=work / (name + group), **common),
                                  NoisyRunner(range_sigma_m=r, dropout_prob=d))
-    assert all(label(m) for m in methods)
     return out
 
 
@@ -327,8 +324,9 @@ def write_results(config: ReportConfig) -> Path:
             lines.append(f"- {c['file']} stage {s['folder']} ({s['backend']}): {s['episodes']} episodes, "
                          f"{s['env_steps']} decisions, {s['imitation_updates']} imitation + {s['updates']} MR-SAC "
                          f"updates, {s['wall_time_s'] / 60:.0f} min on {c['hardware']}")
-    lines += ["", "## Discussion", "", "See the closing notes of issue 8 for what these numbers mean and what was "
-              "left out; the figures above are exactly what the runs gave.", ""]
+    discussion = docs / "discussion.md"
+    if discussion.exists():  # written by hand about a given run of this report: the only text not computed here
+        lines += ["", discussion.read_text().strip(), ""]
     return atomic_write_text(docs / "results.md", "\n".join(lines))
 
 

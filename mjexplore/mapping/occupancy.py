@@ -28,6 +28,13 @@ OCCUPIED = 2
 _SURFACE_EPS_CELLS = 1e-2
 """A hit lies on the obstacle's surface, which in a grid-aligned building is a cell boundary; the end point is
 pushed this far (in cells) along the beam so that it falls into the obstacle's cell, not the free one before it."""
+HIT_PUSH_SIGMAS = 2.0
+"""With range noise, a hit's end is also pushed this many of the scan's stated sigmas along the beam. Half of
+all returns fall short of the surface: unpushed, each marks the free cell in front of the wall with a hit, and
+since one hit outweighs two misses, every wall grows by a cell (measured: 5 cm of noise left ~14 % of a small
+map unknown and ended every mission with its frontiers given up). Pushed, only the ~2 % of returns shorter
+than 2 sigma do, and the misses of the other sweeps keep those cells free; walls are thick, so a return
+pushed past the surface still ends inside the obstacle."""
 
 
 @dataclass(frozen=True)
@@ -117,7 +124,8 @@ class OccupancyMap:
         Each cell changes at most once per sweep: by ``l_hit`` if any beam ended on it with a hit, else by
         ``l_miss`` if any beam passed through it (or ended on it without a hit). That keeps a wall cell that
         grazing beams also cross from being cleared by its own sweep, and makes the result independent of beam
-        order. A hit's end is pushed 1% of a cell along its beam, into the obstacle whose surface it lies on.
+        order. A hit's end is pushed 1% of a cell along its beam, into the obstacle whose surface it lies on,
+        plus `HIT_PUSH_SIGMAS` times the scan's stated range noise.
         Dropped beams (``valid`` False) and non-finite ranges are skipped; end cells off the map are not marked.
         """
         use = np.asarray(scan.valid, dtype=bool) & np.isfinite(scan.ranges_m) & (scan.ranges_m >= 0)
@@ -126,7 +134,10 @@ class OccupancyMap:
         ends = world_to_fractional_cell(self.frame, scan.endpoints_world()[use])
         along = ends - start
         length = np.hypot(along[:, 0], along[:, 1])
-        push = np.where(hit & (length > 0), _SURFACE_EPS_CELLS / np.maximum(length, 1e-12), 0.0)
+        sigma_cells = (scan.range_sigma_m + scan.range_sigma_frac * np.asarray(scan.ranges_m, np.float64)[use]) \
+            / self.frame.cell_size_m
+        push_cells = _SURFACE_EPS_CELLS + HIT_PUSH_SIGMAS * sigma_cells
+        push = np.where(hit & (length > 0), push_cells / np.maximum(length, 1e-12), 0.0)
         ends = np.ascontiguousarray(ends + along * push[:, None])
         c = self.config
         mark = _integrate_scan(self.logodds, start, ends, hit, c.l_hit, c.l_miss, c.l_min, c.l_max)

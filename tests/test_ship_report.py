@@ -1,0 +1,78 @@
+"""The ship pipeline (teacher -> physics stage -> students -> checkpoints + cards) and the results report, tiny."""
+
+import dataclasses
+import json
+
+import pytest
+import yaml
+
+from mjexplore.errors import MjexploreError
+from mjexplore.policies import load_actor, load_students
+from mjexplore.sweep import load_results
+from training.report import ReportConfig, check_unseen, label, run_all, write_results
+from training.ship import ShipPlan, ship
+from test_train_sac import TINY
+
+TEACHER = {k: list(v) if isinstance(v, tuple) else v for k, v in TINY.items()} | dict(
+    total_env_steps=8, demo_planner="nearest", demo_episodes=1, bc_updates=2, eval_every=2, eval_episodes=1,
+    kinematic_scan_mode="distance")
+STUDENT = dict(views_per_record=1, batch_size=4, seq_len=2, max_epochs=1, patience=1, eval_episodes=1,
+               time_limit_s=120, max_decisions=12, student_conv_channels=[4, 4, 4, 4], student_fc_dim=16,
+               student_rnn_hidden=8, student_tconv_channels=[4, 4, 4, 4], student_conv_width=4)
+
+
+@pytest.fixture(scope="module")
+def shipped(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ship")
+    (root / "teacher.yaml").write_text(yaml.safe_dump(TEACHER))
+    (root / "student.yaml").write_text(yaml.safe_dump(STUDENT))
+    plan = ShipPlan(work=root / "work", out=root / "checkpoints", teams=(2,), variants=(1,),
+                    teacher_config=root / "teacher.yaml", physics_steps=2, student_config=root / "student.yaml")
+    cards = ship(plan)
+    return root, plan, cards
+
+
+def test_ship_writes_loadable_checkpoints_with_cards(shipped):
+    root, plan, cards = shipped
+    ck = plan.out
+    assert load_actor(ck / "mrsac-2robots.pt", n_robots=2).config.n_robots == 2
+    assert len(load_students(ck / "student-v1-2robots.pt", n_robots=2)) == 2
+    card = json.loads((ck / "mrsac-2robots.json").read_text())
+    assert [s["backend"] for s in card["stages"]] == ["kinematic", "physics"]  # physics is the final stage
+    assert card["stages"][0]["maps"] == ["tiny/four_rooms"] and card["stages"][0]["imitation_updates"] == 2
+    assert card["stages"][1]["validation_curve"], "the physics stage validates on physics"
+    assert {"hardware", "validation"} <= set(card) and card["stages"][0]["seed"] == TINY["seed"]
+    text = (ck / "MODEL_CARD.md").read_text()
+    assert "mrsac-2robots.pt" in text and "student-v1-2robots.pt" in text
+    # Everything is done: a second call trains nothing and ships the same files.
+    before = (ck / "mrsac-2robots.pt").read_bytes()
+    assert [c["file"] for c in ship(plan)] == [c["file"] for c in cards]
+    assert (ck / "mrsac-2robots.pt").read_bytes() == before
+
+
+def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
+    root, plan, _ = shipped
+    ck = plan.out
+    config = ReportConfig(
+        maps=("tiny/offices",), robots=(2,), comm_success=(0.8,), seeds=1, time_limit_s=120.0,
+        classic=("nearest", "infogain"),
+        students=(f"student={ck}/student-v1-{{n}}robots.pt",), teacher=f"mrsac={ck}/mrsac-{{n}}robots.pt",
+        noise_map="tiny/offices", noise_robots=2, noise_seeds=1, range_noise_m=(0.05,), dropout=(0.2,), jobs=1,
+        work=str(tmp_path / "work"), docs=str(tmp_path / "docs"), checkpoints=str(ck))
+    check_unseen(config)
+    with pytest.raises(MjexploreError, match="used to train"):
+        check_unseen(dataclasses.replace(config, maps=("tiny/four_rooms",)))
+    run_all(config, progress=False)
+    text = write_results(config).read_text()
+    for needle in ("| tiny/offices | 2 | 0.8 |", "student-v1", "mrsac (full comm)", "beats both in ", "σ = 0.05 m", "dropout 20%", "## Learning curves"):
+        assert needle in text, needle
+    rows, _ = load_results(tmp_path / "work" / "main")
+    assert len(rows) == 3 and all(r["completed"] and r["sim_time_s"] > 5 for r in rows)  # the robots had to drive
+    for fig in ("fig8_completion_time.png", "fig9_explored_area.png", "learning_curves.png"):
+        assert (tmp_path / "docs" / "figures" / fig).stat().st_size > 1000
+
+
+def test_labels_name_the_variants():
+    assert label("student") == "student-v6"
+    assert label("student=checkpoints/student-v1-{n}robots.pt") == "student-v1"
+    assert label("mrsac") == "mrsac (full comm)" and label("nearest") == "nearest"
