@@ -1,7 +1,9 @@
 """MR-SAC actor / critic and Table 1 students: shapes, masking, recurrence, gradients, configs, determinism."""
 
+import dataclasses
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -294,3 +296,32 @@ def test_non_default_map_size():
         assert actor(obs, torch.ones(1, 1, 1), mask)[2].shape == (1, 1, 2, size * size)
         student = Student(StudentConfig(n_obs_channels=6, map_size=size, head_grid=size // 8, feature_grid=2))
         assert student(obs, torch.ones(1, 1, 1), mask[:, :, 0])[0].shape == (1, 1, size * size)
+
+
+def test_robot_distances_measure_from_each_robot_layer():
+    from mjexplore.policies.networks import robot_distances
+
+    layers = torch.zeros(1, 3, 10, 10)
+    layers[0, 0, 2, 3] = 1.0
+    layers[0, 1, 7:9, 7:9] = 1.0  # a 2x2 blob: its centroid (7.5, 7.5)
+    d = robot_distances(layers)
+    assert d[0, 0, 2, 3] == 0 and d[0, 0, 2, 8] == pytest.approx(0.5)
+    assert d[0, 1, 7, 7] == pytest.approx(np.hypot(0.5, 0.5) / 10)
+    assert torch.all(d[0, 2] == 1.0)  # unknown position
+
+
+def test_distance_features_change_the_heads_only_and_keep_the_mask():
+    from mjexplore.policies import Actor, ActorConfig
+
+    cfg = ActorConfig(n_robots=2, encoder_channels=(4, 4, 4), feature_dim=8, lstm_hidden=8,
+                      head_tconv_channels=(4, 4, 4), head_conv_channels=(4,), distance_features=True)
+    actor = Actor(cfg).eval()
+    obs = torch.zeros(1, 1, 6, 100, 100)
+    obs[0, 0, 4, 10, 10] = 1
+    obs[0, 0, 5, 90, 90] = 1
+    mask = torch.zeros(1, 1, 2, 10000, dtype=torch.bool)
+    mask[..., [5, 9999]] = True
+    _, _, p, _ = actor(obs, torch.ones(1, 1, 1), mask)
+    assert torch.allclose(p.sum(-1), torch.ones(1, 1, 2)) and (p[~mask] == 0).all()
+    assert ActorConfig.from_dict({k: v for k, v in cfg.to_dict().items() if k != "distance_features"}) \
+        == dataclasses.replace(cfg, distance_features=False)  # checkpoints from before the option still load

@@ -84,6 +84,8 @@ class SacConfig:
     head_tconv_channels: tuple[int, ...] = (32, 16, 8)
     """Transposed-conv widths of each actor head (the costliest part: it works at up to 100x100)."""
     head_conv_channels: tuple[int, ...] = (8,)
+    distance_features: bool = False
+    """Actor heads also see each pixel's distance to their robot and its nearest teammate (ActorConfig)."""
 
     def __post_init__(self) -> None:
         if self.robots < 1 or self.total_env_steps < 1 or self.batch_size < 1 or self.seq_len < 1:

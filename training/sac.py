@@ -37,7 +37,8 @@ def build_networks(config: SacConfig) -> tuple[ActorConfig, CriticConfig]:
     actor = ActorConfig(n_robots=config.robots, encoder_channels=tuple(config.encoder_channels),
                         feature_dim=config.feature_dim, lstm_hidden=config.lstm_hidden,
                         head_tconv_channels=tuple(config.head_tconv_channels),
-                        head_conv_channels=tuple(config.head_conv_channels))
+                        head_conv_channels=tuple(config.head_conv_channels),
+                        distance_features=config.distance_features)
     critic = CriticConfig(n_robots=config.robots, encoder_channels=tuple(config.encoder_channels),
                           feature_dim=config.feature_dim, lstm_hidden=config.lstm_hidden)
     return actor, critic

@@ -263,6 +263,10 @@ class ActorConfig(SerializableConfig):
     """Transposed conv widths of each head; the last len(encoder_channels) of them double the size."""
     head_conv_channels: tuple[int, ...] = (8,)
     """3x3 conv widths after the observation skip, before the 1x1 logit conv."""
+    distance_features: bool = False
+    """Give each head two more skip layers: every pixel's distance to its robot and to the nearest teammate
+    (computed from the robot layers, so the observation stays the paper's). Convolutions see only a few
+    pixels; "near me, far from the others" is then one weight away instead of a receptive field away."""
 
     def __post_init__(self) -> None:
         positive = ("n_robots", "map_size", "kernel_size", "feature_dim", "lstm_hidden", "lstm_layers",
@@ -284,6 +288,20 @@ class ActorConfig(SerializableConfig):
         return self.map_size * self.map_size
 
 
+def robot_distances(layers: torch.Tensor) -> torch.Tensor:
+    """(N, n, S, S) robot position layers -> each pixel's distance to each robot's position (the centroid of its
+    layer), in map sides (0 at the robot, about 1.41 at the far corner); 1 everywhere for an empty layer."""
+    n_img, n, h, w = layers.shape
+    ys = torch.arange(h, dtype=layers.dtype, device=layers.device)
+    xs = torch.arange(w, dtype=layers.dtype, device=layers.device)
+    mass = layers.sum((2, 3))  # (N, n)
+    cy = (layers.sum(3) * ys).sum(2) / mass.clamp(min=1e-6)
+    cx = (layers.sum(2) * xs).sum(2) / mass.clamp(min=1e-6)
+    d = torch.sqrt((ys[None, None, :, None] - cy[..., None, None]) ** 2
+                   + (xs[None, None, None, :] - cx[..., None, None]) ** 2) / max(h, w)
+    return torch.where(mass[..., None, None] > 0, d, torch.ones_like(d))
+
+
 class _ActorHead(nn.Module):
     """One robot's policy head: tile the LSTM vector over the grid, concat with the map features, upsample."""
 
@@ -296,7 +314,7 @@ class _ActorHead(nn.Module):
             config.map_size,
             config.head_tconv_channels,
             config.head_conv_channels,
-            skip_channels=config.obs_channels,
+            skip_channels=config.obs_channels + (2 if config.distance_features else 0),
             kernel_size=config.kernel_size,
         )
 
@@ -356,7 +374,14 @@ class Actor(nn.Module):
         spatial, feature = self.encoder(flat_obs, scale.flatten(0, 1))
         seq, new_hidden = self.lstm(feature.view(b, t, -1), hidden)
         vector = seq.reshape(b * t, -1)
-        logits = torch.stack([head(spatial, vector, flat_obs) for head in self.heads], dim=1)
+        if cfg.distance_features:
+            dist = robot_distances(flat_obs[:, 4:])
+            others = [torch.cat([dist[:, :i], dist[:, i + 1:]], 1).amin(1, keepdim=True) if cfg.n_robots > 1
+                      else torch.ones_like(dist[:, :1]) for i in range(cfg.n_robots)]
+            skips = [torch.cat([flat_obs, dist[:, i:i + 1], others[i]], 1) for i in range(cfg.n_robots)]
+        else:
+            skips = [flat_obs] * cfg.n_robots
+        logits = torch.stack([head(spatial, vector, skip) for head, skip in zip(self.heads, skips)], dim=1)
         masked, log_probs, probs = masked_policy(logits.view(b, t, cfg.n_robots, cfg.n_actions), mask)
         return masked, log_probs, probs, new_hidden
 

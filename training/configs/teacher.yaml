@@ -31,4 +31,5 @@ feature_dim: 64
 lstm_hidden: 64
 head_tconv_channels: [8, 8, 4]
 head_conv_channels: [4]
+distance_features: true
 seed: 0
