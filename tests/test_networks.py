@@ -325,3 +325,17 @@ def test_distance_features_change_the_heads_only_and_keep_the_mask():
     assert torch.allclose(p.sum(-1), torch.ones(1, 1, 2)) and (p[~mask] == 0).all()
     assert ActorConfig.from_dict({k: v for k, v in cfg.to_dict().items() if k != "distance_features"}) \
         == dataclasses.replace(cfg, distance_features=False)  # checkpoints from before the option still load
+
+
+def test_student_distance_features_add_one_skip_layer_per_robot():
+    from mjexplore.policies import Student, StudentConfig
+
+    cfg = StudentConfig.table1(1, n_obs_channels=6, conv_channels=(4, 4), fc_dim=8, rnn_hidden=8,
+                               tconv_channels=(4, 4, 4), conv_width=4, distance_features=True)
+    student = Student(cfg).eval()
+    obs = torch.zeros(1, 1, 6, 100, 100)
+    obs[0, 0, 4, 50, 50] = 1
+    mask = torch.zeros(1, 1, 10000, dtype=torch.bool)
+    mask[..., [7, 5050]] = True
+    logp, _ = student(obs, torch.ones(1, 1, 1), mask)
+    assert torch.isfinite(logp).all() and torch.allclose(logp.exp().sum(-1), torch.ones(1, 1))

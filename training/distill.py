@@ -100,6 +100,8 @@ class DistillConfig:
     """Empty: `StudentConfig`'s."""
     student_conv_width: int = 0
     """0: `StudentConfig`'s."""
+    student_distance_features: bool = False
+    """`StudentConfig.distance_features`."""
 
     def __post_init__(self) -> None:
         for name in ("views_per_record", "batch_size", "seq_len", "max_epochs", "patience", "eval_episodes",
@@ -129,6 +131,8 @@ class DistillConfig:
                  "rnn_hidden": self.student_rnn_hidden, "tconv_channels": self.student_tconv_channels,
                  "conv_width": self.student_conv_width}
         overrides = {k: v for k, v in sizes.items() if v}
+        if self.student_distance_features:
+            overrides["distance_features"] = True
         try:
             return StudentConfig.table1(variant, n_obs_channels=4 + n_robots, map_size=map_size, **overrides)
         except ValueError as exc:

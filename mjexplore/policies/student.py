@@ -28,6 +28,7 @@ from mjexplore.policies.networks import (
     as_single_step,
     check_shape,
     masked_policy,
+    robot_distances,
     sample_masked,
 )
 
@@ -81,6 +82,9 @@ class StudentConfig(SerializableConfig):
     """Width of the c2 - 1 hidden 3x3 convs."""
     obs_skip: bool = True
     """Concatenate the observation layers before the convs (as the actor's heads do), so a pixel's logit sees it."""
+    distance_features: bool = False
+    """With ``obs_skip``, also each pixel's distance to every robot layer's position (as the actor's
+    ``distance_features``; the student learns which layer is its own robot)."""
 
     def __post_init__(self) -> None:
         if self.rnn not in ("gru", "lstm"):
@@ -131,7 +135,7 @@ class Student(nn.Module):
             cfg.map_size,
             cfg.tconv_channels[len(cfg.tconv_channels) - cfg.tc :],
             (cfg.conv_width,) * (cfg.c2 - 1),
-            skip_channels=cfg.n_obs_channels if cfg.obs_skip else 0,
+            skip_channels=(cfg.n_obs_channels + (cfg.n_obs_channels - 4) * cfg.distance_features) if cfg.obs_skip else 0,
             kernel_size=cfg.kernel_size,
         )
 
@@ -166,7 +170,10 @@ class Student(nn.Module):
         seq, new_hidden = self.rnn(feature.view(b, t, -1), hidden)
         grid = torch.relu(self.head_fc(seq.reshape(b * t, -1))).view(-1, cfg.head_channels, cfg.head_grid,
                                                                       cfg.head_grid)
-        logits = self.head(grid, skip=flat_obs if cfg.obs_skip else None).view(b, t, cfg.n_actions)
+        skip = None
+        if cfg.obs_skip:
+            skip = torch.cat([flat_obs, robot_distances(flat_obs[:, 4:])], 1) if cfg.distance_features else flat_obs
+        logits = self.head(grid, skip=skip).view(b, t, cfg.n_actions)
         _, log_probs, _ = masked_policy(logits, mask)
         return log_probs, new_hidden
 

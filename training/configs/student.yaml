@@ -17,3 +17,4 @@ student_fc_dim: 128
 student_rnn_hidden: 64
 student_tconv_channels: [16, 8, 8, 4]
 student_conv_width: 4
+student_distance_features: true
