@@ -22,15 +22,13 @@ import platform
 import sys
 import time
 from pathlib import Path
-from unittest import mock
 
 import numpy as np
 
-import mjexplore.explore
 from mjexplore.cli_args import add_dataclass_args, dataclass_from_args
 from mjexplore.explore import Exploration, ExploreConfig, explore
 from mjexplore.fileio import atomic_write_json
-from mjexplore.kinematic import KinematicConfig, KinematicSimulation
+from mjexplore.kinematic import KinematicConfig
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.selectors import make_selector
 from mjexplore.world import build_world
@@ -41,21 +39,11 @@ TARGET_GAP_PCT = 10.0
 
 
 class _CountingExploration(Exploration):
-    """Counts the scans it maps, and skips the None entries of "distance" sweeps.
-
-    The override repeats `Exploration._integrate` with a None check; drop it once explore.py skips None.
-    """
+    """Counts the scans it maps (the "distance" sweeps leave some robots out)."""
 
     def _integrate(self, scans) -> None:
-        t0 = time.perf_counter()
-        for i, scan in enumerate(scans):
-            if scan is None:
-                continue
-            self.scans_mapped = getattr(self, "scans_mapped", 0) + 1
-            mask = self.maps[i].update(scan)
-            np.logical_or(self.step_scanned[i], mask, out=self.step_scanned[i])
-            np.bitwise_or(self.seen_bits, mask.view(np.uint8) << np.uint8(i), out=self.seen_bits)
-        self.timing["mapping"] += time.perf_counter() - t0
+        self.scans_mapped = getattr(self, "scans_mapped", 0) + sum(scan is not None for scan in scans)
+        super()._integrate(scans)
 
 
 def run_one(map_name: str, robots: int, planner: str, seed: int, backend: str, config: ExploreConfig,
@@ -63,17 +51,10 @@ def run_one(map_name: str, robots: int, planner: str, seed: int, backend: str, c
     """One mission on one backend; the kinematic backend replaces the runner's `Simulation` for its duration."""
     world = build_world(resolve_map(map_name), robots, seed=seed)
     selector = make_selector(planner)
-    if backend == "physics":
-        exp = _CountingExploration(world, selector, config, seed=seed)
-    else:
-        mode = backend.removeprefix("kinematic-")
-        kc = dataclasses.replace(kinematic, scan_mode=mode)
-
-        def factory(w, sim_config, seed=0):
-            return KinematicSimulation(w, sim_config, seed=seed, kinematic=kc)
-
-        with mock.patch.object(mjexplore.explore, "Simulation", factory):
-            exp = _CountingExploration(world, selector, config, seed=seed)
+    if backend != "physics":
+        kc = dataclasses.replace(kinematic, scan_mode=backend.removeprefix("kinematic-"))
+        config = dataclasses.replace(config, backend="kinematic", kinematic=kc)
+    exp = _CountingExploration(world, selector, config, seed=seed)
     cpu0 = time.process_time()
     m = explore(exp)
     cpu = time.process_time() - cpu0

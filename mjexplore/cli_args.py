@@ -76,7 +76,8 @@ def add_dataclass_args(parser: argparse.ArgumentParser, cls: type, prefix: str =
         group.add_argument(
             _flag(prefix, f.name), dest=_dest(prefix, f.name), type=_parse_bool if tp is bool else tp,
             default=None, metavar=tp.__name__.upper(),
-            help=f"{docs.get(f.name, f.name.replace('_', ' '))} (default: {default})",
+            # argparse %-formats help strings: a docstring's "13 %" must reach it as "13 %%".
+            help=f"{docs.get(f.name, f.name.replace('_', ' '))} (default: {default})".replace("%", "%%"),
         )
 
 

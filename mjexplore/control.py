@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from mjexplore.robot import RobotParams
 
@@ -57,8 +59,43 @@ class Command:
     status: Status
 
 
+@njit(cache=True)
+def _advance(p, seg, x, y, reach):
+    """The segment index after skipping those whose end the robot at (x, y) has passed or come within reach of."""
+    while seg < len(p) - 2:
+        ax, ay, bx, by = p[seg, 0], p[seg, 1], p[seg + 1, 0], p[seg + 1, 1]
+        abx, aby = bx - ax, by - ay
+        t = ((x - ax) * abx + (y - ay) * aby) / max(abx * abx + aby * aby, 1e-12)
+        if t >= 1.0 or np.sqrt((bx - x) ** 2 + (by - y) ** 2) < reach:
+            seg += 1
+        else:
+            break
+    return seg
+
+
+@njit(cache=True)
+def _lookahead(p, seg, x, y, lookahead):
+    """The point ``lookahead`` along the path from the robot's projection on segment ``seg``."""
+    if len(p) == 1:
+        return p[0, 0], p[0, 1]
+    ax, ay, bx, by = p[seg, 0], p[seg, 1], p[seg + 1, 0], p[seg + 1, 1]
+    abx, aby = bx - ax, by - ay
+    t = min(max(((x - ax) * abx + (y - ay) * aby) / max(abx * abx + aby * aby, 1e-12), 0.0), 1.0)
+    cx, cy = ax + t * abx, ay + t * aby
+    budget = lookahead
+    for k in range(seg + 1, len(p)):
+        dx, dy = p[k, 0] - cx, p[k, 1] - cy
+        step = np.sqrt(dx * dx + dy * dy)
+        if step >= budget:
+            f = budget / max(step, 1e-12)
+            return cx + dx * f, cy + dy * f
+        budget -= step
+        cx, cy = p[k, 0], p[k, 1]
+    return p[-1, 0], p[-1, 1]
+
+
 def _wrap(angle: float) -> float:
-    return float((angle + np.pi) % (2 * np.pi) - np.pi)
+    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 class WaypointController:
@@ -107,38 +144,6 @@ class WaypointController:
         rest = np.linalg.norm(np.diff(p[self._seg + 1 :], axis=0), axis=1).sum()
         return float(np.linalg.norm(b - (a + t * (b - a))) + rest)
 
-    def _advance_segment(self, xy: np.ndarray) -> None:
-        """Move past segments whose end the robot has passed (projection beyond the end) or reached."""
-        p = self._path
-        while self._seg < len(p) - 2:
-            a, b = p[self._seg], p[self._seg + 1]
-            ab = b - a
-            t = np.dot(xy - a, ab) / max(np.dot(ab, ab), 1e-12)
-            if t >= 1.0 or np.linalg.norm(b - xy) < self.config.lookahead_m * 0.5:
-                self._seg += 1
-            else:
-                break
-
-    def _lookahead_point(self, xy: np.ndarray) -> np.ndarray:
-        p = self._path
-        if len(p) == 1:
-            return p[0]
-        a, b = p[self._seg], p[self._seg + 1]
-        ab = b - a
-        t = np.clip(np.dot(xy - a, ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0)
-        point = a + t * ab
-        budget = self.config.lookahead_m
-        k = self._seg + 1
-        cur = point
-        while k < len(p):
-            step = np.linalg.norm(p[k] - cur)
-            if step >= budget:
-                return cur + (p[k] - cur) * (budget / max(step, 1e-12))
-            budget -= step
-            cur = p[k]
-            k += 1
-        return p[-1]
-
     def command(self, pose: np.ndarray, now_s: float, speed_scale: float = 1.0) -> Command:
         """Wheel command for the robot at ``pose`` = (x, y, yaw) at time ``now_s``.
 
@@ -147,25 +152,26 @@ class WaypointController:
         if len(self._path) == 0:
             return Command(0.0, 0.0, (0.0, 0.0), Status.IDLE)
         cfg = self.config
-        xy = np.asarray(pose[:2], dtype=np.float64)
+        x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
         goal = self._path[-1]
-        to_goal = float(np.linalg.norm(goal - xy))
+        to_goal = math.hypot(goal[0] - x, goal[1] - y)
         if to_goal <= cfg.goal_tolerance_m:
             return Command(0.0, 0.0, (0.0, 0.0), Status.REACHED)
-        self._advance_segment(xy)
-        if self._anchor_xy is None or np.hypot(*(xy - self._anchor_xy)) >= cfg.stuck_progress_m:
-            self._anchor_xy = xy.copy()
+        self._seg = _advance(self._path, self._seg, x, y, cfg.lookahead_m * 0.5)
+        if self._anchor_xy is None or math.hypot(x - self._anchor_xy[0], y - self._anchor_xy[1]) >= cfg.stuck_progress_m:
+            self._anchor_xy = np.array([x, y])
             self._progress_time = now_s
         elif now_s - self._progress_time > cfg.stuck_time_s:
             return Command(0.0, 0.0, (0.0, 0.0), Status.STUCK)
-        target = self._lookahead_point(xy)
-        err = _wrap(float(np.arctan2(target[1] - xy[1], target[0] - xy[0])) - float(pose[2]))
-        turn = float(np.clip(cfg.heading_gain * err, -self.robot.max_turn_rate_radps, self.robot.max_turn_rate_radps))
+        tx, ty = _lookahead(self._path, self._seg, x, y, cfg.lookahead_m)
+        err = _wrap(math.atan2(ty - y, tx - x) - yaw)
+        max_turn = self.robot.max_turn_rate_radps
+        turn = min(max(cfg.heading_gain * err, -max_turn), max_turn)
         if abs(err) > cfg.turn_in_place_rad:
             speed = 0.0
         else:
             speed = min(cfg.cruise_speed_mps, self.robot.max_speed_mps)
-            speed *= max(0.0, np.cos(err)) ** 2  # slow down while the heading is off
-            speed *= min(1.0, max(0.25, to_goal / cfg.slow_down_m)) * float(np.clip(speed_scale, 0.1, 1.0))
+            speed *= max(0.0, math.cos(err)) ** 2  # slow down while the heading is off
+            speed *= min(1.0, max(0.25, to_goal / cfg.slow_down_m)) * min(max(float(speed_scale), 0.1), 1.0)
         wheels = self.robot.wheel_speeds(speed, turn)
         return Command(speed, turn, wheels, Status.DRIVING)

@@ -85,3 +85,12 @@ def test_bench_sim_reports_both_factors(capsys):
 def test_console_script_runs_without_a_traceback():
     proc = subprocess.run([sys.executable, "-m", "mjexplore.cli", "world", "nowhere"], capture_output=True, text=True)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("verb", [["world"], ["demo"], ["goto"], ["explore"], ["benchmark"], ["train", "sac"],
+                                  ["distill"], ["bench", "sim"]])
+def test_every_verb_prints_its_help(verb, capsys):
+    # Flags generated from dataclass docstrings must survive argparse's %-formatting ("13 % longer").
+    with pytest.raises(SystemExit) as exc:
+        main([*verb, "--help"])
+    assert exc.value.code == 0 and "usage:" in capsys.readouterr().out

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -97,6 +99,9 @@ class GridMap:
 
     def world_to_cell(self, x, y):
         """(row, col) int indices of the cells holding world points (may fall outside the map)."""
+        if isinstance(x, (float, int)) and isinstance(y, (float, int)):  # the per-tick scalar case, without numpy
+            return (self.height - 1 - math.floor((y - self.origin_xy_m[1]) / self.cell_size_m),
+                    math.floor((x - self.origin_xy_m[0]) / self.cell_size_m))
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)
         col = np.floor((x - self.origin_xy_m[0]) / self.cell_size_m).astype(np.int64)
@@ -107,6 +112,8 @@ class GridMap:
 
     def in_bounds(self, row, col):
         """True where (row, col) indexes a cell of the map."""
+        if isinstance(row, int) and isinstance(col, int):
+            return 0 <= row < self.height and 0 <= col < self.width
         row = np.asarray(row)
         col = np.asarray(col)
         ok = (row >= 0) & (row < self.height) & (col >= 0) & (col < self.width)
