@@ -10,7 +10,7 @@ backend: kinematic
 kinematic_scan_mode: distance
 time_limit_s: 900
 max_decisions: 150
-total_env_steps: 900
+total_env_steps: 600
 buffer_episodes: 200
 batch_size: 8
 seq_len: 4
@@ -21,7 +21,7 @@ eval_every: 60
 eval_episodes: 2
 demo_planner: minpos
 demo_episodes: 24
-bc_updates: 400
+bc_updates: 300
 bc_weight: 1.0
 lr_actor: 0.0001
 rollout_workers: 0
