@@ -20,6 +20,7 @@ from numba import njit
 
 from mjexplore.lidar import Scan, make_scan
 from mjexplore.maps.grid import GridMap
+from mjexplore.ray_culling import WallCuller, beam_sites
 from mjexplore.simulation import OdometryNoise, SimConfig
 from mjexplore.spawn import Pose2D
 from mjexplore.world import World
@@ -246,19 +247,13 @@ class KinematicSimulation:
         self._act = np.array([h.actuators for h in world.robots], dtype=np.int64).reshape(n, 2)
         self._base = np.array([h.base_body for h in world.robots], dtype=np.int64)
         # The beam sites, found through their rangefinders: the rays go where the physics LiDAR's go.
-        sensor = np.array([[h.beam_adr + b for b in range(n_beams)] for h in world.robots], dtype=np.int64)
-        sensor_of_adr = {int(a): s for s, a in enumerate(m.sensor_adr)}
-        self._sites = np.array([[m.sensor_objid[sensor_of_adr[a]] for a in row] for row in sensor],
-                               dtype=np.int64).reshape(n, n_beams)
+        self._sites = beam_sites(world)
         for i in range(n):
             if not np.allclose(m.site_pos[self._sites[i]], m.site_pos[self._sites[i, 0]]):
                 raise ValueError(f"robot {i}: beam sites do not share one origin; mj_multiRay needs a single point")
         self._ray_geom = np.zeros(n_beams, dtype=np.int32)
         self._ray_dist = np.zeros(n_beams, dtype=np.float64)
-        walls = np.arange(world.wall_geom_adr, world.wall_geom_adr + len(world.wall_rects))
-        self._walls = walls if world.wall_geom_adr >= 0 else np.zeros(0, dtype=np.int64)
-        self._wall_xy = m.geom_pos[self._walls, :2].copy()
-        self._wall_reach = m.geom_rbound[self._walls] + world.lidar.max_range_m
+        self._culler = WallCuller(world, np.concatenate([list(h.geom_ids) for h in world.robots]))
         tick = float(m.opt.timestep)
         self._tick_s = tick
         self._scan_period_ticks = max(1, int(round(world.lidar.period_s / tick)))
@@ -452,37 +447,29 @@ class KinematicSimulation:
         scans = self._scan_robots(np.arange(self.world.n_robots))
         return [scans[i] for i in range(self.world.n_robots)]
 
-    def _walls_out_of_reach(self, robots: np.ndarray) -> np.ndarray:
-        """Ids of wall geoms whose bounding sphere is beyond LiDAR range of every robot in ``robots``."""
-        if self._walls.size == 0:
-            return self._walls
-        xy = self._pose[robots, :2]
-        d2 = ((self._wall_xy[None, :, :] - xy[:, None, :]) ** 2).sum(-1).min(axis=0)
-        return self._walls[d2 > self._wall_reach**2]
-
     def _scan_robots(self, robots: np.ndarray) -> dict[int, Scan]:
         """Scans of ``robots`` (indices) at the current state, keyed by robot index.
 
         ``mj_multiRay`` from each robot's LiDAR origin along its beam sites' z axes, excluding its own body:
-        what its rangefinders would read. Walls out of reach are hidden for the sweep as `Simulation` does.
+        what its rangefinders would read. Each robot's rays see only the walls its beams can end on
+        (`WallCuller`, as in `Simulation`, but per robot).
         """
         m, d = self.model, self.data
         mujoco.mj_kinematics(m, d)
         lidar = self.world.lidar
         noise = self.config.lidar_noise
         poses = self.estimated_poses()
-        far = self._walls_out_of_reach(robots)
         out: dict[int, Scan] = {}
-        m.geom_rgba[far, 3] = 0.0
         try:
             for i in robots:
                 sites = self._sites[i]
+                self._culler.hide(self._culler.visible_from_sites(d, sites[None]))
                 vec = d.site_xmat[sites][:, 2::3].reshape(-1)  # each site's z axis: the beam direction
                 mujoco.mj_multiRay(m, d, d.site_xpos[sites[0]].copy(), vec, None, 1, int(self._base[i]),
                                    self._ray_geom, self._ray_dist, None, lidar.n_beams, lidar.max_range_m)
                 out[int(i)] = make_scan(self._ray_dist, lidar, tuple(poses[i]), self.time_s, noise, self.rng)
         finally:
-            m.geom_rgba[far, 3] = 1.0
+            self._culler.restore()
         self._last_scan_pose[robots] = self._pose[robots]
         self._last_scan_tick[robots] = self._ticks
         return out

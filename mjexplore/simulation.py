@@ -14,6 +14,7 @@ import numpy as np
 
 from mjexplore.errors import PhysicsError
 from mjexplore.lidar import LidarNoise, Scan, make_scan
+from mjexplore.ray_culling import WallCuller, beam_sites
 from mjexplore.spawn import Pose2D
 from mjexplore.world import World
 
@@ -75,10 +76,8 @@ class Simulation:
             owner[floor] = -2
         self._geom_owner = owner
         self._scan_period_steps = max(1, int(round(world.lidar.period_s / self.model.opt.timestep)))
-        walls = np.arange(world.wall_geom_adr, world.wall_geom_adr + len(world.wall_rects))
-        self._walls = walls if world.wall_geom_adr >= 0 else np.zeros(0, dtype=np.int64)
-        self._wall_xy = self.model.geom_pos[self._walls, :2].copy()
-        self._wall_reach = self.model.geom_rbound[self._walls] + world.lidar.max_range_m
+        self._sites = beam_sites(world)
+        self._culler = WallCuller(world, np.flatnonzero(owner >= 0))
         self.reset()
 
     # ----------------------------------------------------------------------------------------- state
@@ -213,31 +212,22 @@ class Simulation:
         self._last_contact_s[touching] = now
 
     # ------------------------------------------------------------------------------------------ scan
-    def _walls_out_of_reach(self) -> np.ndarray:
-        """Ids of wall geoms whose bounding sphere is beyond LiDAR range of every robot."""
-        if self._walls.size == 0:
-            return self._walls
-        xy = self.data.xpos[self._base, :2]
-        d2 = ((self._wall_xy[None, :, :] - xy[:, None, :]) ** 2).sum(-1).min(axis=0)
-        return self._walls[d2 > self._wall_reach**2]
-
     def scan(self) -> list[Scan]:
         """One LiDAR sweep for every robot at the current state.
 
-        MuJoCo's ray casting tests every geom, so walls that no beam can reach (farther than the range
-        from every robot) are hidden from the rays for the duration of the sweep (alpha 0 is skipped by
-        rangefinders). Readings are identical; on large maps the sweep gets several times cheaper.
+        MuJoCo's ray casting tests every geom, so the geoms no beam can end on are hidden from the rays for
+        the duration of the sweep (`WallCuller`: the first wall each beam meets on the grid). The
+        rangefinders read the same; the sweep gets several times cheaper.
         """
         m, d = self.model, self.data
         mujoco.mj_kinematics(m, d)
-        far = self._walls_out_of_reach()
-        m.geom_rgba[far, 3] = 0.0
+        self._culler.hide(self._culler.visible_from_sites(d, self._sites))
         m.opt.disableflags &= ~_SENSOR_OFF
         try:
             mujoco.mj_sensorPos(m, d)
         finally:
             m.opt.disableflags |= _SENSOR_OFF
-            m.geom_rgba[far, 3] = 1.0
+            self._culler.restore()
         poses = self.estimated_poses()
         lidar = self.world.lidar
         noise = self.config.lidar_noise

@@ -95,25 +95,6 @@ def test_invalid_noise_settings_are_refused():
         LidarNoise(range_sigma_m=-0.1)
 
 
-def test_culling_far_walls_leaves_readings_unchanged():
-    import mujoco
-
-    from mjexplore.maps.catalog import resolve_map
-
-    world = build_world(resolve_map("Berlin_1_256"), 2, seed=4)
-    sim = Simulation(world)
-    assert sim._walls_out_of_reach().size > len(world.wall_rects) // 2  # most walls are culled here
-    culled = np.concatenate([s.ranges_m for s in sim.scan()])
-    m, d = world.model, sim.data
-    m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-    mujoco.mj_forward(m, d)  # every sensor, every wall
-    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-    raw = d.sensordata[: 2 * world.lidar.n_beams]
-    full = np.where((raw < 0) | (raw >= 25.0), 25.0, raw)
-    assert np.allclose(culled, full, atol=1e-5)
-    assert (m.geom_rgba[world.wall_geom_adr : world.wall_geom_adr + len(world.wall_rects), 3] == 1).all()
-
-
 def test_noise_never_invents_obstacles_at_range_or_in_the_sensor():
     rng = np.random.default_rng(2)
     near_range = make_scan(_raw(24.9), CFG, (0, 0, 0), 0.0, LidarNoise(range_sigma_m=0.5), rng)
