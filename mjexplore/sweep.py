@@ -200,6 +200,11 @@ class NoisyRunner:
     range_sigma_m: float = 0.0
     dropout_prob: float = 0.0
 
+    def __post_init__(self) -> None:
+        if not (self.range_sigma_m >= 0 and 0 <= self.dropout_prob <= 1):
+            raise MjexploreError(f"LiDAR noise needs range sigma >= 0 and dropout in [0, 1], got "
+                                 f"{self.range_sigma_m}, {self.dropout_prob}")
+
     def __call__(self, spec: RunSpec) -> dict:
         from mjexplore.explore import run_episode
         from mjexplore.lidar import LidarNoise
@@ -215,8 +220,10 @@ def _check_conditions(out_dir: Path, runner) -> None:
     """Record the sweep's shared conditions on its first call; refuse to mix conditions in one folder."""
     conditions = runner.conditions() if hasattr(runner, "conditions") else {}
     path = out_dir / CONDITIONS_JSON
-    if path.exists():
-        saved = json.loads(path.read_text())
+    saved = json.loads(path.read_text()) if path.exists() else None
+    if saved is None and load_results(out_dir)[0]:
+        saved = {}  # runs made before any conditions were recorded: a plain sweep's
+    if saved is not None:
         if saved != conditions:
             raise MjexploreError(f"{path}: this folder's runs were made under {saved}, not {conditions}; "
                                  "use a new --out folder")
@@ -596,8 +603,6 @@ def cmd_benchmark(ns: argparse.Namespace) -> int:
     """Run the sweep from parsed flags and print its outcome as one JSON line."""
     runner = _default_runner
     if ns.range_noise or ns.dropout:
-        if ns.range_noise < 0 or not 0 <= ns.dropout <= 1:
-            raise MjexploreError(f"--range-noise must be >= 0 and --dropout in [0, 1], got {ns.range_noise}, {ns.dropout}")
         runner = NoisyRunner(range_sigma_m=ns.range_noise, dropout_prob=ns.dropout)
     outcome = run_sweep(config_from_args(ns), runner, progress=not ns.no_progress, retry_errors=ns.retry_errors)
     print(json.dumps(outcome.to_dict()))

@@ -36,7 +36,8 @@ def test_expert_actions_are_allowed_and_follow_the_planner():
 def test_demo_episode_explores_the_map():
     ep, shape, metrics = demo_episode("minpos", env_config(tiny(max_decisions=40)), "tiny/four_rooms", seed=2)
     assert metrics["completed"] and metrics["coverage"] >= 0.99
-    assert len(ep) == len(ep.action) and len(ep.obs) == len(ep) + 1 and shape == tuple(shape)
+    assert len(ep.obs) == len(ep) + 1 and len(ep.scanned) == len(ep) + 1 and len(shape) == 2
+    assert sum(ep.done) == 1 and ep.done[-1]  # one terminal step, the last
 
 
 def test_behaviour_cloning_fits_the_demonstrations():
@@ -85,3 +86,29 @@ def test_training_with_demonstrations_resumes_identically(tmp_path, monkeypatch)
     assert all(torch.equal(a[k], b[k]) for k in a)
     for name in ("train_log.csv", "eval_log.csv", "bc_log.csv"):
         assert (straight / name).read_text() == (split / name).read_text()
+
+
+def test_a_crash_in_the_evaluation_after_imitation_resumes_cleanly(tmp_path, monkeypatch):
+    import training.train_sac as ts
+
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    cfg = tiny(**(DEMO | dict(bc_updates=2, checkpoint_every=1)))  # the last imitation update checkpoints
+    train(cfg, straight, progress=False)
+    original = ts.run_episode
+    calls = {"n": 0}
+
+    def crash_in_first_evaluation(actor, env_cfg, map_spec, seed, deterministic=False):
+        if deterministic:
+            calls["n"] += 1
+            if calls["n"] == 1:
+                raise KeyboardInterrupt
+        return original(actor, env_cfg, map_spec, seed, deterministic)
+
+    monkeypatch.setattr(ts, "run_episode", crash_in_first_evaluation)
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, split, progress=False)
+    monkeypatch.setattr(ts, "run_episode", original)
+    train(cfg, split, resume=True, progress=False)
+    for name in ("eval_log.csv", "bc_log.csv", "train_log.csv"):
+        assert (straight / name).read_text() == (split / name).read_text(), name
+    assert (split / "best.pt").exists()

@@ -123,3 +123,15 @@ def test_points_at_the_crop_edge_stay_on_the_map_not_the_padding(shape):
     obs = build_observation(classes, frame, corners, corners[:1])
     known = obs.layers[FREE_LAYER].astype(bool)
     assert known[obs.frontier_px[:, 0], obs.frontier_px[:, 1]].all()
+
+
+def test_a_robot_whose_frontier_is_taken_is_not_sent_where_its_mask_forbids(env):
+    _, info = env.reset(seed=3)
+    frontiers = np.flatnonzero(info["action_mask"][0])
+    assert len(frontiers) >= 2
+    mask = env._cand.mask
+    mask[1, :] = False
+    mask[1, frontiers[0]] = True  # robot 1 may only go where robot 0 goes first
+    *_, info = env.step([frontiers[0], frontiers[0], int(np.flatnonzero(mask[2])[0])])
+    executed = info["executed_action"]
+    assert executed[0] == frontiers[0] and executed[1] not in set(frontiers[1:].tolist())

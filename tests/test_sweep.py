@@ -302,3 +302,14 @@ def test_a_noisy_sweep_records_its_noise_and_refuses_another(tmp_path):
     with pytest.raises(MjexploreError, match="made under"):
         run_sweep(cfg, progress=False)  # noise-free runs do not join a noisy folder either
     assert NoisyRunner().conditions() == {}  # no noise: interchangeable with a plain sweep
+
+
+def test_noisy_runs_do_not_join_a_plain_sweep_folder(tmp_path):
+    from mjexplore.sweep import NoisyRunner
+
+    cfg = config(tmp_path, seeds=1, planners=("nearest",), robots=(2,), comm_success=(0.8,), maps=("tiny/room5",))
+    run_sweep(cfg, fake_runner, progress=False)
+    with pytest.raises(MjexploreError, match="made under"):
+        run_sweep(cfg, NoisyRunner(dropout_prob=0.2), progress=False)
+    with pytest.raises(MjexploreError, match="dropout"):
+        NoisyRunner(dropout_prob=2.0)

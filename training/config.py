@@ -98,6 +98,8 @@ class SacConfig:
             raise ValueError("SacConfig.demo_episodes, bc_updates and bc_weight must be >= 0")
         if (self.demo_episodes > 0) != bool(self.demo_planner):
             raise ValueError("SacConfig.demo_planner and demo_episodes go together (both set, or neither)")
+        if (self.bc_updates or self.bc_weight) and not self.demo_episodes:
+            raise ValueError("SacConfig.bc_updates and bc_weight imitate demonstrations: set demo_episodes too")
         if self.rollout_backend not in ("local", "ray"):
             raise ValueError(f"SacConfig.rollout_backend must be 'local' or 'ray', got {self.rollout_backend!r}")
 

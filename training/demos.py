@@ -6,8 +6,8 @@ default) and pre-training the actor to imitate it (behaviour cloning, `training.
 the learner where the classic planners are; the soft actor-critic updates then try to improve on it (the
 "SAC from demonstrations" recipe). The paper trains from scratch; this is a documented deviation.
 
-The expert decides exactly as in `Exploration.decide`: one view per robot, each robot hearing the goals
-chosen before it. Its goals (world points on the robot's own map) become the environment's actions: the
+The expert decides as in `Exploration.decide` (one view per robot, each robot hearing the goals chosen
+before it; without decide's retry that ignores stale claims). Its goals (world points on the robot's own map) become the environment's actions: the
 allowed pixel whose frontier centre lies nearest each goal (a robot with no goal stays where allowed).
 """
 
@@ -34,19 +34,21 @@ def expert_action(env: TeamExploreEnv, selector: GoalSelector) -> np.ndarray:
         for i in range(n):
             g = selector.choose(exp.view(i))
             goals.append(g)
-            if g is not None:  # the next robots hear this goal, as they do in Exploration.decide
-                exp.known_goal[:, i] = g.xy
+            # The next robots hear this goal (or that there is none), as they do in Exploration.decide.
+            exp.known_goal[:, i] = g.xy if g is not None else np.nan
     pixels = np.array(list(cand.pixel_to_frontier), dtype=np.int64)
     centres = cand.frontier_xy[[cand.pixel_to_frontier[p] for p in pixels]] if pixels.size else np.zeros((0, 2))
     action = np.empty(n, dtype=np.int64)
+    taken: set[int] = set()
     for i, g in enumerate(goals):
-        allowed = pixels[mask[i, pixels]] if pixels.size else pixels
-        if g is None or allowed.size == 0:
+        ok = mask[i, pixels] & ~np.isin(pixels, list(taken)) if pixels.size else np.zeros(0, dtype=bool)
+        if g is None or not ok.any():
             own = int(cand.robot_pixel[i])
             action[i] = own if mask[i, own] else int(np.flatnonzero(mask[i])[0])
             continue
-        d = np.linalg.norm(centres[mask[i, pixels]] - np.asarray(g.xy), axis=1)
-        action[i] = int(allowed[np.argmin(d)])
+        d = np.linalg.norm(centres[ok] - np.asarray(g.xy), axis=1)
+        action[i] = int(pixels[ok][np.argmin(d)])  # distinct pixels: the environment executes them as given
+        taken.add(int(action[i]))
     return action
 
 

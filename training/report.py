@@ -215,7 +215,7 @@ def _noise_table(config: ReportConfig, methods: list[str]) -> list[str]:
 
 # ---------------------------------------------------------------------------------------------- learning
 def _learning_figure(cards: list[dict], path: Path) -> bool:
-    teachers = [c for c in cards if c["kind"] == "mrsac"]
+    teachers = [c for c in cards if c.get("kind") == "mrsac"]
     if not teachers:
         return False
     import matplotlib
@@ -242,7 +242,7 @@ def _learning_figure(cards: list[dict], path: Path) -> bool:
             if val:
                 axes[1].plot(*zip(*val), marker="o", label=f"{c['robots']} robots, {s['backend']}")
             offset = steps[-1] if steps.size else offset
-    for c in (c for c in cards if c["kind"] == "student"):
+    for c in (c for c in cards if c.get("kind") == "student"):
         pts = [(int(r["epoch"]), float(r["val_completion_time_s"])) for r in c["validation_curve"]]
         if pts:
             axes[2].plot(*zip(*pts), marker="o", label=f"v{c['variant']}, {c['robots']} robots")
@@ -319,7 +319,7 @@ def write_results(config: ReportConfig) -> Path:
               "## Sensor-noise robustness", "", *_noise_table(config, methods), ""]
     if has_learning:
         lines += ["## Learning curves", "", "![learning curves](figures/learning_curves.png)", ""]
-    for c in (c for c in cards if c["kind"] == "mrsac"):
+    for c in (c for c in cards if c.get("kind") == "mrsac"):
         for s in c["stages"]:
             lines.append(f"- {c['file']} stage {s['folder']} ({s['backend']}): {s['episodes']} episodes, "
                          f"{s['env_steps']} decisions, {s['imitation_updates']} imitation + {s['updates']} MR-SAC "

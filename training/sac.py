@@ -69,8 +69,11 @@ class MrSac:
         """Mean negative log-likelihood of the batch's actions under the actor (imitation of demonstrations)."""
         t = batch.action.shape[1]
         _, logp, _, _ = self.actor(batch.obs[:, :t], batch.scale[:, :t], batch.mask[:, :t])
-        taken = logp.gather(-1, batch.action[..., None])[..., 0]  # (B, T, n); allowed actions: finite
-        return -(taken.sum(-1) * batch.valid).sum() / batch.valid.sum().clamp(min=1.0) / batch.action.shape[-1]
+        taken = logp.gather(-1, batch.action[..., None])[..., 0]  # (B, T, n)
+        # A robot the environment sent elsewhere (its frontier taken, nothing else allowed) executed an action
+        # off its mask: nothing to imitate there.
+        use = batch.mask[:, :t].gather(-1, batch.action[..., None])[..., 0].float() * batch.valid[..., None]
+        return -(taken * use).sum() / use.sum().clamp(min=1.0)
 
     def bc_update(self, batch: Batch) -> float:
         """One behaviour-cloning step of the actor alone (before MR-SAC starts)."""

@@ -23,7 +23,6 @@ import dataclasses
 import json
 import os
 import platform
-import shutil
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +30,7 @@ from pathlib import Path
 import torch
 
 from mjexplore.errors import MjexploreError, error_line
-from mjexplore.fileio import atomic_write_json, atomic_write_text
+from mjexplore.fileio import atomic_write_bytes, atomic_write_json, atomic_write_text
 from training.config import SacConfig, load_config
 from training.distill import DistillConfig, distill, read_config
 from training.train_sac import BEST, CHECKPOINT, train
@@ -52,8 +51,23 @@ class ShipPlan:
     student_config: Path = Path("training/configs/student.yaml")
 
 
-def _done(run: Path) -> bool:
-    return (run / "summary.json").exists()
+def _done(run: Path, config: dict | None = None) -> bool:
+    """Whether ``run`` finished; a finished run made with another config is an error, not silently reused."""
+    if not (run / "summary.json").exists():
+        return False
+    if config is not None:
+        saved = json.loads((run / "config.json").read_text())
+        changed = sorted(k for k in config if k not in ("rollout_backend", "ray_address", "rollout_workers")
+                         and saved.get(k) != config[k])
+        if changed:
+            raise MjexploreError(f"{run}: finished with another config ({', '.join(changed)}); "
+                                 "use another --work folder or remove it")
+    return True
+
+
+def _ship_file(src: Path, dst: Path) -> None:
+    """Copy atomically: an interrupted copy never leaves a truncated checkpoint in ``checkpoints/``."""
+    atomic_write_bytes(dst, src.read_bytes())
 
 
 def _rows(path: Path) -> list[dict]:
@@ -72,7 +86,7 @@ def train_teacher(plan: ShipPlan, n: int) -> tuple[Path, list[Path]]:
     """Stages 1 and 2 for a team of ``n``; returns the shipped actor's file and the stage folders."""
     base = dataclasses.replace(load_config(plan.teacher_config), robots=n)
     stage1 = plan.work / f"teacher-{n}robots"
-    if not _done(stage1):
+    if not _done(stage1, base.to_dict()):
         train(base, stage1, resume=(stage1 / CHECKPOINT).exists())
     if plan.physics_steps <= 0:
         return stage1 / BEST, [stage1]
@@ -80,7 +94,7 @@ def train_teacher(plan: ShipPlan, n: int) -> tuple[Path, list[Path]]:
         base, backend="physics", init_checkpoint=str(stage1 / CHECKPOINT), demo_planner="", demo_episodes=0,
         bc_updates=0, bc_weight=0.0, total_env_steps=plan.physics_steps, eval_every=max(base.eval_every // 3, 1))
     stage2 = plan.work / f"physics-{n}robots"
-    if not _done(stage2):
+    if not _done(stage2, physics.to_dict()):
         train(physics, stage2, resume=(stage2 / CHECKPOINT).exists())
     return stage2 / BEST, [stage1, stage2]
 
@@ -164,17 +178,19 @@ def ship(plan: ShipPlan) -> list[dict]:
         if not best.exists():
             raise MjexploreError(f"{best}: the teacher run has no best.pt (set eval_every in {plan.teacher_config})")
         name = f"mrsac-{n}robots.pt"
-        shutil.copyfile(best, plan.out / name)
+        _ship_file(best, plan.out / name)
         card = _teacher_card(n, plan.out / name, stages)
         atomic_write_json(plan.out / f"mrsac-{n}robots.json", card)
         cards.append(card)
         for v, path in distill_students(plan, n, best, stages[0]).items():
             sname = f"student-v{v}-{n}robots.pt"
-            shutil.copyfile(path, plan.out / sname)
+            _ship_file(path, plan.out / sname)
             scard = _student_card(n, v, plan.out / sname, path.parent, name)
             atomic_write_json(plan.out / f"student-v{v}-{n}robots.json", scard)
             cards.append(scard)
-        atomic_write_text(plan.out / "MODEL_CARD.md", model_card(cards))
+        # Every card in the folder, so shipping one team size keeps the others' sections.
+        every = [json.loads(p.read_text()) for p in sorted(plan.out.glob("*.json"))]
+        atomic_write_text(plan.out / "MODEL_CARD.md", model_card([c for c in every if c.get("kind")]))
     return cards
 
 

@@ -15,6 +15,7 @@ import csv
 import json
 import math
 import multiprocessing
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -24,14 +25,15 @@ import numpy as np
 import torch
 
 from mjexplore.envs import EnvConfig
-from mjexplore.errors import MjexploreError
+from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_json
 from mjexplore.kinematic import KinematicConfig
 from mjexplore.observation import N_MAP_LAYERS
+from mjexplore.policies import ActorConfig
 from mjexplore.policies.checkpoint import FORMAT, load_checkpoint, save_checkpoint
 from training.config import SacConfig
-from training.replay import TERM_NAMES, EpisodeBuffer
 from training.demos import demo_episode, worker_demo
+from training.replay import TERM_NAMES, EpisodeBuffer
 from training.rollout import episode_seed, ray_workers, run_episode, worker_episode
 from training.sac import MrSac, UpdateStats, build_networks
 
@@ -71,7 +73,8 @@ def env_config(config: SacConfig, map_spec: str | None = None) -> EnvConfig:
 class _Logs:
     """CSV (always) and TensorBoard (when installed) logs; on resume, rows past the checkpoint are dropped."""
 
-    def __init__(self, out: Path, config: SacConfig, resume_round: int | None, resume_bc: int = 0):
+    def __init__(self, out: Path, config: SacConfig, resume_round: int | None, resume_bc: int = 0,
+                 resume_eval_rows: int | None = None):
         self.out = out
         self.fields = (["round", "env_steps", "updates", "episodes", "episode_reward", "completion_time_s",
                         "coverage", "critic_loss", "actor_loss", "q_mean"]
@@ -87,6 +90,8 @@ class _Logs:
                     reader = csv.DictReader(f)
                     fields = reader.fieldnames or []
                     rows = [r for r in reader if int(float(r[key])) <= last]
+                if name == EVAL_LOG and resume_eval_rows is not None:
+                    rows = rows[:resume_eval_rows]  # evaluations logged after the checkpoint run again
                 if rows:
                     with path.open("w", newline="") as f:
                         w = csv.DictWriter(f, fieldnames=fields)
@@ -96,6 +101,10 @@ class _Logs:
                     path.unlink()
             elif resume_round is None and path.exists():
                 path.unlink()
+        self.eval_rows = 0
+        if resume_round is not None and (out / EVAL_LOG).exists():
+            with (out / EVAL_LOG).open() as f:
+                self.eval_rows = max(sum(1 for _ in f) - 1, 0)
         try:
             from torch.utils.tensorboard import SummaryWriter
 
@@ -126,6 +135,7 @@ class _Logs:
 
     def evaluation(self, row: dict) -> None:
         self._append(EVAL_LOG, row, list(row))
+        self.eval_rows += 1
         if self.tb is not None:
             for k in ("completion_time_s", "coverage"):
                 self.tb.add_scalar(f"eval/{k}", row[k], row["env_steps"])
@@ -147,7 +157,7 @@ def _initialise(sac: MrSac, config: SacConfig) -> None:
         raise MjexploreError(f"{config.init_checkpoint}: init checkpoint is for {state['n_robots']} robots, "
                              f"the config says {config.robots}")
     actor_cfg, critic_cfg = build_networks(config)
-    if state["actor_config"] != actor_cfg.to_dict():
+    if ActorConfig.from_dict(state["actor_config"]) != actor_cfg:
         raise MjexploreError(f"{config.init_checkpoint}: init checkpoint's actor differs from the config's network")
     if "sac" in state:
         sac.load_state_dict(state["sac"])
@@ -163,6 +173,10 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
         max_rounds: stop after this many rounds in this call (tests use it to simulate an interruption).
     """
     t_start = time.perf_counter()
+    if config.demo_planner:
+        from mjexplore.selectors import make_selector
+
+        make_selector(config.demo_planner)  # an unknown name fails here, not in a rollout worker
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(config.seed)
@@ -174,6 +188,7 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
     demo_buffer = EpisodeBuffer(max(config.demo_episodes, 1), obs_shape, config.robots)
     env_steps = updates = episodes = rounds = 0
     demos = bc_done = 0
+    bc_evaluated, eval_rows, wall_before = False, None, 0.0
     best_score = math.inf
     last_ckpt = last_eval = 0
     ckpt_path = out / CHECKPOINT
@@ -195,7 +210,12 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
         counters = state["counters"]
         env_steps, updates, episodes, rounds = (counters[k] for k in ("env_steps", "updates", "episodes", "rounds"))
         demos, bc_done = counters.get("demos", 0), counters.get("bc_updates", 0)
+        bc_evaluated, eval_rows = counters.get("bc_evaluated", False), counters.get("eval_rows")
+        wall_before = counters.get("wall_time_s", 0.0)
         best_score = counters.get("best_score", math.inf)
+        if (out / BEST).exists():  # an evaluation may have improved on it after the last checkpoint
+            saved_best = load_checkpoint(out / BEST).get("validation", {}).get("mean_completion_time_s")
+            best_score = min(best_score, saved_best if saved_best is not None else math.inf)
         last_ckpt, last_eval = updates, counters["last_eval"]
         rng.bit_generator.state = state["numpy_rng"]
         torch.set_rng_state(state["torch_rng"])
@@ -208,7 +228,7 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
     elif config.init_checkpoint:
         _initialise(sac, config)
     atomic_write_json(out / "config.json", config.to_dict())
-    logs = _Logs(out, config, rounds if resume else None, bc_done)
+    logs = _Logs(out, config, rounds if resume else None, bc_done, eval_rows)
     maps = config.training_maps()
     pool = ray = ray_actors = None
     ray_started = False
@@ -228,7 +248,9 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
 
     def counters() -> dict:
         return {"env_steps": env_steps, "updates": updates, "episodes": episodes, "rounds": rounds,
-                "last_eval": last_eval, "demos": demos, "bc_updates": bc_done, "best_score": best_score}
+                "last_eval": last_eval, "demos": demos, "bc_updates": bc_done, "best_score": best_score,
+                "bc_evaluated": bc_evaluated, "eval_rows": logs.eval_rows,
+                "wall_time_s": round(wall_before + time.perf_counter() - t_start, 2)}
 
     def checkpoint(save_demos: bool = False) -> None:
         buffer.save(out / BUFFER)  # first: a checkpoint never points at a replay older than itself
@@ -275,7 +297,7 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
 
     def demonstrations() -> None:
         """Seed the replay with the classic planner's episodes, then clone it (SAC from demonstrations)."""
-        nonlocal demos, bc_done
+        nonlocal demos, bc_done, bc_evaluated
         chunk = max(config.rollout_workers, 1) * 2
         while demos < config.demo_episodes:
             ks = range(demos, min(demos + chunk, config.demo_episodes))
@@ -286,8 +308,6 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
                 demo_buffer.add(episode, shape)
                 demos += 1
             checkpoint(save_demos=True)
-        if bc_done >= config.bc_updates:
-            return
         bc_bar = tqdm(total=config.bc_updates, initial=bc_done, unit="update", desc="imitation",
                       disable=not progress or None, leave=False)
         while bc_done < config.bc_updates:
@@ -298,12 +318,13 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
             if bc_done % max(config.checkpoint_every, 1) == 0:
                 checkpoint()
         bc_bar.close()
-        if config.eval_every:
+        if config.eval_every and not bc_evaluated:
             evaluate()  # where imitation left the actor: the validation curve's first point
+        bc_evaluated = True
         checkpoint()
 
     try:
-        if config.demo_episodes and (demos < config.demo_episodes or bc_done < config.bc_updates):
+        if config.demo_episodes and (demos < config.demo_episodes or bc_done < config.bc_updates or not bc_evaluated):
             demonstrations()
         elif config.init_checkpoint and config.eval_every and not resume:
             evaluate()  # the inherited actor on this stage's backend: the curve's first point
@@ -363,7 +384,7 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
         if ray_started:
             ray.shutdown()
     summary = {"env_steps": env_steps, "updates": updates, "episodes": episodes,
-               "wall_time_s": round(time.perf_counter() - t_start, 2)}
+               "wall_time_s": round(wall_before + time.perf_counter() - t_start, 2)}  # all calls of the run
     atomic_write_json(out / "summary.json", summary)
     return TrainResult(out, ckpt_path, env_steps, updates, episodes, summary["wall_time_s"])
 
@@ -378,7 +399,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True)
     ap.add_argument("--resume", action="store_true")
     ns = ap.parse_args(argv)
-    result = train(load_config(ns.config), ns.out, resume=ns.resume)
+    try:
+        result = train(load_config(ns.config), ns.out, resume=ns.resume)
+    except MjexploreError as exc:
+        print(f"training.train_sac: error: {error_line(exc)}", file=sys.stderr)
+        return 2
     print(json.dumps({k: str(v) if isinstance(v, Path) else v for k, v in result.__dict__.items()}))
     return 0
 

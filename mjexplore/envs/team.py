@@ -243,8 +243,9 @@ class TeamExploreEnv(gym.Env):
                     raise InvalidActionError(f"robot {i}: action {where} is not a frontier centre allowed by "
                                              f"info['action_mask']")
                 a = self._snap_action(i, a)
-            if a in taken:
-                free = np.array([p for p in cand.pixel_to_frontier if p not in taken], dtype=np.int64)
+            if a in taken:  # the nearest frontier no one took that this robot may go to (or stay)
+                free = np.array([p for p in cand.pixel_to_frontier if p not in taken and cand.mask[i, p]],
+                                dtype=np.int64)
                 if free.size:
                     a = int(free[np.argmin((free // s - a // s) ** 2 + (free % s - a % s) ** 2)])
                 else:

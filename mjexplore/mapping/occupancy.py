@@ -34,7 +34,8 @@ all returns fall short of the surface: unpushed, each marks the free cell in fro
 since one hit outweighs two misses, every wall grows by a cell (measured: 5 cm of noise left ~14 % of a small
 map unknown and ended every mission with its frontiers given up). Pushed, only the ~2 % of returns shorter
 than 2 sigma do, and the misses of the other sweeps keep those cells free; walls are thick, so a return
-pushed past the surface still ends inside the obstacle."""
+pushed past the surface still ends inside the obstacle (as long as 2 sigma stays well under the walls'
+thickness: 1 m walls here, sigma up to ~0.2 m)."""
 
 
 @dataclass(frozen=True)

@@ -99,7 +99,8 @@ class GridMap:
 
     def world_to_cell(self, x, y):
         """(row, col) int indices of the cells holding world points (may fall outside the map)."""
-        if isinstance(x, (float, int)) and isinstance(y, (float, int)):  # the per-tick scalar case, without numpy
+        if isinstance(x, (float, int)) and isinstance(y, (float, int)) and math.isfinite(x) and math.isfinite(y):
+            # the per-tick scalar case, without numpy
             return (self.height - 1 - math.floor((y - self.origin_xy_m[1]) / self.cell_size_m),
                     math.floor((x - self.origin_xy_m[0]) / self.cell_size_m))
         x = np.asarray(x, dtype=float)
