@@ -1,13 +1,13 @@
 # Students shipped in checkpoints/ (training/ship.py): Table 1's layer counts, widths slimmed for a 2-core CPU.
-# The dataset replays the teacher run's records under 80 % link success (two views per record).
-views_per_record: 2
+# The dataset replays the teacher run's records under 80 % link success (one view per record, three epochs: a CPU budget).
+views_per_record: 1
 comm_success: 0.8
 batch_size: 32
 seq_len: 4
 lr: 0.001
-max_epochs: 6
+max_epochs: 3
 patience: 2
-eval_episodes: 2
+eval_episodes: 1
 time_limit_s: 900
 max_decisions: 150
 backend: kinematic
