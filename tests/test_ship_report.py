@@ -76,3 +76,11 @@ def test_labels_name_the_variants():
     assert label("student") == "student-v6"
     assert label("student=checkpoints/student-v1-{n}robots.pt") == "student-v1"
     assert label("mrsac") == "mrsac (full comm)" and label("nearest") == "nearest"
+
+
+def test_ship_refuses_a_finished_run_made_with_another_config(shipped):
+    root, plan, _ = shipped
+    changed = dict(TEACHER, lr_actor=1e-3)
+    (root / "teacher2.yaml").write_text(yaml.safe_dump(changed))
+    with pytest.raises(MjexploreError, match="finished with another config.*lr_actor"):
+        ship(dataclasses.replace(plan, teacher_config=root / "teacher2.yaml"))
