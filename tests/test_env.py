@@ -135,3 +135,37 @@ def test_a_robot_whose_frontier_is_taken_is_not_sent_where_its_mask_forbids(env)
     *_, info = env.step([frontiers[0], frontiers[0], int(np.flatnonzero(mask[2])[0])])
     executed = info["executed_action"]
     assert executed[0] == frontiers[0] and executed[1] not in set(frontiers[1:].tolist())
+
+
+def _cands(n_robots, frontier_px, robot_px, size=10):
+    from mjexplore.envs.team import Candidates
+
+    mask = np.zeros((n_robots, size * size), dtype=bool)
+    mask[:, frontier_px] = True
+    if len(frontier_px) < n_robots:
+        mask[np.arange(n_robots), robot_px] = True
+    fxy = np.array([[float(p % size), float(p // size)] for p in frontier_px])
+    return Candidates(None, fxy, mask, {p: k for k, p in enumerate(frontier_px)}, np.array(robot_px))
+
+
+def test_no_more_robots_stay_than_there_are_robots_to_spare():
+    from mjexplore.envs.team import assign_goals
+
+    cand = _cands(3, frontier_px=[5, 95], robot_px=[0, 50, 99])
+    goals, executed = assign_goals(np.array([0, 50, 99]), cand, 10)  # everyone asks to stay, 2 frontiers
+    assert sum(g is None for g in goals) == 1 and sorted(executed[[g is not None for g in goals]]) == [5, 95]
+    goals, executed = assign_goals(np.array([5, 50, 5]), cand, 10)  # one duplicate, one stay: one may stay
+    assert executed.tolist() == [5, 50, 95] and goals[1] is None
+    goals, executed = assign_goals(np.array([95, 5, 99]), cand, 10)  # distinct frontiers and a stay: as asked
+    assert executed.tolist() == [95, 5, 99] and goals[2] is None
+
+
+def test_a_student_does_not_stay_while_a_frontier_is_unclaimed():
+    from mjexplore.selectors.learned import StudentPlanner
+
+    class View:
+        teammate_goal_xy = np.array([[np.nan, np.nan], [3.0, 4.0]])
+
+    assert StudentPlanner._unclaimed(View(), np.array([[3.0, 4.2], [10.0, 10.0]]))
+    assert not StudentPlanner._unclaimed(View(), np.array([[3.0, 4.2]]))  # the one frontier is a teammate's
+    assert not StudentPlanner._unclaimed(View(), np.zeros((0, 2)))

@@ -138,6 +138,56 @@ def candidates_from_classes(
     return Candidates(obs, fxy, mask, pixel_to_frontier, robot_pixel)
 
 
+def assign_goals(action: np.ndarray, cand: Candidates, obs_size: int) -> tuple[list[Goal | None], np.ndarray]:
+    """Goals for allowed pixel actions (one per robot); returns them and the pixels actually executed.
+
+    Goals are distinct: a robot whose frontier an earlier robot took goes to the nearest frontier no one took
+    that its mask allows. A robot may keep its position (its own pixel) only while there are fewer frontiers
+    than robots, and only as many robots as there are robots to spare: the others that asked to stay go to the
+    nearest free frontier they may go to. Without that limit a deterministic policy that has every robot stay
+    would leave the team idle, re-deciding the same thing, until the time limit.
+    """
+    n, s = len(action), obs_size
+    frontier_px = list(cand.pixel_to_frontier)
+    executed = np.asarray(action, dtype=np.int64).reshape(-1).copy()
+    goals: list[Goal | None] = [None] * n
+    taken: set[int] = set()
+
+    def nearest_free(i: int, a: int) -> int | None:
+        free = np.array([p for p in frontier_px if p not in taken and cand.mask[i, p]], dtype=np.int64)
+        return int(free[np.argmin((free // s - a // s) ** 2 + (free % s - a % s) ** 2)]) if free.size else None
+
+    def go(i: int, a: int) -> None:
+        executed[i] = a
+        taken.add(a)
+        k = cand.pixel_to_frontier[a]
+        goals[i] = Goal(tuple(map(float, cand.frontier_xy[k])), k)
+
+    staying: list[int] = []
+    for i in range(n):  # robots heading for a frontier claim it first, in robot order
+        a = int(executed[i])
+        staying_allowed = len(frontier_px) < n or not cand.mask[i, frontier_px].any()
+        if a not in cand.pixel_to_frontier or (a == cand.robot_pixel[i] and staying_allowed):
+            staying.append(i)
+        elif a in taken:
+            b = nearest_free(i, a)
+            if b is None:
+                executed[i] = cand.robot_pixel[i]  # nothing left for it: it stays
+            else:
+                go(i, b)
+        else:
+            go(i, a)
+    spare = max(n - len(frontier_px), 0)
+    for i in staying:
+        b = nearest_free(i, int(cand.robot_pixel[i])) if spare <= 0 else None
+        if b is None:
+            spare -= 1
+            executed[i] = cand.robot_pixel[i]
+        else:
+            go(i, b)
+    return goals, executed
+
+
 class TeamExploreEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
@@ -229,12 +279,9 @@ class TeamExploreEnv(gym.Env):
     def _goals_from_action(self, action) -> tuple[list[Goal | None], np.ndarray]:
         c, cand = self.config, self._cand
         n, s = c.robots, c.obs_size
-        action = np.asarray(action, dtype=np.int64).reshape(-1)
+        action = np.asarray(action, dtype=np.int64).reshape(-1).copy()
         if action.shape != (n,):
             raise InvalidActionError(f"action must hold {n} pixel indices, got shape {np.shape(action)}")
-        executed = np.empty(n, dtype=np.int64)
-        taken: set[int] = set()
-        goals: list[Goal | None] = []
         for i in range(n):
             a = int(action[i])
             if not (0 <= a < s * s) or not cand.mask[i, a]:
@@ -242,23 +289,8 @@ class TeamExploreEnv(gym.Env):
                     where = f"pixel {a}" + (f" (row {a // s}, col {a % s})" if 0 <= a < s * s else "")
                     raise InvalidActionError(f"robot {i}: action {where} is not a frontier centre allowed by "
                                              f"info['action_mask']")
-                a = self._snap_action(i, a)
-            if a in taken:  # the nearest frontier no one took that this robot may go to (or stay)
-                free = np.array([p for p in cand.pixel_to_frontier if p not in taken and cand.mask[i, p]],
-                                dtype=np.int64)
-                if free.size:
-                    a = int(free[np.argmin((free // s - a // s) ** 2 + (free % s - a % s) ** 2)])
-                else:
-                    a = int(cand.robot_pixel[i])
-            executed[i] = a
-            k = cand.pixel_to_frontier.get(a)
-            staying_allowed = len(cand.pixel_to_frontier) < n or not cand.mask[i, list(cand.pixel_to_frontier)].any()
-            if k is None or (a == cand.robot_pixel[i] and staying_allowed):
-                goals.append(None)  # its own pixel: stay
-            else:
-                taken.add(a)
-                goals.append(Goal(tuple(map(float, cand.frontier_xy[k])), k))
-        return goals, executed
+                action[i] = self._snap_action(i, a)
+        return assign_goals(action, cand, s)
 
     def step(self, action):
         if self.exp is None:

@@ -72,7 +72,7 @@ class MrSacPlanner(GoalSelector):
         raise RuntimeError("mrsac decides for the team: use choose_team")
 
     def choose_team(self, views: Sequence[RobotView]) -> list[Goal | None]:
-        from mjexplore.envs.team import candidates_from_classes
+        from mjexplore.envs.team import assign_goals, candidates_from_classes
         from mjexplore.planning import CostmapConfig
 
         classes = np.maximum.reduce([v.classes for v in views])  # occupied > free > unknown
@@ -82,16 +82,8 @@ class MrSacPlanner(GoalSelector):
         obs, scale = _tensor(cand.obs)
         actions, self.hidden = self.actor.act(obs, scale, torch.from_numpy(cand.mask)[None], self.hidden,
                                               deterministic=self.deterministic, generator=self.generator)
-        goals: list[Goal | None] = []
-        taken: set[int] = set()
-        for a in actions[0].tolist():
-            k = cand.pixel_to_frontier.get(a)
-            if k is None or a in taken:
-                goals.append(None)
-                continue
-            taken.add(a)
-            goals.append(Goal(tuple(map(float, cand.frontier_xy[k])), None))
-        return goals
+        goals, _ = assign_goals(actions[0].numpy(), cand, OBS_SIZE)  # the environment's rule, as trained
+        return [None if g is None else Goal(g.xy, None) for g in goals]
 
 
 class StudentPlanner(GoalSelector):
@@ -125,8 +117,27 @@ class StudentPlanner(GoalSelector):
             return None
         obs, scale = _tensor(cand.obs)
         mask = torch.from_numpy(cand.mask)[None]
-        action, self.hidden[view.index] = self.students[view.index].act(obs, scale, mask, self.hidden[view.index],
-                                                           deterministic=self.deterministic,
-                                                           generator=self.generator)
+        student, before = self.students[view.index], self.hidden[view.index]
+        action, self.hidden[view.index] = student.act(obs, scale, mask, before, deterministic=self.deterministic,
+                                                      generator=self.generator)
         k = cand.pixel_to_frontier.get(int(action.reshape(-1)[0]))
+        if k is None and self._unclaimed(view, cand.frontier_xy):
+            # Staying is for robots with no frontier to go to (the team env's rule, applied with what this robot
+            # knows): with a frontier no teammate is heading for, take the student's best frontier instead.
+            mask = mask.clone()
+            mask[0, cand.own_pixel] = bool(cand.own_pixel in cand.pixel_to_frontier)
+            action, _ = student.act(obs, scale, mask, before, deterministic=self.deterministic,
+                                    generator=self.generator)
+            k = cand.pixel_to_frontier.get(int(action.reshape(-1)[0]))
         return None if k is None else Goal(tuple(map(float, cand.frontier_xy[k])), k)
+
+    @staticmethod
+    def _unclaimed(view: RobotView, frontier_xy: np.ndarray, radius_m: float = 1.0) -> bool:
+        """Whether some frontier has no known teammate goal within ``radius_m``."""
+        goals = view.teammate_goal_xy[np.isfinite(view.teammate_goal_xy).all(axis=1)]
+        if len(frontier_xy) == 0:
+            return False
+        if len(goals) == 0:
+            return True
+        d = np.linalg.norm(frontier_xy[:, None, :] - goals[None, :, :], axis=-1)
+        return bool((d.min(axis=1) > radius_m).any())
