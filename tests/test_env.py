@@ -169,3 +169,19 @@ def test_a_student_does_not_stay_while_a_frontier_is_unclaimed():
     assert StudentPlanner._unclaimed(View(), np.array([[3.0, 4.2], [10.0, 10.0]]))
     assert not StudentPlanner._unclaimed(View(), np.array([[3.0, 4.2]]))  # the one frontier is a teammate's
     assert not StudentPlanner._unclaimed(View(), np.zeros((0, 2)))
+
+
+def test_learned_planners_keep_a_goal_only_while_it_is_a_frontier_they_may_go_to():
+    from mjexplore.selectors.learned import StudentPlanner, _still_frontier
+
+    class Frontier:
+        def __init__(self, xy):
+            self.centre_xy = xy
+
+    class View:
+        frontiers = [Frontier((5.0, 5.0)), Frontier((9.0, 1.0))]
+        teammate_goal_xy = np.array([[np.nan, np.nan], [9.2, 1.0]])
+
+    assert _still_frontier(View(), (5.3, 5.2)) and not _still_frontier(View(), (7.0, 7.0))
+    assert StudentPlanner._claimed_by_teammate(View(), np.array([9.0, 1.0]))  # a teammate heads there: release
+    assert not StudentPlanner._claimed_by_teammate(View(), np.array([5.0, 5.0]))
