@@ -317,6 +317,10 @@ def test_distill_run_resumes_and_refuses_another_variant(teacher_run, tmp_path):
     assert rows["run"][1]["train_loss"] == rows["straight"][1]["train_loss"]  # resuming changes nothing
     students = load_students(tmp_path / "run" / "best.pt", n_robots=2)
     assert len(students) == 2 and students[0].config.rnn == "lstm" and not students[0].training
+    scores = [float(r["val_completion_time_s"]) for r in rows["run"]]
+    best = torch.load(tmp_path / "run" / "best.pt", weights_only=True)
+    # best.pt: the best validation time, and of tied epochs the later (longer-trained) one
+    assert best["epoch"] == max(i + 1 for i, v in enumerate(scores) if v == min(scores))
     with pytest.raises(MjexploreError, match="nothing to resume"):
         distill(ckpt, teacher_run, 7, tmp_path / "fresh", cfg, resume=True)
 

@@ -434,9 +434,12 @@ def distill(teacher_ckpt: str | Path, records_dir: str | Path, variant: int, out
         epochs_here += 1
         # ---- evaluate on the validation map
         ev = evaluate(students, config, val_map)
-        if ev["completion_time_s"] < best["score"] - config.min_improvement_s:
+        better = ev["completion_time_s"] < best["score"] - config.min_improvement_s
+        if better or ev["completion_time_s"] == best["score"]:
+            # A tie keeps the later, longer-trained students (common when every evaluation hits the time
+            # limit), but only a real improvement resets the patience.
             best = {"score": ev["completion_time_s"], "epoch": epoch}
-            since_best = 0
+            since_best = 0 if better else since_best + 1
             save_checkpoint(best_path, {
                 "format": STUDENT_FORMAT, "variant": variant, "n_robots": n, "student_config": student_cfg.to_dict(),
                 "students": _states(students), "epoch": epoch, "best": best, "validation_map": val_map,
