@@ -143,25 +143,38 @@ def _student_card(n: int, v: int, shipped: Path, run: Path, teacher_file: str) -
                                  for r in _rows(run / "distill_log.csv")]}
 
 
+def _time(value) -> str:
+    """A validation completion time for the card: "unfinished" for an episode that hit a limit."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return "unfinished"
+    return "unfinished" if v != v else f"{v:.0f}"
+
+
 def model_card(cards: list[dict]) -> str:
     """``MODEL_CARD.md``: one section per shipped checkpoint, from the JSON cards."""
     lines = ["# Shipped checkpoints", "",
              "Written by `python -m training.ship` (see its docstring for the stages); each `.pt` has a `.json` card",
              "with the full configs and validation curves. `--planner mrsac` / `--planner student` pick",
-             "`mrsac-{n}robots.pt` / `student-v6-{n}robots.pt` for a team of n.", ""]
+             "`mrsac-{n}robots.pt` / `student-v6-{n}robots.pt` for a team of n. Validation: deterministic episodes",
+             "on the validation map; \"unfinished\" (or the time limit, for students) marks an episode that hit its",
+             "time or decision limit. `docs/results.md` compares them with the classic planners.", ""]
     for c in cards:
         if c["kind"] == "mrsac":
             lines += [f"## {c['file']} — MR-SAC teacher, {c['robots']} robots", "",
                       f"- hardware: {c['hardware']}",
                       f"- validation: {c['validation']}"]
             for s in c["stages"]:
-                curve = ", ".join(f"{r['completion_time_s']}" for r in s["validation_curve"])
-                lines += [f"- stage `{s['folder']}` ({s['backend']}): maps {', '.join(s['maps'])}; "
+                curve = ", ".join(_time(r["completion_time_s"]) for r in s["validation_curve"])
+                demos = s["config"].get("demo_episodes", 0)
+                demo_text = f"{demos} demonstration episodes of `{s['config']['demo_planner']}`, " if demos else ""
+                lines += [f"- stage `{s['folder']}` ({s['backend']}): maps {', '.join(s['maps'])}; {demo_text}"
                           f"{s['episodes']} episodes, {s['env_steps']} decisions, {s['imitation_updates']} imitation + "
                           f"{s['updates']} MR-SAC updates, {s['wall_time_s']:.0f} s wall, seed {s['seed']}; "
                           f"validation completion times (s): {curve or 'none'}"]
         else:
-            curve = ", ".join(f"{r['val_completion_time_s']}" for r in c["validation_curve"])
+            curve = ", ".join(_time(r["val_completion_time_s"]) for r in c["validation_curve"])
             lines += [f"## {c['file']} — student variant {c['variant']}, {c['robots']} robots", "",
                       f"- distilled from `{c['teacher']}`, {c['epochs']} epochs (best {c['best_epoch']}), "
                       f"{c['wall_time_s']:.0f} s wall on {c['hardware']}, seed {c['seed']}",
