@@ -19,6 +19,7 @@ from mjexplore.envs import EnvConfig, TeamExploreEnv
 from mjexplore.selectors import make_selector
 from mjexplore.selectors.base import GoalSelector
 from training.replay import Episode
+from training.rollout import record_episode
 
 
 def expert_action(env: TeamExploreEnv, selector: GoalSelector) -> np.ndarray:
@@ -55,20 +56,9 @@ def expert_action(env: TeamExploreEnv, selector: GoalSelector) -> np.ndarray:
 def demo_episode(planner: str, env_config: EnvConfig, map_spec: str, seed: int
                  ) -> tuple[Episode, tuple[int, int], dict]:
     """One episode driven by the classic ``planner``; returns the record, the grid shape and the metrics."""
-    env = TeamExploreEnv(env_config)
-    obs, info = env.reset(seed=seed, options={"map": map_spec})
     selector = make_selector(planner)
     selector.reset(env_config.robots, np.random.default_rng(seed))
-    episode = Episode(map=map_spec, seed=seed)
-    episode.add_obs(obs, info)
-    done = False
-    while not done:
-        obs, reward, terminated, truncated, info = env.step(expert_action(env, selector))
-        done = terminated or truncated
-        episode.add_step(info["executed_action"], reward, terminated, info["reward_terms"])
-        episode.add_obs(obs, info)
-    episode.metrics = env.metrics()
-    return episode, env.exp.frame.shape, episode.metrics
+    return record_episode(env_config, map_spec, seed, lambda env, obs, info: expert_action(env, selector))
 
 
 def worker_demo(args: tuple) -> tuple[int, Episode, tuple[int, int], dict]:
