@@ -26,7 +26,6 @@ uninterrupted one. ``best.pt`` holds the students of the best validation epoch.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import math
@@ -45,6 +44,7 @@ from mjexplore.fileio import atomic_write_json
 from mjexplore.policies import Hidden, Student, StudentConfig, load_checkpoint, load_students, save_checkpoint
 from mjexplore.policies.checkpoint import STUDENT_FORMAT
 from training.config import load_config
+from training.csvlog import append_rows, trim_rows
 from training.distill_data import DatasetInfo, DistillDataset, build_dataset
 from training.rollout import episode_seed
 
@@ -307,23 +307,12 @@ def _states(students: list[Student]) -> list[dict]:
 def _prepare_log(path: Path, resume_epoch: int | None) -> None:
     if resume_epoch is None:
         path.unlink(missing_ok=True)
-        return
-    if path.exists():
-        with path.open() as f:
-            rows = [r for r in csv.DictReader(f) if int(r["epoch"]) <= resume_epoch]
-        with path.open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=LOG_FIELDS)
-            w.writeheader()
-            w.writerows(rows)
+    else:
+        trim_rows(path, lambda rows: [r for r in rows if int(r["epoch"]) <= resume_epoch])
 
 
 def _append_log(path: Path, row: dict) -> None:
-    new = not path.exists()
-    with path.open("a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=LOG_FIELDS)
-        if new:
-            w.writeheader()
-        w.writerow(row)
+    append_rows(path, [row], LOG_FIELDS)
 
 
 # -------------------------------------------------------------------------------------------------- training

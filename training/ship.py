@@ -18,7 +18,6 @@ after an interruption: finished stages are skipped, an interrupted one resumes f
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import json
 import os
@@ -33,7 +32,8 @@ from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_bytes, atomic_write_json, atomic_write_text
 from training.config import SacConfig, load_config
 from training.distill import DistillConfig, distill, read_config
-from training.train_sac import BEST, CHECKPOINT, train
+from training.csvlog import read_rows
+from training.train_sac import BEST, CHECKPOINT, EXECUTION_KEYS, train
 
 
 @dataclass(frozen=True)
@@ -57,8 +57,7 @@ def _done(run: Path, config: dict | None = None) -> bool:
         return False
     if config is not None:
         saved = json.loads((run / "config.json").read_text())
-        changed = sorted(k for k in config if k not in ("rollout_backend", "ray_address", "rollout_workers")
-                         and saved.get(k) != config[k])
+        changed = sorted(k for k in config if k not in EXECUTION_KEYS and saved.get(k) != config[k])
         if changed:
             raise MjexploreError(f"{run}: finished with another config ({', '.join(changed)}); "
                                  "use another --work folder or remove it")
@@ -68,13 +67,6 @@ def _done(run: Path, config: dict | None = None) -> bool:
 def _ship_file(src: Path, dst: Path) -> None:
     """Copy atomically: an interrupted copy never leaves a truncated checkpoint in ``checkpoints/``."""
     atomic_write_bytes(dst, src.read_bytes())
-
-
-def _rows(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    with path.open() as f:
-        return list(csv.DictReader(f))
 
 
 def _hardware() -> str:
@@ -121,10 +113,10 @@ def _teacher_card(n: int, shipped: Path, stages: list[Path]) -> dict:
             "episodes": summary["episodes"], "env_steps": summary["env_steps"], "updates": summary["updates"],
             "wall_time_s": summary["wall_time_s"], "seed": cfg["seed"],
             "validation_curve": [{k: r[k] for k in ("env_steps", "updates", "completion_time_s", "coverage")}
-                                 for r in _rows(run / "eval_log.csv")],
-            "imitation_updates": len(_rows(run / "bc_log.csv")),
+                                 for r in read_rows(run / "eval_log.csv")],
+            "imitation_updates": len(read_rows(run / "bc_log.csv")),
             "training_curve": [{k: r[k] for k in ("env_steps", "episode_reward", "completion_time_s", "coverage")}
-                               for r in _rows(run / "train_log.csv")],
+                               for r in read_rows(run / "train_log.csv")],
         })
     state = torch.load(stages[-1] / BEST, map_location="cpu", weights_only=True)
     card["validation"] = state.get("validation", {})
@@ -140,7 +132,7 @@ def _student_card(n: int, v: int, shipped: Path, run: Path, teacher_file: str) -
             "best_validation_completion_time_s": summary["best_completion_time_s"],
             "wall_time_s": summary["wall_time_s"], "seed": cfg["distill_config"]["seed"],
             "validation_curve": [{k: r[k] for k in ("epoch", "train_loss", "train_accuracy", "val_completion_time_s")}
-                                 for r in _rows(run / "distill_log.csv")]}
+                                 for r in read_rows(run / "distill_log.csv")]}
 
 
 def _time(value) -> str:

@@ -15,7 +15,6 @@ Results stream into ``table1.csv`` as they come, so an interrupted run keeps wha
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
 
@@ -28,6 +27,7 @@ from mjexplore.maps.catalog import resolve_map
 from mjexplore.policies import StudentConfig
 from mjexplore.selectors.learned import StudentPlanner
 from mjexplore.world import build_world
+from training.csvlog import append_rows, read_rows
 from training.distill import DistillConfig, distill, read_config
 
 FIELDS = ["robots", "variant", "run", "completed", "sim_time_s", "coverage"]
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     done = set()
     rows: list[dict] = []
     if path.exists():
-        rows = list(csv.DictReader(path.read_text().splitlines()))
+        rows = read_rows(path)
         done = {(int(r["robots"]), int(r["variant"])) for r in rows}
     for spec in ns.teacher:
         n_text, _, ckpt = spec.partition("=")
@@ -92,11 +92,7 @@ def main(argv: list[str] | None = None) -> int:
                 distill(ckpt, ckpt.parent, variant, run_dir, config, resume=(run_dir / "checkpoint.pt").exists())
             new = [{"robots": robots, "variant": variant} | r
                    for r in evaluate(best, robots, ns.map, ns.runs, config.comm_success, ns.time_limit)]
-            with path.open("a", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=FIELDS)
-                if f.tell() == 0:
-                    w.writeheader()
-                w.writerows(new)
+            append_rows(path, new, FIELDS)
             rows += new
     print(write_table(rows, ns.out))
     return 0

@@ -11,7 +11,6 @@ sampler's RNG state is checkpointed, so a resumed run continues exactly as the u
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import multiprocessing
@@ -32,6 +31,7 @@ from mjexplore.observation import N_MAP_LAYERS
 from mjexplore.policies import ActorConfig
 from mjexplore.policies.checkpoint import FORMAT, load_checkpoint, save_checkpoint
 from training.config import SacConfig
+from training.csvlog import append_rows, trim_rows
 from training.demos import demo_episode, worker_demo
 from training.replay import TERM_NAMES, EpisodeBuffer
 from training.rollout import episode_seed, ray_workers, run_episode, worker_episode
@@ -76,6 +76,7 @@ class _Logs:
     def __init__(self, out: Path, config: SacConfig, resume_round: int | None, resume_bc: int = 0,
                  resume_eval_rows: int | None = None):
         self.out = out
+        self.eval_rows = 0
         self.fields = (["round", "env_steps", "updates", "episodes", "episode_reward", "completion_time_s",
                         "coverage", "critic_loss", "actor_loss", "q_mean"]
                        + [f"term_{t}" for t in TERM_NAMES]
@@ -84,27 +85,20 @@ class _Logs:
         for name, key, last in ((LOG, "round", resume_round), (EVAL_LOG, "round", resume_round),
                                 (BC_LOG, "bc_updates", resume_bc)):
             path = out / name
-            if resume_round is not None and path.exists():
+            if resume_round is None:
+                path.unlink(missing_ok=True)
+                continue
+
+            def keep(rows: list[dict], key=key, last=last, name=name) -> list[dict]:
                 # Rows logged after the checkpoint will be logged again by the resumed run.
-                with path.open() as f:
-                    reader = csv.DictReader(f)
-                    fields = reader.fieldnames or []
-                    rows = [r for r in reader if int(float(r[key])) <= last]
+                rows = [r for r in rows if int(float(r[key])) <= last]
                 if name == EVAL_LOG and resume_eval_rows is not None:
-                    rows = rows[:resume_eval_rows]  # evaluations logged after the checkpoint run again
-                if rows:
-                    with path.open("w", newline="") as f:
-                        w = csv.DictWriter(f, fieldnames=fields)
-                        w.writeheader()
-                        w.writerows(rows)
-                else:
-                    path.unlink()
-            elif resume_round is None and path.exists():
-                path.unlink()
-        self.eval_rows = 0
-        if resume_round is not None and (out / EVAL_LOG).exists():
-            with (out / EVAL_LOG).open() as f:
-                self.eval_rows = max(sum(1 for _ in f) - 1, 0)
+                    rows = rows[:resume_eval_rows]
+                return rows
+
+            kept = trim_rows(path, keep)
+            if name == EVAL_LOG:
+                self.eval_rows = len(kept)
         try:
             from torch.utils.tensorboard import SummaryWriter
 
@@ -113,13 +107,7 @@ class _Logs:
             self.tb = None
 
     def _append(self, name: str, row: dict, fields: list[str]) -> None:
-        path = self.out / name
-        new = not path.exists()
-        with path.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=fields)
-            if new:
-                w.writeheader()
-            w.writerow(row)
+        append_rows(self.out / name, [row], fields)
 
     def train(self, row: dict) -> None:
         self._append(LOG, row, self.fields)
