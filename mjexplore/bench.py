@@ -5,7 +5,6 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass
 
-import numpy as np
 
 from mjexplore.simulation import Simulation
 from mjexplore.wander import wander_wheel_speeds

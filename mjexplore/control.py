@@ -134,16 +134,6 @@ class WaypointController:
     def clear(self) -> None:
         self._path = np.zeros((0, 2))
 
-    def remaining_m(self, xy: np.ndarray) -> float:
-        """Path length left from the robot's projection on its current segment to the goal."""
-        p = self._path
-        if len(p) == 1:
-            return float(np.linalg.norm(p[0] - xy))
-        a, b = p[self._seg], p[self._seg + 1]
-        t = np.clip(np.dot(xy - a, b - a) / max(np.dot(b - a, b - a), 1e-12), 0.0, 1.0)
-        rest = np.linalg.norm(np.diff(p[self._seg + 1 :], axis=0), axis=1).sum()
-        return float(np.linalg.norm(b - (a + t * (b - a))) + rest)
-
     def command(self, pose: np.ndarray, now_s: float, speed_scale: float = 1.0) -> Command:
         """Wheel command for the robot at ``pose`` = (x, y, yaw) at time ``now_s``.
 

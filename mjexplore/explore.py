@@ -429,9 +429,12 @@ class Exploration:
         known = np.count_nonzero(self._ever_free & self.reachable)
         return known / self.reachable_cells, float(np.count_nonzero(self._ever_free)) * self.cell_area_m2
 
-    def _check_coverage(self, now: float) -> bool:
-        """Note coverage marks and end the episode at the coverage goal; True when it ends."""
-        cov, _ = self._team_coverage()
+    def _check_coverage(self, now: float, cov: float | None = None) -> bool:
+        """Note coverage marks and end the episode at the coverage goal; True when it ends.
+
+        ``cov``: the team coverage when the caller has just computed it (it merges every map)."""
+        if cov is None:
+            cov, _ = self._team_coverage()
         for mark in COVERAGE_MARKS:
             if self.time_to[mark] is None and cov >= mark:
                 self.time_to[mark] = round(now, 3)
@@ -446,8 +449,8 @@ class Exploration:
         if not force and now + 1e-9 < self._next_curve:
             return False
         self._next_curve = now + self.config.curve_period_s
-        ended = self._check_coverage(now) if not self.done else False
         cov, area = self._team_coverage()
+        ended = self._check_coverage(now, cov) if not self.done else False
         self.curve_t.append(round(now, 3))
         self.curve_cov.append(round(float(cov), 5))
         self.curve_area.append(round(area, 3))

@@ -21,7 +21,7 @@ from numba import njit
 from mjexplore.lidar import Scan, make_scan
 from mjexplore.maps.grid import GridMap
 from mjexplore.ray_culling import WallCuller, beam_sites
-from mjexplore.simulation import OdometryNoise, SimConfig
+from mjexplore.simulation import SimConfig, odometry_step
 from mjexplore.spawn import Pose2D
 from mjexplore.world import World
 
@@ -39,8 +39,8 @@ class KinematicConfig:
     ``max_scan_interval_s`` passed; the others' entries in that sweep are None."""
     scan_distance_m: float = 0.25
     """Straight-line displacement since a robot's last scan that makes it scan again ("distance" mode).
-    Measured (bench_backends, 18 missions): 0.5 m left small unseen holes and missions 24 % longer than
-    physics (2 never reached 99 % coverage); 0.25 m, 13 % longer, at about the same speed."""
+    ``python benchmarks/bench_backends.py`` measures the completion-time gap to physics for a setting
+    (``benchmarks/results/backends.json``: -34 % to +15 % at 0.25 m over 8 missions of 2 seeds)."""
     scan_turn_rad: float = 0.5
     """Heading change since the last scan that makes a robot scan again (inf: never for turning; a full
     360-degree ring sees little new when it turns in place)."""
@@ -193,21 +193,6 @@ def advance_discs(pose, twist, dt, occupied, cell, ox, oy, radius, bisections, t
             pose[i, 0] = x1[i]
             pose[i, 1] = y1[i]
         pose[i, 2] += twist[i, 1] * dt
-
-
-def odometry_step(odometry: np.ndarray, ds: np.ndarray, dth: np.ndarray, noise: OdometryNoise,
-                  rng: np.random.Generator) -> None:
-    """Advance (N, 3) dead-reckoned poses in place by travelled ``ds`` and turned ``dth``, with `OdometryNoise`.
-
-    The same motion model as `Simulation`'s wheel odometry (Thrun's: noise grows with distance and turn).
-    """
-    if noise.trans_sigma_frac > 0 or noise.rot_sigma_frac > 0:
-        ds = ds + rng.standard_normal(ds.shape) * noise.trans_sigma_frac * np.abs(ds)
-        dth = dth + rng.standard_normal(dth.shape) * noise.rot_sigma_frac * (np.abs(dth) + 0.1 * np.abs(ds))
-    mid = odometry[:, 2] + 0.5 * dth
-    odometry[:, 0] += ds * np.cos(mid)
-    odometry[:, 1] += ds * np.sin(mid)
-    odometry[:, 2] = _wrap(odometry[:, 2] + dth)
 
 
 def _wrap(a):

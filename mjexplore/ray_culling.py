@@ -91,7 +91,6 @@ class WallCuller:
     """Hides, for the duration of a sweep, the geoms no beam of the given robots can hit."""
 
     def __init__(self, world: World, robot_geoms: np.ndarray):
-        self.world = world
         self.model = world.model
         self._cell_geom = cell_geom_index(world)
         walls = np.unique(self._cell_geom[self._cell_geom >= 0]).astype(np.int64)

@@ -52,6 +52,22 @@ class SimConfig:
             raise ValueError(f"SimConfig.pose_source must be 'truth' or 'odometry', got {self.pose_source!r}")
 
 
+def odometry_step(odometry: np.ndarray, ds: np.ndarray, dth: np.ndarray, noise: OdometryNoise,
+                  rng: np.random.Generator) -> None:
+    """Advance (N, 3) dead-reckoned poses in place by travelled ``ds`` and turned ``dth``, with `OdometryNoise`.
+
+    Thrun's motion model: the noise grows with the distance driven and the angle turned. Both backends use it.
+    """
+    if noise.trans_sigma_frac > 0 or noise.rot_sigma_frac > 0:
+        ds = ds + rng.standard_normal(ds.shape) * noise.trans_sigma_frac * np.abs(ds)
+        dth = dth + rng.standard_normal(dth.shape) * noise.rot_sigma_frac * (np.abs(dth) + 0.1 * np.abs(ds))
+    mid = odometry[:, 2] + 0.5 * dth
+    odometry[:, 0] += ds * np.cos(mid)
+    odometry[:, 1] += ds * np.sin(mid)
+    odometry[:, 2] = np.arctan2(np.sin(odometry[:, 2] + dth), np.cos(odometry[:, 2] + dth))
+
+
+
 class Simulation:
     """The physics of one world: reset, step with wheel commands, scans, truth, odometry, collisions."""
 
@@ -62,7 +78,6 @@ class Simulation:
         self.data = mujoco.MjData(self.model)
         self._seed = seed
         n = world.n_robots
-        self._qpos_xy = np.array([h.qpos_adr for h in world.robots], dtype=np.int64)
         self._act = np.array([h.actuators for h in world.robots], dtype=np.int64).reshape(n, 2)
         self._wheel_qpos = np.array([h.wheel_qpos_adr for h in world.robots], dtype=np.int64).reshape(n, 2)
         self._beams = [slice(h.beam_adr, h.beam_adr + world.lidar.n_beams) for h in world.robots]
@@ -186,14 +201,7 @@ class Simulation:
         self._last_wheels = wheels.copy()
         ds = 0.5 * (dl + dr)
         dth = (dr - dl) / self.world.robot_params.track_width_m
-        n = self.config.odometry_noise
-        if n.trans_sigma_frac > 0 or n.rot_sigma_frac > 0:
-            ds = ds + self.rng.standard_normal(ds.shape) * n.trans_sigma_frac * np.abs(ds)
-            dth = dth + self.rng.standard_normal(dth.shape) * n.rot_sigma_frac * (np.abs(dth) + 0.1 * np.abs(ds))
-        mid = self.odometry[:, 2] + 0.5 * dth
-        self.odometry[:, 0] += ds * np.cos(mid)
-        self.odometry[:, 1] += ds * np.sin(mid)
-        self.odometry[:, 2] = np.arctan2(np.sin(self.odometry[:, 2] + dth), np.cos(self.odometry[:, 2] + dth))
+        odometry_step(self.odometry, ds, dth, self.config.odometry_noise, self.rng)
 
     def _count_collisions(self) -> None:
         ncon = self.data.ncon

@@ -42,10 +42,19 @@ def test_no_hit_is_a_max_range_return(box_grid):
 
 
 def test_teammates_do_not_block_the_scan_plane(box_grid):
+    import mujoco
+
     world = build_world(box_grid, 2, poses=[Pose2D(3.0, 4.0, 0.0), Pose2D(5.0, 4.0, 0.0)])
-    scan = Simulation(world).scans[0]
+    sim = Simulation(world)
+    # The sweeps hide robot geoms from the rays; read the rangefinders against every geom instead, so that
+    # the geometry itself is what is tested.
+    m = world.model
+    m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+    mujoco.mj_forward(m, sim.data)
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+    ranges_m = sim.data.sensordata[: world.lidar.n_beams]
     # Beam 0 points at robot 1, 2 m ahead: it passes above it and hits the far wall.
-    assert scan.ranges_m[0] == pytest.approx(8.0, abs=1e-3)
+    assert ranges_m[0] == pytest.approx(8.0, abs=1e-3)
 
 
 N = 200_000

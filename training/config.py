@@ -27,7 +27,8 @@ class SacConfig:
     """"kinematic" for speed or "physics" (the reference)."""
     kinematic_scan_mode: str = "rate"
     """Kinematic backend only: "rate" (every LiDAR period, as physics) or "distance" (after moving
-    ``kinematic_scan_distance_m``; faster, missions about 13 % longer: benchmarks/bench_backends.py)."""
+    ``kinematic_scan_distance_m``; 2-4x faster, completion times off physics by tens of percent:
+    benchmarks/results/backends.json)."""
     kinematic_scan_distance_m: float = 0.25
     comm_success: float = 0.8
     time_limit_s: float = 300.0

@@ -321,7 +321,9 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
             indices = list(range(episodes, episodes + config.episodes_per_round))
             jobs = [(k, maps[k % len(maps)], episode_seed(config.seed, k)) for k in indices]
             env_cfg = env_config(config)
-            state = {k: v.detach().clone() for k, v in sac.actor.state_dict().items()}
+            # Workers rebuild the actor from a copy of its weights; in this process it acts itself.
+            state = ({k: v.detach().clone() for k, v in sac.actor.state_dict().items()}
+                if pool is not None or ray is not None else None)
             args = [(k, actor_cfg.to_dict(), state, env_cfg, m, s) for k, m, s in jobs]
             results = run_jobs(worker_episode, lambda a: (a[0], *run_episode(sac.actor, *a[3:])), args)
             stats: UpdateStats | None = None

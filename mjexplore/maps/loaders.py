@@ -262,20 +262,20 @@ def _load_ros_yaml(path: Path, cell_size_m: float | None) -> GridMap:
     image = meta["image"]
     if not isinstance(image, str) or not image:
         raise fail("image", f"'image' must be a file name, got {image!r}")
-    resolution = _real(meta["resolution"])
+    resolution = real_or_none(meta["resolution"])
     if resolution is None or not resolution > 0:
         raise fail("resolution", f"'resolution' must be a positive number of metres, got {meta['resolution']!r}")
     origin = meta["origin"]
-    if not isinstance(origin, (list, tuple)) or len(origin) != 3 or any(_real(v) is None for v in origin):
+    if not isinstance(origin, (list, tuple)) or len(origin) != 3 or any(real_or_none(v) is None for v in origin):
         raise fail("origin", f"'origin' must be [x, y, yaw] numbers, got {origin!r}")
-    if abs(_real(origin[2])) > 1e-9:  # type: ignore[arg-type]
+    if abs(real_or_none(origin[2])) > 1e-9:  # type: ignore[arg-type]
         raise fail("origin", f"origin yaw {origin[2]} is not supported: rotate the image instead and set yaw to 0")
     negate = meta.get("negate", 0)
     if negate not in (0, 1):  # True/False compare equal to 1/0
         raise fail("negate", f"'negate' must be 0 or 1, got {negate!r}")
     thresholds = {}
     for key, default in (("occupied_thresh", 0.65), ("free_thresh", 0.196)):
-        value = _real(meta.get(key, default))
+        value = real_or_none(meta.get(key, default))
         if value is None or not 0.0 <= value <= 1.0:
             raise fail(key, f"'{key}' must be a number in [0, 1], got {meta.get(key)!r}")
         thresholds[key] = value
@@ -375,7 +375,7 @@ def _finish(
 
 
 def _check_cell_size(cell_size_m: object, where: str | Path | None) -> None:
-    value = _real(cell_size_m)
+    value = real_or_none(cell_size_m)
     if value is None or not (math.isfinite(value) and value > 0):
         raise MapError(f"cell size must be a positive number of metres, got {cell_size_m!r}", where)
 
@@ -396,7 +396,7 @@ def _check_row_widths(widths: list[int], expected: int, first_line: int, where: 
         raise MapError(f"row {row + 1} has {widths[row]} cells, expected {expected}", where, first_line + row)
 
 
-def _real(value: object) -> float | None:
+def real_or_none(value: object) -> float | None:
     """The value as a float if it is a real number (bools excluded), else None."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         return None

@@ -15,6 +15,7 @@ from scipy import ndimage
 
 from mjexplore.errors import MapError
 from mjexplore.maps.grid import GridMap
+from mjexplore.maps.loaders import real_or_none
 
 MAX_SEED = 2**31 - 1
 """labmaze takes a signed 32-bit seed; larger seeds are refused rather than silently folded onto others."""
@@ -133,7 +134,7 @@ def _labmaze_map(
         raise MapError(f"room sizes must be integers with 1 <= min <= max, got {room_min_size!r}, {room_max_size!r}")
     chances = {"extra_connection_probability": extra_connection_probability, "loop_probability": loop_probability}
     for label, value in chances.items():
-        if _real(value) is None or not 0.0 <= value <= 1.0:
+        if real_or_none(value) is None or not 0.0 <= value <= 1.0:
             raise MapError(f"{label} must be a number in [0, 1], got {value!r}")
     lattice_rows = _lattice_lines(rows_cells, "rows_cells", corridor_width_cells, wall_thickness_cells)
     lattice_cols = _lattice_lines(cols_cells, "cols_cells", corridor_width_cells, wall_thickness_cells)
@@ -207,9 +208,3 @@ def _largest_component(free: np.ndarray) -> np.ndarray:
 
 def _is_int(value: object) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
-
-
-def _real(value: object) -> float | None:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        return None
-    return float(value)
