@@ -7,6 +7,11 @@
   dataclass, so the dataclass is the single source of truth. The ring of rangefinders is added by
   mjexplore.lidar because its beam count is a run-time option.
 
+  Collision bits: 1 = bodies (chassis against walls and teammates), 2 = ground (the floor, set by the
+  world builder, against wheels and casters). Each wheel touches the floor through a sphere of its
+  radius (one contact point, the cheapest pair MuJoCo has) and shows a cylinder that collides with
+  nothing; the wheels and casters lie inside the chassis footprint, so only the chassis meets walls.
+
   Frame: x forward, y left, z up; the base body origin sits on the wheel axle.
   The scan plane (site "lidar") is above every robot geom, so teammates do not show up in the maps.
 -->
@@ -16,14 +21,18 @@
   <default>
     <default class="diffdrive">
       <joint damping="0.005" armature="0.002"/>
-      <geom rgba="0.2 0.45 0.8 1"/>
+      <geom rgba="0.2 0.45 0.8 1" contype="1" conaffinity="3"/>
       <default class="wheel">
-        <geom type="cylinder" size="0.05 0.015" mass="0.4" friction="1.2 0.02 0.001" condim="3"
-              rgba="0.1 0.1 0.1 1"/>
+        <geom type="sphere" size="0.05" mass="0.4" friction="1.2 0.02 0.001" condim="3" contype="2"
+              conaffinity="0" group="3" rgba="0.1 0.1 0.1 1"/>
+      </default>
+      <default class="wheel_visual">
+        <geom type="cylinder" size="0.05 0.015" mass="0" contype="0" conaffinity="0" rgba="0.1 0.1 0.1 1"/>
       </default>
       <default class="caster">
         <!-- condim 1: frictionless, like a ball caster that rolls freely in every direction -->
-        <geom type="sphere" size="0.02" mass="0.05" condim="1" priority="1" rgba="0.6 0.6 0.6 1"/>
+        <geom type="sphere" size="0.02" mass="0.05" condim="1" priority="1" contype="2" conaffinity="0"
+              rgba="0.6 0.6 0.6 1"/>
       </default>
     </default>
   </default>
@@ -40,10 +49,12 @@
       <body name="left_wheel" pos="0 0.16 0" zaxis="0 1 0">
         <joint name="left_wheel" type="hinge" axis="0 0 1"/>
         <geom name="left_wheel" class="wheel"/>
+        <geom name="left_wheel_visual" class="wheel_visual"/>
       </body>
       <body name="right_wheel" pos="0 -0.16 0" zaxis="0 1 0">
         <joint name="right_wheel" type="hinge" axis="0 0 1"/>
         <geom name="right_wheel" class="wheel"/>
+        <geom name="right_wheel_visual" class="wheel_visual"/>
       </body>
     </body>
   </worldbody>

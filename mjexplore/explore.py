@@ -451,7 +451,10 @@ class Exploration:
         self._next_curve = now + self.config.curve_period_s
         cov, area = self._team_coverage()
         ended = self._check_coverage(now, cov) if not self.done else False
-        self.curve_t.append(round(now, 3))
+        t = round(now, 3)
+        if self.curve_t and self.curve_t[-1] == t:
+            return ended  # reaching the goal here ended the episode, whose final sample is this one
+        self.curve_t.append(t)
         self.curve_cov.append(round(float(cov), 5))
         self.curve_area.append(round(area, 3))
         return ended

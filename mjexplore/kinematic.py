@@ -20,13 +20,12 @@ from numba import njit
 
 from mjexplore.lidar import Scan, make_scan
 from mjexplore.maps.grid import GridMap
-from mjexplore.ray_culling import WallCuller, beam_sites
+from mjexplore.lidar_rig import LidarRig
 from mjexplore.simulation import SimConfig, odometry_step
 from mjexplore.spawn import Pose2D
 from mjexplore.world import World
 
 SCAN_MODES = ("rate", "distance")
-_SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
 @dataclass(frozen=True)
@@ -221,24 +220,19 @@ class KinematicSimulation:
         self.world = world
         self.config = config
         self.kinematic = kinematic
-        self.model = world.model
+        self.model = world.physics_model
         self.data = mujoco.MjData(self.model)
         self._seed = seed
         m = self.model
-        n, n_beams = world.n_robots, world.lidar.n_beams
+        n = world.n_robots
         self._qpos = np.array([h.qpos_adr for h in world.robots], dtype=np.int64)
         self._qvel = np.array([h.qvel_adr for h in world.robots], dtype=np.int64)
         self._wheel_qpos = np.array([h.wheel_qpos_adr for h in world.robots], dtype=np.int64).reshape(n, 2)
         self._act = np.array([h.actuators for h in world.robots], dtype=np.int64).reshape(n, 2)
         self._base = np.array([h.base_body for h in world.robots], dtype=np.int64)
-        # The beam sites, found through their rangefinders: the rays go where the physics LiDAR's go.
-        self._sites = beam_sites(world)
-        for i in range(n):
-            if not np.allclose(m.site_pos[self._sites[i]], m.site_pos[self._sites[i, 0]]):
-                raise ValueError(f"robot {i}: beam sites do not share one origin; mj_multiRay needs a single point")
-        self._ray_geom = np.zeros(n_beams, dtype=np.int32)
-        self._ray_dist = np.zeros(n_beams, dtype=np.float64)
-        self._culler = WallCuller(world, np.concatenate([list(h.geom_ids) for h in world.robots]))
+        # The robots' own rings of rangefinders: the rays go where the physics LiDAR's go.
+        self.lidar_rig = LidarRig(world)
+        self.lidar_rig.check_single_origin()
         tick = float(m.opt.timestep)
         self._tick_s = tick
         self._scan_period_ticks = max(1, int(round(world.lidar.period_s / tick)))
@@ -275,8 +269,7 @@ class KinematicSimulation:
         self.odometry = self._pose.copy()
         self._chunk_motion = np.zeros((n, 2))  # (ds, dth) since the last odometry update
         self._write_poses()
-        # One full forward pass (sensors off) fills what mj_kinematics leaves alone, e.g. cameras for rendering.
-        m.opt.disableflags |= _SENSOR_OFF
+        # One full forward pass fills what mj_kinematics leaves alone, e.g. cameras for rendering.
         mujoco.mj_forward(m, d)
         self._last_scan_pose = self._pose.copy()
         self._last_scan_tick = np.zeros(n, dtype=np.int64)
@@ -435,26 +428,19 @@ class KinematicSimulation:
     def _scan_robots(self, robots: np.ndarray) -> dict[int, Scan]:
         """Scans of ``robots`` (indices) at the current state, keyed by robot index.
 
-        ``mj_multiRay`` from each robot's LiDAR origin along its beam sites' z axes, excluding its own body:
-        what its rangefinders would read. Each robot's rays see only the walls its beams can end on
-        (`WallCuller`, as in `Simulation`, but per robot).
+        `LidarRig.cast`: ``mj_multiRay`` from each robot's LiDAR origin along its beam sites' z axes,
+        excluding its own body, with only the walls its beams can end on visible: what its rangefinders
+        would read.
         """
-        m, d = self.model, self.data
-        mujoco.mj_kinematics(m, d)
+        rig = self.lidar_rig
+        rig.pose(self.data.qpos)
         lidar = self.world.lidar
         noise = self.config.lidar_noise
         poses = self.estimated_poses()
         out: dict[int, Scan] = {}
-        try:
-            for i in robots:
-                sites = self._sites[i]
-                self._culler.hide(self._culler.visible_from_sites(d, sites[None]))
-                vec = d.site_xmat[sites][:, 2::3].reshape(-1)  # each site's z axis: the beam direction
-                mujoco.mj_multiRay(m, d, d.site_xpos[sites[0]].copy(), vec, None, 1, int(self._base[i]),
-                                   self._ray_geom, self._ray_dist, None, lidar.n_beams, lidar.max_range_m)
-                out[int(i)] = make_scan(self._ray_dist, lidar, tuple(poses[i]), self.time_s, noise, self.rng)
-        finally:
-            self._culler.restore()
+        for i in robots:
+            raw = rig.cast(int(i), lidar.max_range_m)
+            out[int(i)] = make_scan(raw, lidar, tuple(poses[i]), self.time_s, noise, self.rng)
         self._last_scan_pose[robots] = self._pose[robots]
         self._last_scan_tick[robots] = self._ticks
         return out

@@ -30,6 +30,21 @@ def _beam_angles(n_beams: int, fov_rad: float) -> np.ndarray:
     return angles
 
 
+@functools.lru_cache(maxsize=32)
+def _reported_angles(n_beams: int, fov_rad: float) -> np.ndarray:
+    """The float32 angles a jitter-free scan reports: one read-only array shared by every such scan."""
+    angles = _beam_angles(n_beams, fov_rad).astype(np.float32)
+    angles.setflags(write=False)
+    return angles
+
+
+@functools.lru_cache(maxsize=32)
+def _all_valid(n_beams: int) -> np.ndarray:
+    valid = np.ones(n_beams, dtype=bool)
+    valid.setflags(write=False)
+    return valid
+
+
 @dataclass(frozen=True)
 class LidarConfig:
     """A planar LiDAR ring."""
@@ -56,17 +71,17 @@ class LidarConfig:
         return 1.0 / self.rate_hz
 
 
-def add_lidar_ring(spec: mujoco.MjSpec, config: LidarConfig) -> None:
-    """Add one site + rangefinder per beam to a robot spec, at the position of its ``lidar`` site."""
-    base = spec.body(names.BASE_BODY)
-    origin = np.array(spec.site(names.LIDAR_SITE).pos, dtype=float)
+def add_lidar_ring(spec: mujoco.MjSpec, config: LidarConfig, prefix: str = "") -> None:
+    """Add one site + rangefinder per beam to the robot ``prefix`` of ``spec``, at its ``lidar`` site."""
+    base = spec.body(prefix + names.BASE_BODY)
+    origin = np.array(spec.site(prefix + names.LIDAR_SITE).pos, dtype=float)
     for i, angle in enumerate(config.angles_rad):
         # Rotate about z by the beam angle, then tilt the site's z axis onto the body's x axis.
         qz = np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
         qy = np.array([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])
         quat = np.empty(4)
         mujoco.mju_mulQuat(quat, qz, qy)
-        name = names.beam_name(i)
+        name = prefix + names.beam_name(i)
         base.add_site(name=name, pos=origin, quat=quat, size=[0.005, 0, 0], group=5)
         spec.add_sensor(
             name=name,
@@ -159,27 +174,30 @@ def make_scan(
     # MuJoCo reports -1 for no hit and clamps readings to the cutoff: both are "no return".
     hit = (raw >= 0.0) & (raw < max_r)
     true_r = np.where(hit, raw, max_r)
+    if noise.is_perfect:  # the common case, with the shared read-only angle and validity arrays
+        return Scan(ranges_m=true_r.astype(np.float32), angles_rad=_reported_angles(config.n_beams, config.fov_rad),
+                    hit=hit, valid=_all_valid(raw.shape[0]), pose=(float(pose[0]), float(pose[1]), float(pose[2])),
+                    time_s=float(time_s), max_range_m=max_r)
     ranges = true_r.copy()
     angles = _beam_angles(config.n_beams, config.fov_rad)
     valid = np.ones(raw.shape, dtype=bool)
-    if not noise.is_perfect:
-        n = raw.shape[0]
-        sigma = noise.range_sigma_m + noise.range_sigma_frac * true_r
-        noisy = ranges + sigma * rng.standard_normal(n)
-        ranges = np.where(hit, noisy, ranges)  # a max-range "no return" stays a no-return
-        if noise.spurious_prob > 0:
-            spurious = rng.random(n) < noise.spurious_prob
-            ranges = np.where(spurious, rng.random(n) * true_r, ranges)
-            hit = hit | spurious
-        if noise.dropout_prob > 0:
-            valid = rng.random(n) >= noise.dropout_prob
-        if noise.angle_sigma_rad > 0:
-            angles = angles + noise.angle_sigma_rad * rng.standard_normal(n)
-        # A return pushed to the range or beyond is no return; one pushed below the minimum is unusable
-        # (clipping it would put an obstacle in the sensor itself).
-        hit = hit & (ranges < max_r)
-        valid = valid & (ranges >= MIN_RANGE_M)
-        ranges = np.clip(ranges, 0.0, max_r)
+    n = raw.shape[0]
+    sigma = noise.range_sigma_m + noise.range_sigma_frac * true_r
+    noisy = ranges + sigma * rng.standard_normal(n)
+    ranges = np.where(hit, noisy, ranges)  # a max-range "no return" stays a no-return
+    if noise.spurious_prob > 0:
+        spurious = rng.random(n) < noise.spurious_prob
+        ranges = np.where(spurious, rng.random(n) * true_r, ranges)
+        hit = hit | spurious
+    if noise.dropout_prob > 0:
+        valid = rng.random(n) >= noise.dropout_prob
+    if noise.angle_sigma_rad > 0:
+        angles = angles + noise.angle_sigma_rad * rng.standard_normal(n)
+    # A return pushed to the range or beyond is no return; one pushed below the minimum is unusable
+    # (clipping it would put an obstacle in the sensor itself).
+    hit = hit & (ranges < max_r)
+    valid = valid & (ranges >= MIN_RANGE_M)
+    ranges = np.clip(ranges, 0.0, max_r)
     return Scan(
         ranges_m=ranges.astype(np.float32),
         angles_rad=angles.astype(np.float32),

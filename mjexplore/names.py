@@ -10,11 +10,13 @@ LEFT_WHEEL_JOINT = "left_wheel"
 RIGHT_WHEEL_JOINT = "right_wheel"
 LEFT_WHEEL_GEOM = "left_wheel"
 RIGHT_WHEEL_GEOM = "right_wheel"
+VISUAL_SUFFIX = "_visual"  # a wheel's drawn cylinder, "left_wheel_visual"; the wheel geom itself is its contact
 LEFT_MOTOR = "left_motor"
 RIGHT_MOTOR = "right_motor"
 LIDAR_SITE = "lidar"
 BEAM_SITE = "beam"  # beam sites and rangefinders are "beam_000", "beam_001", ...
 FLOOR_GEOM = "floor"
+WALLS_BODY = "walls"
 WALL_GEOM = "wall"  # wall boxes are "wall_0", "wall_1", ...
 TOPDOWN_CAMERA = "topdown"
 

@@ -78,6 +78,21 @@ def _mark_first_walls(cell_geom, cell, ox, oy, origins, dirs, max_range, mark):
                     u += step_u
 
 
+@njit(cache=True)
+def _site_beams(site_xpos, site_xmat, sites):
+    """(R, 2) origins (each robot's first beam site) and (R, B, 2) planar directions (the sites' z axes)."""
+    n, b = sites.shape
+    origins = np.empty((n, 2))
+    dirs = np.empty((n, b, 2))
+    for r in range(n):
+        origins[r, 0] = site_xpos[sites[r, 0], 0]
+        origins[r, 1] = site_xpos[sites[r, 0], 1]
+        for k in range(b):
+            dirs[r, k, 0] = site_xmat[sites[r, k], 2]
+            dirs[r, k, 1] = site_xmat[sites[r, k], 5]
+    return origins, dirs
+
+
 def beam_sites(world: World) -> np.ndarray:
     """(N, B) int64 site ids of each robot's beams, found through their rangefinders (beam order)."""
     m = world.model
@@ -103,8 +118,7 @@ class WallCuller:
 
     def visible_from_sites(self, data, sites: np.ndarray) -> np.ndarray:
         """`visible` for beams along the z axes of ``sites`` ((R, B) ids, after ``mj_kinematics``)."""
-        origins = data.site_xpos[sites[:, 0], :2]
-        dirs = data.site_xmat[sites.reshape(-1)][:, [2, 5]].reshape(*sites.shape, 2)
+        origins, dirs = _site_beams(data.site_xpos, data.site_xmat, sites)
         return self.visible(origins, dirs)
 
     def visible(self, origins_xy: np.ndarray, dirs_xy: np.ndarray) -> np.ndarray:

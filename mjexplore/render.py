@@ -12,6 +12,7 @@ from mjexplore.world import World
 class TopDownRenderer:
     """Renders frames from the world's top-down camera (EGL offscreen without a display).
 
+    It draws ``World.physics_model`` (the model both backends' MjData belong to; no beam sites to hide).
     Creating the GL context costs about a second on a CPU machine, so keep one renderer per run.
     """
 
@@ -19,11 +20,9 @@ class TopDownRenderer:
         side = min(size_px, world.config.render_size_px)
         side -= side % 16  # H.264 encoders want sides that are multiples of 16
         self.world = world
-        self._renderer = mujoco.Renderer(world.model, height=side, width=side)
-        self._camera = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_CAMERA, names.TOPDOWN_CAMERA)
+        self._renderer = mujoco.Renderer(world.physics_model, height=side, width=side)
+        self._camera = mujoco.mj_name2id(world.physics_model, mujoco.mjtObj.mjOBJ_CAMERA, names.TOPDOWN_CAMERA)
         self._option = mujoco.MjvOption()
-        self._option.sitegroup[5] = 0  # hide the LiDAR beam sites
-        self._option.flags[mujoco.mjtVisFlag.mjVIS_RANGEFINDER] = 0  # and their 1440 rays
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """(S, S, 3) uint8 RGB frame of the current state."""

@@ -43,18 +43,21 @@ class RobotParams:
     def max_wheel_speed_radps(self) -> float:
         return self.max_speed_mps / self.wheel_radius_m
 
-    def wheel_speeds(self, linear_mps: float, angular_radps: float) -> tuple[float, float]:
+    def wheel_speeds(self, linear_mps, angular_radps):
         """Left and right wheel speeds (rad/s) for a body twist, within the speed and turn limits.
 
         The turn rate has priority: if both limits bind, the forward speed is reduced so the robot still
-        turns as asked (a robot that cannot turn cannot follow a path).
+        turns as asked (a robot that cannot turn cannot follow a path). Scalars give a pair of floats;
+        arrays (one entry per robot) a pair of arrays.
         """
-        w = float(np.clip(angular_radps, -self.max_turn_rate_radps, self.max_turn_rate_radps))
+        scalar = np.ndim(linear_mps) == 0 and np.ndim(angular_radps) == 0
+        w = np.clip(angular_radps, -self.max_turn_rate_radps, self.max_turn_rate_radps)
         half = 0.5 * self.track_width_m
-        v_room = max(self.max_speed_mps - abs(w) * half, 0.0)
-        v = float(np.clip(linear_mps, -v_room, v_room))
+        v_room = np.maximum(self.max_speed_mps - np.abs(w) * half, 0.0)
+        v = np.clip(linear_mps, -v_room, v_room)
         r = self.wheel_radius_m
-        return (v - w * half) / r, (v + w * half) / r
+        left, right = (v - w * half) / r, (v + w * half) / r
+        return (float(left), float(right)) if scalar else (left, right)
 
     def twist(self, left_radps: float, right_radps: float) -> tuple[float, float]:
         """Body (linear m/s, angular rad/s) from wheel speeds: the inverse of :meth:`wheel_speeds`."""
@@ -73,8 +76,9 @@ def robot_spec(params: RobotParams = RobotParams()) -> mujoco.MjSpec:
         (names.RIGHT_WHEEL_BODY, names.RIGHT_WHEEL_GEOM, -1.0),
     ):
         spec.body(body_name).pos = [0.0, side * params.track_width_m / 2, 0.0]
-        geom = spec.geom(geom_name)
-        geom.size = [r, geom.size[1], 0.0]
+        spec.geom(geom_name).size = [r, 0.0, 0.0]  # the contact sphere
+        visual = spec.geom(geom_name + names.VISUAL_SUFFIX)
+        visual.size = [r, visual.size[1], 0.0]
     for caster in ("caster_front", "caster_rear"):
         g = spec.geom(caster)
         g.pos = [np.sign(g.pos[0]) * 0.75 * params.body_radius_m, 0.0, -(r - g.size[0])]

@@ -1,8 +1,8 @@
 """`Simulation`: owns MjData; steps the physics with wheel commands, scans at the LiDAR rate, tracks truth.
 
-Rangefinders would otherwise be evaluated on every ``mj_step``; they are disabled during stepping and
-evaluated once per LiDAR period (kinematics + position-stage sensors), which makes LiDAR cost scale with
-the scan rate rather than the physics rate.
+The physics steps ``World.physics_model``, which carries no rangefinders: MuJoCo would evaluate them (and
+update their sites) on every ``mj_step``. Once per LiDAR period a `LidarRig` poses the robots' rings from
+the physics state and reads them, so LiDAR cost scales with the scan rate rather than the physics rate.
 """
 
 from __future__ import annotations
@@ -11,14 +11,13 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from mjexplore.errors import PhysicsError
 from mjexplore.lidar import LidarNoise, Scan, make_scan
-from mjexplore.ray_culling import WallCuller, beam_sites
+from mjexplore.lidar_rig import LidarRig
 from mjexplore.spawn import Pose2D
 from mjexplore.world import World
-
-_SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
 @dataclass(frozen=True)
@@ -67,6 +66,47 @@ def odometry_step(odometry: np.ndarray, ds: np.ndarray, dth: np.ndarray, noise: 
     odometry[:, 2] = np.arctan2(np.sin(odometry[:, 2] + dth), np.cos(odometry[:, 2] + dth))
 
 
+_NAN, _FLIPPED, _AIRBORNE, _IN_WALL = 1, 2, 3, 4
+
+
+@njit(cache=True)
+def _trouble(qpos, qvel, xpos, xmat, bases, occupied, cell, ox, oy, wheel_r, cos_max_tilt):
+    """(code, robot) of the first physics trouble (0 when healthy): NaN state, a flipped or airborne robot,
+    a robot whose centre is on a wall cell or off the map. One compiled pass, run after every chunk of steps."""
+    for k in range(qpos.shape[0]):
+        if not np.isfinite(qpos[k]):
+            return _NAN, -1
+    for k in range(qvel.shape[0]):
+        if not np.isfinite(qvel[k]):
+            return _NAN, -1
+    h, w = occupied.shape
+    for i in range(bases.shape[0]):
+        b = bases[i]
+        if xmat[b, 8] < cos_max_tilt:
+            return _FLIPPED, i
+        z = xpos[b, 2]
+        if z > wheel_r + 0.25 or z < wheel_r - 0.1:
+            return _AIRBORNE, i
+        col = int(np.floor((xpos[b, 0] - ox) / cell))
+        row = h - 1 - int(np.floor((xpos[b, 1] - oy) / cell))
+        if row < 0 or row >= h or col < 0 or col >= w or occupied[row, col]:
+            return _IN_WALL, i
+    return 0, -1
+
+
+@njit(cache=True)
+def _mark_touching(contact_geoms, owner, touching):
+    """Marks robots in a contact with a wall (owner -1) or another robot; the floor (-2) and a robot's own
+    geoms do not count."""
+    for k in range(contact_geoms.shape[0]):
+        a, b = owner[contact_geoms[k, 0]], owner[contact_geoms[k, 1]]
+        if a == -2 or b == -2 or a == b:
+            continue
+        if a >= 0:
+            touching[a] = True
+        if b >= 0:
+            touching[b] = True
+
 
 class Simulation:
     """The physics of one world: reset, step with wheel commands, scans, truth, odometry, collisions."""
@@ -74,13 +114,12 @@ class Simulation:
     def __init__(self, world: World, config: SimConfig = SimConfig(), seed: int = 0):
         self.world = world
         self.config = config
-        self.model = world.model
+        self.model = world.physics_model
         self.data = mujoco.MjData(self.model)
         self._seed = seed
         n = world.n_robots
         self._act = np.array([h.actuators for h in world.robots], dtype=np.int64).reshape(n, 2)
         self._wheel_qpos = np.array([h.wheel_qpos_adr for h in world.robots], dtype=np.int64).reshape(n, 2)
-        self._beams = [slice(h.beam_adr, h.beam_adr + world.lidar.n_beams) for h in world.robots]
         self._base = np.array([h.base_body for h in world.robots], dtype=np.int64)
         # Owner of each geom: robot index, or -1 for walls/static, -2 for the floor (contacts ignored).
         owner = np.full(self.model.ngeom, -1, dtype=np.int64)
@@ -91,8 +130,7 @@ class Simulation:
             owner[floor] = -2
         self._geom_owner = owner
         self._scan_period_steps = max(1, int(round(world.lidar.period_s / self.model.opt.timestep)))
-        self._sites = beam_sites(world)
-        self._culler = WallCuller(world, np.flatnonzero(owner >= 0))
+        self.lidar_rig = LidarRig(world)
         self.reset()
 
     # ----------------------------------------------------------------------------------------- state
@@ -109,7 +147,6 @@ class Simulation:
             a = h.qpos_adr
             self.data.qpos[a : a + 3] = (p[0], p[1], self.world.robot_params.wheel_radius_m)
             self.data.qpos[a + 3 : a + 7] = (np.cos(p[2] / 2), 0.0, 0.0, np.sin(p[2] / 2))
-        self.model.opt.disableflags |= _SENSOR_OFF
         mujoco.mj_forward(self.model, self.data)
         self._steps_since_scan = 0
         self.collisions = np.zeros(self.world.n_robots, dtype=np.int64)
@@ -160,6 +197,9 @@ class Simulation:
         while remaining > 0:
             k = min(remaining, self._scan_period_steps - self._steps_since_scan)
             mujoco.mj_step(self.model, self.data, nstep=k)
+            # mj_step leaves xpos/xmat at the start of its last step; poses, health checks and renders want
+            # the state that qpos now holds (the LiDAR rig computes its own kinematics from qpos).
+            mujoco.mj_kinematics(self.model, self.data)
             remaining -= k
             self._steps_since_scan += k
             self._after_physics()
@@ -174,26 +214,29 @@ class Simulation:
     def _after_physics(self) -> None:
         """Bookkeeping after a chunk of steps: health checks, distance, odometry, collision onsets."""
         d = self.data
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
-            raise PhysicsError(f"simulation state became NaN/inf at t={d.time:.2f} s")
-        poses = self.true_poses()
-        tilt_cos = d.xmat[self._base, 8]
-        z = d.xpos[self._base, 2]
         r = self.world.robot_params.wheel_radius_m
-        for i in range(self.world.n_robots):
-            if tilt_cos[i] < np.cos(self.config.max_tilt_rad):
-                raise PhysicsError(f"robot {i} flipped at t={d.time:.2f} s (tilt {np.degrees(np.arccos(tilt_cos[i])):.0f} deg)")
-            if z[i] > r + 0.25 or z[i] < r - 0.1:
-                raise PhysicsError(f"robot {i} left the floor at t={d.time:.2f} s (base height {z[i]:.2f} m)")
-        inside = ~self.world.grid.is_free_world(poses[:, 0], poses[:, 1])
-        if inside.any():
-            i = int(np.flatnonzero(inside)[0])
-            raise PhysicsError(f"robot {i} is inside a wall at ({poses[i, 0]:.2f}, {poses[i, 1]:.2f}), t={d.time:.2f} s")
-        step = np.linalg.norm(poses[:, :2] - self._last_xy, axis=1)
-        self.distance_m += step
-        self._last_xy = poses[:, :2].copy()
+        g = self.world.grid
+        code, i = _trouble(d.qpos, d.qvel, d.xpos, d.xmat, self._base, g.occupied, float(g.cell_size_m),
+                           float(g.origin_xy_m[0]), float(g.origin_xy_m[1]), r, np.cos(self.config.max_tilt_rad))
+        if code:
+            self._raise_trouble(code, i)
+        xy = d.xpos[self._base, :2]
+        self.distance_m += np.sqrt(((xy - self._last_xy) ** 2).sum(axis=1))
+        self._last_xy = xy
         self._update_odometry()
         self._count_collisions()
+
+    def _raise_trouble(self, code: int, i: int) -> None:
+        d = self.data
+        if code == _NAN:
+            raise PhysicsError(f"simulation state became NaN/inf at t={d.time:.2f} s")
+        if code == _FLIPPED:
+            tilt = np.degrees(np.arccos(np.clip(d.xmat[self._base[i], 8], -1.0, 1.0)))
+            raise PhysicsError(f"robot {i} flipped at t={d.time:.2f} s (tilt {tilt:.0f} deg)")
+        if code == _AIRBORNE:
+            raise PhysicsError(f"robot {i} left the floor at t={d.time:.2f} s (base height {d.xpos[self._base[i], 2]:.2f} m)")
+        x, y = d.xpos[self._base[i], :2]
+        raise PhysicsError(f"robot {i} is inside a wall at ({x:.2f}, {y:.2f}), t={d.time:.2f} s")
 
     def _update_odometry(self) -> None:
         wheels = self.data.qpos[self._wheel_qpos]
@@ -205,15 +248,9 @@ class Simulation:
 
     def _count_collisions(self) -> None:
         ncon = self.data.ncon
-        touching = np.zeros(self.world.n_robots, dtype=bool)
+        touching = np.zeros(self.world.n_robots, dtype=np.bool_)
         if ncon:
-            g = self.data.contact.geom[:ncon]
-            a, b = self._geom_owner[g[:, 0]], self._geom_owner[g[:, 1]]
-            # A robot touching a wall (-1) or another robot; the floor (-2) and its own geoms do not count.
-            real = (a != -2) & (b != -2) & (a != b)
-            for side, other in ((a, b), (b, a)):
-                sel = real & (side >= 0)
-                touching[side[sel]] = True
+            _mark_touching(self.data.contact.geom[:ncon], self._geom_owner, touching)
         now = self.data.time
         onset = touching & (now - self._last_contact_s > self.config.collision_gap_s)
         self.collisions += onset
@@ -221,23 +258,11 @@ class Simulation:
 
     # ------------------------------------------------------------------------------------------ scan
     def scan(self) -> list[Scan]:
-        """One LiDAR sweep for every robot at the current state.
-
-        MuJoCo's ray casting tests every geom, so the geoms no beam can end on are hidden from the rays for
-        the duration of the sweep (`WallCuller`: the first wall each beam meets on the grid). The
-        rangefinders read the same; the sweep gets several times cheaper.
-        """
-        m, d = self.model, self.data
-        mujoco.mj_kinematics(m, d)
-        self._culler.hide(self._culler.visible_from_sites(d, self._sites))
-        m.opt.disableflags &= ~_SENSOR_OFF
-        try:
-            mujoco.mj_sensorPos(m, d)
-        finally:
-            m.opt.disableflags |= _SENSOR_OFF
-            self._culler.restore()
+        """One LiDAR sweep for every robot at the current state: the rangefinders of `LidarRig`."""
+        self.lidar_rig.pose(self.data.qpos)
+        raw = self.lidar_rig.rangefinders()
         poses = self.estimated_poses()
         lidar = self.world.lidar
         noise = self.config.lidar_noise
-        return [make_scan(d.sensordata[s], lidar, tuple(poses[i]), d.time, noise, self.rng)
-                for i, s in enumerate(self._beams)]
+        t = self.time_s
+        return [make_scan(raw[i], lidar, tuple(poses[i]), t, noise, self.rng) for i in range(self.world.n_robots)]

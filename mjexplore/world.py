@@ -66,9 +66,17 @@ class RobotHandles:
 
 @dataclass(frozen=True)
 class World:
-    """A compiled model of the building and its robots, plus what produced it."""
+    """A compiled model of the building and its robots, plus what produced it.
+
+    ``model`` is the world as built: every robot carries its ring of rangefinders. ``physics_model`` is the
+    same world compiled without the beam sites and rangefinders, with identical bodies, joints, geoms and
+    actuators (so the same qpos and ids): it is what the physics steps. MuJoCo updates every site on every
+    step, and 1440 beam sites made a 4-robot step 1.4-1.7x slower; the rings are needed only at the LiDAR
+    rate, where `mjexplore.lidar_rig.LidarRig` poses ``model`` from the physics state and reads them.
+    """
 
     model: mujoco.MjModel
+    physics_model: mujoco.MjModel
     spec: mujoco.MjSpec
     grid: GridMap
     config: WorldConfig
@@ -117,8 +125,11 @@ def _add_walls(spec: mujoco.MjSpec, grid: GridMap, rects: np.ndarray, height: fl
     xs, ys = grid.cell_to_world(rows, cols)
     # Colour by geom rgba, not a shared material: Simulation hides out-of-range walls from the LiDAR per
     # geom (rangefinders skip alpha-0 geoms), which a shared material's alpha could not do.
+    # A static body of their own: robot bodies that cannot touch walls (wheels, casters) are then pruned
+    # from collision with it as whole bodies, and only the floor is left in the world body.
+    body = spec.worldbody.add_body(name=names.WALLS_BODY)
     for k in range(rects.shape[0]):
-        spec.worldbody.add_geom(
+        body.add_geom(
             name=f"{names.WALL_GEOM}_{k}",
             type=mujoco.mjtGeom.mjGEOM_BOX,
             pos=[float(xs[k]), float(ys[k]), height / 2],
@@ -137,7 +148,7 @@ def _add_scenery(spec: mujoco.MjSpec, grid: GridMap, config: WorldConfig) -> Non
                                                                        height_m / (2 * grid.cell_size_m)])
     spec.worldbody.add_geom(name=names.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[cx, cy, 0],
                             size=[width_m / 2 + 1, height_m / 2 + 1, 0.1], material="floor",
-                            friction=[1.0, 0.005, 0.0001])
+                            friction=[1.0, 0.005, 0.0001], contype=2, conaffinity=2)  # "ground" bit, see the robot asset
     spec.worldbody.add_light(name="sun", pos=[cx, cy, 50], dir=[0.2, 0.3, -1],
                              type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.45, 0.45, 0.45],
                              specular=[0.05, 0.05, 0.05], castshadow=0)
@@ -198,20 +209,30 @@ def build_world(
     _add_walls(spec, grid, rects, config.wall_height_m)
 
     template = robot_spec(robot)
-    add_lidar_ring(template, lidar)
     for i, pose in enumerate(poses):
         frame = spec.worldbody.add_frame(pos=[pose.x, pose.y, 0.0], quat=_yaw_quat(pose.yaw))
         # Attaching moves the body out of its spec, so each robot gets its own copy of the template.
         frame.attach_body(template.copy().body(names.BASE_BODY), names.robot_prefix(i), "")
         spec.geom(names.robot_prefix(i) + names.CHASSIS_GEOM).rgba = [*ROBOT_COLORS[i % len(ROBOT_COLORS)], 1.0]
+    physics_model = spec.compile()
+    for i in range(n_robots):
+        add_lidar_ring(spec, lidar, names.robot_prefix(i))
     model = spec.compile()
+    _check_same_physics(model, physics_model)
     handles = tuple(_robot_handles(model, i, lidar.n_beams) for i in range(n_robots))
     first_wall = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{names.WALL_GEOM}_0") if len(rects) else -1
     return World(
-        model=model, spec=spec, grid=grid, config=config, robot_params=robot, lidar=lidar, robots=handles,
+        model=model, physics_model=physics_model, spec=spec, grid=grid, config=config, robot_params=robot, lidar=lidar, robots=handles,
         start_poses=tuple(poses), wall_rects=rects, wall_geom_adr=first_wall,
         build_time_s=time.perf_counter() - t0,
     )
+
+
+def _check_same_physics(model: mujoco.MjModel, physics: mujoco.MjModel) -> None:
+    """The two compilations must agree on everything but sites and sensors, or ids would point astray."""
+    for size in ("nq", "nv", "nu", "nbody", "njnt", "ngeom", "ncam"):
+        if getattr(model, size) != getattr(physics, size):
+            raise WorldError(f"the physics model differs from the world model in {size}")
 
 
 def _robot_handles(model: mujoco.MjModel, i: int, n_beams: int) -> RobotHandles:

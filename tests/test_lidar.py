@@ -48,11 +48,10 @@ def test_teammates_do_not_block_the_scan_plane(box_grid):
     sim = Simulation(world)
     # The sweeps hide robot geoms from the rays; read the rangefinders against every geom instead, so that
     # the geometry itself is what is tested.
-    m = world.model
-    m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-    mujoco.mj_forward(m, sim.data)
-    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-    ranges_m = sim.data.sensordata[: world.lidar.n_beams]
+    rig = sim.lidar_rig
+    rig.pose(sim.data.qpos)
+    mujoco.mj_sensorPos(rig.model, rig.data)
+    ranges_m = rig.data.sensordata[: world.lidar.n_beams]
     # Beam 0 points at robot 1, 2 m ahead: it passes above it and hits the far wall.
     assert ranges_m[0] == pytest.approx(8.0, abs=1e-3)
 

@@ -98,3 +98,20 @@ def test_robot_robot_contact_counts_as_a_collision(box_grid):
     v = world.robot_params.wheel_speeds(0.5, 0.0)
     sim.step(np.array([v, v]), 4.0)
     assert (sim.collisions >= 1).all()
+
+
+def test_poses_and_scans_belong_to_the_state_after_the_step(four_robot_world):
+    """Truth, scan poses and the rays must all describe the state qpos holds after the step, not the one
+    ``mj_step`` started its last step from (a 10 ms lag smears every wall seen while turning)."""
+    sim = Simulation(four_robot_world, seed=0)
+    sim.step(np.tile(four_robot_world.robot_params.wheel_speeds(0.0, 2.0), (4, 1)), 0.3)  # all turning fast
+    q = np.array([sim.data.qpos[h.qpos_adr:h.qpos_adr + 7] for h in four_robot_world.robots])
+    yaw = 2 * np.arctan2(q[:, 6], q[:, 3])
+    truth = sim.true_poses()
+    np.testing.assert_allclose(truth[:, :2], q[:, :2], atol=1e-9)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (truth[:, 2] - yaw))), 0.0, atol=1e-9)
+    for scan, pose in zip(sim.scans, truth):
+        assert scan.pose == pytest.approx(tuple(pose), abs=1e-9)
+    rig = sim.lidar_rig
+    sites = rig._sites[:, 0]
+    np.testing.assert_allclose(rig.data.site_xpos[sites, :2], q[:, :2], atol=1e-6)  # the ring is where the robot is

@@ -52,6 +52,19 @@ def test_summary_fields_and_counts():
     assert world.model.nsensor == 4 * 360
 
 
+def test_physics_model_is_the_world_without_the_beams():
+    world = build_world(resolve_map("tiny/two_rooms"), 2, seed=1)
+    m, p = world.model, world.physics_model
+    assert p.nsensor == 0 and p.nsite == m.nsite - 2 * world.lidar.n_beams  # each robot keeps its lidar site
+    for size in ("nq", "nv", "nu", "nbody", "njnt", "ngeom"):
+        assert getattr(p, size) == getattr(m, size)
+    for obj, n in ((mujoco.mjtObj.mjOBJ_GEOM, m.ngeom), (mujoco.mjtObj.mjOBJ_BODY, m.nbody),
+                   (mujoco.mjtObj.mjOBJ_JOINT, m.njnt)):
+        assert [mujoco.mj_id2name(m, obj, i) for i in range(n)] == [mujoco.mj_id2name(p, obj, i) for i in range(n)]
+    np.testing.assert_array_equal(p.geom_size, m.geom_size)
+    np.testing.assert_array_equal(p.body_mass, m.body_mass)
+
+
 def test_large_map_builds_with_few_geoms():
     world = build_world(resolve_map("maze-128-128-10"), 2, seed=0)
     assert world.model.ngeom < 3000
