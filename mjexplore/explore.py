@@ -165,9 +165,9 @@ class Exploration:
         for i, scan in enumerate(scans):
             if scan is None:  # the kinematic backend's distance-triggered LiDAR: this robot did not scan
                 continue
-            mask = self.maps[i].update(scan)
-            np.logical_or(self.step_scanned[i], mask, out=self.step_scanned[i])
-            np.bitwise_or(self.seen_bits, mask.view(np.uint8) << np.uint8(i), out=self.seen_bits)
+            cells = self.maps[i].update_cells(scan)
+            self.step_scanned[i].reshape(-1)[cells] = True
+            self.seen_bits.reshape(-1)[cells] |= np.uint8(1 << i)
         self.timing["mapping"] += time.perf_counter() - t0
 
     def _exchange(self) -> CommRound:
@@ -221,19 +221,20 @@ class Exploration:
         cells = np.array([f.centre_cell for f in frontiers], dtype=np.int64).reshape(-1, 2)
         self.timing["frontiers"] += time.perf_counter() - t1
         t2 = time.perf_counter()
-        path_cost = path_costs_to(costmap, start, cells) if start is not None else np.full(len(cells), np.inf)
-
-        coarse = None
+        # Goal selection ranks frontiers by path costs on a 2x coarser costmap (0.5 m cells, 4x fewer nodes; a
+        # coarse cell is open where any of its cells is, so every reachable frontier keeps a finite cost). The
+        # robot's own costs and its teammates' (MinPos, coordination) come from the same grid, so they compare
+        # like with like; driving plans A* on the full-resolution costmap.
+        coarse = coarsen(costmap, COARSE_FACTOR)
+        coarse_cells = cells // COARSE_FACTOR
 
         def costs_from(xy: np.ndarray, max_cost_m: float = np.inf) -> np.ndarray:
-            # Approximate (0.5 m cells, 4x fewer nodes): selectors call this for every teammate.
-            nonlocal coarse
-            if coarse is None:
-                coarse = coarsen(costmap, COARSE_FACTOR)
             rc = self._snap(coarse, xy)
             if rc is None:
                 return np.full(len(cells), np.inf)
-            return path_costs_to(coarse, rc, cells // COARSE_FACTOR, max_cost_m)
+            return path_costs_to(coarse, rc, coarse_cells, max_cost_m)
+
+        path_cost = costs_from(pose[:2]) if start is not None else np.full(len(cells), np.inf)
 
         goals = self.known_goal[i].copy()
         goals[i] = np.nan
@@ -344,8 +345,9 @@ class Exploration:
             truth = self.sim.true_poses()
             now = self.sim.time_s
             moving = np.array([nav.status is NavStatus.DRIVING for nav in self.navigators])
+            near = blockers(truth, moving, cfg.traffic.blocker_range_m)
             for i, nav in enumerate(self.navigators):
-                nav.blockers_xy = blockers(truth, moving, i, cfg.traffic.blocker_range_m)
+                nav.blockers_xy = near[i]
                 out = nav.update(poses[i], self.maps[i], now)
                 wheels[i] = out.wheels_radps
                 if out.status in (NavStatus.REACHED, NavStatus.UNREACHABLE, NavStatus.STUCK) and self.goals[i] is not None:

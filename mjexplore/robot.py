@@ -50,14 +50,17 @@ class RobotParams:
         turns as asked (a robot that cannot turn cannot follow a path). Scalars give a pair of floats;
         arrays (one entry per robot) a pair of arrays.
         """
-        scalar = np.ndim(linear_mps) == 0 and np.ndim(angular_radps) == 0
-        w = np.clip(angular_radps, -self.max_turn_rate_radps, self.max_turn_rate_radps)
         half = 0.5 * self.track_width_m
+        r = self.wheel_radius_m
+        if np.ndim(linear_mps) == 0 and np.ndim(angular_radps) == 0:  # one robot, every control tick: no numpy
+            w = min(max(float(angular_radps), -self.max_turn_rate_radps), self.max_turn_rate_radps)
+            v_room = max(self.max_speed_mps - abs(w) * half, 0.0)
+            v = min(max(float(linear_mps), -v_room), v_room)
+            return (v - w * half) / r, (v + w * half) / r
+        w = np.clip(angular_radps, -self.max_turn_rate_radps, self.max_turn_rate_radps)
         v_room = np.maximum(self.max_speed_mps - np.abs(w) * half, 0.0)
         v = np.clip(linear_mps, -v_room, v_room)
-        r = self.wheel_radius_m
-        left, right = (v - w * half) / r, (v + w * half) / r
-        return (float(left), float(right)) if scalar else (left, right)
+        return (v - w * half) / r, (v + w * half) / r
 
     def twist(self, left_radps: float, right_radps: float) -> tuple[float, float]:
         """Body (linear m/s, angular rad/s) from wheel speeds: the inverse of :meth:`wheel_speeds`."""

@@ -46,7 +46,10 @@ def give_way(poses: np.ndarray, wheels: np.ndarray, moving: np.ndarray, robot: R
         return out
     xy = poses[:, :2]
     delta = xy[None, :, :] - xy[:, None, :]  # [i, j] = j - i
-    gap = np.linalg.norm(delta, axis=-1) - 2 * robot.body_radius_m
+    gap = np.sqrt((delta ** 2).sum(axis=-1)) - 2 * robot.body_radius_m
+    np.fill_diagonal(gap, np.inf)
+    if not (gap < config.sense_m).any():
+        return out  # nobody near anybody: the common case, decided without the bearings
     bearing = np.arctan2(delta[..., 1], delta[..., 0]) - poses[:, 2:3]
     bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
     ahead = (np.abs(bearing) < config.ahead_rad) & (gap < config.sense_m)
@@ -65,9 +68,10 @@ def give_way(poses: np.ndarray, wheels: np.ndarray, moving: np.ndarray, robot: R
     return out
 
 
-def blockers(poses: np.ndarray, moving: np.ndarray, i: int, sense_m: float) -> np.ndarray:
-    """(K, 2) positions of teammates of robot i that stand still within ``sense_m`` of it."""
-    d = np.linalg.norm(poses[:, :2] - poses[i, :2], axis=1)
-    near = (d < sense_m) & ~moving
-    near[i] = False
-    return poses[near, :2]
+def blockers(poses: np.ndarray, moving: np.ndarray, sense_m: float) -> list[np.ndarray]:
+    """For each robot i, the (K, 2) positions of its teammates that stand still within ``sense_m`` of it."""
+    xy = poses[:, :2]
+    d2 = ((xy[None, :, :] - xy[:, None, :]) ** 2).sum(axis=-1)
+    near = (d2 < sense_m * sense_m) & ~moving[None, :]
+    np.fill_diagonal(near, False)
+    return [xy[row] for row in near]

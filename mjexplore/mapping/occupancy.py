@@ -87,6 +87,7 @@ class OccupancyMap:
                 f"frame cell size {frame.cell_size_m} m differs from OccupancyConfig.resolution_m "
                 f"{self.config.resolution_m} m"
             )
+        self._mark: np.ndarray | None = None  # `update_cells` scratch
         if logodds is None:
             self.logodds = np.zeros(frame.shape, dtype=np.float32)
         else:
@@ -122,27 +123,35 @@ class OccupancyMap:
     def update(self, scan: Scan) -> np.ndarray:
         """Integrate one sweep; return the (H, W) bool mask of cells it observed (free or hit).
 
+        See `update_cells`, which returns the same cells as flat indices.
+        """
+        mask = np.zeros(self.shape, dtype=bool)
+        mask.reshape(-1)[self.update_cells(scan)] = True
+        return mask
+
+    def update_cells(self, scan: Scan) -> np.ndarray:
+        """Integrate one sweep; return the flat indices (int64, each once) of the cells it observed.
+
         Each cell changes at most once per sweep: by ``l_hit`` if any beam ended on it with a hit, else by
         ``l_miss`` if any beam passed through it (or ended on it without a hit). That keeps a wall cell that
         grazing beams also cross from being cleared by its own sweep, and makes the result independent of beam
         order. A hit's end is pushed 1% of a cell along its beam, into the obstacle whose surface it lies on,
         plus `HIT_PUSH_SIGMAS` times the scan's stated range noise.
         Dropped beams (``valid`` False) and non-finite ranges are skipped; end cells off the map are not marked.
+        A sweep touches a few thousand of the map's cells, so callers that track what was seen (the explorer,
+        every sweep of every robot) update those alone rather than whole-map masks.
         """
-        use = np.asarray(scan.valid, dtype=bool) & np.isfinite(scan.ranges_m) & (scan.ranges_m >= 0)
-        hit = np.ascontiguousarray(np.asarray(scan.hit, dtype=bool)[use])
-        start = world_to_fractional_cell(self.frame, np.array([scan.pose[:2]], dtype=np.float64))[0]
-        ends = world_to_fractional_cell(self.frame, scan.endpoints_world()[use])
-        along = ends - start
-        length = np.hypot(along[:, 0], along[:, 1])
-        sigma_cells = (scan.range_sigma_m + scan.range_sigma_frac * np.asarray(scan.ranges_m, np.float64)[use]) \
-            / self.frame.cell_size_m
-        push_cells = _SURFACE_EPS_CELLS + HIT_PUSH_SIGMAS * sigma_cells
-        push = np.where(hit & (length > 0), push_cells / np.maximum(length, 1e-12), 0.0)
-        ends = np.ascontiguousarray(ends + along * push[:, None])
+        f = self.frame
+        p00, inverse = _world_to_cell_affine(f.cell_size_m, f.origin_xy_m, f.height, f.width)
+        start, ends, hit = _beam_ends(p00, inverse, float(scan.pose[0]), float(scan.pose[1]), float(scan.pose[2]),
+                                      np.asarray(scan.ranges_m), np.asarray(scan.angles_rad),
+                                      np.asarray(scan.valid, dtype=np.bool_), np.asarray(scan.hit, dtype=np.bool_),
+                                      float(scan.range_sigma_m), float(scan.range_sigma_frac), float(f.cell_size_m),
+                                      _SURFACE_EPS_CELLS, HIT_PUSH_SIGMAS)
         c = self.config
-        mark = _integrate_scan(self.logodds, start, ends, hit, c.l_hit, c.l_miss, c.l_min, c.l_max)
-        return mark != 0
+        if self._mark is None:
+            self._mark = np.zeros(self.shape, dtype=np.uint8)  # all zero between sweeps
+        return _integrate_scan(self.logodds, start, ends, hit, c.l_hit, c.l_miss, c.l_min, c.l_max, self._mark)
 
     def classes(self) -> np.ndarray:
         """(H, W) int8 of `UNKNOWN`, `FREE`, `OCCUPIED`."""
@@ -378,7 +387,48 @@ def _trace_buffer_size(r0, c0, r1, c1):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max):  # pragma: no cover - compiled
+def _beam_ends(p00, inverse, x, y, yaw, ranges, angles, valid, hit, sigma_m, sigma_frac, cell_m, eps_cells,
+               push_sigmas):  # pragma: no cover - compiled
+    """Fractional (row, col) of the sensor and of each usable beam's end, hit ends pushed into their obstacle.
+
+    A beam is usable when valid with a finite range >= 0. A hit's end moves along the beam by ``eps_cells``
+    plus ``push_sigmas`` times the scan's stated range noise (in cells).
+
+    Returns:
+        start (2,), ends (M, 2) float64, and hit (M,) bool of the M usable beams.
+    """
+    start = np.empty(2)
+    start[0] = inverse[0, 0] * (x - p00[0]) + inverse[0, 1] * (y - p00[1]) + 0.5
+    start[1] = inverse[1, 0] * (x - p00[0]) + inverse[1, 1] * (y - p00[1]) + 0.5
+    n = ranges.shape[0]
+    ends = np.empty((n, 2))
+    used_hit = np.empty(n, dtype=np.bool_)
+    m = 0
+    for b in range(n):
+        r = np.float64(ranges[b])
+        if not valid[b] or not np.isfinite(r) or r < 0:
+            continue
+        a = yaw + np.float64(angles[b])
+        dx = r * np.cos(a)
+        dy = r * np.sin(a)
+        er = inverse[0, 0] * (x + dx - p00[0]) + inverse[0, 1] * (y + dy - p00[1]) + 0.5
+        ec = inverse[1, 0] * (x + dx - p00[0]) + inverse[1, 1] * (y + dy - p00[1]) + 0.5
+        if hit[b]:
+            ar, ac = er - start[0], ec - start[1]
+            length = np.sqrt(ar * ar + ac * ac)
+            if length > 0:
+                push = (eps_cells + push_sigmas * (sigma_m + sigma_frac * r) / cell_m) / max(length, 1e-12)
+                er += ar * push
+                ec += ac * push
+        ends[m, 0] = er
+        ends[m, 1] = ec
+        used_hit[m] = hit[b]
+        m += 1
+    return start, ends[:m], used_hit[:m]
+
+
+@njit(cache=True)
+def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max, mark):  # pragma: no cover - compiled
     """Trace all beams into a per-cell mark (1 passed, 2 hit), then update each marked cell once.
 
     Args:
@@ -386,12 +436,12 @@ def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max):  # 
         start: (2,) float64 fractional (row, col) of the sensor.
         ends: (B, 2) float64 fractional (row, col) of the beam ends.
         hit: (B,) bool.
+        mark: (H, W) uint8 scratch, all zero; left all zero.
 
     Returns:
-        (H, W) uint8 mark: 0 unobserved, 1 passed through, 2 hit.
+        (K,) int64 flat indices of the cells observed, each once.
     """
     height, width = logodds.shape
-    mark = np.zeros((height, width), dtype=np.uint8)
     size = 1
     for b in range(ends.shape[0]):
         size = max(size, _trace_buffer_size(start[0], start[1], ends[b, 0], ends[b, 1]))
@@ -414,7 +464,8 @@ def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max):  # 
         c = touched[k] % width
         delta = l_hit if mark[r, c] == 2 else l_miss
         logodds[r, c] = min(max(logodds[r, c] + delta, l_min), l_max)
-    return mark
+        mark[r, c] = 0
+    return touched[:n_touched].copy()
 
 
 def _merge_logodds(a: np.ndarray, b: np.ndarray) -> np.ndarray:

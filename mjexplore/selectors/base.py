@@ -31,11 +31,12 @@ class RobotView:
         classes: (H, W) int8 of its map (`OccupancyMap.classes`).
         frame: the map's frame.
         frontiers: frontier clusters on its map whose centres it can reach, minus blacklisted ones.
-        path_cost_m: (F,) float64 path cost from the robot to each frontier centre.
+        path_cost_m: (F,) float64 path cost from the robot to each frontier centre (``costs_from`` its pose).
         teammate_xy: (N, 2) float64 last known positions (its own row is exact; NaN if never heard from).
         teammate_goal_xy: (N, 2) float64 last known goals (NaN where none is known; its own row is NaN).
         costs_from: ``costs_from(xy, max_cost_m=inf)`` -> (F,) path costs from any world point to each frontier
-            centre on this robot's map, inf beyond ``max_cost_m`` (MinPos ranks teammates with it).
+            centre on this robot's map, inf beyond ``max_cost_m`` (MinPos ranks teammates with it); the explorer
+            searches a 2x coarser costmap for these ranking costs.
         max_range_m: LiDAR range.
     """
 

@@ -19,10 +19,7 @@ class MinPos(GoalSelector):
         open_ = self.open_frontiers(view)
         if open_.size == 0:
             return None
-        # Own costs from the same (coarse) search as the teammates', so the ranks compare like with like.
-        mine = view.costs_from(view.pose[:2])[open_]
-        if not np.isfinite(mine).any():
-            mine = view.path_cost_m[open_]
+        mine = view.path_cost_m[open_]  # from the same search as the teammates' costs, so ranks compare
         rank = np.zeros(open_.size, dtype=np.int64)
         for j in view.others():
             xy = view.teammate_xy[j]
@@ -31,5 +28,5 @@ class MinPos(GoalSelector):
             # Only costs below mine matter, so the teammate's search can stop at my largest cost.
             theirs = view.costs_from(xy, float(mine[np.isfinite(mine)].max(initial=0.0)))[open_]
             rank += theirs < mine
-        best = np.lexsort((view.path_cost_m[open_], mine, rank))[0]
+        best = np.lexsort((mine, rank))[0]
         return goal_at(view, int(open_[best]))
