@@ -232,7 +232,6 @@ class KinematicSimulation:
         self._base = np.array([h.base_body for h in world.robots], dtype=np.int64)
         # The robots' own rings of rangefinders: the rays go where the physics LiDAR's go.
         self.lidar_rig = LidarRig(world)
-        self.lidar_rig.check_single_origin()
         tick = float(m.opt.timestep)
         self._tick_s = tick
         self._scan_period_ticks = max(1, int(round(world.lidar.period_s / tick)))
@@ -428,19 +427,15 @@ class KinematicSimulation:
     def _scan_robots(self, robots: np.ndarray) -> dict[int, Scan]:
         """Scans of ``robots`` (indices) at the current state, keyed by robot index.
 
-        `LidarRig.cast`: ``mj_multiRay`` from each robot's LiDAR origin along its beam sites' z axes,
-        excluding its own body, with only the walls its beams can end on visible: what its rangefinders
-        would read.
+        The robots' own rangefinders (`LidarRig`), read for those that scan.
         """
-        rig = self.lidar_rig
-        rig.pose(self.data.qpos)
+        raws = self.lidar_rig.rangefinders(self.data.qpos, robots)
         lidar = self.world.lidar
         noise = self.config.lidar_noise
         poses = self.estimated_poses()
         out: dict[int, Scan] = {}
         for i in robots:
-            raw = rig.cast(int(i), lidar.max_range_m)
-            out[int(i)] = make_scan(raw, lidar, tuple(poses[i]), self.time_s, noise, self.rng)
+            out[int(i)] = make_scan(raws[int(i)], lidar, tuple(poses[i]), self.time_s, noise, self.rng)
         self._last_scan_pose[robots] = self._pose[robots]
         self._last_scan_tick[robots] = self._ticks
         return out

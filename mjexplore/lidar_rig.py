@@ -1,10 +1,11 @@
 """`LidarRig`: the robots' rings of rangefinders, read at the LiDAR rate from the state the physics gives.
 
 The physics steps ``World.physics_model``, which has no beam sites (MuJoCo would otherwise update 1440
-sites on every step for nothing). The rig keeps its own MjData of ``World.model`` (the same world, each
-robot carrying its ring), copies the physics qpos into it before a sweep and computes kinematics there,
-so every beam site sits where the robot really is, tilt included. Bodies, joints and geoms are the same in
-both models, so what the rays hit is what the physics collides with.
+sites on every step for nothing). Each robot's ring lives in its own `World.ring_model` (that robot, the
+walls and the floor) with its own MjData: before a sweep the rig copies the robot's free-joint qpos from
+the physics into it and computes kinematics there, so every beam site sits where the robot really is, tilt
+included, and MuJoCo's rangefinders are read with only the walls this robot's beams can end on visible.
+Walls and floor are the physics model's own, so what the rays hit is what the robots collide with.
 """
 
 from __future__ import annotations
@@ -12,72 +13,70 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from mjexplore.ray_culling import WallCuller, beam_sites
+from mjexplore import names
+from mjexplore.ray_culling import WallCuller
 from mjexplore.world import World
 
 _SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
+class _Ring:
+    """One robot's ring model, its MjData, beam sites, readings and wall culler."""
+
+    def __init__(self, world: World, i: int):
+        m = world.ring_model(i)
+        self.model = m
+        self.data = mujoco.MjData(m)
+        p = names.robot_prefix(i)
+        root = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, p + names.ROOT_JOINT)
+        self.qpos_adr = int(m.jnt_qposadr[root])
+        self.base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, p + names.BASE_BODY)
+        n_beams = world.lidar.n_beams
+        sensors = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, p + names.beam_name(b)) for b in range(n_beams)]
+        self.readings = np.array([m.sensor_adr[s] for s in sensors], dtype=np.int64)
+        self.sites = np.array([[m.sensor_objid[s] for s in sensors]], dtype=np.int64)  # (1, B)
+        robot_geoms = np.flatnonzero(m.body_rootid[m.geom_bodyid] == m.body_rootid[self.base])
+        self.culler = WallCuller(world, robot_geoms, model=m)
+
+
 class LidarRig:
-    """Reads every robot's rangefinders (or casts one robot's ring) for a given physics state."""
+    """Reads each robot's rangefinders for a given physics state."""
 
     def __init__(self, world: World):
         self.world = world
-        self.model = world.model
-        self.data = mujoco.MjData(self.model)
-        self._sites = beam_sites(world)
-        self._base = np.array([h.base_body for h in world.robots], dtype=np.int64)
-        self._readings = np.array([np.arange(h.beam_adr, h.beam_adr + world.lidar.n_beams) for h in world.robots],
-                                  dtype=np.int64).reshape(world.n_robots, world.lidar.n_beams)
-        robot_geoms = np.array([g for h in world.robots for g in h.geom_ids], dtype=np.int64)
-        self._culler = WallCuller(world, robot_geoms)
-        self._ray_geom = np.zeros(world.lidar.n_beams, dtype=np.int32)
-        self._ray_dist = np.zeros(world.lidar.n_beams, dtype=np.float64)
+        self._rings = [_Ring(world, i) for i in range(world.n_robots)]
+        self._free_qpos = [h.qpos_adr for h in world.robots]
 
-    def pose(self, qpos: np.ndarray) -> None:
-        """Put the robots where ``qpos`` (the physics model's, same layout) has them; beam sites follow."""
-        self.data.qpos[:] = qpos
-        mujoco.mj_kinematics(self.model, self.data)
+    def ring(self, i: int) -> _Ring:
+        return self._rings[i]
 
-    def rangefinders(self) -> np.ndarray:
-        """(N, B) float64 raw readings of every robot's rangefinders (-1: no hit) at the posed state.
+    def rangefinders(self, qpos: np.ndarray, robots=None) -> dict[int, np.ndarray]:
+        """Raw readings (-1: no hit) of the rangefinders of ``robots`` (default: all) where ``qpos`` puts them.
 
-        MuJoCo's ray casting tests every geom, so the geoms no beam can end on are hidden from the rays for
-        the duration of the sweep (`WallCuller`: the first wall each beam meets on the grid). The
-        rangefinders read the same; the sweep gets several times cheaper.
+        Args:
+            qpos: the physics model's qpos (`World.physics_model` layout).
+
+        Returns:
+            robot index -> (B,) float64, a fresh array.
+
+        MuJoCo's ray casting tests every geom, so the walls no beam of this robot can end on are hidden from
+        its rays for the duration of its sweep (`WallCuller`: the first wall each beam meets on the grid).
+        The rangefinders read the same; the sweep gets several times cheaper.
         """
-        m, d = self.model, self.data
-        self._culler.hide(self._culler.visible_from_sites(d, self._sites))
-        flags = m.opt.disableflags
-        m.opt.disableflags = flags & ~_SENSOR_OFF
-        try:
-            mujoco.mj_sensorPos(m, d)
-        finally:
-            m.opt.disableflags = flags
-            self._culler.restore()
-        return d.sensordata[self._readings]
-
-    def cast(self, robot: int, cutoff_m: float) -> np.ndarray:
-        """(B,) float64 ranges robot ``robot``'s rangefinders would read (-1: no hit), by ``mj_multiRay``.
-
-        One batched call from the ring's origin, with only the walls this robot's beams can end on visible:
-        cheaper than the whole team's rangefinders when few robots scan (the kinematic backend's
-        "distance" mode). The returned buffer is reused by the next call.
-        """
-        m, d = self.model, self.data
-        sites = self._sites[robot]
-        self._culler.hide(self._culler.visible_from_sites(d, sites[None]))
-        try:
-            vec = d.site_xmat[sites][:, 2::3].reshape(-1)  # each site's z axis: the beam direction
-            mujoco.mj_multiRay(m, d, d.site_xpos[sites[0]].copy(), vec, None, 1, int(self._base[robot]),
-                               self._ray_geom, self._ray_dist, None, sites.shape[0], cutoff_m)
-        finally:
-            self._culler.restore()
-        return self._ray_dist
-
-    def check_single_origin(self) -> None:
-        """`cast` needs every robot's beam sites to share one point (``mj_multiRay`` casts from one)."""
-        m = self.model
-        for i, sites in enumerate(self._sites):
-            if not np.allclose(m.site_pos[sites], m.site_pos[sites[0]]):
-                raise ValueError(f"robot {i}: beam sites do not share one origin; mj_multiRay needs a single point")
+        out = {}
+        for i in range(self.world.n_robots) if robots is None else robots:
+            ring = self._rings[int(i)]
+            m, d = ring.model, ring.data
+            a = self._free_qpos[int(i)]
+            d.qpos[ring.qpos_adr:ring.qpos_adr + 7] = qpos[a:a + 7]
+            mujoco.mj_kinematics(m, d)
+            ring.culler.hide(ring.culler.visible_from_sites(d, ring.sites))
+            flags = m.opt.disableflags
+            m.opt.disableflags = flags & ~_SENSOR_OFF
+            try:
+                mujoco.mj_sensorPos(m, d)
+            finally:
+                m.opt.disableflags = flags
+                ring.culler.restore()
+            out[int(i)] = d.sensordata[ring.readings]
+        return out

@@ -105,8 +105,10 @@ def beam_sites(world: World) -> np.ndarray:
 class WallCuller:
     """Hides, for the duration of a sweep, the geoms no beam of the given robots can hit."""
 
-    def __init__(self, world: World, robot_geoms: np.ndarray):
-        self.model = world.model
+    def __init__(self, world: World, robot_geoms: np.ndarray, model=None):
+        """``model``: the model whose rays are culled, ``world.model`` by default; its wall geoms must have the
+        ids they have there (a `World.ring_model` does: floor and walls come before any robot)."""
+        self.model = world.model if model is None else model
         self._cell_geom = cell_geom_index(world)
         walls = np.unique(self._cell_geom[self._cell_geom >= 0]).astype(np.int64)
         self._cullable = np.union1d(walls, np.asarray(robot_geoms, dtype=np.int64))

@@ -259,8 +259,7 @@ class Simulation:
     # ------------------------------------------------------------------------------------------ scan
     def scan(self) -> list[Scan]:
         """One LiDAR sweep for every robot at the current state: the rangefinders of `LidarRig`."""
-        self.lidar_rig.pose(self.data.qpos)
-        raw = self.lidar_rig.rangefinders()
+        raw = self.lidar_rig.rangefinders(self.data.qpos)
         poses = self.estimated_poses()
         lidar = self.world.lidar
         noise = self.config.lidar_noise

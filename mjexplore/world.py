@@ -72,7 +72,8 @@ class World:
     same world compiled without the beam sites and rangefinders, with identical bodies, joints, geoms and
     actuators (so the same qpos and ids): it is what the physics steps. MuJoCo updates every site on every
     step, and 1440 beam sites made a 4-robot step 1.4-1.7x slower; the rings are needed only at the LiDAR
-    rate, where `mjexplore.lidar_rig.LidarRig` poses ``model`` from the physics state and reads them.
+    rate, where `mjexplore.lidar_rig.LidarRig` poses each robot's `ring_model` from the physics state and
+    reads its rangefinders.
     """
 
     model: mujoco.MjModel
@@ -93,6 +94,23 @@ class World:
     @property
     def n_robots(self) -> int:
         return len(self.robots)
+
+    def ring_model(self, i: int) -> mujoco.MjModel:
+        """Robot ``i`` alone (named as in ``model``) with its ring of rangefinders, the walls and the floor.
+
+        MuJoCo's rangefinders test every geom the model has and read all at once; a model per robot lets
+        each robot's sweep see only the walls its own beams can end on (11 of 111 walls on room-64-64-8,
+        against 28 for the team) and skip its teammates' geoms, which lie below the scan plane anyway.
+        Compiled on first use and kept.
+        """
+        cache = self.__dict__.setdefault("_ring_models", {})
+        if i not in cache:
+            if not 0 <= i < self.n_robots:
+                raise IndexError(f"robot {i} of {self.n_robots}")
+            spec = _compose(self.grid, self.config, self.wall_rects, self.robot_params, [(i, self.start_poses[i])])
+            add_lidar_ring(spec, self.lidar, names.robot_prefix(i))
+            cache[i] = spec.compile()
+        return cache[i]
 
     def to_xml(self) -> str:
         """The compiled model as MJCF, for MuJoCo's viewer (``python -m mujoco.viewer --mjcf=F``)."""
@@ -197,23 +215,8 @@ def build_world(
         cluster = config.spawn_cluster_radius_m if config.spawn_cluster_radius_m > 0 else None
         poses = sample_poses(grid, n_robots, np.random.default_rng(seed), clearance, separation, cluster)
 
-    spec = mujoco.MjSpec()
-    spec.modelname = f"mjexplore-{grid.name or 'map'}"
-    spec.option.timestep = config.timestep_s
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    # MuJoCo would silently reset diverged state; keep it so Simulation reports the trouble instead.
-    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
-    spec.compiler.degree = False
-    _add_scenery(spec, grid, config)
     rects = cover_walls(grid.occupied)
-    _add_walls(spec, grid, rects, config.wall_height_m)
-
-    template = robot_spec(robot)
-    for i, pose in enumerate(poses):
-        frame = spec.worldbody.add_frame(pos=[pose.x, pose.y, 0.0], quat=_yaw_quat(pose.yaw))
-        # Attaching moves the body out of its spec, so each robot gets its own copy of the template.
-        frame.attach_body(template.copy().body(names.BASE_BODY), names.robot_prefix(i), "")
-        spec.geom(names.robot_prefix(i) + names.CHASSIS_GEOM).rgba = [*ROBOT_COLORS[i % len(ROBOT_COLORS)], 1.0]
+    spec = _compose(grid, config, rects, robot, list(enumerate(poses)))
     physics_model = spec.compile()
     for i in range(n_robots):
         add_lidar_ring(spec, lidar, names.robot_prefix(i))
@@ -226,6 +229,27 @@ def build_world(
         start_poses=tuple(poses), wall_rects=rects, wall_geom_adr=first_wall,
         build_time_s=time.perf_counter() - t0,
     )
+
+
+def _compose(grid: GridMap, config: WorldConfig, rects: np.ndarray, robot: RobotParams,
+             robots: list[tuple[int, Pose2D]]) -> mujoco.MjSpec:
+    """The world's spec with the given robots (index, start pose) and no LiDAR rings yet."""
+    spec = mujoco.MjSpec()
+    spec.modelname = f"mjexplore-{grid.name or 'map'}"
+    spec.option.timestep = config.timestep_s
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # MuJoCo would silently reset diverged state; keep it so Simulation reports the trouble instead.
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+    spec.compiler.degree = False
+    _add_scenery(spec, grid, config)
+    _add_walls(spec, grid, rects, config.wall_height_m)
+    template = robot_spec(robot)
+    for i, pose in robots:
+        frame = spec.worldbody.add_frame(pos=[pose.x, pose.y, 0.0], quat=_yaw_quat(pose.yaw))
+        # Attaching moves the body out of its spec, so each robot gets its own copy of the template.
+        frame.attach_body(template.copy().body(names.BASE_BODY), names.robot_prefix(i), "")
+        spec.geom(names.robot_prefix(i) + names.CHASSIS_GEOM).rgba = [*ROBOT_COLORS[i % len(ROBOT_COLORS)], 1.0]
+    return spec
 
 
 def _check_same_physics(model: mujoco.MjModel, physics: mujoco.MjModel) -> None:

@@ -48,10 +48,10 @@ def test_teammates_do_not_block_the_scan_plane(box_grid):
     sim = Simulation(world)
     # The sweeps hide robot geoms from the rays; read the rangefinders against every geom instead, so that
     # the geometry itself is what is tested.
-    rig = sim.lidar_rig
-    rig.pose(sim.data.qpos)
-    mujoco.mj_sensorPos(rig.model, rig.data)
-    ranges_m = rig.data.sensordata[: world.lidar.n_beams]
+    d = mujoco.MjData(world.model)  # the world as built: both robots and their rings, nothing hidden
+    d.qpos[:] = sim.data.qpos
+    mujoco.mj_forward(world.model, d)
+    ranges_m = d.sensordata[: world.lidar.n_beams]
     # Beam 0 points at robot 1, 2 m ahead: it passes above it and hits the far wall.
     assert ranges_m[0] == pytest.approx(8.0, abs=1e-3)
 

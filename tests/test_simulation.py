@@ -112,6 +112,6 @@ def test_poses_and_scans_belong_to_the_state_after_the_step(four_robot_world):
     np.testing.assert_allclose(np.angle(np.exp(1j * (truth[:, 2] - yaw))), 0.0, atol=1e-9)
     for scan, pose in zip(sim.scans, truth):
         assert scan.pose == pytest.approx(tuple(pose), abs=1e-9)
-    rig = sim.lidar_rig
-    sites = rig._sites[:, 0]
-    np.testing.assert_allclose(rig.data.site_xpos[sites, :2], q[:, :2], atol=1e-6)  # the ring is where the robot is
+    for i in range(4):  # each ring is where its robot is
+        ring = sim.lidar_rig.ring(i)
+        np.testing.assert_allclose(ring.data.site_xpos[ring.sites[0, 0], :2], q[i, :2], atol=1e-6)

@@ -115,3 +115,17 @@ def test_robot_elements_are_prefixed(box_grid):
     for i, h in enumerate(world.robots):
         assert mujoco.mj_id2name(world.model, mujoco.mjtObj.mjOBJ_BODY, h.base_body) == f"r{i}/{names.BASE_BODY}"
     assert mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_CAMERA, names.TOPDOWN_CAMERA) >= 0
+
+
+def test_ring_model_is_one_robot_with_its_ring_and_the_same_walls():
+    world = build_world(resolve_map("tiny/two_rooms"), 2, seed=1)
+    ring = world.ring_model(1)
+    assert ring is world.ring_model(1)  # compiled once
+    assert ring.nsensor == world.lidar.n_beams and ring.nu == 2
+    assert mujoco.mj_name2id(ring, mujoco.mjtObj.mjOBJ_BODY, "r1/base") >= 0
+    assert mujoco.mj_name2id(ring, mujoco.mjtObj.mjOBJ_BODY, "r0/base") < 0
+    walls = slice(world.wall_geom_adr, world.wall_geom_adr + len(world.wall_rects))
+    np.testing.assert_array_equal(ring.geom_size[walls], world.model.geom_size[walls])
+    np.testing.assert_array_equal(ring.geom_pos[walls], world.model.geom_pos[walls])
+    with pytest.raises(IndexError):
+        world.ring_model(2)
