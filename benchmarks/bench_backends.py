@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mjexplore.bench import one_core
 from mjexplore.cli_args import add_dataclass_args, dataclass_from_args
 from mjexplore.explore import Exploration, ExploreConfig, explore
 from mjexplore.fileio import atomic_write_json
@@ -159,4 +160,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    with one_core():  # the figures are per core
+        sys.exit(main())

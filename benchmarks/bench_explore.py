@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import mjexplore  # noqa: F401
+from mjexplore.bench import one_core
 from mjexplore.explore import Exploration, ExploreConfig, explore
 from mjexplore.fileio import atomic_write_json
 from mjexplore.maps.catalog import resolve_map
@@ -52,4 +53,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    with one_core():  # the figures are per core
+        sys.exit(main())

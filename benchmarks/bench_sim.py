@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 import mjexplore  # noqa: F401
-from mjexplore.bench import bench_sim
+from mjexplore.bench import bench_sim, one_core
 from mjexplore.fileio import atomic_write_json
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.world import build_world
@@ -39,4 +39,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    with one_core():  # the figures are per core
+        sys.exit(main())

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
 from dataclasses import asdict, dataclass
+
+import cv2
 
 
 from mjexplore.simulation import Simulation
@@ -11,6 +15,25 @@ from mjexplore.wander import wander_wheel_speeds
 from mjexplore.world import World
 
 CONTROL_PERIOD_S = 0.1
+
+
+@contextlib.contextmanager
+def one_core():
+    """Make "per core" figures true while inside: this process on one CPU, OpenCV without worker threads.
+
+    Restores both on exit, so a caller that runs more afterwards (a test session, a sweep) is not left on one
+    core."""
+    affinity = os.sched_getaffinity(0) if hasattr(os, "sched_setaffinity") else None
+    threads = cv2.getNumThreads()
+    try:
+        if affinity is not None:
+            os.sched_setaffinity(0, {min(affinity)})
+        cv2.setNumThreads(1)
+        yield
+    finally:
+        cv2.setNumThreads(threads)
+        if affinity is not None:
+            os.sched_setaffinity(0, affinity)
 
 
 @dataclass(frozen=True)

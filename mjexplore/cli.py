@@ -70,13 +70,16 @@ def cmd_world(ns: argparse.Namespace) -> int:
 
 
 def cmd_bench_sim(ns: argparse.Namespace) -> int:
-    from mjexplore.bench import bench_sim
+    from mjexplore.bench import bench_sim, one_core
 
     if not (np.isfinite(ns.seconds) and ns.seconds > 0):
         raise MjexploreError(f"--seconds must be a positive number, got {ns.seconds}")
     if ns.robots < 1:
         raise MjexploreError(f"--robots must be at least 1, got {ns.robots}")
-    print(json.dumps(bench_sim(_build_world(ns), seconds=ns.seconds, seed=ns.seed).to_dict()))
+    world = _build_world(ns)
+    with one_core():
+        result = bench_sim(world, seconds=ns.seconds, seed=ns.seed)
+    print(json.dumps(result.to_dict()))
     return 0
 
 

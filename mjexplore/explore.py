@@ -28,7 +28,7 @@ from mjexplore.kinematic import KinematicConfig
 from mjexplore.lidar import LidarNoise
 from mjexplore.mapping import OccupancyConfig, OccupancyMap, coverage, merge, reachable_free_truth
 from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
-from mjexplore.planning import Costmap, build_costmap, coarsen, nearest_traversable, path_costs_to
+from mjexplore.planning import Costmap, coarsen, nearest_traversable, path_costs_to
 from mjexplore.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.simulation import SimConfig, Simulation
 from mjexplore.traffic import TrafficConfig, blockers, give_way
@@ -210,7 +210,7 @@ class Exploration:
         t0 = time.perf_counter()
         occ = self.maps[i]
         classes = occ.classes()
-        costmap = build_costmap(classes, self.frame, self.config.navigator.costmap)
+        costmap = occ.costmap(self.config.navigator.costmap)
         pose = self.sim.estimated_poses()[i]
         start = self._snap(costmap, pose[:2])
         reachable = reachable_from(costmap, start)
@@ -260,7 +260,9 @@ class Exploration:
         for attempt in range(2):
             if self.selector.joint:
                 views = [self.view(i, ignore_claims=attempt > 0) for i in range(n)]
+                t0 = time.perf_counter()
                 goals = self.selector.choose_team(views)
+                self.timing["planning"] += time.perf_counter() - t0  # selectors search path costs too
                 any_frontier = any(v.frontiers for v in views)
                 for i, g in enumerate(goals):
                     self._set_goal(i, g)
@@ -269,7 +271,9 @@ class Exploration:
                 for i in range(n):
                     v = self.view(i, ignore_claims=attempt > 0)
                     any_frontier |= bool(v.frontiers)
+                    t0 = time.perf_counter()
                     goals.append(self.selector.choose(v))
+                    self.timing["planning"] += time.perf_counter() - t0
                     self._set_goal(i, goals[-1])
             # Everyone idle with frontiers left means stale claims (teammates' goals heard long ago): retry.
             if any(g is not None for g in goals) or not any_frontier:

@@ -13,7 +13,7 @@ import numpy as np
 
 from mjexplore.control import ControllerConfig, Status, WaypointController
 from mjexplore.mapping.occupancy import OccupancyMap
-from mjexplore.planning import Costmap, CostmapConfig, Path, astar, build_costmap, nearest_traversable, with_discs
+from mjexplore.planning import Costmap, CostmapConfig, Path, astar, nearest_traversable, with_discs
 from mjexplore.robot import RobotParams
 
 
@@ -88,7 +88,7 @@ class Navigator:
         self._last_plan_s = now_s
         self.plans += 1
         frame = occ.frame
-        costmap = build_costmap(occ.classes(), frame, self.config.costmap)
+        costmap = occ.costmap(self.config.costmap)
         if len(self.blockers_xy):
             # A teammate standing still is a disc of twice the footprint radius for this robot's centre.
             costmap = with_discs(costmap, self.blockers_xy, 2 * self.config.costmap.robot_radius_m

@@ -255,3 +255,18 @@ def test_path_costs_to_agrees_with_the_full_field():
     capped = path_costs_to(cm, start, targets[:-1], max_cost_m=2.0)
     expect = np.where(field[targets[:-1, 0], targets[:-1, 1]] <= 2.0, field[targets[:-1, 0], targets[:-1, 1]], np.inf)
     assert np.allclose(capped, expect)
+
+
+@pytest.mark.parametrize("res, radius", [(0.25, 0.3), (0.1, 0.37), (0.05, 0.2)])
+def test_lethal_zone_is_exact_on_random_maps(res, radius):
+    """The soft cost comes from a chamfer distance; the lethal zone must still be the exact Euclidean one."""
+    import cv2
+
+    rng = np.random.default_rng(int(res * 100))
+    classes = np.full((120, 120), FREE, dtype=np.int8)
+    classes[rng.random(classes.shape) < 0.02] = OCCUPIED
+    frame = GridMap(np.zeros(classes.shape, dtype=bool), res, (0.0, 0.0))
+    costmap = build_costmap(classes, frame, CostmapConfig(robot_radius_m=radius, inflation_margin_m=0.0))
+    exact = cv2.distanceTransform((classes != OCCUPIED).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    lethal = (np.maximum(exact - 0.5, 0.0) * res < radius) | (classes == OCCUPIED)
+    np.testing.assert_array_equal(~costmap.traversable, lethal)

@@ -75,8 +75,14 @@ def test_demo_writes_a_picture_and_summary(capsys, tmp_path):
 
 
 def test_bench_sim_reports_both_factors(capsys):
+    import os
+
+    import cv2
+
+    before = (os.sched_getaffinity(0), cv2.getNumThreads())
     code, out, _ = run_cli(capsys, "bench", "sim", "tiny/two_rooms", "--robots", "2", "--seconds", "1")
     assert code == 0
+    assert (os.sched_getaffinity(0), cv2.getNumThreads()) == before  # measured on one core, then released
     row = json.loads(out)
     assert row["real_time_factor"] > 0 and row["bare_physics_real_time_factor"] > 0
     assert row["sim_seconds"] == pytest.approx(1.0)

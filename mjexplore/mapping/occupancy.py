@@ -88,6 +88,9 @@ class OccupancyMap:
                 f"{self.config.resolution_m} m"
             )
         self._mark: np.ndarray | None = None  # `update_cells` scratch
+        self.revision = 0
+        """Bumped by every change made through this class (`update_cells`, `absorb`); keys `costmap`'s cache."""
+        self._costmap: tuple | None = None
         if logodds is None:
             self.logodds = np.zeros(frame.shape, dtype=np.float32)
         else:
@@ -151,7 +154,18 @@ class OccupancyMap:
         c = self.config
         if self._mark is None:
             self._mark = np.zeros(self.shape, dtype=np.uint8)  # all zero between sweeps
+        self.revision += 1
         return _integrate_scan(self.logodds, start, ends, hit, c.l_hit, c.l_miss, c.l_min, c.l_max, self._mark)
+
+    def costmap(self, config=None):
+        """`build_costmap` of this map, kept until the map changes: a decision's view and the plan to the goal
+        it picks read the same map at the same instant. Change the map only through this class."""
+        from mjexplore.planning.costmap import CostmapConfig, build_costmap  # planning depends on mapping
+
+        config = config if config is not None else CostmapConfig()
+        if self._costmap is None or self._costmap[0] != (self.revision, config):
+            self._costmap = ((self.revision, config), build_costmap(self.classes(), self.frame, config))
+        return self._costmap[1]
 
     def classes(self) -> np.ndarray:
         """(H, W) int8 of `UNKNOWN`, `FREE`, `OCCUPIED`."""
@@ -187,6 +201,7 @@ class OccupancyMap:
         """Take in a teammate's map, in place, with the rule of `merge`."""
         _check_same_frame([self, other])
         self.logodds = _merge_logodds(self.logodds, other.logodds)
+        self.revision += 1
 
     @property
     def nbytes(self) -> int:
@@ -469,11 +484,22 @@ def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max, mark
 
 
 def _merge_logodds(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Per cell, the value of larger magnitude; on equal magnitude the larger value (a total order's maximum)."""
-    abs_a = np.abs(a)
-    abs_b = np.abs(b)
-    take_b = (abs_b > abs_a) | ((abs_b == abs_a) & (b > a))
-    return np.where(take_b, b, a).astype(np.float32)
+    """Per cell, the value of larger magnitude; on equal magnitude the larger value (a total order's maximum).
+
+    A new float32 array; one compiled pass (the numpy version made four whole-map temporaries, and the team
+    merges maps at every comm round and coverage sample)."""
+    out = np.empty(a.shape, dtype=np.float32)
+    _merge_into(np.ascontiguousarray(a, dtype=np.float32).reshape(-1),
+                np.ascontiguousarray(b, dtype=np.float32).reshape(-1), out.reshape(-1))
+    return out
+
+
+@njit(cache=True)
+def _merge_into(a, b, out):  # pragma: no cover - compiled
+    for k in range(a.shape[0]):
+        x, y = a[k], b[k]
+        ax, ay = abs(x), abs(y)
+        out[k] = y if (ay > ax or (ay == ax and y > x)) else x
 
 
 def _check_same_frame(maps: Sequence[OccupancyMap]) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -88,16 +89,18 @@ def build_costmap(classes: np.ndarray, frame: GridMap, config: CostmapConfig | N
     if not config.unknown_is_free:
         obstacle |= classes == UNKNOWN
     if obstacle.any():
-        # Exact Euclidean distance between cell centres (in cells, float32), turned in place into metres of
-        # clearance: in-place steps keep a 1024 x 1024 costmap at a few temporaries.
-        clearance_m = cv2.distanceTransform((~obstacle).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        # Distance between cell centres (in cells, float32) by the 5x5 chamfer: exact along rows and columns,
+        # within 2 % elsewhere, and 6x cheaper than the exact transform on one core (0.25 against 1.5 ms for
+        # 256 x 256), which every plan pays. It only shapes the soft clearance cost; the lethal zone is exact.
+        # Turned in place into metres of clearance: a 1024 x 1024 costmap stays at a few temporaries.
+        clearance_m = cv2.distanceTransform((~obstacle).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
         clearance_m -= 0.5
         np.maximum(clearance_m, 0.0, out=clearance_m)
         clearance_m *= np.float32(frame.cell_size_m)
+        lethal = cv2.dilate(obstacle.view(np.uint8), _disc(config.lethal_radius_m / frame.cell_size_m + 0.5)) != 0
     else:
         clearance_m = np.full(classes.shape, np.inf, dtype=np.float32)
-    lethal = clearance_m < config.lethal_radius_m
-    lethal |= obstacle
+        lethal = obstacle.copy()
     band = config.clearance_cost_range_m - config.lethal_radius_m
     if band > 0 and config.clearance_cost_weight > 0:
         cost = np.subtract(np.float32(config.clearance_cost_range_m), clearance_m, dtype=np.float32)
@@ -107,6 +110,15 @@ def build_costmap(classes: np.ndarray, frame: GridMap, config: CostmapConfig | N
         cost = np.zeros(classes.shape, dtype=np.float32)
     cost[lethal] = np.inf
     return Costmap(traversable=~lethal, cost=cost, frame=frame)
+
+
+@functools.lru_cache(maxsize=16)
+def _disc(radius_cells: float) -> np.ndarray:
+    """uint8 kernel of the cell offsets closer than ``radius_cells`` (centre to centre): dilating obstacles
+    with it marks exactly the cells whose face clearance is below the lethal radius."""
+    k = int(np.ceil(radius_cells))
+    dr, dc = np.mgrid[-k:k + 1, -k:k + 1]
+    return ((dr * dr + dc * dc) < radius_cells * radius_cells).astype(np.uint8)
 
 
 def coarsen(costmap: Costmap, factor: int) -> Costmap:
