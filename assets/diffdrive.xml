@@ -7,10 +7,11 @@
   dataclass, so the dataclass is the single source of truth. The ring of rangefinders is added by
   mjexplore.lidar because its beam count is a run-time option.
 
-  Collision bits: 1 = bodies (chassis against walls and teammates), 2 = ground (the floor, set by the
-  world builder, against wheels and casters). Each wheel touches the floor through a sphere of its
-  radius (one contact point, the cheapest pair MuJoCo has) and shows a cylinder that collides with
-  nothing; the wheels and casters lie inside the chassis footprint, so only the chassis meets walls.
+  Collision bits: 1 = bodies (chassis against walls, teammates' chassis and the floor), 2 = ground (wheels
+  and casters against the floor alone; the world builder gives the floor contype 2, conaffinity 3). Each
+  wheel touches the floor through a sphere of its radius (one contact point, the cheapest pair MuJoCo
+  has) and shows a cylinder that collides with nothing. Only chassis meet walls and each other: a wheel
+  sphere pokes 1 cm out of the footprint, and one that could touch a teammate's chassis climbed it.
 
   Frame: x forward, y left, z up; the base body origin sits on the wheel axle.
   The scan plane (site "lidar") is above every robot geom, so teammates do not show up in the maps.
@@ -21,7 +22,7 @@
   <default>
     <default class="diffdrive">
       <joint damping="0.005" armature="0.002"/>
-      <geom rgba="0.2 0.45 0.8 1" contype="1" conaffinity="3"/>
+      <geom rgba="0.2 0.45 0.8 1" contype="1" conaffinity="1"/>
       <default class="wheel">
         <geom type="sphere" size="0.05" mass="0.4" friction="1.2 0.02 0.001" condim="3" contype="2"
               conaffinity="0" group="3" rgba="0.1 0.1 0.1 1"/>

@@ -166,7 +166,7 @@ def _add_scenery(spec: mujoco.MjSpec, grid: GridMap, config: WorldConfig) -> Non
                                                                        height_m / (2 * grid.cell_size_m)])
     spec.worldbody.add_geom(name=names.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[cx, cy, 0],
                             size=[width_m / 2 + 1, height_m / 2 + 1, 0.1], material="floor",
-                            friction=[1.0, 0.005, 0.0001], contype=2, conaffinity=2)  # "ground" bit, see the robot asset
+                            friction=[1.0, 0.005, 0.0001], contype=2, conaffinity=3)  # ground, and chassis: see the robot asset
     spec.worldbody.add_light(name="sun", pos=[cx, cy, 50], dir=[0.2, 0.3, -1],
                              type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.45, 0.45, 0.45],
                              specular=[0.05, 0.05, 0.05], castshadow=0)

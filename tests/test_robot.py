@@ -63,3 +63,43 @@ def test_stops_at_a_wall_without_passing_or_flipping(one_robot):
     assert sim.collisions[0] == 1  # one contact onset, however long it pushes
     tilt = np.degrees(np.arccos(sim.data.xmat[one_robot.robots[0].base_body, 8]))
     assert tilt < 5
+
+
+def _collide(m, g1, g2) -> bool:
+    """MuJoCo's contype/conaffinity rule for a geom pair."""
+    return bool((m.geom_contype[g1] & m.geom_conaffinity[g2]) or (m.geom_contype[g2] & m.geom_conaffinity[g1]))
+
+
+def test_only_chassis_meet_walls_and_teammates_and_wheels_only_the_floor(box_grid):
+    import mujoco
+
+    world = build_world(box_grid, 2, poses=[Pose2D(2.0, 4.0, 0.0), Pose2D(5.0, 4.0, 0.0)])
+    m = world.physics_model
+
+    def gid(name):
+        return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+
+    floor, wall = gid("floor"), world.wall_geom_adr
+    for r, other in (("r0/", "r1/"), ("r1/", "r0/")):
+        chassis, other_chassis = gid(r + "chassis"), gid(other + "chassis")
+        assert _collide(m, chassis, wall) and _collide(m, chassis, other_chassis) and _collide(m, chassis, floor)
+        for part in ("left_wheel", "right_wheel", "caster_front", "caster_rear"):
+            g = gid(r + part)
+            assert _collide(m, g, floor)
+            assert not _collide(m, g, wall) and not _collide(m, g, other_chassis) and not _collide(m, g, gid(other + part))
+        for drawn in ("left_wheel_visual", "right_wheel_visual", "nose"):
+            assert not any(_collide(m, gid(r + drawn), g) for g in range(m.ngeom))
+
+
+def test_wandering_teammates_stay_upright_on_a_crowded_map():
+    """Four wanderers bumping into each other on Berlin: a wheel sphere once rode up a teammate's chassis
+    here and flipped its robot at 13.5 s (PhysicsError); the collision bits keep wheels off chassis."""
+    from mjexplore.maps.catalog import resolve_map
+    from mjexplore.wander import wander_wheel_speeds
+
+    world = build_world(resolve_map("Berlin_1_256"), 4, seed=0)
+    sim = Simulation(world)
+    for _ in range(200):
+        sim.step(wander_wheel_speeds(sim.scans, world.robot_params), 0.1)  # raises PhysicsError on a flip
+    tilt = np.degrees(np.arccos(sim.data.xmat[[h.base_body for h in world.robots], 8]))
+    assert (tilt < 10).all()
