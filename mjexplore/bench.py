@@ -17,23 +17,38 @@ from mjexplore.world import World
 CONTROL_PERIOD_S = 0.1
 
 
+def _threads() -> list[int]:
+    """Ids of this process's threads (Linux affinity is per thread; new threads inherit their creator's)."""
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
+def _set_affinity(cpus: set[int]) -> None:
+    for tid in _threads():
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except OSError:
+            pass  # a thread that ended meanwhile
+
+
 @contextlib.contextmanager
 def one_core():
-    """Make "per core" figures true while inside: this process on one CPU, OpenCV without worker threads.
-
-    Restores both on exit, so a caller that runs more afterwards (a test session, a sweep) is not left on one
-    core."""
+    """Make "per core" figures true while inside: every thread of this process on one CPU (threads started
+    meanwhile too), OpenCV without worker threads. Restores both on exit, so a caller that runs more
+    afterwards (a test session, a sweep) is not left on one core."""
     affinity = os.sched_getaffinity(0) if hasattr(os, "sched_setaffinity") else None
     threads = cv2.getNumThreads()
     try:
         if affinity is not None:
-            os.sched_setaffinity(0, {min(affinity)})
+            _set_affinity({min(affinity)})
         cv2.setNumThreads(1)
         yield
     finally:
         cv2.setNumThreads(threads)
         if affinity is not None:
-            os.sched_setaffinity(0, affinity)
+            _set_affinity(affinity)
 
 
 @dataclass(frozen=True)

@@ -2,8 +2,9 @@
 
 A speed lever for training, not a second reference: there is no dynamics (no ``mj_step``). Each robot
 follows the unicycle arc of its commanded twist within the robot's speed and turn limits; its pose is
-written into MjData (the free joint's qpos, then ``mj_kinematics``), so the LiDAR is still MuJoCo's ray
-casting along the same beam sites against the same wall geoms, and a `TopDownRenderer` can draw the data.
+written into MjData of ``World.physics_model`` (the free joint's qpos, then ``mj_kinematics``), so a
+`TopDownRenderer` can draw the data, and the LiDAR is the robots' own rangefinders, read by the same
+`LidarRig` as `Simulation`'s against the same wall geoms.
 Walls and teammates block motion: a move that would put a robot's disc into a wall cell of the truth grid
 or into another robot's disc is cut short, and counted like a contact onset in `Simulation`.
 
@@ -229,7 +230,6 @@ class KinematicSimulation:
         self._qvel = np.array([h.qvel_adr for h in world.robots], dtype=np.int64)
         self._wheel_qpos = np.array([h.wheel_qpos_adr for h in world.robots], dtype=np.int64).reshape(n, 2)
         self._act = np.array([h.actuators for h in world.robots], dtype=np.int64).reshape(n, 2)
-        self._base = np.array([h.base_body for h in world.robots], dtype=np.int64)
         # The robots' own rings of rangefinders: the rays go where the physics LiDAR's go.
         self.lidar_rig = LidarRig(world)
         tick = float(m.opt.timestep)

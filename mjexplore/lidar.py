@@ -107,6 +107,9 @@ class Scan:
         max_range_m: the sensor's range.
         range_sigma_m, range_sigma_frac: the sensor's stated 1-sigma range noise (absolute, and per metre of
             range), as on a datasheet; the occupancy map sizes its inverse sensor model with it.
+
+    A scan is a value: noise-free scans share one read-only ``angles_rad`` and ``valid`` array (writing to
+    them raises); copy before changing any array.
     """
 
     ranges_m: np.ndarray

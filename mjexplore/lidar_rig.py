@@ -5,7 +5,8 @@ sites on every step for nothing). Each robot's ring lives in its own `World.ring
 walls and the floor) with its own MjData: before a sweep the rig copies the robot's free-joint qpos from
 the physics into it and computes kinematics there, so every beam site sits where the robot really is, tilt
 included, and MuJoCo's rangefinders are read with only the walls this robot's beams can end on visible.
-Walls and floor are the physics model's own, so what the rays hit is what the robots collide with.
+Walls and floor are compiled from the same boxes as the physics model's (same ids, sizes and places), so
+what the rays hit is what the robots collide with.
 """
 
 from __future__ import annotations
@@ -16,9 +17,6 @@ import numpy as np
 from mjexplore import names
 from mjexplore.ray_culling import WallCuller
 from mjexplore.world import World
-
-_SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-
 
 class _Ring:
     """One robot's ring model, its MjData, beam sites, readings and wall culler."""
@@ -36,6 +34,13 @@ class _Ring:
         self.readings = np.array([m.sensor_adr[s] for s in sensors], dtype=np.int64)
         self.sites = np.array([[m.sensor_objid[s] for s in sensors]], dtype=np.int64)  # (1, B)
         robot_geoms = np.flatnonzero(m.body_rootid[m.geom_bodyid] == m.body_rootid[self.base])
+        # What the culler relies on: one origin for the ring (its grid walk starts at beam 0's site) and wall
+        # geoms with the ids the world's cell -> geom index uses.
+        if not np.allclose(m.site_pos[self.sites[0]], m.site_pos[self.sites[0, 0]]):
+            raise ValueError(f"robot {i}: the beam sites do not share one origin")
+        first_wall = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{names.WALL_GEOM}_0")
+        if len(world.wall_rects) and first_wall != world.wall_geom_adr:
+            raise ValueError(f"robot {i}: ring model wall ids differ from the world's ({first_wall} vs {world.wall_geom_adr})")
         self.culler = WallCuller(world, robot_geoms, model=m)
 
 
@@ -71,12 +76,9 @@ class LidarRig:
             d.qpos[ring.qpos_adr:ring.qpos_adr + 7] = qpos[a:a + 7]
             mujoco.mj_kinematics(m, d)
             ring.culler.hide(ring.culler.visible_from_sites(d, ring.sites))
-            flags = m.opt.disableflags
-            m.opt.disableflags = flags & ~_SENSOR_OFF
             try:
-                mujoco.mj_sensorPos(m, d)
+                mujoco.mj_sensorPos(m, d)  # ring models keep their sensors enabled; nothing steps them
             finally:
-                m.opt.disableflags = flags
                 ring.culler.restore()
             out[int(i)] = d.sensordata[ring.readings]
         return out

@@ -4,8 +4,9 @@ MuJoCo's ray casting has no spatial index: every ray tests every geom (~5.5 ns p
 4 robots x 360 beams against a building's hundred wall boxes cost more than the physics. But a beam only
 ever ends on the first wall it meets. `WallCuller` walks every beam over the truth grid first (a numba
 grid traversal, tens of microseconds per sweep), keeps the wall boxes covering the first wall cell each
-beam meets (and its 8 neighbours, for beams through a corner), and hides every other wall and every robot
-geom (alpha 0, which MuJoCo's rays skip) while the rangefinders are evaluated; the readings are the same.
+beam meets (and its 8 neighbours, for beams through a corner), and hides every other wall and the sweeping
+robot's own geoms (alpha 0, which MuJoCo's rays skip) while the rangefinders are evaluated; the readings are
+the same.
 
 Why it is exact: walls are the grid's wall cells extruded, covered by boxes of whole cells. A horizontal beam
 enters its first wall cell c through c's boundary and no earlier wall cell; every box covering c holds c and
@@ -93,22 +94,13 @@ def _site_beams(site_xpos, site_xmat, sites):
     return origins, dirs
 
 
-def beam_sites(world: World) -> np.ndarray:
-    """(N, B) int64 site ids of each robot's beams, found through their rangefinders (beam order)."""
-    m = world.model
-    n, n_beams = world.n_robots, world.lidar.n_beams
-    site_of_sensor_adr = {int(a): int(m.sensor_objid[s]) for s, a in enumerate(m.sensor_adr)}
-    return np.array([[site_of_sensor_adr[h.beam_adr + b] for b in range(n_beams)] for h in world.robots],
-                    dtype=np.int64).reshape(n, n_beams)
-
-
 class WallCuller:
     """Hides, for the duration of a sweep, the geoms no beam of the given robots can hit."""
 
-    def __init__(self, world: World, robot_geoms: np.ndarray, model=None):
-        """``model``: the model whose rays are culled, ``world.model`` by default; its wall geoms must have the
-        ids they have there (a `World.ring_model` does: floor and walls come before any robot)."""
-        self.model = world.model if model is None else model
+    def __init__(self, world: World, robot_geoms: np.ndarray, model):
+        """``model``: the model whose rays are culled (a `World.ring_model`); its wall geoms must have the ids
+        they have in ``world.model`` (they do: floor and walls come before any robot)."""
+        self.model = model
         self._cell_geom = cell_geom_index(world)
         walls = np.unique(self._cell_geom[self._cell_geom >= 0]).astype(np.int64)
         self._cullable = np.union1d(walls, np.asarray(robot_geoms, dtype=np.int64))

@@ -60,7 +60,8 @@ class RobotHandles:
     wheel_qvel_adr: tuple[int, int]
     actuators: tuple[int, int]
     beam_adr: int
-    """Start of the beams' readings in sensordata (consecutive, one value each)."""
+    """Start of the beams' readings in ``World.model``'s sensordata (consecutive, one value each); the physics
+    model has no rangefinders, and each `World.ring_model` numbers its own."""
     geom_ids: tuple[int, ...]
 
 
@@ -141,7 +142,7 @@ def _add_walls(spec: mujoco.MjSpec, grid: GridMap, rects: np.ndarray, height: fl
     rows = rects[:, 0] + (rects[:, 2] - 1) / 2.0
     cols = rects[:, 1] + (rects[:, 3] - 1) / 2.0
     xs, ys = grid.cell_to_world(rows, cols)
-    # Colour by geom rgba, not a shared material: Simulation hides out-of-range walls from the LiDAR per
+    # Colour by geom rgba, not a shared material: the LiDAR rig hides out-of-range walls from the rays per
     # geom (rangefinders skip alpha-0 geoms), which a shared material's alpha could not do.
     # A static body of their own: robot bodies that cannot touch walls (wheels, casters) are then pruned
     # from collision with it as whole bodies, and only the floor is left in the world body.

@@ -270,3 +270,22 @@ def test_lethal_zone_is_exact_on_random_maps(res, radius):
     exact = cv2.distanceTransform((classes != OCCUPIED).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     lethal = (np.maximum(exact - 0.5, 0.0) * res < radius) | (classes == OCCUPIED)
     np.testing.assert_array_equal(~costmap.traversable, lethal)
+
+
+@pytest.mark.parametrize("shape", [(8, 12), (7, 12), (9, 5)])
+def test_coarsen_keeps_cells_and_world_points_together(shape):
+    """Odd sides are padded; fine cell (r, c) must be coarse cell (r // 2, c // 2) in world terms as well."""
+    from mjexplore.planning import coarsen
+
+    rng = np.random.default_rng(sum(shape))
+    cost = rng.random(shape).astype(np.float32)
+    cost[rng.random(shape) < 0.2] = np.inf
+    frame = GridMap(np.zeros(shape, dtype=bool), 0.25, (1.0, -2.0))
+    fine = Costmap(traversable=np.isfinite(cost), cost=cost, frame=frame)
+    coarse = coarsen(fine, 2)
+    assert coarse.shape == (-(-shape[0] // 2), -(-shape[1] // 2))
+    for r in range(shape[0]):
+        for c in range(shape[1]):
+            x, y = frame.cell_to_world(r, c)
+            assert coarse.frame.world_to_cell(x, y) == (r // 2, c // 2)
+            assert coarse.cost[r // 2, c // 2] <= cost[r, c]  # the block's cheapest cell

@@ -133,3 +133,14 @@ def test_explore_cli_applies_lidar_noise_and_still_completes(tmp_path, capsys):
     assert m["config"]["sim"]["lidar_noise"]["range_sigma_m"] == 0.05
     assert m["config"]["sim"]["lidar_noise"]["dropout_prob"] == 0.2
     assert m["completed"], m["termination_reason"]  # 5 cm of noise and 20 % dropout do not keep the map from closing
+
+
+@pytest.mark.parametrize("planner", ["nearest", "minpos"])
+def test_maps_with_odd_sides_are_explored(planner):
+    """Frontier ranking works on a 2x coarser costmap; a map side that is odd in occupancy cells must not
+    break it (tiny/two_rooms at 0.25 m per map cell is 7 x 12 occupancy cells)."""
+    world = build_world(resolve_map("tiny/two_rooms", cell_size_m=0.25), 1, seed=0)
+    exp = Exploration(world, make_selector(planner), ExploreConfig(time_limit_s=20.0), seed=0)
+    assert exp.frame.shape[0] % 2 == 1
+    m = explore(exp)
+    assert m["termination_reason"] != "physics_error" and m["coverage"] > 0.5

@@ -76,7 +76,8 @@ class OccupancyMap:
         frame: a `GridMap` of the map's shape, resolution and origin; only its cell <-> world conversion is used
             (its ``occupied`` is all False and means nothing).
         config: the sensor model and thresholds.
-        logodds: (H, W) float32, 0 where nothing is known.
+        logodds: (H, W) float32, 0 where nothing is known. Change it only through the methods (`update_cells`,
+            `absorb`): they bump ``revision``, which keys the cached `costmap`.
     """
 
     def __init__(self, frame: GridMap, config: OccupancyConfig | None = None, logodds: np.ndarray | None = None):

@@ -125,25 +125,33 @@ def coarsen(costmap: Costmap, factor: int) -> Costmap:
     """A ``factor`` times coarser costmap for fast approximate path costs (goal selection, not driving).
 
     A coarse cell is traversable when any of its fine cells is, at the cheapest of their costs: narrow
-    doors stay open, and walls (lethal bands wider than ``factor`` fine cells) stay closed.
+    doors stay open, and walls (lethal bands wider than ``factor`` fine cells) stay closed. Fine cell
+    (r, c) lies in coarse cell (r // factor, c // factor); a side that is not a multiple of ``factor`` is
+    padded with lethal cells at the bottom and right, and the coarse frame's origin moves down so that
+    both frames still share their top-left corner.
 
     Raises:
-        ValueError: the map's sides are not multiples of ``factor``.
+        ValueError: ``factor`` < 1.
     """
-    h, w = costmap.shape
-    if factor < 1 or h % factor or w % factor:
-        raise ValueError(f"cannot coarsen a {h}x{w} costmap by {factor}")
+    if factor < 1:
+        raise ValueError(f"cannot coarsen a costmap by {factor}")
     if factor == 1:
         return costmap
+    h, w = costmap.shape
+    pad_rows, pad_cols = -h % factor, -w % factor
     fine = costmap.cost
+    if pad_rows or pad_cols:
+        fine = np.pad(fine, ((0, pad_rows), (0, pad_cols)), constant_values=np.inf)
     cost = np.array(fine[0::factor, 0::factor], dtype=np.float32)
     for dr in range(factor):  # the minimum over each block, as f*f strided slices (a 4-axis min is 30x slower)
         for dc in range(factor):
             if dr or dc:
                 np.minimum(cost, fine[dr::factor, dc::factor], out=cost)
     traversable = np.isfinite(cost)
-    frame = GridMap(np.zeros(traversable.shape, dtype=bool), costmap.frame.cell_size_m * factor,
-                    costmap.frame.origin_xy_m, costmap.frame.name)
+    cell = costmap.frame.cell_size_m
+    ox, oy = costmap.frame.origin_xy_m
+    frame = GridMap(np.zeros(traversable.shape, dtype=bool), cell * factor, (ox, oy - pad_rows * cell),
+                    costmap.frame.name)
     traversable.setflags(write=False)
     cost.setflags(write=False)
     return Costmap(traversable=traversable, cost=cost, frame=frame)
