@@ -8,6 +8,7 @@ import time
 from dataclasses import asdict, dataclass
 
 import cv2
+import numpy as np
 
 
 from mjexplore.simulation import Simulation
@@ -62,7 +63,7 @@ class SimBenchResult:
     wall_time_s: float
     steps_per_s: float
     real_time_factor: float
-    """Physics + LiDAR at its rate + wander control, single thread."""
+    """Physics + LiDAR at its rate + wander control, single thread, fastest of ``repeats`` runs."""
     bare_physics_wall_time_s: float
     bare_physics_real_time_factor: float
     """The same wheel commands replayed with LiDAR off."""
@@ -71,30 +72,40 @@ class SimBenchResult:
     ngeom: int
     n_wall_boxes: int
     collisions: int
+    repeats: int = 1
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def bench_sim(world: World, seconds: float = 20.0, seed: int = 0) -> SimBenchResult:
-    """Drive the world's robots with the wanderer for ``seconds``, then replay the commands without LiDAR."""
+def bench_sim(world: World, seconds: float = 20.0, seed: int = 0, repeats: int = 3) -> SimBenchResult:
+    """Drive the world's robots with the wanderer for ``seconds``, then replay the commands without LiDAR.
+
+    Each is timed ``repeats`` times from the same reset (the same seed drives the same run) and the fastest
+    counts, as ``timeit`` does: on a shared machine the slower runs measure the neighbours.
+    """
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
     sim = Simulation(world, seed=seed)
     n_ctrl = max(1, int(round(seconds / CONTROL_PERIOD_S)))
-    commands = []
-    t0 = time.perf_counter()
-    for _ in range(n_ctrl):
-        cmd = wander_wheel_speeds(sim.scans, world.robot_params)
-        commands.append(cmd)
-        sim.step(cmd, CONTROL_PERIOD_S)
-    wall = time.perf_counter() - t0
-    sim_seconds = sim.time_s
-    collisions = int(sim.collisions.sum())
-
-    sim.reset()
-    t0 = time.perf_counter()
-    for cmd in commands:
-        sim.step(cmd, CONTROL_PERIOD_S, lidar=False)
-    bare = time.perf_counter() - t0
+    wall = bare = np.inf
+    for _ in range(repeats):
+        sim.reset()
+        commands = []
+        t0 = time.perf_counter()
+        for _ in range(n_ctrl):
+            cmd = wander_wheel_speeds(sim.scans, world.robot_params)
+            commands.append(cmd)
+            sim.step(cmd, CONTROL_PERIOD_S)
+        wall = min(wall, time.perf_counter() - t0)
+        sim_seconds = sim.time_s
+        collisions = int(sim.collisions.sum())
+    for _ in range(repeats):
+        sim.reset()
+        t0 = time.perf_counter()
+        for cmd in commands:
+            sim.step(cmd, CONTROL_PERIOD_S, lidar=False)
+        bare = min(bare, time.perf_counter() - t0)
     steps = sim_seconds / world.model.opt.timestep
     return SimBenchResult(
         map=world.grid.name, robots=world.n_robots, beams=world.lidar.n_beams, lidar_rate_hz=world.lidar.rate_hz,
@@ -103,5 +114,5 @@ def bench_sim(world: World, seconds: float = 20.0, seed: int = 0) -> SimBenchRes
         real_time_factor=round(sim_seconds / wall, 2), bare_physics_wall_time_s=round(bare, 4),
         bare_physics_real_time_factor=round(sim_seconds / bare, 2),
         lidar_share=round(max(0.0, 1 - bare / wall), 3), ngeom=int(world.model.ngeom),
-        n_wall_boxes=int(world.wall_rects.shape[0]), collisions=collisions,
+        n_wall_boxes=int(world.wall_rects.shape[0]), collisions=collisions, repeats=repeats,
     )

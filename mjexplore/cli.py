@@ -76,9 +76,11 @@ def cmd_bench_sim(ns: argparse.Namespace) -> int:
         raise MjexploreError(f"--seconds must be a positive number, got {ns.seconds}")
     if ns.robots < 1:
         raise MjexploreError(f"--robots must be at least 1, got {ns.robots}")
+    if ns.repeats < 1:
+        raise MjexploreError(f"--repeats must be at least 1, got {ns.repeats}")
     world = _build_world(ns)
     with one_core():
-        result = bench_sim(world, seconds=ns.seconds, seed=ns.seed)
+        result = bench_sim(world, seconds=ns.seconds, seed=ns.seed, repeats=ns.repeats)
     print(json.dumps(result.to_dict()))
     return 0
 
@@ -321,6 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = bsub.add_parser("sim", help="physics + LiDAR throughput: steps/s and real-time factor, LiDAR on and off")
     _add_world_args(p)
     p.add_argument("--seconds", type=float, default=20.0, help="simulated seconds")
+    p.add_argument("--repeats", type=int, default=3, help="runs timed; the fastest counts")
     p.set_defaults(func=cmd_bench_sim)
     return parser
 

@@ -46,6 +46,7 @@ def test_config_flags_come_from_the_dataclasses(capsys):
         (["explore", "tiny/room5", "--robots", "0", "--out", "/tmp/never"], "--robots"),
         (["explore", "tiny/room5", "--time-limit", "inf", "--out", "/tmp/never"], "--time-limit"),
         (["bench", "sim", "tiny/room5", "--robots", "0"], "--robots"),
+        (["bench", "sim", "tiny/room5", "--repeats", "0"], "--repeats"),
     ],
 )
 def test_bad_input_is_one_clear_line(capsys, argv, needle):
