@@ -16,6 +16,7 @@ from numba import njit
 from mjexplore.errors import PhysicsError
 from mjexplore.lidar import LidarNoise, Scan, make_scan
 from mjexplore.lidar_rig import LidarRig
+from mjexplore.maps.grid import world_to_cell_affine
 from mjexplore.spawn import Pose2D
 from mjexplore.world import World
 
@@ -70,9 +71,10 @@ _NAN, _FLIPPED, _AIRBORNE, _IN_WALL = 1, 2, 3, 4
 
 
 @njit(cache=True)
-def _trouble(qpos, qvel, xpos, xmat, bases, occupied, cell, ox, oy, wheel_r, cos_max_tilt):
+def _trouble(qpos, qvel, xpos, xmat, bases, occupied, p00, inverse, wheel_r, cos_max_tilt):
     """(code, robot) of the first physics trouble (0 when healthy): NaN state, a flipped or airborne robot,
-    a robot whose centre is on a wall cell or off the map. One compiled pass, run after every chunk of steps."""
+    a robot whose centre is on a wall cell or off the map (cells by `world_to_cell_affine`'s ``p00`` and
+    ``inverse``). One compiled pass, run after every chunk of steps."""
     for k in range(qpos.shape[0]):
         if not np.isfinite(qpos[k]):
             return _NAN, -1
@@ -87,8 +89,9 @@ def _trouble(qpos, qvel, xpos, xmat, bases, occupied, cell, ox, oy, wheel_r, cos
         z = xpos[b, 2]
         if z > wheel_r + 0.25 or z < wheel_r - 0.1:
             return _AIRBORNE, i
-        col = int(np.floor((xpos[b, 0] - ox) / cell))
-        row = h - 1 - int(np.floor((xpos[b, 1] - oy) / cell))
+        dx, dy = xpos[b, 0] - p00[0], xpos[b, 1] - p00[1]
+        row = int(np.floor(inverse[0, 0] * dx + inverse[0, 1] * dy + 0.5))
+        col = int(np.floor(inverse[1, 0] * dx + inverse[1, 1] * dy + 0.5))
         if row < 0 or row >= h or col < 0 or col >= w or occupied[row, col]:
             return _IN_WALL, i
     return 0, -1
@@ -216,8 +219,8 @@ class Simulation:
         d = self.data
         r = self.world.robot_params.wheel_radius_m
         g = self.world.grid
-        code, i = _trouble(d.qpos, d.qvel, d.xpos, d.xmat, self._base, g.occupied, float(g.cell_size_m),
-                           float(g.origin_xy_m[0]), float(g.origin_xy_m[1]), r, np.cos(self.config.max_tilt_rad))
+        code, i = _trouble(d.qpos, d.qvel, d.xpos, d.xmat, self._base, g.occupied, *world_to_cell_affine(g), r,
+                           np.cos(self.config.max_tilt_rad))
         if code:
             self._raise_trouble(code, i)
         xy = d.xpos[self._base, :2]

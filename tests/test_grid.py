@@ -139,3 +139,15 @@ def test_with_cell_size():
     scaled = grid.with_cell_size(0.25)
     assert scaled.cell_size_m == 0.25 and scaled.name == "r"
     assert scaled.cell_to_world(1, 1) == (0.375, 0.375)
+
+
+def test_world_to_cell_affine_agrees_with_world_to_cell():
+    from mjexplore.maps.grid import world_to_cell_affine
+
+    rng = np.random.default_rng(0)
+    frame = GridMap(np.zeros((13, 7), dtype=bool), 0.25, (1.5, -2.0))
+    p00, inverse = world_to_cell_affine(frame)
+    xy = rng.uniform([1.0, -2.5], [3.5, 1.5], size=(500, 2))
+    frac = (xy - p00) @ inverse.T + 0.5
+    rows, cols = frame.world_to_cell(xy[:, 0], xy[:, 1])
+    np.testing.assert_array_equal(np.floor(frac).astype(int), np.column_stack([rows, cols]))

@@ -7,7 +7,6 @@ a `GridMap` of its own shape as ``frame`` and every conversion goes through it.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -16,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from mjexplore.lidar import Scan
-from mjexplore.maps.grid import GridMap
+from mjexplore.maps.grid import GridMap, world_to_cell_affine
 
 UNKNOWN = 0
 """Class of a cell with too little evidence either way (``classes()`` value)."""
@@ -146,7 +145,7 @@ class OccupancyMap:
         every sweep of every robot) update those alone rather than whole-map masks.
         """
         f = self.frame
-        p00, inverse = _world_to_cell_affine(f.cell_size_m, f.origin_xy_m, f.height, f.width)
+        p00, inverse = world_to_cell_affine(f)
         start, ends, hit = _beam_ends(p00, inverse, float(scan.pose[0]), float(scan.pose[1]), float(scan.pose[2]),
                                       np.asarray(scan.ranges_m), np.asarray(scan.angles_rad),
                                       np.asarray(scan.valid, dtype=np.bool_), np.asarray(scan.hit, dtype=np.bool_),
@@ -314,17 +313,8 @@ def world_to_fractional_cell(frame: GridMap, xy: np.ndarray) -> np.ndarray:
     Returns:
         (N, 2) float64.
     """
-    p00, inverse = _world_to_cell_affine(frame.cell_size_m, frame.origin_xy_m, frame.height, frame.width)
+    p00, inverse = world_to_cell_affine(frame)
     return (np.asarray(xy, dtype=np.float64) - p00) @ inverse.T + 0.5
-
-
-@functools.lru_cache(maxsize=64)
-def _world_to_cell_affine(cell_size_m: float, origin_xy_m: tuple[float, float], height: int, width: int):
-    """(p00, inverse basis) of the frame's affine world -> cell map, read off ``GridMap.cell_to_world`` once."""
-    frame = GridMap(np.zeros((height, width), dtype=bool), cell_size_m, origin_xy_m)
-    p00 = np.array(frame.cell_to_world(0, 0))
-    basis = np.stack([np.array(frame.cell_to_world(1, 0)) - p00, np.array(frame.cell_to_world(0, 1)) - p00], axis=1)
-    return p00, np.linalg.inv(basis)
 
 
 @njit(cache=True)

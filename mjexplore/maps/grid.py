@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 from dataclasses import dataclass, field
@@ -148,3 +149,21 @@ class GridMap:
 
     def with_cell_size(self, cell_size_m: float) -> "GridMap":
         return GridMap(self.occupied, cell_size_m, self.origin_xy_m, self.name)
+
+
+def world_to_cell_affine(frame: GridMap) -> tuple[np.ndarray, np.ndarray]:
+    """(p00, inverse basis) of ``frame``'s world -> cell map: fractional (row, col) = inverse @ (xy - p00) + 0.5,
+    and ``floor`` of it is `GridMap.world_to_cell`. Read off `GridMap.cell_to_world`, so compiled kernels that
+    convert points in bulk (beam ends, robot health checks) keep the one convention."""
+    return _affine(frame.cell_size_m, tuple(frame.origin_xy_m), frame.height, frame.width)
+
+
+@functools.lru_cache(maxsize=64)
+def _affine(cell_size_m: float, origin_xy_m: tuple[float, float], height: int, width: int):
+    frame = GridMap(np.zeros((height, width), dtype=bool), cell_size_m, origin_xy_m)
+    p00 = np.array(frame.cell_to_world(0, 0))
+    basis = np.stack([np.array(frame.cell_to_world(1, 0)) - p00, np.array(frame.cell_to_world(0, 1)) - p00], axis=1)
+    inverse = np.linalg.inv(basis)
+    p00.setflags(write=False)
+    inverse.setflags(write=False)
+    return p00, inverse
