@@ -92,26 +92,61 @@ def wall_clearance(grid: GridMap, xy: np.ndarray, reach_m: float) -> np.ndarray:
 
 
 @njit(cache=True)
-def _point_clearance(occupied, cell, ox, oy, px, py, reach):
+def _nearest_wall(occupied, cell, ox, oy, px, py, reach):
+    """(distance, x, y) of the nearest point of a wall cell (or of the outside of the map) to (px, py);
+    ``reach`` and the point itself when nothing is nearer than ``reach``."""
     h, w = occupied.shape
     best = reach * reach
+    qx, qy = px, py
     c0 = int(np.floor((px - reach - ox) / cell))
     c1 = int(np.floor((px + reach - ox) / cell))
     u0 = int(np.floor((py - reach - oy) / cell))  # rows counted from the bottom of the map
     u1 = int(np.floor((py + reach - oy) / cell))
     for u in range(u0, u1 + 1):
         y_lo = oy + u * cell
-        gy = max(y_lo - py, py - (y_lo + cell), 0.0)
+        ny = min(max(py, y_lo), y_lo + cell)
         row = h - 1 - u
         for c in range(c0, c1 + 1):
             if 0 <= row < h and 0 <= c < w and not occupied[row, c]:
                 continue
             x_lo = ox + c * cell
-            gx = max(x_lo - px, px - (x_lo + cell), 0.0)
-            d2 = gx * gx + gy * gy
+            nx = min(max(px, x_lo), x_lo + cell)
+            d2 = (nx - px) ** 2 + (ny - py) ** 2
             if d2 < best:
                 best = d2
-    return np.sqrt(best)
+                qx, qy = nx, ny
+    return np.sqrt(best), qx, qy
+
+
+@njit(cache=True)
+def _point_clearance(occupied, cell, ox, oy, px, py, reach):
+    return _nearest_wall(occupied, cell, ox, oy, px, py, reach)[0]
+
+
+@njit(cache=True)
+def _slide(occupied, cell, ox, oy, x, y, rx, ry, reach, lim, bisections):
+    """From (x, y), touching a wall, the end of the move (rx, ry) with its part into the wall dropped, as a
+    contact lets a body slide along a wall; cut short (bisection) where it would go deeper into another."""
+    d, qx, qy = _nearest_wall(occupied, cell, ox, oy, x, y, reach)
+    if d <= 0.0 or d >= reach:
+        return x, y
+    nx, ny = (x - qx) / d, (y - qy) / d  # from the wall to the disc centre
+    into = rx * nx + ry * ny
+    if into < 0.0:
+        rx -= into * nx
+        ry -= into * ny
+    floor = min(lim, _point_clearance(occupied, cell, ox, oy, x, y, reach))
+    lo, hi = 0.0, 1.0
+    if _point_clearance(occupied, cell, ox, oy, x + rx, y + ry, reach) >= floor:
+        lo = 1.0
+    else:
+        for _ in range(bisections):
+            mid = 0.5 * (lo + hi)
+            if _point_clearance(occupied, cell, ox, oy, x + mid * rx, y + mid * ry, reach) >= floor:
+                lo = mid
+            else:
+                hi = mid
+    return x + lo * rx, y + lo * ry
 
 
 @njit(cache=True)
@@ -127,7 +162,8 @@ def advance_discs(pose, twist, dt, occupied, cell, ox, oy, radius, bisections, t
     """Move unicycle discs along their arcs for ``dt``, stopping at walls and at each other.
 
     A disc whose arc ends inside a wall (and deeper than it started) goes as far as it can (found by
-    bisection) and keeps its full turn; a disc that would end closer than ``2 radius`` to another (and
+    bisection), then slides along the wall with the rest of the move less its part into the wall (as a
+    contact lets a robot scrape along a wall instead of sticking to it), and keeps its full turn; a disc that would end closer than ``2 radius`` to another (and
     closer than before) does not translate. Grid convention as `GridMap` (row 0 at the top).
 
     Args:
@@ -159,8 +195,12 @@ def advance_discs(pose, twist, dt, occupied, cell, ox, oy, radius, bisections, t
                     lo = mid
                 else:
                     hi = mid
+            fx, fy = ex, ey  # the arc's full end
             ex, ey = _arc_end(x, y, yaw, v, w, lo * dt)
-            travelled[i] = v * dt * lo
+            sx, sy = _slide(occupied, cell, ox, oy, ex, ey, fx - ex, fy - ey, reach, lim, bisections)
+            slid = np.sqrt((sx - ex) ** 2 + (sy - ey) ** 2)
+            ex, ey = sx, sy
+            travelled[i] = v * dt * lo + (slid if v >= 0 else -slid)
         x1[i] = ex
         y1[i] = ey
     # Teammates: revert the movers of any pair that ends too close and closer than it was; a few passes

@@ -92,6 +92,23 @@ def test_a_robot_driven_into_a_wall_stops_at_it_and_counts_one_collision(box_gri
     assert sim.collisions[0] == 2 and sim.true_poses()[0, 1] > 4.9
 
 
+def test_a_robot_slanting_into_a_wall_slides_along_it(box_grid):
+    """Like a contact, a wall stops only the part of a move that goes into it: a robot pressed against the
+    east wall at 45 degrees keeps moving north along it (it used to stick there for good)."""
+    sim = one_robot(box_grid, pose=(10.0, 3.0, np.pi / 4))
+    rp = sim.world.robot_params
+    ys = []
+    for _ in range(30):
+        sim.step(np.array([rp.wheel_speeds(0.5, 0.0)]), 0.1)
+        ys.append(sim.true_poses()[0, 1])
+        assert wall_clearance(box_grid, sim.true_poses()[:, :2], 1.0)[0] >= rp.body_radius_m - 1e-9
+    x, y, _ = sim.true_poses()[0]
+    assert x == pytest.approx(BOX_MAX_X_M - rp.body_radius_m, abs=1e-3)  # against the wall ...
+    assert ys[-1] - ys[-10] == pytest.approx(0.9 * 0.5 * np.sin(np.pi / 4), rel=0.05)  # ... sliding at v sin 45
+    moved = np.hypot(x - 10.0, y - 3.0)
+    assert moved - 1e-9 <= sim.distance_m[0] <= 0.5 * 3.0 + 1e-9  # what it slid counts as driven, no more
+
+
 def test_a_robot_slanting_into_a_corner_never_overlaps_a_wall(box_grid):
     sim = one_robot(box_grid, pose=(9.0, 5.0, 0.6))
     rp = sim.world.robot_params
