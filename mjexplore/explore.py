@@ -36,7 +36,9 @@ from mjexplore.world import World
 
 COVERAGE_MARKS = (0.8, 0.9, 0.95, 0.99)
 COARSE_FACTOR = 2
-"""Teammates' path costs (MinPos) are searched on a map this many times coarser."""
+"""Frontiers are ranked by path costs (the robot's own and its teammates') on a map this many times coarser."""
+GAIN_RAYS = 180
+"""Rays cast from each frontier centre for its information gain (selectors with ``uses_info_gain``)."""
 POSE_BYTES = 3 * 8
 GOAL_BYTES = 2 * 8
 
@@ -216,7 +218,8 @@ class Exploration:
         reachable = reachable_from(costmap, start)
         t1 = time.perf_counter()
         frontiers = find_frontiers(classes, self.frame, self.config.frontier_min_size_cells,
-                                   reachable=reachable, max_range_m=self.world.lidar.max_range_m)
+                                   reachable=reachable, max_range_m=self.world.lidar.max_range_m,
+                                   n_rays=GAIN_RAYS if self.selector.uses_info_gain else 0)
         frontiers = drop_blacklisted(frontiers, self.blacklist[i], self.config.blacklist_radius_m)
         cells = np.array([f.centre_cell for f in frontiers], dtype=np.int64).reshape(-1, 2)
         self.timing["frontiers"] += time.perf_counter() - t1
@@ -292,7 +295,7 @@ class Exploration:
         for m in self.maps:
             classes = m.classes()
             if frontier_mask(classes).any() and find_frontiers(classes, self.frame,
-                                                               self.config.frontier_min_size_cells, n_rays=1):
+                                                               self.config.frontier_min_size_cells, n_rays=0):
                 return True
         return False
 

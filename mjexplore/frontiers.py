@@ -25,7 +25,8 @@ class Frontier:
         centre_cell: (row, col) of the cluster cell nearest the centroid (among ``reachable`` cells when given):
             a free cell a planner can aim at.
         cells: (K, 2) int64 (row, col) of the cluster's cells, in raster order.
-        info_gain_m2: unknown area visible from the centre within LiDAR range (rays stop at occupied cells).
+        info_gain_m2: unknown area visible from the centre within LiDAR range (rays stop at occupied cells);
+            NaN when not computed (``n_rays=0``).
     """
 
     size: int
@@ -64,7 +65,8 @@ def find_frontiers(
         reachable: optional (H, W) bool; centres are chosen among these cells and clusters with none are dropped
             (e.g. the traversable cells connected to the robot in the inflated costmap).
         max_range_m: LiDAR range for the information gain.
-        n_rays: rays cast from each centre for the information gain.
+        n_rays: rays cast from each centre for the information gain; 0 skips it (``info_gain_m2`` is NaN):
+            only selectors that weigh gains need the casts.
 
     Returns:
         The clusters (8-connected frontier cells).
@@ -98,14 +100,15 @@ def find_frontiers(
     centre_rc = np.stack([rows[best], cols[best]], axis=1).astype(np.int64)
 
     res = frame.cell_size_m
-    gain_cells = _unknown_in_view(
-        np.ascontiguousarray(classes, dtype=np.int8),
-        np.ascontiguousarray(centre_rc[has_centre]),
-        int(n_rays),
-        float(max_range_m / res),
-    )
-    gains = np.zeros(kept.size)
-    gains[has_centre] = gain_cells * res**2
+    gains = np.full(kept.size, np.nan)
+    if n_rays > 0:
+        gain_cells = _unknown_in_view(
+            np.ascontiguousarray(classes, dtype=np.int8),
+            np.ascontiguousarray(centre_rc[has_centre]),
+            int(n_rays),
+            float(max_range_m / res),
+        )
+        gains[has_centre] = gain_cells * res**2
 
     cx, cy = frame.cell_to_world(mean_r, mean_c)
     ex, ey = frame.cell_to_world(centre_rc[:, 0], centre_rc[:, 1])

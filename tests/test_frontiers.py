@@ -109,3 +109,13 @@ def test_shape_mismatch_is_refused():
     classes = np.full((5, 5), FREE, dtype=np.int8)
     with pytest.raises(ValueError, match="shape"):
         find_frontiers(classes, frame_for(np.zeros((5, 6))))
+
+
+def test_gain_rays_are_cast_only_when_asked():
+    classes = np.full((20, 20), UNKNOWN, dtype=np.int8)
+    classes[5:15, 5:15] = FREE
+    frame = GridMap(np.zeros(classes.shape, dtype=bool), 0.25, (0.0, 0.0))
+    with_gain = find_frontiers(classes, frame)
+    without = find_frontiers(classes, frame, n_rays=0)
+    assert [f.centre_cell for f in with_gain] == [f.centre_cell for f in without]
+    assert all(f.info_gain_m2 > 0 for f in with_gain) and all(np.isnan(f.info_gain_m2) for f in without)

@@ -87,6 +87,8 @@ class GoalSelector(ABC):
     joint: bool = False
     claim_radius_m: float = 2.0
     """Frontiers this close to a teammate's known goal are taken (distinct goals per robot)."""
+    uses_info_gain: bool = False
+    """Whether `choose` reads ``Frontier.info_gain_m2``; the runner casts the gain rays only for those that do."""
 
     def reset(self, n_robots: int, rng: np.random.Generator) -> None:
         self.rng = rng

@@ -29,6 +29,7 @@ class InfoGainWeights:
 
 class InformationGain(GoalSelector):
     name = "infogain"
+    uses_info_gain = True
 
     def __init__(self, weights: InfoGainWeights = InfoGainWeights()):
         self.weights = weights
