@@ -68,6 +68,9 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
         assert needle in text, needle
     rows, _ = load_results(tmp_path / "work" / "main")
     assert len(rows) == 3 and all(r["completed"] and r["sim_time_s"] > 5 for r in rows)  # the robots had to drive
+    # Rewritten from the runs with a config that asks for more seeds: the text counts the runs made.
+    text = write_results(dataclasses.replace(config, seeds=10, noise_seeds=10)).read_text()
+    assert "(teacher: full comm), 1 seeds." in text and "seeds per cell: 1;" in text
     for fig in ("fig8_completion_time.png", "fig9_explored_area.png", "learning_curves.png"):
         assert (tmp_path / "docs" / "figures" / fig).stat().st_size > 1000
 

@@ -195,8 +195,9 @@ def _noise_table(config: ReportConfig, methods: list[str]) -> list[str]:
         name = f"noise-r{r:g}-d{d:g}"
         rows = load_results(work / name)[0] + load_results(work / f"{name}-teacher")[0]
         conditions.append((f"σ = {r:g} m" if r else f"dropout {d:.0%}", _relabel(rows)))
+    seeds = {r["seed"] for _, rows in conditions[1:] for r in rows}  # those run, not those configured
     lines = [f"{config.noise_map}, {config.noise_robots} robots, comm success {config.noise_comm_success:g} "
-             f"(teacher: full comm), {config.noise_seeds} seeds. Cells: mean completion time (s) of completed runs; "
+             f"(teacher: full comm), {len(seeds)} seeds. Cells: mean completion time (s) of completed runs; "
              "failure rate in brackets.", "",
              "| LiDAR noise | " + " | ".join(methods) + " |", "|---|" + "---:|" * len(methods)]
     for name, rows in conditions:
