@@ -10,7 +10,6 @@ from dataclasses import asdict, dataclass
 import cv2
 import numpy as np
 
-
 from mjexplore.simulation import Simulation
 from mjexplore.wander import wander_wheel_speeds
 from mjexplore.world import World

@@ -40,7 +40,7 @@ class KinematicConfig:
     scan_distance_m: float = 0.25
     """Straight-line displacement since a robot's last scan that makes it scan again ("distance" mode).
     ``python benchmarks/bench_backends.py`` measures the completion-time gap to physics for a setting
-    (``benchmarks/results/backends.json``: -34 % to +15 % at 0.25 m over 8 missions of 2 seeds)."""
+    (``benchmarks/results/backends.json``: -10 % to +24 % at 0.25 m over 12 missions of 3 seeds)."""
     scan_turn_rad: float = 0.5
     """Heading change since the last scan that makes a robot scan again (inf: never for turning; a full
     360-degree ring sees little new when it turns in place)."""
@@ -135,7 +135,7 @@ def _slide(occupied, cell, ox, oy, x, y, rx, ry, reach, lim, bisections):
     if into < 0.0:
         rx -= into * nx
         ry -= into * ny
-    floor = min(lim, _point_clearance(occupied, cell, ox, oy, x, y, reach))
+    floor = min(lim, d)
     lo, hi = 0.0, 1.0
     if _point_clearance(occupied, cell, ox, oy, x + rx, y + ry, reach) >= floor:
         lo = 1.0
@@ -163,8 +163,9 @@ def advance_discs(pose, twist, dt, occupied, cell, ox, oy, radius, bisections, t
 
     A disc whose arc ends inside a wall (and deeper than it started) goes as far as it can (found by
     bisection), then slides along the wall with the rest of the move less its part into the wall (as a
-    contact lets a robot scrape along a wall instead of sticking to it), and keeps its full turn; a disc that would end closer than ``2 radius`` to another (and
-    closer than before) does not translate. Grid convention as `GridMap` (row 0 at the top).
+    contact lets a robot scrape along a wall instead of sticking to it), and keeps its full turn; a disc
+    that would end closer than ``2 radius`` to another (and closer than before) does not translate. Grid
+    convention as `GridMap` (row 0 at the top).
 
     Args:
         pose: (N, 3) float64 (x, y, yaw), advanced in place (yaw not wrapped).

@@ -18,6 +18,7 @@ from mjexplore import names
 from mjexplore.ray_culling import WallCuller
 from mjexplore.world import World
 
+
 class _Ring:
     """One robot's ring model, its MjData, beam sites, readings and wall culler."""
 
@@ -40,7 +41,8 @@ class _Ring:
             raise ValueError(f"robot {i}: the beam sites do not share one origin")
         first_wall = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{names.WALL_GEOM}_0")
         if len(world.wall_rects) and first_wall != world.wall_geom_adr:
-            raise ValueError(f"robot {i}: ring model wall ids differ from the world's ({first_wall} vs {world.wall_geom_adr})")
+            raise ValueError(f"robot {i}: ring model wall ids differ from the world's "
+                             f"({first_wall} vs {world.wall_geom_adr})")
         self.culler = WallCuller(world, robot_geoms, model=m)
 
 

@@ -167,7 +167,8 @@ def _add_scenery(spec: mujoco.MjSpec, grid: GridMap, config: WorldConfig) -> Non
                                                                        height_m / (2 * grid.cell_size_m)])
     spec.worldbody.add_geom(name=names.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[cx, cy, 0],
                             size=[width_m / 2 + 1, height_m / 2 + 1, 0.1], material="floor",
-                            friction=[1.0, 0.005, 0.0001], contype=2, conaffinity=3)  # ground, and chassis: see the robot asset
+                            friction=[1.0, 0.005, 0.0001],
+                            contype=2, conaffinity=3)  # the ground bit, met by chassis too: see the robot asset
     spec.worldbody.add_light(name="sun", pos=[cx, cy, 50], dir=[0.2, 0.3, -1],
                              type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.45, 0.45, 0.45],
                              specular=[0.05, 0.05, 0.05], castshadow=0)
@@ -226,8 +227,8 @@ def build_world(
     handles = tuple(_robot_handles(model, i, lidar.n_beams) for i in range(n_robots))
     first_wall = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{names.WALL_GEOM}_0") if len(rects) else -1
     return World(
-        model=model, physics_model=physics_model, spec=spec, grid=grid, config=config, robot_params=robot, lidar=lidar, robots=handles,
-        start_poses=tuple(poses), wall_rects=rects, wall_geom_adr=first_wall,
+        model=model, physics_model=physics_model, spec=spec, grid=grid, config=config, robot_params=robot,
+        lidar=lidar, robots=handles, start_poses=tuple(poses), wall_rects=rects, wall_geom_adr=first_wall,
         build_time_s=time.perf_counter() - t0,
     )
 

@@ -27,7 +27,7 @@ class SacConfig:
     """"kinematic" for speed or "physics" (the reference)."""
     kinematic_scan_mode: str = "rate"
     """Kinematic backend only: "rate" (every LiDAR period, as physics) or "distance" (after moving
-    ``kinematic_scan_distance_m``; 2-4x faster, completion times off physics by tens of percent:
+    ``kinematic_scan_distance_m``; about 2x faster end to end, completion times -10 % to +24 % off physics:
     benchmarks/results/backends.json)."""
     kinematic_scan_distance_m: float = 0.25
     comm_success: float = 0.8

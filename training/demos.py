@@ -7,8 +7,9 @@ the learner where the classic planners are; the soft actor-critic updates then t
 "SAC from demonstrations" recipe). The paper trains from scratch; this is a documented deviation.
 
 The expert decides as in `Exploration.decide` (one view per robot, each robot hearing the goals chosen
-before it; without decide's retry that ignores stale claims). Its goals (world points on the robot's own map) become the environment's actions: the
-allowed pixel whose frontier centre lies nearest each goal (a robot with no goal stays where allowed).
+before it; without decide's retry that ignores stale claims). Its goals (world points on the robot's own
+map) become the environment's actions: the allowed pixel whose frontier centre lies nearest each goal (a
+robot with no goal stays where allowed).
 """
 
 from __future__ import annotations

@@ -76,7 +76,7 @@ class OccupancyMap:
             (its ``occupied`` is all False and means nothing).
         config: the sensor model and thresholds.
         logodds: (H, W) float32, 0 where nothing is known. Change it only through the methods (`update_cells`,
-            `absorb`): they bump ``revision``, which keys the cached `costmap`.
+            `absorb`): they bump ``revision``, which keys the cached `classes` and `costmap`.
     """
 
     def __init__(self, frame: GridMap, config: OccupancyConfig | None = None, logodds: np.ndarray | None = None):
@@ -89,8 +89,9 @@ class OccupancyMap:
             )
         self._mark: np.ndarray | None = None  # `update_cells` scratch
         self.revision = 0
-        """Bumped by every change made through this class (`update_cells`, `absorb`); keys `costmap`'s cache."""
+        """Bumped by every change made through this class (`update_cells`, `absorb`); keys the caches."""
         self._costmap: tuple | None = None
+        self._classes: tuple | None = None
         if logodds is None:
             self.logodds = np.zeros(frame.shape, dtype=np.float32)
         else:
@@ -168,11 +169,15 @@ class OccupancyMap:
         return self._costmap[1]
 
     def classes(self) -> np.ndarray:
-        """(H, W) int8 of `UNKNOWN`, `FREE`, `OCCUPIED`."""
-        out = np.full(self.shape, UNKNOWN, dtype=np.int8)
-        out[self.logodds < self.config.free_below] = FREE
-        out[self.logodds > self.config.occupied_above] = OCCUPIED
-        return out
+        """(H, W) int8 of `UNKNOWN`, `FREE`, `OCCUPIED`; read-only, kept until the map changes (a decision's
+        view, its costmap and its frontiers classify the same map)."""
+        if self._classes is None or self._classes[0] != self.revision:
+            out = np.full(self.shape, UNKNOWN, dtype=np.int8)
+            out[self.logodds < self.config.free_below] = FREE
+            out[self.logodds > self.config.occupied_above] = OCCUPIED
+            out.setflags(write=False)
+            self._classes = (self.revision, out)
+        return self._classes[1]
 
     @property
     def free(self) -> np.ndarray:
