@@ -289,3 +289,23 @@ def test_coarsen_keeps_cells_and_world_points_together(shape):
             x, y = frame.cell_to_world(r, c)
             assert coarse.frame.world_to_cell(x, y) == (r // 2, c // 2)
             assert coarse.cost[r // 2, c // 2] <= cost[r, c]  # the block's cheapest cell
+
+
+def test_costmap_of_walls_in_a_corner_of_a_large_frame_is_the_whole_frame_transform():
+    """The transforms run on the walls' bounding box alone; the costs must be those of the whole frame."""
+    from mjexplore.planning.costmap import _costs
+
+    rng = np.random.default_rng(7)
+    config = CostmapConfig(clearance_cost_range_m=1.5)
+    for _ in range(20):
+        shape = tuple(int(s) for s in rng.integers(40, 90, size=2))
+        classes = np.full(shape, UNKNOWN, dtype=np.int8)
+        r, c = (int(v) for v in rng.integers(0, 30, size=2))
+        classes[r:r + 12, c:c + 15] = FREE
+        classes[r + rng.integers(0, 12), c:c + 15] = OCCUPIED
+        classes[r:r + 12, c + rng.integers(0, 15)] = OCCUPIED
+        costmap = build_costmap(classes, frame_for(shape), config)
+        whole_cost, whole_lethal = _costs(classes == OCCUPIED, 0.25, config)
+        whole_cost[whole_lethal] = np.inf
+        np.testing.assert_array_equal(costmap.cost, whole_cost)
+        np.testing.assert_array_equal(costmap.traversable, ~whole_lethal)

@@ -88,28 +88,54 @@ def build_costmap(classes: np.ndarray, frame: GridMap, config: CostmapConfig | N
     obstacle = classes == OCCUPIED
     if not config.unknown_is_free:
         obstacle |= classes == UNKNOWN
-    if obstacle.any():
-        # Distance between cell centres (in cells, float32) by the 5x5 chamfer: exact along rows and columns,
-        # within 2 % elsewhere, and 6x cheaper than the exact transform on one core (0.25 against 1.5 ms for
-        # 256 x 256), which every plan pays. It only shapes the soft clearance cost; the lethal zone is exact.
-        # Turned in place into metres of clearance: a 1024 x 1024 costmap stays at a few temporaries.
-        clearance_m = cv2.distanceTransform((~obstacle).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
-        clearance_m -= 0.5
-        np.maximum(clearance_m, 0.0, out=clearance_m)
-        clearance_m *= np.float32(frame.cell_size_m)
-        lethal = cv2.dilate(obstacle.view(np.uint8), _disc(config.lethal_radius_m / frame.cell_size_m + 0.5)) != 0
-    else:
-        clearance_m = np.full(classes.shape, np.inf, dtype=np.float32)
-        lethal = obstacle.copy()
+    cost = np.zeros(classes.shape, dtype=np.float32)
+    lethal = np.zeros(classes.shape, dtype=bool)
+    box = _obstacle_box(obstacle, max(config.clearance_cost_range_m, config.lethal_radius_m) / frame.cell_size_m)
+    if box is not None:
+        # Beyond the box (the obstacles' bounding box grown by the reach of the cost) every cell is farther from
+        # every obstacle than the cost reaches: cost 0, not lethal. Inside it the transforms give what they would
+        # on the whole map (a shortest chamfer path stays within the bounding box of its two ends). While a
+        # team explores a large building, its maps' walls cover a small part of the frame.
+        r0, r1, c0, c1 = box
+        sub_cost, sub_lethal = _costs(obstacle[r0:r1, c0:c1], frame.cell_size_m, config)
+        cost[r0:r1, c0:c1] = sub_cost
+        lethal[r0:r1, c0:c1] = sub_lethal
+    cost[lethal] = np.inf
+    return Costmap(traversable=~lethal, cost=cost, frame=frame)
+
+
+def _obstacle_box(obstacle: np.ndarray, reach_cells: float) -> tuple[int, int, int, int] | None:
+    """(r0, r1, c0, c1): the obstacle cells' bounding box grown by ``reach_cells`` + 2, clipped to the map;
+    None without obstacles."""
+    rows = np.flatnonzero(obstacle.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(obstacle.any(axis=0))
+    pad = int(np.ceil(reach_cells)) + 2
+    h, w = obstacle.shape
+    return (max(int(rows[0]) - pad, 0), min(int(rows[-1]) + pad + 1, h),
+            max(int(cols[0]) - pad, 0), min(int(cols[-1]) + pad + 1, w))
+
+
+def _costs(obstacle: np.ndarray, cell_size_m: float, config: CostmapConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(cost without the lethal zone, lethal) of a window holding obstacles."""
+    # Distance between cell centres (in cells, float32) by the 5x5 chamfer: exact along rows and columns,
+    # within 2 % elsewhere, and 6x cheaper than the exact transform on one core (0.25 against 1.5 ms for
+    # 256 x 256), which every plan pays. It only shapes the soft clearance cost; the lethal zone is exact.
+    # Turned in place into metres of clearance: a 1024 x 1024 costmap stays at a few temporaries.
+    clearance_m = cv2.distanceTransform((~obstacle).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
+    clearance_m -= 0.5
+    np.maximum(clearance_m, 0.0, out=clearance_m)
+    clearance_m *= np.float32(cell_size_m)
+    lethal = cv2.dilate(obstacle.view(np.uint8), _disc(config.lethal_radius_m / cell_size_m + 0.5)) != 0
     band = config.clearance_cost_range_m - config.lethal_radius_m
     if band > 0 and config.clearance_cost_weight > 0:
         cost = np.subtract(np.float32(config.clearance_cost_range_m), clearance_m, dtype=np.float32)
         cost *= np.float32(config.clearance_cost_weight / band)
         np.clip(cost, 0.0, config.clearance_cost_weight, out=cost)
     else:
-        cost = np.zeros(classes.shape, dtype=np.float32)
-    cost[lethal] = np.inf
-    return Costmap(traversable=~lethal, cost=cost, frame=frame)
+        cost = np.zeros(obstacle.shape, dtype=np.float32)
+    return cost, lethal
 
 
 @functools.lru_cache(maxsize=16)
