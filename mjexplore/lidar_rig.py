@@ -1,49 +1,120 @@
 """`LidarRig`: the robots' rings of rangefinders, read at the LiDAR rate from the state the physics gives.
 
 The physics steps ``World.physics_model``, which has no beam sites (MuJoCo would otherwise update 1440
-sites on every step for nothing). Each robot's ring lives in its own `World.ring_model` (that robot, the
-walls and the floor) with its own MjData: before a sweep the rig copies the robot's free-joint qpos from
-the physics into it and computes kinematics there, so every beam site sits where the robot really is, tilt
-included, and MuJoCo's rangefinders are read with only the walls this robot's beams can end on visible.
-Walls and floor are compiled from the same boxes as the physics model's (same ids, sizes and places), so
-what the rays hit is what the robots collide with.
+sites on every step for nothing). Each robot's ring lives in a `World.ring_model` of its own: that robot, the
+floor and a few empty wall boxes ("slots"). For a sweep the rig copies the robot's free-joint qpos from the
+physics into it and computes kinematics there, so every beam site sits where the robot really is, tilt
+included; `WallCuller` finds the walls its beams can end on, the rig copies those walls' boxes (the same
+places and sizes as the physics model's) into the slots, and MuJoCo's rangefinders are read. What the rays hit
+is what the robots collide with, and a ray tests a dozen boxes instead of every wall of the building.
+
+Ring models come in a few slot counts (`WALL_SLOT_TIERS`): an unused slot still costs its test, so a sweep
+uses the smallest model its walls fit in. More walls than the largest holds are read in several passes,
+keeping each beam's nearest hit.
 """
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from mjexplore import names
 from mjexplore.ray_culling import WallCuller
 from mjexplore.world import World
 
+WALL_SLOT_TIERS = (8, 16, 32, 64)
+"""Slot counts of each robot's ring models (capped at the world's wall count)."""
 
-class _Ring:
-    """One robot's ring model, its MjData, beam sites, readings and wall culler."""
 
-    def __init__(self, world: World, i: int):
-        m = world.ring_model(i)
+@njit(cache=True)
+def _fill_slots(walls, first, slot0, n_slots, wall_pos, wall_size, wall_rbound, wall_aabb,
+                geom_pos, geom_xpos, geom_size, geom_rbound, geom_aabb, geom_rgba):  # pragma: no cover - compiled
+    """Put walls ``walls[first:first + n_slots]`` into the slots (model and data: the slots' body is the static
+    world frame, so a slot's world position is its ``geom_pos``); slots left over become invisible (alpha 0,
+    which rays skip). Returns how many walls went in."""
+    count = min(n_slots, len(walls) - first)
+    for j in range(n_slots):
+        g = slot0 + j
+        if j < count:
+            k = walls[first + j]
+            for a in range(3):
+                geom_pos[g, a] = wall_pos[k, a]
+                geom_xpos[g, a] = wall_pos[k, a]
+                geom_size[g, a] = wall_size[k, a]
+            for a in range(6):
+                geom_aabb[g, a] = wall_aabb[k, a]
+            geom_rbound[g] = wall_rbound[k]
+            geom_rgba[g, 3] = 1.0
+        else:
+            geom_rgba[g, 3] = 0.0
+    return count
+
+
+class _Tier:
+    """One ring model of a robot (with ``n_slots`` wall slots), its MjData and the ids the rig needs."""
+
+    def __init__(self, world: World, i: int, n_slots: int):
+        m = world.ring_model(i, n_slots)
         self.model = m
         self.data = mujoco.MjData(m)
+        self.n_slots = n_slots
         p = names.robot_prefix(i)
         root = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, p + names.ROOT_JOINT)
         self.qpos_adr = int(m.jnt_qposadr[root])
-        self.base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, p + names.BASE_BODY)
-        n_beams = world.lidar.n_beams
-        sensors = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, p + names.beam_name(b)) for b in range(n_beams)]
+        base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, p + names.BASE_BODY)
+        sensors = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, p + names.beam_name(b))
+                   for b in range(world.lidar.n_beams)]
         self.readings = np.array([m.sensor_adr[s] for s in sensors], dtype=np.int64)
         self.sites = np.array([[m.sensor_objid[s] for s in sensors]], dtype=np.int64)  # (1, B)
-        robot_geoms = np.flatnonzero(m.body_rootid[m.geom_bodyid] == m.body_rootid[self.base])
-        # What the culler relies on: one origin for the ring (its grid walk starts at beam 0's site) and wall
-        # geoms with the ids the world's cell -> geom index uses.
-        if not np.allclose(m.site_pos[self.sites[0]], m.site_pos[self.sites[0, 0]]):
+        self.slot0 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{names.WALL_SLOT_GEOM}_0") if n_slots else 0
+        # The sweeping robot's own geoms stay out of its rays (they lie below the scan plane; a tilted robot's
+        # beams would otherwise end on its own wheels).
+        own = np.flatnonzero(m.body_rootid[m.geom_bodyid] == m.body_rootid[base])
+        m.geom_rgba[own, 3] = 0.0
+
+    def pose(self, robot_qpos: np.ndarray) -> None:
+        self.data.qpos[self.qpos_adr:self.qpos_adr + 7] = robot_qpos
+        mujoco.mj_kinematics(self.model, self.data)
+
+
+class _Ring:
+    """One robot's ring models (one per slot tier), wall culler and the boxes of the world's walls."""
+
+    def __init__(self, world: World, i: int, walls: tuple[np.ndarray, ...]):
+        n_walls = len(world.wall_rects)
+        self.tiers = [_Tier(world, i, k) for k in sorted({min(k, n_walls) for k in WALL_SLOT_TIERS})]
+        first = self.tiers[0]
+        self.model, self.data, self.sites = first.model, first.data, first.sites
+        # What the culler relies on: one origin for the ring (its grid walk starts at beam 0's site).
+        if not np.allclose(first.model.site_pos[first.sites[0]], first.model.site_pos[first.sites[0, 0]]):
             raise ValueError(f"robot {i}: the beam sites do not share one origin")
-        first_wall = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{names.WALL_GEOM}_0")
-        if len(world.wall_rects) and first_wall != world.wall_geom_adr:
-            raise ValueError(f"robot {i}: ring model wall ids differ from the world's "
-                             f"({first_wall} vs {world.wall_geom_adr})")
-        self.culler = WallCuller(world, robot_geoms, model=m)
+        self.culler = WallCuller(world)
+        self._walls = walls
+
+    def sweep(self, robot_qpos: np.ndarray) -> np.ndarray:
+        """(B,) raw readings of the ring with the robot's free joint at ``robot_qpos`` (7 values)."""
+        first = self.tiers[0]
+        first.pose(robot_qpos)
+        visible = np.flatnonzero(self.culler.visible_from_sites(first.data, first.sites))
+        tier = next((t for t in self.tiers if t.n_slots >= len(visible)), self.tiers[-1])
+        if tier is not first:
+            tier.pose(robot_qpos)
+        m, d = tier.model, tier.data
+        out = None
+        start = 0
+        while True:
+            start += _fill_slots(visible, start, tier.slot0, tier.n_slots, *self._walls, m.geom_pos, d.geom_xpos,
+                                 m.geom_size, m.geom_rbound, m.geom_aabb, m.geom_rgba)
+            mujoco.mj_sensorPos(m, d)  # ring models keep their sensors enabled; nothing steps them
+            raw = d.sensordata[tier.readings]
+            if out is None:
+                out = raw
+            else:  # another pass over the walls that did not fit: each beam keeps its nearest hit
+                nearer = (raw >= 0) & ((out < 0) | (raw < out))
+                out[nearer] = raw[nearer]
+            if start >= len(visible):
+                return out
 
 
 class LidarRig:
@@ -51,7 +122,8 @@ class LidarRig:
 
     def __init__(self, world: World):
         self.world = world
-        self._rings = [_Ring(world, i) for i in range(world.n_robots)]
+        walls = _wall_boxes(world)
+        self._rings = [_Ring(world, i, walls) for i in range(world.n_robots)]
         self._free_qpos = [h.qpos_adr for h in world.robots]
 
     def ring(self, i: int) -> _Ring:
@@ -65,22 +137,28 @@ class LidarRig:
 
         Returns:
             robot index -> (B,) float64, a fresh array.
-
-        MuJoCo's ray casting tests every geom, so the walls no beam of this robot can end on are hidden from
-        its rays for the duration of its sweep (`WallCuller`: the first wall each beam meets on the grid).
-        The rangefinders read the same; the sweep gets several times cheaper.
         """
         out = {}
         for i in range(self.world.n_robots) if robots is None else robots:
-            ring = self._rings[int(i)]
-            m, d = ring.model, ring.data
             a = self._free_qpos[int(i)]
-            d.qpos[ring.qpos_adr:ring.qpos_adr + 7] = qpos[a:a + 7]
-            mujoco.mj_kinematics(m, d)
-            ring.culler.hide(ring.culler.visible_from_sites(d, ring.sites))
-            try:
-                mujoco.mj_sensorPos(m, d)  # ring models keep their sensors enabled; nothing steps them
-            finally:
-                ring.culler.restore()
-            out[int(i)] = d.sensordata[ring.readings]
+            out[int(i)] = self._rings[int(i)].sweep(qpos[a:a + 7])
         return out
+
+
+def _wall_boxes(world: World) -> tuple[np.ndarray, ...]:
+    """(position, half sizes, bounding radius, local AABB) of every wall box of ``world.model``, in world
+    coordinates (the walls' body is the static world frame: checked)."""
+    m = world.model
+    n = len(world.wall_rects)
+    if n == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros((0, 6))
+    ids = world.wall_geom_adr + np.arange(n)
+    first = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{names.WALL_GEOM}_0")
+    body = int(m.geom_bodyid[first])
+    if first != world.wall_geom_adr or (m.geom_bodyid[ids] != body).any():
+        raise ValueError("the world's wall geoms are not consecutive boxes of one body")
+    if not (np.allclose(m.body_pos[body], 0.0) and np.allclose(m.body_quat[body], [1, 0, 0, 0])
+            and np.allclose(m.geom_quat[ids], [1, 0, 0, 0])):
+        raise ValueError("the walls' body is not the world frame, or a wall box is rotated")
+    return (np.ascontiguousarray(m.geom_pos[ids]), np.ascontiguousarray(m.geom_size[ids]),
+            np.ascontiguousarray(m.geom_rbound[ids]), np.ascontiguousarray(m.geom_aabb[ids]))

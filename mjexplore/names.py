@@ -18,6 +18,7 @@ BEAM_SITE = "beam"  # beam sites and rangefinders are "beam_000", "beam_001", ..
 FLOOR_GEOM = "floor"
 WALLS_BODY = "walls"
 WALL_GEOM = "wall"  # wall boxes are "wall_0", "wall_1", ...
+WALL_SLOT_GEOM = "wall_slot"  # a ring model's wall boxes: "wall_slot_0", ... (see World.ring_model)
 TOPDOWN_CAMERA = "topdown"
 
 

@@ -96,22 +96,25 @@ class World:
     def n_robots(self) -> int:
         return len(self.robots)
 
-    def ring_model(self, i: int) -> mujoco.MjModel:
-        """Robot ``i`` alone (named as in ``model``) with its ring of rangefinders, the walls and the floor.
+    def ring_model(self, i: int, wall_slots: int) -> mujoco.MjModel:
+        """Robot ``i`` alone (named as in ``model``) with its ring of rangefinders, the floor and ``wall_slots``
+        empty wall boxes, for the LiDAR rig to fill with the walls a sweep can hit.
 
-        MuJoCo's rangefinders test every geom the model has and read all at once; a model per robot lets
-        each robot's sweep see only the walls its own beams can end on (11 of 111 walls on room-64-64-8,
-        against 28 for the team) and skip its teammates' geoms, which lie below the scan plane anyway.
-        Compiled on first use and kept.
+        MuJoCo's rangefinders test every geom the model has (a hidden one costs about 1 ns a ray): a model
+        holding one robot and only the walls its beams can end on (11 of 111 on room-64-64-8, 40 of 1100 on
+        Berlin_1_256) makes a sweep 2-4x cheaper than one among every wall. The slots are boxes ``wall_slot_k``
+        of the static body ``names.WALLS_BODY``, at the origin and invisible until filled (see
+        `mjexplore.lidar_rig`). Compiled on first use and kept.
         """
         cache = self.__dict__.setdefault("_ring_models", {})
-        if i not in cache:
+        if (i, wall_slots) not in cache:
             if not 0 <= i < self.n_robots:
                 raise IndexError(f"robot {i} of {self.n_robots}")
-            spec = _compose(self.grid, self.config, self.wall_rects, self.robot_params, [(i, self.start_poses[i])])
+            spec = _compose(self.grid, self.config, np.zeros((0, 4), dtype=np.int64), self.robot_params,
+                            [(i, self.start_poses[i])], wall_slots=wall_slots)
             add_lidar_ring(spec, self.lidar, names.robot_prefix(i))
-            cache[i] = spec.compile()
-        return cache[i]
+            cache[i, wall_slots] = spec.compile()
+        return cache[i, wall_slots]
 
     def to_xml(self) -> str:
         """The compiled model as MJCF, for MuJoCo's viewer (``python -m mujoco.viewer --mjcf=F``)."""
@@ -137,13 +140,13 @@ def _yaw_quat(yaw: float) -> list[float]:
     return [float(np.cos(yaw / 2)), 0.0, 0.0, float(np.sin(yaw / 2))]
 
 
-def _add_walls(spec: mujoco.MjSpec, grid: GridMap, rects: np.ndarray, height: float) -> None:
+def _add_walls(spec: mujoco.MjSpec, grid: GridMap, rects: np.ndarray, height: float, slots: int = 0) -> None:
     cell = grid.cell_size_m
     rows = rects[:, 0] + (rects[:, 2] - 1) / 2.0
     cols = rects[:, 1] + (rects[:, 3] - 1) / 2.0
     xs, ys = grid.cell_to_world(rows, cols)
-    # Colour by geom rgba, not a shared material: the LiDAR rig hides out-of-range walls from the rays per
-    # geom (rangefinders skip alpha-0 geoms), which a shared material's alpha could not do.
+    # Colour by geom rgba, not a shared material: a ring model's unused wall slots are hidden from the rays
+    # per geom (rangefinders skip alpha-0 geoms), which a shared material's alpha could not do.
     # A static body of their own: robot bodies that cannot touch walls (wheels, casters) are then pruned
     # from collision with it as whole bodies, and only the floor is left in the world body.
     body = spec.worldbody.add_body(name=names.WALLS_BODY)
@@ -155,6 +158,9 @@ def _add_walls(spec: mujoco.MjSpec, grid: GridMap, rects: np.ndarray, height: fl
             size=[rects[k, 3] * cell / 2, rects[k, 2] * cell / 2, height / 2],
             rgba=WALL_RGBA,
         )
+    for k in range(slots):  # a ring model's wall boxes, placed and sized sweep by sweep
+        body.add_geom(name=f"{names.WALL_SLOT_GEOM}_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0.0, 0.0, 0.0],
+                      size=[cell / 2, cell / 2, height / 2], rgba=[*WALL_RGBA[:3], 0.0], contype=0, conaffinity=0)
 
 
 def _add_scenery(spec: mujoco.MjSpec, grid: GridMap, config: WorldConfig) -> None:
@@ -234,8 +240,9 @@ def build_world(
 
 
 def _compose(grid: GridMap, config: WorldConfig, rects: np.ndarray, robot: RobotParams,
-             robots: list[tuple[int, Pose2D]]) -> mujoco.MjSpec:
-    """The world's spec with the given robots (index, start pose) and no LiDAR rings yet."""
+             robots: list[tuple[int, Pose2D]], wall_slots: int = 0) -> mujoco.MjSpec:
+    """The world's spec with the given robots (index, start pose), ``wall_slots`` empty wall boxes, and no LiDAR
+    rings yet."""
     spec = mujoco.MjSpec()
     spec.modelname = f"mjexplore-{grid.name or 'map'}"
     spec.option.timestep = config.timestep_s
@@ -244,7 +251,7 @@ def _compose(grid: GridMap, config: WorldConfig, rects: np.ndarray, robot: Robot
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
     spec.compiler.degree = False
     _add_scenery(spec, grid, config)
-    _add_walls(spec, grid, rects, config.wall_height_m)
+    _add_walls(spec, grid, rects, config.wall_height_m, wall_slots)
     template = robot_spec(robot)
     for i, pose in robots:
         frame = spec.worldbody.add_frame(pos=[pose.x, pose.y, 0.0], quat=_yaw_quat(pose.yaw))

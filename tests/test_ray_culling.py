@@ -6,7 +6,7 @@ import pytest
 
 from mjexplore.kinematic import KinematicSimulation
 from mjexplore.maps.catalog import resolve_map
-from mjexplore.ray_culling import cell_geom_index
+from mjexplore.ray_culling import cell_wall_index
 from mjexplore.simulation import Simulation
 from mjexplore.world import build_world
 
@@ -31,14 +31,12 @@ def test_culled_sweeps_read_what_unculled_ones_do(map_name, min_hidden):
     rig = sim.lidar_rig
     rng = np.random.default_rng(0)
     hidden_fraction = []
-    walls = slice(world.wall_geom_adr, world.wall_geom_adr + len(world.wall_rects))
     for _ in range(12):  # robots driving about: corners, doorways, walls at every angle and range
         sim.step(rng.uniform(-5, 15, size=(3, 2)), 0.5, lidar=False)
         culled = np.concatenate([s.ranges_m for s in sim.scan()])
         for i in range(3):
             ring = rig.ring(i)
-            assert (ring.model.geom_rgba[walls, 3] == 1).all()  # restored after the sweep
-            hidden_fraction.append(1 - ring.culler.visible_from_sites(ring.data, ring.sites)[walls].mean())
+            hidden_fraction.append(1 - ring.culler.visible_from_sites(ring.data, ring.sites).mean())
         np.testing.assert_allclose(culled, _unculled(world, sim.data.qpos), atol=1e-5)
     assert np.mean(hidden_fraction) >= min_hidden  # in buildings most walls are out of every beam's way
 
@@ -53,7 +51,26 @@ def test_kinematic_backend_reads_what_the_world_model_reads():
 
 def test_cell_index_covers_exactly_the_wall_cells():
     world = build_world(resolve_map("maze-32-32-2"), 1, seed=0)
-    index = cell_geom_index(world)
+    index = cell_wall_index(world)
     np.testing.assert_array_equal(index >= 0, world.grid.occupied)
-    assert set(np.unique(index[index >= 0])) == set(range(world.wall_geom_adr,
-                                                         world.wall_geom_adr + len(world.wall_rects)))
+    assert set(np.unique(index[index >= 0])) == set(range(len(world.wall_rects)))
+
+
+def test_walls_that_do_not_fit_the_slots_are_read_in_several_passes(monkeypatch):
+    """Tiny slot tiers force every sweep through tier choice and multi-pass reads; nothing may change."""
+    import mjexplore.lidar_rig as lidar_rig
+
+    monkeypatch.setattr(lidar_rig, "WALL_SLOT_TIERS", (1, 3))
+    world = build_world(resolve_map("room-64-64-8"), 2, seed=2)
+    sim = Simulation(world)
+    rng = np.random.default_rng(1)
+    passes = []
+    for _ in range(4):
+        sim.step(rng.uniform(-5, 15, size=(2, 2)), 0.5, lidar=False)
+        scans = sim.scan()
+        for i in range(2):
+            ring = sim.lidar_rig.ring(i)
+            passes.append(int(ring.culler.visible_from_sites(ring.data, ring.sites).sum()))
+        np.testing.assert_allclose(np.concatenate([s.ranges_m for s in scans]), _unculled(world, sim.data.qpos),
+                                   atol=1e-5)
+    assert max(passes) > 3  # more walls than the largest tier holds

@@ -117,15 +117,17 @@ def test_robot_elements_are_prefixed(box_grid):
     assert mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_CAMERA, names.TOPDOWN_CAMERA) >= 0
 
 
-def test_ring_model_is_one_robot_with_its_ring_and_the_same_walls():
+def test_ring_model_is_one_robot_with_its_ring_and_empty_wall_slots():
     world = build_world(resolve_map("tiny/two_rooms"), 2, seed=1)
-    ring = world.ring_model(1)
-    assert ring is world.ring_model(1)  # compiled once
+    ring = world.ring_model(1, 5)
+    assert ring is world.ring_model(1, 5)  # compiled once
     assert ring.nsensor == world.lidar.n_beams and ring.nu == 2
     assert mujoco.mj_name2id(ring, mujoco.mjtObj.mjOBJ_BODY, "r1/base") >= 0
     assert mujoco.mj_name2id(ring, mujoco.mjtObj.mjOBJ_BODY, "r0/base") < 0
-    walls = slice(world.wall_geom_adr, world.wall_geom_adr + len(world.wall_rects))
-    np.testing.assert_array_equal(ring.geom_size[walls], world.model.geom_size[walls])
-    np.testing.assert_array_equal(ring.geom_pos[walls], world.model.geom_pos[walls])
+    assert mujoco.mj_name2id(ring, mujoco.mjtObj.mjOBJ_GEOM, f"{names.WALL_GEOM}_0") < 0
+    slots = [mujoco.mj_name2id(ring, mujoco.mjtObj.mjOBJ_GEOM, f"{names.WALL_SLOT_GEOM}_{k}") for k in range(5)]
+    assert min(slots) >= 0 and (ring.geom_rgba[slots, 3] == 0).all()  # invisible until the rig fills them
+    assert (ring.geom_contype[slots] == 0).all() and (ring.geom_conaffinity[slots] == 0).all()
+    assert world.ring_model(1, 0).ngeom == ring.ngeom - 5
     with pytest.raises(IndexError):
-        world.ring_model(2)
+        world.ring_model(2, 5)
