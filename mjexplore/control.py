@@ -94,8 +94,23 @@ def _lookahead(p, seg, x, y, lookahead):
     return p[-1, 0], p[-1, 1]
 
 
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
+@njit(cache=True)
+def _pursue(p, seg, x, y, yaw, to_goal, lookahead, cruise, gain, max_turn, turn_in_place, slow_down,
+            speed_scale):
+    """One pure-pursuit step: (segment index, forward speed, turn rate) for the robot at (x, y, yaw).
+
+    ``cruise`` is already capped by the robot's top speed; ``speed_scale`` in (0, 1] slows it near walls.
+    """
+    seg = _advance(p, seg, x, y, lookahead * 0.5)
+    tx, ty = _lookahead(p, seg, x, y, lookahead)
+    err = (math.atan2(ty - y, tx - x) - yaw + math.pi) % (2 * math.pi) - math.pi
+    turn = min(max(gain * err, -max_turn), max_turn)
+    if abs(err) > turn_in_place:
+        return seg, 0.0, turn
+    speed = cruise
+    speed *= max(0.0, math.cos(err)) ** 2  # slow down while the heading is off
+    speed *= min(1.0, max(0.25, to_goal / slow_down)) * min(max(speed_scale, 0.1), 1.0)
+    return seg, speed, turn
 
 
 class WaypointController:
@@ -147,21 +162,14 @@ class WaypointController:
         to_goal = math.hypot(goal[0] - x, goal[1] - y)
         if to_goal <= cfg.goal_tolerance_m:
             return Command(0.0, 0.0, (0.0, 0.0), Status.REACHED)
-        self._seg = _advance(self._path, self._seg, x, y, cfg.lookahead_m * 0.5)
+        self._seg, speed, turn = _pursue(self._path, self._seg, x, y, yaw, to_goal, cfg.lookahead_m,
+                                         min(cfg.cruise_speed_mps, self.robot.max_speed_mps), cfg.heading_gain,
+                                         self.robot.max_turn_rate_radps, cfg.turn_in_place_rad, cfg.slow_down_m,
+                                         float(speed_scale))
         if self._anchor_xy is None or math.hypot(x - self._anchor_xy[0], y - self._anchor_xy[1]) >= cfg.stuck_progress_m:
             self._anchor_xy = np.array([x, y])
             self._progress_time = now_s
         elif now_s - self._progress_time > cfg.stuck_time_s:
             return Command(0.0, 0.0, (0.0, 0.0), Status.STUCK)
-        tx, ty = _lookahead(self._path, self._seg, x, y, cfg.lookahead_m)
-        err = _wrap(math.atan2(ty - y, tx - x) - yaw)
-        max_turn = self.robot.max_turn_rate_radps
-        turn = min(max(cfg.heading_gain * err, -max_turn), max_turn)
-        if abs(err) > cfg.turn_in_place_rad:
-            speed = 0.0
-        else:
-            speed = min(cfg.cruise_speed_mps, self.robot.max_speed_mps)
-            speed *= max(0.0, math.cos(err)) ** 2  # slow down while the heading is off
-            speed *= min(1.0, max(0.25, to_goal / cfg.slow_down_m)) * min(max(float(speed_scale), 0.1), 1.0)
         wheels = self.robot.wheel_speeds(speed, turn)
         return Command(speed, turn, wheels, Status.DRIVING)

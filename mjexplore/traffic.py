@@ -28,6 +28,10 @@ class TrafficConfig:
     """Reverse speed of the robot that gives way nose to nose."""
 
 
+_NOBODY = np.zeros((0, 2))
+_NOBODY.setflags(write=False)
+
+
 def give_way(poses: np.ndarray, wheels: np.ndarray, moving: np.ndarray, robot: RobotParams,
              config: TrafficConfig = TrafficConfig()) -> np.ndarray:
     """Wheel commands with the right-of-way rule applied.
@@ -70,6 +74,8 @@ def give_way(poses: np.ndarray, wheels: np.ndarray, moving: np.ndarray, robot: R
 
 def blockers(poses: np.ndarray, moving: np.ndarray, sense_m: float) -> list[np.ndarray]:
     """For each robot i, the (K, 2) positions of its teammates that stand still within ``sense_m`` of it."""
+    if moving.all():  # the common case: nobody stands still
+        return [_NOBODY] * len(poses)
     xy = poses[:, :2]
     d2 = ((xy[None, :, :] - xy[:, None, :]) ** 2).sum(axis=-1)
     near = (d2 < sense_m * sense_m) & ~moving[None, :]
