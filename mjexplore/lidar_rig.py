@@ -85,21 +85,35 @@ class _Ring:
         n_walls = len(world.wall_rects)
         self.tiers = [_Tier(world, i, k) for k in sorted({min(k, n_walls) for k in WALL_SLOT_TIERS})]
         first = self.tiers[0]
-        self.model, self.data, self.sites = first.model, first.data, first.sites
         # What the culler relies on: one origin for the ring (its grid walk starts at beam 0's site).
         if not np.allclose(first.model.site_pos[first.sites[0]], first.model.site_pos[first.sites[0, 0]]):
             raise ValueError(f"robot {i}: the beam sites do not share one origin")
         self.culler = WallCuller(world)
         self._walls = walls
+        self._last = first
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The ring model of the latest sweep (``data``: its MjData, posed there; ``sites``: its beam sites)."""
+        return self._last.model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        return self._last.data
+
+    @property
+    def sites(self) -> np.ndarray:
+        return self._last.sites
 
     def sweep(self, robot_qpos: np.ndarray) -> np.ndarray:
         """(B,) raw readings of the ring with the robot's free joint at ``robot_qpos`` (7 values)."""
-        first = self.tiers[0]
-        first.pose(robot_qpos)
-        visible = np.flatnonzero(self.culler.visible_from_sites(first.data, first.sites))
+        posed = self._last  # sweeps in a row mostly fit the same tier: pose that one first
+        posed.pose(robot_qpos)
+        visible = np.flatnonzero(self.culler.visible_from_sites(posed.data, posed.sites))
         tier = next((t for t in self.tiers if t.n_slots >= len(visible)), self.tiers[-1])
-        if tier is not first:
+        if tier is not posed:
             tier.pose(robot_qpos)
+        self._last = tier
         m, d = tier.model, tier.data
         out = None
         start = 0
