@@ -323,19 +323,21 @@ def world_to_fractional_cell(frame: GridMap, xy: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _trace_cells(r0, c0, r1, c1, height, width, out):  # pragma: no cover - compiled
-    """Cells a beam crosses, in order (Amanatides & Woo traversal).
+def _mark_beam(r0, c0, r1, c1, mark, touched, n_touched):  # pragma: no cover - compiled
+    """Mark the cells a beam crosses as passed, in order (Amanatides & Woo traversal); cells off the grid are
+    skipped.
 
     Where the beam passes exactly through a cell corner it steps diagonally: it only touches the cells beside.
 
     Args:
         r0, c0, r1, c1: float64 fractional (row, col) of the ends (see `world_to_fractional_cell`).
-        height, width: grid shape; cells outside it are skipped.
-        out: (n, 2) int64 buffer, ``n >= _trace_buffer_size(r0, c0, r1, c1)``.
+        mark: (H, W) uint8 per-sweep marks; touched: flat indices of the cells marked so far this sweep, of
+            which there are ``n_touched``.
 
     Returns:
-        (count, end_inside): rows ``out[:count]`` hold the in-grid cells; when ``end_inside`` the last is the end's.
+        (new n_touched, end_inside): ``end_inside`` when the end's cell is on the grid (it is marked last).
     """
+    height, width = mark.shape
     row = int(np.floor(r0))
     col = int(np.floor(c0))
     end_row = int(np.floor(r1))
@@ -359,11 +361,10 @@ def _trace_cells(r0, c0, r1, c1, height, width, out):  # pragma: no cover - comp
         t_max_c = (c0 - col) * t_delta_c
     else:
         t_max_c = inf
-    n = 0
-    if 0 <= row < height and 0 <= col < width:
-        out[n, 0] = row
-        out[n, 1] = col
-        n += 1
+    if 0 <= row < height and 0 <= col < width and mark[row, col] == 0:
+        mark[row, col] = 1
+        touched[n_touched] = row * width + col
+        n_touched += 1
     # Each step moves row or col (or both) towards the end cell, so the loop ends exactly there.
     while row != end_row or col != end_col:
         if row == end_row:
@@ -383,17 +384,17 @@ def _trace_cells(r0, c0, r1, c1, height, width, out):  # pragma: no cover - comp
         else:
             col += step_c
             t_max_c += t_delta_c
-        if 0 <= row < height and 0 <= col < width:
-            out[n, 0] = row
-            out[n, 1] = col
-            n += 1
+        if 0 <= row < height and 0 <= col < width and mark[row, col] == 0:
+            mark[row, col] = 1  # a first mark this sweep: the cell joins those observed
+            touched[n_touched] = row * width + col
+            n_touched += 1
     end_inside = 0 <= end_row < height and 0 <= end_col < width
-    return n, end_inside
+    return n_touched, end_inside
 
 
 @njit(cache=True)
 def _trace_buffer_size(r0, c0, r1, c1):  # pragma: no cover - compiled
-    """Rows of the ``out`` buffer `_trace_cells` needs for this segment."""
+    """How many cells `_mark_beam` may visit on this segment."""
     return abs(int(np.floor(r1)) - int(np.floor(r0))) + abs(int(np.floor(c1)) - int(np.floor(c0))) + 1
 
 
@@ -456,20 +457,12 @@ def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max, mark
     size = 1
     for b in range(ends.shape[0]):
         size = max(size, _trace_buffer_size(start[0], start[1], ends[b, 0], ends[b, 1]))
-    buf = np.empty((size, 2), dtype=np.int64)
     touched = np.empty(ends.shape[0] * size, dtype=np.int64)
     n_touched = 0
     for b in range(ends.shape[0]):
-        n, end_inside = _trace_cells(start[0], start[1], ends[b, 0], ends[b, 1], height, width, buf)
-        for i in range(n):
-            r = buf[i, 0]
-            c = buf[i, 1]
-            value = 2 if (end_inside and i == n - 1 and hit[b]) else 1
-            if mark[r, c] == 0:
-                touched[n_touched] = r * width + c
-                n_touched += 1
-            if value > mark[r, c]:
-                mark[r, c] = value
+        n_touched, end_inside = _mark_beam(start[0], start[1], ends[b, 0], ends[b, 1], mark, touched, n_touched)
+        if end_inside and hit[b]:
+            mark[int(np.floor(ends[b, 0])), int(np.floor(ends[b, 1]))] = 2
     for k in range(n_touched):
         r = touched[k] // width
         c = touched[k] % width
