@@ -232,10 +232,9 @@ class Exploration:
         coarse_cells = cells // COARSE_FACTOR
 
         def costs_from(xy: np.ndarray, max_cost_m: float = np.inf) -> np.ndarray:
-            rc = self._snap(coarse, xy)
-            if rc is None:
-                return np.full(len(cells), np.inf)
-            return path_costs_to(coarse, rc, coarse_cells, max_cost_m)
+            snapped = [self._snap(coarse, p) for p in np.asarray(xy, dtype=np.float64).reshape(-1, 2)]
+            starts = np.array([rc for rc in snapped if rc is not None], dtype=np.int64).reshape(-1, 2)
+            return path_costs_to(coarse, starts, coarse_cells, max_cost_m)
 
         path_cost = costs_from(pose[:2]) if start is not None else np.full(len(cells), np.inf)
 

@@ -309,3 +309,22 @@ def test_costmap_of_walls_in_a_corner_of_a_large_frame_is_the_whole_frame_transf
         whole_cost[whole_lethal] = np.inf
         np.testing.assert_array_equal(costmap.cost, whole_cost)
         np.testing.assert_array_equal(costmap.traversable, ~whole_lethal)
+
+
+def test_costs_from_several_starts_are_the_minimum_of_their_own_searches_to_the_bit():
+    """MinPos asks whether any teammate is nearer with one search from all of them; it must agree exactly."""
+    from mjexplore.planning import path_costs_to
+
+    rng = np.random.default_rng(11)
+    for _ in range(30):
+        cm = random_costmap(rng)
+        cells = np.argwhere(cm.traversable)
+        if len(cells) < 4:
+            continue
+        starts = cells[rng.choice(len(cells), size=min(3, len(cells)), replace=False)]
+        targets = np.vstack([cells[rng.integers(len(cells), size=6)], [[-1, 0]]])  # one off the map
+        targets = np.vstack([targets, targets[:2]])  # repeated targets
+        cap = float(rng.choice([np.inf, 2.0]))
+        single = np.min([path_costs_to(cm, tuple(s), targets, cap) for s in starts], axis=0)
+        np.testing.assert_array_equal(path_costs_to(cm, starts, targets, cap), single)
+    assert np.isinf(path_costs_to(cm, np.zeros((0, 2), dtype=np.int64), targets)).all()

@@ -338,18 +338,21 @@ def distance_field(costmap: Costmap, start_rc: tuple[int, int], max_cost_m: floa
         return np.full(costmap.shape, np.inf, dtype=np.float32)
     res = costmap.frame.cell_size_m
     cost = np.ascontiguousarray(costmap.cost, dtype=np.float32)
-    g = _dijkstra(cost, r, c, max_cost_m / res if np.isfinite(max_cost_m) else np.inf, np.zeros(0, dtype=np.int64))
+    g = _dijkstra(cost, np.array([r * width + c], dtype=np.int64), max_cost_m / res if np.isfinite(max_cost_m)
+                  else np.inf, np.zeros(0, dtype=np.int64))
     return (g * res).astype(np.float32).reshape(costmap.shape)
 
 
-def path_costs_to(costmap: Costmap, start_rc: tuple[int, int], targets_rc: np.ndarray,
-                  max_cost_m: float = np.inf) -> np.ndarray:
+def path_costs_to(costmap: Costmap, start_rc, targets_rc: np.ndarray, max_cost_m: float = np.inf) -> np.ndarray:
     """Path cost in metres from ``start_rc`` to each target cell, inf where unreachable.
 
     The same search as `distance_field`, stopped as soon as every target is settled: goal selectors need
     costs to a handful of frontier centres, usually far fewer cells than the whole map.
 
     Args:
+        start_rc: one (row, col), or (S, 2) of them: then the cost from the nearest start, by one search with
+            every start at cost 0 (the minimum over the starts' own searches, to the last bit: each cell's cost
+            is the same rounded sum of steps either way).
         targets_rc: (K, 2) int (row, col).
         max_cost_m: stop searching beyond this cost; targets farther away come back inf.
 
@@ -357,61 +360,107 @@ def path_costs_to(costmap: Costmap, start_rc: tuple[int, int], targets_rc: np.nd
         (K,) float64.
     """
     targets = np.asarray(targets_rc, dtype=np.int64).reshape(-1, 2)
+    starts = np.asarray(start_rc, dtype=np.int64).reshape(-1, 2)
     height, width = costmap.shape
-    r, c = int(start_rc[0]), int(start_rc[1])
     out = np.full(len(targets), np.inf)
-    if len(targets) == 0 or not (0 <= r < height and 0 <= c < width) or not costmap.traversable[r, c]:
+    ok = (starts[:, 0] >= 0) & (starts[:, 0] < height) & (starts[:, 1] >= 0) & (starts[:, 1] < width)
+    starts = starts[ok]
+    starts = starts[costmap.traversable[starts[:, 0], starts[:, 1]]]
+    if len(targets) == 0 or len(starts) == 0:
         return out
     inside = (targets[:, 0] >= 0) & (targets[:, 0] < height) & (targets[:, 1] >= 0) & (targets[:, 1] < width)
     flat = np.where(inside, targets[:, 0] * width + targets[:, 1], -1)
     reachable = inside.copy()
     reachable[inside] = costmap.traversable[targets[inside, 0], targets[inside, 1]]
+    if not reachable.any():
+        return out
     cost = np.ascontiguousarray(costmap.cost, dtype=np.float32)
     res = costmap.frame.cell_size_m
-    g = _dijkstra(cost, r, c, max_cost_m / res if np.isfinite(max_cost_m) else np.inf, flat[reachable])
+    g = _dijkstra(cost, starts[:, 0] * width + starts[:, 1], max_cost_m / res if np.isfinite(max_cost_m) else np.inf,
+                  flat[reachable])
     out[reachable] = g[flat[reachable]] * res
     return out
 
 
 @njit(cache=True)
-def _dijkstra(cost, sr, sc, max_g, targets):  # pragma: no cover - compiled
-    """Dijkstra from (sr, sc); stops beyond ``max_g`` or once every flat index in ``targets`` is settled
-    (an empty ``targets`` means: search everything)."""
+def _dijkstra(cost, starts, max_g, targets):  # pragma: no cover - compiled
+    """Dijkstra from the flat indices ``starts`` (each at cost 0); stops beyond ``max_g`` or once every flat
+    index in ``targets`` is settled (an empty ``targets`` means: search everything).
+
+    The queue is a bucket per unit of cost (Dial's algorithm) rather than a heap: every step costs at least 1
+    (its length times 1 + a non-negative extra), so no cell can lower another of its own bucket, the cells of a
+    bucket are final in any order, and the costs come out as a heap's to the last bit, about 3x sooner. Queued
+    costs span less than the dearest step, so a ring of that many buckets holds them all.
+    """
     height, width = cost.shape
-    is_target = np.zeros(height * width, dtype=np.bool_)
+    n = height * width
+    is_target = np.zeros(n, dtype=np.bool_)
+    remaining = 0  # distinct targets (two frontier centres may share a coarse cell)
     for t in targets:
-        is_target[t] = True
-    remaining = len(targets)
+        if not is_target[t]:
+            is_target[t] = True
+            remaining += 1
+    dearest = 0.0
+    for v in cost.ravel():
+        if v != np.inf and v > dearest:
+            dearest = v
+    ring = int(np.sqrt(2.0) * (1.0 + dearest)) + 2
     inf = np.inf
-    g = np.full(height * width, inf)
-    closed = np.zeros(height * width, dtype=np.bool_)
-    heap = np.empty((1024, 3))  # grows by doubling (`_push`)
-    start = sr * width + sc
-    g[start] = 0.0
-    size = _heap_push(heap, 0, 0.0, 0.0, start)
-    while size > 0:
-        node, size = _heap_pop(heap, size)
-        if closed[node]:
-            continue
-        closed[node] = True
-        g_node = g[node]
-        if g_node > max_g:
-            break
-        if is_target[node]:
-            is_target[node] = False
-            remaining -= 1
-            if remaining == 0:
-                break
-        r = node // width
-        c = node % width
-        for k in range(8):
-            nb, step_cost = _step(cost, r, c, k)
-            if nb < 0 or closed[nb]:
+    g = np.full(n, inf)
+    closed = np.zeros(n, dtype=np.bool_)
+    # Bucket k % ring heads a linked list (head, then nxt) of queue entries (cells queued at a cost in
+    # [k, k + 1)). A cell queued again at a lower cost leaves a stale entry, which its closed flag skips; a cell
+    # is lowered at most once per neighbour, so 8 entries a cell (plus the starts) always suffice.
+    head = np.full(ring, -1, dtype=np.int64)
+    cell = np.empty(8 * n + len(starts), dtype=np.int64)
+    nxt = np.empty(8 * n + len(starts), dtype=np.int64)
+    used = 0
+    queued = 0  # entries not yet taken out
+    for start in starts:
+        if g[start] != 0.0:
+            g[start] = 0.0
+            cell[used] = start
+            nxt[used] = head[0]
+            head[0] = used
+            used += 1
+            queued += 1
+    bucket = 0
+    while queued > 0 and bucket <= max_g:
+        slot = bucket % ring
+        e = head[slot]
+        head[slot] = -1  # entries pushed meanwhile go to later buckets
+        while e >= 0:
+            node = cell[e]
+            e = nxt[e]
+            queued -= 1
+            if closed[node]:
                 continue
-            g_new = g_node + step_cost
-            if g_new < g[nb]:
-                g[nb] = g_new
-                heap, size = _push(heap, size, g_new, g_new, nb)
+            closed[node] = True
+            g_node = g[node]
+            if g_node > max_g:
+                continue
+            if is_target[node]:
+                is_target[node] = False
+                remaining -= 1
+                if remaining == 0:
+                    queued = 0
+                    break
+            r = node // width
+            c = node % width
+            for k in range(8):
+                nb, step_cost = _step(cost, r, c, k)
+                if nb < 0 or closed[nb]:
+                    continue
+                g_new = g_node + step_cost
+                if g_new < g[nb]:
+                    g[nb] = g_new
+                    into = int(g_new) % ring
+                    cell[used] = nb
+                    nxt[used] = head[into]
+                    head[into] = used
+                    used += 1
+                    queued += 1
+        bucket += 1
     for i in range(height * width):
         if g[i] > max_g:
             g[i] = inf

@@ -35,8 +35,9 @@ class RobotView:
         teammate_xy: (N, 2) float64 last known positions (its own row is exact; NaN if never heard from).
         teammate_goal_xy: (N, 2) float64 last known goals (NaN where none is known; its own row is NaN).
         costs_from: ``costs_from(xy, max_cost_m=inf)`` -> (F,) path costs from any world point to each frontier
-            centre on this robot's map, inf beyond ``max_cost_m`` (MinPos ranks teammates with it); the explorer
-            searches a 2x coarser costmap for these ranking costs.
+            centre on this robot's map, inf beyond ``max_cost_m`` (MinPos ranks teammates with it); ``xy`` (K, 2)
+            gives the costs from the nearest of K points, in one search. The explorer searches a 2x coarser
+            costmap for these ranking costs.
         max_range_m: LiDAR range.
     """
 

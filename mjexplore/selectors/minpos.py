@@ -20,13 +20,17 @@ class MinPos(GoalSelector):
         if open_.size == 0:
             return None
         mine = view.path_cost_m[open_]  # from the same search as the teammates' costs, so ranks compare
+        # Only costs below mine matter, so the teammates' searches can stop at my largest cost.
+        cap = float(mine.max(initial=0.0))
+        known = [j for j in view.others() if np.isfinite(view.teammate_xy[j]).all()]
+        if known:
+            # A frontier has rank 0 when no teammate is nearer: one search from all of them finds those. The
+            # best frontier is the nearest of rank 0 when there is one (usually); else the ranks are counted.
+            first = view.costs_from(view.teammate_xy[known], cap)[open_] >= mine
+            if first.any():
+                return goal_at(view, int(open_[first][np.argmin(mine[first])]))
         rank = np.zeros(open_.size, dtype=np.int64)
-        for j in view.others():
-            xy = view.teammate_xy[j]
-            if not np.isfinite(xy).all():
-                continue
-            # Only costs below mine matter, so the teammate's search can stop at my largest cost.
-            theirs = view.costs_from(xy, float(mine[np.isfinite(mine)].max(initial=0.0)))[open_]
-            rank += theirs < mine
+        for j in known:
+            rank += view.costs_from(view.teammate_xy[j], cap)[open_] < mine
         best = np.lexsort((mine, rank))[0]
         return goal_at(view, int(open_[best]))
