@@ -7,6 +7,8 @@ a `GridMap` of its own shape as ``frame`` and every conversion goes through it.
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -82,7 +84,7 @@ class OccupancyMap:
     def __init__(self, frame: GridMap, config: OccupancyConfig | None = None, logodds: np.ndarray | None = None):
         self.frame = frame
         self.config = config if config is not None else OccupancyConfig()
-        if not np.isclose(frame.cell_size_m, self.config.resolution_m, rtol=1e-9, atol=0.0):
+        if not math.isclose(frame.cell_size_m, self.config.resolution_m, rel_tol=1e-9):  # per comm message
             raise ValueError(
                 f"frame cell size {frame.cell_size_m} m differs from OccupancyConfig.resolution_m "
                 f"{self.config.resolution_m} m"
