@@ -8,7 +8,6 @@ a `GridMap` of its own shape as ``frame`` and every conversion goes through it.
 from __future__ import annotations
 
 import math
-
 from collections.abc import Sequence
 from dataclasses import dataclass
 
