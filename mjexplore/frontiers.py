@@ -76,31 +76,19 @@ def find_frontiers(
     if reachable is not None and reachable.shape != classes.shape:
         raise ValueError(f"reachable has shape {reachable.shape}, classes {classes.shape}")
     frontier = frontier_mask(classes)
-    n_labels, labels, stats, _ = cv2.connectedComponentsWithStats(frontier.astype(np.uint8), connectivity=8)
-    sizes = stats[:, cv2.CC_STAT_AREA]
-    keep = sizes >= max(min_size_cells, 1)
-    keep[0] = False  # background
-    rows, cols = np.nonzero(frontier & keep[labels])
-    if rows.size == 0:
+    if reachable is None:
+        reachable = np.ones(classes.shape, dtype=bool)
+    cells, starts, counts, centre_idx = _clusters(frontier, np.ascontiguousarray(reachable, dtype=np.bool_),
+                                                  max(min_size_cells, 1))
+    if counts.size == 0:
         return []
-    lab = labels[rows, cols]
-    order = np.argsort(lab, kind="stable")  # raster order within each cluster
-    rows, cols, lab = rows[order], cols[order], lab[order]
-    kept, starts, counts = np.unique(lab, return_index=True, return_counts=True)
-    mean_r = np.add.reduceat(rows.astype(np.float64), starts) / counts
+    rows, cols = cells[:, 0], cells[:, 1]
+    mean_r = np.add.reduceat(rows.astype(np.float64), starts) / counts  # sums of whole numbers: exact
     mean_c = np.add.reduceat(cols.astype(np.float64), starts) / counts
-
-    # Centre: the (reachable) cluster cell nearest the centroid; ties go to the first in raster order.
-    group = np.repeat(np.arange(kept.size), counts)
-    dist2 = (rows - mean_r[group]) ** 2 + (cols - mean_c[group]) ** 2
-    if reachable is not None:
-        dist2 = np.where(reachable[rows, cols], dist2, np.inf)
-    best = np.lexsort((np.arange(rows.size), dist2, group))[starts]
-    has_centre = np.isfinite(dist2[best])
-    centre_rc = np.stack([rows[best], cols[best]], axis=1).astype(np.int64)
-
+    has_centre = centre_idx >= 0
+    centre_rc = np.ascontiguousarray(cells[np.maximum(centre_idx, 0)])
     res = frame.cell_size_m
-    gains = np.full(kept.size, np.nan)
+    gains = np.full(counts.size, np.nan)
     if n_rays > 0:
         gain_cells = _unknown_in_view(
             np.ascontiguousarray(classes, dtype=np.int8),
@@ -112,7 +100,7 @@ def find_frontiers(
 
     cx, cy = frame.cell_to_world(mean_r, mean_c)
     ex, ey = frame.cell_to_world(centre_rc[:, 0], centre_rc[:, 1])
-    cells = np.split(np.stack([rows, cols], axis=1).astype(np.int64), starts[1:])
+    cells = np.split(cells, starts[1:])
     frontiers = [
         Frontier(
             size=int(counts[k]),
@@ -122,10 +110,91 @@ def find_frontiers(
             cells=cells[k],
             info_gain_m2=float(gains[k]),
         )
-        for k in np.lexsort((kept, -counts))
+        for k in np.argsort(-counts, kind="stable")  # clusters come in raster order of their first cell
         if has_centre[k]
     ]
     return frontiers
+
+
+@njit(cache=True)
+def _clusters(frontier, reachable, min_size):  # pragma: no cover - compiled
+    """8-connected clusters of frontier cells with at least ``min_size`` cells, in raster order of their first
+    cell, each cluster's cells in raster order, and each one's centre: the reachable cell nearest the
+    centroid (ties to the first in raster order; -1 when none is reachable).
+
+    One flood fill over the frontier cells alone (a few thousand of a map's cells), where labelling the whole
+    image cost most of frontier detection.
+
+    Returns:
+        cells (K, 2) int64 grouped by cluster, starts (C,) and counts (C,) of each cluster's rows in ``cells``,
+        centre (C,) int64 row index into ``cells``.
+    """
+    height, width = frontier.shape
+    seen = np.zeros((height, width), dtype=np.bool_)
+    n_front = 0
+    for r in range(height):
+        for c in range(width):
+            if frontier[r, c]:
+                n_front += 1
+    cells = np.empty((n_front, 2), dtype=np.int64)
+    starts = np.empty(n_front, dtype=np.int64)
+    counts = np.empty(n_front, dtype=np.int64)
+    centre = np.empty(n_front, dtype=np.int64)
+    stack = np.empty(n_front, dtype=np.int64)
+    members = np.empty(n_front, dtype=np.int64)
+    used = 0
+    n_clusters = 0
+    for r0 in range(height):
+        for c0 in range(width):
+            if not frontier[r0, c0] or seen[r0, c0]:
+                continue
+            seen[r0, c0] = True
+            stack[0] = r0 * width + c0
+            top = 1
+            size = 0
+            while top > 0:
+                top -= 1
+                node = stack[top]
+                members[size] = node
+                size += 1
+                r = node // width
+                c = node % width
+                for dr in range(-1, 2):
+                    for dc in range(-1, 2):
+                        rr = r + dr
+                        cc = c + dc
+                        if 0 <= rr < height and 0 <= cc < width and frontier[rr, cc] and not seen[rr, cc]:
+                            seen[rr, cc] = True
+                            stack[top] = rr * width + cc
+                            top += 1
+            if size < min_size:
+                continue
+            order = np.sort(members[:size])
+            sum_r = 0.0
+            sum_c = 0.0
+            for k in range(size):
+                sum_r += order[k] // width
+                sum_c += order[k] % width
+            mean_r = sum_r / size
+            mean_c = sum_c / size
+            best = -1
+            best_d2 = np.inf
+            for k in range(size):
+                r = order[k] // width
+                c = order[k] % width
+                cells[used + k, 0] = r
+                cells[used + k, 1] = c
+                if reachable[r, c]:
+                    d2 = (r - mean_r) ** 2 + (c - mean_c) ** 2
+                    if d2 < best_d2:
+                        best_d2 = d2
+                        best = used + k
+            starts[n_clusters] = used
+            counts[n_clusters] = size
+            centre[n_clusters] = best
+            n_clusters += 1
+            used += size
+    return cells[:used], starts[:n_clusters], counts[:n_clusters], centre[:n_clusters]
 
 
 @njit(cache=True)

@@ -119,3 +119,15 @@ def test_gain_rays_are_cast_only_when_asked():
     without = find_frontiers(classes, frame, n_rays=0)
     assert [f.centre_cell for f in with_gain] == [f.centre_cell for f in without]
     assert all(f.info_gain_m2 > 0 for f in with_gain) and all(np.isnan(f.info_gain_m2) for f in without)
+
+
+def test_equal_clusters_come_in_raster_order_of_their_first_cell():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        classes = rng.choice(np.array([UNKNOWN, FREE, OCCUPIED], dtype=np.int8), size=(60, 70), p=[0.3, 0.6, 0.1])
+        found = find_frontiers(classes, GridMap(np.zeros(classes.shape, dtype=bool), 0.25, (0.0, 0.0)), 2, n_rays=0)
+        keys = [(-f.size, tuple(f.cells[0])) for f in found]
+        assert keys == sorted(keys)
+        for f in found:  # and each cluster's cells in raster order
+            flat = f.cells[:, 0] * 70 + f.cells[:, 1]
+            assert (np.diff(flat) > 0).all()
