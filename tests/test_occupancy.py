@@ -295,3 +295,26 @@ def test_range_noise_does_not_grow_the_walls(monkeypatch, push_sigmas, min_free)
         assert (occ.classes()[fine(ROOM.occupied) & ndimage.binary_dilation(inside)] == OCCUPIED).mean() > 0.95
     else:
         assert free_rim < 0.5  # why the push exists
+
+
+def test_caches_follow_the_classes_and_the_walls_they_depend_on():
+    """A sweep that only confirms what the map holds keeps its classes and costmap; new walls renew both."""
+    occ = OccupancyMap.for_grid(ROOM)
+    pose = (4.5, 3.0, 0.0)
+    angles = np.arange(360) * (2 * np.pi / 360)
+    scan = make_scan(pose, room_ranges(pose, angles, (1.0, 8.0, 1.0, 5.0)))
+    for _ in range(30):  # saturate the log-odds
+        occ.update_cells(scan)
+    classes, costmap = occ.classes(), occ.costmap()
+    occ.update_cells(scan)
+    assert occ.classes() is classes and occ.costmap() is costmap
+    other = OccupancyMap.for_grid(ROOM)
+    other.logodds[:] = 0.0
+    wall = occ.frame.world_to_cell(4.5, 2.0)
+    other.logodds[wall] = 3.0  # a teammate saw an obstacle in the middle of the room
+    occ.absorb(other)
+    assert occ.classes()[wall] == OCCUPIED and occ.costmap() is not costmap
+    assert not occ.costmap().traversable[wall]
+    before = occ.class_revision, occ.occupied_revision
+    occ.absorb(OccupancyMap.for_grid(ROOM))  # an empty map teaches nothing
+    assert (occ.class_revision, occ.occupied_revision) == before

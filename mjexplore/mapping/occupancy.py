@@ -77,7 +77,7 @@ class OccupancyMap:
             (its ``occupied`` is all False and means nothing).
         config: the sensor model and thresholds.
         logodds: (H, W) float32, 0 where nothing is known. Change it only through the methods (`update_cells`,
-            `absorb`): they bump ``revision``, which keys the cached `classes` and `costmap`.
+            `absorb`): they bump the revisions that key the cached `classes` and `costmap`.
     """
 
     def __init__(self, frame: GridMap, config: OccupancyConfig | None = None, logodds: np.ndarray | None = None):
@@ -90,7 +90,12 @@ class OccupancyMap:
             )
         self._mark: np.ndarray | None = None  # `update_cells` scratch
         self.revision = 0
-        """Bumped by every change made through this class (`update_cells`, `absorb`); keys the caches."""
+        """Bumped by every change made through this class (`update_cells`, `absorb`)."""
+        self.class_revision = 0
+        """Bumped by the changes that turn some cell's class (unknown / free / occupied); keys `classes`."""
+        self.occupied_revision = 0
+        """Bumped by the changes that make a cell occupied or not; keys `costmap` (a third of a team's sweeps
+        leave every wall as it was)."""
         self._costmap: tuple | None = None
         self._classes: tuple | None = None
         if logodds is None:
@@ -156,8 +161,18 @@ class OccupancyMap:
         c = self.config
         if self._mark is None:
             self._mark = np.zeros(self.shape, dtype=np.uint8)  # all zero between sweeps
+        cells, change = _integrate_scan(self.logodds, start, ends, hit, c.l_hit, c.l_miss, c.l_min, c.l_max,
+                                        c.free_below, c.occupied_above, self._mark)
+        self._changed(change)
+        return cells
+
+    def _changed(self, change: int) -> None:
+        """Bump the revisions after a change with these `_class_change` bits."""
         self.revision += 1
-        return _integrate_scan(self.logodds, start, ends, hit, c.l_hit, c.l_miss, c.l_min, c.l_max, self._mark)
+        if change & CLASS_CHANGED:
+            self.class_revision += 1
+        if change & OCCUPIED_CHANGED:
+            self.occupied_revision += 1
 
     def costmap(self, config=None):
         """`build_costmap` of this map, kept until the map changes: a decision's view and the plan to the goal
@@ -165,19 +180,21 @@ class OccupancyMap:
         from mjexplore.planning.costmap import CostmapConfig, build_costmap  # planning depends on mapping
 
         config = config if config is not None else CostmapConfig()
-        if self._costmap is None or self._costmap[0] != (self.revision, config):
-            self._costmap = ((self.revision, config), build_costmap(self.classes(), self.frame, config))
+        # Built from the obstacles alone: occupied cells, and unknown ones unless they count as free.
+        key = (self.occupied_revision if config.unknown_is_free else self.class_revision, config)
+        if self._costmap is None or self._costmap[0] != key:
+            self._costmap = (key, build_costmap(self.classes(), self.frame, config))
         return self._costmap[1]
 
     def classes(self) -> np.ndarray:
         """(H, W) int8 of `UNKNOWN`, `FREE`, `OCCUPIED`; read-only, kept until the map changes (a decision's
         view, its costmap and its frontiers classify the same map)."""
-        if self._classes is None or self._classes[0] != self.revision:
+        if self._classes is None or self._classes[0] != self.class_revision:
             out = np.full(self.shape, UNKNOWN, dtype=np.int8)
             out[self.logodds < self.config.free_below] = FREE
             out[self.logodds > self.config.occupied_above] = OCCUPIED
             out.setflags(write=False)
-            self._classes = (self.revision, out)
+            self._classes = (self.class_revision, out)
         return self._classes[1]
 
     @property
@@ -206,8 +223,12 @@ class OccupancyMap:
     def absorb(self, other: "OccupancyMap") -> None:
         """Take in a teammate's map, in place, with the rule of `merge`."""
         _check_same_frame([self, other])
-        self.logodds = _merge_logodds(self.logodds, other.logodds)
-        self.revision += 1
+        c = self.config
+        logodds = np.array(self.logodds, dtype=np.float32, copy=True)  # a new array: callers may hold the old one
+        change = _absorb_into(logodds.reshape(-1), np.ascontiguousarray(other.logodds, dtype=np.float32).reshape(-1),
+                              c.free_below, c.occupied_above)
+        self.logodds = logodds
+        self._changed(change)
 
     @property
     def nbytes(self) -> int:
@@ -440,8 +461,27 @@ def _beam_ends(p00, inverse, x, y, yaw, ranges, angles, valid, hit, sigma_m, sig
     return start, ends[:m], used_hit[:m]
 
 
+CLASS_CHANGED = 1
+"""Change bit: some cell changed class (unknown / free / occupied)."""
+OCCUPIED_CHANGED = 2
+"""Change bit: some cell became or stopped being occupied (what a costmap depends on)."""
+
+
 @njit(cache=True)
-def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max, mark):  # pragma: no cover - compiled
+def _class_change(before, after, free_below, occupied_above):  # pragma: no cover - compiled
+    """`CLASS_CHANGED` | `OCCUPIED_CHANGED` bits for one cell's log-odds going from ``before`` to ``after``."""
+    was_occupied = before > occupied_above
+    is_occupied = after > occupied_above
+    if was_occupied != is_occupied:
+        return 3
+    if (before < free_below) != (after < free_below):
+        return 1
+    return 0
+
+
+@njit(cache=True)
+def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max, free_below, occupied_above,
+                    mark):  # pragma: no cover - compiled
     """Trace all beams into a per-cell mark (1 passed, 2 hit), then update each marked cell once.
 
     Args:
@@ -452,7 +492,7 @@ def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max, mark
         mark: (H, W) uint8 scratch, all zero; left all zero.
 
     Returns:
-        (K,) int64 flat indices of the cells observed, each once.
+        (K,) int64 flat indices of the cells observed, each once; and the `_class_change` bits of the sweep.
     """
     height, width = logodds.shape
     size = 1
@@ -464,13 +504,17 @@ def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max, mark
         n_touched, end_inside = _mark_beam(start[0], start[1], ends[b, 0], ends[b, 1], mark, touched, n_touched)
         if end_inside and hit[b]:
             mark[int(np.floor(ends[b, 0])), int(np.floor(ends[b, 1]))] = 2
+    change = 0
     for k in range(n_touched):
         r = touched[k] // width
         c = touched[k] % width
         delta = l_hit if mark[r, c] == 2 else l_miss
-        logodds[r, c] = min(max(logodds[r, c] + delta, l_min), l_max)
+        before = logodds[r, c]
+        after = min(max(before + delta, l_min), l_max)
+        logodds[r, c] = after
         mark[r, c] = 0
-    return touched[:n_touched].copy()
+        change |= _class_change(before, after, free_below, occupied_above)
+    return touched[:n_touched].copy(), change
 
 
 def _merge_logodds(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -490,6 +534,19 @@ def _merge_into(a, b, out):  # pragma: no cover - compiled
         x, y = a[k], b[k]
         ax, ay = abs(x), abs(y)
         out[k] = y if (ay > ax or (ay == ax and y > x)) else x
+
+
+@njit(cache=True)
+def _absorb_into(a, b, free_below, occupied_above):  # pragma: no cover - compiled
+    """`_merge_into` in place into ``a``; returns the `_class_change` bits of the cells that changed."""
+    change = 0
+    for k in range(a.shape[0]):
+        x, y = a[k], b[k]
+        ax, ay = abs(x), abs(y)
+        if ay > ax or (ay == ax and y > x):
+            a[k] = y
+            change |= _class_change(x, y, free_below, occupied_above)
+    return change
 
 
 def _check_same_frame(maps: Sequence[OccupancyMap]) -> None:
