@@ -26,7 +26,7 @@ from mjexplore.errors import PhysicsError
 from mjexplore.frontiers import find_frontiers, frontier_mask
 from mjexplore.kinematic import KinematicConfig
 from mjexplore.lidar import LidarNoise
-from mjexplore.mapping import OccupancyConfig, OccupancyMap, coverage, merge, reachable_free_truth
+from mjexplore.mapping import OccupancyConfig, OccupancyMap, coverage, merge, reachable_free_truth, union_team_free
 from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
 from mjexplore.planning import Costmap, coarsen, nearest_traversable, path_costs_to
 from mjexplore.selectors.base import Goal, GoalSelector, RobotView
@@ -433,9 +433,8 @@ class Exploration:
         A running union, not the current map: a cell the LiDAR saw free stays explored even if later
         evidence (a teammate passing by) flips its log-odds, so the curve never goes down.
         """
-        np.logical_or(self._ever_free, self.team_map().free, out=self._ever_free)
-        known = np.count_nonzero(self._ever_free & self.reachable)
-        return known / self.reachable_cells, float(np.count_nonzero(self._ever_free)) * self.cell_area_m2
+        known, ever = union_team_free(self.maps, self._ever_free, self.reachable)
+        return known / self.reachable_cells, float(ever) * self.cell_area_m2
 
     def _check_coverage(self, now: float, cov: float | None = None) -> bool:
         """Note coverage marks and end the episode at the coverage goal; True when it ends.

@@ -318,3 +318,19 @@ def test_caches_follow_the_classes_and_the_walls_they_depend_on():
     before = occ.class_revision, occ.occupied_revision
     occ.absorb(OccupancyMap.for_grid(ROOM))  # an empty map teaches nothing
     assert (occ.class_revision, occ.occupied_revision) == before
+
+
+def test_union_of_the_team_free_cells_is_that_of_the_merged_map():
+    from mjexplore.mapping import union_team_free
+
+    rng = np.random.default_rng(4)
+    for n in (1, 3):
+        maps = [OccupancyMap.for_grid(ROOM) for _ in range(n)]
+        for m in maps:
+            m.logodds[:] = rng.choice([-2.0, -0.1, 0.0, 0.1, 2.0], size=m.shape)
+        ever = rng.random(maps[0].shape) < 0.1
+        reachable = rng.random(maps[0].shape) < 0.7
+        expect = ever | merge(maps).free
+        known, count = union_team_free(maps, ever, reachable)
+        np.testing.assert_array_equal(ever, expect)
+        assert (known, count) == (np.count_nonzero(expect & reachable), np.count_nonzero(expect))

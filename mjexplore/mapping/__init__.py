@@ -10,6 +10,7 @@ from mjexplore.mapping.occupancy import (
     fine_factor,
     merge,
     reachable_free_truth,
+    union_team_free,
     world_to_fractional_cell,
 )
 
@@ -23,5 +24,6 @@ __all__ = [
     "fine_factor",
     "merge",
     "reachable_free_truth",
+    "union_team_free",
     "world_to_fractional_cell",
 ]

@@ -264,6 +264,44 @@ def merge(maps: Sequence[OccupancyMap]) -> OccupancyMap:
     return OccupancyMap(maps[0].frame, maps[0].config, logodds)
 
 
+def union_team_free(maps: Sequence[OccupancyMap], ever_free: np.ndarray, reachable: np.ndarray) -> tuple[int, int]:
+    """``ever_free |= merge(maps).free`` in one pass, without building the merged map (the explorer samples the
+    team's coverage a few times a simulated second).
+
+    Args:
+        ever_free: (H, W) bool, updated in place.
+        reachable: (H, W) bool.
+
+    Returns:
+        (cells of ``ever_free`` that are ``reachable``, cells of ``ever_free``).
+    """
+    _check_same_frame(maps)
+    flat = tuple(np.ascontiguousarray(m.logodds, dtype=np.float32).reshape(-1) for m in maps)
+    if ever_free.shape != maps[0].shape or reachable.shape != maps[0].shape:
+        raise ValueError(f"masks of shape {ever_free.shape} and {reachable.shape} for maps of shape {maps[0].shape}")
+    return _union_free(flat, maps[0].config.free_below, ever_free.reshape(-1), reachable.reshape(-1))
+
+
+@njit(cache=True)
+def _union_free(logodds, free_below, ever_free, reachable):  # pragma: no cover - compiled
+    known = 0
+    ever = 0
+    for k in range(ever_free.shape[0]):
+        if not ever_free[k]:
+            best = logodds[0][k]
+            for j in range(1, len(logodds)):  # the rule of `_merge_into`
+                y = logodds[j][k]
+                if abs(y) > abs(best) or (abs(y) == abs(best) and y > best):
+                    best = y
+            if best < free_below:
+                ever_free[k] = True
+        if ever_free[k]:
+            ever += 1
+            if reachable[k]:
+                known += 1
+    return known, ever
+
+
 def fine_factor(cell_size_m: float, resolution_m: float) -> int:
     """How many map cells span one truth cell.
 
