@@ -1,8 +1,11 @@
 """Exploration throughput on room-64-64-8 with 4 robots (360 beams, 10 Hz, mapping, planning; no rendering).
 
-Run: ``python benchmarks/bench_explore.py [--planners ...] [--seeds K]``. Prints one JSON line per run with the
-real-time factor and the wall-time split per stage (physics + LiDAR, mapping, comm, frontiers, planning,
-control), and writes ``benchmarks/results/explore.json``. Single process: the figures are per core.
+Run: ``python benchmarks/bench_explore.py [--planners ...] [--seeds K] [--repeats R]``. Prints one JSON line per
+run with the real-time factor and the wall-time split per stage (physics + LiDAR, mapping, comm, frontiers,
+planning, control), and writes ``benchmarks/results/explore.json``. Single process, pinned to one core: the
+figures are per core. A seed gives the same mission every time, so each is run ``--repeats`` times and the
+fastest is reported (this VM's speed swings by up to 1.5x between runs of the same code); the rows also say
+how much slower the slowest repeat was.
 """
 
 from __future__ import annotations
@@ -29,22 +32,32 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--planners", nargs="+", default=["nearest", "infogain", "minpos"])
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--time-limit", type=float, default=900.0)
+    ap.add_argument("--repeats", type=int, default=1, help="runs of each mission; the fastest is reported")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "explore.json")
     args = ap.parse_args(argv)
+    if args.repeats < 1:
+        ap.error(f"--repeats must be >= 1, got {args.repeats}")
     rows = []
     for planner in args.planners:
         for seed in range(args.seeds):
-            world = build_world(resolve_map(args.map), args.robots, seed=seed)
-            exp = Exploration(world, make_selector(planner), ExploreConfig(time_limit_s=args.time_limit), seed=seed)
-            m = explore(exp)
+            runs = []
+            for _ in range(args.repeats):
+                world = build_world(resolve_map(args.map), args.robots, seed=seed)
+                exp = Exploration(world, make_selector(planner), ExploreConfig(time_limit_s=args.time_limit),
+                                  seed=seed)
+                runs.append(explore(exp))
+            m = min(runs, key=lambda r: r["wall_time_s"])
             split = m["time_split_s"]
             wall = m["wall_time_s"]
             row = {
                 "map": args.map, "robots": args.robots, "planner": planner, "seed": seed,
                 "termination_reason": m["termination_reason"], "coverage": m["coverage"],
                 "sim_time_s": m["sim_time_s"], "wall_time_s": wall, "real_time_factor": m["real_time_factor"],
+                "repeats": args.repeats,
+                "slowest_repeat_ratio": round(max(r["wall_time_s"] for r in runs) / wall, 3),
                 "time_split_s": split | {"other": round(wall - sum(split.values()), 4)},
                 "time_split_share": {k: round(v / wall, 3) for k, v in split.items()},
+                "ms_per_sim_s": {k: round(1e3 * v / m["sim_time_s"], 2) for k, v in split.items()},
             }
             rows.append(row)
             print(json.dumps(row), flush=True)
