@@ -83,14 +83,22 @@ class _Ring:
 
     def __init__(self, world: World, i: int, walls: tuple[np.ndarray, ...]):
         n_walls = len(world.wall_rects)
-        self.tiers = [_Tier(world, i, k) for k in sorted({min(k, n_walls) for k in WALL_SLOT_TIERS})]
-        first = self.tiers[0]
+        self._world, self._index = world, i
+        self._slot_counts = sorted({min(k, n_walls) for k in WALL_SLOT_TIERS})
+        self._tiers: dict[int, _Tier] = {}
+        first = self._tier(self._slot_counts[0])
         # What the culler relies on: one origin for the ring (its grid walk starts at beam 0's site).
         if not np.allclose(first.model.site_pos[first.sites[0]], first.model.site_pos[first.sites[0, 0]]):
             raise ValueError(f"robot {i}: the beam sites do not share one origin")
         self.culler = WallCuller(world)
         self._walls = walls
         self._last = first
+
+    def _tier(self, n_slots: int) -> _Tier:
+        """The ring model with ``n_slots`` slots, compiled the first time a sweep needs it."""
+        if n_slots not in self._tiers:
+            self._tiers[n_slots] = _Tier(self._world, self._index, n_slots)
+        return self._tiers[n_slots]
 
     @property
     def model(self) -> mujoco.MjModel:
@@ -110,7 +118,7 @@ class _Ring:
         posed = self._last  # sweeps in a row mostly fit the same tier: pose that one first
         posed.pose(robot_qpos)
         visible = np.flatnonzero(self.culler.visible_from_sites(posed.data, posed.sites))
-        tier = next((t for t in self.tiers if t.n_slots >= len(visible)), self.tiers[-1])
+        tier = self._tier(next((k for k in self._slot_counts if k >= len(visible)), self._slot_counts[-1]))
         if tier is not posed:
             tier.pose(robot_qpos)
         self._last = tier
