@@ -30,7 +30,7 @@ class MappingBenchResult:
     ms_per_scan: float
     scans_per_s: float
     classes_ms: float
-    """`OccupancyMap.classes` on the whole map."""
+    """`OccupancyMap.classes` on the whole map (computed, not the cached result)."""
     merge_4_maps_ms: float
     """`merge` of four robots' maps."""
     first_call_s: float
@@ -77,9 +77,10 @@ def bench_mapping(seed: int = 0, n_poses: int = 40, repeats: int = 25) -> Mappin
             occ.update(scan)
     per_scan = (time.perf_counter() - t0) / (repeats * len(scans))
 
+    fresh = [OccupancyMap(occ.frame, occ.config, occ.logodds) for _ in range(100)]  # no cached classes
     t0 = time.perf_counter()
-    for _ in range(100):
-        occ.classes()
+    for m in fresh:
+        m.classes()
     classes_s = (time.perf_counter() - t0) / 100
 
     maps = [OccupancyMap.for_grid(grid) for _ in range(4)]

@@ -78,13 +78,11 @@ def find_frontiers(
     frontier = frontier_mask(classes)
     if reachable is None:
         reachable = np.ones(classes.shape, dtype=bool)
-    cells, starts, counts, centre_idx = _clusters(frontier, np.ascontiguousarray(reachable, dtype=np.bool_),
-                                                  max(min_size_cells, 1))
+    cells, starts, counts, means, centre_idx = _clusters(frontier, np.ascontiguousarray(reachable, dtype=np.bool_),
+                                                         max(min_size_cells, 1))
     if counts.size == 0:
         return []
-    rows, cols = cells[:, 0], cells[:, 1]
-    mean_r = np.add.reduceat(rows.astype(np.float64), starts) / counts  # sums of whole numbers: exact
-    mean_c = np.add.reduceat(cols.astype(np.float64), starts) / counts
+    mean_r, mean_c = means[:, 0], means[:, 1]
     has_centre = centre_idx >= 0
     centre_rc = np.ascontiguousarray(cells[np.maximum(centre_idx, 0)])
     res = frame.cell_size_m
@@ -127,7 +125,8 @@ def _clusters(frontier, reachable, min_size):  # pragma: no cover - compiled
 
     Returns:
         cells (K, 2) int64 grouped by cluster, starts (C,) and counts (C,) of each cluster's rows in ``cells``,
-        centre (C,) int64 row index into ``cells``.
+        means (C, 2) float64 fractional (row, col) of the centroids (sums of whole numbers: exact), centre (C,)
+        int64 row index into ``cells``.
     """
     height, width = frontier.shape
     seen = np.zeros((height, width), dtype=np.bool_)
@@ -140,6 +139,7 @@ def _clusters(frontier, reachable, min_size):  # pragma: no cover - compiled
     starts = np.empty(n_front, dtype=np.int64)
     counts = np.empty(n_front, dtype=np.int64)
     centre = np.empty(n_front, dtype=np.int64)
+    means = np.empty((n_front, 2))
     stack = np.empty(n_front, dtype=np.int64)
     members = np.empty(n_front, dtype=np.int64)
     used = 0
@@ -191,10 +191,12 @@ def _clusters(frontier, reachable, min_size):  # pragma: no cover - compiled
                         best = used + k
             starts[n_clusters] = used
             counts[n_clusters] = size
+            means[n_clusters, 0] = mean_r
+            means[n_clusters, 1] = mean_c
             centre[n_clusters] = best
             n_clusters += 1
             used += size
-    return cells[:used], starts[:n_clusters], counts[:n_clusters], centre[:n_clusters]
+    return cells[:used], starts[:n_clusters], counts[:n_clusters], means[:n_clusters], centre[:n_clusters]
 
 
 @njit(cache=True)

@@ -62,16 +62,11 @@ class _Tier:
         p = names.robot_prefix(i)
         root = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, p + names.ROOT_JOINT)
         self.qpos_adr = int(m.jnt_qposadr[root])
-        base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, p + names.BASE_BODY)
         sensors = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, p + names.beam_name(b))
                    for b in range(world.lidar.n_beams)]
         self.readings = np.array([m.sensor_adr[s] for s in sensors], dtype=np.int64)
         self.sites = np.array([[m.sensor_objid[s] for s in sensors]], dtype=np.int64)  # (1, B)
         self.slot0 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{names.WALL_SLOT_GEOM}_0") if n_slots else 0
-        # The sweeping robot's own geoms stay out of its rays (they lie below the scan plane; a tilted robot's
-        # beams would otherwise end on its own wheels).
-        own = np.flatnonzero(m.body_rootid[m.geom_bodyid] == m.body_rootid[base])
-        m.geom_rgba[own, 3] = 0.0
 
     def pose(self, robot_qpos: np.ndarray) -> None:
         self.data.qpos[self.qpos_adr:self.qpos_adr + 7] = robot_qpos

@@ -104,7 +104,7 @@ class World:
         holding one robot and only the walls its beams can end on (11 of 111 on room-64-64-8, 40 of 1100 on
         Berlin_1_256) makes a sweep 2-4x cheaper than one among every wall. The slots are boxes ``wall_slot_k``
         of the static body ``names.WALLS_BODY``, at the origin and invisible until filled (see
-        `mjexplore.lidar_rig`). Compiled on first use and kept.
+        `mjexplore.lidar_rig`); the robot's own geoms are invisible to rays. Compiled on first use and kept.
         """
         cache = self.__dict__.setdefault("_ring_models", {})
         if (i, wall_slots) not in cache:
@@ -113,7 +113,12 @@ class World:
             spec = _compose(self.grid, self.config, np.zeros((0, 4), dtype=np.int64), self.robot_params,
                             [(i, self.start_poses[i])], wall_slots=wall_slots)
             add_lidar_ring(spec, self.lidar, names.robot_prefix(i))
-            cache[i, wall_slots] = spec.compile()
+            m = spec.compile()
+            # The robot's own geoms stay out of its rays (alpha 0): they lie below the scan plane, and a tilted
+            # robot's beams would otherwise end on its own wheels.
+            base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, names.robot_prefix(i) + names.BASE_BODY)
+            m.geom_rgba[m.body_rootid[m.geom_bodyid] == m.body_rootid[base], 3] = 0.0
+            cache[i, wall_slots] = m
         return cache[i, wall_slots]
 
     def to_xml(self) -> str:

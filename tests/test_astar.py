@@ -328,3 +328,80 @@ def test_costs_from_several_starts_are_the_minimum_of_their_own_searches_to_the_
         single = np.min([path_costs_to(cm, tuple(s), targets, cap) for s in starts], axis=0)
         np.testing.assert_array_equal(path_costs_to(cm, starts, targets, cap), single)
     assert np.isinf(path_costs_to(cm, np.zeros((0, 2), dtype=np.int64), targets)).all()
+
+
+def _heap_dijkstra(costmap: Costmap, start: tuple[int, int]) -> np.ndarray:
+    """A textbook heap Dijkstra with the planner's step costs and float64 sums, for bit-exact comparison."""
+    import heapq
+
+    h, w = costmap.shape
+    cost = costmap.cost.astype(np.float64)
+    g = np.full((h, w), np.inf)
+    g[start] = 0.0
+    queue = [(0.0, start)]
+    done = np.zeros((h, w), dtype=bool)
+    while queue:
+        d, (r, c) = heapq.heappop(queue)
+        if done[r, c]:
+            continue
+        done[r, c] = True
+        for dr, dc in STEPS:
+            nr, nc = r + dr, c + dc
+            if not (0 <= nr < h and 0 <= nc < w) or not np.isfinite(cost[nr, nc]):
+                continue
+            if dr and dc and not (np.isfinite(cost[nr, c]) and np.isfinite(cost[r, nc])):
+                continue
+            step = (SQRT2 if dr and dc else 1.0) * (1.0 + cost[nr, nc])
+            if d + step < g[nr, nc]:
+                g[nr, nc] = d + step
+                heapq.heappush(queue, (d + step, (nr, nc)))
+    return g
+
+
+def test_distance_search_equals_a_heap_dijkstra_to_the_bit():
+    """The bucket queue settles cells in another order than a heap; the costs must not differ at all."""
+    from mjexplore.planning import path_costs_to
+
+    rng = np.random.default_rng(21)
+    for _ in range(25):
+        shape = tuple(int(s) for s in rng.integers(3, 25, size=2))
+        lethal = rng.random(shape) < 0.2
+        cost = (rng.random(shape) * rng.choice([0.3, 1.0, 7.0])).astype(np.float32)  # fractional extras
+        cost[lethal] = np.inf
+        cm = Costmap(traversable=~lethal, cost=cost, frame=frame_for(shape, 1.0))
+        cells = np.argwhere(~lethal)
+        start = tuple(int(v) for v in cells[rng.integers(len(cells))])
+        every = np.argwhere(np.ones(shape, dtype=bool))  # float64 costs of every cell (1 m cells: no scaling)
+        np.testing.assert_array_equal(path_costs_to(cm, start, every), _heap_dijkstra(cm, start).reshape(-1))
+
+
+def test_distance_search_refuses_negative_costs():
+    from mjexplore.planning import path_costs_to
+
+    cost = np.zeros((4, 4), dtype=np.float32)
+    cost[2, 2] = -0.5
+    cm = Costmap(traversable=np.ones((4, 4), dtype=bool), cost=cost, frame=frame_for((4, 4)))
+    with pytest.raises(ValueError, match=">= 0"):
+        path_costs_to(cm, (0, 0), np.array([[3, 3]]))
+    with pytest.raises(ValueError, match="at most 1000"):
+        CostmapConfig(clearance_cost_weight=5000.0)
+
+
+@pytest.mark.parametrize("config", [CostmapConfig(unknown_is_free=False), CostmapConfig(robot_radius_m=1.2),
+                                    CostmapConfig(clearance_cost_weight=0.0)])
+def test_costmap_window_agrees_with_the_whole_frame_for_every_config(config):
+    from mjexplore.planning.costmap import _costs
+
+    rng = np.random.default_rng(8)
+    for _ in range(10):
+        shape = tuple(int(s) for s in rng.integers(30, 70, size=2))
+        classes = np.full(shape, FREE, dtype=np.int8)
+        r, c = (int(v) for v in rng.integers(0, 20, size=2))
+        classes[r:r + 8, c:c + 9] = rng.choice([FREE, OCCUPIED, UNKNOWN], size=(8, 9), p=[0.6, 0.2, 0.2])
+        obstacle = (classes == OCCUPIED) | ((classes == UNKNOWN) & (not config.unknown_is_free))
+        costmap = build_costmap(classes, frame_for(shape), config)
+        whole_cost, whole_lethal = _costs(obstacle, 0.25, config)
+        whole_cost[whole_lethal] = np.inf
+        np.testing.assert_array_equal(costmap.cost, whole_cost)
+    empty = build_costmap(np.full((9, 9), FREE, dtype=np.int8), frame_for((9, 9)), config)
+    assert empty.traversable.all() and (empty.cost == 0).all()

@@ -334,3 +334,21 @@ def test_union_of_the_team_free_cells_is_that_of_the_merged_map():
         known, count = union_team_free(maps, ever, reachable)
         np.testing.assert_array_equal(ever, expect)
         assert (known, count) == (np.count_nonzero(expect & reachable), np.count_nonzero(expect))
+
+
+def test_a_costmap_that_counts_unknown_as_obstacle_follows_every_class_change():
+    from mjexplore.planning import CostmapConfig
+
+    other = OccupancyMap.for_grid(ROOM)
+    block = other.frame.world_to_cell(np.array([2.0, 4.0]), np.array([4.0, 2.0]))
+    rows, cols = slice(block[0][0], block[0][1]), slice(block[1][0], block[1][1])
+    other.logodds[rows, cols] = -3.0  # a teammate saw a 2 m x 2 m patch free
+    for config in (CostmapConfig(), CostmapConfig(unknown_is_free=False)):
+        occ = OccupancyMap.for_grid(ROOM)  # knows nothing yet
+        costmap, classes = occ.costmap(config), occ.classes()
+        occ.absorb(other)
+        assert occ.classes() is not classes and (occ.classes()[rows, cols] == FREE).all()
+        # No wall appeared: the default costmap stands; one that counts unknown cells as obstacles is renewed.
+        assert (occ.costmap(config) is costmap) == config.unknown_is_free
+        if not config.unknown_is_free:  # the patch's middle opened up
+            assert not costmap.traversable[rows, cols].any() and occ.costmap(config).traversable[rows, cols].any()

@@ -53,3 +53,12 @@ def test_a_standing_teammate_is_not_waited_for_but_planned_around():
     np.testing.assert_allclose(near[0], [[0.5, 0.0], [2.0, 0.0]])  # robots 1 and 2 stand within 3 m of robot 0
     assert near[3].shape == (0, 2)
     assert len(near[1]) == 1 and near[1][0] == pytest.approx([2.0, 0.0])  # a robot is never its own blocker
+
+
+def test_nobody_blocks_while_every_robot_drives():
+    poses = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.6, 0.0]])
+    near = blockers(poses, np.ones(3, dtype=bool), 3.0)
+    assert len(near) == 3 and all(b.shape == (0, 2) for b in near)
+    near = blockers(poses, np.array([True, False, True]), 3.0)
+    np.testing.assert_array_equal(near[0], [[0.5, 0.0]])
+    assert near[1].shape == (0, 2)

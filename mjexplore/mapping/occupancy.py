@@ -89,13 +89,10 @@ class OccupancyMap:
                 f"{self.config.resolution_m} m"
             )
         self._mark: np.ndarray | None = None  # `update_cells` scratch
-        self.revision = 0
-        """Bumped by every change made through this class (`update_cells`, `absorb`)."""
         self.class_revision = 0
         """Bumped by the changes that turn some cell's class (unknown / free / occupied); keys `classes`."""
         self.occupied_revision = 0
-        """Bumped by the changes that make a cell occupied or not; keys `costmap` (a third of a team's sweeps
-        leave every wall as it was)."""
+        """Bumped by the changes that make a cell occupied or not; keys `costmap`."""
         self._costmap: tuple | None = None
         self._classes: tuple | None = None
         if logodds is None:
@@ -168,15 +165,15 @@ class OccupancyMap:
 
     def _changed(self, change: int) -> None:
         """Bump the revisions after a change with these `_class_change` bits."""
-        self.revision += 1
         if change & CLASS_CHANGED:
             self.class_revision += 1
         if change & OCCUPIED_CHANGED:
             self.occupied_revision += 1
 
     def costmap(self, config=None):
-        """`build_costmap` of this map, kept until the map changes: a decision's view and the plan to the goal
-        it picks read the same map at the same instant. Change the map only through this class."""
+        """`build_costmap` of this map, kept until its obstacles change (a third of a team's sweeps leave every
+        wall as it was, and a decision's view and the plan to the goal it picks read the same map at the same
+        instant). Change the map only through this class."""
         from mjexplore.planning.costmap import CostmapConfig, build_costmap  # planning depends on mapping
 
         config = config if config is not None else CostmapConfig()
@@ -187,8 +184,8 @@ class OccupancyMap:
         return self._costmap[1]
 
     def classes(self) -> np.ndarray:
-        """(H, W) int8 of `UNKNOWN`, `FREE`, `OCCUPIED`; read-only, kept until the map changes (a decision's
-        view, its costmap and its frontiers classify the same map)."""
+        """(H, W) int8 of `UNKNOWN`, `FREE`, `OCCUPIED`; read-only, kept until some cell changes class (a
+        decision's view, its costmap and its frontiers classify the same map)."""
         if self._classes is None or self._classes[0] != self.class_revision:
             out = np.full(self.shape, UNKNOWN, dtype=np.int8)
             out[self.logodds < self.config.free_below] = FREE
@@ -279,6 +276,8 @@ def union_team_free(maps: Sequence[OccupancyMap], ever_free: np.ndarray, reachab
     flat = tuple(np.ascontiguousarray(m.logodds, dtype=np.float32).reshape(-1) for m in maps)
     if ever_free.shape != maps[0].shape or reachable.shape != maps[0].shape:
         raise ValueError(f"masks of shape {ever_free.shape} and {reachable.shape} for maps of shape {maps[0].shape}")
+    if ever_free.dtype != np.bool_ or not ever_free.flags.c_contiguous:
+        raise ValueError("ever_free must be a C-contiguous bool array (it is updated in place)")
     return _union_free(flat, maps[0].config.free_below, ever_free.reshape(-1), reachable.reshape(-1))
 
 
@@ -289,10 +288,9 @@ def _union_free(logodds, free_below, ever_free, reachable):  # pragma: no cover 
     for k in range(ever_free.shape[0]):
         if not ever_free[k]:
             best = logodds[0][k]
-            for j in range(1, len(logodds)):  # the rule of `_merge_into`
-                y = logodds[j][k]
-                if abs(y) > abs(best) or (abs(y) == abs(best) and y > best):
-                    best = y
+            for j in range(1, len(logodds)):
+                if _wins(best, logodds[j][k]):
+                    best = logodds[j][k]
             if best < free_below:
                 ever_free[k] = True
         if ever_free[k]:
@@ -511,9 +509,9 @@ def _class_change(before, after, free_below, occupied_above):  # pragma: no cove
     was_occupied = before > occupied_above
     is_occupied = after > occupied_above
     if was_occupied != is_occupied:
-        return 3
+        return CLASS_CHANGED | OCCUPIED_CHANGED
     if (before < free_below) != (after < free_below):
-        return 1
+        return CLASS_CHANGED
     return 0
 
 
@@ -527,6 +525,7 @@ def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max, free
         start: (2,) float64 fractional (row, col) of the sensor.
         ends: (B, 2) float64 fractional (row, col) of the beam ends.
         hit: (B,) bool.
+        l_hit, l_miss, l_min, l_max, free_below, occupied_above: the `OccupancyConfig` values.
         mark: (H, W) uint8 scratch, all zero; left all zero.
 
     Returns:
@@ -536,7 +535,7 @@ def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max, free
     size = 1
     for b in range(ends.shape[0]):
         size = max(size, _trace_buffer_size(start[0], start[1], ends[b, 0], ends[b, 1]))
-    touched = np.empty(ends.shape[0] * size, dtype=np.int64)
+    touched = np.empty(min(ends.shape[0] * size, height * width), dtype=np.int64)  # a cell at most once
     n_touched = 0
     for b in range(ends.shape[0]):
         n_touched, end_inside = _mark_beam(start[0], start[1], ends[b, 0], ends[b, 1], mark, touched, n_touched)
@@ -567,11 +566,17 @@ def _merge_logodds(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def _wins(x, y):  # pragma: no cover - compiled
+    """Whether log-odds ``y`` beats ``x`` in a merge: larger magnitude, the larger value on a tie."""
+    ax, ay = abs(x), abs(y)
+    return ay > ax or (ay == ax and y > x)
+
+
+@njit(cache=True)
 def _merge_into(a, b, out):  # pragma: no cover - compiled
     for k in range(a.shape[0]):
         x, y = a[k], b[k]
-        ax, ay = abs(x), abs(y)
-        out[k] = y if (ay > ax or (ay == ax and y > x)) else x
+        out[k] = y if _wins(x, y) else x
 
 
 @njit(cache=True)
@@ -580,8 +585,7 @@ def _absorb_into(a, b, free_below, occupied_above):  # pragma: no cover - compil
     change = 0
     for k in range(a.shape[0]):
         x, y = a[k], b[k]
-        ax, ay = abs(x), abs(y)
-        if ay > ax or (ay == ax and y > x):
+        if _wins(x, y):
             a[k] = y
             change |= _class_change(x, y, free_below, occupied_above)
     return change

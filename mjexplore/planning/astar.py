@@ -382,6 +382,10 @@ def path_costs_to(costmap: Costmap, start_rc, targets_rc: np.ndarray, max_cost_m
     return out
 
 
+MAX_EXTRA_COST = 1000.0
+"""Largest finite extra cost a distance search accepts (its queue has a bucket per unit of step cost)."""
+
+
 @njit(cache=True)
 def _dijkstra(cost, starts, max_g, targets):  # pragma: no cover - compiled
     """Dijkstra from the flat indices ``starts`` (each at cost 0); stops beyond ``max_g`` or once every flat
@@ -402,8 +406,12 @@ def _dijkstra(cost, starts, max_g, targets):  # pragma: no cover - compiled
             remaining += 1
     dearest = 0.0
     for v in cost.ravel():
+        if not v >= 0.0:  # NaN too
+            raise ValueError("costmap extra costs must be >= 0 (the bucket queue relies on it)")
         if v != np.inf and v > dearest:
             dearest = v
+    if dearest > MAX_EXTRA_COST:
+        raise ValueError("costmap extra costs above MAX_EXTRA_COST: a ring of buckets that long is a waste")
     ring = int(np.sqrt(2.0) * (1.0 + dearest)) + 2
     inf = np.inf
     g = np.full(n, inf)
@@ -411,9 +419,9 @@ def _dijkstra(cost, starts, max_g, targets):  # pragma: no cover - compiled
     # Bucket k % ring heads a linked list (head, then nxt) of queue entries (cells queued at a cost in
     # [k, k + 1)). A cell queued again at a lower cost leaves a stale entry, which its closed flag skips; a cell
     # is lowered at most once per neighbour, so 8 entries a cell (plus the starts) always suffice.
-    head = np.full(ring, -1, dtype=np.int64)
-    cell = np.empty(8 * n + len(starts), dtype=np.int64)
-    nxt = np.empty(8 * n + len(starts), dtype=np.int64)
+    head = np.full(ring, -1, dtype=np.int32)
+    cell = np.empty(8 * n + len(starts), dtype=np.int32)  # 64 bytes a cell at most; only those used are touched
+    nxt = np.empty(8 * n + len(starts), dtype=np.int32)
     used = 0
     queued = 0  # entries not yet taken out
     for start in starts:

@@ -37,6 +37,8 @@ class CostmapConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"CostmapConfig.{name} must be a finite number >= 0, got {value}")
+        if self.clearance_cost_weight > 1000.0:  # planning.astar.MAX_EXTRA_COST
+            raise ValueError(f"CostmapConfig.clearance_cost_weight must be at most 1000, got {self.clearance_cost_weight}")
 
     @property
     def lethal_radius_m(self) -> float:
@@ -49,7 +51,8 @@ class Costmap:
 
     Attributes:
         traversable: (H, W) bool, cells the robot's centre may occupy.
-        cost: (H, W) float32 extra cost per unit length of entering a cell: >= 0, inf where not traversable.
+        cost: (H, W) float32 extra cost per unit length of entering a cell: >= 0 (at most 1000, see
+            `mjexplore.planning.astar.MAX_EXTRA_COST`), inf where not traversable.
         frame: the map's frame, for world coordinates.
     """
 
