@@ -23,7 +23,7 @@ import numpy as np
 
 from mjexplore.comm import CommConfig, CommModel, CommRound
 from mjexplore.errors import PhysicsError
-from mjexplore.frontiers import find_frontiers, frontier_mask
+from mjexplore.frontiers import find_frontiers, frontier_mask, frontier_near
 from mjexplore.kinematic import KinematicConfig
 from mjexplore.lidar import LidarNoise
 from mjexplore.mapping import OccupancyConfig, OccupancyMap, coverage, merge, reachable_free_truth, union_team_free
@@ -412,18 +412,12 @@ class Exploration:
         """Robots whose goal has no frontier cell near it on their own map any more."""
         out = []
         r = int(np.ceil(self.config.goal_explored_radius_m / self.frame.cell_size_m))
-        h, w = self.frame.shape
+        c = self.config.occupancy
         for i, g in enumerate(self.goals):
             if g is None:
                 continue
             row, col = self.frame.world_to_cell(*g.xy)
-            r0, r1, c0, c1 = max(row - r - 1, 0), min(row + r + 2, h), max(col - r - 1, 0), min(col + r + 2, w)
-            occ = self.maps[i]
-            window = np.zeros((r1 - r0, c1 - c0), dtype=np.int8)
-            lo = occ.logodds[r0:r1, c0:c1]
-            window[lo < occ.config.free_below] = 1
-            window[lo > occ.config.occupied_above] = 2
-            if not frontier_mask(window)[1:-1, 1:-1].any():
+            if not frontier_near(self.maps[i].logodds, row, col, r, c.free_below, c.occupied_above):
                 out.append(f"r{i}:explored")
         return out
 

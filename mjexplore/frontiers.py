@@ -47,6 +47,35 @@ def frontier_mask(classes: np.ndarray) -> np.ndarray:
     return (classes == FREE) & (near_unknown != 0)
 
 
+def frontier_near(logodds: np.ndarray, row: int, col: int, radius_cells: int, free_below: float,
+                  occupied_above: float) -> bool:
+    """Whether a frontier cell lies within ``radius_cells`` (a square) of cell (row, col) of a log-odds map.
+
+    Reads the log-odds around the cell only (a goal check runs for every robot twice a simulated second;
+    classifying the whole map for it would cost more than the check). A frontier cell is a free one with an
+    unknown 8-neighbour inside the square grown by one cell; cells off the map are not unknown.
+    """
+    return bool(_frontier_near(logodds, int(row), int(col), int(radius_cells), float(free_below),
+                               float(occupied_above)))
+
+
+@njit(cache=True)
+def _frontier_near(logodds, row, col, r, free_below, occupied_above):  # pragma: no cover - compiled
+    h, w = logodds.shape
+    r0, r1 = max(row - r - 1, 0), min(row + r + 2, h)  # the square grown by one: the neighbours looked at
+    c0, c1 = max(col - r - 1, 0), min(col + r + 2, w)
+    for i in range(r0 + 1, r1 - 1):
+        for j in range(c0 + 1, c1 - 1):
+            if not logodds[i, j] < free_below:
+                continue
+            for di in range(-1, 2):
+                for dj in range(-1, 2):
+                    v = logodds[i + di, j + dj]
+                    if not (v < free_below or v > occupied_above):  # unknown
+                        return True
+    return False
+
+
 def find_frontiers(
     classes: np.ndarray,
     frame: GridMap,

@@ -131,3 +131,21 @@ def test_equal_clusters_come_in_raster_order_of_their_first_cell():
         for f in found:  # and each cluster's cells in raster order
             flat = f.cells[:, 0] * 70 + f.cells[:, 1]
             assert (np.diff(flat) > 0).all()
+
+
+def test_frontier_near_a_cell_is_a_frontier_cell_in_its_square():
+    from mjexplore.frontiers import frontier_near
+
+    rng = np.random.default_rng(9)
+    free_below, occupied_above = -0.2, 0.5
+    for _ in range(300):
+        shape = tuple(int(s) for s in rng.integers(3, 20, size=2))
+        logodds = rng.choice([-1.0, 0.0, 1.0], size=shape, p=[0.6, 0.25, 0.15]).astype(np.float32)
+        classes = np.where(logodds < free_below, FREE, np.where(logodds > occupied_above, OCCUPIED, UNKNOWN))
+        row, col = int(rng.integers(0, shape[0])), int(rng.integers(0, shape[1]))
+        r = int(rng.integers(0, 4))
+        # The reference: classify the square grown by one cell, find its frontier cells, keep the inner square.
+        r0, r1 = max(row - r - 1, 0), min(row + r + 2, shape[0])
+        c0, c1 = max(col - r - 1, 0), min(col + r + 2, shape[1])
+        expect = frontier_mask(classes[r0:r1, c0:c1].astype(np.int8))[1:-1, 1:-1].any()
+        assert frontier_near(logodds, row, col, r, free_below, occupied_above) == expect

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
@@ -22,14 +23,22 @@ class Path:
         cells: (K, 2) int64 (row, col) from start to goal, consecutive cells 8-neighbours.
         cost: sum over steps of length in cells (1 or sqrt 2) times (1 + extra cost of the entered cell).
         length_m: geometric length of ``cells`` in metres.
-        waypoints_xy: (M, 2) float64 world points, start and goal included, such that each straight segment
-            between consecutive waypoints crosses only traversable cells; what a waypoint controller follows.
+        costmap: the costmap it was planned on.
     """
 
     cells: np.ndarray
     cost: float
     length_m: float
-    waypoints_xy: np.ndarray
+    costmap: Costmap = field(repr=False, compare=False)
+
+    @functools.cached_property
+    def waypoints_xy(self) -> np.ndarray:
+        """(M, 2) float64 world points, start and goal included, such that each straight segment between
+        consecutive waypoints crosses only traversable cells; what a waypoint controller follows. Computed on
+        first use (the navigator follows the dense cells)."""
+        keep = _line_of_sight_waypoints(self.costmap.traversable, self.cells)
+        x, y = self.costmap.frame.cell_to_world(self.cells[keep, 0], self.cells[keep, 1])
+        return np.stack([np.atleast_1d(x), np.atleast_1d(y)], axis=1).astype(np.float64)
 
 
 def astar(costmap: Costmap, start_rc: tuple[int, int], goal_rc: tuple[int, int]) -> Path | None:
@@ -55,11 +64,8 @@ def astar(costmap: Costmap, start_rc: tuple[int, int], goal_rc: tuple[int, int])
         return None
     steps = np.abs(np.diff(cells, axis=0)).sum(axis=1)
     length_cells = float(np.count_nonzero(steps == 1) + _SQRT2 * np.count_nonzero(steps == 2))
-    keep = _line_of_sight_waypoints(costmap.traversable, cells)
-    x, y = costmap.frame.cell_to_world(cells[keep, 0], cells[keep, 1])
-    waypoints = np.stack([np.atleast_1d(x), np.atleast_1d(y)], axis=1).astype(np.float64)
     length_m = length_cells * costmap.frame.cell_size_m
-    return Path(cells=cells, cost=float(total), length_m=length_m, waypoints_xy=waypoints)
+    return Path(cells=cells, cost=float(total), length_m=length_m, costmap=costmap)
 
 
 def nearest_traversable(costmap: Costmap, rc: tuple[int, int], max_radius_cells: int) -> tuple[int, int] | None:
