@@ -26,7 +26,8 @@ from mjexplore.errors import PhysicsError
 from mjexplore.frontiers import find_frontiers, frontier_mask, frontier_near
 from mjexplore.kinematic import KinematicConfig
 from mjexplore.lidar import LidarNoise
-from mjexplore.mapping import OccupancyConfig, OccupancyMap, coverage, merge, reachable_free_truth, union_team_free
+from mjexplore.mapping import (OccupancyConfig, OccupancyMap, coverage, exchange_maps, merge, reachable_free_truth,
+                               union_team_free)
 from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
 from mjexplore.planning import Costmap, coarsen, nearest_traversable, path_costs_to
 from mjexplore.selectors.base import Goal, GoalSelector, RobotView
@@ -182,13 +183,14 @@ class Exploration:
             self.known_xy[i, i] = poses[i, :2]
         pairs = rnd.pairs()
         if pairs:
-            before = [m.logodds.copy() for m in self.maps]
-            map_bytes = self.maps[0].nbytes
+            partners: list[list[int]] = [[] for _ in range(n)]
             for i, j in pairs:
                 for a, b in ((i, j), (j, i)):
-                    self.maps[a].absorb(OccupancyMap(self.frame, self.config.occupancy, before[b]))
+                    partners[a].append(b)
                     self.known_xy[a, b] = poses[b, :2]
                     self.known_goal[a, b] = self._goal_xy(b)
+            exchange_maps(self.maps, partners)
+            map_bytes = self.maps[0].nbytes
             self.comm.count(2 * len(pairs), 2 * len(pairs) * (map_bytes + POSE_BYTES + GOAL_BYTES))
         self.timing["comm"] += time.perf_counter() - t0
         return rnd

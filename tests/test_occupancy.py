@@ -352,3 +352,21 @@ def test_a_costmap_that_counts_unknown_as_obstacle_follows_every_class_change():
         assert (occ.costmap(config) is costmap) == config.unknown_is_free
         if not config.unknown_is_free:  # the patch's middle opened up
             assert not costmap.traversable[rows, cols].any() and occ.costmap(config).traversable[rows, cols].any()
+
+
+def test_an_exchange_gives_each_map_what_its_partners_knew_before_it():
+    from mjexplore.mapping import exchange_maps
+
+    rng = np.random.default_rng(6)
+    for _ in range(10):
+        maps = [OccupancyMap.for_grid(ROOM) for _ in range(4)]
+        for m in maps:
+            m.logodds[:] = rng.choice([-2.0, -0.1, 0.0, 0.1, 2.0, 3.0], size=m.shape)
+        partners = [[int(b) for b in np.flatnonzero(rng.random(4) < 0.5) if b != a] for a in range(4)]
+        before = [m.logodds.copy() for m in maps]
+        held = [m.logodds for m in maps]
+        exchange_maps(maps, partners)
+        for a, ps in enumerate(partners):
+            expect = merge([OccupancyMap(maps[a].frame, maps[a].config, before[b]) for b in [a, *ps]])
+            np.testing.assert_array_equal(maps[a].logodds, expect.logodds)
+            np.testing.assert_array_equal(held[a], before[a])  # arrays handed out are never written to

@@ -219,13 +219,7 @@ class OccupancyMap:
 
     def absorb(self, other: "OccupancyMap") -> None:
         """Take in a teammate's map, in place, with the rule of `merge`."""
-        _check_same_frame([self, other])
-        c = self.config
-        logodds = np.array(self.logodds, dtype=np.float32, copy=True)  # a new array: callers may hold the old one
-        change = _absorb_into(logodds.reshape(-1), np.ascontiguousarray(other.logodds, dtype=np.float32).reshape(-1),
-                              c.free_below, c.occupied_above)
-        self.logodds = logodds
-        self._changed(change)
+        exchange_maps([self, other], [[1], []])
 
     @property
     def nbytes(self) -> int:
@@ -259,6 +253,34 @@ def merge(maps: Sequence[OccupancyMap]) -> OccupancyMap:
     for other in maps[1:]:
         logodds = _merge_logodds(logodds, other.logodds)
     return OccupancyMap(maps[0].frame, maps[0].config, logodds)
+
+
+def exchange_maps(maps: Sequence[OccupancyMap], partners: Sequence[Sequence[int]]) -> None:
+    """Every map takes in, with the rule of `merge`, the maps of its ``partners`` as they were before the
+    exchange (a comm round: each robot gets what its linked teammates knew, not what they just received).
+
+    One pass per map that takes anything in, reading all its partners at once; the merged arrays are new
+    (nothing any map handed out is written to) and replace the old ones when every map is done.
+
+    Args:
+        partners: for each map, the indices of the maps it takes in (possibly none).
+    """
+    if len(partners) != len(maps):
+        raise ValueError(f"{len(partners)} partner lists for {len(maps)} maps")
+    _check_same_frame(maps)
+    flat = [np.ascontiguousarray(m.logodds, dtype=np.float32).reshape(-1) for m in maps]
+    c = maps[0].config
+    merged = []
+    for a, ps in enumerate(partners):
+        if len(ps) == 0:
+            continue
+        out = np.empty(maps[a].shape, dtype=np.float32)
+        change = _merge_all(flat[a], tuple(flat[int(b)] for b in ps), out.reshape(-1), c.free_below,
+                            c.occupied_above)
+        merged.append((a, out, change))
+    for a, out, change in merged:
+        maps[a].logodds = out
+        maps[a]._changed(change)
 
 
 def union_team_free(maps: Sequence[OccupancyMap], ever_free: np.ndarray, reachable: np.ndarray) -> tuple[int, int]:
@@ -580,14 +602,19 @@ def _merge_into(a, b, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _absorb_into(a, b, free_below, occupied_above):  # pragma: no cover - compiled
-    """`_merge_into` in place into ``a``; returns the `_class_change` bits of the cells that changed."""
+def _merge_all(a, others, out, free_below, occupied_above):  # pragma: no cover - compiled
+    """``out`` = `merge` of ``a`` and the arrays of the tuple ``others`` (all flat float32); returns the
+    `_class_change` bits of the cells where ``out`` differs from ``a``."""
     change = 0
     for k in range(a.shape[0]):
-        x, y = a[k], b[k]
-        if _wins(x, y):
-            a[k] = y
-            change |= _class_change(x, y, free_below, occupied_above)
+        x = a[k]
+        best = x
+        for j in range(len(others)):
+            if _wins(best, others[j][k]):
+                best = others[j][k]
+        out[k] = best
+        if best != x:
+            change |= _class_change(x, best, free_below, occupied_above)
     return change
 
 
