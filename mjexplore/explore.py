@@ -148,6 +148,8 @@ class Exploration:
         self._next_trail = 0.0
         self._idle_since = np.zeros(n)
         self._ever_free = np.zeros(shape, dtype=bool)
+        self._ever_counts = (0, 0)  # cells of _ever_free: reachable ones, all
+        self._seen_since_sample: list[np.ndarray] = []  # cells the sweeps observed since the last coverage sample
         self.tick_hooks: list = getattr(self, "tick_hooks", [])
         self._integrate(self.sim.scans)
         self._exchange()
@@ -169,6 +171,7 @@ class Exploration:
             if scan is None:  # the kinematic backend's distance-triggered LiDAR: this robot did not scan
                 continue
             cells = self.maps[i].update_cells(scan)
+            self._seen_since_sample.append(cells)
             self.step_scanned[i].reshape(-1)[cells] = True
             self.seen_bits.reshape(-1)[cells] |= np.uint8(1 << i)
         self.timing["mapping"] += time.perf_counter() - t0
@@ -429,7 +432,12 @@ class Exploration:
         A running union, not the current map: a cell the LiDAR saw free stays explored even if later
         evidence (a teammate passing by) flips its log-odds, so the curve never goes down.
         """
-        known, ever = union_team_free(self.maps, self._ever_free, self.reachable)
+        if self._seen_since_sample:  # only cells scanned since can have turned free in the team's merge
+            seen = np.concatenate(self._seen_since_sample)
+            self._seen_since_sample = []
+            known, ever = union_team_free(self.maps, self._ever_free, self.reachable, seen)
+            self._ever_counts = (self._ever_counts[0] + known, self._ever_counts[1] + ever)
+        known, ever = self._ever_counts
         return known / self.reachable_cells, float(ever) * self.cell_area_m2
 
     def _check_coverage(self, now: float, cov: float | None = None) -> bool:

@@ -331,9 +331,18 @@ def test_union_of_the_team_free_cells_is_that_of_the_merged_map():
         ever = rng.random(maps[0].shape) < 0.1
         reachable = rng.random(maps[0].shape) < 0.7
         expect = ever | merge(maps).free
+        added = expect & ~ever
         known, count = union_team_free(maps, ever, reachable)
         np.testing.assert_array_equal(ever, expect)
-        assert (known, count) == (np.count_nonzero(expect & reachable), np.count_nonzero(expect))
+        assert (known, count) == (np.count_nonzero(added & reachable), np.count_nonzero(added))
+        # At given cells (repeats allowed) only: the others stay as they were.
+        ever2 = np.zeros_like(ever)
+        cells = rng.integers(0, ever.size, size=50)
+        known, count = union_team_free(maps, ever2, reachable, np.concatenate([cells, cells]))
+        at = np.zeros(ever.size, dtype=bool)
+        at[cells] = True
+        np.testing.assert_array_equal(ever2.reshape(-1), at & merge(maps).free.reshape(-1))
+        assert count == np.count_nonzero(ever2) and known == np.count_nonzero(ever2 & reachable)
 
 
 def test_a_costmap_that_counts_unknown_as_obstacle_follows_every_class_change():

@@ -283,16 +283,21 @@ def exchange_maps(maps: Sequence[OccupancyMap], partners: Sequence[Sequence[int]
         maps[a]._changed(change)
 
 
-def union_team_free(maps: Sequence[OccupancyMap], ever_free: np.ndarray, reachable: np.ndarray) -> tuple[int, int]:
-    """``ever_free |= merge(maps).free`` in one pass, without building the merged map (the explorer samples the
-    team's coverage a few times a simulated second).
+def union_team_free(maps: Sequence[OccupancyMap], ever_free: np.ndarray, reachable: np.ndarray,
+                    cells: np.ndarray | None = None) -> tuple[int, int]:
+    """``ever_free |= merge(maps).free``, without building the merged map (the explorer samples the team's
+    coverage a few times a simulated second), at ``cells`` (flat indices, repeats allowed) or everywhere.
+
+    Only cells some robot scanned since the last call can have turned free in the merge: exchanges between
+    teammates do not change it (a robot that takes in a teammate's map holds the merge of values the team
+    already had). So the explorer passes the cells its sweeps observed meanwhile.
 
     Args:
         ever_free: (H, W) bool, updated in place.
         reachable: (H, W) bool.
 
     Returns:
-        (cells of ``ever_free`` that are ``reachable``, cells of ``ever_free``).
+        How many cells turned True in ``ever_free`` here: (of them reachable, all of them).
     """
     _check_same_frame(maps)
     flat = tuple(np.ascontiguousarray(m.logodds, dtype=np.float32).reshape(-1) for m in maps)
@@ -300,22 +305,25 @@ def union_team_free(maps: Sequence[OccupancyMap], ever_free: np.ndarray, reachab
         raise ValueError(f"masks of shape {ever_free.shape} and {reachable.shape} for maps of shape {maps[0].shape}")
     if ever_free.dtype != np.bool_ or not ever_free.flags.c_contiguous:
         raise ValueError("ever_free must be a C-contiguous bool array (it is updated in place)")
-    return _union_free(flat, maps[0].config.free_below, ever_free.reshape(-1), reachable.reshape(-1))
+    if cells is None:
+        cells = np.arange(ever_free.size, dtype=np.int64)
+    return _union_free(flat, maps[0].config.free_below, ever_free.reshape(-1), reachable.reshape(-1),
+                       np.ascontiguousarray(cells, dtype=np.int64))
 
 
 @njit(cache=True)
-def _union_free(logodds, free_below, ever_free, reachable):  # pragma: no cover - compiled
+def _union_free(logodds, free_below, ever_free, reachable, cells):  # pragma: no cover - compiled
     known = 0
     ever = 0
-    for k in range(ever_free.shape[0]):
-        if not ever_free[k]:
-            best = logodds[0][k]
-            for j in range(1, len(logodds)):
-                if _wins(best, logodds[j][k]):
-                    best = logodds[j][k]
-            if best < free_below:
-                ever_free[k] = True
+    for k in cells:
         if ever_free[k]:
+            continue
+        best = logodds[0][k]
+        for j in range(1, len(logodds)):
+            if _wins(best, logodds[j][k]):
+                best = logodds[j][k]
+        if best < free_below:
+            ever_free[k] = True
             ever += 1
             if reachable[k]:
                 known += 1
