@@ -74,9 +74,9 @@ class _Tier:
 
 
 class _Ring:
-    """One robot's ring models (one per slot tier), wall culler and the boxes of the world's walls."""
+    """One robot's ring models (one per slot tier), the team's wall culler and the boxes of the world's walls."""
 
-    def __init__(self, world: World, i: int, walls: tuple[np.ndarray, ...]):
+    def __init__(self, world: World, i: int, walls: tuple[np.ndarray, ...], culler: WallCuller):
         n_walls = len(world.wall_rects)
         self._world, self._index = world, i
         self._slot_counts = sorted({min(k, n_walls) for k in WALL_SLOT_TIERS})
@@ -85,7 +85,7 @@ class _Ring:
         # What the culler relies on: one origin for the ring (its grid walk starts at beam 0's site).
         if not np.allclose(first.model.site_pos[first.sites[0]], first.model.site_pos[first.sites[0, 0]]):
             raise ValueError(f"robot {i}: the beam sites do not share one origin")
-        self.culler = WallCuller(world)
+        self.culler = culler
         self._walls = walls
         self._last = first
 
@@ -140,7 +140,8 @@ class LidarRig:
     def __init__(self, world: World):
         self.world = world
         walls = _wall_boxes(world)
-        self._rings = [_Ring(world, i, walls) for i in range(world.n_robots)]
+        culler = WallCuller(world)  # one for the team: a sweep reads its marks before the next robot's
+        self._rings = [_Ring(world, i, walls, culler) for i in range(world.n_robots)]
         self._free_qpos = [h.qpos_adr for h in world.robots]
 
     def ring(self, i: int) -> _Ring:

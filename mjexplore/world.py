@@ -102,9 +102,10 @@ class World:
 
         MuJoCo's rangefinders test every geom the model has (a hidden one costs about 1 ns a ray): a model
         holding one robot and only the walls its beams can end on (11 of 111 on room-64-64-8, 40 of 1100 on
-        Berlin_1_256) makes a sweep 2-4x cheaper than one among every wall. The slots are boxes ``wall_slot_k``
-        of the static body ``names.WALLS_BODY``, at the origin and invisible until filled (see
-        `mjexplore.lidar_rig`); the robot's own geoms are invisible to rays. Compiled on first use and kept.
+        Berlin_1_256) makes its rangefinders 1.6x (room) to 4x (Berlin) cheaper than among every wall, the
+        others hidden. The slots are boxes ``wall_slot_k`` of the static body ``names.WALLS_BODY``, at the origin
+        and invisible until filled (see `mjexplore.lidar_rig`); the robot's own geoms are invisible to rays.
+        Compiled on first use and kept.
         """
         cache = self.__dict__.setdefault("_ring_models", {})
         if (i, wall_slots) not in cache:

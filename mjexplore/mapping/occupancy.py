@@ -249,10 +249,13 @@ def merge(maps: Sequence[OccupancyMap]) -> OccupancyMap:
     if not maps:
         raise ValueError("merge needs at least one map")
     _check_same_frame(maps)
-    logodds = maps[0].logodds
-    for other in maps[1:]:
-        logodds = _merge_logodds(logodds, other.logodds)
-    return OccupancyMap(maps[0].frame, maps[0].config, logodds)
+    if len(maps) == 1:
+        return OccupancyMap(maps[0].frame, maps[0].config, maps[0].logodds)
+    flat = [np.ascontiguousarray(m.logodds, dtype=np.float32).reshape(-1) for m in maps]
+    out = np.empty(maps[0].shape, dtype=np.float32)
+    c = maps[0].config
+    _merge_all(flat[0], tuple(flat[1:]), out.reshape(-1), c.free_below, c.occupied_above)
+    return OccupancyMap(maps[0].frame, c, out)
 
 
 def exchange_maps(maps: Sequence[OccupancyMap], partners: Sequence[Sequence[int]]) -> None:
@@ -584,29 +587,11 @@ def _integrate_scan(logodds, start, ends, hit, l_hit, l_miss, l_min, l_max, free
     return touched[:n_touched].copy(), change
 
 
-def _merge_logodds(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Per cell, the value of larger magnitude; on equal magnitude the larger value (a total order's maximum).
-
-    A new float32 array; one compiled pass (the numpy version made four whole-map temporaries, and the team
-    merges maps at every comm round and coverage sample)."""
-    out = np.empty(a.shape, dtype=np.float32)
-    _merge_into(np.ascontiguousarray(a, dtype=np.float32).reshape(-1),
-                np.ascontiguousarray(b, dtype=np.float32).reshape(-1), out.reshape(-1))
-    return out
-
-
 @njit(cache=True)
 def _wins(x, y):  # pragma: no cover - compiled
     """Whether log-odds ``y`` beats ``x`` in a merge: larger magnitude, the larger value on a tie."""
     ax, ay = abs(x), abs(y)
     return ay > ax or (ay == ax and y > x)
-
-
-@njit(cache=True)
-def _merge_into(a, b, out):  # pragma: no cover - compiled
-    for k in range(a.shape[0]):
-        x, y = a[k], b[k]
-        out[k] = y if _wins(x, y) else x
 
 
 @njit(cache=True)
