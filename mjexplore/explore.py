@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass, field
 
 import cv2
 import numpy as np
+from numba import njit
 
 from mjexplore.comm import CommConfig, CommModel, CommRound
 from mjexplore.errors import PhysicsError
@@ -172,8 +173,7 @@ class Exploration:
                 continue
             cells = self.maps[i].update_cells(scan)
             self._seen_since_sample.append(cells)
-            self.step_scanned[i].reshape(-1)[cells] = True
-            self.seen_bits.reshape(-1)[cells] |= np.uint8(1 << i)
+            _note_seen(cells, self.step_scanned[i].reshape(-1), self.seen_bits.reshape(-1), np.uint8(1 << i))
         self.timing["mapping"] += time.perf_counter() - t0
 
     def _exchange(self) -> CommRound:
@@ -540,6 +540,14 @@ def reachable_from(costmap: Costmap, start_rc: tuple[int, int] | None) -> np.nda
         return np.zeros(costmap.shape, dtype=bool)
     _, labels = cv2.connectedComponents(costmap.traversable.astype(np.uint8), connectivity=4)
     return labels == labels[start_rc]
+
+
+@njit(cache=True)
+def _note_seen(cells, scanned, seen_bits, bit):  # pragma: no cover - compiled
+    """Marks flat ``cells`` in the robot's step mask ``scanned`` and sets its ``bit`` in ``seen_bits``."""
+    for k in range(cells.shape[0]):
+        scanned[cells[k]] = True
+        seen_bits[cells[k]] |= bit
 
 
 def overlap_metrics(seen_bits: np.ndarray) -> dict[str, float]:

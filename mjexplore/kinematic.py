@@ -22,7 +22,7 @@ from numba import njit
 from mjexplore.lidar import Scan, make_scan
 from mjexplore.maps.grid import GridMap
 from mjexplore.lidar_rig import LidarRig
-from mjexplore.simulation import SimConfig, odometry_step
+from mjexplore.simulation import SimConfig, count_onsets, odometry_step
 from mjexplore.spawn import Pose2D
 from mjexplore.world import World
 
@@ -421,10 +421,7 @@ class KinematicSimulation:
             if not self._instant:
                 self._twist = self._twist.copy()
                 self._twist[touching, 0] = 0.0  # a blocked robot has lost its forward speed
-            now = self.time_s
-            onset = touching & (now - self._last_contact_s > self.config.collision_gap_s)
-            self.collisions += onset
-            self._last_contact_s[touching] = now
+            count_onsets(touching, self.time_s, self.config.collision_gap_s, self._last_contact_s, self.collisions)
 
     def _update_odometry(self) -> None:
         noise = self.config.odometry_noise

@@ -1,10 +1,10 @@
 """`LidarRig`: the robots' rings of rangefinders, read at the LiDAR rate from the state the physics gives.
 
 The physics steps ``World.physics_model``, which has no beam sites (MuJoCo would otherwise update 1440
-sites on every step for nothing). Each robot's ring lives in a `World.ring_model` of its own: that robot, the
-floor and a few empty wall boxes ("slots"). For a sweep the rig copies the robot's free-joint qpos from the
-physics into it and computes kinematics there, so every beam site sits where the robot really is, tilt
-included; `WallCuller` finds the walls its beams can end on, the rig copies those walls' boxes (the same
+sites on every step for nothing). The rings live in a `World.ring_model`: one robot, the floor and a few
+empty wall boxes ("slots"); the robots are identical, so robot 0's model serves them all, each robot with an
+MjData of its own. For a sweep the rig copies the robot's free-joint qpos from the physics into it and computes
+kinematics there, so every beam site sits where the robot really is, tilt included; `WallCuller` finds the walls its beams can end on, the rig copies those walls' boxes (the same
 places and sizes as the physics model's) into the slots, and MuJoCo's rangefinders are read. What the rays hit
 is what the robots collide with, and a ray tests a dozen boxes instead of every wall of the building.
 
@@ -52,14 +52,19 @@ def _fill_slots(walls, first, slot0, n_slots, wall_pos, wall_size, wall_rbound, 
 
 
 class _Tier:
-    """One ring model of a robot (with ``n_slots`` wall slots), its MjData and the ids the rig needs."""
+    """One robot's ring model with ``n_slots`` wall slots: the model (robot 0's, shared by the team), the
+    robot's own MjData, and the ids the rig needs.
 
-    def __init__(self, world: World, i: int, n_slots: int):
-        m = world.ring_model(i, n_slots)
+    The robots are identical (one `RobotParams`, one ring), so robot 0's ring model serves every robot: a
+    sweep poses the robot's free joint there and fills the slots before it reads. The team compiles each tier
+    once instead of once per robot (about 14 ms each, mostly on the first sweeps of a mission)."""
+
+    def __init__(self, world: World, n_slots: int):
+        m = world.ring_model(0, n_slots)
         self.model = m
         self.data = mujoco.MjData(m)
         self.n_slots = n_slots
-        p = names.robot_prefix(i)
+        p = names.robot_prefix(0)
         root = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, p + names.ROOT_JOINT)
         self.qpos_adr = int(m.jnt_qposadr[root])
         sensors = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, p + names.beam_name(b))
@@ -76,15 +81,15 @@ class _Tier:
 class _Ring:
     """One robot's ring models (one per slot tier), the team's wall culler and the boxes of the world's walls."""
 
-    def __init__(self, world: World, i: int, walls: tuple[np.ndarray, ...], culler: WallCuller):
+    def __init__(self, world: World, walls: tuple[np.ndarray, ...], culler: WallCuller):
         n_walls = len(world.wall_rects)
-        self._world, self._index = world, i
+        self._world = world
         self._slot_counts = sorted({min(k, n_walls) for k in WALL_SLOT_TIERS})
         self._tiers: dict[int, _Tier] = {}
         first = self._tier(self._slot_counts[0])
         # What the culler relies on: one origin for the ring (its grid walk starts at beam 0's site).
         if not np.allclose(first.model.site_pos[first.sites[0]], first.model.site_pos[first.sites[0, 0]]):
-            raise ValueError(f"robot {i}: the beam sites do not share one origin")
+            raise ValueError("the ring's beam sites do not share one origin")
         self.culler = culler
         self._walls = walls
         self._last = first
@@ -92,7 +97,7 @@ class _Ring:
     def _tier(self, n_slots: int) -> _Tier:
         """The ring model with ``n_slots`` slots, compiled the first time a sweep needs it."""
         if n_slots not in self._tiers:
-            self._tiers[n_slots] = _Tier(self._world, self._index, n_slots)
+            self._tiers[n_slots] = _Tier(self._world, n_slots)
         return self._tiers[n_slots]
 
     @property
@@ -141,7 +146,7 @@ class LidarRig:
         self.world = world
         walls = _wall_boxes(world)
         culler = WallCuller(world)  # one for the team: a sweep reads its marks before the next robot's
-        self._rings = [_Ring(world, i, walls, culler) for i in range(world.n_robots)]
+        self._rings = [_Ring(world, walls, culler) for _ in range(world.n_robots)]
         self._free_qpos = [h.qpos_adr for h in world.robots]
 
     def ring(self, i: int) -> _Ring:

@@ -10,6 +10,7 @@ import enum
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from mjexplore.control import ControllerConfig, Status, WaypointController
 from mjexplore.mapping.occupancy import OccupancyMap
@@ -113,8 +114,7 @@ class Navigator:
         """A wall appeared on the planned cells (read from log-odds there, without classifying the map)."""
         if self.path is None:
             return False
-        cells = self.path.cells
-        return bool((occ.logodds[cells[:, 0], cells[:, 1]] > occ.config.occupied_above).any())
+        return _any_above(occ.logodds, self.path.cells, np.float32(occ.config.occupied_above))  # numpy's float32 test
 
     def update(self, pose: np.ndarray, occ: OccupancyMap, now_s: float) -> NavOutput:
         """Wheel speeds for this control tick, replanning when due, blocked or stuck."""
@@ -148,6 +148,15 @@ class Navigator:
         extra = float(cm.cost[rc])
         weight = max(self.config.costmap.clearance_cost_weight, 1e-9)
         return 1.0 - 0.6 * min(extra / weight, 1.0) if np.isfinite(extra) else 0.4
+
+
+@njit(cache=True)
+def _any_above(values, cells, threshold):  # pragma: no cover - compiled
+    """Whether ``values`` exceeds ``threshold`` at any of the (K, 2) ``cells`` (every robot, every tick)."""
+    for k in range(cells.shape[0]):
+        if values[cells[k, 0], cells[k, 1]] > threshold:
+            return True
+    return False
 
 
 def plan_path(costmap: Costmap, start_xy, goal_xy, snap_radius_m: float) -> Path | None:

@@ -111,6 +111,36 @@ def _mark_touching(contact_geoms, owner, touching):
             touching[b] = True
 
 
+@njit(cache=True)
+def count_onsets(touching, now, gap_s, last_contact_s, collisions):
+    """Counts a collision for each touching robot whose last contact ended more than ``gap_s`` ago, and
+    stamps the touching robots' contact time (both backends debounce contacts this way)."""
+    for i in range(touching.shape[0]):
+        if touching[i]:
+            if now - last_contact_s[i] > gap_s:
+                collisions[i] += 1
+            last_contact_s[i] = now
+
+
+def _base_poses(xpos, xmat, bases, last_xy, distance, poses):
+    """(x, y, yaw) of each robot base into ``poses``; adds the planar distance from ``last_xy`` (then
+    updated) to ``distance``."""
+    _base_xy(xpos, bases, last_xy, distance, poses)
+    poses[:, 2] = np.arctan2(xmat[bases, 3], xmat[bases, 0])  # numpy's atan2, not libm's: same bits as ever
+
+
+@njit(cache=True)
+def _base_xy(xpos, bases, last_xy, distance, poses):
+    for i in range(bases.shape[0]):
+        b = bases[i]
+        x, y = xpos[b, 0], xpos[b, 1]
+        distance[i] += np.sqrt((x - last_xy[i, 0]) ** 2 + (y - last_xy[i, 1]) ** 2)
+        last_xy[i, 0] = x
+        last_xy[i, 1] = y
+        poses[i, 0] = x
+        poses[i, 1] = y
+
+
 class Simulation:
     """The physics of one world: reset, step with wheel commands, scans, truth, odometry, collisions."""
 
@@ -155,7 +185,10 @@ class Simulation:
         self.collisions = np.zeros(self.world.n_robots, dtype=np.int64)
         self._last_contact_s = np.full(self.world.n_robots, -np.inf)
         self.distance_m = np.zeros(self.world.n_robots)
-        self._last_xy = self.true_poses()[:, :2].copy()
+        self._poses = np.zeros((self.world.n_robots, 3))
+        self._last_xy = np.zeros((self.world.n_robots, 2))
+        _base_poses(self.data.xpos, self.data.xmat, self._base, self._last_xy, np.zeros(self.world.n_robots),
+                    self._poses)
         self._last_wheels = self.data.qpos[self._wheel_qpos].copy()
         self.odometry = np.array([list(p) for p in poses], dtype=np.float64).reshape(-1, 3)
         self.scans = self.scan()
@@ -166,11 +199,8 @@ class Simulation:
         return float(self.data.time)
 
     def true_poses(self) -> np.ndarray:
-        """(N, 3) float64 ground-truth (x, y, yaw) of every robot base."""
-        xpos = self.data.xpos[self._base]
-        xmat = self.data.xmat[self._base]
-        yaw = np.arctan2(xmat[:, 3], xmat[:, 0])
-        return np.column_stack([xpos[:, 0], xpos[:, 1], yaw])
+        """(N, 3) float64 ground-truth (x, y, yaw) of every robot base (a copy of those of the latest step)."""
+        return self._poses.copy()
 
     def estimated_poses(self) -> np.ndarray:
         """(N, 3) poses the robots believe they have (truth, or odometry when so configured)."""
@@ -223,9 +253,7 @@ class Simulation:
                            np.cos(self.config.max_tilt_rad))
         if code:
             self._raise_trouble(code, i)
-        xy = d.xpos[self._base, :2]
-        self.distance_m += np.sqrt(((xy - self._last_xy) ** 2).sum(axis=1))
-        self._last_xy = xy
+        _base_poses(d.xpos, d.xmat, self._base, self._last_xy, self.distance_m, self._poses)
         self._update_odometry()
         self._count_collisions()
 
@@ -254,10 +282,7 @@ class Simulation:
         touching = np.zeros(self.world.n_robots, dtype=np.bool_)
         if ncon:
             _mark_touching(self.data.contact.geom[:ncon], self._geom_owner, touching)
-        now = self.data.time
-        onset = touching & (now - self._last_contact_s > self.config.collision_gap_s)
-        self.collisions += onset
-        self._last_contact_s[touching] = now
+        count_onsets(touching, self.data.time, self.config.collision_gap_s, self._last_contact_s, self.collisions)
 
     # ------------------------------------------------------------------------------------------ scan
     def scan(self) -> list[Scan]:
