@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from mjexplore import names
 
@@ -159,6 +160,21 @@ class LidarNoise:
                         self.angle_sigma_rad))
 
 
+@njit(cache=True)
+def _returns(raw, max_r):  # pragma: no cover - compiled
+    """(float32 ranges, hit) of raw readings: a reading in [0, max_r) is a return, anything else (MuJoCo's -1
+    for no hit, or the cutoff) is no return at ``max_r``."""
+    n = raw.shape[0]
+    ranges = np.empty(n, dtype=np.float32)
+    hit = np.empty(n, dtype=np.bool_)
+    for b in range(n):
+        v = raw[b]
+        h = v >= 0.0 and v < max_r
+        hit[b] = h
+        ranges[b] = v if h else max_r
+    return ranges, hit
+
+
 def make_scan(
     raw: np.ndarray,
     config: LidarConfig,
@@ -174,13 +190,14 @@ def make_scan(
     """
     raw = np.asarray(raw, dtype=np.float64)
     max_r = config.max_range_m
+    if noise.is_perfect:  # the common case (every robot, every sweep): shared read-only angles and validity
+        ranges, hit = _returns(raw, float(max_r))
+        return Scan(ranges_m=ranges, angles_rad=_reported_angles(config.n_beams, config.fov_rad),
+                    hit=hit, valid=_all_valid(raw.shape[0]), pose=(float(pose[0]), float(pose[1]), float(pose[2])),
+                    time_s=float(time_s), max_range_m=max_r)
     # MuJoCo reports -1 for no hit and clamps readings to the cutoff: both are "no return".
     hit = (raw >= 0.0) & (raw < max_r)
     true_r = np.where(hit, raw, max_r)
-    if noise.is_perfect:  # the common case, with the shared read-only angle and validity arrays
-        return Scan(ranges_m=true_r.astype(np.float32), angles_rad=_reported_angles(config.n_beams, config.fov_rad),
-                    hit=hit, valid=_all_valid(raw.shape[0]), pose=(float(pose[0]), float(pose[1]), float(pose[2])),
-                    time_s=float(time_s), max_range_m=max_r)
     ranges = true_r.copy()
     angles = _beam_angles(config.n_beams, config.fov_rad)
     valid = np.ones(raw.shape, dtype=bool)

@@ -142,12 +142,9 @@ class Navigator:
         cm = self._costmap
         if cm is None:
             return 1.0
-        rc = cm.frame.world_to_cell(float(pose[0]), float(pose[1]))
-        if not cm.frame.in_bounds(*rc):
-            return 1.0
-        extra = float(cm.cost[rc])
-        weight = max(self.config.costmap.clearance_cost_weight, 1e-9)
-        return 1.0 - 0.6 * min(extra / weight, 1.0) if np.isfinite(extra) else 0.4
+        f = cm.frame
+        return _speed_scale_at(cm.cost, float(f.origin_xy_m[0]), float(f.origin_xy_m[1]), float(f.cell_size_m),
+                               float(pose[0]), float(pose[1]), max(self.config.costmap.clearance_cost_weight, 1e-9))
 
 
 @njit(cache=True)
@@ -157,6 +154,20 @@ def _any_above(values, cells, threshold):  # pragma: no cover - compiled
         if values[cells[k, 0], cells[k, 1]] > threshold:
             return True
     return False
+
+
+@njit(cache=True)
+def _speed_scale_at(cost, ox, oy, cell, x, y, weight):  # pragma: no cover - compiled
+    """`Navigator._speed_scale` at world (x, y) of a costmap (cells as `GridMap.world_to_cell`)."""
+    height, width = cost.shape
+    row = height - 1 - int(np.floor((y - oy) / cell))
+    col = int(np.floor((x - ox) / cell))
+    if not (0 <= row < height and 0 <= col < width):
+        return 1.0
+    extra = np.float64(cost[row, col])
+    if not np.isfinite(extra):
+        return 0.4
+    return 1.0 - 0.6 * min(extra / weight, 1.0)
 
 
 def plan_path(costmap: Costmap, start_xy, goal_xy, snap_radius_m: float) -> Path | None:

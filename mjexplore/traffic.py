@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from mjexplore.robot import RobotParams
 
@@ -46,14 +47,13 @@ def give_way(poses: np.ndarray, wheels: np.ndarray, moving: np.ndarray, robot: R
     """
     out = np.array(wheels, dtype=np.float64, copy=True)
     n = len(poses)
-    if n < 2:
-        return out
+    if n < 2 or not _anyone_near(np.ascontiguousarray(poses[:, :2], dtype=np.float64), 2 * robot.body_radius_m,
+                                 config.sense_m):
+        return out  # nobody near anybody: the common case, decided in one compiled pass
     xy = poses[:, :2]
     delta = xy[None, :, :] - xy[:, None, :]  # [i, j] = j - i
     gap = np.sqrt((delta ** 2).sum(axis=-1)) - 2 * robot.body_radius_m
     np.fill_diagonal(gap, np.inf)
-    if not (gap < config.sense_m).any():
-        return out  # nobody near anybody: the common case, decided without the bearings
     bearing = np.arctan2(delta[..., 1], delta[..., 0]) - poses[:, 2:3]
     bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
     ahead = (np.abs(bearing) < config.ahead_rad) & (gap < config.sense_m)
@@ -70,6 +70,18 @@ def give_way(poses: np.ndarray, wheels: np.ndarray, moving: np.ndarray, robot: R
                 out[i] = 0.0
             break
     return out
+
+
+@njit(cache=True)
+def _anyone_near(xy, body_gap_m, sense_m):  # pragma: no cover - compiled
+    """Whether any two robots' bodies are closer than ``sense_m`` (centres closer than ``body_gap_m + sense_m``,
+    computed as `give_way` computes the gap)."""
+    n = xy.shape[0]
+    for i in range(n):
+        for j in range(n):
+            if i != j and np.sqrt((xy[j, 0] - xy[i, 0]) ** 2 + (xy[j, 1] - xy[i, 1]) ** 2) - body_gap_m < sense_m:
+                return True
+    return False
 
 
 def blockers(poses: np.ndarray, moving: np.ndarray, sense_m: float) -> list[np.ndarray]:
