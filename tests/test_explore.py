@@ -144,3 +144,22 @@ def test_maps_with_odd_sides_are_explored(planner):
     assert exp.frame.shape[0] % 2 == 1
     m = explore(exp)
     assert m["termination_reason"] != "physics_error" and m["coverage"] > 0.5
+
+
+def test_reachable_from_is_the_start_cells_4_connected_component():
+    """The flood fill against OpenCV's labelling of every component, on random grids (edges included)."""
+    from mjexplore.explore import reachable_from
+    from mjexplore.maps.grid import GridMap
+    from mjexplore.planning import Costmap
+
+    rng = np.random.default_rng(3)
+    for _ in range(60):
+        h, w = (int(v) for v in rng.integers(1, 40, size=2))
+        trav = rng.random((h, w)) < rng.uniform(0.3, 0.9)
+        cm = Costmap(traversable=trav, cost=np.where(trav, 0.0, np.inf).astype(np.float32),
+                     frame=GridMap(np.zeros((h, w), dtype=bool), 0.25))
+        start = (int(rng.integers(h)), int(rng.integers(w)))
+        _, labels = cv2.connectedComponents(trav.astype(np.uint8), connectivity=4)
+        expected = labels == labels[start] if trav[start] else np.zeros((h, w), dtype=bool)
+        np.testing.assert_array_equal(reachable_from(cm, start), expected)
+    assert not reachable_from(cm, None).any()
