@@ -67,6 +67,23 @@ def odometry_step(odometry: np.ndarray, ds: np.ndarray, dth: np.ndarray, noise: 
     odometry[:, 2] = np.arctan2(np.sin(odometry[:, 2] + dth), np.cos(odometry[:, 2] + dth))
 
 
+@njit(cache=True)
+def _dead_reckon(qpos, wheel_qpos, last_wheels, wheel_r, track, odometry):
+    """`odometry_step` without noise from the wheel angles in ``qpos`` (``last_wheels`` then updated), heading
+    left unwrapped: the caller wraps it."""
+    for i in range(odometry.shape[0]):
+        dl = (qpos[wheel_qpos[i, 0]] - last_wheels[i, 0]) * wheel_r
+        dr = (qpos[wheel_qpos[i, 1]] - last_wheels[i, 1]) * wheel_r
+        last_wheels[i, 0] = qpos[wheel_qpos[i, 0]]
+        last_wheels[i, 1] = qpos[wheel_qpos[i, 1]]
+        ds = 0.5 * (dl + dr)
+        dth = (dr - dl) / track
+        mid = odometry[i, 2] + 0.5 * dth
+        odometry[i, 0] += ds * np.cos(mid)
+        odometry[i, 1] += ds * np.sin(mid)
+        odometry[i, 2] += dth
+
+
 _NAN, _FLIPPED, _AIRBORNE, _IN_WALL = 1, 2, 3, 4
 
 
@@ -99,8 +116,9 @@ def _trouble(qpos, qvel, xpos, xmat, bases, occupied, p00, inverse, wheel_r, cos
 
 @njit(cache=True)
 def _mark_touching(contact_geoms, owner, touching):
-    """Marks robots in a contact with a wall (owner -1) or another robot; the floor (-2) and a robot's own
-    geoms do not count."""
+    """Sets ``touching`` to the robots in a contact with a wall (owner -1) or another robot; the floor (-2) and a
+    robot's own geoms do not count."""
+    touching[:] = False
     for k in range(contact_geoms.shape[0]):
         a, b = owner[contact_geoms[k, 0]], owner[contact_geoms[k, 1]]
         if a == -2 or b == -2 or a == b:
@@ -163,6 +181,8 @@ class Simulation:
             owner[floor] = -2
         self._geom_owner = owner
         self._scan_period_steps = max(1, int(round(world.lidar.period_s / self.model.opt.timestep)))
+        self._affine = world_to_cell_affine(world.grid)
+        self._cos_max_tilt = float(np.cos(config.max_tilt_rad))
         self.lidar_rig = LidarRig(world)
         self.reset()
 
@@ -184,6 +204,7 @@ class Simulation:
         self._steps_since_scan = 0
         self.collisions = np.zeros(self.world.n_robots, dtype=np.int64)
         self._last_contact_s = np.full(self.world.n_robots, -np.inf)
+        self._touching = np.zeros(self.world.n_robots, dtype=np.bool_)
         self.distance_m = np.zeros(self.world.n_robots)
         self._poses = np.zeros((self.world.n_robots, 3))
         self._last_xy = np.zeros((self.world.n_robots, 2))
@@ -249,8 +270,8 @@ class Simulation:
         d = self.data
         r = self.world.robot_params.wheel_radius_m
         g = self.world.grid
-        code, i = _trouble(d.qpos, d.qvel, d.xpos, d.xmat, self._base, g.occupied, *world_to_cell_affine(g), r,
-                           np.cos(self.config.max_tilt_rad))
+        code, i = _trouble(d.qpos, d.qvel, d.xpos, d.xmat, self._base, g.occupied, *self._affine, r,
+                           self._cos_max_tilt)
         if code:
             self._raise_trouble(code, i)
         _base_poses(d.xpos, d.xmat, self._base, self._last_xy, self.distance_m, self._poses)
@@ -270,19 +291,25 @@ class Simulation:
         raise PhysicsError(f"robot {i} is inside a wall at ({x:.2f}, {y:.2f}), t={d.time:.2f} s")
 
     def _update_odometry(self) -> None:
+        rp = self.world.robot_params
+        noise = self.config.odometry_noise
+        if noise.trans_sigma_frac == 0 and noise.rot_sigma_frac == 0:  # exact dead-reckoning: one compiled pass
+            _dead_reckon(self.data.qpos, self._wheel_qpos, self._last_wheels, rp.wheel_radius_m, rp.track_width_m,
+                         self.odometry)
+            yaw = self.odometry[:, 2]
+            self.odometry[:, 2] = np.arctan2(np.sin(yaw), np.cos(yaw))  # numpy's atan2, as `odometry_step`'s
+            return
         wheels = self.data.qpos[self._wheel_qpos]
-        dl, dr = (wheels - self._last_wheels).T * self.world.robot_params.wheel_radius_m
+        dl, dr = (wheels - self._last_wheels).T * rp.wheel_radius_m
         self._last_wheels = wheels.copy()
         ds = 0.5 * (dl + dr)
-        dth = (dr - dl) / self.world.robot_params.track_width_m
-        odometry_step(self.odometry, ds, dth, self.config.odometry_noise, self.rng)
+        dth = (dr - dl) / rp.track_width_m
+        odometry_step(self.odometry, ds, dth, noise, self.rng)
 
     def _count_collisions(self) -> None:
-        ncon = self.data.ncon
-        touching = np.zeros(self.world.n_robots, dtype=np.bool_)
-        if ncon:
-            _mark_touching(self.data.contact.geom[:ncon], self._geom_owner, touching)
-        count_onsets(touching, self.data.time, self.config.collision_gap_s, self._last_contact_s, self.collisions)
+        d = self.data
+        _mark_touching(d.contact.geom[:d.ncon], self._geom_owner, self._touching)
+        count_onsets(self._touching, d.time, self.config.collision_gap_s, self._last_contact_s, self.collisions)
 
     # ------------------------------------------------------------------------------------------ scan
     def scan(self) -> list[Scan]:
