@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from mjexplore.planning.costmap import Costmap
+from mjexplore.planning.costmap import Costmap, framed_cost
 
 _SQRT2 = float(np.sqrt(2.0))
 _MAX_CELLS = 2**31 - 1
@@ -59,7 +59,8 @@ def astar(costmap: Costmap, start_rc: tuple[int, int], goal_rc: tuple[int, int])
             raise ValueError(f"{label} cell {tuple(rc)} is outside the {height}x{width} costmap")
     if not (costmap.traversable[start_rc[0], start_rc[1]] and costmap.traversable[goal_rc[0], goal_rc[1]]):
         return None
-    cells, total = _astar(costmap.cost, int(start_rc[0]), int(start_rc[1]), int(goal_rc[0]), int(goal_rc[1]))
+    cells, total = _astar(*framed_cost(costmap), height, width, int(start_rc[0]), int(start_rc[1]), int(goal_rc[0]),
+                          int(goal_rc[1]))
     if cells.shape[0] == 0:
         return None
     steps = np.abs(np.diff(cells, axis=0)).sum(axis=1)
@@ -164,61 +165,6 @@ def _push(heap, size, f, g, node):  # pragma: no cover - compiled
     return heap, _heap_push(heap, size, f, g, node)
 
 
-@njit(cache=True, inline="always")
-def _step(cost, r, c, k):  # pragma: no cover - compiled
-    """Neighbour k (0-3 straight, 4-7 diagonal) of (r, c): (flat index, step cost), or (-1, inf) if not allowed.
-
-    The step costs its length times (1 + the entered cell's extra cost); a diagonal step needs both cells
-    beside it passable (no cutting past a lethal corner). A*'s step; Dijkstra takes the same steps, in the same
-    order, on the `_framed` grid (tested: the two agree on every path cost).
-    """
-    height, width = cost.shape
-    if k < 4:
-        dr = -1 if k == 0 else (1 if k == 1 else 0)
-        dc = -1 if k == 2 else (1 if k == 3 else 0)
-    else:
-        dr = -1 if k < 6 else 1
-        dc = -1 if (k & 1) == 0 else 1
-    nr = r + dr
-    nc = c + dc
-    if nr < 0 or nr >= height or nc < 0 or nc >= width:
-        return -1, np.inf
-    extra = cost[nr, nc]
-    if extra == np.inf:
-        return -1, np.inf
-    if k >= 4:
-        if cost[nr, c] == np.inf or cost[r, nc] == np.inf:
-            return -1, np.inf
-        return nr * width + nc, np.sqrt(2.0) * (1.0 + extra)
-    return nr * width + nc, 1.0 + extra
-
-
-@njit(cache=True)
-def _framed(cost):  # pragma: no cover - compiled
-    """Flat float32 copy of ``cost`` framed by a row and a column of lethal cells on every side, and the flat
-    offsets of `_step`'s neighbours there: Dijkstra steps by a fixed offset, with no bounds test and no
-    division (those had taken 60 % of its time).
-
-    Neighbour k = ``node + offsets[0, k]``; a diagonal's cells beside it are ``node + offsets[1, k]`` and
-    ``node + offsets[2, k]``. (A*, which visits a small part of the grid, keeps `_step` on the grid itself: the
-    copy would cost it more than it saves.)
-    """
-    height, width = cost.shape
-    wp = width + 2
-    framed = np.full((height + 2) * wp, np.inf, dtype=np.float32)
-    for r in range(height):
-        for c in range(width):
-            framed[(r + 1) * wp + c + 1] = cost[r, c]
-    # Neighbour k: 0-3 straight (up, down, left, right), 4-7 diagonal (up-left, up-right, down-left, down-right);
-    # for a diagonal, the two cells beside the step.
-    offsets = np.empty((3, 8), dtype=np.int64)
-    for k, (dr, dc) in enumerate(((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))):
-        offsets[0, k] = dr * wp + dc
-        offsets[1, k] = dr * wp
-        offsets[2, k] = dc
-    return framed, offsets
-
-
 @njit(cache=True)
 def _octile(r, c, gr, gc):  # pragma: no cover - compiled
     dr = abs(r - gr)
@@ -227,23 +173,22 @@ def _octile(r, c, gr, gc):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _astar(cost, sr, sc, gr, gc):  # pragma: no cover - compiled
-    """A* with a lazy-deletion binary heap (a node is expanded once, at its first pop).
-
-    Args:
-        cost: (H, W) float32 extra cost per unit length, inf where lethal.
+def _astar(framed, offsets, height, width, sr, sc, gr, gc):  # pragma: no cover - compiled
+    """A* with a lazy-deletion binary heap (a node is expanded once, at its first pop), on the `framed_cost`
+    grid (``framed``, ``offsets``) of a ``height`` x ``width`` costmap.
 
     Returns:
         ((K, 2) int64 cells start..goal, or (0, 2) when unreachable; total cost).
     """
-    height, width = cost.shape
     inf = np.inf
-    g = np.full(height * width, inf)
-    parent = np.full(height * width, -1, dtype=np.int32)
-    closed = np.zeros(height * width, dtype=np.bool_)
+    wp = width + 2
+    m = framed.shape[0]
+    g = np.full(m, inf)
+    parent = np.full(m, -1, dtype=np.int32)
+    closed = np.zeros(m, dtype=np.bool_)
     heap = np.empty((1024, 3))  # grows by doubling (`_push`)
-    start = sr * width + sc
-    goal = gr * width + gc
+    start = (sr + 1) * wp + sc + 1
+    goal = (gr + 1) * wp + gc + 1
     g[start] = 0.0
     size = _heap_push(heap, 0, _octile(sr, sc, gr, gc), 0.0, start)
     found = False
@@ -256,17 +201,24 @@ def _astar(cost, sr, sc, gr, gc):  # pragma: no cover - compiled
             found = True
             break
         g_node = g[node]
-        r = node // width
-        c = node % width
-        for k in range(8):
-            nb, step_cost = _step(cost, r, c, k)
-            if nb < 0 or closed[nb]:
+        r = node // wp - 1
+        c = node % wp - 1
+        for k in range(8):  # `framed_cost`'s steps
+            nb = node + offsets[0, k]
+            extra = framed[nb]
+            if extra == inf or closed[nb]:
                 continue
-            g_new = g_node + step_cost
+            if k >= 4:
+                if framed[node + offsets[1, k]] == inf or framed[node + offsets[2, k]] == inf:
+                    continue
+                g_new = g_node + np.sqrt(2.0) * (1.0 + extra)
+            else:
+                g_new = g_node + (1.0 + extra)
             if g_new < g[nb]:
                 g[nb] = g_new
                 parent[nb] = node
-                heap, size = _push(heap, size, g_new + _octile(nb // width, nb % width, gr, gc), g_new, nb)
+                heap, size = _push(heap, size, g_new + _octile(r + offsets[3, k], c + offsets[4, k], gr, gc), g_new,
+                                   nb)
     if not found:
         return np.empty((0, 2), dtype=np.int64), inf
     count = 1
@@ -277,8 +229,8 @@ def _astar(cost, sr, sc, gr, gc):  # pragma: no cover - compiled
     cells = np.empty((count, 2), dtype=np.int64)
     node = goal
     for i in range(count - 1, -1, -1):
-        cells[i, 0] = node // width
-        cells[i, 1] = node % width
+        cells[i, 0] = node // wp - 1
+        cells[i, 1] = node % wp - 1
         node = parent[node]
     return cells, g[goal]
 
@@ -371,7 +323,7 @@ def distance_field(costmap: Costmap, start_rc: tuple[int, int], max_cost_m: floa
         return np.full(costmap.shape, np.inf, dtype=np.float32)
     res = costmap.frame.cell_size_m
     cost = np.ascontiguousarray(costmap.cost, dtype=np.float32)
-    g = _dijkstra(cost, np.array([r * width + c], dtype=np.int64), max_cost_m / res if np.isfinite(max_cost_m)
+    g = _dijkstra(cost, *framed_cost(costmap), np.array([r * width + c], dtype=np.int64), max_cost_m / res if np.isfinite(max_cost_m)
                   else np.inf, np.zeros(0, dtype=np.int64))
     return (g * res).astype(np.float32).reshape(costmap.shape)
 
@@ -409,7 +361,8 @@ def path_costs_to(costmap: Costmap, start_rc, targets_rc: np.ndarray, max_cost_m
         return out
     cost = np.ascontiguousarray(costmap.cost, dtype=np.float32)
     res = costmap.frame.cell_size_m
-    g = _dijkstra(cost, starts[:, 0] * width + starts[:, 1], max_cost_m / res if np.isfinite(max_cost_m) else np.inf,
+    g = _dijkstra(cost, *framed_cost(costmap), starts[:, 0] * width + starts[:, 1],
+                  max_cost_m / res if np.isfinite(max_cost_m) else np.inf,
                   flat[reachable])
     out[reachable] = g[flat[reachable]] * res
     return out
@@ -420,7 +373,7 @@ MAX_EXTRA_COST = 1000.0
 
 
 @njit(cache=True)
-def _dijkstra(cost, starts, max_g, targets):  # pragma: no cover - compiled
+def _dijkstra(cost, framed, offsets, starts, max_g, targets):  # pragma: no cover - compiled
     """Dijkstra from the flat indices ``starts`` (each at cost 0); stops beyond ``max_g`` or once every flat
     index in ``targets`` is settled (an empty ``targets`` means: search everything).
 
@@ -428,8 +381,8 @@ def _dijkstra(cost, starts, max_g, targets):  # pragma: no cover - compiled
     (its length times 1 + a non-negative extra), so no cell can lower another of its own bucket, the cells of a
     bucket are final in any order, and the costs come out as a heap's to the last bit, about 3x sooner. Queued
     costs span less than the dearest step, so a ring of that many buckets holds them all. It searches the
-    `_framed` grid: a neighbour is a fixed flat offset (integer division per neighbour and bounds tests had
-    taken 60 % of the search).
+    `framed_cost` grid (``framed``, ``offsets``): a neighbour is a fixed flat offset (integer division per
+    neighbour and bounds tests had taken 60 % of the search).
     """
     height, width = cost.shape
     n = height * width
@@ -442,7 +395,6 @@ def _dijkstra(cost, starts, max_g, targets):  # pragma: no cover - compiled
             dearest = v
     if dearest > MAX_EXTRA_COST:
         raise ValueError("costmap extra costs above MAX_EXTRA_COST: a ring of buckets that long is a waste")
-    framed, offsets = _framed(cost)
     m = framed.shape[0]
     is_target = np.zeros(m, dtype=np.bool_)
     remaining = 0  # distinct targets (two frontier centres may share a coarse cell)
@@ -493,7 +445,7 @@ def _dijkstra(cost, starts, max_g, targets):  # pragma: no cover - compiled
                 if remaining == 0:
                     queued = 0
                     break
-            for k in range(8):  # `_framed`'s steps
+            for k in range(8):  # `framed_cost`'s steps
                 nb = node + offsets[0, k]
                 extra = framed[nb]
                 if extra == inf or closed[nb]:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 
 from mjexplore.mapping.occupancy import OCCUPIED, UNKNOWN
 from mjexplore.maps.grid import GridMap
@@ -75,6 +76,45 @@ class Costmap:
     @property
     def shape(self) -> tuple[int, int]:
         return self.traversable.shape  # type: ignore[return-value]
+
+
+def framed_cost(costmap: Costmap) -> tuple[np.ndarray, np.ndarray]:
+    """(framed, offsets): the costmap's extra costs as a flat float32 grid framed by a row and a column of
+    lethal cells on every side, and the flat offsets of the 8 neighbours there. Kept with the costmap (a value):
+    its searches (replans, a decision's rankings) step by fixed offsets, with no bounds test or division.
+
+    Neighbour k = ``node + offsets[0, k]``: 0-3 straight (up, down, left, right), 4-7 diagonal (up-left,
+    up-right, down-left, down-right); a diagonal's cells beside it are ``node + offsets[1, k]`` and
+    ``node + offsets[2, k]``; ``offsets[3:5, k]`` is the step's (row, col) change. Cell (r, c) is flat
+    ``(r + 1) * (W + 2) + c + 1``.
+
+    The graph both searches (A* and Dijkstra) walk, in this neighbour order: a step costs its length (1, or
+    sqrt 2 diagonally) times 1 + the entered cell's extra cost; lethal cells (inf) are never entered, and a
+    diagonal step needs both cells beside it passable (no cutting past a lethal corner).
+    """
+    cached = costmap.__dict__.get("_framed")
+    if cached is None:
+        cached = _framed(np.ascontiguousarray(costmap.cost, dtype=np.float32))
+        object.__setattr__(costmap, "_framed", cached)
+    return cached
+
+
+@njit(cache=True)
+def _framed(cost):  # pragma: no cover - compiled
+    height, width = cost.shape
+    wp = width + 2
+    framed = np.full((height + 2) * wp, np.inf, dtype=np.float32)
+    for r in range(height):
+        for c in range(width):
+            framed[(r + 1) * wp + c + 1] = cost[r, c]
+    offsets = np.empty((5, 8), dtype=np.int64)
+    for k, (dr, dc) in enumerate(((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))):
+        offsets[0, k] = dr * wp + dc
+        offsets[1, k] = dr * wp
+        offsets[2, k] = dc
+        offsets[3, k] = dr
+        offsets[4, k] = dc
+    return framed, offsets
 
 
 def build_costmap(classes: np.ndarray, frame: GridMap, config: CostmapConfig | None = None) -> Costmap:
