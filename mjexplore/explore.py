@@ -537,33 +537,10 @@ def reachable_from(costmap: Costmap, start_rc: tuple[int, int] | None) -> np.nda
 
     4-connectivity never joins cells that only A*'s forbidden corner cuts would connect.
     """
-    out = np.zeros(costmap.shape, dtype=bool)
-    if start_rc is None:
-        return out
-    _flood4(costmap.traversable, int(start_rc[0]), int(start_rc[1]), out)
-    return out
-
-
-@njit(cache=True)
-def _flood4(traversable, r0, c0, out):  # pragma: no cover - compiled
-    """Marks in ``out`` the traversable cells 4-connected to (r0, c0): a fill of that component alone, where
-    labelling every component of the map cost twice as much at every decision."""
-    height, width = traversable.shape
-    if not (0 <= r0 < height and 0 <= c0 < width) or not traversable[r0, c0]:
-        return
-    stack = np.empty(height * width, dtype=np.int64)
-    stack[0] = r0 * width + c0
-    out[r0, c0] = True
-    top = 1
-    while top > 0:
-        top -= 1
-        r, c = divmod(stack[top], width)
-        for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
-            nr, nc = r + dr, c + dc
-            if 0 <= nr < height and 0 <= nc < width and traversable[nr, nc] and not out[nr, nc]:
-                out[nr, nc] = True
-                stack[top] = nr * width + nc
-                top += 1
+    if start_rc is None or not costmap.traversable[start_rc]:
+        return np.zeros(costmap.shape, dtype=bool)
+    _, labels = cv2.connectedComponents(costmap.traversable.astype(np.uint8), connectivity=4)
+    return labels == labels[start_rc]
 
 
 @njit(cache=True)
