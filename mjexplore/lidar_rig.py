@@ -3,9 +3,10 @@
 The physics steps ``World.physics_model``, which has no beam sites (MuJoCo would otherwise update 1440
 sites on every step for nothing). The rings live in a `World.ring_model`: one robot, the floor and a few
 empty wall boxes ("slots"); the robots are identical, so robot 0's model serves them all, each robot with an
-MjData of its own. For a sweep the rig copies the robot's free-joint qpos from the physics into it and computes
-kinematics there, so every beam site sits where the robot really is, tilt included; `WallCuller` finds the walls its beams can end on, the rig copies those walls' boxes (the same
-places and sizes as the physics model's) into the slots, and MuJoCo's rangefinders are read. What the rays hit
+MjData of its own. For a sweep the rig copies the robot's free-joint qpos from the physics into its MjData
+and computes kinematics there, so every beam site sits where the robot really is, tilt included;
+`WallCuller` finds the walls its beams can end on, the rig copies those walls' boxes (the same places and
+sizes as the physics model's) into the slots, and MuJoCo's rangefinders are read. What the rays hit
 is what the robots collide with, and a ray tests a dozen boxes instead of every wall of the building.
 
 Ring models come in a few slot counts (`WALL_SLOT_TIERS`): an unused slot still costs its test, so a sweep
@@ -24,7 +25,7 @@ from mjexplore.ray_culling import WallCuller
 from mjexplore.world import World
 
 WALL_SLOT_TIERS = (8, 16, 32, 64)
-"""Slot counts of each robot's ring models (capped at the world's wall count)."""
+"""Slot counts of the ring models (capped at the world's wall count)."""
 
 
 @njit(cache=True)
@@ -79,7 +80,8 @@ class _Tier:
 
 
 class _Ring:
-    """One robot's ring models (one per slot tier), the team's wall culler and the boxes of the world's walls."""
+    """One robot's ring: its MjData in each slot tier's ring model (the team's, compiled on first use), the team's
+    wall culler and the boxes of the world's walls."""
 
     def __init__(self, world: World, walls: tuple[np.ndarray, ...], culler: WallCuller):
         n_walls = len(world.wall_rects)

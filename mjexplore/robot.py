@@ -52,8 +52,9 @@ class RobotParams:
         """
         half = 0.5 * self.track_width_m
         r = self.wheel_radius_m
-        if (type(linear_mps) is float and type(angular_radps) is float) or (
-                np.ndim(linear_mps) == 0 and np.ndim(angular_radps) == 0):  # one robot, every control tick: no numpy
+        # One robot, every control tick: no numpy (the type test first: np.ndim alone costs a microsecond).
+        scalars = type(linear_mps) is float and type(angular_radps) is float
+        if scalars or (np.ndim(linear_mps) == 0 and np.ndim(angular_radps) == 0):
             w = min(max(float(angular_radps), -self.max_turn_rate_radps), self.max_turn_rate_radps)
             v_room = max(self.max_speed_mps - abs(w) * half, 0.0)
             v = min(max(float(linear_mps), -v_room), v_room)

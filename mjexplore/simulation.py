@@ -272,7 +272,8 @@ class Simulation:
         g = self.world.grid
         code, i = _trouble(d.qpos, d.qvel, d.xpos, d.xmat, self._base, g.occupied, *self._affine, r,
                            self._cos_max_tilt)
-        if code:
+        if code:  # the poses read back are those of the failed state; distance stops at the last healthy chunk
+            _base_poses(d.xpos, d.xmat, self._base, self._last_xy.copy(), self.distance_m.copy(), self._poses)
             self._raise_trouble(code, i)
         _base_poses(d.xpos, d.xmat, self._base, self._last_xy, self.distance_m, self._poses)
         self._update_odometry()

@@ -73,8 +73,8 @@ class World:
     same world compiled without the beam sites and rangefinders, with identical bodies, joints, geoms and
     actuators (so the same qpos and ids): it is what the physics steps. MuJoCo updates every site on every
     step, and 1440 beam sites made a 4-robot step 1.4-1.7x slower; the rings are needed only at the LiDAR
-    rate, where `mjexplore.lidar_rig.LidarRig` poses each robot's `ring_model` from the physics state and
-    reads its rangefinders.
+    rate, where `mjexplore.lidar_rig.LidarRig` poses each robot in a `ring_model` (robot 0's serves the
+    team: the robots are identical) from the physics state and reads its rangefinders.
     """
 
     model: mujoco.MjModel

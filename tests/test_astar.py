@@ -405,3 +405,35 @@ def test_costmap_window_agrees_with_the_whole_frame_for_every_config(config):
         np.testing.assert_array_equal(costmap.cost, whole_cost)
     empty = build_costmap(np.full((9, 9), FREE, dtype=np.int8), frame_for((9, 9)), config)
     assert empty.traversable.all() and (empty.cost == 0).all()
+
+
+def test_framed_cost_frames_the_grid_with_lethal_cells_and_is_kept_with_the_costmap():
+    cost = np.arange(12, dtype=np.float32).reshape(3, 4)
+    cost[1, 2] = np.inf
+    cm = Costmap(traversable=np.isfinite(cost), cost=cost, frame=frame_for((3, 4), 1.0))
+    framed, offsets = cm.framed
+    assert cm.framed[0] is framed  # built once per costmap
+    grid = framed.reshape(5, 6)
+    np.testing.assert_array_equal(grid[1:-1, 1:-1], cost)
+    assert np.isinf(grid[[0, -1], :]).all() and np.isinf(grid[:, [0, -1]]).all()
+    node = 2 * 6 + 2  # cell (1, 1)
+    for k, (dr, dc) in enumerate(STEPS):  # the searches' neighbour order
+        assert node + offsets[0, k] == (2 + dr) * 6 + 2 + dc
+        assert (offsets[3, k], offsets[4, k]) == (dr, dc)
+        assert (offsets[1, k], offsets[2, k]) == (dr * 6, dc)
+
+
+def test_paths_along_the_map_border_match_a_graph_search():
+    """Corridors on the edge rows and columns: the framed searches must neither leave the map nor cut its corners."""
+    from mjexplore.planning import path_costs_to
+
+    cost = np.full((9, 11), np.inf, dtype=np.float32)
+    cost[0, :] = cost[-1, :] = cost[:, 0] = cost[:, -1] = 0.5  # a ring corridor round the map's edge
+    cost[4, :6] = 0.0  # and a spur into the middle from the left edge
+    cm = Costmap(traversable=np.isfinite(cost), cost=cost, frame=frame_for(cost.shape, 1.0))
+    every = np.argwhere(np.ones(cost.shape, dtype=bool))
+    expected = _heap_dijkstra(cm, (0, 0)).reshape(-1)
+    np.testing.assert_array_equal(path_costs_to(cm, (0, 0), every), expected)
+    path = astar(cm, (0, 0), (8, 10))
+    assert path is not None and path.cost == pytest.approx(expected[8 * 11 + 10])
+    assert astar(cm, (4, 5), (0, 10)).cost == pytest.approx(_heap_dijkstra(cm, (4, 5))[0, 10])

@@ -146,20 +146,37 @@ def test_maps_with_odd_sides_are_explored(planner):
     assert m["termination_reason"] != "physics_error" and m["coverage"] > 0.5
 
 
+def _bfs4(traversable: np.ndarray, start: tuple[int, int]) -> np.ndarray:
+    """Textbook breadth-first fill over 4-neighbours, the reference for `reachable_from`."""
+    out = np.zeros(traversable.shape, dtype=bool)
+    if not traversable[start]:
+        return out
+    queue, out[start] = [start], True
+    while queue:
+        r, c = queue.pop()
+        for nr, nc in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
+            if 0 <= nr < traversable.shape[0] and 0 <= nc < traversable.shape[1] and traversable[nr, nc] \
+                    and not out[nr, nc]:
+                out[nr, nc] = True
+                queue.append((nr, nc))
+    return out
+
+
 def test_reachable_from_is_the_start_cells_4_connected_component():
-    """The flood fill against OpenCV's labelling of every component, on random grids (edges included)."""
+    """Against a breadth-first fill on random grids (edges included); a lethal start reaches nothing."""
     from mjexplore.explore import reachable_from
     from mjexplore.maps.grid import GridMap
     from mjexplore.planning import Costmap
 
     rng = np.random.default_rng(3)
+    starts_lethal = 0
     for _ in range(60):
         h, w = (int(v) for v in rng.integers(1, 40, size=2))
         trav = rng.random((h, w)) < rng.uniform(0.3, 0.9)
         cm = Costmap(traversable=trav, cost=np.where(trav, 0.0, np.inf).astype(np.float32),
                      frame=GridMap(np.zeros((h, w), dtype=bool), 0.25))
         start = (int(rng.integers(h)), int(rng.integers(w)))
-        _, labels = cv2.connectedComponents(trav.astype(np.uint8), connectivity=4)
-        expected = labels == labels[start] if trav[start] else np.zeros((h, w), dtype=bool)
-        np.testing.assert_array_equal(reachable_from(cm, start), expected)
+        starts_lethal += not trav[start]
+        np.testing.assert_array_equal(reachable_from(cm, start), _bfs4(trav, start))
+    assert starts_lethal > 0
     assert not reachable_from(cm, None).any()

@@ -96,3 +96,28 @@ def test_goto_cli_prints_the_contract(capsys):
     assert result["reached"] is True
     assert main(["goto", "tiny/two_rooms", "--start", "2.5,4.5", "--goal", "nope"]) == 2
     assert "--goal must be X,Y" in capsys.readouterr().err
+
+
+def test_speed_scale_reads_the_costmap_cell_the_robot_is_on():
+    """The compiled lookup against `GridMap.world_to_cell` on cell edges, inside and outside the map."""
+    from mjexplore.maps.grid import GridMap
+    from mjexplore.navigation import _speed_scale_at
+    from mjexplore.planning import Costmap
+
+    rng = np.random.default_rng(0)
+    frame = GridMap(np.zeros((7, 9), dtype=bool), 0.25, (-1.0, 2.0))
+    cost = rng.uniform(0.0, 12.0, size=(7, 9)).astype(np.float32)
+    cost[3, 4] = np.inf
+    cm = Costmap(traversable=np.isfinite(cost), cost=cost, frame=frame)
+    weight = 10.0
+    xs = np.concatenate([-1.0 + 0.25 * np.arange(-2, 12), rng.uniform(-2.0, 2.5, 40)])
+    ys = np.concatenate([2.0 + 0.25 * np.arange(-2, 12), rng.uniform(1.0, 4.5, 40)])
+    for x, y in zip(xs, ys):
+        row, col = frame.world_to_cell(float(x), float(y))
+        if not frame.in_bounds(row, col):
+            expected = 1.0
+        elif not np.isfinite(cost[row, col]):
+            expected = 0.4
+        else:
+            expected = 1.0 - 0.6 * min(float(cost[row, col]) / weight, 1.0)
+        assert _speed_scale_at(cm.cost, -1.0, 2.0, 0.25, float(x), float(y), weight) == expected

@@ -74,3 +74,15 @@ def test_walls_that_do_not_fit_the_slots_are_read_in_several_passes(monkeypatch)
         np.testing.assert_allclose(np.concatenate([s.ranges_m for s in scans]), _unculled(world, sim.data.qpos),
                                    atol=1e-5)
     assert max(passes) > 3  # more walls than the largest tier holds
+
+
+def test_robots_share_ring_models_and_keep_their_own_data():
+    """One compile per slot tier for the team; each robot's sweep still reads where that robot is."""
+    world = build_world(resolve_map("room-64-64-8"), 3, seed=5)
+    sim = Simulation(world)
+    sim.step(np.array([[10.0, 12.0], [12.0, 10.0], [11.0, 11.0]]), 1.0)
+    rings = [sim.lidar_rig.ring(i) for i in range(3)]
+    assert rings[0].model is rings[1].model is rings[2].model
+    assert len({id(r.data) for r in rings}) == 3
+    for i, ring in enumerate(rings):
+        np.testing.assert_allclose(ring.data.site_xpos[ring.sites[0, 0], :2], sim.true_poses()[i, :2], atol=1e-3)

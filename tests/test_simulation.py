@@ -115,3 +115,32 @@ def test_poses_and_scans_belong_to_the_state_after_the_step(four_robot_world):
     for i in range(4):  # each ring is where its robot is
         ring = sim.lidar_rig.ring(i)
         np.testing.assert_allclose(ring.data.site_xpos[ring.sites[0, 0], :2], q[i, :2], atol=1e-6)
+
+
+def test_noise_free_odometry_is_odometry_step_on_the_wheel_motion(four_robot_world):
+    """The compiled dead-reckoning against `odometry_step` fed the same wheel-angle changes, chunk by chunk."""
+    from mjexplore.simulation import odometry_step
+
+    sim = Simulation(four_robot_world, seed=3)
+    rp = four_robot_world.robot_params
+    reference = sim.odometry.copy()
+    wheel_q = np.array([h.wheel_qpos_adr for h in four_robot_world.robots]).reshape(4, 2)
+    last = sim.data.qpos[wheel_q].copy()
+    rng = np.random.default_rng(3)
+    for _ in range(15):
+        sim.step(rng.uniform(-4, 12, size=(4, 2)), 0.1, lidar=False)
+        wheels = sim.data.qpos[wheel_q]
+        dl, dr = (wheels - last).T * rp.wheel_radius_m
+        last = wheels.copy()
+        odometry_step(reference, 0.5 * (dl + dr), (dr - dl) / rp.track_width_m, OdometryNoise(), sim.rng)
+        np.testing.assert_allclose(sim.odometry, reference, rtol=0, atol=1e-12)
+
+
+def test_true_poses_are_a_copy_of_the_latest_state(four_robot_world):
+    sim = Simulation(four_robot_world, seed=0)
+    poses = sim.true_poses()
+    poses[:] = 0.0
+    assert not np.allclose(sim.true_poses(), 0.0)
+    sim.step(np.full((4, 2), 8.0), 0.5, lidar=False)
+    q = np.array([sim.data.qpos[h.qpos_adr:h.qpos_adr + 2] for h in four_robot_world.robots])
+    np.testing.assert_allclose(sim.true_poses()[:, :2], q, atol=1e-9)

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from mjexplore.planning.costmap import Costmap, framed_cost
+from mjexplore.planning.costmap import Costmap
 
 _SQRT2 = float(np.sqrt(2.0))
 _MAX_CELLS = 2**31 - 1
@@ -52,14 +52,14 @@ def astar(costmap: Costmap, start_rc: tuple[int, int], goal_rc: tuple[int, int])
         ValueError: start or goal outside the map.
     """
     height, width = costmap.shape
-    if height * width > _MAX_CELLS:
+    if (height + 2) * (width + 2) > _MAX_CELLS:  # int32 parents over the framed grid
         raise ValueError(f"costmap of {height}x{width} cells is too large for A* (at most {_MAX_CELLS} cells)")
     for label, rc in (("start", start_rc), ("goal", goal_rc)):
         if not (0 <= rc[0] < height and 0 <= rc[1] < width):
             raise ValueError(f"{label} cell {tuple(rc)} is outside the {height}x{width} costmap")
     if not (costmap.traversable[start_rc[0], start_rc[1]] and costmap.traversable[goal_rc[0], goal_rc[1]]):
         return None
-    cells, total = _astar(*framed_cost(costmap), height, width, int(start_rc[0]), int(start_rc[1]), int(goal_rc[0]),
+    cells, total = _astar(*costmap.framed, width, int(start_rc[0]), int(start_rc[1]), int(goal_rc[0]),
                           int(goal_rc[1]))
     if cells.shape[0] == 0:
         return None
@@ -173,9 +173,9 @@ def _octile(r, c, gr, gc):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _astar(framed, offsets, height, width, sr, sc, gr, gc):  # pragma: no cover - compiled
-    """A* with a lazy-deletion binary heap (a node is expanded once, at its first pop), on the `framed_cost`
-    grid (``framed``, ``offsets``) of a ``height`` x ``width`` costmap.
+def _astar(framed, offsets, width, sr, sc, gr, gc):  # pragma: no cover - compiled
+    """A* with a lazy-deletion binary heap (a node is expanded once, at its first pop), on the `Costmap.framed`
+    grid (``framed``, ``offsets``) of a costmap ``width`` cells wide.
 
     Returns:
         ((K, 2) int64 cells start..goal, or (0, 2) when unreachable; total cost).
@@ -203,7 +203,7 @@ def _astar(framed, offsets, height, width, sr, sc, gr, gc):  # pragma: no cover 
         g_node = g[node]
         r = node // wp - 1
         c = node % wp - 1
-        for k in range(8):  # `framed_cost`'s steps
+        for k in range(8):  # `Costmap.framed`'s steps
             nb = node + offsets[0, k]
             extra = framed[nb]
             if extra == inf or closed[nb]:
@@ -323,8 +323,8 @@ def distance_field(costmap: Costmap, start_rc: tuple[int, int], max_cost_m: floa
         return np.full(costmap.shape, np.inf, dtype=np.float32)
     res = costmap.frame.cell_size_m
     cost = np.ascontiguousarray(costmap.cost, dtype=np.float32)
-    g = _dijkstra(cost, *framed_cost(costmap), np.array([r * width + c], dtype=np.int64), max_cost_m / res if np.isfinite(max_cost_m)
-                  else np.inf, np.zeros(0, dtype=np.int64))
+    g = _dijkstra(cost, *costmap.framed, np.array([r * width + c], dtype=np.int64),
+                  max_cost_m / res if np.isfinite(max_cost_m) else np.inf, np.zeros(0, dtype=np.int64))
     return (g * res).astype(np.float32).reshape(costmap.shape)
 
 
@@ -361,7 +361,7 @@ def path_costs_to(costmap: Costmap, start_rc, targets_rc: np.ndarray, max_cost_m
         return out
     cost = np.ascontiguousarray(costmap.cost, dtype=np.float32)
     res = costmap.frame.cell_size_m
-    g = _dijkstra(cost, *framed_cost(costmap), starts[:, 0] * width + starts[:, 1],
+    g = _dijkstra(cost, *costmap.framed, starts[:, 0] * width + starts[:, 1],
                   max_cost_m / res if np.isfinite(max_cost_m) else np.inf,
                   flat[reachable])
     out[reachable] = g[flat[reachable]] * res
@@ -381,7 +381,7 @@ def _dijkstra(cost, framed, offsets, starts, max_g, targets):  # pragma: no cove
     (its length times 1 + a non-negative extra), so no cell can lower another of its own bucket, the cells of a
     bucket are final in any order, and the costs come out as a heap's to the last bit, about 3x sooner. Queued
     costs span less than the dearest step, so a ring of that many buckets holds them all. It searches the
-    `framed_cost` grid (``framed``, ``offsets``): a neighbour is a fixed flat offset (integer division per
+    `Costmap.framed` grid (``framed``, ``offsets``): a neighbour is a fixed flat offset (integer division per
     neighbour and bounds tests had taken 60 % of the search).
     """
     height, width = cost.shape
@@ -445,7 +445,7 @@ def _dijkstra(cost, framed, offsets, starts, max_g, targets):  # pragma: no cove
                 if remaining == 0:
                     queued = 0
                     break
-            for k in range(8):  # `framed_cost`'s steps
+            for k in range(8):  # `Costmap.framed`'s steps
                 nb = node + offsets[0, k]
                 extra = framed[nb]
                 if extra == inf or closed[nb]:

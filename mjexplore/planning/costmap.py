@@ -77,30 +77,29 @@ class Costmap:
     def shape(self) -> tuple[int, int]:
         return self.traversable.shape  # type: ignore[return-value]
 
+    @functools.cached_property
+    def framed(self) -> tuple[np.ndarray, np.ndarray]:
+        """(framed, offsets): the extra costs as a flat float32 grid framed by a row and a column of lethal
+        cells on every side, and the flat offsets of the 8 neighbours there. Kept with the costmap (a value: the
+        arrays it was built from must not change), so its searches (replans, a decision's rankings) step by
+        fixed offsets, with no bounds test or division (those had taken 60 % of a search).
 
-def framed_cost(costmap: Costmap) -> tuple[np.ndarray, np.ndarray]:
-    """(framed, offsets): the costmap's extra costs as a flat float32 grid framed by a row and a column of
-    lethal cells on every side, and the flat offsets of the 8 neighbours there. Kept with the costmap (a value):
-    its searches (replans, a decision's rankings) step by fixed offsets, with no bounds test or division.
+        Neighbour k = ``node + offsets[0, k]``: 0-3 straight (up, down, left, right), 4-7 diagonal (up-left,
+        up-right, down-left, down-right); a diagonal's cells beside it are ``node + offsets[1, k]`` and
+        ``node + offsets[2, k]``; ``offsets[3:5, k]`` is the step's (row, col) change. Cell (r, c) is flat
+        ``(r + 1) * (W + 2) + c + 1``.
 
-    Neighbour k = ``node + offsets[0, k]``: 0-3 straight (up, down, left, right), 4-7 diagonal (up-left,
-    up-right, down-left, down-right); a diagonal's cells beside it are ``node + offsets[1, k]`` and
-    ``node + offsets[2, k]``; ``offsets[3:5, k]`` is the step's (row, col) change. Cell (r, c) is flat
-    ``(r + 1) * (W + 2) + c + 1``.
-
-    The graph both searches (A* and Dijkstra) walk, in this neighbour order: a step costs its length (1, or
-    sqrt 2 diagonally) times 1 + the entered cell's extra cost; lethal cells (inf) are never entered, and a
-    diagonal step needs both cells beside it passable (no cutting past a lethal corner).
-    """
-    cached = costmap.__dict__.get("_framed")
-    if cached is None:
-        cached = _framed(np.ascontiguousarray(costmap.cost, dtype=np.float32))
-        object.__setattr__(costmap, "_framed", cached)
-    return cached
+        The graph both searches walk, neighbours in this order: a step costs its length (1, or sqrt 2
+        diagonally) times 1 + the entered cell's extra cost; lethal cells (inf) are never entered, and a diagonal
+        step needs both cells beside it passable (no cutting past a lethal corner). Both searches write the step
+        out: as a function numba leaves it uninlined (2x slower), and its forced inlining is 10x slower still.
+        """
+        return _framed(self.cost)
 
 
 @njit(cache=True)
 def _framed(cost):  # pragma: no cover - compiled
+    """`Costmap.framed`, compiled."""
     height, width = cost.shape
     wp = width + 2
     framed = np.full((height + 2) * wp, np.inf, dtype=np.float32)
