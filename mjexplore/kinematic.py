@@ -240,6 +240,38 @@ def _wrap(a):
     return np.arctan2(np.sin(a), np.cos(a))
 
 
+@njit(cache=True)
+def _roll_wheels(ds, twist, h, half_track, wheel_r, wheel_qpos, distance, chunk_motion, qpos):
+    """After a substep of ``h`` s in which each robot drove ``ds`` and turned ``twist[:, 1] * h``: its distance,
+    its motion since the last odometry update, and its wheels' angles in ``qpos`` (as rolling without slip)."""
+    for i in range(ds.shape[0]):
+        dth = twist[i, 1] * h
+        distance[i] += abs(ds[i])
+        chunk_motion[i, 0] += ds[i]
+        chunk_motion[i, 1] += dth
+        qpos[wheel_qpos[i, 0]] += (ds[i] - dth * half_track) / wheel_r
+        qpos[wheel_qpos[i, 1]] += (ds[i] + dth * half_track) / wheel_r
+
+
+@njit(cache=True)
+def _pose_into_data(pose, twist, qpos_adr, qvel_adr, height, qpos, qvel):
+    """Each robot's (x, y, yaw) and twist into its free joint: at ``height``, upright, moving along its heading
+    (every LiDAR period: compiled)."""
+    for i in range(pose.shape[0]):
+        a, b = qpos_adr[i], qvel_adr[i]
+        yaw = pose[i, 2]
+        qpos[a] = pose[i, 0]
+        qpos[a + 1] = pose[i, 1]
+        qpos[a + 2] = height
+        qpos[a + 3] = np.cos(yaw / 2)
+        qpos[a + 4] = 0.0
+        qpos[a + 5] = 0.0
+        qpos[a + 6] = np.sin(yaw / 2)
+        qvel[b] = twist[i, 0] * np.cos(yaw)
+        qvel[b + 1] = twist[i, 0] * np.sin(yaw)
+        qvel[b + 5] = twist[i, 1]
+
+
 # ------------------------------------------------------------------------------------- simulation
 class KinematicSimulation:
     """`Simulation`'s interface without dynamics: commanded arcs, blocked by walls and teammates.
@@ -331,19 +363,8 @@ class KinematicSimulation:
     def _write_poses(self) -> None:
         """Robot poses and twists into MjData (free joints at wheel height, upright)."""
         d = self.data
-        x, y, yaw = self._pose.T
-        a = self._qpos
-        d.qpos[a] = x
-        d.qpos[a + 1] = y
-        d.qpos[a + 2] = self.world.robot_params.wheel_radius_m
-        d.qpos[a + 3] = np.cos(yaw / 2)
-        d.qpos[a + 4] = 0.0
-        d.qpos[a + 5] = 0.0
-        d.qpos[a + 6] = np.sin(yaw / 2)
-        v, w = self._twist.T
-        d.qvel[self._qvel] = v * np.cos(yaw)
-        d.qvel[self._qvel + 1] = v * np.sin(yaw)
-        d.qvel[self._qvel + 5] = w
+        _pose_into_data(self._pose, self._twist, self._qpos, self._qvel, self.world.robot_params.wheel_radius_m,
+                        d.qpos, d.qvel)
         d.time = self.time_s
 
     # ------------------------------------------------------------------------------------------ step
@@ -407,15 +428,10 @@ class KinematicSimulation:
         grid = self.world.grid
         advance_discs(self._pose, mean, h, grid.occupied, self._cell, self._ox, self._oy, rp.body_radius_m,
                       kc.contact_bisections, self._ds, self._blocked)
-        ds, dth, touching = self._ds, mean[:, 1] * h, self._blocked
+        touching = self._blocked
         self._pose[:, 2] = _wrap(self._pose[:, 2])
-        self.distance_m += np.abs(ds)
-        self._chunk_motion[:, 0] += ds
-        self._chunk_motion[:, 1] += dth
-        half = 0.5 * rp.track_width_m
-        wheels = self._wheel_qpos
-        self.data.qpos[wheels[:, 0]] += (ds - dth * half) / rp.wheel_radius_m
-        self.data.qpos[wheels[:, 1]] += (ds + dth * half) / rp.wheel_radius_m
+        _roll_wheels(self._ds, mean, h, 0.5 * rp.track_width_m, rp.wheel_radius_m, self._wheel_qpos,
+                     self.distance_m, self._chunk_motion, self.data.qpos)
         self._ticks += ticks
         if touching.any():
             if not self._instant:
