@@ -437,3 +437,31 @@ def test_paths_along_the_map_border_match_a_graph_search():
     path = astar(cm, (0, 0), (8, 10))
     assert path is not None and path.cost == pytest.approx(expected[8 * 11 + 10])
     assert astar(cm, (4, 5), (0, 10)).cost == pytest.approx(_heap_dijkstra(cm, (4, 5))[0, 10])
+
+
+def test_astar_reuses_its_scratch_arrays_without_leaking_between_searches():
+    """Searches of same-size maps share the scratch arrays (stamped, never cleared): a search must not see the
+    cells an earlier one reached, also across the stamps' wrap-around."""
+    import importlib
+
+    astar_module = importlib.import_module("mjexplore.planning.astar")
+    rng = np.random.default_rng(5)
+    maps = []
+    for _ in range(3):
+        cost = np.where(rng.random((20, 24)) < 0.25, np.inf, rng.random((20, 24)) * 2.0).astype(np.float32)
+        cost[0, 0] = cost[-1, -1] = 0.0
+        maps.append(Costmap(traversable=np.isfinite(cost), cost=cost, frame=frame_for(cost.shape, 1.0)))
+
+    def plans():
+        out = []
+        for cm in maps:
+            p = astar(cm, (0, 0), (19, 23))
+            out.append(None if p is None else (p.cells.tolist(), p.cost))
+        return out
+
+    first = plans()
+    assert plans() == first  # the same searches again, over the stamps the first ones left
+    scratch = astar_module._SCRATCH[22 * 26]
+    scratch[3] = np.iinfo(np.int32).max - 3  # the next search starts the stamps over
+    assert plans() == first
+    assert scratch[3] < 100

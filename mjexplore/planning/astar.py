@@ -59,8 +59,10 @@ def astar(costmap: Costmap, start_rc: tuple[int, int], goal_rc: tuple[int, int])
             raise ValueError(f"{label} cell {tuple(rc)} is outside the {height}x{width} costmap")
     if not (costmap.traversable[start_rc[0], start_rc[1]] and costmap.traversable[goal_rc[0], goal_rc[1]]):
         return None
-    cells, total = _astar(*costmap.framed, width, int(start_rc[0]), int(start_rc[1]), int(goal_rc[0]),
-                          int(goal_rc[1]))
+    framed, offsets = costmap.framed
+    g, parent, stamp, gen = _scratch(framed.shape[0])
+    cells, total = _astar(framed, offsets, width, int(start_rc[0]), int(start_rc[1]), int(goal_rc[0]),
+                          int(goal_rc[1]), g, parent, stamp, gen)
     if cells.shape[0] == 0:
         return None
     steps = np.abs(np.diff(cells, axis=0)).sum(axis=1)
@@ -172,31 +174,51 @@ def _octile(r, c, gr, gc):  # pragma: no cover - compiled
     return max(dr, dc) + (np.sqrt(2.0) - 1.0) * min(dr, dc)
 
 
+_SCRATCH: dict[int, list] = {}
+"""Arrays A* reuses between searches, by grid size: [g, parent, stamp, generation]."""
+
+
+def _scratch(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """(g, parent, stamp, gen) for a search over ``m`` cells: a cell's g and parent are its own only where
+    ``stamp`` is ``gen`` (reached) or ``gen + 1`` (closed), so a search starts without clearing whole-grid
+    arrays (13 MB a replan on a 1024-cell map, more than most searches touch). One process at a time: the
+    planners run single-threaded (parallel sweeps use processes)."""
+    s = _SCRATCH.get(m)
+    if s is None:
+        if len(_SCRATCH) >= 4:
+            _SCRATCH.clear()
+        s = _SCRATCH[m] = [np.empty(m), np.empty(m, dtype=np.int32), np.zeros(m, dtype=np.int32), 0]
+    s[3] += 2
+    if s[3] >= np.iinfo(np.int32).max - 2:  # after a billion searches: start the stamps over
+        s[2][:] = 0
+        s[3] = 2
+    return s[0], s[1], s[2], s[3]
+
+
 @njit(cache=True)
-def _astar(framed, offsets, width, sr, sc, gr, gc):  # pragma: no cover - compiled
+def _astar(framed, offsets, width, sr, sc, gr, gc, g, parent, stamp, gen):  # pragma: no cover - compiled
     """A* with a lazy-deletion binary heap (a node is expanded once, at its first pop), on the `Costmap.framed`
-    grid (``framed``, ``offsets``) of a costmap ``width`` cells wide.
+    grid (``framed``, ``offsets``) of a costmap ``width`` cells wide, in `_scratch` arrays (``g``, ``parent``
+    valid where ``stamp`` >= ``gen``; ``gen + 1`` marks closed cells).
 
     Returns:
         ((K, 2) int64 cells start..goal, or (0, 2) when unreachable; total cost).
     """
     inf = np.inf
     wp = width + 2
-    m = framed.shape[0]
-    g = np.full(m, inf)
-    parent = np.full(m, -1, dtype=np.int32)
-    closed = np.zeros(m, dtype=np.bool_)
+    closed = gen + 1
     heap = np.empty((1024, 3))  # grows by doubling (`_push`)
     start = (sr + 1) * wp + sc + 1
     goal = (gr + 1) * wp + gc + 1
     g[start] = 0.0
+    stamp[start] = gen
     size = _heap_push(heap, 0, _octile(sr, sc, gr, gc), 0.0, start)
     found = False
     while size > 0:
         node, size = _heap_pop(heap, size)
-        if closed[node]:
+        if stamp[node] == closed:
             continue
-        closed[node] = True
+        stamp[node] = closed
         if node == goal:
             found = True
             break
@@ -206,7 +228,7 @@ def _astar(framed, offsets, width, sr, sc, gr, gc):  # pragma: no cover - compil
         for k in range(8):  # `Costmap.framed`'s steps
             nb = node + offsets[0, k]
             extra = framed[nb]
-            if extra == inf or closed[nb]:
+            if extra == inf or stamp[nb] == closed:
                 continue
             if k >= 4:
                 if framed[node + offsets[1, k]] == inf or framed[node + offsets[2, k]] == inf:
@@ -214,8 +236,9 @@ def _astar(framed, offsets, width, sr, sc, gr, gc):  # pragma: no cover - compil
                 g_new = g_node + np.sqrt(2.0) * (1.0 + extra)
             else:
                 g_new = g_node + (1.0 + extra)
-            if g_new < g[nb]:
+            if stamp[nb] != gen or g_new < g[nb]:  # a cell not reached yet stands at inf
                 g[nb] = g_new
+                stamp[nb] = gen
                 parent[nb] = node
                 heap, size = _push(heap, size, g_new + _octile(r + offsets[3, k], c + offsets[4, k], gr, gc), g_new,
                                    nb)

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from numba import njit
 
 from mjexplore.mapping.occupancy import OCCUPIED, UNKNOWN
 from mjexplore.maps.grid import GridMap
@@ -97,23 +96,20 @@ class Costmap:
         return _framed(self.cost)
 
 
-@njit(cache=True)
-def _framed(cost):  # pragma: no cover - compiled
-    """`Costmap.framed`, compiled."""
+def _framed(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`Costmap.framed`: one pass over the grid (the frame is written alone, the inside copied row by row)."""
     height, width = cost.shape
     wp = width + 2
-    framed = np.full((height + 2) * wp, np.inf, dtype=np.float32)
-    for r in range(height):
-        for c in range(width):
-            framed[(r + 1) * wp + c + 1] = cost[r, c]
+    framed = np.empty((height + 2, wp), dtype=np.float32)
+    framed[0, :] = framed[-1, :] = np.inf
+    framed[:, 0] = framed[:, -1] = np.inf
+    framed[1:-1, 1:-1] = cost
     offsets = np.empty((5, 8), dtype=np.int64)
     for k, (dr, dc) in enumerate(((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))):
-        offsets[0, k] = dr * wp + dc
-        offsets[1, k] = dr * wp
-        offsets[2, k] = dc
-        offsets[3, k] = dr
-        offsets[4, k] = dc
-    return framed, offsets
+        offsets[:, k] = (dr * wp + dc, dr * wp, dc, dr, dc)
+    framed.setflags(write=False)
+    offsets.setflags(write=False)
+    return framed.reshape(-1), offsets
 
 
 def build_costmap(classes: np.ndarray, frame: GridMap, config: CostmapConfig | None = None) -> Costmap:
