@@ -65,7 +65,7 @@ def run_one(map_name: str, robots: int, planner: str, seed: int, backend: str, c
         "completed": m["completed"], "termination_reason": m["termination_reason"], "coverage": m["coverage"],
         "sim_time_s": m["sim_time_s"], "time_to_coverage_s": m["time_to_coverage_s"],
         "wall_time_s": m["wall_time_s"], "real_time_factor": m["real_time_factor"],
-        "cpu_time_s": round(cpu, 3), "sim_stage_wall_s": split["physics_lidar"],
+        "cpu_time_s": round(cpu, 3), "sim_stage_wall_s": round(split["physics"] + split["lidar"], 4),
         "scans_mapped": getattr(exp, "scans_mapped", 0),
         "distance_m": round(float(sum(m["distance_m"])), 2), "collisions": m["collisions"],
         "time_split_s": split,

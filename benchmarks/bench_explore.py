@@ -1,7 +1,7 @@
 """Exploration throughput on room-64-64-8 with 4 robots (360 beams, 10 Hz, mapping, planning; no rendering).
 
 Run: ``python benchmarks/bench_explore.py [--planners ...] [--seeds K] [--repeats R]``. Prints one JSON line per
-run with the real-time factor and the wall-time split per stage (physics + LiDAR, mapping, comm, frontiers,
+run with the real-time factor and the wall-time split per stage (physics, LiDAR, mapping, comm, frontiers,
 planning, control), and writes ``benchmarks/results/explore.json``. Single process, pinned to one core: the
 figures are per core. A seed gives the same mission every time, so each is run ``--repeats`` times and the
 fastest is reported (this VM's speed swings by up to 1.5x between runs of the same code); the rows also say

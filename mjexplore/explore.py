@@ -141,8 +141,11 @@ class Exploration:
         self.curve_cov: list[float] = []
         self.curve_area: list[float] = []
         self.trails: list[list[tuple[float, float]]] = [[] for _ in range(n)]
-        self.timing = {"physics_lidar": 0.0, "mapping": 0.0, "comm": 0.0, "frontiers": 0.0, "planning": 0.0,
+        self.timing = {"physics": 0.0, "lidar": 0.0, "mapping": 0.0, "comm": 0.0, "frontiers": 0.0, "planning": 0.0,
                        "control": 0.0}
+        """Wall seconds per stage: physics (or the kinematic backend's motion), LiDAR (posing the rings, culling,
+        MuJoCo's rangefinders, scans), mapping, comm, frontiers, planning (views and selectors, first plans),
+        control (navigators, replans, right of way)."""
         self._wall0 = time.perf_counter()
         self._next_goal_check = 0.0
         self._next_curve = 0.0
@@ -372,14 +375,14 @@ class Exploration:
             moving = np.array([nav.status is NavStatus.DRIVING for nav in self.navigators])
             wheels = give_way(truth, wheels, moving, self.world.robot_params, cfg.traffic)
             self.timing["control"] += time.perf_counter() - t0
-            t0 = time.perf_counter()
+            t0, lidar0 = time.perf_counter(), self.sim.lidar_wall_s
             try:
                 sweeps = self.sim.step(wheels, cfg.control_period_s)
             except PhysicsError as exc:
-                self.timing["physics_lidar"] += time.perf_counter() - t0
+                self._time_sim(t0, lidar0)
                 self._finish(f"physics_error: {exc}")
                 break
-            self.timing["physics_lidar"] += time.perf_counter() - t0
+            self._time_sim(t0, lidar0)
             for sweep in sweeps:
                 self._integrate(sweep)
             now = self.sim.time_s
@@ -412,6 +415,12 @@ class Exploration:
         union = scanned.any(axis=0)
         new_area = float(np.count_nonzero(union & self._team_unknown_at_decision)) * self.cell_area_m2
         return StepReport(self.sim.time_s - t_start, self.sim.distance_m - dist_start, new_area, scanned, triggers)
+
+    def _time_sim(self, t0: float, lidar0: float) -> None:
+        """Split the wall time of a `sim.step` begun at ``t0`` into LiDAR (the backend's own count) and physics."""
+        lidar = self.sim.lidar_wall_s - lidar0
+        self.timing["lidar"] += lidar
+        self.timing["physics"] += time.perf_counter() - t0 - lidar
 
     def _explored_goals(self) -> list[str]:
         """Robots whose goal has no frontier cell near it on their own map any more."""

@@ -13,6 +13,7 @@ Physics stays the default; compare with it (``benchmarks/bench_backends.py``) be
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import mujoco
@@ -297,6 +298,8 @@ class KinematicSimulation:
         self.model = world.physics_model
         self.data = mujoco.MjData(self.model)
         self._seed = seed
+        self.lidar_wall_s = 0.0
+        """Wall seconds spent in the sweeps of `step` (as `Simulation.lidar_wall_s`)."""
         m = self.model
         n = world.n_robots
         self._qpos = np.array([h.qpos_adr for h in world.robots], dtype=np.int64)
@@ -464,7 +467,9 @@ class KinematicSimulation:
         if not due.any():
             return None
         self._write_poses()
+        t0 = time.perf_counter()
         scans = self._scan_robots(np.flatnonzero(due))
+        self.lidar_wall_s += time.perf_counter() - t0
         sweep: list[Scan | None] = [None] * self.world.n_robots
         latest = list(self.scans)
         for i, s in scans.items():

@@ -7,6 +7,7 @@ the physics state and reads them, so LiDAR cost scales with the scan rate rather
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import mujoco
@@ -168,6 +169,8 @@ class Simulation:
         self.model = world.physics_model
         self.data = mujoco.MjData(self.model)
         self._seed = seed
+        self.lidar_wall_s = 0.0
+        """Wall seconds spent in the sweeps of `step` (the stage timing of `Exploration` reads it)."""
         n = world.n_robots
         self._act = np.array([h.actuators for h in world.robots], dtype=np.int64).reshape(n, 2)
         self._wheel_qpos = np.array([h.wheel_qpos_adr for h in world.robots], dtype=np.int64).reshape(n, 2)
@@ -261,7 +264,9 @@ class Simulation:
                 self._steps_since_scan = 0
                 if not lidar:
                     continue
+                t0 = time.perf_counter()
                 self.scans = self.scan()
+                self.lidar_wall_s += time.perf_counter() - t0
                 sweeps.append(self.scans)
         return sweeps
 

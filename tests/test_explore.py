@@ -50,6 +50,9 @@ def test_metrics_contract_and_monotone_curve():
     assert np.all(np.diff(cov) >= -1e-9) and np.all(np.diff(area) >= -1e-9)  # knowledge only grows
     assert len(m["distance_m"]) == 3 and m["comm_messages"] > 0 and m["comm_bytes"] > m["comm_messages"]
     assert m["config"]["comm"]["range_m"] == 30.0
+    split = m["time_split_s"]  # the stages the benchmark prints, physics and LiDAR apart
+    assert set(split) == {"physics", "lidar", "mapping", "comm", "frontiers", "planning", "control"}
+    assert all(v > 0 for v in split.values()) and sum(split.values()) <= m["wall_time_s"]
     json.dumps(m)  # serialisable as is
 
 
