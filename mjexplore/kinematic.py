@@ -41,7 +41,7 @@ class KinematicConfig:
     scan_distance_m: float = 0.25
     """Straight-line displacement since a robot's last scan that makes it scan again ("distance" mode).
     ``python benchmarks/bench_backends.py`` measures the completion-time gap to physics for a setting
-    (``benchmarks/results/backends.json``: -10 % to +24 % at 0.25 m over 12 missions of 3 seeds)."""
+    (``benchmarks/results/backends.json``: -11 % to +11 % at 0.25 m, means over 12 seeds of 4 map-planner pairs)."""
     scan_turn_rad: float = 0.5
     """Heading change since the last scan that makes a robot scan again (inf: never for turning; a full
     360-degree ring sees little new when it turns in place)."""

@@ -33,10 +33,10 @@ def cell_wall_index(world: World) -> np.ndarray:
 
 
 @njit(cache=True)
-def _mark_first_walls(cell_geom, cell, ox, oy, origins, dirs, max_range, mark):
+def _mark_first_walls(cell_wall, cell, ox, oy, origins, dirs, max_range, mark):
     """Grid traversal (Amanatides & Woo) of each beam up to ``max_range``; marks the walls covering the 3x3
     cells around the first wall cell of every beam in ``mark`` (bool, one per wall box)."""
-    h, w = cell_geom.shape
+    h, w = cell_wall.shape
     for r in range(origins.shape[0]):
         x0 = (origins[r, 0] - ox) / cell
         u0 = (origins[r, 1] - oy) / cell  # rows counted from the bottom
@@ -59,10 +59,10 @@ def _mark_first_walls(cell_geom, cell, ox, oy, origins, dirs, max_range, mark):
                 row = h - 1 - u
                 if row < 0 or row >= h or c < 0 or c >= w:
                     break
-                if cell_geom[row, c] >= 0:
+                if cell_wall[row, c] >= 0:
                     for rr in range(max(row - 1, 0), min(row + 2, h)):
                         for cc in range(max(c - 1, 0), min(c + 2, w)):
-                            g = cell_geom[rr, cc]
+                            g = cell_wall[rr, cc]
                             if g >= 0:
                                 mark[g] = True
                     break

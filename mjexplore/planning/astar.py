@@ -345,9 +345,9 @@ def distance_field(costmap: Costmap, start_rc: tuple[int, int], max_cost_m: floa
     if not (0 <= r < height and 0 <= c < width) or not costmap.traversable[r, c]:
         return np.full(costmap.shape, np.inf, dtype=np.float32)
     res = costmap.frame.cell_size_m
-    cost = np.ascontiguousarray(costmap.cost, dtype=np.float32)
-    g = _dijkstra(cost, *costmap.framed, np.array([r * width + c], dtype=np.int64),
-                  max_cost_m / res if np.isfinite(max_cost_m) else np.inf, np.zeros(0, dtype=np.int64))
+    g = _dijkstra(*costmap.framed, height, width, costmap.dearest_extra,
+                  np.array([r * width + c], dtype=np.int64), max_cost_m / res if np.isfinite(max_cost_m) else np.inf,
+                  np.zeros(0, dtype=np.int64))
     return (g * res).astype(np.float32).reshape(costmap.shape)
 
 
@@ -382,21 +382,15 @@ def path_costs_to(costmap: Costmap, start_rc, targets_rc: np.ndarray, max_cost_m
     reachable[inside] = costmap.traversable[targets[inside, 0], targets[inside, 1]]
     if not reachable.any():
         return out
-    cost = np.ascontiguousarray(costmap.cost, dtype=np.float32)
     res = costmap.frame.cell_size_m
-    g = _dijkstra(cost, *costmap.framed, starts[:, 0] * width + starts[:, 1],
-                  max_cost_m / res if np.isfinite(max_cost_m) else np.inf,
-                  flat[reachable])
+    g = _dijkstra(*costmap.framed, height, width, costmap.dearest_extra, starts[:, 0] * width + starts[:, 1],
+                  max_cost_m / res if np.isfinite(max_cost_m) else np.inf, flat[reachable])
     out[reachable] = g[flat[reachable]] * res
     return out
 
 
-MAX_EXTRA_COST = 1000.0
-"""Largest finite extra cost a distance search accepts (its queue has a bucket per unit of step cost)."""
-
-
 @njit(cache=True)
-def _dijkstra(cost, framed, offsets, starts, max_g, targets):  # pragma: no cover - compiled
+def _dijkstra(framed, offsets, height, width, dearest, starts, max_g, targets):  # pragma: no cover - compiled
     """Dijkstra from the flat indices ``starts`` (each at cost 0); stops beyond ``max_g`` or once every flat
     index in ``targets`` is settled (an empty ``targets`` means: search everything).
 
@@ -404,20 +398,12 @@ def _dijkstra(cost, framed, offsets, starts, max_g, targets):  # pragma: no cove
     (its length times 1 + a non-negative extra), so no cell can lower another of its own bucket, the cells of a
     bucket are final in any order, and the costs come out as a heap's to the last bit, about 3x sooner. Queued
     costs span less than the dearest step, so a ring of that many buckets holds them all. It searches the
-    `Costmap.framed` grid (``framed``, ``offsets``): a neighbour is a fixed flat offset (integer division per
-    neighbour and bounds tests had taken 60 % of the search).
+    `Costmap.framed` grid (``framed``, ``offsets``) of a ``height`` x ``width`` costmap: a neighbour is a fixed
+    flat offset (integer division per neighbour and bounds tests had taken 60 % of the search). ``dearest``:
+    `Costmap.dearest_extra`, which also checks the costs the queue relies on.
     """
-    height, width = cost.shape
     n = height * width
     wp = width + 2  # the framed grid's row length
-    dearest = 0.0
-    for v in cost.ravel():
-        if not v >= 0.0:  # NaN too
-            raise ValueError("costmap extra costs must be >= 0 (the bucket queue relies on it)")
-        if v != np.inf and v > dearest:
-            dearest = v
-    if dearest > MAX_EXTRA_COST:
-        raise ValueError("costmap extra costs above MAX_EXTRA_COST: a ring of buckets that long is a waste")
     m = framed.shape[0]
     is_target = np.zeros(m, dtype=np.bool_)
     remaining = 0  # distinct targets (two frontier centres may share a coarse cell)

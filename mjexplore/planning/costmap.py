@@ -12,6 +12,10 @@ from mjexplore.mapping.occupancy import OCCUPIED, UNKNOWN
 from mjexplore.maps.grid import GridMap
 
 
+MAX_EXTRA_COST = 1000.0
+"""Largest finite extra cost a distance search accepts (its queue has a bucket per unit of step cost)."""
+
+
 @dataclass(frozen=True)
 class CostmapConfig:
     """Inflation of obstacles by the robot's footprint, and a soft cost that keeps paths off walls.
@@ -37,8 +41,9 @@ class CostmapConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"CostmapConfig.{name} must be a finite number >= 0, got {value}")
-        if self.clearance_cost_weight > 1000.0:  # planning.astar.MAX_EXTRA_COST
-            raise ValueError(f"CostmapConfig.clearance_cost_weight must be at most 1000, got {self.clearance_cost_weight}")
+        if self.clearance_cost_weight > MAX_EXTRA_COST:
+            raise ValueError(f"CostmapConfig.clearance_cost_weight must be at most {MAX_EXTRA_COST:g}, "
+                             f"got {self.clearance_cost_weight}")
 
     @property
     def lethal_radius_m(self) -> float:
@@ -51,8 +56,8 @@ class Costmap:
 
     Attributes:
         traversable: (H, W) bool, cells the robot's centre may occupy.
-        cost: (H, W) float32 extra cost per unit length of entering a cell: >= 0 (at most 1000, see
-            `mjexplore.planning.astar.MAX_EXTRA_COST`), inf where not traversable.
+        cost: (H, W) float32 extra cost per unit length of entering a cell: >= 0 (at most `MAX_EXTRA_COST`),
+            inf where not traversable.
         frame: the map's frame, for world coordinates.
     """
 
@@ -94,6 +99,18 @@ class Costmap:
         out: as a function numba leaves it uninlined (2x slower), and its forced inlining is 10x slower still.
         """
         return _framed(self.cost)
+
+    @functools.cached_property
+    def dearest_extra(self) -> float:
+        """The largest finite extra cost (0 without any), for the distance search's bucket ring, which also
+        needs every cost >= 0: a ValueError otherwise. Kept with the costmap, as a decision's searches share it."""
+        cost = self.cost
+        if np.isnan(cost).any() or (cost < 0).any():
+            raise ValueError("costmap extra costs must be >= 0 (the bucket queue relies on it)")
+        dearest = float(cost[np.isfinite(cost)].max(initial=0.0))
+        if dearest > MAX_EXTRA_COST:
+            raise ValueError("costmap extra costs above MAX_EXTRA_COST: a ring of buckets that long is a waste")
+        return dearest
 
 
 def _framed(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
