@@ -255,6 +255,75 @@ def _roll_wheels(ds, twist, h, half_track, wheel_r, wheel_qpos, distance, chunk_
 
 
 @njit(cache=True)
+def _commanded_twist(cmd, max_wheel, wheel_r, track, max_speed, max_turn, target):
+    """Wheel commands clipped to the motors' range (in place), and the body twist they ask for clipped to the
+    robot's speed and turn limits into ``target`` (`RobotParams.twist`'s formula)."""
+    for i in range(cmd.shape[0]):
+        left = min(max(cmd[i, 0], -max_wheel), max_wheel)
+        right = min(max(cmd[i, 1], -max_wheel), max_wheel)
+        cmd[i, 0] = left
+        cmd[i, 1] = right
+        target[i, 0] = min(max(0.5 * wheel_r * (left + right), -max_speed), max_speed)
+        target[i, 1] = min(max(wheel_r * (right - left) / track, -max_turn), max_turn)
+
+
+@njit(cache=True)
+def _drive(ticks, ticks_now, tick_s, substep_ticks, target, instant, max_accel, pose, twist, mean, occupied, cell,
+           ox, oy, radius, bisections, ds, blocked, half_track, wheel_r, wheel_qpos, distance, chunk_motion, qpos,
+           gap_s, last_contact_s, collisions):
+    """Advance every robot ``ticks`` timesteps along its arc in substeps of at most ``substep_ticks``, stopping at
+    walls and teammates (`advance_discs`); rolls the wheels and counts collision onsets. The whole loop is one
+    compiled call: per-substep work from Python had been most of the backend's own cost.
+
+    ``twist`` follows ``target`` at once (``instant``) or within ``max_accel`` (v, w) per second; a blocked robot
+    loses its forward speed. Returns the new tick count."""
+    n = pose.shape[0]
+    while ticks > 0:
+        j = min(ticks, substep_ticks)
+        h = j * tick_s
+        for i in range(n):
+            if instant:
+                twist[i, 0] = target[i, 0]
+                twist[i, 1] = target[i, 1]
+                mean[i, 0] = target[i, 0]
+                mean[i, 1] = target[i, 1]
+            else:  # constant acceleration: the mean twist over the substep
+                for a in range(2):
+                    old = twist[i, a]
+                    step = max_accel[a] * h
+                    twist[i, a] = old + min(max(target[i, a] - old, -step), step)
+                    mean[i, a] = 0.5 * (old + twist[i, a])
+        advance_discs(pose, mean, h, occupied, cell, ox, oy, radius, bisections, ds, blocked)
+        for i in range(n):
+            pose[i, 2] = np.arctan2(np.sin(pose[i, 2]), np.cos(pose[i, 2]))
+        _roll_wheels(ds, mean, h, half_track, wheel_r, wheel_qpos, distance, chunk_motion, qpos)
+        ticks_now += j
+        ticks -= j
+        if not instant:
+            for i in range(n):
+                if blocked[i]:
+                    twist[i, 0] = 0.0  # a blocked robot has lost its forward speed
+        count_onsets(blocked, ticks_now * tick_s, gap_s, last_contact_s, collisions)
+    return ticks_now
+
+
+@njit(cache=True)
+def _scan_due(pose, last_scan_pose, ticks_now, last_scan_tick, distance_m, turn_rad, max_interval_ticks, due):
+    """Into ``due``: robots that moved ``distance_m``, turned ``turn_rad`` or waited ``max_interval_ticks``
+    since their last scan. Returns whether any did."""
+    anyone = False
+    for i in range(pose.shape[0]):
+        dx = pose[i, 0] - last_scan_pose[i, 0]
+        dy = pose[i, 1] - last_scan_pose[i, 1]
+        dyaw = pose[i, 2] - last_scan_pose[i, 2]
+        turned = abs(np.arctan2(np.sin(dyaw), np.cos(dyaw)))
+        due[i] = (np.sqrt(dx * dx + dy * dy) >= distance_m or turned >= turn_rad
+                  or ticks_now - last_scan_tick[i] >= max_interval_ticks)
+        anyone |= due[i]
+    return anyone
+
+
+@njit(cache=True)
 def _pose_into_data(pose, twist, qpos_adr, qvel_adr, height, qpos, qvel):
     """Each robot's (x, y, yaw) and twist into its free joint: at ``height``, upright, moving along its heading
     (every LiDAR period: compiled)."""
@@ -315,8 +384,13 @@ class KinematicSimulation:
         self._instant = np.isinf(kinematic.max_accel_mps2) and np.isinf(kinematic.max_angular_accel_radps2)
         self._cell = float(world.grid.cell_size_m)
         self._ox, self._oy = (float(v) for v in world.grid.origin_xy_m)
+        self._act_flat = self._act.reshape(-1)
+        self._max_accel = np.array([kinematic.max_accel_mps2, kinematic.max_angular_accel_radps2])
         self._ds = np.zeros(n)
         self._blocked = np.zeros(n, dtype=bool)
+        self._target = np.zeros((n, 2))  # the twist the latest wheel commands ask for
+        self._mean = np.zeros((n, 2))  # the mean twist over a substep
+        self._due_mask = np.zeros(n, dtype=bool)
         self._max_interval_ticks = int(np.ceil(kinematic.max_scan_interval_s / tick)) if np.isfinite(
             kinematic.max_scan_interval_s) else np.iinfo(np.int64).max
         self.reset()
@@ -384,26 +458,20 @@ class KinematicSimulation:
             every entry is a `Scan`; in "distance" mode an entry is None for a robot that did not scan then.
         """
         n = self.world.n_robots
-        cmd = np.asarray(wheel_speeds, dtype=np.float64).reshape(n, 2)
+        cmd = np.array(wheel_speeds, dtype=np.float64).reshape(n, 2)  # a copy: clipped in place
         if not np.isfinite(cmd).all():
             raise ValueError(f"wheel speeds must be finite, got {cmd.tolist()}")
         rp = self.world.robot_params
-        wmax = rp.max_wheel_speed_radps
-        cmd = np.clip(cmd, -wmax, wmax)
-        self.data.ctrl[self._act.reshape(-1)] = cmd.reshape(-1)
-        v, w = rp.twist(cmd[:, 0], cmd[:, 1])
-        target = np.column_stack([np.clip(v, -rp.max_speed_mps, rp.max_speed_mps),
-                                  np.clip(w, -rp.max_turn_rate_radps, rp.max_turn_rate_radps)])
+        _commanded_twist(cmd, rp.max_wheel_speed_radps, rp.wheel_radius_m, rp.track_width_m, rp.max_speed_mps,
+                         rp.max_turn_rate_radps, self._target)
+        self.data.ctrl[self._act_flat] = cmd.reshape(-1)
         remaining = max(1, int(round(duration_s / self._tick_s)))
         sweeps: list[list[Scan | None]] = []
         while remaining > 0:
             k = min(remaining, self._scan_period_ticks - self._ticks_since_scan)
-            while k > 0:
-                j = min(k, self._substep_ticks)
-                self._move(target, j)
-                k -= j
-                remaining -= j
-                self._ticks_since_scan += j
+            self._move(k)
+            remaining -= k
+            self._ticks_since_scan += k
             self._update_odometry()
             if self._ticks_since_scan >= self._scan_period_ticks:
                 self._ticks_since_scan = 0
@@ -415,32 +483,16 @@ class KinematicSimulation:
         mujoco.mj_kinematics(self.model, self.data)
         return sweeps
 
-    def _move(self, target: np.ndarray, ticks: int) -> None:
-        """Advance every robot by ``ticks`` timesteps along its arc, stopping at walls and teammates."""
-        kc = self.kinematic
-        h = ticks * self._tick_s
+    def _move(self, ticks: int) -> None:
+        """Advance every robot by ``ticks`` timesteps towards `_target`, stopping at walls and teammates."""
         rp = self.world.robot_params
-        if self._instant:
-            self._twist = target
-            mean = target
-        else:
-            old = self._twist
-            step = np.array([kc.max_accel_mps2, kc.max_angular_accel_radps2]) * h
-            self._twist = old + np.minimum(np.maximum(target - old, -step), step)
-            mean = 0.5 * (old + self._twist)  # constant acceleration: the mean twist over the substep
         grid = self.world.grid
-        advance_discs(self._pose, mean, h, grid.occupied, self._cell, self._ox, self._oy, rp.body_radius_m,
-                      kc.contact_bisections, self._ds, self._blocked)
-        touching = self._blocked
-        self._pose[:, 2] = _wrap(self._pose[:, 2])
-        _roll_wheels(self._ds, mean, h, 0.5 * rp.track_width_m, rp.wheel_radius_m, self._wheel_qpos,
-                     self.distance_m, self._chunk_motion, self.data.qpos)
-        self._ticks += ticks
-        if touching.any():
-            if not self._instant:
-                self._twist = self._twist.copy()
-                self._twist[touching, 0] = 0.0  # a blocked robot has lost its forward speed
-            count_onsets(touching, self.time_s, self.config.collision_gap_s, self._last_contact_s, self.collisions)
+        self._ticks = _drive(ticks, self._ticks, self._tick_s, self._substep_ticks, self._target, self._instant,
+                             self._max_accel, self._pose, self._twist, self._mean, grid.occupied, self._cell,
+                             self._ox, self._oy, rp.body_radius_m, self.kinematic.contact_bisections, self._ds,
+                             self._blocked, 0.5 * rp.track_width_m, rp.wheel_radius_m, self._wheel_qpos,
+                             self.distance_m, self._chunk_motion, self.data.qpos, self.config.collision_gap_s,
+                             self._last_contact_s, self.collisions)
 
     def _update_odometry(self) -> None:
         noise = self.config.odometry_noise
@@ -452,15 +504,14 @@ class KinematicSimulation:
 
     # ------------------------------------------------------------------------------------------ scan
     def _due(self) -> np.ndarray:
-        """(N,) bool: robots that scan at this LiDAR period."""
-        n = self.world.n_robots
-        kc = self.kinematic
-        if kc.scan_mode == "rate":
-            return np.ones(n, dtype=bool)
-        moved = np.linalg.norm(self._pose[:, :2] - self._last_scan_pose[:, :2], axis=1) >= kc.scan_distance_m
-        turned = np.abs(_wrap(self._pose[:, 2] - self._last_scan_pose[:, 2])) >= kc.scan_turn_rad
-        waited = self._ticks - self._last_scan_tick >= self._max_interval_ticks
-        return moved | turned | waited
+        """(N,) bool: robots that scan at this LiDAR period (a buffer reused by the next call)."""
+        if self.kinematic.scan_mode == "rate":
+            self._due_mask[:] = True
+        else:
+            kc = self.kinematic
+            _scan_due(self._pose, self._last_scan_pose, self._ticks, self._last_scan_tick, kc.scan_distance_m,
+                      kc.scan_turn_rad, self._max_interval_ticks, self._due_mask)
+        return self._due_mask
 
     def _sweep(self) -> list[Scan | None] | None:
         due = self._due()
