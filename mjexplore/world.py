@@ -23,6 +23,14 @@ ROBOT_COLORS = (
 MAX_ROBOTS = 8
 WALL_RGBA = (0.62, 0.58, 0.52, 1.0)
 
+_RING_MODELS: dict[tuple, mujoco.MjModel] = {}
+"""`World.ring_model`s by what makes them (the map's rectangle, the configs, robot and slot count), shared by
+the worlds of a process: a ring model holds no walls and the start pose only sets its qpos0, which the LiDAR
+rig overwrites, so every world on one map rectangle has the same ones. A training run builds a world per
+episode, and each ring model costs 8-12 ms to compile. The LiDAR rig fills a model's slots before every
+read, so worlds can share them as long as sweeps run one at a time (one process each, as everywhere here)."""
+_RING_MODELS_KEPT = 64
+
 
 @dataclass(frozen=True)
 class WorldConfig:
@@ -105,12 +113,15 @@ class World:
         Berlin_1_256) makes its rangefinders 1.6x (room) to 4x (Berlin) cheaper than among every wall, the
         others hidden. The slots are boxes ``wall_slot_k`` of the static body ``names.WALLS_BODY``, at the origin
         and invisible until filled (see `mjexplore.lidar_rig`); the robot's own geoms are invisible to rays.
-        Compiled on first use and kept.
+        Compiled on first use and kept for the process (`_RING_MODELS`).
         """
-        cache = self.__dict__.setdefault("_ring_models", {})
-        if (i, wall_slots) not in cache:
-            if not 0 <= i < self.n_robots:
-                raise IndexError(f"robot {i} of {self.n_robots}")
+        if not 0 <= i < self.n_robots:
+            raise IndexError(f"robot {i} of {self.n_robots}")
+        g = self.grid
+        key = (g.shape, float(g.cell_size_m), tuple(map(float, g.origin_xy_m)), self.config, self.robot_params,
+               self.lidar, i, wall_slots)
+        m = _RING_MODELS.get(key)
+        if m is None:
             spec = _compose(self.grid, self.config, np.zeros((0, 4), dtype=np.int64), self.robot_params,
                             [(i, self.start_poses[i])], wall_slots=wall_slots)
             add_lidar_ring(spec, self.lidar, names.robot_prefix(i))
@@ -119,8 +130,10 @@ class World:
             # robot's beams would otherwise end on its own wheels.
             base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, names.robot_prefix(i) + names.BASE_BODY)
             m.geom_rgba[m.body_rootid[m.geom_bodyid] == m.body_rootid[base], 3] = 0.0
-            cache[i, wall_slots] = m
-        return cache[i, wall_slots]
+            if len(_RING_MODELS) >= _RING_MODELS_KEPT:
+                _RING_MODELS.pop(next(iter(_RING_MODELS)))  # the oldest
+            _RING_MODELS[key] = m
+        return m
 
     def to_xml(self) -> str:
         """The compiled model as MJCF, for MuJoCo's viewer (``python -m mujoco.viewer --mjcf=F``)."""

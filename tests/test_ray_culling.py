@@ -86,3 +86,21 @@ def test_robots_share_ring_models_and_keep_their_own_data():
     assert len({id(r.data) for r in rings}) == 3
     for i, ring in enumerate(rings):
         np.testing.assert_allclose(ring.data.site_xpos[ring.sites[0, 0], :2], sim.true_poses()[i, :2], atol=1e-3)
+
+
+def test_worlds_on_one_map_rectangle_share_ring_models_and_read_their_own_walls(two_rooms_grid):
+    """Ring models are kept per process by what makes them (no walls in them), so two maps of one rectangle
+    share them; sweeps taken in turn still read each world's own walls."""
+    from mjexplore.maps import parse_ascii
+    from mjexplore.spawn import Pose2D
+
+    door_at_top = parse_ascii("\n".join(["############", "#..........#", "#..........#"] + ["#....#.....#"] * 4
+                                        + ["############"]))
+    pose = [Pose2D(3.0, 4.0, 0.0)]
+    a, b = (Simulation(build_world(g, 1, poses=pose)) for g in (two_rooms_grid, door_at_top))
+    assert len(a.world.wall_rects) == len(b.world.wall_rects)
+    assert a.lidar_rig.ring(0).model is b.lidar_rig.ring(0).model
+    for _ in range(3):
+        for sim in (a, b):
+            np.testing.assert_allclose(sim.scan()[0].ranges_m, _unculled(sim.world, sim.data.qpos), atol=1e-5)
+    assert not np.allclose(a.scan()[0].ranges_m, b.scan()[0].ranges_m)  # the door moved
