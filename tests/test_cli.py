@@ -101,3 +101,14 @@ def test_every_verb_prints_its_help(verb, capsys):
     with pytest.raises(SystemExit) as exc:
         main([*verb, "--help"])
     assert exc.value.code == 0 and "usage:" in capsys.readouterr().out
+
+
+def test_a_classic_exploration_does_not_import_torch():
+    """torch takes 1.5-2 s to import: the CLI, the runner and the classic planners do without it."""
+    code = ("import sys, mjexplore.cli, mjexplore.explore, mjexplore.sweep, mjexplore.video\n"
+            "from mjexplore.selectors import make_selector, planner_names\n"
+            "[make_selector(p) for p in ('nearest', 'infogain', 'minpos', 'random')]\n"
+            "assert {'mrsac', 'student'} <= set(planner_names())\n"
+            "print('torch' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -7,18 +7,30 @@ from collections.abc import Callable
 from mjexplore.errors import MjexploreError
 from mjexplore.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.selectors.infogain import InformationGain
-from mjexplore.selectors.learned import MrSacPlanner, StudentPlanner
 from mjexplore.selectors.minpos import MinPos
 from mjexplore.selectors.nearest import NearestFrontier
 from mjexplore.selectors.random_frontier import RandomFrontier
+
+
+def _mrsac(**kwargs) -> GoalSelector:
+    from mjexplore.selectors.learned import MrSacPlanner  # torch: imported for the learned planners alone
+
+    return MrSacPlanner(**kwargs)
+
+
+def _student(**kwargs) -> GoalSelector:
+    from mjexplore.selectors.learned import StudentPlanner
+
+    return StudentPlanner(**kwargs)
+
 
 _REGISTRY: dict[str, Callable[..., GoalSelector]] = {
     "nearest": NearestFrontier,
     "infogain": InformationGain,
     "minpos": MinPos,
     "random": RandomFrontier,
-    "mrsac": MrSacPlanner,
-    "student": StudentPlanner,
+    "mrsac": _mrsac,  # importing torch takes 1.5-2 s: a classic exploration does without it
+    "student": _student,
 }
 LEARNED = ("mrsac", "student")
 """Planners that take a ``checkpoint`` (by default the shipped one for the team size)."""
