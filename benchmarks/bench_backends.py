@@ -103,6 +103,10 @@ def summarise(rows: list[dict]) -> dict:
                 "sim_stage_speedup": round(ref_stage / stage, 2),
                 "completion_gap_s": round(float(np.mean(gap)), 2),
                 "completion_gap_pct": round(100 * float(np.mean(gap)) / ref_time, 1),
+                # A mission is chaotic (one seed alone swings by +-35 %): the standard error of the paired gap
+                # says how far the mean can be trusted.
+                "completion_gap_pct_se": round(100 * float(np.std(gap, ddof=1) / np.sqrt(len(gap))) / ref_time, 1)
+                if len(gap) > 1 else None,
                 "completion_gap_pct_per_seed": [round(100 * g / b["sim_time_s"], 1) for g, b in zip(gap, ref)],
             }
         out["backends"][backend] = entry
@@ -111,7 +115,7 @@ def summarise(rows: list[dict]) -> dict:
 
 def markdown(summaries: list[dict]) -> str:
     lines = ["| map | planner | backend | done | sim time s | wall s | RTF | speedup | CPU speedup "
-             "| sim-stage speedup | gap s | gap % |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| sim-stage speedup | gap s | gap % (± s.e.) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
         for backend, e in s["backends"].items():
             lines.append(
@@ -119,7 +123,8 @@ def markdown(summaries: list[dict]) -> str:
                 f"| {e['wall_time_s']} | {e['real_time_factor']} | {e.get('speedup', '-')} "
                 f"| {e.get('cpu_speedup', '-')} "
                 f"| {e.get('sim_stage_speedup', '-')} | {e.get('completion_gap_s', '-')} "
-                f"| {e.get('completion_gap_pct', '-')} |")
+                f"| {e.get('completion_gap_pct', '-')}"
+                + (f" ± {e['completion_gap_pct_se']}" if e.get("completion_gap_pct_se") is not None else "") + " |")
     return "\n".join(lines)
 
 

@@ -407,6 +407,7 @@ class Exploration:
             if now + 1e-9 >= cfg.time_limit_s:
                 self._finish("time_limit")
         if not self.done:
+            self._refresh_scans()
             self.needs_decision = True
         else:
             triggers.append("done")
@@ -415,6 +416,15 @@ class Exploration:
         union = scanned.any(axis=0)
         new_area = float(np.count_nonzero(union & self._team_unknown_at_decision)) * self.cell_area_m2
         return StepReport(self.sim.time_s - t_start, self.sim.distance_m - dist_start, new_area, scanned, triggers)
+
+    def _refresh_scans(self) -> None:
+        """Before a decision, every robot's scan from where it is now: the kinematic backend's distance mode
+        may not have scanned since a robot drove its last stretch (physics scans every LiDAR period: none)."""
+        t0, lidar0 = time.perf_counter(), self.sim.lidar_wall_s
+        sweeps = self.sim.refresh_scans(np.arange(self.world.n_robots))
+        self._time_sim(t0, lidar0)
+        for sweep in sweeps:
+            self._integrate(sweep)
 
     def _time_sim(self, t0: float, lidar0: float) -> None:
         """Split the wall time of a `sim.step` begun at ``t0`` into LiDAR (the backend's own count) and physics."""

@@ -38,10 +38,10 @@ class KinematicConfig:
     """"rate": every robot scans every LiDAR period, as in `Simulation`. "distance": at a LiDAR period a
     robot scans only if it moved ``scan_distance_m`` or turned ``scan_turn_rad`` since its last scan, or
     ``max_scan_interval_s`` passed; the others' entries in that sweep are None."""
-    scan_distance_m: float = 0.25
+    scan_distance_m: float = 0.5
     """Straight-line displacement since a robot's last scan that makes it scan again ("distance" mode).
     ``python benchmarks/bench_backends.py`` measures the completion-time gap to physics for a setting
-    (``benchmarks/results/backends.json``: -11 % to +11 % at 0.25 m, means over 12 seeds of 4 map-planner pairs)."""
+    (``benchmarks/results/backends.json``)."""
     scan_turn_rad: float = 0.5
     """Heading change since the last scan that makes a robot scan again (inf: never for turning; a full
     360-degree ring sees little new when it turns in place)."""
@@ -165,8 +165,9 @@ def advance_discs(pose, twist, dt, occupied, cell, ox, oy, radius, bisections, t
     A disc whose arc ends inside a wall (and deeper than it started) goes as far as it can (found by
     bisection), then slides along the wall with the rest of the move less its part into the wall (as a
     contact lets a robot scrape along a wall instead of sticking to it), and keeps its full turn; a disc
-    that would end closer than ``2 radius`` to another (and closer than before) does not translate. Grid
-    convention as `GridMap` (row 0 at the top).
+    that would end closer than ``2 radius`` to another (and closer than before) slides past it with its move
+    less its part towards the other, or does not translate where that is still too close. Grid convention as
+    `GridMap` (row 0 at the top).
 
     Args:
         pose: (N, 3) float64 (x, y, yaw), advanced in place (yaw not wrapped).
@@ -205,11 +206,14 @@ def advance_discs(pose, twist, dt, occupied, cell, ox, oy, radius, bisections, t
             travelled[i] = v * dt * lo + (slid if v >= 0 else -slid)
         x1[i] = ex
         y1[i] = ey
-    # Teammates: revert the movers of any pair that ends too close and closer than it was; a few passes
-    # settle, since reverting only restores positions that were acceptable before.
+    # Teammates: a mover that ends too close to another (and closer than it was) slides past it once, its move
+    # less its part towards the other (as two pushing discs would), then reverts if that is still too close or
+    # would take it deeper into a wall. A few passes settle, since reverting only restores positions that were
+    # acceptable before. Without the slide two robots meeting nose to nose in a corridor stood forever.
     gap2 = 4.0 * radius * radius
     stay = np.zeros(n, dtype=np.bool_)
-    for _ in range(n):
+    slid = np.zeros(n, dtype=np.bool_)
+    for _ in range(2 * n + 1):
         changed = False
         for i in range(n):
             if stay[i]:
@@ -222,8 +226,24 @@ def advance_discs(pose, twist, dt, occupied, cell, ox, oy, radius, bisections, t
                 d1 = (x1[i] - xj) ** 2 + (y1[i] - yj) ** 2
                 d0 = (pose[i, 0] - pose[j, 0]) ** 2 + (pose[i, 1] - pose[j, 1]) ** 2
                 if d1 < gap2 and d1 < d0 - 1e-12:
-                    stay[i] = True
                     changed = True
+                    if not slid[i] and d0 > 0.0:
+                        slid[i] = True
+                        blocked[i] = True
+                        nx = (pose[i, 0] - pose[j, 0]) / np.sqrt(d0)  # from the other to this disc
+                        ny = (pose[i, 1] - pose[j, 1]) / np.sqrt(d0)
+                        mx, my = x1[i] - pose[i, 0], y1[i] - pose[i, 1]
+                        into = mx * nx + my * ny
+                        if into < 0.0:
+                            mx -= into * nx
+                            my -= into * ny
+                        sx, sy = pose[i, 0] + mx, pose[i, 1] + my
+                        c = _point_clearance(occupied, cell, ox, oy, sx, sy, reach)
+                        if c >= lim or c >= _point_clearance(occupied, cell, ox, oy, pose[i, 0], pose[i, 1], reach):
+                            x1[i], y1[i] = sx, sy
+                            travelled[i] = np.sqrt(mx * mx + my * my) * (1.0 if travelled[i] >= 0 else -1.0)
+                            break
+                    stay[i] = True
                     break
         if not changed:
             break
@@ -521,12 +541,39 @@ class KinematicSimulation:
         t0 = time.perf_counter()
         scans = self._scan_robots(np.flatnonzero(due))
         self.lidar_wall_s += time.perf_counter() - t0
+        return self._sweep_of(scans)
+
+    def _sweep_of(self, scans: dict[int, Scan]) -> list[Scan | None]:
+        """The sweep entries of new ``scans`` (None for the robots that did not scan), kept as their latest."""
         sweep: list[Scan | None] = [None] * self.world.n_robots
         latest = list(self.scans)
         for i, s in scans.items():
             sweep[i] = latest[i] = s
         self.scans = latest
         return sweep
+
+    def refresh_scans(self, robots) -> list[list[Scan | None]]:
+        """In "distance" mode, a sweep of those of ``robots`` that moved or turned since their last scan (their
+        entries, None for the others), so that a decision reads maps as fresh as `Simulation`'s (a LiDAR
+        period old at most); ``[]`` when none did, and always in "rate" mode. The runner asks for it before
+        every decision.
+
+        Measured (``benchmarks/bench_backends.py``): without it a robot that arrived at a frontier up to
+        ``scan_distance_m`` after its last scan had not seen that frontier's last corner, so the team gave up
+        frontiers it had in fact reached, and on room-32-32-4 took 80 s where physics takes 45 s from 95 % to
+        99 % coverage.
+        """
+        if self.kinematic.scan_mode == "rate":
+            return []
+        robots = np.asarray(robots, dtype=np.int64).reshape(-1)
+        moved = (self._pose[robots] != self._last_scan_pose[robots]).any(axis=1)
+        if not moved.any():
+            return []
+        self._write_poses()
+        t0 = time.perf_counter()
+        scans = self._scan_robots(robots[moved])
+        self.lidar_wall_s += time.perf_counter() - t0
+        return [self._sweep_of(scans)]
 
     def scan(self) -> list[Scan]:
         """One LiDAR sweep for every robot at the current state (also resets the "distance" triggers)."""

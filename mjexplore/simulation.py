@@ -318,6 +318,11 @@ class Simulation:
         count_onsets(self._touching, d.time, self.config.collision_gap_s, self._last_contact_s, self.collisions)
 
     # ------------------------------------------------------------------------------------------ scan
+    def refresh_scans(self, robots) -> list[list[Scan]]:
+        """Sweeps that bring the scans of ``robots`` up to their current poses before a decision: none here,
+        where every robot scans every LiDAR period (`KinematicSimulation`'s distance mode needs them)."""
+        return []
+
     def scan(self) -> list[Scan]:
         """One LiDAR sweep for every robot at the current state: the rangefinders of `LidarRig`."""
         raw = self.lidar_rig.rangefinders(self.data.qpos)

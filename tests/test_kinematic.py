@@ -269,3 +269,43 @@ def test_distance_mode_due_mask_follows_its_three_triggers(box_grid):
     assert sim._due().tolist() == [True, True, False]  # 0.6 m driven; 1.2 rad turned; the third stood
     sim.step(np.zeros((3, 2)), 1.4, lidar=False)
     assert sim._due().tolist() == [True, True, True]  # 2 s since anyone's last scan
+
+
+def test_teammates_meeting_off_centre_slide_past_each_other(box_grid):
+    """Nose to nose but 0.3 m apart sideways, two robots pass (as pushing discs would), where a disc that
+    just stopped had left them facing each other for ever."""
+    world = build_world(box_grid, 2, poses=[Pose2D(3.0, 4.15, 0.0), Pose2D(6.0, 3.85, np.pi)])
+    sim = KinematicSimulation(world)
+    v = world.robot_params.wheel_speeds(0.5, 0.0)
+    sim.step(np.array([v, v]), 6.0)
+    (x0, y0), (x1, y1) = sim.true_poses()[:, :2]
+    assert x0 > 5.5 and x1 < 3.5  # past each other
+    assert np.hypot(x0 - x1, y0 - y1) >= 2 * world.robot_params.body_radius_m - 1e-9
+    assert (sim.collisions == 1).all()
+
+
+def test_refresh_scans_brings_moved_robots_scans_to_where_they_are(box_grid):
+    world = build_world(box_grid, 2, poses=[Pose2D(2.0, 4.0, 0.0), Pose2D(2.0, 2.0, 0.0)])
+    rp = world.robot_params
+    drive = np.array([rp.wheel_speeds(1.0, 0.0), (0.0, 0.0)])
+    sim = KinematicSimulation(world, kinematic=KinematicConfig(scan_mode="distance", scan_distance_m=0.5))
+    sim.step(drive, 0.3)  # robot 0 drove 0.3 m: not yet due
+    assert sim.scans[0].pose[0] == pytest.approx(2.0)
+    (sweep,) = sim.refresh_scans([0, 1])
+    assert sweep[1] is None and sweep[0].pose[0] == pytest.approx(2.3) and sim.scans[0] is sweep[0]
+    assert sim.refresh_scans([0, 1]) == []  # nobody moved since
+    assert KinematicSimulation(world).refresh_scans([0, 1]) == []  # "rate" mode scans every period anyway
+    assert Simulation(world).refresh_scans([0, 1]) == []
+
+
+def test_decisions_read_scans_taken_where_the_robots_are():
+    world = build_world(resolve_map("room-32-32-4"), 2, seed=3)
+    config = ExploreConfig(time_limit_s=60.0, backend="kinematic",
+                           kinematic=KinematicConfig(scan_mode="distance", scan_distance_m=2.0))
+    exp = Exploration(world, make_selector("nearest"), config, seed=3)
+    for _ in range(4):
+        exp.decide()
+        exp.run_until_decision()
+        assert not exp.done
+        scanned_at = np.array([s.pose[:2] for s in exp.sim.scans])
+        np.testing.assert_allclose(scanned_at, exp.sim.true_poses()[:, :2])

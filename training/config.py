@@ -27,9 +27,10 @@ class SacConfig:
     """"kinematic" for speed or "physics" (the reference)."""
     kinematic_scan_mode: str = "rate"
     """Kinematic backend only: "rate" (every LiDAR period, as physics) or "distance" (after moving
-    ``kinematic_scan_distance_m``; about 2x faster end to end, completion times -10 % to +24 % off physics:
-    benchmarks/results/backends.json)."""
+    ``kinematic_scan_distance_m``, and before every decision; the speed and completion-time gap of each are
+    in benchmarks/results/backends.json)."""
     kinematic_scan_distance_m: float = 0.25
+    """0.25 m, as the shipped checkpoints were trained (`KinematicConfig`'s own default is 0.5 m)."""
     comm_success: float = 0.8
     time_limit_s: float = 300.0
     max_decisions: int = 80
