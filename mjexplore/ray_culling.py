@@ -4,14 +4,16 @@ MuJoCo's ray casting has no spatial index: every ray tests every geom (~20 ns pe
 hidden one), so a robot's 360 beams against a building's hundred or thousand wall boxes cost more than the
 physics. But a beam only ever ends on the first wall it meets. `WallCuller` walks every beam over the truth
 grid first (a numba grid traversal, tens of microseconds per sweep) and marks the wall boxes covering the
-first wall cell each beam meets (and its 8 neighbours, for beams through a corner); `mjexplore.lidar_rig`
-puts those walls alone into the robot's ring model and reads its rangefinders there. The readings are the same.
+first wall cell each beam meets (and its 8 neighbours' for a beam that enters it at a corner);
+`mjexplore.lidar_rig` puts those walls alone into the robot's ring model and reads its rangefinders there.
+The readings are the same.
 
 Why it is exact: walls are the grid's wall cells extruded, covered by boxes of whole cells. A horizontal beam
 enters its first wall cell c through c's boundary and no earlier wall cell; every box covering c holds c and
 no cell the beam crossed before, so the beam's first contact with any wall box is at that boundary, which a
-box covering c (or, at a corner, a neighbour's) provides. A robot tilted so far that a beam clears the first
-wall's top is the only case that reads differently.
+box covering c provides; only at a corner of c can a neighbour's box be met at the same distance (there the
+neighbours' walls are marked too). A robot tilted so far that a beam clears the first wall's top is the only
+case that reads differently.
 """
 
 from __future__ import annotations
@@ -32,10 +34,17 @@ def cell_wall_index(world: World) -> np.ndarray:
     return index
 
 
+CORNER_EPS_CELLS = 1e-4
+"""A beam entering its first wall cell closer than this (in cells) to a corner of the cell also marks the walls
+of the cells around it: there a neighbour's box may be met at the same distance, and the traversal's rounding
+may have picked either cell."""
+
+
 @njit(cache=True)
 def _mark_first_walls(cell_wall, cell, ox, oy, origins, dirs, max_range, mark):
-    """Grid traversal (Amanatides & Woo) of each beam up to ``max_range``; marks the walls covering the 3x3
-    cells around the first wall cell of every beam in ``mark`` (bool, one per wall box)."""
+    """Grid traversal (Amanatides & Woo) of each beam up to ``max_range``; marks in ``mark`` (bool, one per wall
+    box) the wall covering the first wall cell of every beam, and the walls covering the 3x3 cells around it
+    when the beam enters that cell within `CORNER_EPS_CELLS` of a corner (or starts inside it)."""
     h, w = cell_wall.shape
     for r in range(origins.shape[0]):
         x0 = (origins[r, 0] - ox) / cell
@@ -55,25 +64,38 @@ def _mark_first_walls(cell_wall, cell, ox, oy, origins, dirs, max_range, mark):
             t_c = ((c + 1 - x0) if dx > 0 else (x0 - c)) * t_dc if dx != 0 else np.inf
             t_u = ((u + 1 - u0) if du > 0 else (u0 - u)) * t_du if du != 0 else np.inf
             t = 0.0
+            across = -1  # how the beam entered the cell: 0 over a column line, 1 over a row line, -1 it starts there
             while t <= limit:
                 row = h - 1 - u
                 if row < 0 or row >= h or c < 0 or c >= w:
                     break
                 if cell_wall[row, c] >= 0:
-                    for rr in range(max(row - 1, 0), min(row + 2, h)):
-                        for cc in range(max(c - 1, 0), min(c + 2, w)):
-                            g = cell_wall[rr, cc]
-                            if g >= 0:
-                                mark[g] = True
+                    # Where the beam enters the cell, along the edge it crosses (0..1): away from the corners
+                    # only this cell's box holds the entry point, so only it can end the beam there.
+                    f = 0.0
+                    if across == 0:
+                        f = u0 + du * t - u
+                    elif across == 1:
+                        f = x0 + dx * t - c
+                    if CORNER_EPS_CELLS < f < 1.0 - CORNER_EPS_CELLS:
+                        mark[cell_wall[row, c]] = True
+                    else:
+                        for rr in range(max(row - 1, 0), min(row + 2, h)):
+                            for cc in range(max(c - 1, 0), min(c + 2, w)):
+                                g = cell_wall[rr, cc]
+                                if g >= 0:
+                                    mark[g] = True
                     break
                 if t_c < t_u:
                     t = t_c
                     t_c += t_dc
                     c += step_c
+                    across = 0
                 else:
                     t = t_u
                     t_u += t_du
                     u += step_u
+                    across = 1
 
 
 @njit(cache=True)

@@ -104,3 +104,20 @@ def test_worlds_on_one_map_rectangle_share_ring_models_and_read_their_own_walls(
         for sim in (a, b):
             np.testing.assert_allclose(sim.scan()[0].ranges_m, _unculled(sim.world, sim.data.qpos), atol=1e-5)
     assert not np.allclose(a.scan()[0].ranges_m, b.scan()[0].ranges_m)  # the door moved
+
+
+@pytest.mark.parametrize("map_name", ["room-64-64-8", "maze-32-32-2"])
+def test_beams_through_cell_corners_read_what_unculled_ones_do(map_name):
+    """From cell centres, beams at 45 degrees pass exactly through wall corners: there the culler marks the
+    neighbours' walls too, which a neighbour's box may end the beam on at the same distance."""
+    from mjexplore.spawn import Pose2D
+
+    world = build_world(resolve_map(map_name), 1, seed=0)
+    g = world.grid
+    free = np.argwhere(~g.occupied)
+    sim = Simulation(world)
+    for k in np.random.default_rng(1).choice(len(free), 20, replace=False):
+        x, y = g.cell_to_world(*free[k])
+        for yaw in (0.0, np.pi / 4):
+            sim.reset(poses=[Pose2D(float(x), float(y), yaw)])
+            np.testing.assert_allclose(sim.scan()[0].ranges_m, _unculled(world, sim.data.qpos), atol=1e-5)
