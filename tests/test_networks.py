@@ -339,3 +339,25 @@ def test_student_distance_features_add_one_skip_layer_per_robot():
     mask[..., [7, 5050]] = True
     logp, _ = student(obs, torch.ones(1, 1, 1), mask)
     assert torch.isfinite(logp).all() and torch.allclose(logp.exp().sum(-1), torch.ones(1, 1))
+
+
+def test_conv_stacks_run_channels_last_with_the_same_values(actor, critic, monkeypatch):
+    """The conv weights and inputs are channels-last (oneDNN's fast layout); the outputs are those of the default
+    layout up to float rounding."""
+    import copy
+
+    import mjexplore.policies.networks as networks
+
+    assert actor.encoder.convs[0].weight.is_contiguous(memory_format=torch.channels_last)
+    obs, scale, mask = random_inputs(torch.Generator().manual_seed(5))
+    for net, args in ((actor, (obs, scale, mask)), (critic, (obs, scale, torch.rand(B, T, N, A)))):
+        training = net.training
+        net.eval()
+        with torch.no_grad():
+            got = net(*args)
+            monkeypatch.setattr(networks, "CONV_MEMORY_FORMAT", torch.contiguous_format)
+            ref = copy.deepcopy(net).to(memory_format=torch.contiguous_format)(*args)
+            monkeypatch.undo()
+        net.train(training)
+        i = 1 if net is actor else 0  # log-probabilities; Q
+        torch.testing.assert_close(got[i], ref[i], rtol=1e-4, atol=1e-4)

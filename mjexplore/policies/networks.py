@@ -128,6 +128,12 @@ def sample_masked(
     return scores.masked_fill(~mask, -math.inf).argmax(dim=-1)
 
 
+CONV_MEMORY_FORMAT = torch.channels_last
+"""Layout of the conv stacks' weights and inputs: oneDNN's convolutions, pooling and batch norm run on
+channels-last (NHWC) tensors without reordering them; measured on this 2-core CPU, an MR-SAC update of the
+default networks took 1.3x less time than with the default NCHW layout. The same values up to float rounding."""
+
+
 class MapEncoder(nn.Module):
     """Map feature extractor: conv blocks (conv, BN, ReLU, MaxPool2d(2)), then flatten + log scale -> Linear, ReLU.
 
@@ -172,12 +178,13 @@ class MapEncoder(nn.Module):
         self.out_channels = prev
         self.grid = grid
         self.linear = nn.Linear(prev * grid * grid + 1, feature_dim)
+        self.convs.to(memory_format=CONV_MEMORY_FORMAT)
 
     def forward(self, x: torch.Tensor, scale: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """x: (N, C, S, S) float; scale: (N, 1) metres per pixel."""
         check_shape("MapEncoder input", x, (None, self.in_channels, self.map_size, self.map_size))
         check_shape("MapEncoder scale", scale, (x.shape[0], 1))
-        spatial = self.convs(x)
+        spatial = self.convs(x.contiguous(memory_format=CONV_MEMORY_FORMAT))
         flat = torch.cat([spatial.flatten(1), log_scale(scale).to(spatial.dtype)], dim=1)
         return spatial, torch.relu(self.linear(flat))
 
@@ -232,9 +239,10 @@ class UpsamplingHead(nn.Module):
         convs.append(nn.Conv2d(prev, 1, 1))
         self.convs = nn.Sequential(*convs)
         self.skip_channels = skip_channels
+        self.to(memory_format=CONV_MEMORY_FORMAT)
 
     def forward(self, x: torch.Tensor, skip: torch.Tensor | None = None) -> torch.Tensor:
-        up = self.tconvs(x)
+        up = self.tconvs(x.contiguous(memory_format=CONV_MEMORY_FORMAT))
         if self.skip_channels:
             if skip is None:
                 raise ValueError(f"this head concatenates a {self.skip_channels}-channel skip input; pass skip")
