@@ -370,11 +370,12 @@ class KinematicSimulation:
         * Wheel commands are clipped to the motors' range, then the body twist to the robot's speed and turn
           limits, and followed at once (or within ``max_accel_*`` limits). No slip, no tilt, so no
           `PhysicsError`.
-        * A robot whose move would put its disc (``body_radius_m``) into a wall stops where it touches (it
-          still turns); into a teammate, it does not move that substep. Each onset of blocked motion is a
-          collision, debounced by ``SimConfig.collision_gap_s`` like contacts.
+        * A robot whose move would put its disc (``body_radius_m``) into a wall stops where it touches and
+          slides along the wall (it still turns); into a teammate, it slides past it, or does not move that
+          substep where it cannot. Each onset of blocked motion is a collision, debounced by
+          ``SimConfig.collision_gap_s`` like contacts.
         * With ``scan_mode="distance"`` a sweep holds None for robots that did not scan, and ``scans`` holds
-          each robot's latest scan.
+          each robot's latest scan; `refresh_scans` brings them to the robots' poses before a decision.
         * ``odometry`` is the truth unless ``SimConfig.odometry_noise`` is set; then it integrates the
           robot's real motion with the same noise model, once per LiDAR period as `Simulation` does.
     """
