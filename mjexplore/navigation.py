@@ -7,6 +7,7 @@ into wheel commands and reports when a goal is reached, unreachable or hopeless 
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,11 +29,18 @@ class NavigatorConfig:
     """Stuck this many times on one goal and the goal is given up (the selector blacklists it)."""
     snap_radius_m: float = 1.0
     """A start or goal inside the inflated zone is moved to the nearest traversable cell within this radius."""
+    dither_radius_m: float = 2.0
+    dither_time_s: float = 40.0
+    """A robot that drives towards one goal for ``dither_time_s`` without leaving a disc of ``dither_radius_m``
+    is stuck too: it goes back and forth (between two plans, e.g. round a teammate standing in a door and
+    through it once it is out of sight), far enough each time to look like progress to the controller.
+    Measured on the kinematic backend: 1 of 60 missions of a map-planner pair ran into the time limit so."""
     costmap: CostmapConfig = field(default_factory=CostmapConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
 
     def __post_init__(self) -> None:
-        if not self.replan_period_s > 0 or self.max_stuck_replans < 0 or not self.snap_radius_m >= 0:
+        if (not self.replan_period_s > 0 or self.max_stuck_replans < 0 or not self.snap_radius_m >= 0
+                or not self.dither_radius_m > 0 or not self.dither_time_s > 0):
             raise ValueError(f"invalid NavigatorConfig {self}")
 
 
@@ -43,7 +51,7 @@ class NavStatus(enum.Enum):
     UNREACHABLE = "unreachable"
     """No path on the robot's current map."""
     STUCK = "stuck"
-    """No progress after ``max_stuck_replans`` replans."""
+    """No progress after ``max_stuck_replans`` replans, or going back and forth (`NavigatorConfig.dither_time_s`)."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +77,8 @@ class Navigator:
         self.plans = 0
         self._last_plan_s = -np.inf
         self._costmap: Costmap | None = None
+        self._roam_xy = np.zeros(2)  # where the robot last left a disc of dither_radius_m, and when
+        self._roam_s = 0.0
         self.blockers_xy = np.zeros((0, 2))
         """Teammates standing still nearby, set by the caller before each update; planned around."""
 
@@ -76,6 +86,8 @@ class Navigator:
         """Plan to ``goal_xy`` on the robot's map; start driving if a path exists."""
         self.goal_xy = np.asarray(goal_xy, dtype=np.float64).reshape(2)
         self.stuck_count = 0
+        self._roam_xy = np.asarray(pose[:2], dtype=np.float64).copy()
+        self._roam_s = now_s
         self.status = NavStatus.DRIVING
         return self._plan(occ, pose, now_s, new_goal=True)
 
@@ -119,6 +131,13 @@ class Navigator:
     def update(self, pose: np.ndarray, occ: OccupancyMap, now_s: float) -> NavOutput:
         """Wheel speeds for this control tick, replanning when due, blocked or stuck."""
         if self.status is not NavStatus.DRIVING:
+            return NavOutput(STOP, self.status)
+        cfg = self.config
+        if math.hypot(pose[0] - self._roam_xy[0], pose[1] - self._roam_xy[1]) >= cfg.dither_radius_m:
+            self._roam_xy[:] = pose[:2]
+            self._roam_s = now_s
+        elif now_s - self._roam_s > cfg.dither_time_s:
+            self.status = NavStatus.STUCK
             return NavOutput(STOP, self.status)
         if now_s - self._last_plan_s >= self.config.replan_period_s or self._path_blocked(occ):
             if self._plan(occ, pose, now_s) is not NavStatus.DRIVING:

@@ -121,3 +121,24 @@ def test_speed_scale_reads_the_costmap_cell_the_robot_is_on():
         else:
             expected = 1.0 - 0.6 * min(float(cost[row, col]) / weight, 1.0)
         assert _speed_scale_at(cm.cost, -1.0, 2.0, 0.25, float(x), float(y), weight) == expected
+
+
+def test_a_robot_going_back_and_forth_on_one_goal_is_stuck():
+    """Dithering 1.2 m back and forth looks like progress to the controller (it leaves its 0.3 m disc each
+    time); the navigator gives the goal up once the robot has not left a 2 m disc for dither_time_s."""
+    from mjexplore.mapping.occupancy import OccupancyMap
+    from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
+
+    grid = parse_ascii("\n".join(["#" * 30] + ["#" + "." * 28 + "#"] * 6 + ["#" * 30]), name="hall")
+    occ = OccupancyMap.for_grid(grid)
+    nav = Navigator(ROBOT, NavigatorConfig(dither_time_s=20.0))
+    assert nav.set_goal((27.0, 4.0), occ, np.array([3.0, 4.0, 0.0]), 0.0) is NavStatus.DRIVING
+    statuses = []
+    for k in range(300):  # 30 s at 10 Hz, between x = 3 and 4.2
+        x = 3.0 + 1.2 * abs(((k / 40.0) % 2.0) - 1.0)
+        statuses.append(nav.update(np.array([x, 4.0, 0.0]), occ, 0.1 * k).status)
+    first = statuses.index(NavStatus.STUCK)
+    assert 20.0 < 0.1 * first < 21.0 and set(statuses[:first]) == {NavStatus.DRIVING}
+    nav.set_goal((27.0, 4.0), occ, np.array([3.0, 4.0, 0.0]), 30.0)
+    for k in range(280):  # a robot that really drives on is never stuck so
+        assert nav.update(np.array([3.0 + 0.08 * k, 4.0, 0.0]), occ, 30.0 + 0.1 * k).status is NavStatus.DRIVING
