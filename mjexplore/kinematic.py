@@ -38,10 +38,12 @@ class KinematicConfig:
     """"rate": every robot scans every LiDAR period, as in `Simulation`. "distance": at a LiDAR period a
     robot scans only if it moved ``scan_distance_m`` or turned ``scan_turn_rad`` since its last scan, or
     ``max_scan_interval_s`` passed; the others' entries in that sweep are None."""
-    scan_distance_m: float = 0.5
+    scan_distance_m: float = 1.0
     """Straight-line displacement since a robot's last scan that makes it scan again ("distance" mode).
     ``python benchmarks/bench_backends.py`` measures the completion-time gap to physics for a setting
-    (``benchmarks/results/backends.json``)."""
+    (``benchmarks/results/backends.json``). Every robot also scans before each decision (`refresh_scans`),
+    which is what keeps a metre between scans close to physics: over 60 seeds of 4 map-planner pairs the
+    completion gap was -2 % to +6 % at 1 m, -1 % to +3 % at 0.5 m, with a tenth fewer scans per halving."""
     scan_turn_rad: float = 0.5
     """Heading change since the last scan that makes a robot scan again (inf: never for turning; a full
     360-degree ring sees little new when it turns in place)."""
