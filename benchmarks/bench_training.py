@@ -19,6 +19,7 @@ import torch
 import mjexplore  # noqa: F401
 from mjexplore.envs import EnvConfig, TeamExploreEnv
 from mjexplore.fileio import atomic_write_json
+from mjexplore.kinematic import KinematicConfig
 from training.config import SacConfig, load_config
 from training.replay import EpisodeBuffer
 from training.rollout import run_episode
@@ -29,7 +30,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def decisions_per_s(backend: str, map_spec: str, robots: int, n: int, seed: int = 0) -> dict:
-    env = TeamExploreEnv(EnvConfig(maps=(map_spec,), robots=robots, backend=backend))
+    """``backend``: "physics", "kinematic" (LiDAR at 10 Hz) or "kinematic-distance" (scanning by distance)."""
+    kinematic = KinematicConfig(scan_mode="distance") if backend == "kinematic-distance" else KinematicConfig()
+    env = TeamExploreEnv(EnvConfig(maps=(map_spec,), robots=robots, backend=backend.split("-")[0],
+                                   kinematic=kinematic))
     rng = np.random.default_rng(seed)
     obs, info = env.reset(seed=seed)
     t0, done_steps, sim_s = time.perf_counter(), 0, 0.0
@@ -88,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "training.json")
     args = ap.parse_args(argv)
     config = load_config(ROOT / "training" / "configs" / "default.yaml")
-    rows = [decisions_per_s(b, args.map, args.robots, args.decisions) for b in ("physics", "kinematic")]
+    rows = [decisions_per_s(b, args.map, args.robots, args.decisions)
+            for b in ("physics", "kinematic", "kinematic-distance")]
     rows.append(updates_per_s(config, args.updates))
     rows.append(training_episode(config, args.map))
     for r in rows:

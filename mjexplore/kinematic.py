@@ -43,7 +43,7 @@ class KinematicConfig:
     ``python benchmarks/bench_backends.py`` measures the completion-time gap to physics for a setting
     (``benchmarks/results/backends.json``). Every robot also scans before each decision (`refresh_scans`),
     which is what keeps a metre between scans close to physics: over 60 seeds of 4 map-planner pairs the
-    completion gap was -2 % to +6 % at 1 m, -1 % to +3 % at 0.5 m, with a tenth fewer scans per halving."""
+    completion gap was -2 % to +6 % at 1 m and -1 % to +3 % at 0.5 m, where robots scan a third more often."""
     scan_turn_rad: float = 0.5
     """Heading change since the last scan that makes a robot scan again (inf: never for turning; a full
     360-degree ring sees little new when it turns in place)."""
