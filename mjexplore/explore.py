@@ -407,8 +407,10 @@ class Exploration:
             if now + 1e-9 >= cfg.time_limit_s:
                 self._finish("time_limit")
         if not self.done:
-            self._refresh_scans()
-            self.needs_decision = True
+            if self._refresh_scans() and self._check_coverage(self.sim.time_s):  # they may complete the map
+                triggers.append("done")
+            else:
+                self.needs_decision = True
         else:
             triggers.append("done")
         self._triggers = triggers
@@ -417,14 +419,16 @@ class Exploration:
         new_area = float(np.count_nonzero(union & self._team_unknown_at_decision)) * self.cell_area_m2
         return StepReport(self.sim.time_s - t_start, self.sim.distance_m - dist_start, new_area, scanned, triggers)
 
-    def _refresh_scans(self) -> None:
+    def _refresh_scans(self) -> bool:
         """Before a decision, every robot's scan from where it is now: the kinematic backend's distance mode
-        may not have scanned since a robot drove its last stretch (physics scans every LiDAR period: none)."""
+        may not have scanned since a robot drove its last stretch (physics scans every LiDAR period: none).
+        Returns whether there were any."""
         t0, lidar0 = time.perf_counter(), self.sim.lidar_wall_s
         sweeps = self.sim.refresh_scans(np.arange(self.world.n_robots))
         self._time_sim(t0, lidar0)
         for sweep in sweeps:
             self._integrate(sweep)
+        return bool(sweeps)
 
     def _time_sim(self, t0: float, lidar0: float) -> None:
         """Split the wall time of a `sim.step` begun at ``t0`` into LiDAR (the backend's own count) and physics."""

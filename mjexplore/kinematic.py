@@ -6,7 +6,7 @@ written into MjData of ``World.physics_model`` (the free joint's qpos, then ``mj
 `TopDownRenderer` can draw the data, and the LiDAR is the robots' own rangefinders, read by the same
 `LidarRig` as `Simulation`'s against the same wall geoms.
 Walls and teammates block motion: a move that would put a robot's disc into a wall cell of the truth grid
-or into another robot's disc is cut short, and counted like a contact onset in `Simulation`.
+or into another robot's disc is cut short or slid along, and counted like a contact onset in `Simulation`.
 
 Physics stays the default; compare with it (``benchmarks/bench_backends.py``) before trusting a result.
 """
@@ -162,7 +162,7 @@ def _arc_end(x, y, yaw, v, w, dt):
 
 @njit(cache=True)
 def advance_discs(pose, twist, dt, occupied, cell, ox, oy, radius, bisections, travelled, blocked):
-    """Move unicycle discs along their arcs for ``dt``, stopping at walls and at each other.
+    """Move unicycle discs along their arcs for ``dt``, stopped and slid by walls and by each other.
 
     A disc whose arc ends inside a wall (and deeper than it started) goes as far as it can (found by
     bisection), then slides along the wall with the rest of the move less its part into the wall (as a
@@ -293,12 +293,13 @@ def _commanded_twist(cmd, max_wheel, wheel_r, track, max_speed, max_turn, target
 def _drive(ticks, ticks_now, tick_s, substep_ticks, target, instant, max_accel, pose, twist, mean, occupied, cell,
            ox, oy, radius, bisections, ds, blocked, half_track, wheel_r, wheel_qpos, distance, chunk_motion, qpos,
            gap_s, last_contact_s, collisions):
-    """Advance every robot ``ticks`` timesteps along its arc in substeps of at most ``substep_ticks``, stopping at
-    walls and teammates (`advance_discs`); rolls the wheels and counts collision onsets. The whole loop is one
+    """Advance every robot ``ticks`` timesteps along its arc in substeps of at most ``substep_ticks``, stopped and
+    slid by walls and teammates (`advance_discs`); rolls the wheels and counts collision onsets. The whole loop is one
     compiled call: per-substep work from Python had been most of the backend's own cost.
 
     ``twist`` follows ``target`` at once (``instant``) or within ``max_accel`` (v, w) per second; a blocked robot
-    loses its forward speed. Returns the new tick count."""
+    (a wall or teammate cut or slid its move) loses its forward speed, so with acceleration limits robots
+    scraping along walls or past each other creep. Returns the new tick count."""
     n = pose.shape[0]
     while ticks > 0:
         j = min(ticks, substep_ticks)
@@ -507,7 +508,7 @@ class KinematicSimulation:
         return sweeps
 
     def _move(self, ticks: int) -> None:
-        """Advance every robot by ``ticks`` timesteps towards `_target`, stopping at walls and teammates."""
+        """Advance every robot by ``ticks`` timesteps towards `_target`, stopped and slid by walls and teammates."""
         rp = self.world.robot_params
         grid = self.world.grid
         self._ticks = _drive(ticks, self._ticks, self._tick_s, self._substep_ticks, self._target, self._instant,
@@ -555,8 +556,8 @@ class KinematicSimulation:
         self.scans = latest
         return sweep
 
-    def refresh_scans(self, robots) -> list[list[Scan | None]]:
-        """In "distance" mode, a sweep of those of ``robots`` that moved or turned since their last scan (their
+    def refresh_scans(self, robots: np.ndarray) -> list[list[Scan | None]]:
+        """In "distance" mode, a sweep of those of ``robots`` (indices) that moved or turned since their last scan (their
         entries, None for the others), so that a decision reads maps as fresh as `Simulation`'s (a LiDAR
         period old at most); ``[]`` when none did, and always in "rate" mode. The runner asks for it before
         every decision.
@@ -569,7 +570,9 @@ class KinematicSimulation:
         if self.kinematic.scan_mode == "rate":
             return []
         robots = np.asarray(robots, dtype=np.int64).reshape(-1)
-        moved = (self._pose[robots] != self._last_scan_pose[robots]).any(axis=1)
+        # Moved or turned at all; not bitwise, as every substep rewraps the heading, which can change its last bit.
+        delta = self._pose[robots] - self._last_scan_pose[robots]
+        moved = (np.hypot(delta[:, 0], delta[:, 1]) > 1e-9) | (np.abs(_wrap(delta[:, 2])) > 1e-9)
         if not moved.any():
             return []
         self._write_poses()

@@ -30,6 +30,7 @@ class NavigatorConfig:
     snap_radius_m: float = 1.0
     """A start or goal inside the inflated zone is moved to the nearest traversable cell within this radius."""
     dither_radius_m: float = 2.0
+    """See ``dither_time_s``."""
     dither_time_s: float = 40.0
     """A robot that drives towards one goal for ``dither_time_s`` without leaving a disc of ``dither_radius_m``
     is stuck too: it goes back and forth (between two plans, e.g. round a teammate standing in a door and
@@ -132,19 +133,15 @@ class Navigator:
         """Wheel speeds for this control tick, replanning when due, blocked or stuck."""
         if self.status is not NavStatus.DRIVING:
             return NavOutput(STOP, self.status)
-        cfg = self.config
-        if math.hypot(pose[0] - self._roam_xy[0], pose[1] - self._roam_xy[1]) >= cfg.dither_radius_m:
-            self._roam_xy[:] = pose[:2]
-            self._roam_s = now_s
-        elif now_s - self._roam_s > cfg.dither_time_s:
-            self.status = NavStatus.STUCK
-            return NavOutput(STOP, self.status)
         if now_s - self._last_plan_s >= self.config.replan_period_s or self._path_blocked(occ):
             if self._plan(occ, pose, now_s) is not NavStatus.DRIVING:
                 return NavOutput(STOP, self.status)
         cmd = self.controller.command(pose, now_s, self._speed_scale(pose))
         if cmd.status is Status.REACHED:
             self.status = NavStatus.REACHED
+            return NavOutput(STOP, self.status)
+        if self._dithering(pose, now_s):
+            self.status = NavStatus.STUCK
             return NavOutput(STOP, self.status)
         if cmd.status is Status.STUCK:
             self.stuck_count += 1
@@ -155,6 +152,16 @@ class Navigator:
                 return NavOutput(STOP, self.status)
             cmd = self.controller.command(pose, now_s, self._speed_scale(pose))
         return NavOutput(cmd.wheels_radps, self.status)
+
+    def _dithering(self, pose: np.ndarray, now_s: float) -> bool:
+        """Whether the robot has not left a disc of ``dither_radius_m`` for ``dither_time_s`` (the disc moves
+        with it whenever it does)."""
+        cfg = self.config
+        if math.hypot(pose[0] - self._roam_xy[0], pose[1] - self._roam_xy[1]) >= cfg.dither_radius_m:
+            self._roam_xy[:] = pose[:2]
+            self._roam_s = now_s
+            return False
+        return now_s - self._roam_s > cfg.dither_time_s
 
     def _speed_scale(self, pose: np.ndarray) -> float:
         """Slow down in the clearance band near walls: 1 in the open, 0.4 at the edge of the lethal zone."""

@@ -318,7 +318,7 @@ class Simulation:
         count_onsets(self._touching, d.time, self.config.collision_gap_s, self._last_contact_s, self.collisions)
 
     # ------------------------------------------------------------------------------------------ scan
-    def refresh_scans(self, robots) -> list[list[Scan]]:
+    def refresh_scans(self, robots: np.ndarray) -> list[list[Scan | None]]:
         """Sweeps that bring the scans of ``robots`` up to their current poses before a decision: none here,
         where every robot scans every LiDAR period (`KinematicSimulation`'s distance mode needs them)."""
         return []

@@ -30,6 +30,8 @@ rig overwrites, so every world on one map rectangle has the same ones. A trainin
 episode, and each ring model costs 8-12 ms to compile. The LiDAR rig fills a model's slots before every
 read, so worlds can share them as long as sweeps run one at a time (one process each, as everywhere here)."""
 _RING_MODELS_KEPT = 64
+"""Ring models kept (the oldest goes first): a map rectangle needs up to 4 (one per slot tier), so 16
+rectangles, more than a training run cycles through."""
 
 
 @dataclass(frozen=True)

@@ -285,7 +285,8 @@ def test_teammates_meeting_off_centre_slide_past_each_other(box_grid):
 
 
 def test_refresh_scans_brings_moved_robots_scans_to_where_they_are(box_grid):
-    world = build_world(box_grid, 2, poses=[Pose2D(2.0, 4.0, 0.0), Pose2D(2.0, 2.0, 0.0)])
+    # The standing robot's heading is one whose rewrap each substep can change its last bit: still not moved.
+    world = build_world(box_grid, 2, poses=[Pose2D(2.0, 4.0, 0.0), Pose2D(2.0, 2.0, 0.72)])
     rp = world.robot_params
     drive = np.array([rp.wheel_speeds(1.0, 0.0), (0.0, 0.0)])
     sim = KinematicSimulation(world, kinematic=KinematicConfig(scan_mode="distance", scan_distance_m=0.5))
@@ -309,3 +310,67 @@ def test_decisions_read_scans_taken_where_the_robots_are():
         assert not exp.done
         scanned_at = np.array([s.pose[:2] for s in exp.sim.scans])
         np.testing.assert_allclose(scanned_at, exp.sim.true_poses()[:, :2])
+
+
+def test_teammate_slides_never_end_closer_than_allowed():
+    """Seeded clusters of 2-4 discs driven at random near walls: no pair ends closer than 2 radius (or than it
+    was), and no disc nearer a wall than its radius (or than it was)."""
+    from mjexplore.kinematic import advance_discs
+
+    rng = np.random.default_rng(7)
+    occ = np.zeros((10, 10), dtype=bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    occ[4:6, 4:6] = True
+    r = 0.2
+    for trial in range(100):
+        n = int(rng.integers(2, 5))
+        pose = np.column_stack([rng.uniform(1.3, 2.6, n), rng.uniform(1.3, 2.6, n), rng.uniform(-np.pi, np.pi, n)])
+        keep = [0]
+        for i in range(1, n):  # start apart
+            if all(np.hypot(*(pose[i, :2] - pose[j, :2])) >= 2 * r for j in keep):
+                keep.append(i)
+        pose = pose[keep].copy()
+        n = len(pose)
+        travelled, blocked = np.zeros(n), np.zeros(n, dtype=bool)
+        for _ in range(60):
+            twist = np.column_stack([rng.uniform(-0.5, 1.0, n), rng.uniform(-2, 2, n)])
+            before = pose.copy()
+            advance_discs(pose, twist, 0.05, occ, 1.0, 0.0, 0.0, r, 8, travelled, blocked)
+            d0 = np.hypot(*(before[:, None, :2] - before[None, :, :2]).transpose(2, 0, 1))
+            d1 = np.hypot(*(pose[:, None, :2] - pose[None, :, :2]).transpose(2, 0, 1))
+            off = ~np.eye(n, dtype=bool)
+            assert (d1[off] >= np.minimum(2 * r, d0[off]) - 1e-9).all()
+            c0, c1 = wall_clearance_of(occ, before), wall_clearance_of(occ, pose)
+            assert (c1 >= np.minimum(r, c0) - 1e-6).all()
+
+
+def wall_clearance_of(occ, pose):
+    grid = GridMap(occ, 1.0, (0.0, 0.0))
+    return wall_clearance(grid, pose[:, :2], 1.0)
+
+
+def test_accel_limited_steps_are_their_substeps(box_grid):
+    """With acceleration limits the twist ramps within them each substep, and the arc uses the mean twist."""
+    from mjexplore.kinematic import advance_discs
+
+    world = build_world(box_grid, 1, poses=[Pose2D(2.0, 4.0, 0.0)])
+    kc = KinematicConfig(integration_dt_s=0.05, max_accel_mps2=2.0, max_angular_accel_radps2=4.0)
+    sim = KinematicSimulation(world, kinematic=kc)
+    rp, g = world.robot_params, world.grid
+    pose, twist = sim.true_poses(), np.zeros((1, 2))
+    travelled, blocked = np.zeros(1), np.zeros(1, dtype=bool)
+    for k in range(20):
+        wheels = np.clip(rp.wheel_speeds(0.8 if k < 12 else 0.0, 1.5 if k % 4 < 2 else -1.5),
+                         -rp.max_wheel_speed_radps, rp.max_wheel_speed_radps)
+        sim.step(np.array([wheels]), 0.1)
+        v, w = rp.twist(*wheels)
+        target = np.array([[np.clip(v, -rp.max_speed_mps, rp.max_speed_mps),
+                            np.clip(w, -rp.max_turn_rate_radps, rp.max_turn_rate_radps)]])
+        for _ in range(2):
+            old = twist.copy()
+            step = np.array([2.0, 4.0]) * 0.05
+            twist = old + np.minimum(np.maximum(target - old, -step), step)
+            advance_discs(pose, 0.5 * (old + twist), 0.05, g.occupied, float(g.cell_size_m),
+                          *map(float, g.origin_xy_m), rp.body_radius_m, 8, travelled, blocked)
+            pose[:, 2] = np.arctan2(np.sin(pose[:, 2]), np.cos(pose[:, 2]))
+        np.testing.assert_allclose(sim.true_poses(), pose, atol=1e-9)

@@ -30,7 +30,7 @@ class SacConfig:
     ``kinematic_scan_distance_m``, and before every decision; the speed and completion-time gap of each are
     in benchmarks/results/backends.json)."""
     kinematic_scan_distance_m: float = 0.25
-    """0.25 m, as the shipped checkpoints were trained (`KinematicConfig`'s own default is 0.5 m)."""
+    """0.25 m, as the shipped checkpoints were trained (`KinematicConfig`'s own default is 1 m)."""
     comm_success: float = 0.8
     time_limit_s: float = 300.0
     max_decisions: int = 80
