@@ -333,8 +333,7 @@ def _drive(ticks, ticks_now, tick_s, substep_ticks, target, instant, max_accel, 
 @njit(cache=True)
 def _scan_due(pose, last_scan_pose, ticks_now, last_scan_tick, distance_m, turn_rad, max_interval_ticks, due):
     """Into ``due``: robots that moved ``distance_m``, turned ``turn_rad`` or waited ``max_interval_ticks``
-    since their last scan. Returns whether any did."""
-    anyone = False
+    since their last scan."""
     for i in range(pose.shape[0]):
         dx = pose[i, 0] - last_scan_pose[i, 0]
         dy = pose[i, 1] - last_scan_pose[i, 1]
@@ -342,8 +341,6 @@ def _scan_due(pose, last_scan_pose, ticks_now, last_scan_tick, distance_m, turn_
         turned = abs(np.arctan2(np.sin(dyaw), np.cos(dyaw)))
         due[i] = (np.sqrt(dx * dx + dy * dy) >= distance_m or turned >= turn_rad
                   or ticks_now - last_scan_tick[i] >= max_interval_ticks)
-        anyone |= due[i]
-    return anyone
 
 
 @njit(cache=True)

@@ -12,16 +12,15 @@ from mjexplore.selectors.nearest import NearestFrontier
 from mjexplore.selectors.random_frontier import RandomFrontier
 
 
-def _mrsac(**kwargs) -> GoalSelector:
-    from mjexplore.selectors.learned import MrSacPlanner  # torch: imported for the learned planners alone
+def _learned(class_name: str) -> Callable[..., GoalSelector]:
+    """A factory that imports the learned planners (and torch, 1.5-2 s) only when one is made."""
 
-    return MrSacPlanner(**kwargs)
+    def make(**kwargs) -> GoalSelector:
+        from mjexplore.selectors import learned
 
+        return getattr(learned, class_name)(**kwargs)
 
-def _student(**kwargs) -> GoalSelector:
-    from mjexplore.selectors.learned import StudentPlanner
-
-    return StudentPlanner(**kwargs)
+    return make
 
 
 _REGISTRY: dict[str, Callable[..., GoalSelector]] = {
@@ -29,8 +28,8 @@ _REGISTRY: dict[str, Callable[..., GoalSelector]] = {
     "infogain": InformationGain,
     "minpos": MinPos,
     "random": RandomFrontier,
-    "mrsac": _mrsac,  # importing torch takes 1.5-2 s: a classic exploration does without it
-    "student": _student,
+    "mrsac": _learned("MrSacPlanner"),  # a classic exploration does without torch
+    "student": _learned("StudentPlanner"),
 }
 LEARNED = ("mrsac", "student")
 """Planners that take a ``checkpoint`` (by default the shipped one for the team size)."""
