@@ -30,7 +30,7 @@ from mjexplore.lidar import LidarNoise
 from mjexplore.mapping import (OccupancyConfig, OccupancyMap, coverage, exchange_maps, merge, reachable_free_truth,
                                union_team_free)
 from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
-from mjexplore.planning import Costmap, coarsen, nearest_traversable, path_costs_to
+from mjexplore.planning import Costmap, coarsen, first_unbeaten, nearest_traversable, path_costs_to
 from mjexplore.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.simulation import SimConfig, Simulation
 from mjexplore.traffic import TrafficConfig, blockers, give_way
@@ -239,10 +239,16 @@ class Exploration:
         coarse = coarsen(costmap, COARSE_FACTOR)
         coarse_cells = cells // COARSE_FACTOR
 
-        def costs_from(xy: np.ndarray, max_cost_m: float = np.inf) -> np.ndarray:
+        def starts_at(xy: np.ndarray) -> np.ndarray:
             snapped = [self._snap(coarse, p) for p in np.asarray(xy, dtype=np.float64).reshape(-1, 2)]
-            starts = np.array([rc for rc in snapped if rc is not None], dtype=np.int64).reshape(-1, 2)
-            return path_costs_to(coarse, starts, coarse_cells, max_cost_m)
+            return np.array([rc for rc in snapped if rc is not None], dtype=np.int64).reshape(-1, 2)
+
+        def costs_from(xy: np.ndarray, max_cost_m: float = np.inf) -> np.ndarray:
+            return path_costs_to(coarse, starts_at(xy), coarse_cells, max_cost_m)
+
+        def unbeaten(xy: np.ndarray, frontiers: np.ndarray, own_costs_m: np.ndarray) -> int:
+            return first_unbeaten(coarse, starts_at(xy), coarse_cells[np.asarray(frontiers, dtype=np.int64)],
+                                  own_costs_m)
 
         path_cost = costs_from(pose[:2]) if start is not None else np.full(len(cells), np.inf)
 
@@ -253,7 +259,8 @@ class Exploration:
         self.timing["planning"] += (t1 - t0) + (time.perf_counter() - t2)
         return RobotView(index=i, time_s=self.sim.time_s, pose=pose, classes=classes, frame=self.frame,
                          frontiers=frontiers, path_cost_m=path_cost, teammate_xy=self.known_xy[i].copy(),
-                         teammate_goal_xy=goals, costs_from=costs_from, max_range_m=self.world.lidar.max_range_m)
+                         teammate_goal_xy=goals, costs_from=costs_from, first_unbeaten=unbeaten,
+                         max_range_m=self.world.lidar.max_range_m)
 
     def _snap(self, costmap: Costmap, xy) -> tuple[int, int] | None:
         frame = costmap.frame

@@ -330,6 +330,42 @@ def test_costs_from_several_starts_are_the_minimum_of_their_own_searches_to_the_
     assert np.isinf(path_costs_to(cm, np.zeros((0, 2), dtype=np.int64), targets)).all()
 
 
+def test_first_unbeaten_is_the_first_target_whose_cost_from_the_starts_is_not_below_its_own():
+    """MinPos's rank-0 test by a search that stops early gives what comparing full `path_costs_to` costs gives,
+    ties (own cost equal to the starts' cost) included."""
+    from mjexplore.planning import first_unbeaten, path_costs_to
+
+    rng = np.random.default_rng(12)
+    checked = {"unbeaten": 0, "none": 0, "tie": 0}
+    for _ in range(200):
+        cm = random_costmap(rng)
+        cells = np.argwhere(cm.traversable)
+        if len(cells) < 4:
+            continue
+        starts = cells[rng.choice(len(cells), size=min(int(rng.integers(1, 4)), len(cells)), replace=False)]
+        me = tuple(cells[rng.integers(len(cells))])
+        targets = np.vstack([cells[rng.integers(len(cells), size=8)], [[-1, 0]]])  # one off the map
+        own = path_costs_to(cm, me, targets)
+        if rng.random() < 0.3:  # own costs equal to the starts' cost: a tie is not beaten
+            own = path_costs_to(cm, starts, targets)
+        if rng.random() < 0.2:
+            own = own * rng.choice([0.5, 2.0])
+        finite = np.isfinite(own) if rng.random() < 0.7 else np.ones(len(own), dtype=bool)
+        order = np.argsort(own[finite], kind="stable")
+        t, o = targets[finite][order], own[finite][order]
+        expected = np.flatnonzero(path_costs_to(cm, starts, t) >= o)
+        got = first_unbeaten(cm, starts, t, o)
+        assert got == (int(expected[0]) if len(expected) else -1)
+        checked["none" if got < 0 else "unbeaten"] += 1
+        checked["tie"] += int(got >= 0 and path_costs_to(cm, starts, t[got:got + 1])[0] == o[got])
+    assert min(checked.values()) > 5, checked
+    cm = random_costmap(rng)
+    assert first_unbeaten(cm, np.zeros((0, 2), dtype=np.int64), [[0, 0]], [1.0]) == 0  # nobody to beat it
+    assert first_unbeaten(cm, [[0, 0]], np.zeros((0, 2), dtype=np.int64), []) == -1
+    with pytest.raises(ValueError, match="non-decreasing"):
+        first_unbeaten(cm, [[0, 0]], [[0, 0], [0, 1]], [2.0, 1.0])
+
+
 def _heap_dijkstra(costmap: Costmap, start: tuple[int, int]) -> np.ndarray:
     """A textbook heap Dijkstra with the planner's step costs and float64 sums, for bit-exact comparison."""
     import heapq

@@ -199,10 +199,10 @@ def robot_view(world: RecordedMap, knowledge: Knowledge, i: int, pose: np.ndarra
     return RobotView(index=i, time_s=knowledge.time_s, pose=np.asarray(pose, dtype=np.float64), classes=classes,
                      frame=world.frame, frontiers=frontiers, path_cost_m=np.full(len(frontiers), np.nan),
                      teammate_xy=knowledge.known_xy[i].copy(), teammate_goal_xy=np.full((n, 2), np.nan),
-                     costs_from=_no_costs, max_range_m=LidarConfig().max_range_m)
+                     costs_from=_no_costs, first_unbeaten=_no_costs, max_range_m=LidarConfig().max_range_m)
 
 
-def _no_costs(xy: np.ndarray, max_cost_m: float = np.inf) -> np.ndarray:
+def _no_costs(*args, **kwargs):
     raise NotImplementedError("path costs are not replayed from the records")
 
 

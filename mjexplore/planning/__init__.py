@@ -5,6 +5,7 @@ from mjexplore.planning.astar import (
     astar,
     distance_field,
     nearest_traversable,
+    first_unbeaten,
     path_costs_to,
     segment_is_traversable,
 )
@@ -19,6 +20,7 @@ __all__ = [
     "build_costmap",
     "coarsen",
     "nearest_traversable",
+    "first_unbeaten",
     "path_costs_to",
     "segment_is_traversable",
     "with_discs",

@@ -345,9 +345,9 @@ def distance_field(costmap: Costmap, start_rc: tuple[int, int], max_cost_m: floa
     if not (0 <= r < height and 0 <= c < width) or not costmap.traversable[r, c]:
         return np.full(costmap.shape, np.inf, dtype=np.float32)
     res = costmap.frame.cell_size_m
-    g = _dijkstra(*costmap.framed, height, width, costmap.dearest_extra,
-                  np.array([r * width + c], dtype=np.int64), max_cost_m / res if np.isfinite(max_cost_m) else np.inf,
-                  np.zeros(0, dtype=np.int64))
+    g, _ = _dijkstra(*costmap.framed, height, width, costmap.dearest_extra,
+                     np.array([r * width + c], dtype=np.int64), max_cost_m / res if np.isfinite(max_cost_m) else np.inf,
+                     _NO_CELLS, _NO_CELLS, _NO_COSTS, res)
     return (g * res).astype(np.float32).reshape(costmap.shape)
 
 
@@ -383,16 +383,63 @@ def path_costs_to(costmap: Costmap, start_rc, targets_rc: np.ndarray, max_cost_m
     if not reachable.any():
         return out
     res = costmap.frame.cell_size_m
-    g = _dijkstra(*costmap.framed, height, width, costmap.dearest_extra, starts[:, 0] * width + starts[:, 1],
-                  max_cost_m / res if np.isfinite(max_cost_m) else np.inf, flat[reachable])
+    g, _ = _dijkstra(*costmap.framed, height, width, costmap.dearest_extra, starts[:, 0] * width + starts[:, 1],
+                     max_cost_m / res if np.isfinite(max_cost_m) else np.inf, flat[reachable], _NO_CELLS, _NO_COSTS,
+                     res)
     out[reachable] = g[flat[reachable]] * res
     return out
 
 
+def first_unbeaten(costmap: Costmap, starts_rc, targets_rc: np.ndarray, own_costs_m: np.ndarray) -> int:
+    """The first target that no start reaches for less than its own cost: the least k with
+    ``path_costs_to(costmap, starts_rc, targets_rc)[k] >= own_costs_m[k]``, to the bit; -1 when there is none.
+
+    MinPos's question (is any teammate nearer to this frontier than I am?) for frontiers in order of the
+    robot's own cost, where the answer is the first frontier of rank 0. ``path_costs_to`` would search up to
+    the farthest frontier; this search stops as soon as the first target is decided, which is usually near.
+
+    Args:
+        starts_rc: (S, 2) int (row, col), every one at cost 0 (cells off the map or lethal are dropped).
+        targets_rc: (K, 2) int (row, col); off the map or lethal ones are never reached (cost inf).
+        own_costs_m: (K,) float64, non-decreasing: a target is decided once every cell nearer than its own cost
+            is settled, which the search's cost order guarantees for the earlier targets first.
+
+    Raises:
+        ValueError: ``own_costs_m`` decreases somewhere, or its length is not the targets'.
+    """
+    targets = np.asarray(targets_rc, dtype=np.int64).reshape(-1, 2)
+    own = np.asarray(own_costs_m, dtype=np.float64).reshape(-1)
+    if own.shape[0] != targets.shape[0]:
+        raise ValueError(f"{own.shape[0]} own costs for {targets.shape[0]} targets")
+    if (own[1:] < own[:-1]).any():
+        raise ValueError("own_costs_m must be non-decreasing (targets in order of the own cost)")
+    if len(targets) == 0:
+        return -1
+    height, width = costmap.shape
+    starts = np.asarray(starts_rc, dtype=np.int64).reshape(-1, 2)
+    ok = (starts[:, 0] >= 0) & (starts[:, 0] < height) & (starts[:, 1] >= 0) & (starts[:, 1] < width)
+    starts = starts[ok]
+    starts = starts[costmap.traversable[starts[:, 0], starts[:, 1]]]
+    inside = (targets[:, 0] >= 0) & (targets[:, 0] < height) & (targets[:, 1] >= 0) & (targets[:, 1] < width)
+    inside[inside] = costmap.traversable[targets[inside, 0], targets[inside, 1]]
+    if len(starts) == 0 or not inside.any():  # nobody is anywhere near: unbeaten wherever the own cost is finite
+        return 0
+    flat = np.where(inside, targets[:, 0] * width + targets[:, 1], -1)
+    _, first = _dijkstra(*costmap.framed, height, width, costmap.dearest_extra, starts[:, 0] * width + starts[:, 1],
+                         np.inf, _NO_CELLS, flat, own, costmap.frame.cell_size_m)
+    return int(first)
+
+
+_NO_CELLS = np.zeros(0, dtype=np.int64)
+_NO_COSTS = np.zeros(0, dtype=np.float64)
+
+
 @njit(cache=True)
-def _dijkstra(framed, offsets, height, width, dearest, starts, max_g, targets):  # pragma: no cover - compiled
+def _dijkstra(framed, offsets, height, width, dearest, starts, max_g, targets, ranked, own_m,
+              res):  # pragma: no cover - compiled
     """Dijkstra from the flat indices ``starts`` (each at cost 0); stops beyond ``max_g`` or once every flat
-    index in ``targets`` is settled (an empty ``targets`` means: search everything).
+    index in ``targets`` is settled (an empty ``targets`` means: search everything), or once `first_unbeaten`'s
+    answer for ``ranked`` (flat indices, -1 for none) and their non-decreasing own costs ``own_m`` is known.
 
     The queue is a bucket per unit of cost (Dial's algorithm) rather than a heap: every step costs at least 1
     (its length times 1 + a non-negative extra), so no cell can lower another of its own bucket, the cells of a
@@ -401,6 +448,14 @@ def _dijkstra(framed, offsets, height, width, dearest, starts, max_g, targets): 
     `Costmap.framed` grid (``framed``, ``offsets``) of a ``height`` x ``width`` costmap: a neighbour is a fixed
     flat offset (integer division per neighbour and bounds tests had taken 60 % of the search). ``dearest``:
     `Costmap.dearest_extra`, which also checks the costs the queue relies on.
+
+    When bucket b comes up, every cell cheaper than b is final and every other costs at least b: the ranked
+    target k is then decided if it is final (its cost in metres, ``g * res``, against ``own_m[k]``, as the
+    callers compare), or if ``b * res >= own_m[k]`` (whatever its cost, it is not below its own).
+
+    Returns:
+        (H * W,) float64 costs in cells (inf beyond ``max_g`` or not reached); and the first ranked target not
+        beaten (-1 when every one is, or when none is ranked).
     """
     n = height * width
     wp = width + 2  # the framed grid's row length
@@ -433,8 +488,29 @@ def _dijkstra(framed, offsets, height, width, dearest, starts, max_g, targets): 
             head[0] = used
             used += 1
             queued += 1
+    ranked_f = np.empty(len(ranked), dtype=np.int64)
+    for k in range(len(ranked)):
+        t = ranked[k]
+        ranked_f[k] = (t // width + 1) * wp + t % width + 1 if t >= 0 else -1
+    next_rank = 0  # the first ranked target not decided yet
+    first = -1
     bucket = 0
     while queued > 0 and bucket <= max_g:
+        while next_rank < len(ranked_f):  # decide what bucket b allows (see above)
+            t = ranked_f[next_rank]
+            cost = g[t] if t >= 0 else inf
+            if cost < bucket:
+                if cost * res >= own_m[next_rank]:
+                    first = next_rank
+                    break
+                next_rank += 1
+            elif bucket * res >= own_m[next_rank]:
+                first = next_rank
+                break
+            else:
+                break
+        if first >= 0:
+            break
         slot = bucket % ring
         e = head[slot]
         head[slot] = -1  # entries pushed meanwhile go to later buckets
@@ -474,9 +550,17 @@ def _dijkstra(framed, offsets, height, width, dearest, starts, max_g, targets): 
                     used += 1
                     queued += 1
         bucket += 1
+    if first < 0:  # the search is over: every cost is final
+        while next_rank < len(ranked_f):
+            t = ranked_f[next_rank]
+            cost = g[t] if t >= 0 and g[t] <= max_g else inf
+            if cost * res >= own_m[next_rank]:
+                first = next_rank
+                break
+            next_rank += 1
     out = np.empty(n)
     for r in range(height):
         for c in range(width):
             v = g[(r + 1) * wp + c + 1]
             out[r * width + c] = v if v <= max_g else inf
-    return out
+    return out, first

@@ -38,6 +38,9 @@ class RobotView:
             centre on this robot's map, inf beyond ``max_cost_m`` (MinPos ranks teammates with it); ``xy`` (K, 2)
             gives the costs from the nearest of K points, in one search. The explorer searches a 2x coarser
             costmap for these ranking costs.
+        first_unbeaten: ``first_unbeaten(xy, frontiers, own_costs_m)`` -> int: the first of ``frontiers``
+            (indices, in order of their non-decreasing ``own_costs_m``) whose ``costs_from(xy)`` is not below its
+            own cost, or -1; the same answer as comparing `costs_from`'s, by a search that stops there.
         max_range_m: LiDAR range.
     """
 
@@ -51,6 +54,7 @@ class RobotView:
     teammate_xy: np.ndarray
     teammate_goal_xy: np.ndarray
     costs_from: Callable[..., np.ndarray]
+    first_unbeaten: Callable[..., int]
     max_range_m: float
 
     @property

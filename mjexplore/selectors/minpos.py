@@ -24,11 +24,13 @@ class MinPos(GoalSelector):
         cap = float(mine.max(initial=0.0))
         known = [j for j in view.others() if np.isfinite(view.teammate_xy[j]).all()]
         if known:
-            # A frontier has rank 0 when no teammate is nearer: one search from all of them finds those. The
-            # best frontier is the nearest of rank 0 when there is one (usually); else the ranks are counted.
-            first = view.costs_from(view.teammate_xy[known], cap)[open_] >= mine
-            if first.any():
-                return goal_at(view, int(open_[first][np.argmin(mine[first])]))
+            # A frontier has rank 0 when no teammate is nearer. The best frontier is the nearest of rank 0 when
+            # there is one (usually): one search from all teammates, stopped at the first frontier in order of
+            # my cost that none of them is nearer to. Else the ranks are counted.
+            order = np.argsort(mine, kind="stable")  # equal costs in frontier order, as an argmin takes them
+            k = view.first_unbeaten(view.teammate_xy[known], open_[order], mine[order])
+            if k >= 0:
+                return goal_at(view, int(open_[order[k]]))
         rank = np.zeros(open_.size, dtype=np.int64)
         for j in known:
             rank += view.costs_from(view.teammate_xy[j], cap)[open_] < mine
