@@ -443,6 +443,62 @@ def test_costmap_window_agrees_with_the_whole_frame_for_every_config(config):
     assert empty.traversable.all() and (empty.cost == 0).all()
 
 
+@pytest.mark.parametrize("config", [CostmapConfig(), CostmapConfig(unknown_is_free=False),
+                                    CostmapConfig(robot_radius_m=0.6, clearance_cost_range_m=1.6)])
+def test_costmap_builder_rebuilds_a_growing_map_as_build_costmap_does_to_the_bit(config, monkeypatch):
+    """A map changed a patch at a time (walls added and cleared, unknown cells learnt, at the edges too, now
+    and then everywhere): each costmap the builder patches is the one built from scratch."""
+    from mjexplore.planning import CostmapBuilder, costmap as costmap_module
+
+    patched = []
+    real = costmap_module._patched
+    monkeypatch.setattr(costmap_module, "_patched", lambda *a: patched.append(1) or real(*a))
+    rng = np.random.default_rng(9)
+    for _ in range(4):
+        shape = tuple(int(s) for s in rng.integers(40, 90, size=2))
+        frame = frame_for(shape)
+        classes = np.full(shape, UNKNOWN, dtype=np.int8)
+        builder = CostmapBuilder(frame, config)
+        kinds = set()
+        for step in range(25):
+            if rng.random() < 0.1:  # a merge: changes everywhere
+                classes = rng.choice([FREE, OCCUPIED, UNKNOWN], size=shape, p=[0.7, 0.1, 0.2]).astype(np.int8)
+            elif rng.random() < 0.9:
+                r, c = (int(rng.integers(-3, s)) for s in shape)
+                patch = classes[max(r, 0):r + 6, max(c, 0):c + 6]
+                patch[...] = rng.choice([FREE, OCCUPIED, UNKNOWN], size=patch.shape, p=[0.6, 0.25, 0.15])
+            before = builder._costmap
+            built = builder.build(classes)
+            kinds.add("same" if built is before else "first" if before is None else "new")
+            expected = build_costmap(classes, frame, config)
+            np.testing.assert_array_equal(built.cost, expected.cost)
+            np.testing.assert_array_equal(built.traversable, expected.traversable)
+            assert not built.cost.flags.writeable and not built.traversable.flags.writeable
+        assert {"first", "new"} <= kinds
+    assert len(patched) > 30  # most rebuilds were patches, not whole-map builds
+    with pytest.raises(ValueError, match="shape"):
+        builder.build(np.zeros((3, 3), dtype=np.int8))
+
+
+def test_map_costmaps_are_patched_yet_the_same_as_built_and_earlier_ones_stay_as_they_were():
+    """`OccupancyMap.costmap` keeps a builder per config; a costmap handed out earlier is a value: later
+    patches copy it rather than write into it."""
+    from mjexplore.mapping import OccupancyMap
+
+    occ = OccupancyMap(frame_for((40, 50)))
+    occ.logodds[5:9, 5:30] = 3.0
+    occ._changed(3)
+    first = occ.costmap()
+    kept = first.cost.copy()
+    occ.logodds[20:22, 10:14] = 3.0
+    occ._changed(3)
+    second = occ.costmap()
+    assert second is not first
+    np.testing.assert_array_equal(first.cost, kept)
+    np.testing.assert_array_equal(second.cost, build_costmap(occ.classes(), occ.frame).cost)
+    assert occ.costmap(CostmapConfig(unknown_is_free=False)).traversable.sum() < second.traversable.sum()
+
+
 def test_framed_cost_frames_the_grid_with_lethal_cells_and_is_kept_with_the_costmap():
     cost = np.arange(12, dtype=np.float32).reshape(3, 4)
     cost[1, 2] = np.inf

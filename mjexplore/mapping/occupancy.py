@@ -94,6 +94,7 @@ class OccupancyMap:
         self.occupied_revision = 0
         """Bumped by the changes that make a cell occupied or not; keys `costmap`."""
         self._costmap: tuple | None = None
+        self._costmap_builders: dict = {}  # CostmapConfig -> CostmapBuilder
         self._classes: tuple | None = None
         if logodds is None:
             self.logodds = np.zeros(frame.shape, dtype=np.float32)
@@ -173,14 +174,18 @@ class OccupancyMap:
     def costmap(self, config=None):
         """`build_costmap` of this map, kept until its obstacles change (a third of a team's sweeps leave every
         wall as it was, and a decision's view and the plan to the goal it picks read the same map at the same
-        instant). Change the map only through this class."""
-        from mjexplore.planning.costmap import CostmapConfig, build_costmap  # planning depends on mapping
+        instant), and rebuilt around the changed walls alone (`CostmapBuilder`). Change the map only through
+        this class."""
+        from mjexplore.planning.costmap import CostmapBuilder, CostmapConfig  # planning depends on mapping
 
         config = config if config is not None else CostmapConfig()
         # Built from the obstacles alone: occupied cells, and unknown ones unless they count as free.
         key = (self.occupied_revision if config.unknown_is_free else self.class_revision, config)
         if self._costmap is None or self._costmap[0] != key:
-            self._costmap = (key, build_costmap(self.classes(), self.frame, config))
+            builder = self._costmap_builders.get(config)
+            if builder is None:
+                builder = self._costmap_builders[config] = CostmapBuilder(self.frame, config)
+            self._costmap = (key, builder.build(self.classes()))
         return self._costmap[1]
 
     def classes(self) -> np.ndarray:

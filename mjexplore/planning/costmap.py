@@ -140,12 +140,26 @@ def build_costmap(classes: np.ndarray, frame: GridMap, config: CostmapConfig | N
     config = config if config is not None else CostmapConfig()
     if classes.shape != frame.shape:
         raise ValueError(f"classes has shape {classes.shape}, the frame {frame.shape}")
+    return _from_obstacles(_obstacles(classes, config), frame, config)
+
+
+def _obstacles(classes: np.ndarray, config: CostmapConfig) -> np.ndarray:
+    """(H, W) bool: what the costmap inflates (occupied cells, and unknown ones unless they count as free)."""
     obstacle = classes == OCCUPIED
     if not config.unknown_is_free:
         obstacle |= classes == UNKNOWN
-    cost = np.zeros(classes.shape, dtype=np.float32)
-    lethal = np.zeros(classes.shape, dtype=bool)
-    box = _obstacle_box(obstacle, max(config.clearance_cost_range_m, config.lethal_radius_m) / frame.cell_size_m)
+    return obstacle
+
+
+def _reach_cells(frame: GridMap, config: CostmapConfig) -> float:
+    """How far (in cells) an obstacle's lethal zone and clearance cost reach."""
+    return max(config.clearance_cost_range_m, config.lethal_radius_m) / frame.cell_size_m
+
+
+def _from_obstacles(obstacle: np.ndarray, frame: GridMap, config: CostmapConfig) -> Costmap:
+    cost = np.zeros(obstacle.shape, dtype=np.float32)
+    lethal = np.zeros(obstacle.shape, dtype=bool)
+    box = _obstacle_box(obstacle, _reach_cells(frame, config))
     if box is not None:
         # Beyond the box (the obstacles' bounding box grown by the reach of the cost) every cell is farther from
         # every obstacle than the cost reaches: cost 0, not lethal. Inside it the transforms give what they would
@@ -157,6 +171,86 @@ def build_costmap(classes: np.ndarray, frame: GridMap, config: CostmapConfig | N
         lethal[r0:r1, c0:c1] = sub_lethal
     cost[lethal] = np.inf
     return Costmap(traversable=~lethal, cost=cost, frame=frame)
+
+
+class CostmapBuilder:
+    """The costmaps of one map as it grows, each the same as `build_costmap`'s to the bit, recomputed only
+    around the obstacle cells that changed since the previous one.
+
+    A cell's cost and lethality depend on the obstacles within the cost's reach alone (the argument of
+    `build_costmap`'s box), so cells farther than that from every changed cell keep their values, and the
+    others are recomputed from a window one reach wider. Between two costmaps of a robot's map its sweeps
+    change walls in a few percent of the frame (median 4 % of room-64-64-8's with that margin): the distance
+    transform, most of a build, shrinks with the window.
+    """
+
+    WHOLE_MAP_ABOVE = 0.5
+    """Windows larger than this fraction of the map are recomputed as a whole (no gain in windowing)."""
+
+    def __init__(self, frame: GridMap, config: CostmapConfig | None = None):
+        self.frame = frame
+        self.config = config if config is not None else CostmapConfig()
+        self._obstacle: np.ndarray | None = None
+        self._costmap: Costmap | None = None
+
+    def build(self, classes: np.ndarray) -> Costmap:
+        """The costmap of ``classes`` ((H, W) int8, `OccupancyMap.classes`) of the builder's map."""
+        frame, config = self.frame, self.config
+        if classes.shape != frame.shape:
+            raise ValueError(f"classes has shape {classes.shape}, the frame {frame.shape}")
+        obstacle = _obstacles(classes, config)
+        previous = self._costmap
+        if previous is None:
+            costmap = _from_obstacles(obstacle, frame, config)
+        else:
+            pad = int(np.ceil(_reach_cells(frame, config))) + 2
+            changed = _change_box(obstacle, self._obstacle)
+            if changed is None:
+                return previous  # the same obstacles: the same costmap
+            inner = _grown(changed, pad, obstacle.shape)  # the cells whose values may change
+            outer = _grown(inner, pad, obstacle.shape)  # the obstacles they depend on
+            if (outer[1] - outer[0]) * (outer[3] - outer[2]) > self.WHOLE_MAP_ABOVE * obstacle.size:
+                costmap = _from_obstacles(obstacle, frame, config)
+            else:
+                costmap = _patched(previous, obstacle, inner, outer, config)
+        self._obstacle, self._costmap = obstacle, costmap
+        return costmap
+
+
+def _patched(previous: Costmap, obstacle: np.ndarray, inner: tuple[int, int, int, int],
+             outer: tuple[int, int, int, int], config: CostmapConfig) -> Costmap:
+    """``previous`` with the ``inner`` window recomputed from the obstacles of the ``outer`` one."""
+    cost = np.array(previous.cost, copy=True)
+    traversable = np.array(previous.traversable, copy=True)
+    r0, r1, c0, c1 = inner
+    o0, o1, p0, p1 = outer
+    window = obstacle[o0:o1, p0:p1]
+    if window.any():
+        sub_cost, sub_lethal = _costs(window, previous.frame.cell_size_m, config)
+        sub_cost = sub_cost[r0 - o0:r1 - o0, c0 - p0:c1 - p0]
+        sub_lethal = sub_lethal[r0 - o0:r1 - o0, c0 - p0:c1 - p0]
+        sub_cost[sub_lethal] = np.inf
+        cost[r0:r1, c0:c1] = sub_cost
+        traversable[r0:r1, c0:c1] = ~sub_lethal
+    else:  # no obstacle within reach of the window: free and cost 0, as beyond `build_costmap`'s box
+        cost[r0:r1, c0:c1] = 0.0
+        traversable[r0:r1, c0:c1] = True
+    return Costmap(traversable=traversable, cost=cost, frame=previous.frame)
+
+
+def _grown(box: tuple[int, int, int, int], pad: int, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    r0, r1, c0, c1 = box
+    return max(r0 - pad, 0), min(r1 + pad, shape[0]), max(c0 - pad, 0), min(c1 + pad, shape[1])
+
+
+def _change_box(a: np.ndarray, b: np.ndarray) -> tuple[int, int, int, int] | None:
+    """(r0, r1, c0, c1): the bounding box (end exclusive) of the cells where two bool maps differ; None if none."""
+    differ = a != b
+    rows = np.flatnonzero(differ.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(differ[rows[0]:rows[-1] + 1].any(axis=0))
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
 
 
 def _obstacle_box(obstacle: np.ndarray, reach_cells: float) -> tuple[int, int, int, int] | None:
