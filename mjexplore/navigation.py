@@ -24,9 +24,7 @@ class NavigatorConfig:
     """Replanning and give-up rules of goal pursuit."""
 
     replan_period_s: float = 2.0
-    """Replan on the grown map this often (new walls, shortcuts through newly known space), once the costmap
-    changed since the last plan: on the same costmap a replan would only find the path being followed again
-    (or one as cheap), and such replans, on long trips, had cost more than half of a mission's planning."""
+    """Replan on the grown map this often (new walls, shortcuts through newly known space)."""
     max_stuck_replans: int = 3
     """Stuck this many times on one goal and the goal is given up (the selector blacklists it)."""
     snap_radius_m: float = 1.0
@@ -80,7 +78,6 @@ class Navigator:
         self.plans = 0
         self._last_plan_s = -np.inf
         self._costmap: Costmap | None = None
-        self._planned_on: tuple[Costmap, np.ndarray] | None = None  # the map's costmap and blockers of the plan
         self._roam_xy = np.zeros(2)  # where the robot last left a disc of dither_radius_m, and when
         self._roam_s = 0.0
         self.blockers_xy = np.zeros((0, 2))
@@ -98,7 +95,6 @@ class Navigator:
     def cancel(self) -> None:
         self.goal_xy = None
         self.path = None
-        self._planned_on = None
         self.controller.clear()
         self.status = NavStatus.IDLE
 
@@ -107,7 +103,6 @@ class Navigator:
         self.plans += 1
         frame = occ.frame
         costmap = occ.costmap(self.config.costmap)
-        self._planned_on = (costmap, self.blockers_xy.copy())
         if len(self.blockers_xy):
             # A teammate standing still is a disc of twice the footprint radius for this robot's centre.
             costmap = with_discs(costmap, self.blockers_xy, 2 * self.config.costmap.robot_radius_m
@@ -128,14 +123,6 @@ class Navigator:
         self.status = NavStatus.DRIVING
         return self.status
 
-    def _plan_is_current(self, occ: OccupancyMap) -> bool:
-        """Whether the plan was made on the costmap the map has now, with the same teammates standing by
-        (costmaps are values, kept by the map until its obstacles change: the same object is the same map)."""
-        if self._planned_on is None:
-            return False
-        costmap, blockers = self._planned_on
-        return occ.costmap(self.config.costmap) is costmap and np.array_equal(blockers, self.blockers_xy)
-
     def _path_blocked(self, occ: OccupancyMap) -> bool:
         """A wall appeared on the planned cells (read from log-odds there, without classifying the map)."""
         if self.path is None:
@@ -146,8 +133,7 @@ class Navigator:
         """Wheel speeds for this control tick, replanning when due, blocked or stuck."""
         if self.status is not NavStatus.DRIVING:
             return NavOutput(STOP, self.status)
-        due = now_s - self._last_plan_s >= self.config.replan_period_s
-        if (due and not self._plan_is_current(occ)) or self._path_blocked(occ):
+        if now_s - self._last_plan_s >= self.config.replan_period_s or self._path_blocked(occ):
             if self._plan(occ, pose, now_s) is not NavStatus.DRIVING:
                 return NavOutput(STOP, self.status)
         cmd = self.controller.command(pose, now_s, self._speed_scale(pose))

@@ -142,38 +142,3 @@ def test_a_robot_going_back_and_forth_on_one_goal_is_stuck():
     nav.set_goal((27.0, 4.0), occ, np.array([3.0, 4.0, 0.0]), 30.0)
     for k in range(280):  # a robot that really drives on is never stuck so
         assert nav.update(np.array([3.0 + 0.08 * k, 4.0, 0.0]), occ, 30.0 + 0.1 * k).status is NavStatus.DRIVING
-
-
-def test_periodic_replans_wait_for_the_costmap_to_change():
-    """Every replan period the navigator replans if the map's obstacles (or the teammates standing by) changed
-    since its plan, and only then: on the same costmap a replan finds the same path again."""
-    from mjexplore.mapping.occupancy import OccupancyMap
-    from mjexplore.navigation import Navigator, NavigatorConfig
-
-    grid = parse_ascii("\n".join(["#" * 30] + ["#" + "." * 28 + "#"] * 8 + ["#" * 30]), name="hall")
-    occ = OccupancyMap.for_grid(grid)
-    nav = Navigator(ROBOT, NavigatorConfig(replan_period_s=2.0))
-    def at(t):  # driving on at 0.2 m/s (a robot standing still would be stuck, and plan afresh)
-        return np.array([3.0 + 0.2 * t, 4.0, 0.0])
-
-    nav.set_goal((27.0, 4.0), occ, at(0.0), 0.0)
-    for k in range(1, 61):  # 6 s on an unchanged map: no replan
-        nav.update(at(0.1 * k), occ, 0.1 * k)
-    assert nav.plans == 1
-    occ.logodds[5:7, 60:64] = 3.0  # a wall appears away from the path
-    occ._changed(3)
-    nav.update(at(6.1), occ, 6.1)  # the period is long over: replans at once
-    assert nav.plans == 2
-    for k in range(62, 80):
-        nav.update(at(0.1 * k), occ, 0.1 * k)
-    assert nav.plans == 2
-    nav.blockers_xy = np.array([[10.0, 6.0]])  # a teammate stopped nearby is planned around
-    nav.update(at(8.1), occ, 8.1)
-    assert nav.plans == 3
-    nav.update(at(8.2), occ, 8.2)  # and not again before the period is over
-    occ.logodds[20:22, 20:24] = 3.0
-    occ._changed(3)
-    nav.update(at(9.0), occ, 9.0)
-    assert nav.plans == 3
-    nav.update(at(10.2), occ, 10.2)
-    assert nav.plans == 4
