@@ -364,6 +364,8 @@ def test_first_unbeaten_is_the_first_target_whose_cost_from_the_starts_is_not_be
     assert first_unbeaten(cm, [[0, 0]], np.zeros((0, 2), dtype=np.int64), []) == -1
     with pytest.raises(ValueError, match="non-decreasing"):
         first_unbeaten(cm, [[0, 0]], [[0, 0], [0, 1]], [2.0, 1.0])
+    with pytest.raises(ValueError, match="NaN"):
+        first_unbeaten(cm, [[0, 0]], [[0, 0]], [np.nan])
 
 
 def _heap_dijkstra(costmap: Costmap, start: tuple[int, int]) -> np.ndarray:
@@ -478,6 +480,24 @@ def test_costmap_builder_rebuilds_a_growing_map_as_build_costmap_does_to_the_bit
     assert len(patched) > 30  # most rebuilds were patches, not whole-map builds
     with pytest.raises(ValueError, match="shape"):
         builder.build(np.zeros((3, 3), dtype=np.int8))
+
+
+def test_costmap_builder_rebuilds_long_reaches_whole():
+    """From a chamfer distance of about 32 cells on, OpenCV's transform rounds with the window's column
+    alignment: a reach that long is rebuilt whole, so the costmaps still equal `build_costmap`'s (found by review:
+    a patch differed by an ulp here)."""
+    from mjexplore.planning import CostmapBuilder
+
+    config = CostmapConfig(clearance_cost_range_m=3.0)
+    frame = GridMap(np.zeros((172, 163), dtype=bool), 0.07, (0.0, 0.0))
+    classes = np.full(frame.shape, FREE, dtype=np.int8)
+    classes[91, 140] = OCCUPIED
+    builder = CostmapBuilder(frame, config)
+    builder.build(classes.copy())
+    classes[1, 111] = OCCUPIED
+    got, expected = builder.build(classes.copy()), build_costmap(classes, frame, config)
+    np.testing.assert_array_equal(got.cost, expected.cost)
+    np.testing.assert_array_equal(got.traversable, expected.traversable)
 
 
 def test_map_costmaps_are_patched_yet_the_same_as_built_and_earlier_ones_stay_as_they_were():

@@ -405,14 +405,14 @@ def first_unbeaten(costmap: Costmap, starts_rc, targets_rc: np.ndarray, own_cost
             is settled, which the search's cost order guarantees for the earlier targets first.
 
     Raises:
-        ValueError: ``own_costs_m`` decreases somewhere, or its length is not the targets'.
+        ValueError: ``own_costs_m`` decreases somewhere or holds NaN, or its length is not the targets'.
     """
     targets = np.asarray(targets_rc, dtype=np.int64).reshape(-1, 2)
     own = np.asarray(own_costs_m, dtype=np.float64).reshape(-1)
     if own.shape[0] != targets.shape[0]:
         raise ValueError(f"{own.shape[0]} own costs for {targets.shape[0]} targets")
-    if (own[1:] < own[:-1]).any():
-        raise ValueError("own_costs_m must be non-decreasing (targets in order of the own cost)")
+    if np.isnan(own).any() or (own[1:] < own[:-1]).any():
+        raise ValueError("own_costs_m must be non-decreasing and not NaN (targets in order of the own cost)")
     if len(targets) == 0:
         return -1
     height, width = costmap.shape
@@ -509,7 +509,7 @@ def _dijkstra(framed, offsets, height, width, dearest, starts, max_g, targets, r
                 break
             else:
                 break
-        if first >= 0:
+        if first >= 0 or (len(ranked_f) > 0 and next_rank == len(ranked_f)):  # decided, or every one beaten
             break
         slot = bucket % ring
         e = head[slot]

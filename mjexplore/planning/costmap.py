@@ -186,6 +186,9 @@ class CostmapBuilder:
 
     WHOLE_MAP_ABOVE = 0.5
     """Windows larger than this fraction of the map are recomputed as a whole (no gain in windowing)."""
+    MAX_REACH_CELLS = 30.0
+    """Reaches longer than this are rebuilt whole: from a chamfer distance of about 32 cells on, OpenCV's float
+    transform rounds differently with the window's column alignment (by an ulp), and the patch would differ."""
 
     def __init__(self, frame: GridMap, config: CostmapConfig | None = None):
         self.frame = frame
@@ -200,7 +203,7 @@ class CostmapBuilder:
             raise ValueError(f"classes has shape {classes.shape}, the frame {frame.shape}")
         obstacle = _obstacles(classes, config)
         previous = self._costmap
-        if previous is None:
+        if previous is None or _reach_cells(frame, config) > self.MAX_REACH_CELLS:
             costmap = _from_obstacles(obstacle, frame, config)
         else:
             pad = int(np.ceil(_reach_cells(frame, config))) + 2
