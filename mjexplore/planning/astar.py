@@ -371,15 +371,11 @@ def path_costs_to(costmap: Costmap, start_rc, targets_rc: np.ndarray, max_cost_m
     starts = np.asarray(start_rc, dtype=np.int64).reshape(-1, 2)
     height, width = costmap.shape
     out = np.full(len(targets), np.inf)
-    ok = (starts[:, 0] >= 0) & (starts[:, 0] < height) & (starts[:, 1] >= 0) & (starts[:, 1] < width)
-    starts = starts[ok]
-    starts = starts[costmap.traversable[starts[:, 0], starts[:, 1]]]
+    starts = starts[_open_cells(costmap, starts)]
     if len(targets) == 0 or len(starts) == 0:
         return out
-    inside = (targets[:, 0] >= 0) & (targets[:, 0] < height) & (targets[:, 1] >= 0) & (targets[:, 1] < width)
-    flat = np.where(inside, targets[:, 0] * width + targets[:, 1], -1)
-    reachable = inside.copy()
-    reachable[inside] = costmap.traversable[targets[inside, 0], targets[inside, 1]]
+    reachable = _open_cells(costmap, targets)
+    flat = np.where(reachable, targets[:, 0] * width + targets[:, 1], -1)
     if not reachable.any():
         return out
     res = costmap.frame.cell_size_m
@@ -417,17 +413,22 @@ def first_unbeaten(costmap: Costmap, starts_rc, targets_rc: np.ndarray, own_cost
         return -1
     height, width = costmap.shape
     starts = np.asarray(starts_rc, dtype=np.int64).reshape(-1, 2)
-    ok = (starts[:, 0] >= 0) & (starts[:, 0] < height) & (starts[:, 1] >= 0) & (starts[:, 1] < width)
-    starts = starts[ok]
-    starts = starts[costmap.traversable[starts[:, 0], starts[:, 1]]]
-    inside = (targets[:, 0] >= 0) & (targets[:, 0] < height) & (targets[:, 1] >= 0) & (targets[:, 1] < width)
-    inside[inside] = costmap.traversable[targets[inside, 0], targets[inside, 1]]
+    starts = starts[_open_cells(costmap, starts)]
+    inside = _open_cells(costmap, targets)
     if len(starts) == 0 or not inside.any():  # nobody is anywhere near: unbeaten wherever the own cost is finite
         return 0
     flat = np.where(inside, targets[:, 0] * width + targets[:, 1], -1)
     _, first = _dijkstra(*costmap.framed, height, width, costmap.dearest_extra, starts[:, 0] * width + starts[:, 1],
                          np.inf, _NO_CELLS, flat, own, costmap.frame.cell_size_m)
     return int(first)
+
+
+def _open_cells(costmap: Costmap, cells: np.ndarray) -> np.ndarray:
+    """(K,) bool: which of the (K, 2) int64 cells are on the map and traversable (a search can start or end there)."""
+    height, width = costmap.shape
+    inside = (cells[:, 0] >= 0) & (cells[:, 0] < height) & (cells[:, 1] >= 0) & (cells[:, 1] < width)
+    inside[inside] = costmap.traversable[cells[inside, 0], cells[inside, 1]]
+    return inside
 
 
 _NO_CELLS = np.zeros(0, dtype=np.int64)
@@ -496,19 +497,7 @@ def _dijkstra(framed, offsets, height, width, dearest, starts, max_g, targets, r
     first = -1
     bucket = 0
     while queued > 0 and bucket <= max_g:
-        while next_rank < len(ranked_f):  # decide what bucket b allows (see above)
-            t = ranked_f[next_rank]
-            cost = g[t] if t >= 0 else inf
-            if cost < bucket:
-                if cost * res >= own_m[next_rank]:
-                    first = next_rank
-                    break
-                next_rank += 1
-            elif bucket * res >= own_m[next_rank]:
-                first = next_rank
-                break
-            else:
-                break
+        next_rank, first = _decide_ranked(ranked_f, own_m, g, max_g, next_rank, float(bucket), res)
         if first >= 0 or (len(ranked_f) > 0 and next_rank == len(ranked_f)):  # decided, or every one beaten
             break
         slot = bucket % ring
@@ -551,16 +540,29 @@ def _dijkstra(framed, offsets, height, width, dearest, starts, max_g, targets, r
                     queued += 1
         bucket += 1
     if first < 0:  # the search is over: every cost is final
-        while next_rank < len(ranked_f):
-            t = ranked_f[next_rank]
-            cost = g[t] if t >= 0 and g[t] <= max_g else inf
-            if cost * res >= own_m[next_rank]:
-                first = next_rank
-                break
-            next_rank += 1
+        next_rank, first = _decide_ranked(ranked_f, own_m, g, max_g, next_rank, inf, res)
     out = np.empty(n)
     for r in range(height):
         for c in range(width):
             v = g[(r + 1) * wp + c + 1]
             out[r * width + c] = v if v <= max_g else inf
     return out, first
+
+
+@njit(cache=True)
+def _decide_ranked(ranked_f, own_m, g, max_g, next_rank, final_below, res):  # pragma: no cover - compiled
+    """`_dijkstra`'s decisions on its ranked targets from ``next_rank`` on, when every cost below
+    ``final_below`` is final and every other is at least that (inf once the search is over): returns (the
+    first target not decided yet, the first unbeaten one or -1)."""
+    while next_rank < len(ranked_f):
+        t = ranked_f[next_rank]
+        cost = g[t] if t >= 0 and g[t] <= max_g else np.inf
+        if cost < final_below:
+            if cost * res >= own_m[next_rank]:
+                return next_rank, next_rank
+            next_rank += 1
+        elif final_below * res >= own_m[next_rank]:
+            return next_rank, next_rank
+        else:
+            break
+    return next_rank, -1

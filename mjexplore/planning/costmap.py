@@ -206,8 +206,8 @@ class CostmapBuilder:
         if previous is None or _reach_cells(frame, config) > self.MAX_REACH_CELLS:
             costmap = _from_obstacles(obstacle, frame, config)
         else:
-            pad = int(np.ceil(_reach_cells(frame, config))) + 2
-            changed = _change_box(obstacle, self._obstacle)
+            pad = _pad(_reach_cells(frame, config))
+            changed = _box(obstacle != self._obstacle)
             if changed is None:
                 return previous  # the same obstacles: the same costmap
             inner = _grown(changed, pad, obstacle.shape)  # the cells whose values may change
@@ -246,27 +246,25 @@ def _grown(box: tuple[int, int, int, int], pad: int, shape: tuple[int, int]) -> 
     return max(r0 - pad, 0), min(r1 + pad, shape[0]), max(c0 - pad, 0), min(c1 + pad, shape[1])
 
 
-def _change_box(a: np.ndarray, b: np.ndarray) -> tuple[int, int, int, int] | None:
-    """(r0, r1, c0, c1): the bounding box (end exclusive) of the cells where two bool maps differ; None if none."""
-    differ = a != b
-    rows = np.flatnonzero(differ.any(axis=1))
+def _box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    """(r0, r1, c0, c1): the bounding box (end exclusive) of a bool map's True cells; None if none."""
+    rows = np.flatnonzero(mask.any(axis=1))
     if rows.size == 0:
         return None
-    cols = np.flatnonzero(differ[rows[0]:rows[-1] + 1].any(axis=0))
+    cols = np.flatnonzero(mask[rows[0]:rows[-1] + 1].any(axis=0))
     return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
 
 
+def _pad(reach_cells: float) -> int:
+    """How far beyond an obstacle its cost and lethal zone can change cells (the reach, and a margin)."""
+    return int(np.ceil(reach_cells)) + 2
+
+
 def _obstacle_box(obstacle: np.ndarray, reach_cells: float) -> tuple[int, int, int, int] | None:
-    """(r0, r1, c0, c1): the obstacle cells' bounding box grown by ``reach_cells`` + 2, clipped to the map;
-    None without obstacles."""
-    rows = np.flatnonzero(obstacle.any(axis=1))
-    if rows.size == 0:
-        return None
-    cols = np.flatnonzero(obstacle.any(axis=0))
-    pad = int(np.ceil(reach_cells)) + 2
-    h, w = obstacle.shape
-    return (max(int(rows[0]) - pad, 0), min(int(rows[-1]) + pad + 1, h),
-            max(int(cols[0]) - pad, 0), min(int(cols[-1]) + pad + 1, w))
+    """(r0, r1, c0, c1): the obstacle cells' bounding box grown by `_pad`, clipped to the map; None without
+    obstacles."""
+    box = _box(obstacle)
+    return None if box is None else _grown(box, _pad(reach_cells), obstacle.shape)
 
 
 def _costs(obstacle: np.ndarray, cell_size_m: float, config: CostmapConfig) -> tuple[np.ndarray, np.ndarray]:
