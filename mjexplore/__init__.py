@@ -10,4 +10,9 @@ if "MUJOCO_GL" not in _os.environ and not _os.environ.get("DISPLAY") and _sys.pl
 if _os.environ.get("MUJOCO_GL") == "egl":
     _os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
-__version__ = "0.1.0"
+try:
+    from importlib.metadata import PackageNotFoundError as _NotFound, version as _version
+
+    __version__ = _version("mjexplore")
+except _NotFound:  # a source tree on sys.path without an install
+    __version__ = "0.1.0"

@@ -1,7 +1,14 @@
-"""Where the project's bundled files live (relative to the package, never to the working directory)."""
+"""Where the package's bundled files live: package data found with `importlib.resources`, so an installed
+wheel finds them from any working directory. The package is installed unzipped (setuptools' default), so each
+resource is a real folder that MuJoCo and OpenCV can open by path."""
 
+from importlib.resources import files
 from pathlib import Path
 
-PROJECT_ROOT = Path(__file__).resolve().parents[1]
-ASSETS_DIR = PROJECT_ROOT / "assets"
-MAPS_DIR = PROJECT_ROOT / "maps"
+PACKAGE_DIR = Path(str(files("mjexplore")))
+ASSETS_DIR = PACKAGE_DIR / "assets"
+MAPS_DIR = PACKAGE_DIR / "maps" / "bundled"
+CHECKPOINT_DIR = PACKAGE_DIR / "checkpoints"
+"""Shipped checkpoints: ``mrsac-{n}robots.pt`` and ``student-v{variant}-{n}robots.pt``, each with a JSON card."""
+PROJECT_ROOT = PACKAGE_DIR.parent
+"""The source checkout's root (training configs, docs); meaningful only in a checkout, not in a wheel."""

@@ -50,7 +50,7 @@ class ReportConfig:
     seeds: int = 10
     time_limit_s: float = 1200.0
     classic: tuple[str, ...] = ("nearest", "infogain", "minpos")
-    students: tuple[str, ...] = ("student", "student=checkpoints/student-v1-{n}robots.pt")
+    students: tuple[str, ...] = ("student", "student=mjexplore/checkpoints/student-v1-{n}robots.pt")
     """Student planners (``{n}``: the team size); "student" is the shipped variant 6."""
     teacher: str = "mrsac"
     noise_map: str = "orz201d"
@@ -63,7 +63,7 @@ class ReportConfig:
     work: str = "out/report"
     """Where the sweeps run (resumable)."""
     docs: str = "docs"
-    checkpoints: str = "checkpoints"
+    checkpoints: str = "mjexplore/checkpoints"
 
 
 def label(planner: str) -> str:

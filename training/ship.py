@@ -41,7 +41,7 @@ class ShipPlan:
     """What to train and where."""
 
     work: Path
-    out: Path = Path("checkpoints")
+    out: Path = Path("mjexplore/checkpoints")
     teams: tuple[int, ...] = (3, 4, 5)
     variants: tuple[int, ...] = (6, 1)
     """Table 1 student variants: 6 is the paper's choice, 1 the smallest."""
@@ -202,7 +202,7 @@ def ship(plan: ShipPlan) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m training.ship", description=__doc__.split("\n")[0])
     ap.add_argument("--work", type=Path, required=True, help="folder of the training runs (resumed if present)")
-    ap.add_argument("--out", type=Path, default=ShipPlan.out, help="where the checkpoints go (default: checkpoints)")
+    ap.add_argument("--out", type=Path, default=ShipPlan.out, help="where the checkpoints go (default: mjexplore/checkpoints)")
     ap.add_argument("--teams", type=int, nargs="+", default=list(ShipPlan.teams))
     ap.add_argument("--variants", type=int, nargs="+", default=list(ShipPlan.variants))
     ap.add_argument("--teacher-config", type=Path, default=ShipPlan.teacher_config)

@@ -16,8 +16,13 @@ def _learned(class_name: str) -> Callable[..., GoalSelector]:
     """A factory that imports the learned planners (and torch, 1.5-2 s) only when one is made."""
 
     def make(**kwargs) -> GoalSelector:
-        from mjexplore.selectors import learned
-
+        try:
+            from mjexplore.selectors import learned
+        except ModuleNotFoundError as exc:
+            if exc.name != "torch":
+                raise
+            raise MjexploreError("the learned planners need PyTorch, which is not installed: "
+                                 "pip install 'mjexplore[learn]'") from None
         return getattr(learned, class_name)(**kwargs)
 
     return make

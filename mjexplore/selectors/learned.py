@@ -24,11 +24,8 @@ import torch
 
 from mjexplore.errors import MjexploreError
 from mjexplore.observation import OBS_SIZE
-from mjexplore.paths import PROJECT_ROOT
+from mjexplore.paths import CHECKPOINT_DIR
 from mjexplore.selectors.base import Goal, GoalSelector, RobotView
-
-CHECKPOINT_DIR = PROJECT_ROOT / "checkpoints"
-"""Shipped checkpoints: ``mrsac-{n}robots.pt`` and ``student-v{variant}-{n}robots.pt``."""
 
 
 def default_checkpoint(kind: str, n_robots: int, variant: int = 6) -> Path:

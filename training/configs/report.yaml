@@ -7,7 +7,7 @@ comm_success: [0.8, 0.6]
 seeds: 10
 time_limit_s: 1200
 classic: [nearest, infogain, minpos]
-students: ["student", "student=checkpoints/student-v1-{n}robots.pt"]
+students: ["student", "student=mjexplore/checkpoints/student-v1-{n}robots.pt"]
 teacher: mrsac
 noise_map: orz201d
 noise_robots: 3
@@ -18,4 +18,4 @@ dropout: [0.05, 0.2]
 jobs: 2
 work: out/report
 docs: docs
-checkpoints: checkpoints
+checkpoints: mjexplore/checkpoints

@@ -1,4 +1,4 @@
-# Students shipped in checkpoints/ (training/ship.py): Table 1's layer counts, widths slimmed for a 2-core CPU.
+# Students shipped in mjexplore/checkpoints/ (training/ship.py): Table 1's layer counts, widths slimmed for a 2-core CPU.
 # The dataset replays the teacher run's records under 80 % link success (one view per record, three epochs: a CPU budget).
 views_per_record: 1
 comm_success: 0.8

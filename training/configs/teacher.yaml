@@ -1,4 +1,4 @@
-# MR-SAC teacher shipped in checkpoints/ (training/ship.py sets `robots` to 3, 4 and 5).
+# MR-SAC teacher shipped in mjexplore/checkpoints/ (training/ship.py sets `robots` to 3, 4 and 5).
 # Sized for a 2-core CPU: a slim network, short sequences, MinPos demonstrations + behaviour cloning first
 # (training/demos.py), then MR-SAC with a small imitation term. Kinematic backend, distance-triggered LiDAR.
 # Training maps never appear in the report (docs/results.md); validation on a procedural layout.
