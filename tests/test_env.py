@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from mjexplore.envs import ENV_ID, EnvConfig, TeamExploreEnv
+from mjexplore.envs import ENV_ID, EnvConfig, TeamExploreEnv, sample_mask
 from mjexplore.envs.team import InvalidActionError
 from mjexplore.mapping import FREE, OCCUPIED, UNKNOWN
 from mjexplore.maps.grid import GridMap
@@ -48,7 +48,7 @@ def test_small_maps_are_scaled_up_without_losing_walls():
 
 @pytest.fixture(scope="module")
 def env():
-    return TeamExploreEnv(EnvConfig(maps=("tiny/four_rooms",), robots=3))
+    return TeamExploreEnv(EnvConfig(maps=("tiny/four_rooms",), robots=3, invalid_action="raise"))
 
 
 def test_mask_only_allows_frontier_centres(env):
@@ -63,7 +63,7 @@ def test_mask_only_allows_frontier_centres(env):
 
 def test_off_mask_action_is_a_clear_error(env):
     _, info = env.reset(seed=3)
-    bad = int(np.flatnonzero(~info["action_mask"][0])[0])
+    bad = int(np.flatnonzero(info["action_mask"][0] == 0)[0])
     good = [int(np.flatnonzero(info["action_mask"][i])[0]) for i in range(3)]
     with pytest.raises(InvalidActionError, match="robot 0: action pixel"):
         env.step([bad, good[1], good[2]])
@@ -109,10 +109,58 @@ def test_env_is_deterministic_for_a_seed():
     assert all(np.array_equal(x[0], y[0]) and x[1] == y[1] for x, y in zip(a[1:], b[1:]))
 
 
-def test_gymnasium_env_checker_passes():
-    env = gymnasium.make(ENV_ID, config=EnvConfig(maps=("tiny/four_rooms",), robots=2, invalid_action="nearest"),
-                         disable_env_checker=True)
+def test_gymnasium_env_checker_passes_with_the_default_config():
+    env = gymnasium.make(ENV_ID)  # with Gymnasium's passive checker, as a user gets it
+    assert env.unwrapped.config == EnvConfig()
     check_env(env.unwrapped, skip_render_check=False)
+
+
+def test_masks_are_int8_and_sample_allowed_actions(env):
+    _, info = env.reset(seed=3)
+    for mask in (info["action_mask"], env.action_mask()):
+        assert mask.dtype == np.int8 and mask.shape == (3, 100 * 100) and set(np.unique(mask)) == {0, 1}
+    assert np.array_equal(info["action_mask"], env.action_mask()) and env.action_mask() is not env.action_mask()
+    rows = sample_mask(info["action_mask"])
+    assert len(rows) == 3 and all(r.dtype == np.int8 and r.shape == (100 * 100,) for r in rows)
+    env.action_space.seed(0)
+    for _ in range(5):
+        action = env.action_space.sample(mask=rows)
+        assert all(info["action_mask"][i, a] == 1 for i, a in enumerate(action))
+    env.step(action)  # a masked sample is a valid action even for invalid_action="raise"
+    with pytest.raises(InvalidActionError, match=r"\(n, S\*S\) action mask, got shape \(10000,\)"):
+        sample_mask(info["action_mask"][0])
+
+
+def test_off_mask_actions_snap_to_an_allowed_pixel_by_default():
+    env = TeamExploreEnv(EnvConfig(maps=("tiny/four_rooms",), robots=2, backend="kinematic"))
+    _, info = env.reset(seed=3)
+    bad = [int(np.flatnonzero(info["action_mask"][i] == 0)[0]) for i in range(2)]
+    _, _, _, _, after = env.step(bad)
+    assert all(info["action_mask"][i, a] == 1 for i, a in enumerate(after["executed_action"]))
+
+
+def test_a_mission_that_ends_in_reset_is_reported_by_the_first_step():
+    env = TeamExploreEnv(EnvConfig(maps=("tiny/two_rooms",), robots=2, backend="kinematic"))
+    _, info = env.reset(seed=2)  # the first scans already meet the coverage goal
+    assert env.exp.done and info["termination_reason"] == "coverage"
+    _, reward, terminated, truncated, info = env.step([0, 0])
+    assert terminated and not truncated and reward == 0.0 and env.metrics()["decisions"] == 0
+    assert set(info["reward_terms"].values()) == {0.0} and info["scanned"].shape[0] == 2
+    with pytest.raises(RuntimeError, match="call reset"):
+        env.step([0, 0])
+
+
+def test_policies_read_int8_masks_as_masks_not_bits():
+    import torch
+
+    from mjexplore.policies import masked_policy, sample_masked
+
+    allowed = torch.tensor([[0, 1, 0, 1]], dtype=torch.int8)
+    logits = torch.tensor([[5.0, 0.0, 9.0, 1.0]])
+    _, _, probs = masked_policy(logits, allowed)
+    _, _, want = masked_policy(logits, allowed.bool())
+    assert torch.equal(probs, want) and probs[0, [0, 2]].eq(0).all()
+    assert sample_masked(logits, allowed, deterministic=True, generator=None).item() == 3
 
 
 @pytest.mark.parametrize("shape", [(255, 223), (223, 255), (101, 37), (37, 101), (999, 7)])

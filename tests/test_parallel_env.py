@@ -22,8 +22,25 @@ def first_allowed(infos: dict, agents: list[str], k: int = 0) -> dict[str, int]:
 
 
 def test_parallel_api_test_passes():
-    env = ParallelTeamExploreEnv(maps=MAP, robots=2, invalid_action="nearest")
+    env = ParallelTeamExploreEnv(maps=MAP, robots=2, invalid_action="raise")  # it samples with infos' masks
     parallel_api_test(env, num_cycles=4)
+
+
+def test_masks_are_int8_and_each_agents_space_samples_with_its_own():
+    env = ParallelTeamExploreEnv(maps=MAP, robots=2, backend="kinematic", invalid_action="raise")
+    _, infos = env.reset(seed=5)
+    for agent in env.agents:
+        env.action_space(agent).seed(1)
+    for _ in range(2):
+        actions = {}
+        for agent in env.agents:
+            mask = infos[agent]["action_mask"]
+            assert mask.dtype == np.int8 and mask.shape == (100 * 100,) and set(np.unique(mask)) == {0, 1}
+            actions[agent] = env.action_space(agent).sample(mask=mask)
+            assert mask[actions[agent]] == 1
+        _, _, _, _, infos = env.step(actions)
+        if not env.agents:
+            break
 
 
 def test_defaults_are_limited_communication_and_spaces_per_agent():
@@ -100,15 +117,15 @@ def test_masks_allow_only_frontier_centres_of_the_robots_own_view():
 
 
 def test_off_mask_action_raises_and_nearest_snaps():
-    env = ParallelTeamExploreEnv(maps=MAP, robots=2)
+    env = ParallelTeamExploreEnv(maps=MAP, robots=2, invalid_action="raise")
     _, infos = env.reset(seed=3)
     actions = first_allowed(infos, env.agents)
-    actions["robot_1"] = int(np.flatnonzero(~infos["robot_1"]["action_mask"])[0])
+    actions["robot_1"] = int(np.flatnonzero(infos["robot_1"]["action_mask"] == 0)[0])
     with pytest.raises(InvalidActionError, match="robot 1: action pixel"):
         env.step(actions)
     with pytest.raises(InvalidActionError, match="missing"):
         env.step({"robot_0": actions["robot_0"]})
-    snapping = ParallelTeamExploreEnv(maps=MAP, robots=2, invalid_action="nearest")
+    snapping = ParallelTeamExploreEnv(maps=MAP, robots=2)  # the default snaps
     _, infos = snapping.reset(seed=3)
     _, _, _, _, after = snapping.step(actions)
     assert infos["robot_1"]["action_mask"][after["robot_1"]["executed_action"]]
@@ -140,6 +157,15 @@ def test_episode_ends_for_every_agent_together():
     assert env.agents == [] and all(ended.values())
     with pytest.raises(RuntimeError, match="reset"):
         env.step({})
+
+
+def test_a_mission_that_ends_in_reset_ends_every_agent_at_the_first_step():
+    env = ParallelTeamExploreEnv(maps=("tiny/two_rooms",), robots=2, backend="kinematic")
+    _, infos = env.reset(seed=2)  # the first scans already meet the coverage goal
+    assert env.exp.done and env.agents == env.possible_agents
+    _, rewards, terminations, truncations, _ = env.step(first_allowed(infos, env.agents))
+    assert all(terminations.values()) and not any(truncations.values()) and set(rewards.values()) == {0.0}
+    assert env.agents == []
 
 
 def test_parallel_env_is_deterministic_for_a_seed():

@@ -28,7 +28,7 @@ def expert_action(env: TeamExploreEnv, selector: GoalSelector) -> np.ndarray:
     exp = env.exp
     n = exp.world.n_robots
     cand = env._cand
-    mask = env.action_mask()
+    mask = env.action_mask() != 0  # int8 as handed out; bool to index with
     if selector.joint:
         goals = selector.choose_team([exp.view(i) for i in range(n)])
     else:

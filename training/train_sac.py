@@ -67,7 +67,8 @@ def env_config(config: SacConfig, map_spec: str | None = None) -> EnvConfig:
     kinematic = KinematicConfig(scan_mode=config.kinematic_scan_mode, scan_distance_m=config.kinematic_scan_distance_m)
     return EnvConfig(maps=(map_spec,) if map_spec else config.training_maps(), robots=config.robots,
                      backend=config.backend, full_comm=True, comm_success=config.comm_success,
-                     time_limit_s=config.time_limit_s, max_decisions=config.max_decisions, kinematic=kinematic)
+                     time_limit_s=config.time_limit_s, max_decisions=config.max_decisions, kinematic=kinematic,
+                     invalid_action="raise")  # the actor samples inside the mask: an off-mask action is a bug
 
 
 class _Logs:

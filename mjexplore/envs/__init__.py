@@ -1,12 +1,13 @@
-"""Gymnasium (and PettingZoo) views of a team exploration. Importing this module registers the env ids."""
+"""Gymnasium, PettingZoo and dm_env views of a team exploration. Importing this module registers the env ids."""
 
 import gymnasium
 
-from mjexplore.envs.team import EnvConfig, TeamExploreEnv
+from mjexplore.envs.team import EnvConfig, TeamExploreEnv, sample_mask
 from mjexplore.envs.parallel import ParallelTeamExploreEnv as ParallelTeamExploreEnv  # PettingZoo view
+from mjexplore.envs.dm import DmTeamExploreEnv  # dm_env view
 
 ENV_ID = "mjexplore/TeamExplore-v0"
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(id=ENV_ID, entry_point="mjexplore.envs.team:TeamExploreEnv")
 
-__all__ = ["ENV_ID", "EnvConfig", "TeamExploreEnv"]
+__all__ = ["DmTeamExploreEnv", "ENV_ID", "EnvConfig", "ParallelTeamExploreEnv", "TeamExploreEnv", "sample_mask"]

@@ -12,9 +12,11 @@ and each teammate where robot i last heard it was (``exp.known_xy[i, j]``); a te
 empty layer.
 
 Actions: ``Discrete(S*S)`` per agent, a pixel of the agent's own observation. ``infos[agent]["action_mask"]``
-((S*S,) bool) allows its frontier centres' pixels, and its own pixel (stay) when it has fewer frontier pixels
-than there are robots. An action off the mask raises `InvalidActionError` unless ``invalid_action="nearest"``
-(it then snaps to the nearest allowed pixel), as in `TeamExploreEnv`. Goals are not made distinct: robots
+((S*S,) int8, 1 where allowed: Gymnasium's mask dtype, so ``env.action_space(agent).sample(mask=m)`` takes it
+as given; convert it, ``m != 0``, before indexing with it) allows its frontier centres' pixels, and its own
+pixel (stay) when it has fewer frontier pixels than there are robots; inside, `LocalCandidates.mask` is bool.
+An action off the mask snaps to the nearest allowed pixel (``invalid_action="nearest"``, the default) or
+raises `InvalidActionError` (``"raise"``), as in `TeamExploreEnv`. Goals are not made distinct: robots
 decide independently and may not know of each other, so two robots choosing the same frontier both keep it
 (`TeamExploreEnv` re-assigns the later one because it decides for the whole team).
 
@@ -35,7 +37,7 @@ import gymnasium as gym
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from mjexplore.envs.team import MAX_SCALE_M_PER_PX, EnvConfig, InvalidActionError, TeamExploreEnv
+from mjexplore.envs.team import MAX_SCALE_M_PER_PX, EnvConfig, InvalidActionError, TeamExploreEnv, handed_out_mask
 from mjexplore.explore import Exploration
 from mjexplore.observation import N_MAP_LAYERS, Observation, build_observation
 from mjexplore.selectors.base import Goal, RobotView
@@ -51,7 +53,7 @@ class LocalCandidates:
     Attributes:
         obs: its local observation; ``robot_px`` rows of teammates never heard of are (-1, -1).
         frontier_xy: (F, 2) float64 frontier centres of its own view (``exp.view(i).frontiers`` order).
-        mask: (S*S,) bool allowed pixels.
+        mask: (S*S,) bool allowed pixels (handed out in ``infos`` as int8).
         pixel_to_frontier: flat pixel -> index into ``frontier_xy`` (the largest frontier of a pixel).
         own_pixel: flat pixel of the robot itself.
     """
@@ -229,7 +231,7 @@ class ParallelTeamExploreEnv(ParallelEnv):
         """Per agent: its mask, executed pixel and frontier count; the shared reward terms; monitoring values of
         the episode (coverage, time, end reason, map) that are not the robot's knowledge and not for its policy."""
         shared = {k: team_info[k] for k in ("coverage", "sim_time_s", "termination_reason", "map")}
-        return {agent: {"action_mask": c.mask.copy(), "reward_terms": dict(team_info["reward_terms"]),
+        return {agent: {"action_mask": handed_out_mask(c.mask), "reward_terms": dict(team_info["reward_terms"]),
                         "executed_action": None if executed is None else int(executed[i]),
                         "frontiers": len(c.frontier_xy), **shared}
                 for i, (agent, c) in enumerate(zip(self.possible_agents, self._team.local))}

@@ -11,12 +11,25 @@ Reward per step (paper 3.3.3)::
 U_t: cells unknown to the team at the decision, E_i: cells robot i scanned during the step, d_i its
 distance driven, Δt the step's duration; each term is in ``info["reward_terms"]``.
 
-Actions: ``MultiDiscrete([S*S] * n)``, row-major pixels. ``info["action_mask"]`` (n, S*S) allows the
-frontier centres' pixels (and, when there are fewer frontiers than robots, each robot's own pixel: stay).
+Actions: ``MultiDiscrete([S*S] * n)``, row-major pixels. ``info["action_mask"]`` (also `action_mask()`):
+(n, S*S) int8, 1 where allowed (Gymnasium's mask dtype), allows the frontier centres' pixels (and, when
+there are fewer frontiers than robots, each robot's own pixel: stay). `MultiDiscrete.sample` takes a
+tuple of one (S*S,) int8 row per robot, which `sample_mask` makes::
+
+    action = env.action_space.sample(mask=sample_mask(info["action_mask"]))
+
+An int8 mask is not a boolean index: convert it (``mask != 0``) before indexing with it or negating it.
+Inside, masks stay bool (`Candidates.mask`) and are converted where they are handed out.
+
 Two robots choosing the same frontier: the first keeps it, the later one is sent to the nearest frontier
-no one took (or stays); ``info["executed_action"]`` holds what was executed. An action off the mask raises
-`InvalidActionError`, unless ``invalid_action="nearest"`` (then it snaps to the nearest allowed pixel;
-for random-action tools such as gymnasium's env checker).
+no one took (or stays); ``info["executed_action"]`` holds what was executed. Any action of the action space
+is accepted, as Gymnasium's contract (and its env checker, which steps unmasked random actions) asks: an
+action off the mask snaps to the nearest pixel the robot's mask allows (``invalid_action="nearest"``, the
+default; ``executed_action`` tells). ``invalid_action="raise"`` raises `InvalidActionError` instead, for
+code whose actions should never leave the mask (training), so that a masking bug is loud.
+
+A mission can end in ``reset`` (on a tiny map the first scans may meet the coverage goal); Gymnasium's reset
+cannot say so, so the first step then only reports the end: terminated, zero reward, every robot staying.
 """
 
 from __future__ import annotations
@@ -44,7 +57,7 @@ MAX_SCALE_M_PER_PX = 1000.0
 
 
 class InvalidActionError(MjexploreError, ValueError):
-    """An action outside the action mask."""
+    """An action outside the action mask (or a mask of the wrong shape)."""
 
 
 @dataclass(frozen=True)
@@ -67,8 +80,9 @@ class EnvConfig:
     obs_size: int = OBS_SIZE
     overlap_weight: float = 0.3
     decision_penalty: float = 5.0
-    invalid_action: str = "raise"
-    """"raise" or "nearest"."""
+    invalid_action: str = "nearest"
+    """What an action off the mask does: "nearest" snaps it to the nearest allowed pixel (any action of the
+    space is valid, as Gymnasium expects); "raise" raises `InvalidActionError` (catches masking bugs)."""
     lidar_noise: LidarNoise = field(default_factory=LidarNoise)
     kinematic: KinematicConfig = field(default_factory=KinematicConfig)
     """Kinematic backend options (scan mode); unused by physics."""
@@ -80,6 +94,22 @@ class EnvConfig:
             raise ValueError(f"invalid EnvConfig {self}")
         if self.backend not in ("physics", "kinematic"):
             raise ValueError(f"EnvConfig.backend must be 'physics' or 'kinematic', got {self.backend!r}")
+
+
+def handed_out_mask(mask: np.ndarray) -> np.ndarray:
+    """A bool mask as the envs hand it out: a fresh int8 array of 0/1 (Gymnasium's mask dtype)."""
+    return np.asarray(mask, dtype=bool).astype(np.int8)
+
+
+def sample_mask(action_mask: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``info["action_mask"]`` ((n, S*S), 0/1) as `MultiDiscrete.sample` takes it: a tuple of n (S*S,) int8 rows.
+
+    ``env.action_space.sample(mask=sample_mask(info["action_mask"]))`` draws an allowed pixel for each robot.
+    """
+    rows = np.asarray(action_mask)
+    if rows.ndim != 2:
+        raise InvalidActionError(f"expected an (n, S*S) action mask, got shape {rows.shape}")
+    return tuple(handed_out_mask(row != 0) for row in rows)
 
 
 class _ExternalGoals(GoalSelector):
@@ -98,7 +128,7 @@ class Candidates:
     obs: Observation
     frontier_xy: np.ndarray
     mask: np.ndarray
-    """(n, S*S) bool."""
+    """(n, S*S) bool (handed out as int8, see `handed_out_mask`)."""
     pixel_to_frontier: dict[int, int]
     robot_pixel: np.ndarray
     """(n,) flat pixel of each robot."""
@@ -208,6 +238,8 @@ class TeamExploreEnv(gym.Env):
         self.exp: Exploration | None = None
         self._episode = 0
         self._cand: Candidates | None = None
+        self._end_reported = False
+        """Whether a step has returned the episode's end (stepping on is then an error)."""
 
     # ------------------------------------------------------------------------------------------ reset
     def _explore_config(self) -> ExploreConfig:
@@ -237,6 +269,7 @@ class TeamExploreEnv(gym.Env):
         self.exp = Exploration(world, _ExternalGoals(), self._explore_config(), seed=episode_seed)
         self.map_spec = spec
         self._cand = self._candidates()
+        self._end_reported = False
         scanned = self.exp.step_scanned.copy()
         return self._obs(), self._info(scanned=scanned, terms=None, executed=None)
 
@@ -267,7 +300,8 @@ class TeamExploreEnv(gym.Env):
         return {"map": obs.layers, "scale": np.array([obs.scale_m_per_px], dtype=np.float32)}
 
     def action_mask(self) -> np.ndarray:
-        return self._cand.mask.copy()
+        """(n, S*S) int8, 1 where robot i may choose the pixel (the same as ``info["action_mask"]``)."""
+        return handed_out_mask(self._cand.mask)
 
     # ------------------------------------------------------------------------------------------- step
     def _snap_action(self, i: int, a: int) -> int:
@@ -296,8 +330,14 @@ class TeamExploreEnv(gym.Env):
         if self.exp is None:
             raise RuntimeError("call reset() before step()")
         exp, c = self.exp, self.config
-        if exp.done:
+        if exp.done and self._end_reported:
             raise RuntimeError("the episode has ended: call reset()")
+        if exp.done:  # the mission ended in reset (its first scans met the goal): this step only says so
+            self._end_reported = True
+            terms = dict.fromkeys(("explored_m2", "overlap", "distance", "time", "decision"), 0.0)
+            terminated = exp.termination_reason in ("coverage", "no_frontiers")
+            return (self._obs(), 0.0, terminated, not terminated,
+                    self._info(np.zeros_like(exp.step_scanned), terms, self._cand.robot_pixel.copy()))
         goals, executed = self._goals_from_action(action)
         exp.apply_goals(goals)
         report = exp.run_until_decision()
@@ -313,6 +353,7 @@ class TeamExploreEnv(gym.Env):
             "decision": -c.decision_penalty,
         }
         reward = float(sum(terms.values()))
+        # No frontier left ends the MDP (terminated) though the metrics do not call it completed below the goal.
         terminated = exp.done and exp.termination_reason in ("coverage", "no_frontiers")
         truncated = (exp.done and not terminated) or exp.decisions >= c.max_decisions
         self._cand = self._candidates()
@@ -321,13 +362,15 @@ class TeamExploreEnv(gym.Env):
             terminated = True
         elif not exp.done and not self._cand.mask[:, list(self._cand.pixel_to_frontier)].any():
             exp._finish("frontiers_given_up")  # frontiers remain, but every robot gave up on all of them
-            truncated = True
+            terminated = exp.termination_reason == "coverage"  # its last scans may have met the goal after all
+            truncated = truncated or not terminated
+        self._end_reported = terminated or truncated
         return self._obs(), reward, terminated, truncated, self._info(report.scanned, terms, executed)
 
     def _info(self, scanned: np.ndarray, terms: dict | None, executed: np.ndarray | None) -> dict:
         exp = self.exp
         return {
-            "action_mask": self._cand.mask.copy(),
+            "action_mask": handed_out_mask(self._cand.mask),
             "reward_terms": terms or {},
             "executed_action": executed,
             "coverage": exp.curve_cov[-1] if exp.curve_cov else 0.0,

@@ -81,19 +81,27 @@ def log_scale(scale: torch.Tensor) -> torch.Tensor:
     return torch.log(scale.clamp_min(_MIN_SCALE))
 
 
+def as_bool_mask(mask: torch.Tensor) -> torch.Tensor:
+    """A bool mask, or a 0/1 integer one as the envs hand it out (int8, Gymnasium's dtype), as bool.
+
+    ``~`` and ``masked_fill`` need bool: on an int8 mask ``~`` flips bits (1 -> -2) instead of negating.
+    """
+    return mask if mask.dtype == torch.bool else mask != 0
+
+
 def masked_policy(logits: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The paper's filter + softmax over the last axis.
 
     Args:
         logits: (..., A) float raw logits.
-        mask: (..., A) bool, True where the action is allowed. A row with no allowed action (e.g. a padded step)
-            comes out uniform rather than NaN.
+        mask: (..., A) bool (or 0/1 integer), True where the action is allowed. A row with no allowed action (e.g.
+            a padded step) comes out uniform rather than NaN.
 
     Returns:
         ``(masked_logits, log_probs, probs)``, each (..., A) float32; off-mask ``masked_logits`` are ``MASKED_LOGIT``,
         ``probs`` are exactly 0 and ``log_probs`` finite.
     """
-    masked = logits.float().masked_fill(~mask, MASKED_LOGIT)
+    masked = logits.float().masked_fill(~as_bool_mask(mask), MASKED_LOGIT)
     log_probs = torch.log_softmax(masked, dim=-1)
     return masked, log_probs, log_probs.exp()
 
@@ -108,13 +116,14 @@ def sample_masked(
 
     Args:
         masked_logits: (..., A) float masked logits or log-probs, as returned by ``masked_policy``.
-        mask: (..., A) bool; every row must allow at least one action.
+        mask: (..., A) bool (or 0/1 integer); every row must allow at least one action.
         deterministic: take the most probable action instead of sampling.
         generator: source of randomness for sampling (on the logits' device); None uses torch's default generator.
 
     Returns:
         (...,) int64 action indices, always inside the mask.
     """
+    mask = as_bool_mask(mask)
     if not bool(mask.any(dim=-1).all()):
         raise ValueError(
             "every robot needs at least one allowed action in the mask; when there are fewer frontiers than robots,"
@@ -408,7 +417,7 @@ class Actor(nn.Module):
         Args:
             obs: (B, 4 + n, S, S) float (a (B, 1, ...) step axis is also accepted, likewise for scale and mask).
             scale: (B, 1) float metres per pixel.
-            mask: (B, n, S * S) bool; each robot needs at least one allowed pixel.
+            mask: (B, n, S * S) bool, or the env's int8 ``info["action_mask"]``; each robot needs an allowed pixel.
             hidden: LSTM state from the previous step, or None at the start of an episode.
             deterministic: argmax instead of sampling.
             generator: randomness for sampling.

@@ -192,7 +192,7 @@ class Student(nn.Module):
         Args:
             obs: (B, n_obs_channels, S, S) float (a (B, 1, ...) step axis is also accepted, likewise for the others).
             scale: (B, 1) float metres per pixel.
-            mask: (B, S * S) bool with at least one allowed pixel per row.
+            mask: (B, S * S) bool, or the env's int8 ``infos[agent]["action_mask"]``; an allowed pixel per row.
             hidden: RNN state from the previous step, or None at the start of an episode.
             deterministic: argmax (the default: the student imitates the teacher's most probable action).
             generator: randomness for sampling.
