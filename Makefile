@@ -29,7 +29,7 @@ $(STAMP): pyproject.toml $(LOCK)
 	@touch $(STAMP)
 
 # Refresh the lock against the newest releases: a fresh venv, the newest packages, the whole suite, and only
-# then the new lock (torch stays at the CPU build pinned in pyproject.toml).
+# then the new lock (torch stays at the version pinned in pyproject.toml).
 lock:
 	rm -rf .venv-lock
 	$(PYTHON) -m venv .venv-lock
