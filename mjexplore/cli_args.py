@@ -11,6 +11,7 @@ import argparse
 import ast
 import dataclasses
 import inspect
+import math
 import typing
 from typing import Any, TypeVar
 
@@ -61,6 +62,27 @@ def _parse_bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true/false, got {text!r}")
 
 
+def _float_type(cls: type, name: str):
+    """The argparse type of float field ``name``: a NaN or infinity that ``cls`` refuses is refused while parsing.
+
+    The dataclass's ``__post_init__`` is the one statement of what a field accepts (infinity means "never" for
+    a few), so a non-finite value is tried on ``cls`` with its other fields at their defaults.
+    """
+    def parse(text: str) -> float:
+        value = float(text)  # a ValueError here: argparse says "invalid float value"
+        if not math.isfinite(value):
+            try:
+                cls(**{name: value})
+            except ValueError as exc:
+                raise argparse.ArgumentTypeError(str(exc)) from None
+            except TypeError:  # fields without defaults: __post_init__ judges it once the config is built
+                pass
+        return value
+
+    parse.__name__ = "float"
+    return parse
+
+
 def add_dataclass_args(parser: argparse.ArgumentParser, cls: type, prefix: str = "", title: str | None = None,
                        exclude: tuple[str, ...] = ()) -> None:
     """Add one flag per scalar field of ``cls`` (default None: keep the dataclass default).
@@ -73,8 +95,9 @@ def add_dataclass_args(parser: argparse.ArgumentParser, cls: type, prefix: str =
         if f.name in exclude:
             continue
         default = f.default if f.default is not dataclasses.MISSING else None
+        parse = {bool: _parse_bool, float: _float_type(cls, f.name)}.get(tp, tp)
         group.add_argument(
-            _flag(prefix, f.name), dest=_dest(prefix, f.name), type=_parse_bool if tp is bool else tp,
+            _flag(prefix, f.name), dest=_dest(prefix, f.name), type=parse,
             default=None, metavar=tp.__name__.upper(),
             # argparse %-formats help strings: a docstring's "13 %" must reach it as "13 %%".
             help=f"{docs.get(f.name, f.name.replace('_', ' '))} (default: {default})".replace("%", "%%"),

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjexplore.validation import require_nonnegative, require_positive, require_prob
+
 
 @dataclass(frozen=True)
 class CommConfig:
@@ -31,10 +33,10 @@ class CommConfig:
     """Full communication: every pair linked every round, whatever the range or luck."""
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.success_prob <= 1.0:
-            raise ValueError(f"CommConfig.success_prob must be in [0, 1], got {self.success_prob}")
-        if not self.range_m >= 0 or not self.outage_s >= 0 or not self.period_s > 0:
-            raise ValueError(f"invalid CommConfig {self}")
+        require_prob(self, "success_prob")
+        require_nonnegative(self, "range_m", allow_inf=True)  # inf: no range limit
+        require_nonnegative(self, "outage_s")
+        require_positive(self, "period_s")
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,10 @@ class MapError(MjexploreError, ValueError):
         self.problem = problem
 
 
+class ConfigError(MjexploreError, ValueError):
+    """A config field or option value out of its range, e.g. ``LidarNoise.range_sigma_m must be ..., got nan``."""
+
+
 class WorldError(MjexploreError, ValueError):
     """A world that cannot be built as asked (e.g. more robots than fit)."""
 

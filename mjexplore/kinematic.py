@@ -63,13 +63,13 @@ class KinematicConfig:
     def __post_init__(self) -> None:
         if self.scan_mode not in SCAN_MODES:
             raise ValueError(f"KinematicConfig.scan_mode must be one of {SCAN_MODES}, got {self.scan_mode!r}")
-        for name in ("scan_distance_m", "scan_turn_rad", "max_scan_interval_s", "integration_dt_s",
-                     "max_accel_mps2", "max_angular_accel_radps2"):
-            value = getattr(self, name)
-            if not value > 0:
-                raise ValueError(f"KinematicConfig.{name} must be positive (inf to disable), got {value}")
-        if self.contact_bisections < 0:
-            raise ValueError(f"KinematicConfig.contact_bisections must be >= 0, got {self.contact_bisections}")
+        from mjexplore.validation import require_int, require_positive
+
+        # inf disables a scan trigger or an acceleration limit; the integration step must be a real step.
+        require_positive(self, "scan_distance_m", "scan_turn_rad", "max_scan_interval_s", "max_accel_mps2",
+                         "max_angular_accel_radps2", allow_inf=True)
+        require_positive(self, "integration_dt_s")
+        require_int(self, "contact_bisections", minimum=0)
 
 
 # --------------------------------------------------------------------------------- pure algorithms

@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from mjexplore import names
+from mjexplore.validation import require_int, require_nonnegative, require_positive, require_prob, require_within
 
 
 MIN_RANGE_M = 0.05
@@ -57,10 +58,9 @@ class LidarConfig:
     """Angular span of the ring, centred on the robot's heading (2*pi: all around)."""
 
     def __post_init__(self) -> None:
-        if self.n_beams < 1:
-            raise ValueError(f"LidarConfig.n_beams must be >= 1, got {self.n_beams}")
-        if not self.max_range_m > 0 or not self.rate_hz > 0 or not 0 < self.fov_rad <= 2 * np.pi:
-            raise ValueError(f"invalid LidarConfig {self}")
+        require_int(self, "n_beams", minimum=1)
+        require_positive(self, "max_range_m", "rate_hz")
+        require_within(self, "fov_rad", 0.0, 2 * np.pi, low_open=True)
 
     @property
     def angles_rad(self) -> np.ndarray:
@@ -147,12 +147,11 @@ class LidarNoise:
     """Gaussian jitter of the reported beam angle."""
 
     def __post_init__(self) -> None:
-        for f in ("range_sigma_m", "range_sigma_frac", "angle_sigma_rad"):
-            if getattr(self, f) < 0:
-                raise ValueError(f"LidarNoise.{f} must be >= 0, got {getattr(self, f)}")
-        for f in ("dropout_prob", "spurious_prob"):
-            if not 0.0 <= getattr(self, f) <= 1.0:
-                raise ValueError(f"LidarNoise.{f} must be in [0, 1], got {getattr(self, f)}")
+        require_nonnegative(self, "range_sigma_m", "range_sigma_frac")
+        # Wider than half a turn a jitter is a random direction; far wider, the float32 angles overflow to inf
+        # and ray tracing never ends.
+        require_within(self, "angle_sigma_rad", 0.0, np.pi)
+        require_prob(self, "dropout_prob", "spurious_prob")
 
     @property
     def is_perfect(self) -> bool:

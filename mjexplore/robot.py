@@ -9,6 +9,7 @@ import numpy as np
 
 from mjexplore import names
 from mjexplore.paths import ASSETS_DIR
+from mjexplore.validation import require_positive
 
 
 @dataclass(frozen=True)
@@ -31,11 +32,8 @@ class RobotParams:
     chassis_mass_kg: float = 8.0
 
     def __post_init__(self) -> None:
-        for field_name in ("wheel_radius_m", "track_width_m", "body_radius_m", "max_speed_mps",
-                           "max_turn_rate_radps", "wheel_torque_limit_nm", "motor_gain", "chassis_mass_kg"):
-            value = getattr(self, field_name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"RobotParams.{field_name} must be positive, got {value}")
+        require_positive(self, "wheel_radius_m", "track_width_m", "body_radius_m", "max_speed_mps",
+                         "max_turn_rate_radps", "wheel_torque_limit_nm", "motor_gain", "chassis_mass_kg")
         if self.track_width_m / 2 + 0.015 > self.body_radius_m + 0.05:
             raise ValueError("RobotParams.track_width_m puts the wheels far outside the chassis")
 

@@ -19,6 +19,7 @@ from mjexplore.lidar import LidarNoise, Scan, make_scan
 from mjexplore.lidar_rig import LidarRig
 from mjexplore.maps.grid import world_to_cell_affine
 from mjexplore.spawn import Pose2D
+from mjexplore.validation import require_nonnegative, require_positive
 from mjexplore.world import World
 
 
@@ -33,6 +34,9 @@ class OdometryNoise:
     """Std of the translation error per metre driven."""
     rot_sigma_frac: float = 0.0
     """Std of the heading error per radian turned (plus the same per metre driven, scaled by 0.1)."""
+
+    def __post_init__(self) -> None:
+        require_nonnegative(self, "trans_sigma_frac", "rot_sigma_frac")
 
 
 @dataclass(frozen=True)
@@ -51,6 +55,8 @@ class SimConfig:
     def __post_init__(self) -> None:
         if self.pose_source not in ("truth", "odometry"):
             raise ValueError(f"SimConfig.pose_source must be 'truth' or 'odometry', got {self.pose_source!r}")
+        require_positive(self, "max_tilt_rad")
+        require_nonnegative(self, "collision_gap_s")
 
 
 def odometry_step(odometry: np.ndarray, ds: np.ndarray, dth: np.ndarray, noise: OdometryNoise,

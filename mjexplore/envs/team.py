@@ -94,6 +94,13 @@ class EnvConfig:
             raise ValueError(f"invalid EnvConfig {self}")
         if self.backend not in ("physics", "kinematic"):
             raise ValueError(f"EnvConfig.backend must be 'physics' or 'kinematic', got {self.backend!r}")
+        from mjexplore.validation import require_int, require_nonnegative, require_positive, require_prob
+
+        require_int(self, "robots", "max_decisions", minimum=1)
+        require_int(self, "obs_size", minimum=8)
+        require_prob(self, "comm_success")
+        require_positive(self, "time_limit_s")
+        require_nonnegative(self, "overlap_weight", "decision_penalty")
 
 
 def handed_out_mask(mask: np.ndarray) -> np.ndarray:

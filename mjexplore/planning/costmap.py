@@ -37,10 +37,10 @@ class CostmapConfig:
     replans as the LiDAR reveals it. False treats unknown as obstacle (safe, for known-map navigation)."""
 
     def __post_init__(self) -> None:
-        for name in ("robot_radius_m", "inflation_margin_m", "clearance_cost_weight", "clearance_cost_range_m"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"CostmapConfig.{name} must be a finite number >= 0, got {value}")
+        from mjexplore.validation import require_nonnegative
+
+        require_nonnegative(self, "robot_radius_m", "inflation_margin_m", "clearance_cost_weight",
+                            "clearance_cost_range_m")
         if self.clearance_cost_weight > MAX_EXTRA_COST:
             raise ValueError(f"CostmapConfig.clearance_cost_weight must be at most {MAX_EXTRA_COST:g}, "
                              f"got {self.clearance_cost_weight}")
