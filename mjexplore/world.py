@@ -22,6 +22,8 @@ ROBOT_COLORS = (
 )
 MAX_ROBOTS = 8
 WALL_RGBA = (0.62, 0.58, 0.52, 1.0)
+FLOOR_SQUARE_MIN_M = 0.25
+"""Smallest checker square of the floor: a SLAM map's 5 cm squares would render as grey noise."""
 
 _RING_MODELS: dict[tuple, mujoco.MjModel] = {}
 """`World.ring_model`s by what makes them (the map's rectangle, the configs, robot and slot count), shared by
@@ -51,8 +53,11 @@ class WorldConfig:
     """Offscreen framebuffer side, the largest frame the renderer can draw."""
 
     def __post_init__(self) -> None:
-        if not self.wall_height_m > 0 or not self.timestep_s > 0:
-            raise ValueError(f"invalid WorldConfig {self}")
+        from mjexplore.validation import require_int, require_nonnegative, require_positive
+
+        require_positive(self, "wall_height_m", "timestep_s")
+        require_nonnegative(self, "spawn_clearance_m", "spawn_separation_m", "spawn_cluster_radius_m")
+        require_int(self, "render_size_px", minimum=1)
 
 
 @dataclass(frozen=True)
@@ -190,8 +195,8 @@ def _add_scenery(spec: mujoco.MjSpec, grid: GridMap, config: WorldConfig) -> Non
     cy = grid.origin_xy_m[1] + height_m / 2
     spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
                      rgb1=[0.32, 0.34, 0.36], rgb2=[0.28, 0.30, 0.32], width=64, height=64)
-    spec.add_material(name="floor", textures=["", "grid"], texrepeat=[width_m / (2 * grid.cell_size_m),
-                                                                       height_m / (2 * grid.cell_size_m)])
+    square = max(grid.cell_size_m, FLOOR_SQUARE_MIN_M)  # one checker square per map cell, but not finer
+    spec.add_material(name="floor", textures=["", "grid"], texrepeat=[width_m / (2 * square), height_m / (2 * square)])
     spec.worldbody.add_geom(name=names.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[cx, cy, 0],
                             size=[width_m / 2 + 1, height_m / 2 + 1, 0.1], material="floor",
                             friction=[1.0, 0.005, 0.0001],

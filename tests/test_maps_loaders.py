@@ -451,6 +451,37 @@ def test_ros_yaml_modes(tmp_path):
     assert raw.occupied.tolist() == [[False, False, True, True, True]]
 
 
+def test_ros_yaml_trinary_averages_alpha_in_as_map_server_does(tmp_path):
+    # BGRA: opaque black, opaque 205 grey, transparent white, opaque white. Trinary means all four channels
+    # (ROS 1 and Nav2 alike): black 63.75 (p 0.75, occupied), grey 217.5 (p 0.15, free!), transparent white
+    # 191.25 (p 0.25, unknown). Scale leaves alpha out and makes any transparency unknown.
+    bgra = np.array([[[0, 0, 0, 255], [205, 205, 205, 255], [255, 255, 255, 0], [255, 255, 255, 255]]], np.uint8)
+    base = "image: floor.png\nresolution: 1\norigin: [0, 0, 0]\n"
+    trinary = load_map(ros_pair(tmp_path, bgra, base, "floor.png"), close_boundary=False)
+    assert trinary.occupied.tolist() == [[True, False, True, False]]
+    scale = load_map(ros_pair(tmp_path, bgra, base + "mode: scale\n", "floor.png"), close_boundary=False)
+    assert scale.occupied.tolist() == [[True, True, True, False]]
+    grey = load_map(ros_pair(tmp_path, bgra[..., :3].copy(), base, "floor.png"), close_boundary=False)
+    assert grey.occupied.tolist() == [[True, True, False, False]]  # without alpha, 205 is unknown
+
+
+def test_ros_yaml_raw_reads_the_rounded_mean_as_a_percent(tmp_path):
+    # Nav2 rounds the channel mean: 19.67 -> 20 (p 0.20, not below free_thresh 0.197), 19.33 -> 19 (free).
+    bgr = np.array([[[19, 20, 20], [19, 19, 20]]], dtype=np.uint8)
+    path = ros_pair(tmp_path, bgr, "image: floor.png\nresolution: 1\norigin: [0, 0, 0]\nmode: raw\n"
+                    "free_thresh: 0.197\n", "floor.png")
+    assert load_map(path, close_boundary=False).occupied.tolist() == [[True, False]]
+
+
+def test_ros_yaml_resolution_is_read_for_notes(tmp_path):
+    path = ros_pair(tmp_path, ROS_PIXELS, "image: floor.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
+    assert loaders.ros_yaml_resolution_m(path) == 0.05
+    assert loaders.ros_yaml_resolution_m(write(tmp_path, "bad.yaml", "resolution: [1\n")) is None
+    assert loaders.ros_yaml_resolution_m(write(tmp_path, "no.yaml", "resolution: -1\n")) is None
+    assert loaders.ros_yaml_resolution_m(tmp_path / "missing.yaml") is None
+    assert loaders.ros_yaml_resolution_m(write(tmp_path, "m.txt", ".")) is None
+
+
 def test_ros_yaml_cell_size_override_and_closing(tmp_path):
     pixels = np.full((2, 2), 254, dtype=np.uint8)
     path = ros_pair(tmp_path, pixels, "image: floor.pgm\nresolution: 0.1\norigin: [1.0, 2.0, 0.0]\n")
@@ -488,6 +519,10 @@ def test_ros_yaml_yml_suffix_and_image_in_subfolder(tmp_path):
         ("image: floor.pgm\nresolution: 1\norigin: [0, 0, 0]\noccupied_thresh: 1.5\n", 4, "'occupied_thresh'"),
         ("image: floor.pgm\nresolution: 1\norigin: [0, 0, 0]\nfree_thresh: 0.9\n", 4, "must not exceed"),
         ("image: floor.pgm\nresolution: 1\norigin: [0, 0, 0]\nmode: fancy\n", 4, "'mode' must be one of"),
+        ("image: floor.pgm\nresolution: .inf\norigin: [0, 0, 0]\n", 2, "'resolution' must be a positive number"),
+        ("image: floor.pgm\nresolution: 1\norigin: [.nan, 0, 0]\n", 3, "'origin' must be [x, y, yaw] finite"),
+        ("image: floor.pgm\nresolution: 1\norigin: [0, -.inf, 0]\n", 3, "'origin' must be [x, y, yaw] finite"),
+        ("image: floor.pgm\nresolution: 1\norigin: [0, 0, .nan]\n", 3, "'origin' must be [x, y, yaw] finite"),
     ],
 )
 def test_ros_yaml_errors(tmp_path, yaml_text, line, problem):

@@ -85,10 +85,15 @@ def test_for_grid_covers_the_grid_and_shares_its_convention():
     np.testing.assert_array_equal(rc[:, 1], cols)
 
 
-def test_cell_size_not_a_multiple_of_the_resolution_is_refused():
-    with pytest.raises(ValueError, match="integer multiple"):
-        OccupancyMap.for_grid(ROOM, OccupancyConfig(resolution_m=0.3))
+def test_any_cell_size_works_with_any_resolution():
+    # Mode "map" rounds the resolution to a whole fraction of the map's 1 m cells; "fixed" keeps it and covers
+    # the 9 x 6 m rectangle with whole cells (a strip beyond the top and right edges).
+    assert OccupancyMap.for_grid(ROOM, OccupancyConfig(resolution_m=0.3)).resolution_m == pytest.approx(1 / 3)
+    fixed = OccupancyMap.for_grid(ROOM, OccupancyConfig(resolution_m=0.3, mode="fixed"))
+    assert fixed.resolution_m == 0.3 and fixed.shape == (20, 30)
     assert OccupancyMap.for_grid(ROOM.with_cell_size(0.5), OccupancyConfig(resolution_m=0.125)).shape == (24, 36)
+    with pytest.raises(ValueError, match="differs from OccupancyConfig.resolution_m"):
+        OccupancyMap(fixed.frame, OccupancyConfig(resolution_m=0.25, mode="fixed"))
 
 
 def test_bad_config_is_refused():

@@ -2,6 +2,7 @@
 
 from mjexplore.mapping.occupancy import (
     FREE,
+    OCCUPANCY_MODES,
     OCCUPIED,
     UNKNOWN,
     OccupancyConfig,
@@ -9,7 +10,9 @@ from mjexplore.mapping.occupancy import (
     coverage,
     exchange_maps,
     fine_factor,
+    free_truth,
     merge,
+    occupancy_frame,
     reachable_free_truth,
     union_team_free,
     world_to_fractional_cell,
@@ -17,6 +20,7 @@ from mjexplore.mapping.occupancy import (
 
 __all__ = [
     "FREE",
+    "OCCUPANCY_MODES",
     "OCCUPIED",
     "UNKNOWN",
     "OccupancyConfig",
@@ -24,7 +28,9 @@ __all__ = [
     "coverage",
     "exchange_maps",
     "fine_factor",
+    "free_truth",
     "merge",
+    "occupancy_frame",
     "reachable_free_truth",
     "union_team_free",
     "world_to_fractional_cell",

@@ -1,8 +1,10 @@
 """Log-odds occupancy grid built from `Scan`s, merged between teammates, scored against ground truth.
 
-The map's cells are finer than the `GridMap` truth (0.25 m against 1 m by default) so that the LiDAR's view
-of a wall is not quantised to whole metres. Its cell <-> world convention is that of `GridMap`: the map holds
-a `GridMap` of its own shape as ``frame`` and every conversion goes through it.
+The map's cells are about 0.25 m whatever the truth's: finer than a 1 m Moving AI grid, so that the LiDAR's
+view of a wall is not quantised to whole metres, and coarser than a 0.05 m SLAM map, whose cells would make
+every sweep, merge and plan 25 times dearer for nothing the robots need (`OccupancyConfig.mode` says how the
+two grids lie on each other). Its cell <-> world convention is that of `GridMap`: the map holds a `GridMap`
+of its own shape as ``frame`` and every conversion goes through it.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import cv2
 import numpy as np
 from numba import njit
 
+from mjexplore.errors import MapError
 from mjexplore.lidar import Scan
 from mjexplore.maps.grid import GridMap, world_to_cell_affine
 
@@ -36,6 +39,18 @@ map unknown and ended every mission with its frontiers given up). Pushed, only t
 than 2 sigma do, and the misses of the other sweeps keep those cells free; walls are thick, so a return
 pushed past the surface still ends inside the obstacle (as long as 2 sigma stays well under the walls'
 thickness: 1 m walls here, sigma up to ~0.2 m)."""
+OCCUPANCY_MODES = ("map", "fixed")
+"""`OccupancyConfig.mode` values."""
+MAX_OCCUPANCY_SIDE = 16384
+"""Longest side, in cells, of an occupancy grid."""
+MAX_OCCUPANCY_CELLS = 4096 * 4096
+"""Most cells of an occupancy grid (16 Mi: 64 MiB of log-odds per robot, a square kilometre at 0.25 m)."""
+START_SNAP_CELLS = 2
+"""A start whose own occupancy cell is not wholly free (a wall pixel reaches into it) seeds the reachable
+truth from the nearest wholly free cell within this many cells."""
+_EDGE_EPS_CELLS = 1e-9
+"""Cell edges of two grids closer than this (in truth cells) coincide: 120 cells of 0.03 m are 15 of 0.24 m,
+not 14.999999999999998."""
 
 
 @dataclass(frozen=True)
@@ -43,7 +58,14 @@ class OccupancyConfig:
     """Resolution and the inverse sensor model of the occupancy map (log-odds ``l = log(p / (1 - p))``)."""
 
     resolution_m: float = 0.25
-    """Side of a map cell; the truth map's cell size must be an integer multiple of it."""
+    """Side of an occupancy cell: exactly this with mode "fixed"; with mode "map", the size nearest to it that
+    is a whole number of the truth map's cells or a whole fraction of one (`resolution_for`)."""
+    mode: str = "map"
+    """How the occupancy grid lies on the truth map (both share its lower-left corner). "map": it follows the
+    map's cells, an occupancy cell being a block of k x k of them (0.05 m maps: 5 x 5, at 0.25 m; 0.03 m maps:
+    8 x 8, at 0.24 m) or a k-th of one (1 m maps: 0.25 m), so that cell edges coincide. "fixed": exactly
+    ``resolution_m`` whatever the map; edges need not coincide. Either way the truth is resampled onto the
+    occupancy grid by `free_truth`."""
     l_hit: float = 0.85
     """Added to the cell a beam ended on (p = 0.7)."""
     l_miss: float = -0.4
@@ -60,6 +82,11 @@ class OccupancyConfig:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.resolution_m) and self.resolution_m > 0):
             raise ValueError(f"OccupancyConfig.resolution_m must be a positive length (m), got {self.resolution_m}")
+        if self.mode not in OCCUPANCY_MODES:
+            raise ValueError(f"OccupancyConfig.mode must be one of {', '.join(OCCUPANCY_MODES)}, got {self.mode!r}")
+        from mjexplore.validation import require_finite
+
+        require_finite(self, "l_hit", "l_miss", "l_min", "l_max", "occupied_above", "free_below")
         if not self.l_miss < 0 < self.l_hit:
             raise ValueError(f"OccupancyConfig needs l_miss < 0 < l_hit, got l_miss={self.l_miss}, l_hit={self.l_hit}")
         if not self.l_min < self.free_below < self.occupied_above < self.l_max:
@@ -67,6 +94,20 @@ class OccupancyConfig:
                 "OccupancyConfig needs l_min < free_below < occupied_above < l_max, got "
                 f"{self.l_min} < {self.free_below} < {self.occupied_above} < {self.l_max}"
             )
+
+    def resolution_for(self, cell_size_m: float) -> float:
+        """The occupancy resolution over a truth map of ``cell_size_m`` cells (see ``mode``).
+
+        With mode "map": ``cell / k`` for maps coarser than ``resolution_m``, ``cell * k`` for finer ones, k the
+        whole number (at least 1) nearest the ratio of the two.
+        """
+        if self.mode == "fixed":
+            return self.resolution_m
+        if cell_size_m >= self.resolution_m:
+            resolution = cell_size_m / max(1, math.floor(cell_size_m / self.resolution_m + 0.5))
+        else:
+            resolution = cell_size_m * max(1, math.floor(self.resolution_m / cell_size_m + 0.5))
+        return float(f"{resolution:.12g}")  # 0.3, not 0.30000000000000004 (edges within _EDGE_EPS_CELLS agree)
 
 
 class OccupancyMap:
@@ -83,7 +124,8 @@ class OccupancyMap:
     def __init__(self, frame: GridMap, config: OccupancyConfig | None = None, logodds: np.ndarray | None = None):
         self.frame = frame
         self.config = config if config is not None else OccupancyConfig()
-        if not math.isclose(frame.cell_size_m, self.config.resolution_m, rel_tol=1e-9):  # per comm message
+        if self.config.mode == "fixed" and not math.isclose(frame.cell_size_m, self.config.resolution_m,
+                                                             rel_tol=1e-9):  # per comm message
             raise ValueError(
                 f"frame cell size {frame.cell_size_m} m differs from OccupancyConfig.resolution_m "
                 f"{self.config.resolution_m} m"
@@ -106,15 +148,13 @@ class OccupancyMap:
 
     @classmethod
     def for_grid(cls, grid: GridMap, config: OccupancyConfig | None = None) -> "OccupancyMap":
-        """An empty map covering exactly ``grid``'s rectangle at ``config.resolution_m``.
+        """An empty map over ``grid``'s rectangle at ``config.resolution_for(grid.cell_size_m)`` (`occupancy_frame`).
 
         Raises:
-            ValueError: the grid's cell size is not an integer multiple of the resolution.
+            MapError: the grid would have too many cells.
         """
         config = config if config is not None else OccupancyConfig()
-        factor = fine_factor(grid.cell_size_m, config.resolution_m)
-        shape = (grid.height * factor, grid.width * factor)
-        return cls(GridMap(np.zeros(shape, dtype=bool), config.resolution_m, grid.origin_xy_m, grid.name), config)
+        return cls(occupancy_frame(grid, config.resolution_for(grid.cell_size_m)), config)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -339,7 +379,8 @@ def _union_free(logodds, free_below, ever_free, reachable, cells):  # pragma: no
 
 
 def fine_factor(cell_size_m: float, resolution_m: float) -> int:
-    """How many map cells span one truth cell.
+    """How many map cells span one truth cell, for callers that need a whole number (training records of the
+    bundled 1 m maps); `occupancy_frame` and `free_truth` take any two sizes.
 
     Raises:
         ValueError: ``cell_size_m`` is not an integer multiple of ``resolution_m``.
@@ -354,37 +395,133 @@ def fine_factor(cell_size_m: float, resolution_m: float) -> int:
     return factor
 
 
+def occupancy_frame(grid: GridMap, resolution_m: float) -> GridMap:
+    """The frame of an occupancy map over ``grid`` at ``resolution_m``: same lower-left corner and name, as many
+    cells as cover the map's rectangle (a strip beyond its top and right edges when its sides are not whole
+    numbers of cells; the map's closed wall ring keeps robots and beams out of it).
+
+    Raises:
+        MapError: more than `MAX_OCCUPANCY_SIDE` cells a side or `MAX_OCCUPANCY_CELLS` in all.
+    """
+    if not (math.isfinite(resolution_m) and resolution_m > 0):
+        raise MapError(f"occupancy resolution must be a positive number of metres, got {resolution_m}",
+                       grid.name or None)
+    width_m, height_m = grid.size_m
+    h, w = _cells_covering(height_m, resolution_m), _cells_covering(width_m, resolution_m)
+    if max(h, w) > MAX_OCCUPANCY_SIDE or h * w > MAX_OCCUPANCY_CELLS:
+        raise MapError(
+            f"an occupancy grid of {resolution_m:g} m cells over this {width_m:g} x {height_m:g} m map would have "
+            f"{h} x {w} cells (at most {MAX_OCCUPANCY_SIDE} a side, {MAX_OCCUPANCY_CELLS} in all); choose a "
+            "coarser --occupancy-resolution-m or a smaller --cell-size", grid.name or None)
+    return GridMap(np.zeros((h, w), dtype=bool), resolution_m, grid.origin_xy_m, grid.name)
+
+
+def _cells_covering(length_m: float, resolution_m: float) -> int:
+    ratio = length_m / resolution_m
+    return max(1, math.ceil(ratio - _EDGE_EPS_CELLS * max(ratio, 1.0)))
+
+
+def free_truth(grid: GridMap, frame: GridMap) -> np.ndarray:
+    """The truth resampled onto ``frame``: (H, W) bool, True where the frame's cell lies wholly on free map cells.
+
+    Why wholly: a cell that a wall pixel reaches into holds that wall's surface, so the beams that meet the
+    wall end in it and the LiDAR marks it occupied, however little of it the wall fills. Cells the team can
+    never see free must not count as free truth, or coverage could never reach its goal. The free area lost
+    is a rim of less than one occupancy cell along every wall; where the map's cells split into whole
+    occupancy cells (1 m maps at 0.25 m) nothing is lost and this is the map's cells repeated. Cells beyond
+    the map's rectangle are not free. Vectorised over an integral image of the walls: each occupancy cell's
+    block of map cells is counted in four look-ups.
+    """
+    cell, res = grid.cell_size_m, frame.cell_size_m
+    k = _subdivision(grid, frame)
+    if k:
+        return np.repeat(np.repeat(grid.free, k, axis=0), k, axis=1)
+    c_lo, c_hi = _spans(frame.width, res, frame.origin_xy_m[0] - grid.origin_xy_m[0], cell)
+    u_lo, u_hi = _spans(frame.height, res, frame.origin_xy_m[1] - grid.origin_xy_m[1], cell)  # from the bottom
+    inside = (((u_lo >= 0) & (u_hi < grid.height))[:, None]) & (((c_lo >= 0) & (c_hi < grid.width))[None, :])
+    c_lo, c_hi = np.clip(c_lo, 0, grid.width - 1), np.clip(c_hi, 0, grid.width - 1) + 1
+    u_lo, u_hi = np.clip(u_lo, 0, grid.height - 1), np.clip(u_hi, 0, grid.height - 1) + 1
+    walls = cv2.integral(np.ascontiguousarray(grid.occupied[::-1], dtype=np.uint8))  # (H + 1, W + 1) int32
+    count = (walls[np.ix_(u_hi, c_hi)] - walls[np.ix_(u_lo, c_hi)] - walls[np.ix_(u_hi, c_lo)]
+             + walls[np.ix_(u_lo, c_lo)])
+    return np.ascontiguousarray(((count == 0) & inside)[::-1])
+
+
+def _subdivision(grid: GridMap, frame: GridMap) -> int:
+    """k when each cell of ``grid`` is exactly k x k cells of ``frame`` (1 m maps at 0.25 m), else 0."""
+    ratio = grid.cell_size_m / frame.cell_size_m
+    k = round(ratio)
+    exact = k >= 1 and abs(ratio - k) <= _EDGE_EPS_CELLS * k
+    same = frame.origin_xy_m == grid.origin_xy_m and frame.shape == (grid.height * k, grid.width * k)
+    return k if exact and same else 0
+
+
+def _spans(n: int, resolution_m: float, offset_m: float, cell_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """First and last (inclusive) map cell that each of ``n`` occupancy cells along an axis overlaps; the
+    occupancy axis starts ``offset_m`` after the map's. Edges within `_EDGE_EPS_CELLS` count as the same."""
+    lo_m = offset_m + np.arange(n, dtype=np.float64) * resolution_m
+    lo = np.floor(lo_m / cell_m + _EDGE_EPS_CELLS).astype(np.int64)
+    hi = np.ceil((lo_m + resolution_m) / cell_m - _EDGE_EPS_CELLS).astype(np.int64) - 1
+    return lo, np.maximum(hi, lo)
+
+
 def reachable_free_truth(
     grid: GridMap, starts_xy: np.ndarray, resolution_m: float = 0.25, connectivity: int = 4
 ) -> np.ndarray:
-    """Free truth cells a robot can drive to from any start, at the occupancy map's resolution.
+    """Free truth cells a robot can drive to from any start, on the occupancy grid of ``resolution_m``.
 
     Coverage counts only these: a sealed-off room is not something a team fails to explore. The default
-    4-connectivity keeps robots from squeezing between two walls that only touch at a corner.
+    4-connectivity keeps robots from squeezing between two walls that only touch at a corner. Connectivity is
+    that of `free_truth`, at the occupancy resolution: a crack narrower than a cell (a SLAM map's one-pixel
+    gap in a closed door) connects nothing, as no robot passes it either. A start whose own cell is not wholly
+    free seeds from the nearest one that is (`START_SNAP_CELLS`).
 
     Args:
         grid: ground truth.
         starts_xy: (N, 2) float world positions of the robots.
-        resolution_m: the occupancy map's resolution.
+        resolution_m: the occupancy map's resolution (`OccupancyMap.resolution_m`).
         connectivity: 4 or 8.
 
     Returns:
-        (H * f, W * f) bool on the frame of ``OccupancyMap.for_grid(grid)``, ``f = cell_size / resolution``.
+        (H, W) bool on ``occupancy_frame(grid, resolution_m)``, the frame of ``OccupancyMap.for_grid(grid)``.
 
     Raises:
-        ValueError: a start lies outside the map or on a wall.
+        ValueError: a start lies outside the map or on a wall (`MapError`: or has no wholly free cell near it).
     """
     if connectivity not in (4, 8):
         raise ValueError(f"connectivity must be 4 or 8, got {connectivity}")
-    factor = fine_factor(grid.cell_size_m, resolution_m)
     starts = np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2)
     rows, cols = grid.world_to_cell(starts[:, 0], starts[:, 1])
     inside = grid.in_bounds(rows, cols)
     if not np.all(inside) or np.any(grid.occupied[rows, cols]):
         raise ValueError(f"every start must lie on a free cell of map {grid.name!r}, got {starts.tolist()}")
-    _, labels = cv2.connectedComponents(grid.free.astype(np.uint8), connectivity=connectivity)
-    reachable = np.isin(labels, np.unique(labels[rows, cols]))
-    return np.repeat(np.repeat(reachable, factor, axis=0), factor, axis=1)
+    frame = occupancy_frame(grid, resolution_m)
+    k = _subdivision(grid, frame)
+    if k:  # the map's own components, repeated: the same cells, a k * k times smaller labelling
+        _, labels = cv2.connectedComponents(grid.free.view(np.uint8), connectivity=connectivity)
+        reach = np.isin(labels, np.unique(labels[rows, cols]))
+        return np.repeat(np.repeat(reach, k, axis=0), k, axis=1)
+    free = free_truth(grid, frame)
+    seeds = np.array([_free_cell_near(frame, free, x, y) for x, y in starts], dtype=np.int64).reshape(-1, 2)
+    _, labels = cv2.connectedComponents(free.view(np.uint8), connectivity=connectivity)
+    return np.isin(labels, np.unique(labels[seeds[:, 0], seeds[:, 1]]))
+
+
+def _free_cell_near(frame: GridMap, free: np.ndarray, x: float, y: float) -> tuple[int, int]:
+    """The cell of ``frame`` holding (x, y) if ``free`` there, else the free one within `START_SNAP_CELLS`
+    whose centre is nearest (the first in raster order on a tie)."""
+    r, c = frame.world_to_cell(float(x), float(y))
+    if frame.in_bounds(r, c) and free[r, c]:
+        return r, c
+    r0, c0 = max(r - START_SNAP_CELLS, 0), max(c - START_SNAP_CELLS, 0)
+    rr, cc = np.nonzero(free[r0:r + START_SNAP_CELLS + 1, c0:c + START_SNAP_CELLS + 1])
+    if rr.size == 0:
+        raise MapError(f"the start ({x:g}, {y:g}) has no occupancy cell of {frame.cell_size_m:g} m wholly on free "
+                       f"space within {START_SNAP_CELLS} cells; choose a finer occupancy resolution",
+                       frame.name or None)
+    cx, cy = frame.cell_to_world(rr + r0, cc + c0)
+    k = int(np.argmin((cx - x) ** 2 + (cy - y) ** 2))
+    return int(rr[k] + r0), int(cc[k] + c0)
 
 
 def coverage(occ_free_mask: np.ndarray, reachable_truth: np.ndarray) -> float:

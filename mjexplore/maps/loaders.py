@@ -10,8 +10,9 @@ from __future__ import annotations
 import math
 import numbers
 import struct
+import zlib
 from pathlib import Path
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
 
 import cv2
 import numpy as np
@@ -19,6 +20,9 @@ import yaml
 
 from mjexplore.errors import MapError
 from mjexplore.maps.grid import GridMap
+
+if TYPE_CHECKING:
+    from mjexplore.maps.mesh import MeshSliceConfig
 
 MAX_SIDE = 16384
 """Longest side, in cells, that a loader accepts; larger files are refused before the grid is allocated."""
@@ -29,7 +33,8 @@ MOVING_AI_SUFFIXES = (".map",)
 ROS_YAML_SUFFIXES = (".yaml", ".yml")
 IMAGE_SUFFIXES = (".png", ".pgm", ".bmp", ".jpg", ".jpeg")
 ASCII_SUFFIXES = (".txt", ".ascii")
-SUPPORTED_SUFFIXES = MOVING_AI_SUFFIXES + ROS_YAML_SUFFIXES + IMAGE_SUFFIXES + ASCII_SUFFIXES
+MESH_SUFFIXES = (".obj", ".stl", ".glb", ".gltf", ".ply")
+SUPPORTED_SUFFIXES = MOVING_AI_SUFFIXES + ROS_YAML_SUFFIXES + IMAGE_SUFFIXES + ASCII_SUFFIXES + MESH_SUFFIXES
 
 MOVING_AI_FREE = ".GS"
 MOVING_AI_BLOCKED = "@OTW"
@@ -54,15 +59,18 @@ _MOVING_AI_TABLE = _lookup_table(MOVING_AI_FREE, MOVING_AI_BLOCKED)
 _ASCII_TABLE = _lookup_table(ASCII_FREE, ASCII_WALL)
 
 
-def load_map(path: str | Path, cell_size_m: float | None = None, close_boundary: bool = True) -> GridMap:
+def load_map(path: str | Path, cell_size_m: float | None = None, close_boundary: bool = True,
+             mesh: MeshSliceConfig | None = None) -> GridMap:
     """Load a map file, choosing the format by its suffix.
 
     Args:
         path: a ``.map`` (Moving AI), ``.yaml``/``.yml`` (ROS map_server), ``.png``/``.pgm``/``.bmp``/``.jpg``
-            (plain image: dark = wall) or ``.txt``/``.ascii`` (``#`` wall, ``.`` free) file.
-        cell_size_m: metres per cell; default 1.0, or the ``resolution`` of a ROS YAML.
+            (plain image: dark = wall), ``.txt``/``.ascii`` (``#`` wall, ``.`` free) or building mesh
+            ``.obj``/``.stl``/``.glb``/``.gltf``/``.ply`` (sliced at the LiDAR's height: `mjexplore.maps.mesh`) file.
+        cell_size_m: metres per cell; default 1.0, the ``resolution`` of a ROS YAML, or 0.25 for a mesh.
         close_boundary: add a wall ring when the boundary has a free cell, so that robots and rays can never
             leave the world (world coordinates of the file's cells are kept).
+        mesh: how a mesh is sliced (default `MeshSliceConfig()`); ignored for other formats.
 
     Returns:
         The map, named after the file stem.
@@ -84,6 +92,10 @@ def load_map(path: str | Path, cell_size_m: float | None = None, close_boundary:
         grid = _load_image(path, cell_size_m)
     elif suffix in ASCII_SUFFIXES:
         grid = parse_ascii(_read_text(path), path.stem, 1.0 if cell_size_m is None else cell_size_m, path)
+    elif suffix in MESH_SUFFIXES:
+        from mjexplore.maps.mesh import MeshSliceConfig, load_mesh_map  # here: mesh.py imports this module
+
+        grid = load_mesh_map(path, cell_size_m, MeshSliceConfig() if mesh is None else mesh)
     else:
         raise MapError(f"unknown map suffix {suffix or '(none)'!r}; supported: {', '.join(SUPPORTED_SUFFIXES)}", path)
     return grid.closed() if close_boundary else grid
@@ -233,15 +245,20 @@ def _load_moving_ai(path: Path, cell_size_m: float | None) -> GridMap:
 
 
 def _load_ros_yaml(path: Path, cell_size_m: float | None) -> GridMap:
-    """ROS map_server map: an image plus its YAML metadata.
+    """ROS map_server map: an image plus its YAML metadata, read as map_server (ROS 1) and Nav2's map_server read it.
 
-    Following map_server, a pixel ``v`` has occupancy ``p = (255 - v) / 255`` (``v / 255`` when ``negate``); the
-    cell is occupied if ``p > occupied_thresh``, free if ``p < free_thresh`` and unknown otherwise. Unknown cells
-    count as walls: this is ground truth, which must be closed, and a robot must never be sent into space the map
-    does not vouch for. ``mode``: ``trinary`` (default) as above; ``scale`` also treats pixels whose alpha is not
-    opaque as unknown (map_server's rule) and, having no use for partial occupancy, walls everything between the
-    thresholds; ``raw`` reads the pixel as an occupancy percentage (``p = v / 100``, ``negate`` ignored, values
-    above 100 such as 255 are unknown), compared with the same thresholds.
+    A pixel's grey level ``v`` is the mean of its channels; the cell's occupancy is ``p = (255 - v) / 255``
+    (``v / 255`` when ``negate``); it is occupied if ``p > occupied_thresh``, free if ``p < free_thresh`` and
+    unknown otherwise (defaults 0.65 and 0.196). Unknown cells count as walls: this is ground truth, which must be
+    closed, and a robot must never be sent into space the map does not vouch for. ``mode``: ``trinary`` (default)
+    as above, with an image's alpha channel averaged into ``v`` like a colour channel (both map_servers keep
+    that old rule: an opaque 205 grey comes out free, a transparent white unknown); ``scale`` leaves alpha out of
+    ``v`` and makes every pixel that is not opaque unknown (Nav2's rule), and, having no use for partial
+    occupancy, walls everything between the thresholds; ``raw`` reads ``v`` (rounded) as an occupancy percent,
+    ``p = v / 100``, with ``negate`` ignored (Nav2; ROS 1 applied it) and values above 100 (255) unknown, and
+    compares it with the same thresholds. ``origin`` is the world pose (x, y, yaw) of the lower-left pixel's
+    lower-left corner; a yaw other than 0 is refused (most of ROS ignores it, and a rotated map would put the
+    walls off the grid axes that every stage here is aligned with): rotate the image instead.
     """
     text = _read_text(path)
     try:
@@ -263,11 +280,12 @@ def _load_ros_yaml(path: Path, cell_size_m: float | None) -> GridMap:
     if not isinstance(image, str) or not image:
         raise fail("image", f"'image' must be a file name, got {image!r}")
     resolution = real_or_none(meta["resolution"])
-    if resolution is None or not resolution > 0:
+    if resolution is None or not (math.isfinite(resolution) and resolution > 0):
         raise fail("resolution", f"'resolution' must be a positive number of metres, got {meta['resolution']!r}")
     origin = meta["origin"]
-    if not isinstance(origin, (list, tuple)) or len(origin) != 3 or any(real_or_none(v) is None for v in origin):
-        raise fail("origin", f"'origin' must be [x, y, yaw] numbers, got {origin!r}")
+    if (not isinstance(origin, (list, tuple)) or len(origin) != 3
+            or any(real_or_none(v) is None or not math.isfinite(real_or_none(v)) for v in origin)):  # type: ignore
+        raise fail("origin", f"'origin' must be [x, y, yaw] finite numbers, got {origin!r}")
     if abs(real_or_none(origin[2])) > 1e-9:  # type: ignore[arg-type]
         raise fail("origin", f"origin yaw {origin[2]} is not supported: rotate the image instead and set yaw to 0")
     negate = meta.get("negate", 0)
@@ -290,7 +308,10 @@ def _load_ros_yaml(path: Path, cell_size_m: float | None) -> GridMap:
         raise fail("image", f"image file {str(image_path)!r} named by 'image' does not exist")
     pixels = _read_image(image_path)
     gray, alpha = _gray_and_alpha(pixels, image_path, mode == "raw")
+    if mode == "trinary" and alpha is not None:
+        gray = (3.0 * gray + alpha) / 4.0  # map_server's mean over all four channels
     if mode == "raw":
+        gray = np.floor(gray + 0.5)  # Nav2 rounds the mean to a whole percent
         p = gray / 100.0
         unknown = gray > 100
     else:
@@ -300,6 +321,20 @@ def _load_ros_yaml(path: Path, cell_size_m: float | None) -> GridMap:
     cell = resolution if cell_size_m is None else cell_size_m
     origin_xy = (float(origin[0]), float(origin[1]))
     return _finish(~free, cell, origin_xy, path.stem, image_path)
+
+
+def ros_yaml_resolution_m(path: str | Path) -> float | None:
+    """The ``resolution`` a ROS map YAML declares, or None for a file that is not one or declares none usable
+    (`load_map` reports what is wrong with it); lets a caller say when a cell size it passes overrides it."""
+    path = Path(path)
+    if path.suffix.lower() not in ROS_YAML_SUFFIXES:
+        return None
+    try:
+        meta = yaml.safe_load(_read_text(path))
+    except (MapError, yaml.YAMLError):
+        return None
+    value = real_or_none(meta.get("resolution")) if isinstance(meta, dict) else None
+    return value if value is not None and math.isfinite(value) and value > 0 else None
 
 
 def _load_image(path: Path, cell_size_m: float | None) -> GridMap:
@@ -317,11 +352,25 @@ def _read_image(path: Path) -> np.ndarray:
     size = _image_header_size(data)
     if size is not None:
         _check_side_lengths(size[0], size[1], path)
-    pixels = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    pixels = _decode_quietly(data)
     if pixels is None or pixels.ndim not in (2, 3) or pixels.size == 0:
         raise MapError("cannot decode image (unsupported or corrupt file)", path)
     _check_side_lengths(pixels.shape[0], pixels.shape[1], path)
     return pixels
+
+
+def _decode_quietly(data: bytes) -> np.ndarray | None:
+    """``cv2.imdecode``, or None, without OpenCV's own ``[ERROR:...]`` lines on stderr: the MapError says it."""
+    if not data:
+        return None  # imdecode asserts on an empty buffer
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    try:
+        return cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error:
+        return None
+    finally:
+        cv2.utils.logging.setLogLevel(level)
 
 
 def _gray_and_alpha(pixels: np.ndarray, path: Path, raw: bool) -> tuple[np.ndarray, np.ndarray | None]:
@@ -343,12 +392,24 @@ def _gray_and_alpha(pixels: np.ndarray, path: Path, raw: bool) -> tuple[np.ndarr
 
 
 def _image_header_size(data: bytes) -> tuple[int, int] | None:
-    """(height, width) read from a PNG, BMP or binary PGM header without decoding, else None."""
-    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
+    """(height, width) read from a PNG, BMP or binary PGM header without decoding, else None.
+
+    A header that is not sound (a PNG header chunk failing its CRC, a BMP of unknown header size) gives None:
+    its size would be noise, and the decoder then calls the file corrupt.
+    """
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        if len(data) < 33 or data[12:16] != b"IHDR" or zlib.crc32(data[12:29]) != struct.unpack(">I", data[29:33])[0]:
+            return None
         width, height = struct.unpack(">II", data[16:24])
         return height, width
     if data[:2] == b"BM" and len(data) >= 26:
-        width, height = struct.unpack("<ii", data[18:26])
+        (header_size,) = struct.unpack("<I", data[14:18])
+        if header_size == 12:  # OS/2 BITMAPCOREHEADER: 16-bit sides
+            width, height = struct.unpack("<HH", data[18:22])
+        elif header_size in (40, 52, 56, 64, 108, 124):
+            width, height = struct.unpack("<ii", data[18:26])
+        else:
+            return None
         return abs(height), abs(width)
     if data[:2] in (b"P2", b"P5"):
         tokens = []
