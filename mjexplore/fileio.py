@@ -52,3 +52,28 @@ def atomic_write_png(path: str | Path, rgb) -> Path:
     if not ok:
         raise OSError(f"could not encode PNG for {path}")
     return atomic_write_bytes(path, buf.tobytes())
+
+
+def refuse_nonempty_run_folder(out: Path, checkpoint: str, reusable: tuple[str, ...] = ()) -> None:
+    """Refuse to start a run in a folder that holds anything but the ``reusable`` entries (e.g. a dataset that a
+    fresh run continues to build): it would overwrite a run's checkpoints and logs.
+
+    Raises:
+        MjexploreError: the folder is a file, or not empty (the message says to resume it, when it holds
+            ``checkpoint``, or to use another folder).
+    """
+    from mjexplore.errors import MjexploreError
+
+    if not out.is_dir():
+        if out.exists():
+            raise MjexploreError(f"{out}: is a file, not a run folder; choose another --out folder")
+        return
+    held = sorted(p.name for p in out.iterdir() if p.name not in reusable)
+    if not held:
+        return
+    shown = ", ".join(held[:4]) + (", ..." if len(held) > 4 else "")
+    if (out / checkpoint).exists():
+        raise MjexploreError(f"{out} holds a run ({shown}); pass --resume to continue it, or choose another "
+                             "--out folder (or empty this one) to start afresh")
+    raise MjexploreError(f"{out} is not empty ({shown}) and holds no {checkpoint} to resume; choose another --out "
+                         "folder or empty this one")

@@ -7,6 +7,15 @@ last line from the killed writer is dropped and the file rewritten atomically wi
 raises is recorded as a failed row (``termination_reason="error: ..."``) and is not retried unless asked
 (``retry_errors`` / ``--retry-errors``).
 
+One sweep at a time per folder: a sweep holds an exclusive lock on ``DIR/.lock`` (``flock``, released by the
+kernel however the sweep ends) and a second one started on the same folder is refused, naming the first's pid.
+SIGTERM stops a sweep as Ctrl-C does (pending runs cancelled, workers stopped, finished rows kept); worker
+processes also die with the sweep when it is killed outright (SIGKILL), so none is left running.
+
+Exit status of ``mjexplore benchmark``: 0 when the sweep finished, also when some of its runs failed (a warning
+line says how many: their rows are kept as errors); 1 when every run of this call failed; 2 on bad input or a
+folder in use; 130 on Ctrl-C; 143 on SIGTERM.
+
 ``backend="ray"`` (``--backend ray [--address HOST:6379]``) runs each experiment as a Ray task instead of a
 local process (``mjexplore.sweep_ray``); rows, files and resuming are the same.
 
@@ -17,7 +26,9 @@ local process (``mjexplore.sweep_ray``); rows, files and resuming are the same.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
+import ctypes
 import dataclasses
 import hashlib
 import io
@@ -27,7 +38,10 @@ import math
 import multiprocessing
 import os
 import re
+import signal
 import sys
+import threading
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -37,10 +51,17 @@ from pathlib import Path
 from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_json, atomic_write_text
 
+try:
+    import fcntl
+except ImportError:  # Windows: no flock; sweeps of one folder are then not kept apart
+    fcntl = None
+
 BACKENDS = ("local", "ray")
 """Where the runs execute: local worker processes, or tasks on a Ray cluster."""
 RESULTS_CSV = "results.csv"
 RUNS_DIR = "runs"
+LOCK_FILE = ".lock"
+"""Held (``flock``) by the sweep running in the folder; holds its pid, for the message that refuses a second one."""
 COVERAGE_LEVELS = ("0.8", "0.9", "0.95", "0.99")
 """Keys of ``time_to_coverage_s`` in the metrics; columns ``t80`` ... ``t99`` in the CSV."""
 
@@ -71,8 +92,9 @@ class RunSpec:
     comm_success: float
     """Probability that one message between two robots gets through."""
     seed: int
-    time_limit_s: float
-    """Simulated seconds before the episode is stopped as not completed."""
+    time_limit_s: float | None
+    """Simulated seconds before the episode is stopped as not completed; None: the map's automatic limit
+    (`mjexplore.explore.auto_time_limit_s`, recorded in the run's metrics)."""
 
     @property
     def key(self) -> str:
@@ -98,8 +120,9 @@ class SweepConfig:
     """Communication success rates (the paper uses 0.8 and 0.6)."""
     seeds: int = 5
     """Number of seeds per cell: seeds 0 .. seeds-1."""
-    time_limit_s: float = 1200.0
-    """Simulated seconds per episode before it counts as not completed."""
+    time_limit_s: float | None = None
+    """Simulated seconds per episode before it counts as not completed; None: each map's automatic limit, as
+    ``mjexplore explore`` has it."""
     jobs: int = 1
     """Concurrent runs: local worker processes (1 runs in this process), or the CPUs of the local Ray started
     without ``address``; a cluster uses all its CPUs."""
@@ -139,10 +162,10 @@ class SweepConfig:
         if self.address is not None and self.backend != "ray":
             raise MjexploreError(f"address {self.address!r} is for the Ray backend; add --backend ray")
         try:
-            limit = float(self.time_limit_s)
+            limit = None if self.time_limit_s is None else float(self.time_limit_s)
         except (TypeError, ValueError):
             limit = math.nan
-        if not (math.isfinite(limit) and limit > 0):
+        if limit is not None and not (math.isfinite(limit) and limit > 0):
             raise MjexploreError(f"time_limit_s must be a positive number of seconds, got {self.time_limit_s!r}")
         object.__setattr__(self, "time_limit_s", limit)
         object.__setattr__(self, "out_dir", Path(self.out_dir))
@@ -165,6 +188,8 @@ class SweepOutcome:
     """Runs of this call that raised (recorded as error rows)."""
     dropped_rows: int
     """Malformed, duplicate or JSON-less rows (and error rows, when retrying) removed before resuming."""
+    first_error: str | None = None
+    """The error message of the first run of this call that failed, if any."""
 
     def to_dict(self) -> dict:
         return {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(self).items()}
@@ -246,7 +271,7 @@ def _optional(kind: Callable[[str], object]) -> Callable[[str], object]:
 
 _PARSERS: dict[str, Callable[[str], object]] = {
     "key": str, "map": str, "planner": str, "robots": int, "comm_success": float, "seed": int,
-    "time_limit_s": float, "completed": _to_bool, "termination_reason": str,
+    "time_limit_s": _optional(float), "completed": _to_bool, "termination_reason": str,
     **{c: _optional(float) for c in ("coverage", "sim_time_s", "t80", "t90", "t95", "t99", "distance_total_m",
                                      "distance_max_m", "overlap_sum_minus_one", "overlap_multi_seen",
                                      "wall_time_s", "real_time_factor")},
@@ -328,6 +353,10 @@ def _float_or_none(value) -> float | None:
     return None if value is None else float(value)
 
 
+def _limit_text(limit_s: float | None) -> str:
+    return "auto" if limit_s is None else f"{limit_s:g} s"
+
+
 def row_from_metrics(spec: RunSpec, metrics: dict) -> dict:
     """The CSV row of one finished run (``ValueError``/``KeyError``/``TypeError`` if metrics are malformed)."""
     missing = [k for k in REQUIRED_METRICS if k not in metrics]
@@ -337,8 +366,9 @@ def row_from_metrics(spec: RunSpec, metrics: dict) -> dict:
     distance = [float(d) for d in metrics["distance_m"]]
     row = {
         "key": spec.key, "map": spec.map, "planner": spec.planner, "robots": int(spec.robots),
-        "comm_success": float(spec.comm_success), "seed": int(spec.seed), "time_limit_s": float(spec.time_limit_s),
-        "completed": bool(metrics["completed"]), "termination_reason": _one_line(str(metrics["termination_reason"])),
+        "comm_success": float(spec.comm_success), "seed": int(spec.seed),
+        "time_limit_s": _float_or_none(spec.time_limit_s), "completed": bool(metrics["completed"]),
+        "termination_reason": _one_line(str(metrics["termination_reason"])),
         "coverage": float(metrics["coverage"]), "sim_time_s": float(metrics["sim_time_s"]),
         **{f"t{level[2:].ljust(2, '0')}": _float_or_none(ttc.get(level)) for level in COVERAGE_LEVELS},
         "distance_total_m": sum(distance), "distance_max_m": max(distance, default=0.0),
@@ -354,8 +384,9 @@ def row_from_metrics(spec: RunSpec, metrics: dict) -> dict:
 def _error_row(spec: RunSpec, message: str) -> dict:
     row = dict.fromkeys(COLUMNS)
     row.update(key=spec.key, map=spec.map, planner=spec.planner, robots=int(spec.robots),
-               comm_success=float(spec.comm_success), seed=int(spec.seed), time_limit_s=float(spec.time_limit_s),
-               completed=False, termination_reason=f"error: {message}")
+               comm_success=float(spec.comm_success), seed=int(spec.seed),
+               time_limit_s=_float_or_none(spec.time_limit_s), completed=False,
+               termination_reason=f"error: {message}")
     return row
 
 
@@ -374,10 +405,103 @@ def _call(runner: Callable[[RunSpec], dict], spec: RunSpec) -> tuple[dict | None
         return None, _one_line(f"{type(exc).__name__}: {exc}")
 
 
-def _init_worker() -> None:
+def _init_worker(parent_pid: int | None = None) -> None:
+    """Set up a worker process; with ``parent_pid`` (local workers) it also dies when that sweep dies."""
     # J workers each spawning one thread per core would oversubscribe the machine.
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+    if parent_pid is not None:
+        _die_with_parent(parent_pid)
+
+
+PR_SET_PDEATHSIG = 1
+"""Linux ``prctl`` option: the signal the kernel sends a process when its parent dies."""
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Make this worker end when the sweep that started it ends, however it ends.
+
+    A sweep killed with SIGKILL cannot stop its workers, and they would run their episode to the end and then
+    wait for work for ever. On Linux the kernel sends them SIGTERM (``PR_SET_PDEATHSIG``); elsewhere a daemon
+    thread polls the parent pid once a second.
+    """
+    watch = True
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            watch = libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0
+        except (OSError, AttributeError):  # no prctl in this libc: fall back to polling
+            watch = True
+    if os.getppid() != parent_pid:  # the sweep died before the request was made: no one would signal
+        os._exit(1)
+    if watch:
+        threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True, name="parent-watch").start()
+
+
+def _watch_parent(parent_pid: int) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(1.0)
+    os._exit(1)
+
+
+class SweepTerminated(KeyboardInterrupt):
+    """SIGTERM reached the sweep. A KeyboardInterrupt, so that it stops the sweep exactly as Ctrl-C does (and is
+    never caught as a failed run); ``mjexplore benchmark`` turns it into one line and exit status 143."""
+
+
+@contextlib.contextmanager
+def _stop_on_sigterm():
+    """While the sweep runs in this thread, SIGTERM raises `SweepTerminated` instead of killing the process at once,
+    so that the sweep stops as after Ctrl-C: workers terminated, results.csv closed, one line said. Only where
+    SIGTERM still has its default action (a host program's own handler is left alone) and only in the main thread
+    (Python's rule for handlers). A second SIGTERM kills at once."""
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGTERM) != signal.SIG_DFL:
+        yield
+        return
+
+    def handler(signum, frame):
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        raise SweepTerminated(f"terminated by signal {signum}")
+
+    signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@contextlib.contextmanager
+def _folder_lock(out_dir: Path):
+    """Hold ``out_dir/.lock`` for the sweep's life; refuse when another sweep holds it.
+
+    Two sweeps in one folder would both run every run (each reads ``results.csv`` before the other writes) and
+    record every key twice. ``flock`` is released by the kernel when the holder exits, even by SIGKILL, so a
+    killed sweep never leaves the folder locked.
+
+    Raises:
+        MjexploreError: another sweep holds the folder (the message names its pid).
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if fcntl is None:
+        yield
+        return
+    path = out_dir / LOCK_FILE
+    with open(path, "a+", encoding="utf-8") as f:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            pid = f.read().strip() or "unknown"
+            raise MjexploreError(f"{out_dir} is in use by another sweep (pid {pid}); wait for it to finish, stop it, "
+                                 "or use another --out folder") from None
+        except OSError as exc:  # a file system without locks (some network mounts): run unguarded, say so
+            print(f"mjexplore: warning: cannot lock {path} ({exc.strerror or exc}); do not start a second sweep "
+                  "in this folder", file=sys.stderr)
+        f.seek(0)
+        f.truncate()
+        f.write(f"{os.getpid()}\n")
+        f.flush()
+        yield
 
 
 class _Recorder:
@@ -386,6 +510,7 @@ class _Recorder:
     def __init__(self, out_dir: Path):
         self.out_dir = out_dir
         self.failed = 0
+        self.first_error: str | None = None
         self._file = open(out_dir / RESULTS_CSV, "a", encoding="utf-8", newline="")
 
     def record(self, spec: RunSpec, metrics: dict | None, error: str | None) -> None:
@@ -397,6 +522,7 @@ class _Recorder:
                 error = _one_line(f"bad metrics from runner: {type(exc).__name__}: {exc}")
         if error is not None:
             self.failed += 1
+            self.first_error = self.first_error or error
             row = _error_row(spec, error)
             payload = {"spec": dataclasses.asdict(spec), "key": spec.key, "completed": False,
                        "termination_reason": row["termination_reason"]}
@@ -410,11 +536,15 @@ class _Recorder:
 
 
 def _terminate(executor: ProcessPoolExecutor) -> None:
+    # Python 3.11 has no public way to stop workers mid-run (3.14 adds terminate_workers()). Take the processes
+    # before shutdown(), which forgets them.
+    processes = list((getattr(executor, "_processes", None) or {}).values())
     executor.shutdown(wait=False, cancel_futures=True)
-    # Python 3.11 has no public way to stop workers mid-run (3.14 adds terminate_workers()).
-    for process in list((getattr(executor, "_processes", None) or {}).values()):
+    for process in processes:
         if process.is_alive():
             process.terminate()
+    for process in processes:
+        process.join(timeout=5.0)
 
 
 def _resume(config: SweepConfig, retry_errors: bool) -> tuple[list[RunSpec], int, int]:
@@ -436,8 +566,8 @@ def _resume(config: SweepConfig, retry_errors: bool) -> tuple[list[RunSpec], int
             todo.append(spec)
             continue
         if row["time_limit_s"] != spec.time_limit_s:
-            raise MjexploreError(f"{path} has {spec.key} with time limit {row['time_limit_s']:g} s, not "
-                                 f"{spec.time_limit_s:g} s; use the same --time-limit or a new --out folder")
+            raise MjexploreError(f"{path} has {spec.key} with time limit {_limit_text(row['time_limit_s'])}, not "
+                                 f"{_limit_text(spec.time_limit_s)}; use the same --time-limit or a new --out folder")
         skipped += 1
     return todo, skipped, dropped
 
@@ -481,11 +611,18 @@ def run_sweep(config: SweepConfig, runner: Callable[[RunSpec], dict] = _default_
 
     Raises:
         MjexploreError: bad map name, a results file made with other columns or another time limit, a
-            worker process that died (finished rows are kept; run again to resume), or the Ray backend
-            without ray installed or without a reachable cluster.
-        KeyboardInterrupt: after cancelling the pending runs; finished rows are kept.
+            worker process that died (finished rows are kept; run again to resume), the Ray backend
+            without ray installed or without a reachable cluster, or another sweep running in the folder.
+        KeyboardInterrupt: after cancelling the pending runs; finished rows are kept. `SweepTerminated` (a
+            KeyboardInterrupt) when SIGTERM stopped the sweep.
     """
     _check_inputs(config, runner)
+    with _folder_lock(config.out_dir), _stop_on_sigterm():
+        return _locked_sweep(config, runner, progress, retry_errors)
+
+
+def _locked_sweep(config: SweepConfig, runner: Callable[[RunSpec], dict], progress: bool,
+                  retry_errors: bool) -> SweepOutcome:
     _check_conditions(config.out_dir, runner)
     todo, skipped, dropped = _resume(config, retry_errors)
     recorder = _Recorder(config.out_dir)
@@ -524,12 +661,14 @@ def run_sweep(config: SweepConfig, runner: Callable[[RunSpec], dict] = _default_
     except ImportError as exc:
         print(f"mjexplore: warning: no report ({exc}); install matplotlib", file=sys.stderr)
     return SweepOutcome(config.out_dir, config.out_dir / RESULTS_CSV, summary, planned=skipped + len(todo),
-                        skipped=skipped, ran=len(todo), failed=recorder.failed, dropped_rows=dropped)
+                        skipped=skipped, ran=len(todo), failed=recorder.failed, dropped_rows=dropped,
+                        first_error=recorder.first_error)
 
 
 def _run_parallel(config: SweepConfig, runner, todo: list[RunSpec], finished) -> None:
     executor = ProcessPoolExecutor(max_workers=min(config.jobs, len(todo)),
-                                   mp_context=multiprocessing.get_context("spawn"), initializer=_init_worker)
+                                   mp_context=multiprocessing.get_context("spawn"), initializer=_init_worker,
+                                   initargs=(os.getpid(),))
     pending: dict[Future, RunSpec] = {}
     try:
         pending = {executor.submit(_call, runner, spec): spec for spec in todo}
@@ -584,13 +723,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--address", default=_default("address"), metavar="HOST:PORT",
                         help="Ray cluster to join, e.g. HEAD:6379 (default: start a local Ray for the sweep)")
     parser.add_argument("--time-limit", type=float, default=_default("time_limit_s"), metavar="S",
-                        help=f"simulated seconds per episode (default: {_default('time_limit_s'):g})")
+                        help="simulated seconds per episode (default: auto, from each map's free area and the team "
+                             "size)")
     parser.add_argument("--range-noise", type=float, default=0.0, metavar="M",
                         help="Gaussian LiDAR range noise, metres (default: 0; kept in DIR/conditions.json)")
     parser.add_argument("--dropout", type=float, default=0.0, metavar="P",
                         help="probability that a LiDAR beam returns nothing (default: 0)")
     parser.add_argument("--retry-errors", action="store_true", help="run again the runs recorded as errors")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.epilog = ("exit status: 0 when the sweep finished, also when some runs failed (a warning says how many); "
+                     "1 when every run of this call failed; 2 on bad input or a folder another sweep is using; "
+                     "130 on Ctrl-C; 143 on SIGTERM (finished rows are kept either way)")
 
 
 def config_from_args(ns: argparse.Namespace) -> SweepConfig:
@@ -600,12 +743,26 @@ def config_from_args(ns: argparse.Namespace) -> SweepConfig:
 
 
 def cmd_benchmark(ns: argparse.Namespace) -> int:
-    """Run the sweep from parsed flags and print its outcome as one JSON line."""
+    """Run the sweep from parsed flags and print its outcome as one JSON line (exit status: module docstring)."""
     runner = _default_runner
     if ns.range_noise or ns.dropout:
         runner = NoisyRunner(range_sigma_m=ns.range_noise, dropout_prob=ns.dropout)
-    outcome = run_sweep(config_from_args(ns), runner, progress=not ns.no_progress, retry_errors=ns.retry_errors)
+    config = config_from_args(ns)
+    try:
+        outcome = run_sweep(config, runner, progress=not ns.no_progress, retry_errors=ns.retry_errors)
+    except SweepTerminated:
+        print(f"mjexplore: terminated (SIGTERM); finished runs are kept in {config.out_dir / RESULTS_CSV}, "
+              "run the same command again to resume", file=sys.stderr)
+        return 128 + int(signal.SIGTERM)
     print(json.dumps(outcome.to_dict()))
+    if outcome.failed:
+        hint = f"their error rows are in {outcome.results_csv}; --retry-errors runs them again"
+        if outcome.failed == outcome.ran:
+            print(f"mjexplore: error: all {outcome.ran} runs failed (first: {outcome.first_error}); {hint}",
+                  file=sys.stderr)
+            return 1
+        print(f"mjexplore: warning: {outcome.failed} of {outcome.ran} runs failed (first: {outcome.first_error}); "
+              f"{hint}", file=sys.stderr)
     return 0
 
 

@@ -22,6 +22,7 @@ from training.distill import (DistillConfig, distill, evaluation_env_config, loa
 from training.distill_data import (CHUNKS, DistillDataset, build_dataset, comm_config, global_observation,
                                    local_views, recorded_map, replay_knowledge, robot_view, teacher_actions, view_rng)
 from training.replay import Episode, EpisodeBuffer
+from training.rollout import episode_seed
 from training.train_sac import train
 
 SLIM = dict(student_conv_channels=(4, 8, 8, 8), student_fc_dim=32, student_rnn_hidden=32,
@@ -293,6 +294,42 @@ def test_student_team_explores_four_rooms():
     assert metrics["completed"] and metrics["sim_time_s"] < 120.0 and metrics["coverage"] > 0.9
 
 
+def test_a_student_team_whose_episode_ends_at_its_start_is_scored_without_acting(monkeypatch):
+    # The default config's evaluation (3 robots on tiny/two_rooms, 3 episodes): the second episode's first scans
+    # already cover the map, so it is over at reset while the agents are still listed.
+    cfg = DistillConfig(**SLIM)
+    students = [Student(cfg.student_config(6, 3, 100)).eval() for _ in range(3)]
+
+    def no_decision(*args, **kwargs):
+        raise AssertionError("a student acted in an episode that was already over")
+
+    for s in students:
+        monkeypatch.setattr(s, "act", no_decision)
+    env_cfg = evaluation_env_config(cfg, "tiny/two_rooms", 3)
+    metrics = run_students(students, env_cfg, "tiny/two_rooms", episode_seed(cfg.seed + 7919, 1))
+    assert metrics["completed"] and metrics["decisions"] == 0 and metrics["sim_time_s"] == 0.0
+
+
+@pytest.mark.parametrize("line, message", [
+    ("lr: .nan", "key 'lr' must be a finite number, got nan"),
+    ("validation_map: nowhere", "key 'validation_map' names a map that cannot be loaded (nowhere: no such"),
+    ("batch_size: true", "key 'batch_size' must be an integer, got True"),
+    ("comm_outage_s: -1", "key 'comm_outage_s' must be >= 0, got -1"),
+    ("student_conv_channels: [4, -8]", "key 'student_conv_channels' must be a list of widths >= 1, got [4, -8]"),
+    ("device: gpu", "key 'device' must be one of 'cpu', 'cuda', 'auto', got 'gpu'"),
+])
+def test_distill_config_values_are_checked_at_load_in_one_line(teacher_run, tmp_path, capsys, line, message):
+    from mjexplore.cli import main as cli
+
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(f"views_per_record: 1\n{line}\n")
+    assert cli(["distill", "--teacher", str(teacher_run / "checkpoint.pt"), "--records", str(teacher_run),
+                "--out", str(tmp_path / "run"), "--config", str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mjexplore: error: {cfg}:2: {message}") and err.count("\n") == 1
+    assert not (tmp_path / "run").exists()
+
+
 # ---------------------------------------------------------------------------------------------------------- runs
 def test_distill_run_resumes_and_refuses_another_variant(teacher_run, tmp_path):
     ckpt = teacher_run / "checkpoint.pt"
@@ -305,6 +342,10 @@ def test_distill_run_resumes_and_refuses_another_variant(teacher_run, tmp_path):
     payload = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=True)
     assert payload["format"] == "mjexplore-student-1" and payload["variant"] == 7 and payload["epoch"] == 1
     assert payload["n_robots"] == 2 and len(payload["students"]) == 2
+    before = (tmp_path / "run" / "checkpoint.pt").read_bytes()
+    with pytest.raises(MjexploreError, match="holds a run .*pass --resume"):
+        distill(ckpt, teacher_run, 7, tmp_path / "run", cfg)  # a fresh start would overwrite the run
+    assert (tmp_path / "run" / "checkpoint.pt").read_bytes() == before
     with pytest.raises(MjexploreError, match="variant 7"):
         distill(ckpt, teacher_run, 6, tmp_path / "run", cfg, resume=True)
     with pytest.raises(MjexploreError, match="lr"):

@@ -102,13 +102,111 @@ def test_resume_refuses_another_config(tmp_path):
 def test_config_file_errors_name_the_key(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("robots: 3\nlearning_rate: 0.1\n")
-    with pytest.raises(MjexploreError, match="unknown key 'learning_rate'"):
+    with pytest.raises(MjexploreError, match="bad.yaml:2: unknown key 'learning_rate'"):
         load_config(bad)
     bad.write_text("robots: three\n")
     with pytest.raises(MjexploreError, match="key 'robots'"):
         load_config(bad)
     smoke = load_config("training/configs/smoke.yaml")
     assert smoke.robots == 3 and dataclasses.is_dataclass(smoke)
+
+
+@pytest.mark.parametrize("line, message", [
+    ("comm_success: 7", "key 'comm_success' must be in [0, 1], got 7"),
+    ("lr_actor: .nan", "key 'lr_actor' must be a finite number, got nan"),
+    ("validation_map: [a, b]", "key 'validation_map' must be a string, got ['a', 'b']"),
+    ("validation_map: tiny/nowhere", "key 'validation_map' names a map that cannot be loaded (tiny/nowhere: no such"),
+    ("maps: [tiny/four_rooms, nope]", "key 'maps' names a map that cannot be loaded (nope: no such map"),
+    ("robots: true", "key 'robots' must be an integer, got True"),
+    ("robots: 9", "key 'robots' must be in [1, 8], got 9"),
+    ("gamma: 5", "key 'gamma' must be in [0, 1], got 5"),
+    ("checkpoint_every: 0", "key 'checkpoint_every' must be >= 1, got 0"),
+    ("rollout_workers: -3", "key 'rollout_workers' must be >= 0, got -3"),
+    ("total_env_steps: 1.5", "key 'total_env_steps' must be an integer, got 1.5"),
+    ("seed: -1", "key 'seed' must be a non-negative integer below 2**63, got -1"),
+    ("distance_features: 1", "key 'distance_features' must be true or false, got 1"),
+    ("encoder_channels: [8, 0]", "key 'encoder_channels' must be a list of widths >= 1, at least one, got [8, 0]"),
+    ("maps: tiny/four_rooms", "key 'maps' must be a list of strings, got 'tiny/four_rooms'"),
+    ("demo_planner: best\ndemo_episodes: 2", "key 'demo_planner' names no planner (unknown planner 'best'"),
+    ("seed: 1\nseed: 2", "key 'seed' given twice (first on line 2)"),
+])
+def test_every_config_value_is_checked_at_load_in_one_line(tmp_path, capsys, line, message):
+    """Through the CLI: one line naming the file, the line and the key with its value, exit 2, before any training."""
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(f"# a run\n{line}\n")
+    assert main(["train", "sac", "--config", str(cfg), "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    where = f"{cfg}:{2 + line.count(chr(10)) if 'twice' in message else 2}: "
+    assert err.startswith(f"mjexplore: error: {where}{message}")
+    assert err.count("\n") == 1 and "Traceback" not in err and not (tmp_path / "run").exists()
+
+
+def test_configs_made_in_python_are_checked_too():
+    with pytest.raises(MjexploreError, match="key 'robots' must be an integer, got True"):
+        tiny(robots=True)
+    with pytest.raises(MjexploreError, match="key 'tau' must be in"):
+        tiny(tau=0.0)
+    assert tiny(gamma=1).gamma == 1.0 and isinstance(tiny(gamma=1).gamma, float)
+    assert tiny(encoder_channels=[4, 4, 4]).encoder_channels == (4, 4, 4)  # lists become tuples
+
+
+def test_a_wrong_validation_map_fails_before_training(tmp_path):
+    with pytest.raises(MjexploreError, match="key 'validation_map' names a map that cannot be loaded"):
+        train(tiny(validation_map="tiny/nowhere"), tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_run_folder_in_use_is_not_overwritten_without_resume(tmp_path, capsys):
+    run = tmp_path / "run"
+    train(tiny(total_env_steps=4, learning_starts=2), run, progress=False)
+    before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("\n".join(f"{k}: {json.dumps(list(v) if isinstance(v, tuple) else v)}"
+                             for k, v in (TINY | {"total_env_steps": 4, "learning_starts": 2}).items()))
+    assert main(["train", "sac", "--config", str(cfg), "--out", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mjexplore: error: {run} holds a run (") and err.count("\n") == 1
+    assert "pass --resume to continue it, or choose another --out folder (or empty this one)" in err
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == before  # nothing touched
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    assert main(["train", "sac", "--config", str(cfg), "--out", str(other)]) == 2
+    assert "is not empty (notes.txt) and holds no checkpoint.pt" in capsys.readouterr().err
+
+
+def test_resume_with_a_damaged_replay_says_the_checkpoint_still_serves(tmp_path, capsys):
+    run = tmp_path / "run"
+    config = tiny(total_env_steps=4, learning_starts=2)
+    train(config, run, progress=False)
+    replay = run / "replay.npz"
+    replay.write_bytes(replay.read_bytes()[: replay.stat().st_size // 2])  # a copy cut short
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("\n".join(f"{k}: {json.dumps(list(v) if isinstance(v, tuple) else v)}"
+                             for k, v in (TINY | {"total_env_steps": 6, "learning_starts": 2}).items()))
+    assert main(["train", "sac", "--config", str(cfg), "--out", str(run), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mjexplore: error: {replay}: the replay is damaged or not a replay (BadZipFile: ")
+    assert f"{run / 'checkpoint.pt'} is intact: start a new run in another --out folder with `init_checkpoint: " in err
+    assert err.count("\n") == 1
+    # The advice works: a new run starts from the checkpoint.
+    fresh = train(dataclasses.replace(config, init_checkpoint=str(run / "checkpoint.pt"), eval_every=0),
+                  tmp_path / "fresh", progress=False)
+    assert fresh.env_steps >= 4
+
+
+def test_episodes_that_end_at_their_start_are_recorded_empty_and_never_hang_training(tmp_path):
+    from training.rollout import record_episode
+    from training.train_sac import env_config
+
+    def never(env, obs, info):
+        raise AssertionError("no decision is due in an episode that is already over")
+
+    # tiny/room5 is seen whole from the start: the episode is over at reset.
+    episode, _, metrics = record_episode(env_config(tiny(maps=("tiny/room5",))), "tiny/room5", 0, never)
+    assert len(episode) == 0 and len(episode.obs) == 1 and metrics["completed"] and metrics["decisions"] == 0
+    with pytest.raises(MjexploreError, match="the last 20 episodes ended at their start"):
+        train(tiny(maps=("tiny/room5",)), tmp_path / "run", progress=False)
 
 
 def test_train_cli(tmp_path, capsys):

@@ -32,7 +32,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 import torch
@@ -40,10 +40,11 @@ import torch
 from mjexplore.envs import EnvConfig
 from mjexplore.envs.parallel import ParallelTeamExploreEnv
 from mjexplore.errors import MjexploreError
-from mjexplore.fileio import atomic_write_json
+from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
 from mjexplore.policies import Hidden, Student, StudentConfig, load_checkpoint, load_students, save_checkpoint
 from mjexplore.policies.checkpoint import STUDENT_FORMAT
-from training.config import load_config
+from training.config import (SEED_RULE, Rule, at_least, between, check_fields, load_config, one_of, positive,
+                             widths)
 from training.csvlog import append_rows, trim_rows
 from training.distill_data import DatasetInfo, DistillDataset, build_dataset
 from training.rollout import episode_seed
@@ -61,6 +62,8 @@ _RESUMABLE_CHANGES = ("max_epochs", "patience", "device")
 @dataclass(frozen=True)
 class DistillConfig:
     """A distillation run (paper 3.4 and section 4). The variant (Table 1) is given apart, as on the CLI."""
+
+    MAP_KEYS: ClassVar[tuple[str, ...]] = ("validation_map",)
 
     views_per_record: int = 4
     """Local views generated per record, each with its own link outcomes."""
@@ -103,19 +106,19 @@ class DistillConfig:
     student_distance_features: bool = False
     """`StudentConfig.distance_features`."""
 
+    RULES: ClassVar[dict[str, Rule]] = {
+        **{name: at_least(1) for name in ("views_per_record", "batch_size", "seq_len", "max_epochs", "patience",
+                                          "eval_episodes", "max_decisions")},
+        "comm_success": between(0, 1), "comm_range_m": positive(), "comm_outage_s": at_least(0),
+        "comm_period_s": positive(), "lr": positive(), "min_improvement_s": at_least(0), "time_limit_s": positive(),
+        "backend": one_of("physics", "kinematic"), "device": one_of("cpu", "cuda", "auto"), "seed": SEED_RULE,
+        "student_conv_channels": widths(allow_empty=True), "student_fc_dim": at_least(0),
+        "student_rnn_hidden": at_least(0), "student_tconv_channels": widths(allow_empty=True),
+        "student_conv_width": at_least(0),
+    }
+
     def __post_init__(self) -> None:
-        for name in ("views_per_record", "batch_size", "seq_len", "max_epochs", "patience", "eval_episodes",
-                     "max_decisions"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"DistillConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if not 0.0 <= self.comm_success <= 1.0:
-            raise ValueError(f"DistillConfig.comm_success must be in [0, 1], got {self.comm_success}")
-        if not self.lr > 0 or not self.time_limit_s > 0:
-            raise ValueError(f"invalid DistillConfig {self}")
-        if self.device not in ("cpu", "cuda", "auto"):
-            raise ValueError(f"DistillConfig.device must be 'cpu', 'cuda' or 'auto', got {self.device!r}")
-        if self.backend not in ("physics", "kinematic"):
-            raise ValueError(f"DistillConfig.backend must be 'physics' or 'kinematic', got {self.backend!r}")
+        check_fields(self, self.RULES)
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
@@ -267,7 +270,9 @@ def run_students(students: list[Student], env_config: EnvConfig, map_spec: str, 
         agents = list(env.possible_agents)
         hidden: list[Hidden | None] = [None] * len(agents)
         dev = students[0].rnn.weight_hh_l0.device
-        while env.agents:
+        # An episode can be over at its reset (the start's scans already meet the coverage goal), with the
+        # agents still listed: the exploration says when it has ended, not ``env.agents``.
+        while env.agents and not env.exp.done:
             actions = {}
             for i, agent in enumerate(agents):
                 o = torch.from_numpy(obs[agent]["map"]).to(dev).float()[None]
@@ -331,6 +336,8 @@ def distill(teacher_ckpt: str | Path, records_dir: str | Path, variant: int, out
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
+    if not resume:
+        refuse_nonempty_run_folder(out, CHECKPOINT, reusable=(DATASET,))  # a dataset build resumes
     out.mkdir(parents=True, exist_ok=True)
     ckpt_path, best_path = out / CHECKPOINT, out / BEST
     state = None

@@ -8,6 +8,8 @@ robot scanned during the step (bit-packed). Saved as one ``.npz`` per buffer, wr
 from __future__ import annotations
 
 import io
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -15,7 +17,12 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_bytes
+
+
+class ReplayError(MjexploreError):
+    """A replay file that cannot be read (truncated by a copy, a full disk, another tool's file)."""
 
 
 @dataclass
@@ -185,7 +192,23 @@ class EpisodeBuffer:
 
     @classmethod
     def load(cls, path: str | Path) -> "EpisodeBuffer":
-        with np.load(path, allow_pickle=False) as z:
+        """The buffer saved in ``path``.
+
+        Raises:
+            ReplayError: the file is missing, truncated or corrupt, or not a replay (one line naming it).
+        """
+        try:
+            return cls._load(path)
+        except FileNotFoundError:
+            raise ReplayError(f"{path}: no such replay file") from None
+        except (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile, zlib.error) as exc:
+            raise ReplayError(f"{path}: the replay is damaged or not a replay ({type(exc).__name__}: "
+                              f"{' '.join(str(exc).split())})") from None
+
+    @classmethod
+    def _load(cls, path: str | Path) -> "EpisodeBuffer":
+        # Our own file object: np.load leaks the one it opens when the zip is damaged.
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
             buf = cls(int(z["meta_capacity"]), tuple(int(v) for v in z["meta_obs_shape"]), int(z["meta_n"]))
             buf.added = int(z["meta_added"]) if "meta_added" in z else 0
             k = 0

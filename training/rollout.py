@@ -39,7 +39,7 @@ def record_episode(env_config: EnvConfig, map_spec: str, seed: int, act) -> tupl
     obs, info = env.reset(seed=seed, options={"map": map_spec})
     episode = Episode(map=map_spec, seed=seed)
     episode.add_obs(obs, info)
-    done = False
+    done = env.exp.done  # the start's scans may already meet the coverage goal: an episode of no decision
     while not done:
         obs, reward, terminated, truncated, info = env.step(act(env, obs, info))
         done = terminated or truncated

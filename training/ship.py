@@ -22,6 +22,7 @@ import dataclasses
 import json
 import os
 import platform
+import shutil
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -74,12 +75,21 @@ def _hardware() -> str:
         f", {torch.cuda.get_device_name(0)}" if torch.cuda.is_available() else ", no GPU")
 
 
+def _train_stage(config: SacConfig, run: Path) -> None:
+    """Train or resume one stage. `train` refuses to start in a non-empty folder; a stage folder without a checkpoint
+    is one whose start was interrupted before its first checkpoint: nothing in it to keep, so it starts again."""
+    resume = (run / CHECKPOINT).exists()
+    if not resume and run.is_dir():
+        shutil.rmtree(run)
+    train(config, run, resume=resume)
+
+
 def train_teacher(plan: ShipPlan, n: int) -> tuple[Path, list[Path]]:
     """Stages 1 and 2 for a team of ``n``; returns the shipped actor's file and the stage folders."""
     base = dataclasses.replace(load_config(plan.teacher_config), robots=n)
     stage1 = plan.work / f"teacher-{n}robots"
     if not _done(stage1, base.to_dict()):
-        train(base, stage1, resume=(stage1 / CHECKPOINT).exists())
+        _train_stage(base, stage1)
     if plan.physics_steps <= 0:
         return stage1 / BEST, [stage1]
     physics = dataclasses.replace(
@@ -87,7 +97,7 @@ def train_teacher(plan: ShipPlan, n: int) -> tuple[Path, list[Path]]:
         bc_updates=0, bc_weight=0.0, total_env_steps=plan.physics_steps, eval_every=max(base.eval_every // 3, 1))
     stage2 = plan.work / f"physics-{n}robots"
     if not _done(stage2, physics.to_dict()):
-        train(physics, stage2, resume=(stage2 / CHECKPOINT).exists())
+        _train_stage(physics, stage2)
     return stage2 / BEST, [stage1, stage2]
 
 

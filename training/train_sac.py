@@ -25,15 +25,15 @@ import torch
 
 from mjexplore.envs import EnvConfig
 from mjexplore.errors import MjexploreError, error_line
-from mjexplore.fileio import atomic_write_json
+from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
 from mjexplore.kinematic import KinematicConfig
 from mjexplore.observation import N_MAP_LAYERS
 from mjexplore.policies import ActorConfig
 from mjexplore.policies.checkpoint import FORMAT, load_checkpoint, save_checkpoint
-from training.config import SacConfig
+from training.config import SacConfig, check_references
 from training.csvlog import append_rows, trim_rows
 from training.demos import demo_episode, worker_demo
-from training.replay import TERM_NAMES, EpisodeBuffer
+from training.replay import TERM_NAMES, EpisodeBuffer, ReplayError
 from training.rollout import episode_seed, ray_workers, run_episode, worker_episode
 from training.sac import MrSac, UpdateStats, build_networks
 
@@ -51,6 +51,8 @@ DEMO_SEED_OFFSET = 104_729
 LOG = "train_log.csv"
 EVAL_LOG = "eval_log.csv"
 BC_LOG = "bc_log.csv"
+EMPTY_EPISODES_LIMIT = 20
+"""Episodes in a row that end at their start (no decision) before training gives up: nothing would be learned."""
 
 
 @dataclass(frozen=True)
@@ -154,6 +156,16 @@ def _initialise(sac: MrSac, config: SacConfig) -> None:
         sac.actor.load_state_dict(state["actor"])
 
 
+def _load_replay(path: Path, ckpt_path: Path) -> EpisodeBuffer:
+    """A run's replay for resuming; a damaged one is one line that says the checkpoint is still good."""
+    try:
+        return EpisodeBuffer.load(path)
+    except ReplayError as exc:
+        raise MjexploreError(f"{exc}; cannot resume without it. {ckpt_path} is intact: start a new run in another "
+                             f"--out folder with `init_checkpoint: {ckpt_path}` in the config (weights, temperatures "
+                             "and optimisers carry over; the replay refills)") from None
+
+
 def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress: bool = True,
           max_rounds: int | None = None) -> TrainResult:
     """Run (or resume) an MR-SAC training run in ``out_dir``.
@@ -162,11 +174,10 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
         max_rounds: stop after this many rounds in this call (tests use it to simulate an interruption).
     """
     t_start = time.perf_counter()
-    if config.demo_planner:
-        from mjexplore.selectors import make_selector
-
-        make_selector(config.demo_planner)  # an unknown name fails here, not in a rollout worker
+    check_references(config)  # a wrong map or planner name fails here, not in a worker or at the first evaluation
     out = Path(out_dir)
+    if not resume:
+        refuse_nonempty_run_folder(out, CHECKPOINT)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(config.seed)
     actor_cfg, critic_cfg = build_networks(config)
@@ -208,11 +219,11 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
         last_ckpt, last_eval = updates, counters["last_eval"]
         rng.bit_generator.state = state["numpy_rng"]
         torch.set_rng_state(state["torch_rng"])
-        buffer = EpisodeBuffer.load(out / BUFFER)
+        buffer = _load_replay(out / BUFFER, ckpt_path)
         # The replay is written first: it may hold episodes the checkpoint has not.
         buffer.truncate_to(episodes + demos)
         if demos:
-            demo_buffer = EpisodeBuffer.load(out / DEMOS)
+            demo_buffer = _load_replay(out / DEMOS, ckpt_path)
             demo_buffer.truncate_to(demos)
     elif config.init_checkpoint:
         _initialise(sac, config)
@@ -234,6 +245,7 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
     bar = tqdm(total=config.total_env_steps, initial=env_steps, unit="decision", desc="MR-SAC", disable=not progress
                or None, leave=False)
     rounds_here = 0
+    empty_in_a_row = 0
 
     def counters() -> dict:
         return {"env_steps": env_steps, "updates": updates, "episodes": episodes, "rounds": rounds,
@@ -333,6 +345,10 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
                 env_steps += len(episode)
                 episodes += 1
                 bar.update(len(episode))
+                empty_in_a_row = 0 if len(episode) else empty_in_a_row + 1
+            if empty_in_a_row >= EMPTY_EPISODES_LIMIT:
+                raise MjexploreError(f"the last {empty_in_a_row} episodes ended at their start, before any decision "
+                                     f"(the first scans already cover the maps {', '.join(maps)}): train on larger maps")
             # ---- learn
             if env_steps >= config.learning_starts:
                 due = int((env_steps - config.learning_starts) * config.updates_per_step) + 1
