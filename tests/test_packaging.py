@@ -34,7 +34,7 @@ def test_wheel_holds_the_data_and_no_top_level_training(tmp_path):
     names = set(zipfile.ZipFile(wheel).namelist())
     for f in ("mjexplore/maps/bundled/room-32-32-4.map", "mjexplore/maps/bundled/tiny/room5.txt",
               "mjexplore/assets/diffdrive.xml", "mjexplore/checkpoints/mrsac-3robots.pt",
-              "mjexplore/checkpoints/student-v6-3robots.json"):
+              "mjexplore/checkpoints/student-v6-3robots.json", "mjexplore/motion_model.json"):
         assert f in names
     assert not any(n.split("/")[0] in ("training", "tests", "benchmarks") for n in names)
 
