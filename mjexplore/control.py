@@ -36,10 +36,10 @@ class ControllerConfig:
     that is pinned or oscillating."""
 
     def __post_init__(self) -> None:
-        for name in ("lookahead_m", "goal_tolerance_m", "cruise_speed_mps", "heading_gain", "turn_in_place_rad",
-                     "stuck_time_s", "stuck_progress_m"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"ControllerConfig.{name} must be positive, got {getattr(self, name)}")
+        from mjexplore.validation import require_positive
+
+        require_positive(self, "lookahead_m", "goal_tolerance_m", "cruise_speed_mps", "heading_gain",
+                         "turn_in_place_rad", "slow_down_m", "stuck_time_s", "stuck_progress_m")
 
 
 class Status(enum.Enum):
@@ -131,6 +131,20 @@ class WaypointController:
     @property
     def goal_xy(self) -> np.ndarray | None:
         return self._path[-1] if len(self._path) else None
+
+    @property
+    def progress_time_s(self) -> float:
+        """When the robot last made progress (moved ``stuck_progress_m`` from the previous such point)."""
+        return self._progress_time
+
+    def heading_error(self, pose: np.ndarray) -> float:
+        """Radians from the robot's heading to its pursuit point on the path (0 without a path)."""
+        if len(self._path) == 0:
+            return 0.0
+        x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
+        seg = _advance(self._path, self._seg, x, y, self.config.lookahead_m * 0.5)
+        tx, ty = _lookahead(self._path, seg, x, y, self.config.lookahead_m)
+        return (math.atan2(ty - y, tx - x) - yaw + math.pi) % (2 * math.pi) - math.pi
 
     def set_path(self, waypoints_xy: np.ndarray, now_s: float, reset_progress: bool = True) -> None:
         """Start following ``waypoints_xy`` ((M, 2) world points, the last one the goal).

@@ -8,20 +8,23 @@ Decision rule (paper 3.3.3): when any robot reaches its goal, or its goal become
 (stuck) or explored (no frontier left near it), every robot is given a goal again, in index order. Each
 robot decides from what it knows: its own map (its scans plus what teammates sent), teammates' last
 known positions and goals. A robot's new goal is announced at once to the teammates it is linked to in
-the latest exchange round (all of them with full communication), so later robots avoid it. When there
-are fewer open frontiers than robots, a robot keeps its position; idle robots re-decide every
+the latest exchange round (all of them with full communication), so later robots avoid it. A robot whose
+every reachable frontier is a teammate's goal shares one rather than stand (`all_reachable_claimed`); a
+robot keeps its position only when it knows no frontier it can reach, and idle robots re-decide every
 ``idle_redecide_s``.
 """
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import cv2
 import numpy as np
 from numba import njit
 
+from mjexplore.activity import ActivityClock
 from mjexplore.comm import CommConfig, CommModel, CommRound
 from mjexplore.errors import PhysicsError
 from mjexplore.frontiers import find_frontiers, frontier_mask, frontier_near
@@ -30,10 +33,12 @@ from mjexplore.lidar import LidarNoise
 from mjexplore.mapping import (OccupancyConfig, OccupancyMap, coverage, exchange_maps, merge, reachable_free_truth,
                                union_team_free)
 from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
-from mjexplore.planning import Costmap, coarsen, first_unbeaten, nearest_traversable, path_costs_to
+from mjexplore.mapping.occupancy import FREE, OCCUPIED, free_truth
+from mjexplore.planning import (Costmap, CostmapConfig, build_costmap, coarsen, first_unbeaten, nearest_traversable,
+                                path_costs_to)
 from mjexplore.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.simulation import SimConfig, Simulation
-from mjexplore.traffic import TrafficConfig, blockers, give_way
+from mjexplore.traffic import TrafficConfig, blockers, right_of_way
 from mjexplore.world import World
 
 COVERAGE_MARKS = (0.8, 0.9, 0.95, 0.99)
@@ -43,19 +48,30 @@ GAIN_RAYS = 180
 """Rays cast from each frontier centre for its information gain (selectors with ``uses_info_gain``)."""
 POSE_BYTES = 3 * 8
 GOAL_BYTES = 2 * 8
+TIME_LIMIT_FLOOR_S = 900.0
+"""`auto_time_limit_s` never gives less: what small maps have always had."""
+TIME_LIMIT_S_PER_M2 = 2.0
+"""`auto_time_limit_s`'s seconds per m² of reachable free area for one robot, divided by the square root of the
+team size (see there)."""
 
 
 @dataclass(frozen=True)
 class ExploreConfig:
     """One exploration mission; each component gets its own config."""
 
-    time_limit_s: float = 900.0
+    time_limit_s: float | None = None
+    """Simulated seconds at most; None: `auto_time_limit_s` of the map's reachable free area and the team size,
+    so that a slow but healthy mission on a large map is not cut off (the limit applied is in the metrics)."""
     coverage_goal: float = 0.99
-    """Done when the team knows this fraction of the free area reachable from the start."""
+    """Done when the team knows this fraction of the free area reachable from the start; the only way a
+    mission is ``completed``."""
     control_period_s: float = 0.1
     goal_check_period_s: float = 0.5
     """How often goals are checked for having been explored meanwhile."""
     idle_redecide_s: float = 5.0
+    stuck_after_s: float = 3.0
+    """A robot with a goal that has not moved the controller's ``stuck_progress_m`` for this long counts as
+    stuck in the metrics (``stuck_time_s``, see `mjexplore.activity`); shorter stops are turns and waits."""
     goal_explored_radius_m: float = 1.0
     """A goal with no frontier cell within this radius has been explored: re-decide."""
     blacklist_radius_m: float = 1.0
@@ -76,8 +92,18 @@ class ExploreConfig:
     def __post_init__(self) -> None:
         if self.backend not in ("physics", "kinematic"):
             raise ValueError(f"ExploreConfig.backend must be 'physics' or 'kinematic', got {self.backend!r}")
-        if not self.time_limit_s > 0 or not 0 < self.coverage_goal <= 1:
+        if (self.time_limit_s is not None and not (math.isfinite(self.time_limit_s) and self.time_limit_s > 0)) \
+                or not 0 < self.coverage_goal <= 1:
             raise ValueError(f"invalid ExploreConfig time limit / coverage goal: {self.time_limit_s}, {self.coverage_goal}")
+        if not (math.isfinite(self.stuck_after_s) and self.stuck_after_s > 0):
+            raise ValueError(f"ExploreConfig.stuck_after_s must be a positive number of seconds, "
+                             f"got {self.stuck_after_s}")
+        from mjexplore.validation import require_int, require_nonnegative, require_positive
+
+        require_positive(self, "control_period_s", "goal_check_period_s", "idle_redecide_s", "curve_period_s",
+                         "trail_period_s")
+        require_nonnegative(self, "goal_explored_radius_m", "blacklist_radius_m")
+        require_int(self, "frontier_min_size_cells", minimum=1)
 
 
 @dataclass(frozen=True)
@@ -127,9 +153,17 @@ class Exploration:
         self.known_xy = np.full((n, n, 2), np.nan)
         self.known_goal = np.full((n, n, 2), np.nan)
         start_xy = np.array([p[:2] for p in w.start_poses]).reshape(n, 2)
-        self.reachable = reachable_free_truth(w.grid, start_xy, cfg.occupancy.resolution_m)
+        self.reachable = reachable_free_truth(w.grid, start_xy, self.frame.cell_size_m)  # mode "map" picks it
+        self.reachable = within_drive(self.reachable, self.frame, start_xy, cfg.navigator.costmap,
+                                      cfg.navigator.snap_radius_m)
         self.reachable_cells = int(self.reachable.sum())
-        self.cell_area_m2 = cfg.occupancy.resolution_m**2
+        self.cell_area_m2 = self.frame.cell_size_m**2
+        free_cells = int(free_truth(w.grid, self.frame).sum())
+        self.unreachable_free_m2 = (free_cells - self.reachable_cells) * self.cell_area_m2
+        self.time_limit_s = (cfg.time_limit_s if cfg.time_limit_s is not None
+                             else auto_time_limit_s(self.reachable_cells * self.cell_area_m2, n))
+        """The limit this mission runs under (the config's, or the automatic one)."""
+        self.activity = ActivityClock(n, cfg.navigator.controller.stuck_progress_m, cfg.stuck_after_s)
         shape = self.frame.shape
         self.seen_bits = np.zeros(shape, dtype=np.uint8)
         self.step_scanned = np.zeros((n, *shape), dtype=bool)
@@ -256,11 +290,14 @@ class Exploration:
         goals[i] = np.nan
         if ignore_claims:
             goals[:] = np.nan
-        self.timing["planning"] += (t1 - t0) + (time.perf_counter() - t2)
-        return RobotView(index=i, time_s=self.sim.time_s, pose=pose, classes=classes, frame=self.frame,
+        view = RobotView(index=i, time_s=self.sim.time_s, pose=pose, classes=classes, frame=self.frame,
                          frontiers=frontiers, path_cost_m=path_cost, teammate_xy=self.known_xy[i].copy(),
                          teammate_goal_xy=goals, costs_from=costs_from, first_unbeaten=unbeaten,
                          max_range_m=self.world.lidar.max_range_m)
+        if not ignore_claims and all_reachable_claimed(view, self.selector.claim_radius_m):
+            view = replace(view, teammate_goal_xy=np.full_like(goals, np.nan))  # share a frontier, not stand
+        self.timing["planning"] += (t1 - t0) + (time.perf_counter() - t2)
+        return view
 
     def _snap(self, costmap: Costmap, xy) -> tuple[int, int] | None:
         frame = costmap.frame
@@ -376,11 +413,16 @@ class Exploration:
                     # there cannot be cleared by going there again. Either way, not this robot's goal again.
                     self.blacklist[i].append(np.array(self.goals[i].xy))
                     triggers.append(f"r{i}:{out.status.value}")
+                    if out.status is NavStatus.STUCK:
+                        self.activity.gave_up(i, nav.stuck_since_s, now)
             if triggers:
                 self.timing["control"] += time.perf_counter() - t0
                 break
             moving = np.array([nav.status is NavStatus.DRIVING for nav in self.navigators])
-            wheels = give_way(truth, wheels, moving, self.world.robot_params, cfg.traffic)
+            wheels, yielded = right_of_way(truth, wheels, moving, self.world.robot_params, cfg.traffic)
+            held = yielded >= 0
+            for nav, h in zip(self.navigators, held):
+                nav.held = bool(h)
             self.timing["control"] += time.perf_counter() - t0
             t0, lidar0 = time.perf_counter(), self.sim.lidar_wall_s
             try:
@@ -392,6 +434,8 @@ class Exploration:
             self._time_sim(t0, lidar0)
             for sweep in sweeps:
                 self._integrate(sweep)
+            self.activity.tick(now, self.sim.time_s, self.sim.true_poses()[:, :2],
+                               np.array([g is not None for g in self.goals]), held)
             now = self.sim.time_s
             if self.comm.due(now):
                 self._exchange()
@@ -411,7 +455,7 @@ class Exploration:
                 hook(self)
             if self._sample_curve():
                 break
-            if now + 1e-9 >= cfg.time_limit_s:
+            if now + 1e-9 >= self.time_limit_s:
                 self._finish("time_limit")
         if not self.done:
             if self._refresh_scans() and self._check_coverage(self.sim.time_s):  # they may complete the map
@@ -501,6 +545,10 @@ class Exploration:
         return ended
 
     def _finish(self, reason: str) -> None:
+        """End the episode. A mission out of goals ("no_frontiers", "frontiers_given_up") whose last scans
+        reached the coverage goal ends as "coverage": goals are checked every ``goal_check_period_s`` only."""
+        if reason in ("no_frontiers", "frontiers_given_up") and not self.done and self._check_coverage(self.sim.time_s):
+            return
         self.done = True
         self.termination_reason = reason
         self._sample_curve(force=True)
@@ -510,9 +558,19 @@ class Exploration:
         return overlap_metrics(self.seen_bits)
 
     def metrics(self) -> dict:
+        """The mission's record (JSON-ready).
+
+        ``completed`` is true only when the team reached ``coverage_goal`` of the free area reachable from the
+        starts; ``termination_reason`` says how it ended: "coverage", "no_frontiers" (no robot had a frontier
+        left, below the goal), "frontiers_given_up" (frontiers remain, every robot gave up on them),
+        "time_limit" (``time_limit_s``, the limit applied), "physics_error: ..." or "running". Free space the
+        robots cannot reach (sealed off, or behind gaps narrower than a robot) is not in ``free_area_m2`` nor
+        in ``coverage``: it is ``unreachable_free_m2``. ``idle_time_s`` and ``stuck_time_s`` (per robot) are
+        defined in `mjexplore.activity`.
+        """
         wall = time.perf_counter() - self._wall0
         sim_t = self.sim.time_s
-        completed = self.termination_reason in ("coverage", "no_frontiers")
+        completed = self.termination_reason == "coverage"  # no frontier left below the goal is not completion
         return {
             "map": self.world.grid.name,
             "robots": self.world.n_robots,
@@ -524,6 +582,8 @@ class Exploration:
             "sim_time_s": round(sim_t, 3),
             "time_to_coverage_s": {str(m): t for m, t in self.time_to.items()},
             "distance_m": [round(float(d), 3) for d in self.sim.distance_m],
+            "idle_time_s": [round(float(t), 3) for t in self.activity.idle_s],
+            "stuck_time_s": [round(float(t), 3) for t in self.activity.stuck_s],
             "overlap": self.overlap(),
             "decisions": self.decisions,
             "collisions": int(self.sim.collisions.sum()),
@@ -535,11 +595,76 @@ class Exploration:
             "wall_time_s": round(wall, 3),
             "real_time_factor": round(sim_t / wall, 2) if wall > 0 else None,
             "time_split_s": {k: round(v, 4) for k, v in self.timing.items()},
+            "time_limit_s": round(self.time_limit_s, 3),
             "free_area_m2": round(self.reachable_cells * self.cell_area_m2, 3),
+            "unreachable_free_m2": round(self.unreachable_free_m2, 3),
             "explored_m2": self.curve_area[-1] if self.curve_area else 0.0,
             "curve": {"t_s": self.curve_t, "coverage": self.curve_cov, "explored_m2": self.curve_area},
+            "occupancy": {"mode": self.config.occupancy.mode, "resolution_m": self.frame.cell_size_m,
+                          "map_cell_size_m": self.world.grid.cell_size_m},
             "config": _config_dict(self.config),
         }
+
+
+def auto_time_limit_s(free_area_m2: float, n_robots: int) -> float:
+    """The default time limit: ``max(TIME_LIMIT_FLOOR_S, TIME_LIMIT_S_PER_M2 * free_area_m2 / sqrt(n_robots))``.
+
+    Why: completion time grows with the free area (a fixed 900 s cut every 4-robot mission on the 14 784 m²
+    lak303d, which take 1500-1800 s), and a team does not speed up in proportion to its size (3 -> 5
+    robots: 1.0-1.65x), hence the square root. Measured slowest missions took 0.2-0.4 s/m² x sqrt(robots)
+    on large building maps and up to 1.3 on small ones (rooms:3000); 2 leaves room for slower planners. The
+    limit only ends missions that have stalled: a healthy one ends at its coverage goal long before.
+    """
+    return max(TIME_LIMIT_FLOOR_S, TIME_LIMIT_S_PER_M2 * float(free_area_m2) / math.sqrt(max(int(n_robots), 1)))
+
+
+def within_drive(reachable: np.ndarray, frame, starts_xy: np.ndarray, costmap_config: CostmapConfig,
+                 snap_radius_m: float) -> np.ndarray:
+    """The cells of ``reachable`` that a robot's body can get to from one of the starts.
+
+    `reachable_free_truth` joins free cells through any 4-connected gap; on a map finer than the robot (a
+    SLAM map resampled to 0.25 m) a gap narrower than it joins space the team can never enter. Kept: cells
+    within the lethal radius plus a cell of where the robot's centre can drive on the truth's costmap (every
+    cell of the bundled 1 m maps). Falls back to ``reachable`` when no start can drive at all.
+
+    Args:
+        reachable: (H, W) bool on ``frame``, from `reachable_free_truth`.
+        starts_xy: (N, 2) world positions of the robots.
+
+    Returns:
+        (H, W) bool, a subset of ``reachable``.
+    """
+    classes = np.where(reachable, np.uint8(FREE), np.uint8(OCCUPIED))
+    costmap = build_costmap(classes, frame, costmap_config)
+    radius = int(np.ceil(snap_radius_m / frame.cell_size_m))
+    drive = np.zeros(reachable.shape, dtype=bool)
+    for x, y in np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2):
+        rc = frame.world_to_cell(float(x), float(y))
+        if not frame.in_bounds(*rc):
+            continue
+        if not costmap.traversable[rc]:
+            rc = nearest_traversable(costmap, rc, radius)
+        if rc is not None and not drive[rc]:
+            drive |= reachable_from(costmap, rc)
+    if not drive.any():
+        return reachable
+    reach = costmap_config.lethal_radius_m / frame.cell_size_m + 1.0  # cell centre to cell centre
+    r = int(reach)
+    dy, dx = np.mgrid[-r:r + 1, -r:r + 1]
+    disc = (dx * dx + dy * dy <= reach * reach).astype(np.uint8)
+    return reachable & (cv2.dilate(drive.view(np.uint8), disc) != 0)
+
+
+def all_reachable_claimed(view: RobotView, claim_radius_m: float) -> bool:
+    """Whether the robot can reach some frontier and every one it can reach is a teammate's known goal.
+
+    Such a robot is shown no claims (`Exploration.view`): it shares a frontier instead of standing still.
+    Under lossy links it knows only its own part of the map, and the claims it heard may be long stale (a
+    claim lasts until the next link with that teammate): standing left robots idle most of a mission (on
+    maze:3001 with 4 robots at 60 % links, one drove 94 m and stood 472 of 608 s).
+    """
+    reachable = np.isfinite(view.path_cost_m)
+    return bool(reachable.any() and view.claimed(claim_radius_m)[reachable].all())
 
 
 def drop_blacklisted(frontiers: list, blacklist, radius_m: float) -> list:

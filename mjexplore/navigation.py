@@ -36,13 +36,26 @@ class NavigatorConfig:
     is stuck too: it goes back and forth (between two plans, e.g. round a teammate standing in a door and
     through it once it is out of sight), far enough each time to look like progress to the controller.
     Measured on the kinematic backend: 1 of 60 missions of a map-planner pair ran into the time limit so."""
+    jam_time_s: float = 2.0
+    """A robot whose centre has stayed inside the walls' inflated zone for this long while it was told to
+    drive forward (at ``jam_progress_m / jam_time_s`` or faster, and not held by the right-of-way rule) and
+    moved less than ``jam_progress_m`` is jammed against a wall: friction at the contact turns it into the
+    wall whatever it steers, and it creeps along at a few cm/s, just fast enough to pass the controller's and
+    the dither test (200 s in a 1 m warehouse aisle). It backs off, turning towards its path, for
+    ``unjam_s`` at ``unjam_speed_mps``; a jam counts as being stuck once (``max_stuck_replans``)."""
+    jam_progress_m: float = 0.15
+    unjam_s: float = 1.5
+    unjam_speed_mps: float = 0.15
     costmap: CostmapConfig = field(default_factory=CostmapConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
 
     def __post_init__(self) -> None:
-        if (not self.replan_period_s > 0 or self.max_stuck_replans < 0 or not self.snap_radius_m >= 0
-                or not self.dither_radius_m > 0 or not self.dither_time_s > 0):
-            raise ValueError(f"invalid NavigatorConfig {self}")
+        from mjexplore.validation import require_int, require_nonnegative, require_positive
+
+        require_positive(self, "replan_period_s", "dither_radius_m", "dither_time_s", "jam_time_s", "jam_progress_m",
+                         "unjam_s", "unjam_speed_mps")
+        require_int(self, "max_stuck_replans", minimum=0)
+        require_nonnegative(self, "snap_radius_m")
 
 
 class NavStatus(enum.Enum):
@@ -75,13 +88,22 @@ class Navigator:
         self.path: Path | None = None
         self.status = NavStatus.IDLE
         self.stuck_count = 0
+        self.stuck_since_s = math.nan
+        """When status is STUCK: since when the robot made no progress (or went back and forth)."""
         self.plans = 0
         self._last_plan_s = -np.inf
         self._costmap: Costmap | None = None
+        self._walls: Costmap | None = None  # the last plan's costmap without teammates' discs
         self._roam_xy = np.zeros(2)  # where the robot last left a disc of dither_radius_m, and when
         self._roam_s = 0.0
+        self._jam_xy = np.zeros(2)  # where the robot was when it began pushing inside the inflated zone, and when
+        self._jam_s = math.nan
+        self._unjam_until_s = -math.inf
         self.blockers_xy = np.zeros((0, 2))
         """Teammates standing still nearby, set by the caller before each update; planned around."""
+        self.held = False
+        """Set by the caller: the right-of-way rule overrode the last command (it waited for a teammate), so
+        that standing still then is no jam."""
 
     def set_goal(self, goal_xy, occ: OccupancyMap, pose: np.ndarray, now_s: float) -> NavStatus:
         """Plan to ``goal_xy`` on the robot's map; start driving if a path exists."""
@@ -89,6 +111,7 @@ class Navigator:
         self.stuck_count = 0
         self._roam_xy = np.asarray(pose[:2], dtype=np.float64).copy()
         self._roam_s = now_s
+        self._jam_s, self._unjam_until_s = math.nan, -math.inf
         self.status = NavStatus.DRIVING
         return self._plan(occ, pose, now_s, new_goal=True)
 
@@ -102,7 +125,7 @@ class Navigator:
         self._last_plan_s = now_s
         self.plans += 1
         frame = occ.frame
-        costmap = occ.costmap(self.config.costmap)
+        costmap = self._walls = occ.costmap(self.config.costmap)
         if len(self.blockers_xy):
             # A teammate standing still is a disc of twice the footprint radius for this robot's centre.
             costmap = with_discs(costmap, self.blockers_xy, 2 * self.config.costmap.robot_radius_m
@@ -133,6 +156,8 @@ class Navigator:
         """Wheel speeds for this control tick, replanning when due, blocked or stuck."""
         if self.status is not NavStatus.DRIVING:
             return NavOutput(STOP, self.status)
+        if now_s < self._unjam_until_s:
+            return NavOutput(self._unjam_wheels(pose), self.status)
         if now_s - self._last_plan_s >= self.config.replan_period_s or self._path_blocked(occ):
             if self._plan(occ, pose, now_s) is not NavStatus.DRIVING:
                 return NavOutput(STOP, self.status)
@@ -141,17 +166,54 @@ class Navigator:
             self.status = NavStatus.REACHED
             return NavOutput(STOP, self.status)
         if self._dithering(pose, now_s):
-            self.status = NavStatus.STUCK
+            self.status, self.stuck_since_s = NavStatus.STUCK, self._roam_s
             return NavOutput(STOP, self.status)
         if cmd.status is Status.STUCK:
             self.stuck_count += 1
             if self.stuck_count > self.config.max_stuck_replans:
-                self.status = NavStatus.STUCK
+                self.status, self.stuck_since_s = NavStatus.STUCK, self.controller.progress_time_s
                 return NavOutput(STOP, self.status)
             if self._plan(occ, pose, now_s, new_goal=True) is not NavStatus.DRIVING:  # a fresh start
                 return NavOutput(STOP, self.status)
             cmd = self.controller.command(pose, now_s, self._speed_scale(pose))
+        if self._jammed(pose, now_s, cmd.linear_mps):
+            self.stuck_count += 1
+            if self.stuck_count > self.config.max_stuck_replans:
+                self.status, self.stuck_since_s = NavStatus.STUCK, self._jam_s
+                return NavOutput(STOP, self.status)
+            self._unjam_until_s = now_s + self.config.unjam_s
+            self._last_plan_s = -math.inf  # plan afresh from where the back-off ends
+            self._jam_s = math.nan
+            return NavOutput(self._unjam_wheels(pose), self.status)
         return NavOutput(cmd.wheels_radps, self.status)
+
+    def _jammed(self, pose: np.ndarray, now_s: float, forward_mps: float) -> bool:
+        """Whether the robot is jammed against a wall (`NavigatorConfig.jam_time_s`): the map's inflated zone,
+        not the discs of teammates standing nearby (those it is planned around)."""
+        cfg = self.config
+        if self.held or forward_mps < cfg.jam_progress_m / cfg.jam_time_s or not self._near_wall(pose):
+            self._jam_s = math.nan
+            return False
+        moved = math.hypot(pose[0] - self._jam_xy[0], pose[1] - self._jam_xy[1])
+        if math.isnan(self._jam_s) or moved >= cfg.jam_progress_m:
+            self._jam_xy[:] = pose[:2]
+            self._jam_s = now_s
+            return False
+        return now_s - self._jam_s >= cfg.jam_time_s
+
+    def _near_wall(self, pose: np.ndarray) -> bool:
+        """Whether the robot's centre is in the inflated zone of the walls on its map (at the last plan)."""
+        cm = self._walls
+        if cm is None:
+            return False
+        rc = cm.frame.world_to_cell(float(pose[0]), float(pose[1]))
+        return cm.frame.in_bounds(*rc) and not cm.traversable[rc]
+
+    def _unjam_wheels(self, pose: np.ndarray) -> tuple[float, float]:
+        """Reverse at ``unjam_speed_mps`` while turning the nose towards the path."""
+        turn = self.controller.heading_error(pose) * self.config.controller.heading_gain
+        turn = min(max(turn, -self.robot.max_turn_rate_radps), self.robot.max_turn_rate_radps)
+        return self.robot.wheel_speeds(-self.config.unjam_speed_mps, turn)
 
     def _dithering(self, pose: np.ndarray, now_s: float) -> bool:
         """Whether the robot has not left a disc of ``dither_radius_m`` for ``dither_time_s`` (the disc moves

@@ -28,6 +28,12 @@ class TrafficConfig:
     back_off_mps: float = 0.15
     """Reverse speed of the robot that gives way nose to nose."""
 
+    def __post_init__(self) -> None:
+        from mjexplore.validation import require_nonnegative, require_within
+
+        require_nonnegative(self, "sense_m", "blocker_range_m", "back_off_mps")
+        require_within(self, "ahead_rad", 0.0, float(np.pi))
+
 
 _NOBODY = np.zeros((0, 2))
 _NOBODY.setflags(write=False)
@@ -45,11 +51,19 @@ def give_way(poses: np.ndarray, wheels: np.ndarray, moving: np.ndarray, robot: R
     Returns:
         (N, 2) float64 adjusted wheel commands.
     """
+    return right_of_way(poses, wheels, moving, robot, config)[0]
+
+
+def right_of_way(poses: np.ndarray, wheels: np.ndarray, moving: np.ndarray, robot: RobotParams,
+                 config: TrafficConfig = TrafficConfig()) -> tuple[np.ndarray, np.ndarray]:
+    """`give_way`'s wheel commands, and (N,) int64 the teammate each robot gave way to (-1: none): the
+    robots whose commands the rule overrode (their stuck time, their navigators' jam test)."""
     out = np.array(wheels, dtype=np.float64, copy=True)
     n = len(poses)
+    yielded = np.full(n, -1, dtype=np.int64)
     if n < 2 or not _anyone_near(np.ascontiguousarray(poses[:, :2], dtype=np.float64), 2 * robot.body_radius_m,
                                  config.sense_m):
-        return out  # nobody near anybody: the common case, decided in one compiled pass
+        return out, yielded  # nobody near anybody: the common case, decided in one compiled pass
     xy = poses[:, :2]
     delta = xy[None, :, :] - xy[:, None, :]  # [i, j] = j - i
     gap = np.sqrt((delta ** 2).sum(axis=-1)) - 2 * robot.body_radius_m
@@ -68,8 +82,9 @@ def give_way(poses: np.ndarray, wheels: np.ndarray, moving: np.ndarray, robot: R
                 out[i] = robot.wheel_speeds(-config.back_off_mps, 0.0)  # nose to nose: i gives way
             else:
                 out[i] = 0.0
+            yielded[i] = j
             break
-    return out
+    return out, yielded
 
 
 @njit(cache=True)

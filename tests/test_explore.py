@@ -39,8 +39,12 @@ def test_metrics_contract_and_monotone_curve():
     _, m = run("minpos", seed=3)
     for key in ("completed", "termination_reason", "coverage", "sim_time_s", "time_to_coverage_s", "distance_m",
                 "overlap", "decisions", "collisions", "comm_messages", "comm_bytes", "wall_time_s",
-                "real_time_factor", "config", "seed", "curve"):
+                "real_time_factor", "config", "seed", "curve", "idle_time_s", "stuck_time_s", "time_limit_s",
+                "free_area_m2", "unreachable_free_m2"):
         assert key in m, key
+    assert len(m["idle_time_s"]) == len(m["stuck_time_s"]) == 3
+    assert all(0 <= a + b <= m["sim_time_s"] for a, b in zip(m["idle_time_s"], m["stuck_time_s"]))
+    assert m["time_limit_s"] == TIME_BOUND_S and m["unreachable_free_m2"] == 0.0
     assert set(m["time_to_coverage_s"]) == {"0.8", "0.9", "0.95", "0.99"}
     marks = [m["time_to_coverage_s"][k] for k in ("0.8", "0.9", "0.95", "0.99")]
     assert all(t is not None for t in marks) and marks == sorted(marks)
@@ -183,3 +187,115 @@ def test_reachable_from_is_the_start_cells_4_connected_component():
         np.testing.assert_array_equal(reachable_from(cm, start), _bfs4(trav, start))
     assert starts_lethal > 0
     assert not reachable_from(cm, None).any()
+
+
+def test_no_frontier_left_below_the_coverage_goal_is_not_completed():
+    """Frontiers too small to count leave nothing to explore at the start: the mission ends, not completed."""
+    world = build_world(resolve_map("tiny/four_rooms"), 2, seed=1)
+    exp = Exploration(world, make_selector("nearest"), ExploreConfig(time_limit_s=60.0, frontier_min_size_cells=10**6),
+                      seed=1)
+    m = explore(exp)
+    assert m["termination_reason"] == "no_frontiers" and m["coverage"] < 0.99
+    assert not m["completed"]
+
+
+SEALED_AND_NARROW = "\n".join(
+    ["#" * 36]
+    + ["#" + "." * 16 + ("." if r == 8 else "#") + "." * 8 + "#" + ("." * 8 + "#" if r <= 8 else "#" * 9)
+       for r in range(1, 17)]
+    + ["#" * 36])
+"""0.25 m cells: room A (4 x 4 m, the start), room B behind a one-cell (0.25 m) gap in A's east wall that no
+robot fits through, and room C (2 x 2 m) sealed off."""
+
+
+def test_space_the_robots_cannot_enter_is_counted_apart_and_the_mission_completes():
+    from mjexplore.maps.loaders import parse_ascii
+    from mjexplore.spawn import Pose2D
+
+    grid = parse_ascii(SEALED_AND_NARROW, name="sealed_and_narrow", cell_size_m=0.25)
+    room_a, room_b, room_c = 16 * 16 * 0.0625, 8 * 16 * 0.0625, 8 * 8 * 0.0625
+    assert grid.free_area_m2 == pytest.approx(room_a + room_b + room_c + 0.0625)  # the gap cell
+    x0, y0 = grid.cell_to_world(8, 8)
+    world = build_world(grid, 1, poses=[Pose2D(float(x0), float(y0), 0.0)])
+    exp = Exploration(world, make_selector("nearest"), ExploreConfig(time_limit_s=120.0), seed=0)
+    m = explore(exp)
+    # A, plus the gap and the first cells behind it that a robot in the doorway would touch.
+    assert room_a <= m["free_area_m2"] <= room_a + 1.0
+    assert m["unreachable_free_m2"] == pytest.approx(grid.free_area_m2 - m["free_area_m2"], abs=1e-3)
+    assert m["completed"] and m["termination_reason"] == "coverage", m["termination_reason"]
+
+
+def test_the_default_time_limit_grows_with_the_free_area_and_is_recorded():
+    from mjexplore.explore import TIME_LIMIT_FLOOR_S, auto_time_limit_s
+
+    assert ExploreConfig().time_limit_s is None
+    assert auto_time_limit_s(100.0, 3) == TIME_LIMIT_FLOOR_S  # small maps keep the floor
+    assert auto_time_limit_s(7461.0, 4) == pytest.approx(7461.0)  # 2 s/m² over sqrt(4)
+    assert auto_time_limit_s(7461.0, 4) < auto_time_limit_s(7461.0, 3)
+    world = build_world(resolve_map("room-64-64-8"), 3, seed=0)
+    exp = Exploration(world, make_selector("nearest"), ExploreConfig(), seed=0)
+    assert exp.time_limit_s == pytest.approx(auto_time_limit_s(3232.0, 3)) and exp.time_limit_s > 3000
+    assert exp.metrics()["time_limit_s"] == round(exp.time_limit_s, 3)
+    assert Exploration(world, make_selector("nearest"), ExploreConfig(time_limit_s=50.0), seed=0).time_limit_s == 50.0
+    with pytest.raises(ValueError, match="time limit"):
+        ExploreConfig(time_limit_s=float("inf"))
+
+
+def test_explore_cli_time_limit_defaults_to_auto(tmp_path, capsys):
+    code = main(["explore", "tiny/corridor", "--robots", "1", "--seed", "0", "--out", str(tmp_path)])
+    assert code == 0, capsys.readouterr().err
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["config"]["time_limit_s"] is None and m["time_limit_s"] == 900.0
+    assert main(["explore", "tiny/corridor", "--time-limit", "nan", "--out", str(tmp_path)]) == 2
+    assert "--time-limit" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("backend", ["physics", "kinematic"])
+def test_idle_and_stuck_time_are_counted_on_every_backend(backend):
+    """Three robots in two small rooms get in each other's way; told to stay, they idle until they re-decide."""
+    world = build_world(resolve_map("tiny/two_rooms"), 3, seed=1)
+    config = ExploreConfig(time_limit_s=60.0, backend=backend)
+    m = explore(Exploration(world, make_selector("nearest"), config, seed=1))
+    assert m["completed"] and max(m["stuck_time_s"]) > 0
+    assert all(0 <= a + b <= m["sim_time_s"] + 1e-6 for a, b in zip(m["idle_time_s"], m["stuck_time_s"]))
+    exp = Exploration(world, make_selector("nearest"), config, seed=1)
+    exp.apply_goals([None, None, None])
+    report = exp.run_until_decision()
+    assert report.triggers == ["r0:idle", "r1:idle", "r2:idle"]
+    np.testing.assert_allclose(exp.activity.idle_s, report.duration_s)
+    assert not exp.activity.stuck_s.any()
+
+def test_a_robot_whose_every_frontier_is_claimed_shares_one_rather_than_stand():
+    """Claims spread the team while some frontier is open; a robot that heard a teammate's goal at every
+    frontier it can reach (maybe long ago: a claim lasts until the next link) goes anyway: standing left
+    robots idle most of a mission under lossy links."""
+    world = build_world(resolve_map("tiny/two_rooms"), 3, seed=1)
+    exp = Exploration(world, make_selector("nearest"), ExploreConfig(time_limit_s=60.0), seed=1)
+    selector = exp.selector
+    centres = [f.centre_xy for f in exp.view(2).frontiers]
+    assert len(centres) == 2
+    exp.known_goal[2, 0] = centres[0]  # one of them claimed: the claim stands, the other frontier is taken
+    view = exp.view(2)
+    assert np.isfinite(view.teammate_goal_xy[0]).all()
+    assert selector.choose(view).xy == pytest.approx(centres[1])
+    exp.known_goal[2, 1] = centres[1]  # both claimed: no claim is shown, the nearest frontier is taken
+    view = exp.view(2)
+    assert np.isnan(view.teammate_goal_xy).all()
+    goal = selector.choose(view)
+    assert goal is not None and goal.xy == pytest.approx(centres[int(np.argmin(view.path_cost_m))])
+
+
+def test_a_mission_out_of_frontiers_whose_last_scans_met_the_goal_ends_completed():
+    """Coverage is checked every goal_check_period_s; a mission told to stop for want of frontiers first
+    looks at it (with the checks made rare here, the coverage reached meanwhile is unseen until then)."""
+    world = build_world(resolve_map("tiny/four_rooms"), 2, seed=2)
+    exp = Exploration(world, make_selector("nearest"), ExploreConfig(
+        time_limit_s=60.0, coverage_goal=0.7, goal_check_period_s=1000.0, curve_period_s=1000.0), seed=2)
+    while exp.sim.time_s < 10.0:
+        if exp.needs_decision:
+            exp.decide()
+        exp.run_until_decision()
+    assert not exp.done and exp._team_coverage()[0] >= 0.7
+    exp._finish("no_frontiers")
+    m = exp.metrics()
+    assert m["termination_reason"] == "coverage" and m["completed"]

@@ -142,3 +142,66 @@ def test_a_robot_going_back_and_forth_on_one_goal_is_stuck():
     nav.set_goal((27.0, 4.0), occ, np.array([3.0, 4.0, 0.0]), 30.0)
     for k in range(280):  # a robot that really drives on is never stuck so
         assert nav.update(np.array([3.0 + 0.08 * k, 4.0, 0.0]), occ, 30.0 + 0.1 * k).status is NavStatus.DRIVING
+
+
+def _known_hall():
+    """A 28 x 6 m hall whose walls the robot's map already knows (0.25 m cells)."""
+    from mjexplore.mapping.occupancy import OccupancyMap
+
+    grid = parse_ascii("\n".join(["#" * 30] + ["#" + "." * 28 + "#"] * 6 + ["#" * 30]), name="hall")
+    frame = OccupancyMap.for_grid(grid).frame
+    fine = np.repeat(np.repeat(grid.occupied, 4, axis=0), 4, axis=1)
+    return OccupancyMap(frame, logodds=np.where(fine, 3.0, -2.0).astype(np.float32))
+
+
+def test_a_robot_jammed_against_a_wall_backs_off_towards_its_path():
+    """Pressed on the hall's top wall (its face at y = 7) and nosed into it, the robot is told to drive on but
+    does not move: after jam_time_s it reverses, turning towards its path, for unjam_s, then drives again;
+    the fourth jam on one goal gives the goal up, stuck since that jam began."""
+    from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
+
+    occ = _known_hall()
+    cfg = NavigatorConfig(jam_time_s=2.0, unjam_s=1.5)
+    nav = Navigator(ROBOT, cfg)
+    pinned = np.array([5.0, 6.83, 0.16])
+    assert nav.set_goal((20.0, 6.0), occ, pinned, 0.0) is NavStatus.DRIVING
+    outs = [nav.update(pinned, occ, 0.1 * k) for k in range(36)]
+    forward = [0.5 * (o.wheels_radps[0] + o.wheels_radps[1]) for o in outs]
+    assert all(v > 0 for v in forward[:20])  # pushing on for 2 s
+    assert all(v < 0 for v in forward[20:35])  # backing off for 1.5 s
+    left, right = outs[25].wheels_radps
+    assert right < left  # nose turned clockwise, away from the wall, towards the path below
+    assert forward[35] > 0 and nav.stuck_count == 1
+    statuses = [nav.update(pinned, occ, 3.6 + 0.1 * k).status for k in range(150)]
+    first = statuses.index(NavStatus.STUCK)
+    assert nav.stuck_count == 4 and set(statuses[:first]) == {NavStatus.DRIVING}
+    assert first * 0.1 + 3.6 - nav.stuck_since_s == pytest.approx(2.0, abs=0.15)
+
+
+def test_a_robot_moving_along_a_wall_or_turning_on_the_spot_is_not_jammed():
+    from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
+
+    occ = _known_hall()
+    nav = Navigator(ROBOT, NavigatorConfig(jam_time_s=2.0))
+    nav.set_goal((20.0, 6.83), occ, np.array([5.0, 6.83, 0.0]), 0.0)
+    for k in range(100):  # close to the wall but driving on at 0.3 m/s
+        out = nav.update(np.array([5.0 + 0.03 * k, 6.83, 0.0]), occ, 0.1 * k)
+        assert out.status is NavStatus.DRIVING and sum(out.wheels_radps) >= 0  # never backing off
+    nav.set_goal((3.0, 6.5), occ, np.array([5.0, 6.83, 0.0]), 10.0)
+    for k in range(30):  # the goal is behind it: it turns in place, which is no jam
+        out = nav.update(np.array([5.0, 6.83, 0.0]), occ, 10.0 + 0.1 * k)
+        assert out.wheels_radps[0] == pytest.approx(-out.wheels_radps[1])
+
+
+def test_a_robot_waiting_for_a_teammate_near_a_wall_is_not_jammed():
+    """Standing still because the right-of-way rule overrode its commands (`Navigator.held`) is no jam."""
+    from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
+
+    occ = _known_hall()
+    nav = Navigator(ROBOT, NavigatorConfig(jam_time_s=2.0))
+    pinned = np.array([5.0, 6.83, 0.16])
+    nav.set_goal((20.0, 6.0), occ, pinned, 0.0)
+    nav.held = True
+    for k in range(50):
+        out = nav.update(pinned, occ, 0.1 * k)
+        assert out.status is NavStatus.DRIVING and sum(out.wheels_radps) > 0 and nav.stuck_count == 0

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mjexplore.robot import RobotParams
-from mjexplore.traffic import TrafficConfig, blockers, give_way
+from mjexplore.traffic import TrafficConfig, blockers, give_way, right_of_way
 
 P = RobotParams()
 GO = P.wheel_speeds(0.8, 0.0)
@@ -62,3 +62,14 @@ def test_nobody_blocks_while_every_robot_drives():
     near = blockers(poses, np.array([True, False, True]), 3.0)
     np.testing.assert_array_equal(near[0], [[0.5, 0.0]])
     assert near[1].shape == (0, 2)
+
+
+def test_right_of_way_says_whom_each_robot_gave_way_to():
+    p = poses((1.0, 0, 0), (0.3, 0, 0), (9.0, 0, 0))
+    wheels, yielded = right_of_way(p, np.array([GO] * 3), np.ones(3, dtype=bool), P)
+    assert yielded.tolist() == [-1, 0, -1]
+    np.testing.assert_allclose(wheels, give_way(p, np.array([GO] * 3), np.ones(3, dtype=bool), P))
+    nose_to_nose = poses((0.0, 0, 0), (2 * P.body_radius_m + 0.2, 0, np.pi))
+    assert right_of_way(nose_to_nose, np.array([GO] * 2), np.ones(2, dtype=bool), P)[1].tolist() == [-1, 0]
+    far = poses((0.0, 0, 0), (5.0, 0, 0))
+    assert right_of_way(far, np.array([GO] * 2), np.ones(2, dtype=bool), P)[1].tolist() == [-1, -1]
