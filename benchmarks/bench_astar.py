@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 from bench_mapping import random_poses, truth_scan
 
-from mjexplore.frontiers import find_frontiers
-from mjexplore.lidar import LidarConfig
+from mjexplore.mapping.frontiers import find_frontiers
+from mjexplore.world.lidar import LidarConfig
 from mjexplore.mapping import FREE, OCCUPIED, OccupancyMap
 from mjexplore.maps import GridMap, rooms_map
 from mjexplore.planning import astar, build_costmap, nearest_traversable

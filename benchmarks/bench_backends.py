@@ -25,14 +25,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mjexplore.bench import one_core
-from mjexplore.cli_args import add_dataclass_args, dataclass_from_args
-from mjexplore.explore import Exploration, ExploreConfig, explore
+from mjexplore.app.bench import one_core
+from mjexplore.app.cli_args import add_dataclass_args, dataclass_from_args
+from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.fileio import atomic_write_json
-from mjexplore.kinematic import KinematicConfig
+from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.maps.catalog import resolve_map
-from mjexplore.selectors import make_selector
-from mjexplore.world import build_world
+from mjexplore.policies.registry import make_selector
+from mjexplore.world.builder import build_world
 
 BACKENDS = ("physics", "kinematic-rate", "kinematic-distance")
 TARGET_SPEEDUP = 10.0

@@ -22,13 +22,13 @@ from pathlib import Path
 import numpy as np
 
 import mjexplore  # noqa: F401
-from mjexplore.bench import one_core
-from mjexplore.explore import Exploration, ExploreConfig, explore
+from mjexplore.app.bench import one_core
+from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.fileio import atomic_write_json
 from mjexplore.maps.catalog import resolve_map
-from mjexplore.selectors import make_selector
-from mjexplore.simulation import Simulation
-from mjexplore.world import World, build_world
+from mjexplore.policies.registry import make_selector
+from mjexplore.sim.physics import Simulation
+from mjexplore.world.builder import World, build_world
 
 
 def pace_ms_per_sim_s(world: World, seconds: float = 1.0, repeats: int = 3) -> float:

@@ -13,7 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mjexplore.lidar import LidarConfig, Scan
+from mjexplore.sim.lidar import Scan
+
+from mjexplore.world.lidar import LidarConfig
 from mjexplore.mapping import OccupancyMap, merge
 from mjexplore.maps import GridMap, rooms_map
 

@@ -13,10 +13,10 @@ import sys
 from pathlib import Path
 
 import mjexplore  # noqa: F401
-from mjexplore.bench import bench_sim, one_core
+from mjexplore.app.bench import bench_sim, one_core
 from mjexplore.fileio import atomic_write_json
 from mjexplore.maps.catalog import resolve_map
-from mjexplore.world import build_world
+from mjexplore.world.builder import build_world
 
 CASES = [("room-64-64-8", 1), ("room-64-64-8", 4), ("room-64-64-8", 8), ("Berlin_1_256", 1), ("Berlin_1_256", 4),
          ("Berlin_1_256", 8)]

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from mjexplore.fileio import atomic_write_json
-from mjexplore.sweep import RESULTS_CSV, WALL_CLOCK_COLUMNS, SweepConfig, run_sweep
+from mjexplore.experiments.sweep import RESULTS_CSV, WALL_CLOCK_COLUMNS, SweepConfig, run_sweep
 
 RESULTS = Path(__file__).parent / "results" / "sweep.json"
 

@@ -1,7 +1,7 @@
 """MR-SAC throughput on CPU: env decisions/s on both backends, learner updates/s, one training episode.
 
 Run: ``python benchmarks/bench_training.py [--decisions N] [--updates K]``. Prints JSON lines and writes
-``benchmarks/results/training.json``. Network sizes: the library defaults (training/configs/default.yaml).
+``benchmarks/results/training.json``. Network sizes: the library defaults (mjexplore/learning/configs/default.yaml).
 """
 
 from __future__ import annotations
@@ -19,12 +19,12 @@ import torch
 import mjexplore  # noqa: F401
 from mjexplore.envs import EnvConfig, TeamExploreEnv
 from mjexplore.fileio import atomic_write_json
-from mjexplore.kinematic import KinematicConfig
-from training.config import SacConfig, load_config
-from training.replay import EpisodeBuffer
-from training.rollout import run_episode
-from training.sac import MrSac, build_networks
-from training.train_sac import env_config
+from mjexplore.sim.kinematic import KinematicConfig
+from mjexplore.learning.config import SacConfig, load_config
+from mjexplore.learning.replay import EpisodeBuffer
+from mjexplore.learning.rollout import run_episode
+from mjexplore.learning.sac import MrSac, build_networks
+from mjexplore.learning.train_sac import env_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--updates", type=int, default=3)
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "training.json")
     args = ap.parse_args(argv)
-    config = load_config(ROOT / "training" / "configs" / "default.yaml")
+    config = load_config(ROOT / "mjexplore" / "learning" / "configs" / "default.yaml")
     rows = [decisions_per_s(b, args.map, args.robots, args.decisions)
             for b in ("physics", "kinematic", "kinematic-distance")]
     rows.append(updates_per_s(config, args.updates))

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mjexplore.activity import ActivityClock
+from mjexplore.mission.activity import ActivityClock
 
 DT = 0.1
 

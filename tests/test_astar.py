@@ -10,6 +10,7 @@ from scipy.sparse.csgraph import dijkstra
 from mjexplore.mapping import FREE, OCCUPIED, UNKNOWN
 from mjexplore.maps import GridMap
 from mjexplore.planning import (
+    costmap_of,
     Costmap,
     CostmapConfig,
     astar,
@@ -508,15 +509,15 @@ def test_map_costmaps_are_patched_yet_the_same_as_built_and_earlier_ones_stay_as
     occ = OccupancyMap(frame_for((40, 50)))
     occ.logodds[5:9, 5:30] = 3.0
     occ._changed(3)
-    first = occ.costmap()
+    first = costmap_of(occ)
     kept = first.cost.copy()
     occ.logodds[20:22, 10:14] = 3.0
     occ._changed(3)
-    second = occ.costmap()
+    second = costmap_of(occ)
     assert second is not first
     np.testing.assert_array_equal(first.cost, kept)
     np.testing.assert_array_equal(second.cost, build_costmap(occ.classes(), occ.frame).cost)
-    assert occ.costmap(CostmapConfig(unknown_is_free=False)).traversable.sum() < second.traversable.sum()
+    assert costmap_of(occ, CostmapConfig(unknown_is_free=False)).traversable.sum() < second.traversable.sum()
 
 
 def test_framed_cost_frames_the_grid_with_lethal_cells_and_is_kept_with_the_costmap():

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from mjexplore.cli import main
+from mjexplore.app.cli import main
 
 
 def run_cli(capsys, *argv):
@@ -90,7 +90,7 @@ def test_bench_sim_reports_both_factors(capsys):
 
 
 def test_console_script_runs_without_a_traceback():
-    proc = subprocess.run([sys.executable, "-m", "mjexplore.cli", "world", "nowhere"], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "mjexplore.app.cli", "world", "nowhere"], capture_output=True, text=True)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
 
 
@@ -105,8 +105,8 @@ def test_every_verb_prints_its_help(verb, capsys):
 
 def test_a_classic_exploration_does_not_import_torch():
     """torch takes 1.5-2 s to import: the CLI, the runner and the classic planners do without it."""
-    code = ("import sys, mjexplore.cli, mjexplore.explore, mjexplore.sweep, mjexplore.video\n"
-            "from mjexplore.selectors import make_selector, planner_names\n"
+    code = ("import sys, mjexplore.app.cli, mjexplore.mission.runner, mjexplore.experiments.sweep, mjexplore.viz.video\n"
+            "from mjexplore.policies.registry import make_selector, planner_names\n"
             "[make_selector(p) for p in ('nearest', 'infogain', 'minpos', 'random')]\n"
             "assert {'mrsac', 'student'} <= set(planner_names())\n"
             "print('torch' in sys.modules)")

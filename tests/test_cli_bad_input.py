@@ -12,15 +12,15 @@ import sys
 
 import pytest
 
-from mjexplore.cli import main
-from mjexplore.control import ControllerConfig
+from mjexplore.app.cli import main
+from mjexplore.navigation.control import ControllerConfig
 from mjexplore.errors import ConfigError
-from mjexplore.kinematic import KinematicConfig
+from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.mapping.occupancy import OccupancyConfig
-from mjexplore.navigation import NavigatorConfig
+from mjexplore.navigation.navigator import NavigatorConfig
 from mjexplore.planning.costmap import CostmapConfig
-from mjexplore.simulation import OdometryNoise, SimConfig
-from mjexplore.traffic import TrafficConfig
+from mjexplore.sim.physics import OdometryNoise, SimConfig
+from mjexplore.navigation.traffic import TrafficConfig
 
 
 def one_line_error(capsys, *argv) -> str:
@@ -129,7 +129,7 @@ def test_out_of_range_values_are_one_line(capsys, tmp_path, verb, flags, needle)
     ["explore", "tiny/four_rooms", "--robots", "1", "--lidar-noise-angle-sigma-rad", "1e39"],
 ])
 def test_noise_that_hung_the_mission_is_refused_at_once(tmp_path, argv):
-    proc = subprocess.run([sys.executable, "-m", "mjexplore.cli", *argv, "--out", str(tmp_path)],
+    proc = subprocess.run([sys.executable, "-m", "mjexplore.app.cli", *argv, "--out", str(tmp_path)],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "angle_sigma_rad" in proc.stderr.splitlines()[-1]
@@ -168,7 +168,7 @@ def test_infinity_stays_allowed_where_it_disables_something():
 
 
 def test_integer_fields_refuse_floats_and_bools():
-    from mjexplore.lidar import LidarConfig
+    from mjexplore.world.lidar import LidarConfig
 
     for bad in (2.0, True):
         with pytest.raises(ConfigError, match="LidarConfig.n_beams must be an integer"):
@@ -226,12 +226,12 @@ def test_benchmark_refuses_a_negative_seed_count(capsys, tmp_path):
 @pytest.fixture
 def no_mission(monkeypatch):
     """Fail the test if a mission starts: a bad output folder must be refused before it."""
-    import mjexplore.explore
+    import mjexplore.mission.runner
 
     def explore(exp):
         raise AssertionError("the mission ran although its results could not be written")
 
-    monkeypatch.setattr(mjexplore.explore, "explore", explore)
+    monkeypatch.setattr(mjexplore.mission.runner, "explore", explore)
 
 
 def test_out_under_a_file_is_refused(capsys, tmp_path, no_mission):

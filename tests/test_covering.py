@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from mjexplore.covering import cover_walls, rasterize
+from mjexplore.maps.covering import cover_walls, rasterize
 from mjexplore.maps.catalog import resolve_map
 
 

@@ -7,11 +7,11 @@ import pytest
 import torch
 
 from mjexplore.envs import TeamExploreEnv
-from mjexplore.selectors import make_selector
-from training.demos import demo_episode, expert_action
-from training.replay import EpisodeBuffer
-from training.sac import MrSac, build_networks
-from training.train_sac import env_config, train
+from mjexplore.policies.registry import make_selector
+from mjexplore.learning.demos import demo_episode, expert_action
+from mjexplore.learning.replay import EpisodeBuffer
+from mjexplore.learning.sac import MrSac, build_networks
+from mjexplore.learning.train_sac import env_config, train
 from test_train_sac import tiny
 
 DEMO = dict(demo_planner="minpos", demo_episodes=2, bc_updates=6, bc_weight=0.5, kinematic_scan_mode="distance")
@@ -89,7 +89,7 @@ def test_training_with_demonstrations_resumes_identically(tmp_path, monkeypatch)
 
 
 def test_a_crash_in_the_evaluation_after_imitation_resumes_cleanly(tmp_path, monkeypatch):
-    import training.train_sac as ts
+    import mjexplore.learning.train_sac as ts
 
     straight, split = tmp_path / "straight", tmp_path / "split"
     cfg = tiny(**(DEMO | dict(bc_updates=2, checkpoint_every=1)))  # the last imitation update checkpoints

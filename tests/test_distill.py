@@ -11,19 +11,20 @@ import numpy as np
 import pytest
 import torch
 
-import training
+import mjexplore.learning
 from mjexplore.errors import MjexploreError
 from mjexplore.mapping.occupancy import UNKNOWN
-from mjexplore.observation import FREE_LAYER, N_MAP_LAYERS, OBSTACLE_LAYER, UNKNOWN_LAYER
-from mjexplore.policies import Student, StudentConfig, load_actor
-from training.config import SacConfig, load_config
-from training.distill import (DistillConfig, distill, evaluation_env_config, load_students, main, plan_windows,
-                              run_students, window_loss)
-from training.distill_data import (CHUNKS, DistillDataset, build_dataset, comm_config, global_observation,
-                                   local_views, recorded_map, replay_knowledge, robot_view, teacher_actions, view_rng)
-from training.replay import Episode, EpisodeBuffer
-from training.rollout import episode_seed
-from training.train_sac import train
+from mjexplore.decision.observation import FREE_LAYER, N_MAP_LAYERS, OBSTACLE_LAYER, UNKNOWN_LAYER
+from mjexplore.policies.checkpoint import load_actor, load_students
+from mjexplore.policies.student import Student, StudentConfig
+from mjexplore.learning.config import SacConfig, load_config
+from mjexplore.learning.distill import (DistillConfig, distill, evaluation_env_config, main, plan_windows,
+                                        run_students, window_loss)
+from mjexplore.learning.distill_data import (CHUNKS, DistillDataset, build_dataset, comm_config, global_observation,
+                                             local_views, recorded_map, replay_knowledge, robot_view, teacher_actions, view_rng)
+from mjexplore.learning.replay import Episode, EpisodeBuffer
+from mjexplore.learning.rollout import episode_seed
+from mjexplore.learning.train_sac import train
 
 SLIM = dict(student_conv_channels=(4, 8, 8, 8), student_fc_dim=32, student_rnn_hidden=32,
             student_tconv_channels=(8, 8, 4, 4), student_conv_width=4)
@@ -137,7 +138,7 @@ def test_rounds_follow_the_recorded_clock_range_and_outage():
     # A failed attempt silences a robot for 5 s: with p = 0.5, no link in the 4 rounds after a failure.
     times = np.arange(0.0, 60.0, 1.0)
     buffer, ep = _synthetic(list(times), [1.0] * len(times))
-    from mjexplore.comm import CommModel
+    from mjexplore.mission.comm import CommModel
 
     steps = list(replay_knowledge(buffer, ep, comm_config(comm_success=0.5), view_rng(1, ep, 0)))
     model = CommModel(2, comm_config(comm_success=0.5), view_rng(1, ep, 0))
@@ -319,7 +320,7 @@ def test_a_student_team_whose_episode_ends_at_its_start_is_scored_without_acting
     ("device: gpu", "key 'device' must be one of 'cpu', 'cuda', 'auto', got 'gpu'"),
 ])
 def test_distill_config_values_are_checked_at_load_in_one_line(teacher_run, tmp_path, capsys, line, message):
-    from mjexplore.cli import main as cli
+    from mjexplore.app.cli import main as cli
 
     cfg = tmp_path / "bad.yaml"
     cfg.write_text(f"views_per_record: 1\n{line}\n")
@@ -367,7 +368,7 @@ def test_distill_run_resumes_and_refuses_another_variant(teacher_run, tmp_path):
 
 
 def test_cli_runs_the_smoke_config(teacher_run, tmp_path, capsys):
-    config_path = str(Path(training.__file__).parent / "configs" / "distill_smoke.yaml")
+    config_path = str(Path(mjexplore.learning.__file__).parent / "configs" / "distill_smoke.yaml")
     cfg = load_config(config_path, DistillConfig)
     assert cfg.max_epochs >= 1
     assert main(["--teacher", str(teacher_run / "checkpoint.pt"), "--records", str(teacher_run), "--variant", "3",
@@ -377,11 +378,11 @@ def test_cli_runs_the_smoke_config(teacher_run, tmp_path, capsys):
 
 
 def test_distill_cli_and_student_planner(teacher_run, tmp_path, capsys):
-    from mjexplore.cli import main as cli
+    from mjexplore.app.cli import main as cli
 
     out = tmp_path / "students"
     code = cli(["distill", "--teacher", str(teacher_run / "checkpoint.pt"), "--records", str(teacher_run),
-                "--variant", "6", "--out", str(out), "--config", "training/configs/distill_smoke.yaml"])
+                "--variant", "6", "--out", str(out), "--config", "mjexplore/learning/configs/distill_smoke.yaml"])
     assert code == 0, capsys.readouterr().err
     capsys.readouterr()
     explore_out = tmp_path / "explore"
@@ -396,10 +397,10 @@ def test_distill_cli_and_student_planner(teacher_run, tmp_path, capsys):
 
 
 def test_table1_script_writes_the_table(teacher_run, tmp_path):
-    from training.table1 import main as table1
+    from mjexplore.learning.table1 import main as table1
 
     assert table1(["--teacher", f"2={teacher_run / 'checkpoint.pt'}", "--map", "tiny/four_rooms", "--runs", "1",
-                   "--variants", "1", "6", "--config", "training/configs/distill_smoke.yaml", "--time-limit", "150",
+                   "--variants", "1", "6", "--config", "mjexplore/learning/configs/distill_smoke.yaml", "--time-limit", "150",
                    "--out", str(tmp_path)]) == 0
     text = (tmp_path / "table1.md").read_text()
     assert "| 1 | 2 | GRU | 3 | 2 |" in text and "| 6 | 4 | GRU | 4 | 3 |" in text
@@ -408,7 +409,7 @@ def test_table1_script_writes_the_table(teacher_run, tmp_path):
 
 
 def test_benchmark_sweep_takes_learned_planners(teacher_run, tmp_path, capsys):
-    from mjexplore.cli import main as cli
+    from mjexplore.app.cli import main as cli
 
     ckpt = teacher_run / "checkpoint.pt"
     code = cli(["benchmark", "--maps", "tiny/four_rooms", "--planners", "nearest", f"mrsac={ckpt}", "--robots", "2",

@@ -9,7 +9,7 @@ from mjexplore.envs import ENV_ID, EnvConfig, TeamExploreEnv, sample_mask
 from mjexplore.envs.team import InvalidActionError
 from mjexplore.mapping import FREE, OCCUPIED, UNKNOWN
 from mjexplore.maps.grid import GridMap
-from mjexplore.observation import FREE_LAYER, FRONTIER_LAYER, OBSTACLE_LAYER, UNKNOWN_LAYER, build_observation
+from mjexplore.decision.observation import FREE_LAYER, FRONTIER_LAYER, OBSTACLE_LAYER, UNKNOWN_LAYER, build_observation
 
 
 def test_observation_crops_scales_and_pads_a_hand_made_map():
@@ -153,7 +153,7 @@ def test_a_mission_that_ends_in_reset_is_reported_by_the_first_step():
 def test_policies_read_int8_masks_as_masks_not_bits():
     import torch
 
-    from mjexplore.policies import masked_policy, sample_masked
+    from mjexplore.policies.networks import masked_policy, sample_masked
 
     allowed = torch.tensor([[0, 1, 0, 1]], dtype=torch.int8)
     logits = torch.tensor([[5.0, 0.0, 9.0, 1.0]])
@@ -209,7 +209,7 @@ def test_no_more_robots_stay_than_there_are_robots_to_spare():
 
 
 def test_a_student_does_not_stay_while_a_frontier_is_unclaimed():
-    from mjexplore.selectors.learned import StudentPlanner
+    from mjexplore.policies.planners import StudentPlanner
 
     class View:
         teammate_goal_xy = np.array([[np.nan, np.nan], [3.0, 4.0]])
@@ -220,7 +220,7 @@ def test_a_student_does_not_stay_while_a_frontier_is_unclaimed():
 
 
 def test_learned_planners_keep_a_goal_only_while_it_is_a_frontier_they_may_go_to():
-    from mjexplore.selectors.learned import StudentPlanner, _still_frontier
+    from mjexplore.policies.planners import StudentPlanner, _still_frontier
 
     class Frontier:
         def __init__(self, xy):

@@ -6,13 +6,13 @@ import cv2
 import numpy as np
 import pytest
 
-from mjexplore.cli import main
-from mjexplore.comm import CommConfig, CommModel
+from mjexplore.app.cli import main
+from mjexplore.mission.comm import CommConfig, CommModel
 from mjexplore.errors import MjexploreError
-from mjexplore.explore import Exploration, ExploreConfig, explore, overlap_metrics
+from mjexplore.mission.runner import Exploration, ExploreConfig, explore, overlap_metrics
 from mjexplore.maps.catalog import resolve_map
-from mjexplore.selectors import make_selector, planner_names
-from mjexplore.world import build_world
+from mjexplore.policies.registry import make_selector, planner_names
+from mjexplore.world.builder import build_world
 
 TIME_BOUND_S = 120.0
 
@@ -171,7 +171,7 @@ def _bfs4(traversable: np.ndarray, start: tuple[int, int]) -> np.ndarray:
 
 def test_reachable_from_is_the_start_cells_4_connected_component():
     """Against a breadth-first fill on random grids (edges included); a lethal start reaches nothing."""
-    from mjexplore.explore import reachable_from
+    from mjexplore.mission.runner import reachable_from
     from mjexplore.maps.grid import GridMap
     from mjexplore.planning import Costmap
 
@@ -210,7 +210,7 @@ robot fits through, and room C (2 x 2 m) sealed off."""
 
 def test_space_the_robots_cannot_enter_is_counted_apart_and_the_mission_completes():
     from mjexplore.maps.loaders import parse_ascii
-    from mjexplore.spawn import Pose2D
+    from mjexplore.world.spawn import Pose2D
 
     grid = parse_ascii(SEALED_AND_NARROW, name="sealed_and_narrow", cell_size_m=0.25)
     room_a, room_b, room_c = 16 * 16 * 0.0625, 8 * 16 * 0.0625, 8 * 8 * 0.0625
@@ -226,7 +226,7 @@ def test_space_the_robots_cannot_enter_is_counted_apart_and_the_mission_complete
 
 
 def test_the_default_time_limit_grows_with_the_free_area_and_is_recorded():
-    from mjexplore.explore import TIME_LIMIT_FLOOR_S, auto_time_limit_s
+    from mjexplore.mission.runner import TIME_LIMIT_FLOOR_S, auto_time_limit_s
 
     assert ExploreConfig().time_limit_s is None
     assert auto_time_limit_s(100.0, 3) == TIME_LIMIT_FLOOR_S  # small maps keep the floor

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from mjexplore.frontiers import find_frontiers, frontier_mask
+from mjexplore.mapping.frontiers import find_frontiers, frontier_mask
 from mjexplore.mapping import FREE, OCCUPIED, UNKNOWN
 from mjexplore.maps import GridMap
 
@@ -134,7 +134,7 @@ def test_equal_clusters_come_in_raster_order_of_their_first_cell():
 
 
 def test_frontier_near_a_cell_is_a_frontier_cell_in_its_square():
-    from mjexplore.frontiers import frontier_near
+    from mjexplore.mapping.frontiers import frontier_near
 
     rng = np.random.default_rng(9)
     free_below, occupied_above = -0.2, 0.5

@@ -3,17 +3,17 @@
 import numpy as np
 import pytest
 
-import mjexplore.explore
-from mjexplore.explore import Exploration, ExploreConfig, explore
-from mjexplore.kinematic import KinematicConfig, KinematicSimulation, wall_clearance
-from mjexplore.lidar import LidarNoise
+import mjexplore.mission.runner
+from mjexplore.mission.runner import Exploration, ExploreConfig, explore
+from mjexplore.sim.kinematic import KinematicConfig, KinematicSimulation, wall_clearance
+from mjexplore.sim.lidar import LidarNoise
 from mjexplore.maps import GridMap
 from mjexplore.maps.catalog import resolve_map
-from mjexplore.selectors import make_selector
-from mjexplore.simulation import OdometryNoise, SimConfig, Simulation
-from mjexplore.spawn import Pose2D
-from mjexplore.wander import wander_wheel_speeds
-from mjexplore.world import build_world
+from mjexplore.policies.registry import make_selector
+from mjexplore.sim.physics import OdometryNoise, SimConfig, Simulation
+from mjexplore.world.spawn import Pose2D
+from mjexplore.navigation.wander import wander_wheel_speeds
+from mjexplore.world.builder import build_world
 
 # The conftest box: free interior x in [1, 11] m, y in [1, 7] m.
 BOX_MAX_X_M = 11.0
@@ -225,7 +225,7 @@ def test_the_exploration_runner_completes_on_the_kinematic_backend(monkeypatch):
         made.append(KinematicSimulation(world, config, seed=seed, kinematic=KinematicConfig(scan_mode="rate")))
         return made[-1]
 
-    monkeypatch.setattr(mjexplore.explore, "Simulation", kinematic_factory)
+    monkeypatch.setattr(mjexplore.mission.runner, "Simulation", kinematic_factory)
     world = build_world(resolve_map("tiny/four_rooms"), 3, seed=2)
     exp = Exploration(world, make_selector("nearest"), ExploreConfig(time_limit_s=120.0), seed=2)
     m = explore(exp)
@@ -236,7 +236,7 @@ def test_the_exploration_runner_completes_on_the_kinematic_backend(monkeypatch):
 
 def test_a_step_is_its_substeps_through_advance_discs(box_grid):
     """`step` runs its substeps in one compiled loop: the same arcs as `advance_discs` substep by substep."""
-    from mjexplore.kinematic import advance_discs
+    from mjexplore.sim.kinematic import advance_discs
 
     world = build_world(box_grid, 2, poses=[Pose2D(2.0, 4.0, 0.0), Pose2D(9.0, 2.0, 2.0)])
     sim = KinematicSimulation(world, kinematic=KinematicConfig(integration_dt_s=0.05))
@@ -315,7 +315,7 @@ def test_decisions_read_scans_taken_where_the_robots_are():
 def test_teammate_slides_never_end_closer_than_allowed():
     """Seeded clusters of 2-4 discs driven at random near walls: no pair ends closer than 2 radius (or than it
     was), and no disc nearer a wall than its radius (or than it was)."""
-    from mjexplore.kinematic import advance_discs
+    from mjexplore.sim.kinematic import advance_discs
 
     rng = np.random.default_rng(7)
     occ = np.zeros((10, 10), dtype=bool)
@@ -351,7 +351,7 @@ def wall_clearance_of(occ, pose):
 
 def test_accel_limited_steps_are_their_substeps(box_grid):
     """With acceleration limits the twist ramps within them each substep, and the arc uses the mean twist."""
-    from mjexplore.kinematic import advance_discs
+    from mjexplore.sim.kinematic import advance_discs
 
     world = build_world(box_grid, 1, poses=[Pose2D(2.0, 4.0, 0.0)])
     kc = KinematicConfig(integration_dt_s=0.05, max_accel_mps2=2.0, max_angular_accel_radps2=4.0)

@@ -1,10 +1,12 @@
 import numpy as np
 import pytest
 
-from mjexplore.lidar import LidarConfig, LidarNoise, make_scan
-from mjexplore.simulation import Simulation
-from mjexplore.spawn import Pose2D
-from mjexplore.world import build_world
+from mjexplore.sim.lidar import LidarNoise, make_scan
+
+from mjexplore.world.lidar import LidarConfig
+from mjexplore.sim.physics import Simulation
+from mjexplore.world.spawn import Pose2D
+from mjexplore.world.builder import build_world
 
 
 def box_ranges(x, y, yaw, angles, x0=1.0, x1=11.0, y0=1.0, y1=7.0):

@@ -13,14 +13,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjexplore.cli import main
+from mjexplore.app.cli import main
 from mjexplore.errors import MapError
 from mjexplore.mapping import occupancy
 from mjexplore.mapping import (OccupancyConfig, OccupancyMap, free_truth, occupancy_frame,
                                reachable_free_truth)
 from mjexplore.maps import GridMap, load_map
-from mjexplore.simulation import Simulation
-from mjexplore.world import build_world
+from mjexplore.sim.physics import Simulation
+from mjexplore.world.builder import build_world
 
 DATA = Path(__file__).parent / "data"
 FLAT = DATA / "slam_flat_5cm.yaml"

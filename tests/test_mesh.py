@@ -12,14 +12,14 @@ import pytest
 import trimesh
 from scipy import ndimage
 
-from mjexplore import names
-from mjexplore.cli import main
+from mjexplore.world import names
+from mjexplore.app.cli import main
 from mjexplore.errors import MapError
 from mjexplore.maps import load_map, parse_ascii
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.maps.mesh import LIDAR_MOUNT_HEIGHT_M, Y_UP_TO_Z_UP, MeshSliceConfig, slice_mesh
-from mjexplore.world import WALL_RGBA, build_world
-from mjexplore.world_mesh import save_world_mesh
+from mjexplore.world.builder import WALL_RGBA, build_world
+from mjexplore.world.mesh import save_world_mesh
 
 WALL_H = 2.5
 

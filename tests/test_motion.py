@@ -10,13 +10,14 @@ import re
 import numpy as np
 import pytest
 
-from mjexplore.cli import main
+from mjexplore.app.cli import main
 from mjexplore.errors import MjexploreError
 from mjexplore.maps.catalog import resolve_map
-from mjexplore.motion import (FITTED_FIELDS, MODEL_FILE, MotionModel, arc_at_time, pose_at, speed_scales,
-                              time_at_arc, timetable)
-from mjexplore.motion_fit import Trial, collect, errors, fit, known_map, pass_times
-from mjexplore.navigation import NavigatorConfig, _speed_scale_at
+from mjexplore.sim.motion import (FITTED_FIELDS, MODEL_FILE, MotionModel, arc_at_time, pose_at, speed_scales,
+                                  time_at_arc, timetable)
+from mjexplore.app.motion_fit import Trial, collect, errors, fit, known_map, pass_times
+from mjexplore.navigation.navigator import NavigatorConfig, _speed_scale_at
+from mjexplore.planning.costmap import costmap_of
 
 MODEL = MotionModel(cruise_speed_mps=0.8, turn_rate_radps=2.0, start_s=0.1, heading_rate_per_s=1.5,
                     arc_s_per_rad2=0.08)
@@ -145,7 +146,7 @@ def test_bad_paths_are_refused():
 def test_speed_scales_are_the_navigators():
     grid = resolve_map("tiny/four_rooms")
     config = NavigatorConfig().costmap
-    costmap = known_map(grid).costmap(config)
+    costmap = costmap_of(known_map(grid), config)
     cells = np.argwhere(np.ones(costmap.shape, dtype=bool))
     f = costmap.frame
     xs, ys = f.cell_to_world(cells[:, 0], cells[:, 1])

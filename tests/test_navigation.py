@@ -5,14 +5,14 @@ import json
 import numpy as np
 import pytest
 
-from mjexplore.cli import main
-from mjexplore.control import ControllerConfig, Status, WaypointController
+from mjexplore.app.cli import main
+from mjexplore.navigation.control import ControllerConfig, Status, WaypointController
 from mjexplore.errors import MjexploreError
-from mjexplore.goto import goto
+from mjexplore.app.goto import goto
 from mjexplore.maps import parse_ascii
-from mjexplore.robot import RobotParams
-from mjexplore.spawn import Pose2D
-from mjexplore.world import build_world
+from mjexplore.world.robot import RobotParams
+from mjexplore.world.spawn import Pose2D
+from mjexplore.world.builder import build_world
 
 ROBOT = RobotParams()
 
@@ -101,7 +101,7 @@ def test_goto_cli_prints_the_contract(capsys):
 def test_speed_scale_reads_the_costmap_cell_the_robot_is_on():
     """The compiled lookup against `GridMap.world_to_cell` on cell edges, inside and outside the map."""
     from mjexplore.maps.grid import GridMap
-    from mjexplore.navigation import _speed_scale_at
+    from mjexplore.navigation.navigator import _speed_scale_at
     from mjexplore.planning import Costmap
 
     rng = np.random.default_rng(0)
@@ -127,7 +127,7 @@ def test_a_robot_going_back_and_forth_on_one_goal_is_stuck():
     """Dithering 1.2 m back and forth looks like progress to the controller (it leaves its 0.3 m disc each
     time); the navigator gives the goal up once the robot has not left a 2 m disc for dither_time_s."""
     from mjexplore.mapping.occupancy import OccupancyMap
-    from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
+    from mjexplore.navigation.navigator import Navigator, NavigatorConfig, NavStatus
 
     grid = parse_ascii("\n".join(["#" * 30] + ["#" + "." * 28 + "#"] * 6 + ["#" * 30]), name="hall")
     occ = OccupancyMap.for_grid(grid)
@@ -158,7 +158,7 @@ def test_a_robot_jammed_against_a_wall_backs_off_towards_its_path():
     """Pressed on the hall's top wall (its face at y = 7) and nosed into it, the robot is told to drive on but
     does not move: after jam_time_s it reverses, turning towards its path, for unjam_s, then drives again;
     the fourth jam on one goal gives the goal up, stuck since that jam began."""
-    from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
+    from mjexplore.navigation.navigator import Navigator, NavigatorConfig, NavStatus
 
     occ = _known_hall()
     cfg = NavigatorConfig(jam_time_s=2.0, unjam_s=1.5)
@@ -179,7 +179,7 @@ def test_a_robot_jammed_against_a_wall_backs_off_towards_its_path():
 
 
 def test_a_robot_moving_along_a_wall_or_turning_on_the_spot_is_not_jammed():
-    from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
+    from mjexplore.navigation.navigator import Navigator, NavigatorConfig, NavStatus
 
     occ = _known_hall()
     nav = Navigator(ROBOT, NavigatorConfig(jam_time_s=2.0))
@@ -195,7 +195,7 @@ def test_a_robot_moving_along_a_wall_or_turning_on_the_spot_is_not_jammed():
 
 def test_a_robot_waiting_for_a_teammate_near_a_wall_is_not_jammed():
     """Standing still because the right-of-way rule overrode its commands (`Navigator.held`) is no jam."""
-    from mjexplore.navigation import Navigator, NavigatorConfig, NavStatus
+    from mjexplore.navigation.navigator import Navigator, NavigatorConfig, NavStatus
 
     occ = _known_hall()
     nav = Navigator(ROBOT, NavigatorConfig(jam_time_s=2.0))

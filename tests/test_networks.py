@@ -7,17 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from mjexplore.policies import (
-    MASKED_LOGIT,
-    Actor,
-    ActorConfig,
-    Critic,
-    CriticConfig,
-    Student,
-    StudentConfig,
-    masked_policy,
-    sample_masked,
-)
+from mjexplore.policies.networks import (MASKED_LOGIT, Actor, ActorConfig, Critic, CriticConfig, masked_policy,
+                                         sample_masked)
+from mjexplore.policies.student import Student, StudentConfig
 
 N, B, T, S = 3, 2, 4, 100
 A = S * S
@@ -311,7 +303,7 @@ def test_robot_distances_measure_from_each_robot_layer():
 
 
 def test_distance_features_change_the_heads_only_and_keep_the_mask():
-    from mjexplore.policies import Actor, ActorConfig
+    from mjexplore.policies.networks import Actor, ActorConfig
 
     cfg = ActorConfig(n_robots=2, encoder_channels=(4, 4, 4), feature_dim=8, lstm_hidden=8,
                       head_tconv_channels=(4, 4, 4), head_conv_channels=(4,), distance_features=True)
@@ -328,7 +320,7 @@ def test_distance_features_change_the_heads_only_and_keep_the_mask():
 
 
 def test_student_distance_features_add_one_skip_layer_per_robot():
-    from mjexplore.policies import Student, StudentConfig
+    from mjexplore.policies.student import Student, StudentConfig
 
     cfg = StudentConfig.table1(1, n_obs_channels=6, conv_channels=(4, 4), fc_dim=8, rnn_hidden=8,
                                tconv_channels=(4, 4, 4), conv_width=4, distance_features=True)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from mjexplore.lidar import Scan
+from mjexplore.sim.lidar import Scan
 from mjexplore.mapping import (
     FREE,
     OCCUPIED,
@@ -21,6 +21,7 @@ from mjexplore.mapping import (
     world_to_fractional_cell,
 )
 from mjexplore.maps import GridMap, parse_ascii
+from mjexplore.planning.costmap import costmap_of
 
 ROOM = parse_ascii(
     """
@@ -310,16 +311,16 @@ def test_caches_follow_the_classes_and_the_walls_they_depend_on():
     scan = make_scan(pose, room_ranges(pose, angles, (1.0, 8.0, 1.0, 5.0)))
     for _ in range(30):  # saturate the log-odds
         occ.update_cells(scan)
-    classes, costmap = occ.classes(), occ.costmap()
+    classes, costmap = occ.classes(), costmap_of(occ)
     occ.update_cells(scan)
-    assert occ.classes() is classes and occ.costmap() is costmap
+    assert occ.classes() is classes and costmap_of(occ) is costmap
     other = OccupancyMap.for_grid(ROOM)
     other.logodds[:] = 0.0
     wall = occ.frame.world_to_cell(4.5, 2.0)
     other.logodds[wall] = 3.0  # a teammate saw an obstacle in the middle of the room
     occ.absorb(other)
-    assert occ.classes()[wall] == OCCUPIED and occ.costmap() is not costmap
-    assert not occ.costmap().traversable[wall]
+    assert occ.classes()[wall] == OCCUPIED and costmap_of(occ) is not costmap
+    assert not costmap_of(occ).traversable[wall]
     before = occ.class_revision, occ.occupied_revision
     occ.absorb(OccupancyMap.for_grid(ROOM))  # an empty map teaches nothing
     assert (occ.class_revision, occ.occupied_revision) == before
@@ -359,13 +360,13 @@ def test_a_costmap_that_counts_unknown_as_obstacle_follows_every_class_change():
     other.logodds[rows, cols] = -3.0  # a teammate saw a 2 m x 2 m patch free
     for config in (CostmapConfig(), CostmapConfig(unknown_is_free=False)):
         occ = OccupancyMap.for_grid(ROOM)  # knows nothing yet
-        costmap, classes = occ.costmap(config), occ.classes()
+        costmap, classes = costmap_of(occ, config), occ.classes()
         occ.absorb(other)
         assert occ.classes() is not classes and (occ.classes()[rows, cols] == FREE).all()
         # No wall appeared: the default costmap stands; one that counts unknown cells as obstacles is renewed.
-        assert (occ.costmap(config) is costmap) == config.unknown_is_free
+        assert (costmap_of(occ, config) is costmap) == config.unknown_is_free
         if not config.unknown_is_free:  # the patch's middle opened up
-            assert not costmap.traversable[rows, cols].any() and occ.costmap(config).traversable[rows, cols].any()
+            assert not costmap.traversable[rows, cols].any() and costmap_of(occ, config).traversable[rows, cols].any()
 
 
 def test_an_exchange_gives_each_map_what_its_partners_knew_before_it():

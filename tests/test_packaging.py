@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 import mjexplore
-from mjexplore.cli import main
+from mjexplore.app.cli import main
 from mjexplore.paths import ASSETS_DIR, CHECKPOINT_DIR, MAPS_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,17 +26,18 @@ def test_bundled_files_are_package_data():
 
 
 @pytest.mark.slow
-def test_wheel_holds_the_data_and_no_top_level_training(tmp_path):
+def test_wheel_holds_the_data_and_the_training_code_inside_the_package(tmp_path):
     out = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
                           "-w", str(tmp_path), str(ROOT)], capture_output=True, text=True, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     (wheel,) = tmp_path.glob("mjexplore-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
     for f in ("mjexplore/maps/bundled/room-32-32-4.map", "mjexplore/maps/bundled/tiny/room5.txt",
-              "mjexplore/assets/diffdrive.xml", "mjexplore/checkpoints/mrsac-3robots.pt",
-              "mjexplore/checkpoints/student-v6-3robots.json", "mjexplore/motion_model.json"):
+              "mjexplore/world/assets/diffdrive.xml", "mjexplore/checkpoints/mrsac-3robots.pt",
+              "mjexplore/checkpoints/student-v6-3robots.json", "mjexplore/sim/motion_model.json"):
         assert f in names
     assert not any(n.split("/")[0] in ("training", "tests", "benchmarks") for n in names)
+    assert "mjexplore/learning/configs/smoke.yaml" in names  # the training code lives inside the package
 
 
 _NO_TORCH = """
@@ -46,7 +47,7 @@ class _Block(importlib.abc.MetaPathFinder):
         if name.split('.')[0] in ('torch', 'tensorboard'):
             raise ModuleNotFoundError(f"No module named {name!r}", name=name)
 sys.meta_path.insert(0, _Block())
-from mjexplore.cli import main
+from mjexplore.app.cli import main
 sys.exit(main(sys.argv[1:]))
 """
 

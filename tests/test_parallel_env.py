@@ -7,7 +7,7 @@ from pettingzoo.test import parallel_api_test
 from mjexplore.envs import EnvConfig, ParallelTeamExploreEnv, TeamExploreEnv
 from mjexplore.envs.team import InvalidActionError
 from mjexplore.mapping import UNKNOWN
-from mjexplore.observation import FRONTIER_LAYER, N_MAP_LAYERS, build_observation
+from mjexplore.decision.observation import FRONTIER_LAYER, N_MAP_LAYERS, build_observation
 
 MAP = ("tiny/four_rooms",)
 

@@ -4,11 +4,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjexplore.kinematic import KinematicSimulation
+from mjexplore.sim.kinematic import KinematicSimulation
 from mjexplore.maps.catalog import resolve_map
-from mjexplore.ray_culling import cell_wall_index
-from mjexplore.simulation import Simulation
-from mjexplore.world import build_world
+from mjexplore.sim.culling import cell_wall_index
+from mjexplore.sim.physics import Simulation
+from mjexplore.world.builder import build_world
 
 
 def _no_return_as_range(raw, max_range=25.0):
@@ -58,7 +58,7 @@ def test_cell_index_covers_exactly_the_wall_cells():
 
 def test_walls_that_do_not_fit_the_slots_are_read_in_several_passes(monkeypatch):
     """Tiny slot tiers force every sweep through tier choice and multi-pass reads; nothing may change."""
-    import mjexplore.lidar_rig as lidar_rig
+    import mjexplore.sim.rig as lidar_rig
 
     monkeypatch.setattr(lidar_rig, "WALL_SLOT_TIERS", (1, 3))
     world = build_world(resolve_map("room-64-64-8"), 2, seed=2)
@@ -92,7 +92,7 @@ def test_worlds_on_one_map_rectangle_share_ring_models_and_read_their_own_walls(
     """Ring models are kept per process by what makes them (no walls in them), so two maps of one rectangle
     share them; sweeps taken in turn still read each world's own walls."""
     from mjexplore.maps import parse_ascii
-    from mjexplore.spawn import Pose2D
+    from mjexplore.world.spawn import Pose2D
 
     door_at_top = parse_ascii("\n".join(["############", "#..........#", "#..........#"] + ["#....#.....#"] * 4
                                         + ["############"]))
@@ -110,7 +110,7 @@ def test_worlds_on_one_map_rectangle_share_ring_models_and_read_their_own_walls(
 def test_beams_through_cell_corners_read_what_unculled_ones_do(map_name):
     """From cell centres, beams at 45 degrees pass exactly through wall corners: there the culler marks the
     neighbours' walls too, which a neighbour's box may end the beam on at the same distance."""
-    from mjexplore.spawn import Pose2D
+    from mjexplore.world.spawn import Pose2D
 
     world = build_world(resolve_map(map_name), 1, seed=0)
     g = world.grid

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from mjexplore.maps.catalog import resolve_map
-from mjexplore.raycast import GridLidar
-from mjexplore.world import build_world
+from mjexplore.sim.raycast import GridLidar
+from mjexplore.world.builder import build_world
 
 
 def _free_poses(grid, rng, n):

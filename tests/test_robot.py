@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from mjexplore.robot import RobotParams
-from mjexplore.simulation import Simulation
-from mjexplore.spawn import Pose2D
-from mjexplore.world import build_world
+from mjexplore.world.robot import RobotParams
+from mjexplore.sim.physics import Simulation
+from mjexplore.world.spawn import Pose2D
+from mjexplore.world.builder import build_world
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +95,7 @@ def test_wandering_teammates_stay_upright_on_a_crowded_map():
     """Four wanderers bumping into each other on Berlin: a wheel sphere once rode up a teammate's chassis
     here and flipped its robot at 13.5 s (PhysicsError); the collision bits keep wheels off chassis."""
     from mjexplore.maps.catalog import resolve_map
-    from mjexplore.wander import wander_wheel_speeds
+    from mjexplore.navigation.wander import wander_wheel_speeds
 
     world = build_world(resolve_map("Berlin_1_256"), 4, seed=0)
     sim = Simulation(world)

@@ -7,10 +7,10 @@ import pytest
 import yaml
 
 from mjexplore.errors import MjexploreError
-from mjexplore.policies import load_actor, load_students
-from mjexplore.sweep import load_results
-from training.report import ReportConfig, check_unseen, label, run_all, write_results
-from training.ship import ShipPlan, ship
+from mjexplore.policies.checkpoint import load_actor, load_students
+from mjexplore.experiments.sweep import load_results
+from mjexplore.experiments.results import ReportConfig, check_unseen, label, run_all, write_results
+from mjexplore.learning.ship import ShipPlan, ship
 from test_train_sac import TINY
 
 TEACHER = {k: list(v) if isinstance(v, tuple) else v for k, v in TINY.items()} | dict(

@@ -2,12 +2,12 @@ import numpy as np
 import pytest
 
 from mjexplore.errors import PhysicsError
-from mjexplore.lidar import LidarNoise
+from mjexplore.sim.lidar import LidarNoise
 from mjexplore.maps.catalog import resolve_map
-from mjexplore.simulation import OdometryNoise, SimConfig, Simulation
-from mjexplore.spawn import Pose2D
-from mjexplore.wander import wander_wheel_speeds
-from mjexplore.world import build_world
+from mjexplore.sim.physics import OdometryNoise, SimConfig, Simulation
+from mjexplore.world.spawn import Pose2D
+from mjexplore.navigation.wander import wander_wheel_speeds
+from mjexplore.world.builder import build_world
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +119,7 @@ def test_poses_and_scans_belong_to_the_state_after_the_step(four_robot_world):
 
 def test_noise_free_odometry_is_odometry_step_on_the_wheel_motion(four_robot_world):
     """The compiled dead-reckoning against `odometry_step` fed the same wheel-angle changes, chunk by chunk."""
-    from mjexplore.simulation import odometry_step
+    from mjexplore.sim.physics import odometry_step
 
     sim = Simulation(four_robot_world, seed=3)
     rp = four_robot_world.robot_params

@@ -12,9 +12,9 @@ from collections import Counter
 import pytest
 
 from mjexplore.errors import MjexploreError
-from mjexplore.sweep import (
-    COLUMNS, RESULTS_CSV, RUNS_DIR, WALL_CLOCK_COLUMNS, RunSpec, SweepConfig, expand, load_results, main, run_sweep,
-)
+from mjexplore.experiments.runs import (COLUMNS, RESULTS_CSV, RUNS_DIR, WALL_CLOCK_COLUMNS, RunSpec, SweepConfig, expand,
+                                        load_results)
+from mjexplore.experiments.sweep import main, run_sweep
 
 MAPS = ("tiny/two_rooms", "tiny/room5")
 FREE_AREA_M2 = {"tiny/two_rooms": 46.0, "tiny/room5": 9.0}
@@ -222,23 +222,14 @@ def test_the_command_line_reports_bad_input_in_one_line(tmp_path, capsys):
     assert not (tmp_path / "cli" / RESULTS_CSV).exists()
 
 
-def _has_real_runner() -> bool:
-    try:
-        from mjexplore.explore import run_episode  # noqa: F401
-    except Exception:  # noqa: BLE001  (absent or half-written: skip)
-        return False
-    return True
-
-
-# Runs `python -m mjexplore.sweep`'s main with a slow fake in place of mjexplore.explore.
+# Runs `python -m mjexplore.experiments.sweep`'s main with a slow fake in place of the real episode.
 FAKE_EXPLORE_MAIN = """
-import sys, time, types
+import sys, time
 sys.path.insert(0, {tests_dir!r})
 from test_sweep import fake_runner
-explore = types.ModuleType("mjexplore.explore")
-explore.run_episode = lambda spec: (time.sleep(0.3), fake_runner(spec))[1]
-sys.modules["mjexplore.explore"] = explore
-from mjexplore.sweep import main
+import mjexplore.experiments.runs as runs
+runs.run_episode = lambda spec: (time.sleep(0.3), fake_runner(spec))[1]
+from mjexplore.experiments.sweep import main
 sys.exit(main(sys.argv[1:]))
 """
 
@@ -279,14 +270,13 @@ def test_a_killed_sweep_resumes_with_each_run_once(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not _has_real_runner(), reason="mjexplore.explore.run_episode is not available yet")
 def test_a_killed_real_sweep_resumes_with_each_run_once(tmp_path):
     out = tmp_path / "real"
-    kill_after_first_row_then_resume([sys.executable, "-m", "mjexplore.sweep", *sweep_flags(out, 2)], out, seeds=2)
+    kill_after_first_row_then_resume([sys.executable, "-m", "mjexplore.experiments.sweep", *sweep_flags(out, 2)], out, seeds=2)
 
 
 def test_a_noisy_sweep_records_its_noise_and_refuses_another(tmp_path):
-    from mjexplore.sweep import CONDITIONS_JSON, NoisyRunner
+    from mjexplore.experiments.runs import CONDITIONS_JSON, NoisyRunner
 
     cfg = SweepConfig(maps=("tiny/room5",), planners=("nearest",), robots=(1,), comm_success=(0.8,), seeds=1,
                       time_limit_s=60.0, out_dir=tmp_path / "noisy")
@@ -305,7 +295,7 @@ def test_a_noisy_sweep_records_its_noise_and_refuses_another(tmp_path):
 
 
 def test_noisy_runs_do_not_join_a_plain_sweep_folder(tmp_path):
-    from mjexplore.sweep import NoisyRunner
+    from mjexplore.experiments.runs import NoisyRunner
 
     cfg = config(tmp_path, seeds=1, planners=("nearest",), robots=(2,), comm_success=(0.8,), maps=("tiny/room5",))
     run_sweep(cfg, fake_runner, progress=False)

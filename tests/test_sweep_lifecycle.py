@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from mjexplore.cli import main as cli
-from mjexplore.sweep import LOCK_FILE, RunSpec, _folder_lock, load_results, run_sweep, SweepConfig
+from mjexplore.app.cli import main as cli
+from mjexplore.experiments.sweep import LOCK_FILE, RunSpec, _folder_lock, load_results, run_sweep, SweepConfig
 from test_sweep import fake_runner
 
 TESTS_DIR = os.path.dirname(os.path.abspath(__file__))
@@ -34,10 +34,10 @@ def failing_runner(spec: RunSpec) -> dict:
 SLEEPY_CLI = """
 import sys
 sys.path.insert(0, {tests_dir!r})
-import mjexplore.sweep
+import mjexplore.experiments.sweep
 from test_sweep_lifecycle import sleeping_runner
-mjexplore.sweep._default_runner = sleeping_runner
-from mjexplore.cli import main
+mjexplore.experiments.sweep.default_runner = sleeping_runner
+from mjexplore.app.cli import main
 sys.exit(main(sys.argv[1:]))
 """
 
@@ -132,7 +132,7 @@ def test_a_folder_in_use_is_refused_in_one_line_and_free_again_after(tmp_path, c
 
 
 def test_a_sweep_whose_runs_all_fail_exits_1_and_a_partial_failure_says_how_many(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("mjexplore.sweep._default_runner", failing_runner)
+    monkeypatch.setattr("mjexplore.experiments.sweep.default_runner", failing_runner)
     assert cli(["benchmark", *flags(tmp_path / "all", jobs=1, planners=("random",))]) == 1
     captured = capsys.readouterr()
     assert json.loads(captured.out)["failed"] == 2

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-import mjexplore.sweep_ray
+import mjexplore.experiments.ray_backend
 from mjexplore.errors import MjexploreError
-from mjexplore.sweep import RESULTS_CSV, RunSpec, SweepConfig, expand, main, run_sweep
+from mjexplore.experiments.sweep import RESULTS_CSV, RunSpec, SweepConfig, expand, main, run_sweep
 from test_sweep import fake_runner, raw_rows, without_wall_clock
 
 ray = pytest.importorskip("ray")
@@ -76,7 +76,7 @@ def test_a_worker_that_dies_is_retried_without_losing_or_duplicating_rows(tmp_pa
 
 
 def test_a_worker_that_keeps_dying_is_an_error_row_and_a_retry_completes_it(tmp_path, shared_ray, monkeypatch):
-    monkeypatch.setattr(mjexplore.sweep_ray, "MAX_RETRIES", 0)
+    monkeypatch.setattr(mjexplore.experiments.ray_backend, "MAX_RETRIES", 0)
     cfg = config(tmp_path, "dead", maps=("tiny/two_rooms",), seeds=3, backend="ray")
     outcome = run_sweep(cfg, runner=functools.partial(dies_once_runner, marker=tmp_path / "died"), progress=False)
     assert (outcome.ran, outcome.failed) == (3, 1)
@@ -118,8 +118,8 @@ def test_an_address_needs_the_ray_backend(tmp_path):
 def test_mrsac_rollouts_on_ray_feed_the_same_learner(tmp_path):
     import torch
 
-    from training.config import SacConfig
-    from training.train_sac import train
+    from mjexplore.learning.config import SacConfig
+    from mjexplore.learning.train_sac import train
 
     base = dict(maps=("tiny/four_rooms",), validation_map="tiny/two_rooms", robots=2, backend="kinematic",
                 time_limit_s=120.0, max_decisions=12, total_env_steps=8, learning_starts=3, updates_per_step=0.25,

@@ -5,9 +5,9 @@ import json
 import pytest
 
 from mjexplore.errors import MjexploreError
-from mjexplore.explore import run_episode
-from mjexplore.sweep import RUNS_DIR, RunSpec, SweepConfig, load_results, run_sweep
-from mjexplore.sweep import main as sweep_main
+from mjexplore.experiments.runs import run_episode
+from mjexplore.experiments.sweep import RUNS_DIR, RunSpec, SweepConfig, load_results, run_sweep
+from mjexplore.experiments.sweep import main as sweep_main
 
 
 def one_run(tmp_path, **overrides) -> SweepConfig:

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from mjexplore.robot import RobotParams
-from mjexplore.traffic import TrafficConfig, blockers, give_way, right_of_way
+from mjexplore.world.robot import RobotParams
+from mjexplore.navigation.traffic import TrafficConfig, blockers, give_way, right_of_way
 
 P = RobotParams()
 GO = P.wheel_speeds(0.8, 0.0)

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 import torch
 
-from mjexplore.cli import main
+from mjexplore.app.cli import main
 from mjexplore.errors import MjexploreError
-from mjexplore.policies import load_actor
-from training.config import SacConfig, load_config
-from training.replay import Batch
-from training.sac import MrSac, build_networks
-from training.train_sac import train
+from mjexplore.policies.checkpoint import load_actor
+from mjexplore.learning.config import SacConfig, load_config
+from mjexplore.learning.replay import Batch
+from mjexplore.learning.sac import MrSac, build_networks
+from mjexplore.learning.train_sac import train
 
 TINY = dict(maps=("tiny/four_rooms",), validation_map="tiny/two_rooms", robots=2, backend="kinematic",
             time_limit_s=120.0, max_decisions=12, total_env_steps=14, learning_starts=4, updates_per_step=0.25,
@@ -107,7 +107,7 @@ def test_config_file_errors_name_the_key(tmp_path):
     bad.write_text("robots: three\n")
     with pytest.raises(MjexploreError, match="key 'robots'"):
         load_config(bad)
-    smoke = load_config("training/configs/smoke.yaml")
+    smoke = load_config("mjexplore/learning/configs/smoke.yaml")
     assert smoke.robots == 3 and dataclasses.is_dataclass(smoke)
 
 
@@ -196,8 +196,8 @@ def test_resume_with_a_damaged_replay_says_the_checkpoint_still_serves(tmp_path,
 
 
 def test_episodes_that_end_at_their_start_are_recorded_empty_and_never_hang_training(tmp_path):
-    from training.rollout import record_episode
-    from training.train_sac import env_config
+    from mjexplore.learning.rollout import record_episode
+    from mjexplore.learning.train_sac import env_config
 
     def never(env, obs, info):
         raise AssertionError("no decision is due in an episode that is already over")
@@ -247,7 +247,7 @@ def test_mrsac_planner_runs_a_trained_actor(tmp_path, capsys):
 
 
 def test_a_checkpoint_path_names_the_team_size_with_n(tmp_path):
-    from mjexplore.selectors import make_selector
+    from mjexplore.policies.registry import make_selector
 
     train(tiny(total_env_steps=6, learning_starts=2), tmp_path / "run-2robots", progress=False)
     planner = make_selector(f"mrsac={tmp_path}/run-{{n}}robots/checkpoint.pt")

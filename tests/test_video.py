@@ -6,7 +6,7 @@ import pytest
 
 from mjexplore.mapping.occupancy import FREE, OCCUPIED, UNKNOWN
 from mjexplore.maps.grid import GridMap
-from mjexplore.video import (
+from mjexplore.viz.video import (
     MapPanelStyle,
     RobotMarker,
     VideoWriter,
@@ -195,9 +195,9 @@ def test_exception_inside_with_leaves_no_video(tmp_path):
 
 def test_real_world_frames_make_a_video(tmp_path):
     from mjexplore.maps.catalog import resolve_map
-    from mjexplore.render import TopDownRenderer
-    from mjexplore.simulation import Simulation
-    from mjexplore.world import ROBOT_COLORS, build_world
+    from mjexplore.viz.render import TopDownRenderer
+    from mjexplore.sim.physics import Simulation
+    from mjexplore.world.builder import ROBOT_COLORS, build_world
 
     world = build_world(resolve_map("tiny/two_rooms"), 2, seed=0)
     sim = Simulation(world)

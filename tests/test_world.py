@@ -2,13 +2,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjexplore import names
-from mjexplore.covering import rasterize
+from mjexplore.world import names
+from mjexplore.maps.covering import rasterize
 from mjexplore.errors import WorldError
 from mjexplore.maps import parse_ascii
 from mjexplore.maps.catalog import resolve_map
-from mjexplore.spawn import Pose2D
-from mjexplore.world import build_world
+from mjexplore.world.spawn import Pose2D
+from mjexplore.world.builder import build_world
 
 
 def _wall_cells_from_model(world):

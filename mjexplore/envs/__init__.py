@@ -1,4 +1,5 @@
-"""Gymnasium, PettingZoo and dm_env views of a team exploration. Importing this module registers the env ids."""
+"""Stage 10, RL environments: Gymnasium, PettingZoo and dm_env views of a team exploration. Importing this module
+registers the env ids."""
 
 import gymnasium
 

@@ -38,9 +38,9 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from mjexplore.envs.team import MAX_SCALE_M_PER_PX, EnvConfig, InvalidActionError, TeamExploreEnv, handed_out_mask
-from mjexplore.explore import Exploration
-from mjexplore.observation import N_MAP_LAYERS, Observation, build_observation
-from mjexplore.selectors.base import Goal, RobotView
+from mjexplore.mission.runner import Exploration
+from mjexplore.decision.observation import N_MAP_LAYERS, Observation, build_observation
+from mjexplore.decision.selectors.base import Goal, RobotView
 
 LOCAL_DEFAULTS = {"full_comm": False, "comm_success": 0.8}
 """Config values this env uses where the caller does not set them (limited communication)."""

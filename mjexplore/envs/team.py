@@ -40,16 +40,16 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
-from mjexplore.comm import CommConfig
+from mjexplore.mission.comm import CommConfig
 from mjexplore.errors import MjexploreError
-from mjexplore.explore import Exploration, ExploreConfig, drop_blacklisted, reachable_from
-from mjexplore.frontiers import find_frontiers
-from mjexplore.kinematic import KinematicConfig
-from mjexplore.lidar import LidarNoise
-from mjexplore.observation import OBS_SIZE, Observation, build_observation
+from mjexplore.mission.runner import Exploration, ExploreConfig, drop_blacklisted, reachable_from
+from mjexplore.mapping.frontiers import find_frontiers
+from mjexplore.sim.kinematic import KinematicConfig
+from mjexplore.sim.lidar import LidarNoise
+from mjexplore.decision.observation import OBS_SIZE, Observation, build_observation
 from mjexplore.planning import build_costmap, nearest_traversable
-from mjexplore.selectors.base import Goal, GoalSelector, RobotView
-from mjexplore.simulation import SimConfig
+from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
+from mjexplore.sim.physics import SimConfig
 
 
 MAX_SCALE_M_PER_PX = 1000.0
@@ -258,7 +258,7 @@ class TeamExploreEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         from mjexplore.maps.catalog import resolve_map
-        from mjexplore.world import build_world
+        from mjexplore.world.builder import build_world
 
         options = options or {}
         c = self.config
@@ -393,8 +393,8 @@ class TeamExploreEnv(gym.Env):
         return self.exp.metrics()
 
     def render(self):
-        from mjexplore.video import RobotMarker, draw_map_panel
-        from mjexplore.world import ROBOT_COLORS
+        from mjexplore.viz.video import RobotMarker, draw_map_panel
+        from mjexplore.world.builder import ROBOT_COLORS
 
         exp = self.exp
         poses = exp.sim.true_poses()

@@ -1,4 +1,5 @@
-"""Occupancy mapping: log-odds grids from LiDAR scans, merging between teammates, coverage against truth."""
+"""Stage 4, mapping: log-odds occupancy grids from LiDAR scans, merging between teammates, coverage against truth,
+and the `frontiers` between known free and unknown space."""
 
 from mjexplore.mapping.occupancy import (
     FREE,

@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from mjexplore.errors import MapError
-from mjexplore.lidar import Scan
+from mjexplore.sim.lidar import Scan
 from mjexplore.maps.grid import GridMap, world_to_cell_affine
 
 UNKNOWN = 0
@@ -118,7 +118,7 @@ class OccupancyMap:
             (its ``occupied`` is all False and means nothing).
         config: the sensor model and thresholds.
         logodds: (H, W) float32, 0 where nothing is known. Change it only through the methods (`update_cells`,
-            `absorb`): they bump the revisions that key the cached `classes` and `costmap`.
+            `absorb`): they bump the revisions that key the cached `classes` (and planning's costmaps, `costmap_of`).
     """
 
     def __init__(self, frame: GridMap, config: OccupancyConfig | None = None, logodds: np.ndarray | None = None):
@@ -134,9 +134,7 @@ class OccupancyMap:
         self.class_revision = 0
         """Bumped by the changes that turn some cell's class (unknown / free / occupied); keys `classes`."""
         self.occupied_revision = 0
-        """Bumped by the changes that make a cell occupied or not; keys `costmap`."""
-        self._costmap: tuple | None = None
-        self._costmap_builders: dict = {}  # CostmapConfig -> CostmapBuilder
+        """Bumped by the changes that make a cell occupied or not; keys planning's `costmap_of`."""
         self._classes: tuple | None = None
         if logodds is None:
             self.logodds = np.zeros(frame.shape, dtype=np.float32)
@@ -210,23 +208,6 @@ class OccupancyMap:
             self.class_revision += 1
         if change & OCCUPIED_CHANGED:
             self.occupied_revision += 1
-
-    def costmap(self, config=None):
-        """`build_costmap` of this map, kept until its obstacles change (a third of a team's sweeps leave every
-        wall as it was, and a decision's view and the plan to the goal it picks read the same map at the same
-        instant), and rebuilt around the changed walls alone (`CostmapBuilder`). Change the map only through
-        this class."""
-        from mjexplore.planning.costmap import CostmapBuilder, CostmapConfig  # planning depends on mapping
-
-        config = config if config is not None else CostmapConfig()
-        # Built from the obstacles alone: occupied cells, and unknown ones unless they count as free.
-        key = (self.occupied_revision if config.unknown_is_free else self.class_revision, config)
-        if self._costmap is None or self._costmap[0] != key:
-            builder = self._costmap_builders.get(config)
-            if builder is None:
-                builder = self._costmap_builders[config] = CostmapBuilder(self.frame, config)
-            self._costmap = (key, builder.build(self.classes()))
-        return self._costmap[1]
 
     def classes(self) -> np.ndarray:
         """(H, W) int8 of `UNKNOWN`, `FREE`, `OCCUPIED`; read-only, kept until some cell changes class (a

@@ -11,6 +11,11 @@ import numpy as np
 
 from mjexplore.errors import MapError
 
+MAX_SIDE = 16384
+"""Longest side, in cells, that a map loader accepts; larger files are refused before the grid is allocated."""
+MAX_CELLS = 8192 * 8192
+"""Most cells a loader accepts (64 Mi cells: 64 MiB as bool)."""
+
 
 @dataclass(frozen=True)
 class GridMap:

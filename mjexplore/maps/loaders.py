@@ -19,15 +19,11 @@ import numpy as np
 import yaml
 
 from mjexplore.errors import MapError
-from mjexplore.maps.grid import GridMap
+from mjexplore.maps.grid import MAX_CELLS, MAX_SIDE, GridMap
 
 if TYPE_CHECKING:
     from mjexplore.maps.mesh import MeshSliceConfig
 
-MAX_SIDE = 16384
-"""Longest side, in cells, that a loader accepts; larger files are refused before the grid is allocated."""
-MAX_CELLS = 8192 * 8192
-"""Most cells a loader accepts (64 Mi cells: 64 MiB as bool)."""
 
 MOVING_AI_SUFFIXES = (".map",)
 ROS_YAML_SUFFIXES = (".yaml", ".yml")
@@ -93,7 +89,7 @@ def load_map(path: str | Path, cell_size_m: float | None = None, close_boundary:
     elif suffix in ASCII_SUFFIXES:
         grid = parse_ascii(_read_text(path), path.stem, 1.0 if cell_size_m is None else cell_size_m, path)
     elif suffix in MESH_SUFFIXES:
-        from mjexplore.maps.mesh import MeshSliceConfig, load_mesh_map  # here: mesh.py imports this module
+        from mjexplore.maps.mesh import MeshSliceConfig, load_mesh_map  # trimesh only when a mesh is read
 
         grid = load_mesh_map(path, cell_size_m, MeshSliceConfig() if mesh is None else mesh)
     else:

@@ -31,8 +31,7 @@ import cv2
 import numpy as np
 
 from mjexplore.errors import MapError
-from mjexplore.maps.grid import GridMap, world_to_cell_affine
-from mjexplore.maps.loaders import MAX_CELLS, MAX_SIDE
+from mjexplore.maps.grid import MAX_CELLS, MAX_SIDE, GridMap, world_to_cell_affine
 
 MESH_CELL_SIZE_M = 0.25
 """Default cell of a mesh map: the occupancy grid's resolution, fine enough for doors and 0.1-0.3 m walls."""

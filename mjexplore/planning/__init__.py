@@ -1,4 +1,5 @@
-"""Path planning: inflated costmaps and A* on them."""
+"""Stage 5, planning: inflated costmaps (kept per map, rebuilt around changed walls: `costmap_of`), A* paths and
+the ranking searches on them."""
 
 from mjexplore.planning.astar import (
     Path,
@@ -9,7 +10,8 @@ from mjexplore.planning.astar import (
     path_costs_to,
     segment_is_traversable,
 )
-from mjexplore.planning.costmap import Costmap, CostmapBuilder, CostmapConfig, build_costmap, coarsen, with_discs
+from mjexplore.planning.costmap import (Costmap, CostmapBuilder, CostmapConfig, build_costmap, coarsen, costmap_of,
+                                        with_discs)
 
 __all__ = [
     "Costmap",
@@ -20,6 +22,7 @@ __all__ = [
     "distance_field",
     "build_costmap",
     "coarsen",
+    "costmap_of",
     "first_unbeaten",
     "nearest_traversable",
     "path_costs_to",

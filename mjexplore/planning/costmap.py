@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import functools
+import weakref
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from mjexplore.mapping.occupancy import OCCUPIED, UNKNOWN
+from mjexplore.mapping.occupancy import OCCUPIED, UNKNOWN, OccupancyMap
 from mjexplore.maps.grid import GridMap
 
 
@@ -357,3 +358,35 @@ def with_discs(costmap: Costmap, centres_xy: np.ndarray, radius_m: float) -> Cos
     traversable.setflags(write=False)
     cost.setflags(write=False)
     return Costmap(traversable=traversable, cost=cost, frame=frame)
+
+
+class _Kept:
+    """A map's latest costmap per config, and the builders that rebuild it around changed walls."""
+
+    def __init__(self) -> None:
+        self.latest: dict[CostmapConfig, tuple[tuple, Costmap]] = {}
+        self.builders: dict[CostmapConfig, CostmapBuilder] = {}
+
+
+_KEPT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def costmap_of(occ: OccupancyMap, config: CostmapConfig | None = None) -> Costmap:
+    """`build_costmap` of ``occ``, kept until its obstacles change (a third of a team's sweeps leave every wall as
+    it was, and a decision's view and the plan to the goal it picks read the same map at the same instant), and
+    rebuilt around the changed walls alone (`CostmapBuilder`). Kept per map (weakly: a dropped map takes its
+    costmaps with it) and per config; change the map only through `OccupancyMap`'s methods, which bump the
+    revisions this keys on."""
+    config = config if config is not None else CostmapConfig()
+    kept = _KEPT.get(occ)
+    if kept is None:
+        kept = _KEPT[occ] = _Kept()
+    # Built from the obstacles alone: occupied cells, and unknown ones unless they count as free.
+    key = (occ.occupied_revision if config.unknown_is_free else occ.class_revision,)
+    latest = kept.latest.get(config)
+    if latest is None or latest[0] != key:
+        builder = kept.builders.get(config)
+        if builder is None:
+            builder = kept.builders[config] = CostmapBuilder(occ.frame, config)
+        latest = kept.latest[config] = (key, builder.build(occ.classes()))
+    return latest[1]

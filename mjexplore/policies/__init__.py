@@ -1,33 +1,3 @@
-"""Learned goal-selection policies: the MR-SAC teacher (actor, critic) and the distilled per-robot student."""
-
-from mjexplore.policies.networks import (
-    MASKED_LOGIT,
-    Actor,
-    ActorConfig,
-    Critic,
-    CriticConfig,
-    Hidden,
-    MapEncoder,
-    SerializableConfig,
-    UpsamplingHead,
-    masked_policy,
-    sample_masked,
-)
-from mjexplore.policies.student import Student, StudentConfig
-
-__all__ = [
-    "MASKED_LOGIT",
-    "Actor",
-    "ActorConfig",
-    "Critic",
-    "CriticConfig",
-    "Hidden",
-    "MapEncoder",
-    "SerializableConfig",
-    "Student",
-    "StudentConfig",
-    "UpsamplingHead",
-    "masked_policy",
-    "sample_masked",
-]
-from mjexplore.policies.checkpoint import load_actor, load_checkpoint, load_students, save_checkpoint  # noqa: E402
+"""Stage 11, policies: learned goal selection: the MR-SAC networks (`networks`), the distilled students (`student`), their checkpoints
+(`checkpoint`, shipped ones in ``checkpoints/``), the learned planners on the selector protocol (`planners`) and the
+planner registry by name (`registry`, which imports torch only when a learned planner is made)."""

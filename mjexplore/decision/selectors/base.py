@@ -1,0 +1,114 @@
+"""The goal-selector protocol shared by classic and learned planners, and what a robot knows when it decides."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjexplore.mapping.frontiers import Frontier
+from mjexplore.maps.grid import GridMap
+
+
+@dataclass(frozen=True)
+class Goal:
+    """A goal handed to a robot: a world point, usually a frontier centre (``frontier`` indexes the view's list)."""
+
+    xy: tuple[float, float]
+    frontier: int | None = None
+
+
+@dataclass(frozen=True)
+class RobotView:
+    """What robot ``index`` knows at a decision: its own map and pose, and what teammates last told it.
+
+    Attributes:
+        index: the robot deciding.
+        time_s: simulation time.
+        pose: (3,) float64 its (x, y, yaw).
+        classes: (H, W) int8 of its map (`OccupancyMap.classes`).
+        frame: the map's frame.
+        frontiers: frontier clusters on its map whose centres it can reach, minus blacklisted ones.
+        path_cost_m: (F,) float64 path cost from the robot to each frontier centre (``costs_from`` its pose).
+        teammate_xy: (N, 2) float64 last known positions (its own row is exact; NaN if never heard from).
+        teammate_goal_xy: (N, 2) float64 last known goals (NaN where none is known; its own row is NaN).
+        costs_from: ``costs_from(xy, max_cost_m=inf)`` -> (F,) path costs from any world point to each frontier
+            centre on this robot's map, inf beyond ``max_cost_m`` (MinPos ranks teammates with it); ``xy`` (K, 2)
+            gives the costs from the nearest of K points, in one search. The explorer searches a 2x coarser
+            costmap for these ranking costs.
+        first_unbeaten: ``first_unbeaten(xy, frontiers, own_costs_m)`` -> int: the first of ``frontiers``
+            (indices, in order of their non-decreasing ``own_costs_m``) whose ``costs_from(xy)`` is not below its
+            own cost, or -1; the same answer as comparing `costs_from`'s, by a search that stops there.
+        max_range_m: LiDAR range.
+    """
+
+    index: int
+    time_s: float
+    pose: np.ndarray
+    classes: np.ndarray
+    frame: GridMap
+    frontiers: list[Frontier]
+    path_cost_m: np.ndarray
+    teammate_xy: np.ndarray
+    teammate_goal_xy: np.ndarray
+    costs_from: Callable[..., np.ndarray]
+    first_unbeaten: Callable[..., int]
+    max_range_m: float
+
+    @property
+    def n_robots(self) -> int:
+        return self.teammate_xy.shape[0]
+
+    @property
+    def centres_xy(self) -> np.ndarray:
+        """(F, 2) float64 frontier centres."""
+        return np.array([f.centre_xy for f in self.frontiers], dtype=np.float64).reshape(-1, 2)
+
+    def others(self) -> np.ndarray:
+        """Indices of the teammates."""
+        return np.array([j for j in range(self.n_robots) if j != self.index], dtype=np.int64)
+
+    def claimed(self, radius_m: float) -> np.ndarray:
+        """(F,) bool: frontiers within ``radius_m`` of a goal that a teammate is known to pursue."""
+        goals = self.teammate_goal_xy[self.others()]
+        goals = goals[np.isfinite(goals).all(axis=1)]
+        if len(self.frontiers) == 0 or len(goals) == 0:
+            return np.zeros(len(self.frontiers), dtype=bool)
+        d = np.linalg.norm(self.centres_xy[:, None, :] - goals[None, :, :], axis=-1)
+        return (d < radius_m).any(axis=1)
+
+
+class GoalSelector(ABC):
+    """Chooses exploration goals. Per-robot selectors implement `choose`; joint (centralized) ones
+    set ``joint = True`` and implement `choose_team`.
+
+    The runner calls `reset` at the start of an episode (recurrent policies keep state between decisions).
+    A selector returns None for a robot to keep its position (fewer frontiers than robots, paper 3.3.3).
+    """
+
+    name: str = ""
+    joint: bool = False
+    claim_radius_m: float = 2.0
+    """Frontiers this close to a teammate's known goal are taken (distinct goals per robot)."""
+    uses_info_gain: bool = False
+    """Whether `choose` reads ``Frontier.info_gain_m2``; the runner casts the gain rays only for those that do."""
+
+    def reset(self, n_robots: int, rng: np.random.Generator) -> None:
+        self.rng = rng
+
+    @abstractmethod
+    def choose(self, view: RobotView) -> Goal | None:
+        """The goal of ``view.index``, or None to stay."""
+
+    def choose_team(self, views: Sequence[RobotView]) -> list[Goal | None]:
+        return [self.choose(v) for v in views]
+
+    def open_frontiers(self, view: RobotView) -> np.ndarray:
+        """Indices of frontiers no teammate is known to pursue."""
+        return np.flatnonzero(~view.claimed(self.claim_radius_m) & np.isfinite(view.path_cost_m))
+
+
+def goal_at(view: RobotView, k: int) -> Goal:
+    return Goal(tuple(map(float, view.frontiers[k].centre_xy)), int(k))

@@ -1,0 +1,59 @@
+"""Information gain with path cost and a coordination factor, after Colares & Chaimowicz (2016).
+
+As the paper's section 5 describes it: each frontier's expected information gain (unknown area visible
+from its centre) is traded against the path length to it, and a coordination factor pushes robots
+apart. Here, for robot i and frontier f (all terms normalised to [0, 1] over the candidates)::
+
+    U_i(f) = w_gain * IG(f) / max IG  -  w_dist * D_i(f) / max D  +  w_coord * C_i(f)
+    C_i(f) = min(1, min_j |f - p_j| / R)
+
+where p_j is teammate j's known goal (or its last known position when no goal is known) and R the
+LiDAR range: a frontier a teammate will see anyway is worth less.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView, goal_at
+
+
+@dataclass(frozen=True)
+class InfoGainWeights:
+    gain: float = 1.0
+    distance: float = 1.0
+    coordination: float = 0.5
+
+
+class InformationGain(GoalSelector):
+    name = "infogain"
+    uses_info_gain = True
+
+    def __init__(self, weights: InfoGainWeights = InfoGainWeights()):
+        self.weights = weights
+
+    def choose(self, view: RobotView) -> Goal | None:
+        open_ = self.open_frontiers(view)
+        if open_.size == 0:
+            return None
+        w = self.weights
+        gain = np.array([view.frontiers[k].info_gain_m2 for k in open_])
+        dist = view.path_cost_m[open_]
+        utility = w.gain * gain / max(gain.max(), 1e-9) - w.distance * dist / max(dist.max(), 1e-9)
+        anchors = _teammate_anchors(view)
+        if len(anchors):
+            centres = view.centres_xy[open_]
+            sep = np.linalg.norm(centres[:, None, :] - anchors[None, :, :], axis=-1).min(axis=1)
+            utility = utility + w.coordination * np.minimum(sep / view.max_range_m, 1.0)
+        return goal_at(view, int(open_[np.argmax(utility)]))
+
+
+def _teammate_anchors(view: RobotView) -> np.ndarray:
+    """(K, 2) where teammates are expected to be: their known goal, else their last known position."""
+    others = view.others()
+    goals = view.teammate_goal_xy[others]
+    pos = view.teammate_xy[others]
+    anchors = np.where(np.isfinite(goals).all(axis=1, keepdims=True), goals, pos)
+    return anchors[np.isfinite(anchors).all(axis=1)]

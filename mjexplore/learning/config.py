@@ -1,0 +1,325 @@
+"""Typed training configs, read from YAML with every key checked (a typo is an error, not a silent default).
+
+Every field is checked when the config is made, from YAML or in Python: its exact type (``true`` is not an integer,
+a list is not a string), finite numbers, its range; a YAML file's maps and planners must also resolve when it is
+loaded, so that a bad value fails at once, in one line naming the file, the line, the key and the value, and not
+a minute into training.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+import typing
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import yaml
+
+from mjexplore.errors import MjexploreError
+from mjexplore.decision.observation import OBS_SIZE
+from mjexplore.world.builder import MAX_ROBOTS
+
+MAX_SEED = 2**63 - 1
+
+
+class ConfigError(MjexploreError, ValueError):
+    """A config value that cannot be used; ``key`` names its field, so that the YAML loader can add file and line."""
+
+    def __init__(self, key: str, problem: str, value: Any):
+        super().__init__(f"key {key!r} {problem}, got {value!r}")
+        self.key, self.problem, self.value = key, problem, value
+
+
+Rule = tuple[Callable[[Any], bool], str]
+"""A predicate on a field's (typed) value and what it requires, e.g. ``(lambda v: v > 0, "must be > 0")``."""
+
+
+def at_least(low: float) -> Rule:
+    return (lambda v: v >= low), f"must be >= {low}"
+
+
+def positive() -> Rule:
+    return (lambda v: v > 0), "must be > 0"
+
+
+def between(low: float, high: float) -> Rule:
+    return (lambda v: low <= v <= high), f"must be in [{low}, {high}]"
+
+
+def one_of(*choices: str) -> Rule:
+    return (lambda v: v in choices), "must be one of " + ", ".join(map(repr, choices))
+
+
+def widths(allow_empty: bool = False) -> Rule:
+    need = "a list of widths >= 1" + ("" if allow_empty else ", at least one")
+    return (lambda v: (allow_empty or len(v) > 0) and all(w >= 1 for w in v)), f"must be {need}"
+
+
+def names(allow_empty: bool = False) -> Rule:
+    need = "non-empty strings" + ("" if allow_empty else ", at least one")
+    return (lambda v: (allow_empty or len(v) > 0) and all(v)), f"must list {need}"
+
+
+SEED_RULE: Rule = (lambda v: 0 <= v <= MAX_SEED), "must be a non-negative integer below 2**63"
+
+_KINDS = {bool: "true or false", int: "an integer", float: "a finite number", str: "a string"}
+_PLURALS = {bool: "true/false values", int: "integers", float: "finite numbers", str: "strings"}
+
+
+def _scalar(key: str, tp: type, value: Any, shown: Any) -> Any:
+    """``value`` as exactly ``tp`` (an int is a float; a bool is neither an int nor a float), or ConfigError."""
+    if tp is bool:
+        ok = isinstance(value, bool)
+    elif tp is int:
+        ok = isinstance(value, numbers.Integral) and not isinstance(value, bool)
+        value = int(value) if ok else value
+    elif tp is float:
+        ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+        value = float(value) if ok else value
+    elif tp is str:
+        ok = isinstance(value, str)
+    else:
+        return value
+    if not ok:
+        raise ConfigError(key, f"must be {_KINDS[tp]}", shown)
+    return value
+
+
+def typed_value(key: str, tp: Any, value: Any) -> Any:
+    """``value`` checked (and normalised: lists to tuples, ints to floats) against the annotation ``tp``."""
+    if typing.get_origin(tp) is tuple:
+        inner = typing.get_args(tp)[0]
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(key, f"must be a list of {_PLURALS.get(inner, inner)}", value)
+        return tuple(_scalar(key, inner, v, value) for v in value)
+    return _scalar(key, tp, value, value)
+
+
+def check_fields(config: Any, rules: dict[str, Rule]) -> None:
+    """Type-check every field of the frozen dataclass ``config`` (normalising it in place), then apply ``rules``;
+    an error shows the value as given."""
+    hints = typing.get_type_hints(type(config))
+    for f in dataclasses.fields(config):
+        given = getattr(config, f.name)
+        value = typed_value(f.name, hints[f.name], given)
+        object.__setattr__(config, f.name, value)
+        rule = rules.get(f.name)
+        if rule is not None and not rule[0](value):
+            raise ConfigError(f.name, rule[1], given)
+
+
+def check_references(config: Any) -> None:
+    """Resolve the maps (``MAP_KEYS``) and planners (``PLANNER_KEYS``) a config names: a typo fails now.
+
+    Raises:
+        ConfigError: naming the key and the value that does not resolve.
+    """
+    from mjexplore.maps.catalog import resolve_map
+
+    for key in getattr(config, "MAP_KEYS", ()):
+        value = getattr(config, key)
+        for name in value if isinstance(value, tuple) else (value,):
+            if name:
+                try:
+                    resolve_map(name)
+                except (MjexploreError, ValueError, OSError) as exc:
+                    raise ConfigError(key, f"names a map that cannot be loaded ({exc})", name) from None
+    for key in getattr(config, "PLANNER_KEYS", ()):
+        name = getattr(config, key)
+        if name:
+            from mjexplore.policies.registry import make_selector
+
+            try:
+                make_selector(name)
+            except (MjexploreError, ValueError) as exc:
+                raise ConfigError(key, f"names no planner ({exc})", name) from None
+
+
+@dataclass(frozen=True)
+class SacConfig:
+    """MR-SAC training run (paper section 4, Algorithm 1)."""
+
+    MAP_KEYS: ClassVar[tuple[str, ...]] = ("maps", "validation_map")
+    PLANNER_KEYS: ClassVar[tuple[str, ...]] = ("demo_planner",)
+
+    maps: tuple[str, ...] = ("tiny/four_rooms",)
+    """Training maps (bundled names or files); episodes cycle through them."""
+    procedural_maps: int = 0
+    """Also cycle through this many procedural layouts (rooms:1000, rooms:1001, ...)."""
+    validation_map: str = "tiny/two_rooms"
+    """Map of the periodic evaluation (completion time)."""
+    robots: int = 3
+    backend: str = "kinematic"
+    """"kinematic" for speed or "physics" (the reference)."""
+    kinematic_scan_mode: str = "rate"
+    """Kinematic backend only: "rate" (every LiDAR period, as physics) or "distance" (after moving
+    ``kinematic_scan_distance_m``, and before every decision; the speed and completion-time gap of each are
+    in benchmarks/results/backends.json)."""
+    kinematic_scan_distance_m: float = 0.25
+    """0.25 m, as the shipped checkpoints were trained (`KinematicConfig`'s own default is 1 m)."""
+    comm_success: float = 0.8
+    time_limit_s: float = 300.0
+    max_decisions: int = 80
+    total_env_steps: int = 300
+    """Decisions to collect in all."""
+    buffer_episodes: int = 500
+    batch_size: int = 8
+    """Sequences per update."""
+    seq_len: int = 4
+    """Decisions per sequence (the LSTMs start from zeros at a sequence's start)."""
+    learning_starts: int = 20
+    """Env steps collected before the first update."""
+    updates_per_step: float = 0.5
+    gamma: float = 0.99
+    tau: float = 0.005
+    lr_actor: float = 3e-4
+    lr_critic: float = 3e-4
+    lr_alpha: float = 3e-4
+    init_alpha: float = 0.1
+    target_entropy_ratio: float = 0.3
+    """H_d per robot = ratio * log(number of allowed actions), per sample."""
+    reward_scale: float = 0.01
+    """Rewards (square metres, metres, seconds) times this before the Bellman backup."""
+    grad_clip: float = 10.0
+    checkpoint_every: int = 20
+    """Updates between checkpoints (an interruption loses at most this many)."""
+    eval_every: int = 50
+    """Updates between evaluations on the validation map (0: never)."""
+    eval_episodes: int = 1
+    rollout_workers: int = 0
+    """Parallel rollout processes (0: collect in the learner's process)."""
+    episodes_per_round: int = 1
+    """Episodes collected between learning phases (by the workers, in parallel)."""
+    rollout_backend: str = "local"
+    """"local" worker processes, or "ray": ``rollout_workers`` Ray actors (on a local Ray, or a cluster)."""
+    ray_address: str = ""
+    """Ray cluster to join with rollout_backend "ray" (empty: start a local Ray)."""
+    demo_planner: str = ""
+    """Classic planner whose episodes seed the replay before learning ("" for none; see mjexplore/learning/demos.py)."""
+    demo_episodes: int = 0
+    """Demonstration episodes collected first (they cycle through the training maps like the others)."""
+    bc_updates: int = 0
+    """Behaviour-cloning updates of the actor on the demonstrations before MR-SAC starts."""
+    bc_weight: float = 0.0
+    """Weight of the imitation loss kept in every actor update afterwards (0: pure MR-SAC)."""
+    init_checkpoint: str = ""
+    """Start from this run's checkpoint (a training checkpoint: actor, critics, temperatures, optimisers; or a
+    best.pt: the actor alone) instead of fresh weights: how a physics stage continues a kinematic one."""
+    seed: int = 0
+    encoder_channels: tuple[int, ...] = (16, 32, 32)
+    feature_dim: int = 256
+    lstm_hidden: int = 256
+    head_tconv_channels: tuple[int, ...] = (32, 16, 8)
+    """Transposed-conv widths of each actor head (the costliest part: it works at up to 100x100)."""
+    head_conv_channels: tuple[int, ...] = (8,)
+    distance_features: bool = False
+    """Actor heads also see each pixel's distance to their robot and its nearest teammate (ActorConfig)."""
+
+    RULES: ClassVar[dict[str, Rule]] = {
+        "maps": names(allow_empty=True), "procedural_maps": at_least(0), "validation_map": ((lambda v: v != ""), "must name a map"),
+        "robots": between(1, MAX_ROBOTS), "backend": one_of("physics", "kinematic"),
+        "kinematic_scan_mode": one_of("rate", "distance"), "kinematic_scan_distance_m": positive(),
+        "comm_success": between(0, 1), "time_limit_s": positive(), "max_decisions": at_least(1),
+        "total_env_steps": at_least(1), "buffer_episodes": at_least(1), "batch_size": at_least(1),
+        "seq_len": at_least(1), "learning_starts": at_least(0), "updates_per_step": positive(), "gamma": between(0, 1),
+        "tau": ((lambda v: 0 < v <= 1), "must be in (0, 1]"), "lr_actor": positive(), "lr_critic": positive(),
+        "lr_alpha": positive(), "init_alpha": positive(), "target_entropy_ratio": between(0, 1),
+        "reward_scale": positive(), "grad_clip": positive(), "checkpoint_every": at_least(1),
+        "eval_every": at_least(0), "eval_episodes": at_least(1), "rollout_workers": at_least(0),
+        "episodes_per_round": at_least(1), "rollout_backend": one_of("local", "ray"), "demo_episodes": at_least(0),
+        "bc_updates": at_least(0), "bc_weight": at_least(0), "seed": SEED_RULE, "encoder_channels": widths(),
+        "feature_dim": at_least(1), "lstm_hidden": at_least(1), "head_tconv_channels": widths(),
+        "head_conv_channels": widths(allow_empty=True),
+    }
+
+    def __post_init__(self) -> None:
+        check_fields(self, self.RULES)
+        if not self.training_maps():
+            raise ConfigError("maps", "must name at least one map (or set procedural_maps)", self.maps)
+        if (self.demo_episodes > 0) != bool(self.demo_planner):
+            raise ConfigError("demo_planner", "and demo_episodes go together (both set, or neither)",
+                              self.demo_planner)
+        if (self.bc_updates or self.bc_weight) and not self.demo_episodes:
+            raise ConfigError("bc_updates" if self.bc_updates else "bc_weight",
+                              "imitates demonstrations: set demo_episodes too", self.bc_updates or self.bc_weight)
+        if OBS_SIZE >> len(self.encoder_channels) < 1:
+            raise ConfigError("encoder_channels", f"has too many blocks to halve a {OBS_SIZE} px map",
+                              self.encoder_channels)
+        if len(self.head_tconv_channels) < len(self.encoder_channels):
+            raise ConfigError("head_tconv_channels", f"needs at least one width per encoder block "
+                              f"({len(self.encoder_channels)})", self.head_tconv_channels)
+
+    def training_maps(self) -> tuple[str, ...]:
+        return tuple(self.maps) + tuple(f"rooms:{1000 + k}" for k in range(self.procedural_maps))
+
+    def to_dict(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+
+T = typing.TypeVar("T")
+
+
+def load_config(path: str | Path, cls: type[T] = SacConfig) -> T:
+    """Read a YAML mapping into ``cls``, every key checked and its maps and planners resolved.
+
+    Raises:
+        MjexploreError: one line naming the file, the line, the key and the value.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise MjexploreError(f"{path}: cannot read config: {exc.strerror or exc}") from None
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        raw = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{path}:{mark.line + 1}" if mark else str(path)
+        raise MjexploreError(f"{where}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
+    if not isinstance(raw, dict):
+        raise MjexploreError(f"{path}: a config must be a mapping of keys to values")
+    lines: dict[str, int] = {}
+    for key_node, _ in node.value if isinstance(node, yaml.MappingNode) else ():
+        if isinstance(key_node, yaml.ScalarNode):
+            line = key_node.start_mark.line + 1
+            if key_node.value in lines:
+                raise MjexploreError(f"{path}:{line}: key {key_node.value!r} given twice (first on line "
+                                     f"{lines[key_node.value]})")
+            lines[key_node.value] = line
+    config = config_from_mapping(raw, cls, source=str(path), lines=lines)
+    try:
+        check_references(config)
+    except ConfigError as exc:
+        raise _located(exc, str(path), lines) from None
+    return config
+
+
+def _located(exc: ConfigError, source: str, lines: dict[str, int]) -> MjexploreError:
+    line = lines.get(exc.key)
+    return MjexploreError(f"{source}{'' if line is None else f':{line}'}: {exc}")
+
+
+def config_from_mapping(raw: dict, cls: type[T], source: str = "config", lines: dict[str, int] | None = None) -> T:
+    """``cls`` from a mapping of its fields; an error names ``source`` (and the key's line, from ``lines``)."""
+    lines = lines or {}
+    hints = typing.get_type_hints(cls)
+    fields = [f.name for f in dataclasses.fields(cls) if f.init]
+    unknown = [k for k in raw if k not in fields]
+    if unknown:
+        line = lines.get(str(unknown[0]))
+        raise MjexploreError(f"{source}{'' if line is None else f':{line}'}: unknown key {unknown[0]!r}; valid keys: "
+                             f"{', '.join(sorted(fields))}")
+    try:
+        kwargs = {key: typed_value(key, hints[key], value) for key, value in raw.items()}
+        if hasattr(cls, "RULES"):  # it checks (and normalises) its own fields: keep the values as written for errors
+            kwargs = dict(raw)
+        return cls(**kwargs)
+    except ConfigError as exc:
+        raise _located(exc, source, lines) from None
+    except ValueError as exc:
+        raise MjexploreError(f"{source}: {exc}") from None

@@ -1,0 +1,173 @@
+"""MR-SAC (paper 3.3.2): SAC for a team as one agent, one policy head, entropy and temperature per robot.
+
+    J_Q  = E[ 1/2 (Q(s,a) - (r + γ (1 - d) V̄(s')))^2 ],   V̄(s) = Q̄(s, π(s)) + Σ_i α_i H_i(s)
+    J_π  = E[ Σ_i α_i E_{a_i~π_i}[log π_i(a_i|s)] - Q(s, π(s)) ]
+    J(α_i) = E[ α_i (H_i(s) - H_d,i(s)) ]
+
+Expectations over actions are exact (the critic takes action distributions: one-hot for replayed
+actions, the actor's probabilities otherwise), with twin critics (minimum) and soft target updates.
+H_d,i is a fixed fraction of the maximum entropy log(#allowed actions) of robot i at each sample.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from mjexplore.policies.networks import Actor, ActorConfig, Critic, CriticConfig
+from mjexplore.learning.config import SacConfig
+from mjexplore.learning.replay import Batch
+
+
+@dataclass(frozen=True)
+class UpdateStats:
+    critic_loss: float
+    actor_loss: float
+    alpha: tuple[float, ...]
+    entropy: tuple[float, ...]
+    target_entropy: tuple[float, ...]
+    q_mean: float
+
+
+def build_networks(config: SacConfig) -> tuple[ActorConfig, CriticConfig]:
+    actor = ActorConfig(n_robots=config.robots, encoder_channels=tuple(config.encoder_channels),
+                        feature_dim=config.feature_dim, lstm_hidden=config.lstm_hidden,
+                        head_tconv_channels=tuple(config.head_tconv_channels),
+                        head_conv_channels=tuple(config.head_conv_channels),
+                        distance_features=config.distance_features)
+    critic = CriticConfig(n_robots=config.robots, encoder_channels=tuple(config.encoder_channels),
+                          feature_dim=config.feature_dim, lstm_hidden=config.lstm_hidden)
+    return actor, critic
+
+
+class MrSac:
+    """Networks, optimisers and the update rule."""
+
+    def __init__(self, config: SacConfig, actor_config: ActorConfig, critic_config: CriticConfig):
+        self.config = config
+        self.actor = Actor(actor_config)
+        self.critics = torch.nn.ModuleList([Critic(critic_config), Critic(critic_config)])
+        self.targets = copy.deepcopy(self.critics)
+        for p in self.targets.parameters():
+            p.requires_grad_(False)
+        self.targets.eval()
+        n = config.robots
+        self.log_alpha = torch.full((n,), float(np.log(config.init_alpha)), requires_grad=True)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr_actor)
+        self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=config.lr_critic)
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=config.lr_alpha)
+
+    @property
+    def alpha(self) -> torch.Tensor:
+        return self.log_alpha.exp()
+
+    def bc_loss(self, batch: Batch) -> torch.Tensor:
+        """Mean negative log-likelihood of the batch's actions under the actor (imitation of demonstrations)."""
+        t = batch.action.shape[1]
+        _, logp, _, _ = self.actor(batch.obs[:, :t], batch.scale[:, :t], batch.mask[:, :t])
+        taken = logp.gather(-1, batch.action[..., None])[..., 0]  # (B, T, n)
+        # A robot the environment sent elsewhere (its frontier taken, nothing else allowed) executed an action
+        # off its mask: nothing to imitate there.
+        use = batch.mask[:, :t].gather(-1, batch.action[..., None])[..., 0].float() * batch.valid[..., None]
+        return -(taken * use).sum() / use.sum().clamp(min=1.0)
+
+    def bc_update(self, batch: Batch) -> float:
+        """One behaviour-cloning step of the actor alone (before MR-SAC starts)."""
+        self.actor.train()
+        loss = self.bc_loss(batch)
+        self.actor_opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.actor.parameters(), self.config.grad_clip)
+        self.actor_opt.step()
+        return float(loss.detach())
+
+    def update(self, batch: Batch, demo: Batch | None = None) -> UpdateStats:
+        """One MR-SAC update; with ``demo`` (and ``bc_weight`` > 0) the actor also keeps imitating it."""
+        cfg = self.config
+        obs, scale, mask = batch.obs, batch.scale, batch.mask
+        t = batch.action.shape[1]
+        valid = batch.valid
+        denom = valid.sum().clamp(min=1.0)
+        alpha = self.alpha.detach()
+
+        # ---- critic: soft Bellman residual on the replayed one-hot actions
+        self.actor.train()
+        with torch.no_grad():
+            _, logp_all, p_all, _ = self.actor(obs, scale, mask)
+            entropy_all = -(p_all * logp_all).sum(-1)  # (B, T+1, n)
+            q_next = torch.min(*(q(obs, scale, p_all)[0] for q in self.targets))  # (B, T+1)
+            v_next = q_next[:, 1:] + (alpha * entropy_all[:, 1:]).sum(-1)
+            y = cfg.reward_scale * batch.reward + cfg.gamma * (1.0 - batch.done) * v_next
+        one_hot = F.one_hot(batch.action, mask.shape[-1]).float()
+        self.critics.train()
+        qs = [q(obs[:, :t], scale[:, :t], one_hot)[0] for q in self.critics]
+        critic_loss = sum(0.5 * (((qv - y) ** 2) * valid).sum() / denom for qv in qs)
+        self.critic_opt.zero_grad()
+        critic_loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.critics.parameters(), cfg.grad_clip)
+        self.critic_opt.step()
+
+        # ---- actor: E[sum_i alpha_i log p_i - Q(s, p)] with exact expectations over each robot's actions
+        _, logp, p, _ = self.actor(obs[:, :t], scale[:, :t], mask[:, :t])
+        entropy = -(p * logp).sum(-1)  # (B, T, n)
+        for param in self.critics.parameters():
+            param.requires_grad_(False)
+        q_pi = torch.min(*(q(obs[:, :t], scale[:, :t], p)[0] for q in self.critics))
+        for param in self.critics.parameters():
+            param.requires_grad_(True)
+        actor_loss = (((-(alpha * entropy).sum(-1)) - q_pi) * valid).sum() / denom
+        if demo is not None and cfg.bc_weight > 0:
+            actor_loss = actor_loss + cfg.bc_weight * self.bc_loss(demo)
+        self.actor_opt.zero_grad()
+        actor_loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.grad_clip)
+        self.actor_opt.step()
+
+        # ---- temperatures, one per robot, towards H_d = ratio * log(#allowed)
+        allowed = mask[:, :t].sum(-1).clamp(min=1).float()  # (B, T, n)
+        target = cfg.target_entropy_ratio * allowed.log()
+        ent = entropy.detach()
+        alpha_loss = ((self.log_alpha.exp() * (ent - target)).sum(-1) * valid).sum() / denom
+        self.alpha_opt.zero_grad()
+        alpha_loss.backward()
+        self.alpha_opt.step()
+
+        # ---- soft target update (BatchNorm statistics are copied)
+        with torch.no_grad():
+            for tgt, src in zip(self.targets.parameters(), self.critics.parameters()):
+                tgt.mul_(1.0 - cfg.tau).add_(src, alpha=cfg.tau)
+            for tgt, src in zip(self.targets.buffers(), self.critics.buffers()):
+                tgt.copy_(src)
+
+        v = valid[..., None]
+        w = v.sum().clamp(min=1.0)
+        return UpdateStats(
+            critic_loss=float(critic_loss.detach()), actor_loss=float(actor_loss.detach()),
+            alpha=tuple(float(a) for a in self.alpha.detach()),
+            entropy=tuple(float(e) for e in ((ent * v).sum((0, 1)) / w)),
+            target_entropy=tuple(float(e) for e in ((target * v).sum((0, 1)) / w)),
+            q_mean=float((qs[0].detach() * valid).sum() / denom),
+        )
+
+    # --------------------------------------------------------------------------------- checkpoints
+    def state_dict(self) -> dict:
+        return {
+            "actor": self.actor.state_dict(), "critics": self.critics.state_dict(),
+            "targets": self.targets.state_dict(), "log_alpha": self.log_alpha.detach().clone(),
+            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+            "alpha_opt": self.alpha_opt.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critics.load_state_dict(state["critics"])
+        self.targets.load_state_dict(state["targets"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.alpha_opt.load_state_dict(state["alpha_opt"])

@@ -1,0 +1,234 @@
+"""Train, distill and ship the default checkpoints: MR-SAC teachers for each team size and their students.
+
+    python -m mjexplore.learning.ship --work runs/ship [--teams 3 4 5] [--variants 6 1]
+
+Per team size n, each stage in its own folder under ``--work``, each resumable (run the same command again
+after an interruption: finished stages are skipped, an interrupted one resumes from its last checkpoint):
+
+1. ``teacher-{n}robots``: ``--teacher-config`` with ``robots: n`` (kinematic backend: demonstrations,
+   behaviour cloning, MR-SAC).
+2. ``physics-{n}robots``: a short MR-SAC stage on the physics backend that starts from stage 1's learner
+   (``init_checkpoint``) and validates on physics; skipped with ``--physics-steps 0``.
+3. ``student-v{v}-{n}robots``: each Table 1 variant distilled (``--student-config``) from the last stage's best
+   actor on stage 1's records.
+4. The best actor and students are copied to ``--out`` (``checkpoints/``) as ``mrsac-{n}robots.pt`` and
+   ``student-v{v}-{n}robots.pt``, each with a JSON card; ``MODEL_CARD.md`` describes them all.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import shutil
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from mjexplore.errors import MjexploreError, error_line
+from mjexplore.fileio import atomic_write_bytes, atomic_write_json, atomic_write_text
+from mjexplore.learning.config import SacConfig, load_config
+from mjexplore.learning.distill import DistillConfig, distill, read_config
+from mjexplore.learning.csvlog import read_rows
+from mjexplore.learning.train_sac import BEST, CHECKPOINT, EXECUTION_KEYS, train
+
+
+@dataclass(frozen=True)
+class ShipPlan:
+    """What to train and where."""
+
+    work: Path
+    out: Path = Path("mjexplore/checkpoints")
+    teams: tuple[int, ...] = (3, 4, 5)
+    variants: tuple[int, ...] = (6, 1)
+    """Table 1 student variants: 6 is the paper's choice, 1 the smallest."""
+    teacher_config: Path = Path("mjexplore/learning/configs/teacher.yaml")
+    physics_steps: int = 150
+    """Decisions of the physics stage (0: ship the kinematic teacher)."""
+    student_config: Path = Path("mjexplore/learning/configs/student.yaml")
+
+
+def _done(run: Path, config: dict | None = None) -> bool:
+    """Whether ``run`` finished; a finished run made with another config is an error, not silently reused."""
+    if not (run / "summary.json").exists():
+        return False
+    if config is not None:
+        saved = json.loads((run / "config.json").read_text())
+        changed = sorted(k for k in config if k not in EXECUTION_KEYS and saved.get(k) != config[k])
+        if changed:
+            raise MjexploreError(f"{run}: finished with another config ({', '.join(changed)}); "
+                                 "use another --work folder or remove it")
+    return True
+
+
+def _ship_file(src: Path, dst: Path) -> None:
+    """Copy atomically: an interrupted copy never leaves a truncated checkpoint in ``checkpoints/``."""
+    atomic_write_bytes(dst, src.read_bytes())
+
+
+def _hardware() -> str:
+    return f"{platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}" + (
+        f", {torch.cuda.get_device_name(0)}" if torch.cuda.is_available() else ", no GPU")
+
+
+def _train_stage(config: SacConfig, run: Path) -> None:
+    """Train or resume one stage. `train` refuses to start in a non-empty folder; a stage folder without a checkpoint
+    is one whose start was interrupted before its first checkpoint: nothing in it to keep, so it starts again."""
+    resume = (run / CHECKPOINT).exists()
+    if not resume and run.is_dir():
+        shutil.rmtree(run)
+    train(config, run, resume=resume)
+
+
+def train_teacher(plan: ShipPlan, n: int) -> tuple[Path, list[Path]]:
+    """Stages 1 and 2 for a team of ``n``; returns the shipped actor's file and the stage folders."""
+    base = dataclasses.replace(load_config(plan.teacher_config), robots=n)
+    stage1 = plan.work / f"teacher-{n}robots"
+    if not _done(stage1, base.to_dict()):
+        _train_stage(base, stage1)
+    if plan.physics_steps <= 0:
+        return stage1 / BEST, [stage1]
+    physics = dataclasses.replace(
+        base, backend="physics", init_checkpoint=str(stage1 / CHECKPOINT), demo_planner="", demo_episodes=0,
+        bc_updates=0, bc_weight=0.0, total_env_steps=plan.physics_steps, eval_every=max(base.eval_every // 3, 1))
+    stage2 = plan.work / f"physics-{n}robots"
+    if not _done(stage2, physics.to_dict()):
+        _train_stage(physics, stage2)
+    return stage2 / BEST, [stage1, stage2]
+
+
+def distill_students(plan: ShipPlan, n: int, teacher: Path, records: Path) -> dict[int, Path]:
+    config: DistillConfig = read_config(plan.student_config)
+    out = {}
+    for v in plan.variants:
+        run = plan.work / f"student-v{v}-{n}robots"
+        if not _done(run):
+            distill(teacher, records, v, run, config, resume=(run / CHECKPOINT).exists(), progress=True)
+        out[v] = run / "best.pt"
+    return out
+
+
+def _teacher_card(n: int, shipped: Path, stages: list[Path]) -> dict:
+    card = {"kind": "mrsac", "robots": n, "file": shipped.name, "hardware": _hardware(), "stages": []}
+    for run in stages:
+        summary = json.loads((run / "summary.json").read_text())
+        cfg = json.loads((run / "config.json").read_text())
+        card["stages"].append({
+            "folder": run.name, "backend": cfg["backend"], "config": cfg, "maps": list(SacConfig(
+                **{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()}).training_maps()),
+            "episodes": summary["episodes"], "env_steps": summary["env_steps"], "updates": summary["updates"],
+            "wall_time_s": summary["wall_time_s"], "seed": cfg["seed"],
+            "validation_curve": [{k: r[k] for k in ("env_steps", "updates", "completion_time_s", "coverage")}
+                                 for r in read_rows(run / "eval_log.csv")],
+            "imitation_updates": len(read_rows(run / "bc_log.csv")),
+            "training_curve": [{k: r[k] for k in ("env_steps", "episode_reward", "completion_time_s", "coverage")}
+                               for r in read_rows(run / "train_log.csv")],
+        })
+    state = torch.load(stages[-1] / BEST, map_location="cpu", weights_only=True)
+    card["validation"] = state.get("validation", {})
+    return card
+
+
+def _student_card(n: int, v: int, shipped: Path, run: Path, teacher_file: str) -> dict:
+    summary = json.loads((run / "summary.json").read_text())
+    cfg = json.loads((run / "config.json").read_text())
+    return {"kind": "student", "robots": n, "variant": v, "file": shipped.name, "teacher": teacher_file,
+            "hardware": _hardware(), "distill_config": cfg["distill_config"], "student_config": cfg["student_config"],
+            "epochs": summary["epochs"], "best_epoch": summary["best_epoch"],
+            "best_validation_completion_time_s": summary["best_completion_time_s"],
+            "wall_time_s": summary["wall_time_s"], "seed": cfg["distill_config"]["seed"],
+            "validation_curve": [{k: r[k] for k in ("epoch", "train_loss", "train_accuracy", "val_completion_time_s")}
+                                 for r in read_rows(run / "distill_log.csv")]}
+
+
+def _time(value) -> str:
+    """A validation completion time for the card: "unfinished" for an episode that hit a limit."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return "unfinished"
+    return "unfinished" if v != v else f"{v:.0f}"
+
+
+def model_card(cards: list[dict]) -> str:
+    """``MODEL_CARD.md``: one section per shipped checkpoint, from the JSON cards."""
+    lines = ["# Shipped checkpoints", "",
+             "Written by `python -m mjexplore.learning.ship` (see its docstring for the stages); each `.pt` has a `.json` card",
+             "with the full configs and validation curves. `--planner mrsac` / `--planner student` pick",
+             "`mrsac-{n}robots.pt` / `student-v6-{n}robots.pt` for a team of n. Validation: deterministic episodes",
+             "on the validation map; \"unfinished\" (or the time limit, for students) marks an episode that hit its",
+             "time or decision limit. `docs/results.md` compares them with the classic planners.", ""]
+    for c in cards:
+        if c["kind"] == "mrsac":
+            lines += [f"## {c['file']} — MR-SAC teacher, {c['robots']} robots", "",
+                      f"- hardware: {c['hardware']}",
+                      f"- validation: {c['validation']}"]
+            for s in c["stages"]:
+                curve = ", ".join(_time(r["completion_time_s"]) for r in s["validation_curve"])
+                demos = s["config"].get("demo_episodes", 0)
+                demo_text = f"{demos} demonstration episodes of `{s['config']['demo_planner']}`, " if demos else ""
+                lines += [f"- stage `{s['folder']}` ({s['backend']}): maps {', '.join(s['maps'])}; {demo_text}"
+                          f"{s['episodes']} episodes, {s['env_steps']} decisions, {s['imitation_updates']} imitation + "
+                          f"{s['updates']} MR-SAC updates, {s['wall_time_s']:.0f} s wall, seed {s['seed']}; "
+                          f"validation completion times (s): {curve or 'none'}"]
+        else:
+            curve = ", ".join(_time(r["val_completion_time_s"]) for r in c["validation_curve"])
+            lines += [f"## {c['file']} — student variant {c['variant']}, {c['robots']} robots", "",
+                      f"- distilled from `{c['teacher']}`, {c['epochs']} epochs (best {c['best_epoch']}), "
+                      f"{c['wall_time_s']:.0f} s wall on {c['hardware']}, seed {c['seed']}",
+                      f"- validation completion time per epoch (s): {curve}"]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def ship(plan: ShipPlan) -> list[dict]:
+    plan.out.mkdir(parents=True, exist_ok=True)
+    cards = []
+    for n in plan.teams:
+        best, stages = train_teacher(plan, n)
+        if not best.exists():
+            raise MjexploreError(f"{best}: the teacher run has no best.pt (set eval_every in {plan.teacher_config})")
+        name = f"mrsac-{n}robots.pt"
+        _ship_file(best, plan.out / name)
+        card = _teacher_card(n, plan.out / name, stages)
+        atomic_write_json(plan.out / f"mrsac-{n}robots.json", card)
+        cards.append(card)
+        for v, path in distill_students(plan, n, best, stages[0]).items():
+            sname = f"student-v{v}-{n}robots.pt"
+            _ship_file(path, plan.out / sname)
+            scard = _student_card(n, v, plan.out / sname, path.parent, name)
+            atomic_write_json(plan.out / f"student-v{v}-{n}robots.json", scard)
+            cards.append(scard)
+        # Every card in the folder, so shipping one team size keeps the others' sections.
+        every = [json.loads(p.read_text()) for p in sorted(plan.out.glob("*.json"))]
+        atomic_write_text(plan.out / "MODEL_CARD.md", model_card([c for c in every if c.get("kind")]))
+    return cards
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m mjexplore.learning.ship", description=__doc__.split("\n")[0])
+    ap.add_argument("--work", type=Path, required=True, help="folder of the training runs (resumed if present)")
+    ap.add_argument("--out", type=Path, default=ShipPlan.out, help="where the checkpoints go (default: mjexplore/checkpoints)")
+    ap.add_argument("--teams", type=int, nargs="+", default=list(ShipPlan.teams))
+    ap.add_argument("--variants", type=int, nargs="+", default=list(ShipPlan.variants))
+    ap.add_argument("--teacher-config", type=Path, default=ShipPlan.teacher_config)
+    ap.add_argument("--physics-steps", type=int, default=ShipPlan.physics_steps)
+    ap.add_argument("--student-config", type=Path, default=ShipPlan.student_config)
+    ns = ap.parse_args(argv)
+    plan = ShipPlan(work=ns.work, out=ns.out, teams=tuple(ns.teams), variants=tuple(ns.variants),
+                    teacher_config=ns.teacher_config, physics_steps=ns.physics_steps, student_config=ns.student_config)
+    try:
+        cards = ship(plan)
+    except MjexploreError as exc:
+        print(f"mjexplore.learning.ship: error: {error_line(exc)}", file=sys.stderr)
+        return 2
+    print(json.dumps([{k: c[k] for k in ("file", "robots", "kind")} for c in cards]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

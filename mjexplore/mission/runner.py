@@ -1,0 +1,744 @@
+"""Team exploration in the physics world: robots map, talk when links allow, and get frontier goals.
+
+`Exploration` is the orchestrator: it wires Simulation -> per-robot OccupancyMap -> comm exchanges ->
+goal selector -> Navigator and holds no mapping, planning or frontier logic itself. It advances from
+decision to decision (`run_until_decision`), which is also what the RL environment steps on.
+
+Decision rule (paper 3.3.3): when any robot reaches its goal, or its goal becomes unreachable, hopeless
+(stuck) or explored (no frontier left near it), every robot is given a goal again, in index order. Each
+robot decides from what it knows: its own map (its scans plus what teammates sent), teammates' last
+known positions and goals. A robot's new goal is announced at once to the teammates it is linked to in
+the latest exchange round (all of them with full communication), so later robots avoid it. A robot whose
+every reachable frontier is a teammate's goal shares one rather than stand (`all_reachable_claimed`); a
+robot keeps its position only when it knows no frontier it can reach, and idle robots re-decide every
+``idle_redecide_s``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+
+import cv2
+import numpy as np
+from numba import njit
+
+from mjexplore.mission.activity import ActivityClock
+from mjexplore.mission.comm import CommConfig, CommModel, CommRound
+from mjexplore.errors import PhysicsError
+from mjexplore.mapping.frontiers import find_frontiers, frontier_mask, frontier_near
+from mjexplore.sim.kinematic import KinematicConfig
+from mjexplore.mapping import (OccupancyConfig, OccupancyMap, coverage, exchange_maps, merge, reachable_free_truth,
+                               union_team_free)
+from mjexplore.navigation.navigator import Navigator, NavigatorConfig, NavStatus
+from mjexplore.mapping.occupancy import FREE, OCCUPIED, free_truth
+from mjexplore.planning import (Costmap, CostmapConfig, build_costmap, coarsen, costmap_of, first_unbeaten,
+                                nearest_traversable, path_costs_to)
+from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
+from mjexplore.sim.physics import SimConfig, Simulation
+from mjexplore.navigation.traffic import TrafficConfig, blockers, right_of_way
+from mjexplore.world.builder import World
+
+COVERAGE_MARKS = (0.8, 0.9, 0.95, 0.99)
+COARSE_FACTOR = 2
+"""Frontiers are ranked by path costs (the robot's own and its teammates') on a map this many times coarser."""
+GAIN_RAYS = 180
+"""Rays cast from each frontier centre for its information gain (selectors with ``uses_info_gain``)."""
+POSE_BYTES = 3 * 8
+GOAL_BYTES = 2 * 8
+TIME_LIMIT_FLOOR_S = 900.0
+"""`auto_time_limit_s` never gives less: what small maps have always had."""
+TIME_LIMIT_S_PER_M2 = 2.0
+"""`auto_time_limit_s`'s seconds per m² of reachable free area for one robot, divided by the square root of the
+team size (see there)."""
+
+
+@dataclass(frozen=True)
+class ExploreConfig:
+    """One exploration mission; each component gets its own config."""
+
+    time_limit_s: float | None = None
+    """Simulated seconds at most; None: `auto_time_limit_s` of the map's reachable free area and the team size,
+    so that a slow but healthy mission on a large map is not cut off (the limit applied is in the metrics)."""
+    coverage_goal: float = 0.99
+    """Done when the team knows this fraction of the free area reachable from the start; the only way a
+    mission is ``completed``."""
+    control_period_s: float = 0.1
+    goal_check_period_s: float = 0.5
+    """How often goals are checked for having been explored meanwhile."""
+    idle_redecide_s: float = 5.0
+    stuck_after_s: float = 3.0
+    """A robot with a goal that has not moved the controller's ``stuck_progress_m`` for this long counts as
+    stuck in the metrics (``stuck_time_s``, see `mjexplore.mission.activity`); shorter stops are turns and waits."""
+    goal_explored_radius_m: float = 1.0
+    """A goal with no frontier cell within this radius has been explored: re-decide."""
+    blacklist_radius_m: float = 1.0
+    """Frontiers this close to a goal a robot gave up on are not offered to it again."""
+    frontier_min_size_cells: int = 4
+    curve_period_s: float = 1.0
+    trail_period_s: float = 0.5
+    comm: CommConfig = field(default_factory=CommConfig)
+    occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
+    navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)
+    backend: str = "physics"
+    """"physics" (MuJoCo dynamics, the reference) or "kinematic" (poses set directly; for training)."""
+    kinematic: KinematicConfig = field(default_factory=KinematicConfig)
+    """Options of the kinematic backend (its scan mode above all); unused by physics."""
+
+    def __post_init__(self) -> None:
+        if self.backend not in ("physics", "kinematic"):
+            raise ValueError(f"ExploreConfig.backend must be 'physics' or 'kinematic', got {self.backend!r}")
+        if (self.time_limit_s is not None and not (math.isfinite(self.time_limit_s) and self.time_limit_s > 0)) \
+                or not 0 < self.coverage_goal <= 1:
+            raise ValueError(f"invalid ExploreConfig time limit / coverage goal: {self.time_limit_s}, {self.coverage_goal}")
+        if not (math.isfinite(self.stuck_after_s) and self.stuck_after_s > 0):
+            raise ValueError(f"ExploreConfig.stuck_after_s must be a positive number of seconds, "
+                             f"got {self.stuck_after_s}")
+        from mjexplore.validation import require_int, require_nonnegative, require_positive
+
+        require_positive(self, "control_period_s", "goal_check_period_s", "idle_redecide_s", "curve_period_s",
+                         "trail_period_s")
+        require_nonnegative(self, "goal_explored_radius_m", "blacklist_radius_m")
+        require_int(self, "frontier_min_size_cells", minimum=1)
+
+
+@dataclass(frozen=True)
+class StepReport:
+    """What happened between two decisions (the RL environment's reward terms are built from it).
+
+    Attributes:
+        duration_s: simulated time of the step.
+        distance_m: (N,) distance each robot drove.
+        new_area_m2: area unknown to the team before the step and scanned by some robot during it.
+        scanned: (N, H, W) bool, cells each robot's own LiDAR observed during the step.
+        triggers: why the step ended, e.g. ["r0:reached", "r2:explored"], or ["done"].
+    """
+
+    duration_s: float
+    distance_m: np.ndarray
+    new_area_m2: float
+    scanned: np.ndarray
+    triggers: list[str]
+
+
+class Exploration:
+    """State of one exploration episode."""
+
+    def __init__(self, world: World, selector: GoalSelector, config: ExploreConfig = ExploreConfig(), seed: int = 0):
+        self.world = world
+        self.selector = selector
+        self.config = config
+        self.seed = seed
+        self.reset()
+
+    # ----------------------------------------------------------------------------------------- setup
+    def reset(self) -> None:
+        w, cfg = self.world, self.config
+        n = w.n_robots
+        seeds = np.random.SeedSequence(self.seed).spawn(3)
+        self.sim = make_simulation(w, cfg, seed=int(seeds[0].generate_state(1)[0]))
+        self.comm = CommModel(n, cfg.comm, np.random.default_rng(seeds[1]))
+        self.rng = np.random.default_rng(seeds[2])
+        self.selector.reset(n, self.rng)
+        self.maps = [OccupancyMap.for_grid(w.grid, cfg.occupancy) for _ in range(n)]
+        self.frame = self.maps[0].frame
+        self.navigators = [Navigator(w.robot_params, cfg.navigator) for _ in range(n)]
+        self.goals: list[Goal | None] = [None] * n
+        self.blacklist: list[list[np.ndarray]] = [[] for _ in range(n)]
+        # known[i, j]: what robot i last heard of robot j (its own row is always current).
+        self.known_xy = np.full((n, n, 2), np.nan)
+        self.known_goal = np.full((n, n, 2), np.nan)
+        start_xy = np.array([p[:2] for p in w.start_poses]).reshape(n, 2)
+        self.reachable = reachable_free_truth(w.grid, start_xy, self.frame.cell_size_m)  # mode "map" picks it
+        self.reachable = within_drive(self.reachable, self.frame, start_xy, cfg.navigator.costmap,
+                                      cfg.navigator.snap_radius_m)
+        self.reachable_cells = int(self.reachable.sum())
+        self.cell_area_m2 = self.frame.cell_size_m**2
+        free_cells = int(free_truth(w.grid, self.frame).sum())
+        self.unreachable_free_m2 = (free_cells - self.reachable_cells) * self.cell_area_m2
+        self.time_limit_s = (cfg.time_limit_s if cfg.time_limit_s is not None
+                             else auto_time_limit_s(self.reachable_cells * self.cell_area_m2, n))
+        """The limit this mission runs under (the config's, or the automatic one)."""
+        self.activity = ActivityClock(n, cfg.navigator.controller.stuck_progress_m, cfg.stuck_after_s)
+        shape = self.frame.shape
+        self.seen_bits = np.zeros(shape, dtype=np.uint8)
+        self.step_scanned = np.zeros((n, *shape), dtype=bool)
+        self.decisions = 0
+        self.done = False
+        self.termination_reason = ""
+        self.time_to: dict[float, float | None] = {m: None for m in COVERAGE_MARKS}
+        self.curve_t: list[float] = []
+        self.curve_cov: list[float] = []
+        self.curve_area: list[float] = []
+        self.trails: list[list[tuple[float, float]]] = [[] for _ in range(n)]
+        self.timing = {"physics": 0.0, "lidar": 0.0, "mapping": 0.0, "comm": 0.0, "frontiers": 0.0, "planning": 0.0,
+                       "control": 0.0}
+        """Wall seconds per stage: physics (or the kinematic backend's motion), LiDAR (posing the rings, culling,
+        MuJoCo's rangefinders, scans), mapping, comm, frontiers, planning (views and selectors, first plans),
+        control (navigators, replans, right of way)."""
+        self._wall0 = time.perf_counter()
+        self._next_goal_check = 0.0
+        self._next_curve = 0.0
+        self._next_trail = 0.0
+        self._idle_since = np.zeros(n)
+        self._ever_free = np.zeros(shape, dtype=bool)
+        self._ever_counts = (0, 0)  # cells of _ever_free: reachable ones, all
+        self._seen_since_sample: list[np.ndarray] = []  # cells the sweeps observed since the last coverage sample
+        self.tick_hooks: list = getattr(self, "tick_hooks", [])
+        self._integrate(self.sim.scans)
+        self._exchange()
+        self._sample_curve(force=True)
+        self.needs_decision = True
+        self._triggers: list[str] = ["start"]
+
+    # ------------------------------------------------------------------------------------- knowledge
+    def team_map(self) -> OccupancyMap:
+        """What the team knows together (every robot's map merged): the global, communication-free view."""
+        return merge(self.maps)
+
+    def coverage(self) -> float:
+        return coverage(self.team_map().free, self.reachable)
+
+    def _integrate(self, scans) -> None:
+        t0 = time.perf_counter()
+        for i, scan in enumerate(scans):
+            if scan is None:  # the kinematic backend's distance-triggered LiDAR: this robot did not scan
+                continue
+            cells = self.maps[i].update_cells(scan)
+            self._seen_since_sample.append(cells)
+            _note_seen(cells, self.step_scanned[i].reshape(-1), self.seen_bits.reshape(-1), np.uint8(1 << i))
+        self.timing["mapping"] += time.perf_counter() - t0
+
+    def _exchange(self) -> CommRound:
+        """One comm round: linked robots swap maps (as they were before the round), poses and goals."""
+        t0 = time.perf_counter()
+        poses = self.sim.estimated_poses()
+        rnd = self.comm.round(self.sim.time_s, poses[:, :2])
+        n = self.world.n_robots
+        for i in range(n):
+            self.known_xy[i, i] = poses[i, :2]
+        pairs = rnd.pairs()
+        if pairs:
+            partners: list[list[int]] = [[] for _ in range(n)]
+            for i, j in pairs:
+                for a, b in ((i, j), (j, i)):
+                    partners[a].append(b)
+                    self.known_xy[a, b] = poses[b, :2]
+                    self.known_goal[a, b] = self._goal_xy(b)
+            exchange_maps(self.maps, partners)
+            map_bytes = self.maps[0].nbytes
+            self.comm.count(2 * len(pairs), 2 * len(pairs) * (map_bytes + POSE_BYTES + GOAL_BYTES))
+        self.timing["comm"] += time.perf_counter() - t0
+        return rnd
+
+    def _goal_xy(self, j: int) -> np.ndarray:
+        g = self.goals[j]
+        return np.array(g.xy) if g is not None else np.full(2, np.nan)
+
+    def _announce(self, i: int) -> None:
+        """Robot i's new goal reaches the teammates it is linked to now."""
+        rnd = self.comm.last_round
+        n = self.world.n_robots
+        linked = np.ones(n, dtype=bool) if self.config.comm.full else (
+            rnd.links[i] if rnd is not None else np.zeros(n, dtype=bool))
+        for j in np.flatnonzero(linked):
+            self.known_goal[j, i] = self._goal_xy(i)
+
+    # -------------------------------------------------------------------------------------- decision
+    def view(self, i: int, ignore_claims: bool = False) -> RobotView:
+        """What robot i knows now, with its reachable frontiers and their path costs."""
+        t0 = time.perf_counter()
+        occ = self.maps[i]
+        classes = occ.classes()
+        costmap = costmap_of(occ, self.config.navigator.costmap)
+        pose = self.sim.estimated_poses()[i]
+        start = self._snap(costmap, pose[:2])
+        reachable = reachable_from(costmap, start)
+        t1 = time.perf_counter()
+        frontiers = find_frontiers(classes, self.frame, self.config.frontier_min_size_cells,
+                                   reachable=reachable, max_range_m=self.world.lidar.max_range_m,
+                                   n_rays=GAIN_RAYS if self.selector.uses_info_gain else 0)
+        frontiers = drop_blacklisted(frontiers, self.blacklist[i], self.config.blacklist_radius_m)
+        cells = np.array([f.centre_cell for f in frontiers], dtype=np.int64).reshape(-1, 2)
+        self.timing["frontiers"] += time.perf_counter() - t1
+        t2 = time.perf_counter()
+        # Goal selection ranks frontiers by path costs on a 2x coarser costmap (0.5 m cells, 4x fewer nodes; a
+        # coarse cell is open where any of its cells is, so every reachable frontier keeps a finite cost). The
+        # robot's own costs and its teammates' (MinPos, coordination) come from the same grid, so they compare
+        # like with like; driving plans A* on the full-resolution costmap.
+        coarse = coarsen(costmap, COARSE_FACTOR)
+        coarse_cells = cells // COARSE_FACTOR
+
+        def starts_at(xy: np.ndarray) -> np.ndarray:
+            snapped = [self._snap(coarse, p) for p in np.asarray(xy, dtype=np.float64).reshape(-1, 2)]
+            return np.array([rc for rc in snapped if rc is not None], dtype=np.int64).reshape(-1, 2)
+
+        def costs_from(xy: np.ndarray, max_cost_m: float = np.inf) -> np.ndarray:
+            return path_costs_to(coarse, starts_at(xy), coarse_cells, max_cost_m)
+
+        def unbeaten(xy: np.ndarray, frontiers: np.ndarray, own_costs_m: np.ndarray) -> int:
+            return first_unbeaten(coarse, starts_at(xy), coarse_cells[np.asarray(frontiers, dtype=np.int64)],
+                                  own_costs_m)
+
+        path_cost = costs_from(pose[:2]) if start is not None else np.full(len(cells), np.inf)
+
+        goals = self.known_goal[i].copy()
+        goals[i] = np.nan
+        if ignore_claims:
+            goals[:] = np.nan
+        view = RobotView(index=i, time_s=self.sim.time_s, pose=pose, classes=classes, frame=self.frame,
+                         frontiers=frontiers, path_cost_m=path_cost, teammate_xy=self.known_xy[i].copy(),
+                         teammate_goal_xy=goals, costs_from=costs_from, first_unbeaten=unbeaten,
+                         max_range_m=self.world.lidar.max_range_m)
+        if not ignore_claims and all_reachable_claimed(view, self.selector.claim_radius_m):
+            view = replace(view, teammate_goal_xy=np.full_like(goals, np.nan))  # share a frontier, not stand
+        self.timing["planning"] += (t1 - t0) + (time.perf_counter() - t2)
+        return view
+
+    def _snap(self, costmap: Costmap, xy) -> tuple[int, int] | None:
+        frame = costmap.frame
+        rc = frame.world_to_cell(float(xy[0]), float(xy[1]))
+        if not frame.in_bounds(*rc):
+            return None
+        if costmap.traversable[rc]:
+            return rc
+        return nearest_traversable(costmap, rc, int(np.ceil(self.config.navigator.snap_radius_m / frame.cell_size_m)))
+
+    def decide(self) -> list[Goal | None]:
+        """Give every robot a goal with the selector (the classic path; the RL env calls `apply_goals`)."""
+        n = self.world.n_robots
+        for attempt in range(2):
+            if self.selector.joint:
+                views = [self.view(i, ignore_claims=attempt > 0) for i in range(n)]
+                t0 = time.perf_counter()
+                goals = self.selector.choose_team(views)
+                self.timing["planning"] += time.perf_counter() - t0  # selectors search path costs too
+                any_frontier = any(v.frontiers for v in views)
+                for i, g in enumerate(goals):
+                    self._set_goal(i, g)
+            else:
+                goals, any_frontier = [], False
+                for i in range(n):
+                    v = self.view(i, ignore_claims=attempt > 0)
+                    any_frontier |= bool(v.frontiers)
+                    t0 = time.perf_counter()
+                    goals.append(self.selector.choose(v))
+                    self.timing["planning"] += time.perf_counter() - t0
+                    self._set_goal(i, goals[-1])
+            # Everyone idle with frontiers left means stale claims (teammates' goals heard long ago): retry.
+            if any(g is not None for g in goals) or not any_frontier:
+                break
+        self._after_decision()
+        if all(g is None for g in goals) and not any_frontier and not self.done:
+            # Frontiers that every robot gave up on (unreachable, hopeless, or reached without clearing them)
+            # are not "no frontier": the mission ends, but not as a completed exploration.
+            self._finish("frontiers_given_up" if self._given_up_frontiers_remain() else "no_frontiers")
+        return goals
+
+    def _given_up_frontiers_remain(self) -> bool:
+        """Whether some robot's map still has a frontier that the blacklists hid."""
+        if not any(self.blacklist):
+            return False
+        for m in self.maps:
+            classes = m.classes()
+            if frontier_mask(classes).any() and find_frontiers(classes, self.frame,
+                                                               self.config.frontier_min_size_cells, n_rays=0):
+                return True
+        return False
+
+    def apply_goals(self, goals: list[Goal | None]) -> None:
+        """Assign a goal (or None: stay) to every robot at once."""
+        if len(goals) != self.world.n_robots:
+            raise ValueError(f"{len(goals)} goals for {self.world.n_robots} robots")
+        for i, g in enumerate(goals):
+            self._set_goal(i, g)
+        self._after_decision()
+
+    def _set_goal(self, i: int, goal: Goal | None) -> None:
+        nav = self.navigators[i]
+        current = self.goals[i]
+        if (goal is not None and current is not None and nav.status is NavStatus.DRIVING
+                and np.hypot(goal.xy[0] - current.xy[0], goal.xy[1] - current.xy[1]) < 0.1):
+            self._announce(i)  # same goal again: keep the plan and its progress (and stuck) history
+            return
+        self.goals[i] = goal
+        if goal is None:
+            nav.cancel()
+            self._idle_since[i] = self.sim.time_s
+        else:
+            t0 = time.perf_counter()
+            status = nav.set_goal(goal.xy, self.maps[i], self.sim.estimated_poses()[i], self.sim.time_s)
+            self.timing["planning"] += time.perf_counter() - t0
+            if status is NavStatus.UNREACHABLE:
+                self.blacklist[i].append(np.array(goal.xy))
+                self.goals[i] = None
+                nav.cancel()
+                self._idle_since[i] = self.sim.time_s
+        self._announce(i)
+
+    def _after_decision(self) -> None:
+        self.decisions += 1
+        self.needs_decision = False
+        self.step_scanned[:] = False
+        self._team_unknown_at_decision = self.team_map().unknown
+
+    # ------------------------------------------------------------------------------------------- run
+    def run_until_decision(self) -> StepReport:
+        """Drive until a decision is due or the episode ends."""
+        if self.needs_decision and not self.done:
+            raise RuntimeError("a decision is due: call decide() or apply_goals() first")
+        t_start = self.sim.time_s
+        dist_start = self.sim.distance_m.copy()
+        cfg = self.config
+        n = self.world.n_robots
+        wheels = np.zeros((n, 2))
+        triggers: list[str] = []
+        while not self.done and not triggers:
+            t0 = time.perf_counter()
+            poses = self.sim.estimated_poses()
+            truth = self.sim.true_poses()
+            now = self.sim.time_s
+            moving = np.array([nav.status is NavStatus.DRIVING for nav in self.navigators])
+            near = blockers(truth, moving, cfg.traffic.blocker_range_m)
+            for i, nav in enumerate(self.navigators):
+                nav.blockers_xy = near[i]
+                out = nav.update(poses[i], self.maps[i], now)
+                wheels[i] = out.wheels_radps
+                if out.status in (NavStatus.REACHED, NavStatus.UNREACHABLE, NavStatus.STUCK) and self.goals[i] is not None:
+                    # Unreachable and hopeless goals are given up; a reached goal whose frontier is still
+                    # there cannot be cleared by going there again. Either way, not this robot's goal again.
+                    self.blacklist[i].append(np.array(self.goals[i].xy))
+                    triggers.append(f"r{i}:{out.status.value}")
+                    if out.status is NavStatus.STUCK:
+                        self.activity.gave_up(i, nav.stuck_since_s, now)
+            if triggers:
+                self.timing["control"] += time.perf_counter() - t0
+                break
+            moving = np.array([nav.status is NavStatus.DRIVING for nav in self.navigators])
+            wheels, yielded = right_of_way(truth, wheels, moving, self.world.robot_params, cfg.traffic)
+            held = yielded >= 0
+            for nav, h in zip(self.navigators, held):
+                nav.held = bool(h)
+            self.timing["control"] += time.perf_counter() - t0
+            t0, lidar0 = time.perf_counter(), self.sim.lidar_wall_s
+            try:
+                sweeps = self.sim.step(wheels, cfg.control_period_s)
+            except PhysicsError as exc:
+                self._time_sim(t0, lidar0)
+                self._finish(f"physics_error: {exc}")
+                break
+            self._time_sim(t0, lidar0)
+            for sweep in sweeps:
+                self._integrate(sweep)
+            self.activity.tick(now, self.sim.time_s, self.sim.true_poses()[:, :2],
+                               np.array([g is not None for g in self.goals]), held)
+            now = self.sim.time_s
+            if self.comm.due(now):
+                self._exchange()
+            if now + 1e-9 >= self._next_trail:
+                self._next_trail = now + cfg.trail_period_s
+                for i, p in enumerate(self.sim.true_poses()):
+                    self.trails[i].append((float(p[0]), float(p[1])))
+            if now + 1e-9 >= self._next_goal_check:
+                self._next_goal_check = now + cfg.goal_check_period_s
+                if self._check_coverage(now):
+                    break
+                triggers += self._explored_goals()
+                idle = [i for i in range(n) if self.goals[i] is None and now - self._idle_since[i] >= cfg.idle_redecide_s]
+                if idle:
+                    triggers += [f"r{i}:idle" for i in idle]
+            for hook in self.tick_hooks:
+                hook(self)
+            if self._sample_curve():
+                break
+            if now + 1e-9 >= self.time_limit_s:
+                self._finish("time_limit")
+        if not self.done:
+            if self._refresh_scans() and self._check_coverage(self.sim.time_s):  # they may complete the map
+                triggers.append("done")
+            else:
+                self.needs_decision = True
+        else:
+            triggers.append("done")
+        self._triggers = triggers
+        scanned = self.step_scanned.copy()
+        union = scanned.any(axis=0)
+        new_area = float(np.count_nonzero(union & self._team_unknown_at_decision)) * self.cell_area_m2
+        return StepReport(self.sim.time_s - t_start, self.sim.distance_m - dist_start, new_area, scanned, triggers)
+
+    def _refresh_scans(self) -> bool:
+        """Before a decision, every robot's scan from where it is now: the kinematic backend's distance mode
+        may not have scanned since a robot drove its last stretch (physics scans every LiDAR period: none).
+        Returns whether there were any."""
+        t0, lidar0 = time.perf_counter(), self.sim.lidar_wall_s
+        sweeps = self.sim.refresh_scans(np.arange(self.world.n_robots))
+        self._time_sim(t0, lidar0)
+        for sweep in sweeps:
+            self._integrate(sweep)
+        return bool(sweeps)
+
+    def _time_sim(self, t0: float, lidar0: float) -> None:
+        """Split the wall time of a `sim.step` begun at ``t0`` into LiDAR (the backend's own count) and physics."""
+        lidar = self.sim.lidar_wall_s - lidar0
+        self.timing["lidar"] += lidar
+        self.timing["physics"] += time.perf_counter() - t0 - lidar
+
+    def _explored_goals(self) -> list[str]:
+        """Robots whose goal has no frontier cell near it on their own map any more."""
+        out = []
+        r = int(np.ceil(self.config.goal_explored_radius_m / self.frame.cell_size_m))
+        c = self.config.occupancy
+        for i, g in enumerate(self.goals):
+            if g is None:
+                continue
+            row, col = self.frame.world_to_cell(*g.xy)
+            if not frontier_near(self.maps[i].logodds, row, col, r, c.free_below, c.occupied_above):
+                out.append(f"r{i}:explored")
+        return out
+
+    def _team_coverage(self) -> tuple[float, float]:
+        """(coverage, explored free m²) of what the team has ever known free.
+
+        A running union, not the current map: a cell the LiDAR saw free stays explored even if later
+        evidence (a teammate passing by) flips its log-odds, so the curve never goes down.
+        """
+        if self._seen_since_sample:  # only cells scanned since can have turned free in the team's merge
+            seen = np.concatenate(self._seen_since_sample)
+            self._seen_since_sample = []
+            known, ever = union_team_free(self.maps, self._ever_free, self.reachable, seen)
+            self._ever_counts = (self._ever_counts[0] + known, self._ever_counts[1] + ever)
+        known, ever = self._ever_counts
+        return known / self.reachable_cells, float(ever) * self.cell_area_m2
+
+    def _check_coverage(self, now: float, cov: float | None = None) -> bool:
+        """Note coverage marks and end the episode at the coverage goal; True when it ends.
+
+        ``cov``: the team coverage when the caller has just computed it (it merges every map)."""
+        if cov is None:
+            cov, _ = self._team_coverage()
+        for mark in COVERAGE_MARKS:
+            if self.time_to[mark] is None and cov >= mark:
+                self.time_to[mark] = round(now, 3)
+        if cov >= self.config.coverage_goal and not self.done:
+            self._finish("coverage")
+            return True
+        return False
+
+    def _sample_curve(self, force: bool = False) -> bool:
+        """Record coverage at the curve period (and check the goal). True when the episode ended."""
+        now = self.sim.time_s
+        if not force and now + 1e-9 < self._next_curve:
+            return False
+        self._next_curve = now + self.config.curve_period_s
+        cov, area = self._team_coverage()
+        ended = self._check_coverage(now, cov) if not self.done else False
+        t = round(now, 3)
+        if self.curve_t and self.curve_t[-1] == t:
+            return ended  # reaching the goal here ended the episode, whose final sample is this one
+        self.curve_t.append(t)
+        self.curve_cov.append(round(float(cov), 5))
+        self.curve_area.append(round(area, 3))
+        return ended
+
+    def _finish(self, reason: str) -> None:
+        """End the episode. A mission out of goals ("no_frontiers", "frontiers_given_up") whose last scans
+        reached the coverage goal ends as "coverage": goals are checked every ``goal_check_period_s`` only."""
+        if reason in ("no_frontiers", "frontiers_given_up") and not self.done and self._check_coverage(self.sim.time_s):
+            return
+        self.done = True
+        self.termination_reason = reason
+        self._sample_curve(force=True)
+
+    # --------------------------------------------------------------------------------------- metrics
+    def overlap(self) -> dict[str, float]:
+        return overlap_metrics(self.seen_bits)
+
+    def metrics(self) -> dict:
+        """The mission's record (JSON-ready).
+
+        ``completed`` is true only when the team reached ``coverage_goal`` of the free area reachable from the
+        starts; ``termination_reason`` says how it ended: "coverage", "no_frontiers" (no robot had a frontier
+        left, below the goal), "frontiers_given_up" (frontiers remain, every robot gave up on them),
+        "time_limit" (``time_limit_s``, the limit applied), "physics_error: ..." or "running". Free space the
+        robots cannot reach (sealed off, or behind gaps narrower than a robot) is not in ``free_area_m2`` nor
+        in ``coverage``: it is ``unreachable_free_m2``. ``idle_time_s`` and ``stuck_time_s`` (per robot) are
+        defined in `mjexplore.mission.activity`.
+        """
+        wall = time.perf_counter() - self._wall0
+        sim_t = self.sim.time_s
+        completed = self.termination_reason == "coverage"  # no frontier left below the goal is not completion
+        return {
+            "map": self.world.grid.name,
+            "robots": self.world.n_robots,
+            "planner": self.selector.name,
+            "seed": self.seed,
+            "completed": completed,
+            "termination_reason": self.termination_reason or "running",
+            "coverage": self.curve_cov[-1] if self.curve_cov else 0.0,
+            "sim_time_s": round(sim_t, 3),
+            "time_to_coverage_s": {str(m): t for m, t in self.time_to.items()},
+            "distance_m": [round(float(d), 3) for d in self.sim.distance_m],
+            "idle_time_s": [round(float(t), 3) for t in self.activity.idle_s],
+            "stuck_time_s": [round(float(t), 3) for t in self.activity.stuck_s],
+            "overlap": self.overlap(),
+            "decisions": self.decisions,
+            "collisions": int(self.sim.collisions.sum()),
+            "collisions_per_robot": self.sim.collisions.tolist(),
+            "comm_messages": self.comm.messages,
+            "comm_bytes": self.comm.bytes,
+            "comm_attempts": self.comm.attempts,
+            "comm_failures": self.comm.failures,
+            "wall_time_s": round(wall, 3),
+            "real_time_factor": round(sim_t / wall, 2) if wall > 0 else None,
+            "time_split_s": {k: round(v, 4) for k, v in self.timing.items()},
+            "time_limit_s": round(self.time_limit_s, 3),
+            "free_area_m2": round(self.reachable_cells * self.cell_area_m2, 3),
+            "unreachable_free_m2": round(self.unreachable_free_m2, 3),
+            "explored_m2": self.curve_area[-1] if self.curve_area else 0.0,
+            "curve": {"t_s": self.curve_t, "coverage": self.curve_cov, "explored_m2": self.curve_area},
+            "occupancy": {"mode": self.config.occupancy.mode, "resolution_m": self.frame.cell_size_m,
+                          "map_cell_size_m": self.world.grid.cell_size_m},
+            "config": _config_dict(self.config),
+        }
+
+
+def auto_time_limit_s(free_area_m2: float, n_robots: int) -> float:
+    """The default time limit: ``max(TIME_LIMIT_FLOOR_S, TIME_LIMIT_S_PER_M2 * free_area_m2 / sqrt(n_robots))``.
+
+    Why: completion time grows with the free area (a fixed 900 s cut every 4-robot mission on the 14 784 m²
+    lak303d, which take 1500-1800 s), and a team does not speed up in proportion to its size (3 -> 5
+    robots: 1.0-1.65x), hence the square root. Measured slowest missions took 0.2-0.4 s/m² x sqrt(robots)
+    on large building maps and up to 1.3 on small ones (rooms:3000); 2 leaves room for slower planners. The
+    limit only ends missions that have stalled: a healthy one ends at its coverage goal long before.
+    """
+    return max(TIME_LIMIT_FLOOR_S, TIME_LIMIT_S_PER_M2 * float(free_area_m2) / math.sqrt(max(int(n_robots), 1)))
+
+
+def within_drive(reachable: np.ndarray, frame, starts_xy: np.ndarray, costmap_config: CostmapConfig,
+                 snap_radius_m: float) -> np.ndarray:
+    """The cells of ``reachable`` that a robot's body can get to from one of the starts.
+
+    `reachable_free_truth` joins free cells through any 4-connected gap; on a map finer than the robot (a
+    SLAM map resampled to 0.25 m) a gap narrower than it joins space the team can never enter. Kept: cells
+    within the lethal radius plus a cell of where the robot's centre can drive on the truth's costmap (every
+    cell of the bundled 1 m maps). Falls back to ``reachable`` when no start can drive at all.
+
+    Args:
+        reachable: (H, W) bool on ``frame``, from `reachable_free_truth`.
+        starts_xy: (N, 2) world positions of the robots.
+
+    Returns:
+        (H, W) bool, a subset of ``reachable``.
+    """
+    classes = np.where(reachable, np.uint8(FREE), np.uint8(OCCUPIED))
+    costmap = build_costmap(classes, frame, costmap_config)
+    radius = int(np.ceil(snap_radius_m / frame.cell_size_m))
+    drive = np.zeros(reachable.shape, dtype=bool)
+    for x, y in np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2):
+        rc = frame.world_to_cell(float(x), float(y))
+        if not frame.in_bounds(*rc):
+            continue
+        if not costmap.traversable[rc]:
+            rc = nearest_traversable(costmap, rc, radius)
+        if rc is not None and not drive[rc]:
+            drive |= reachable_from(costmap, rc)
+    if not drive.any():
+        return reachable
+    reach = costmap_config.lethal_radius_m / frame.cell_size_m + 1.0  # cell centre to cell centre
+    r = int(reach)
+    dy, dx = np.mgrid[-r:r + 1, -r:r + 1]
+    disc = (dx * dx + dy * dy <= reach * reach).astype(np.uint8)
+    return reachable & (cv2.dilate(drive.view(np.uint8), disc) != 0)
+
+
+def all_reachable_claimed(view: RobotView, claim_radius_m: float) -> bool:
+    """Whether the robot can reach some frontier and every one it can reach is a teammate's known goal.
+
+    Such a robot is shown no claims (`Exploration.view`): it shares a frontier instead of standing still.
+    Under lossy links it knows only its own part of the map, and the claims it heard may be long stale (a
+    claim lasts until the next link with that teammate): standing left robots idle most of a mission (on
+    maze:3001 with 4 robots at 60 % links, one drove 94 m and stood 472 of 608 s).
+    """
+    reachable = np.isfinite(view.path_cost_m)
+    return bool(reachable.any() and view.claimed(claim_radius_m)[reachable].all())
+
+
+def drop_blacklisted(frontiers: list, blacklist, radius_m: float) -> list:
+    """Frontiers farther than ``radius_m`` from every given-up goal in ``blacklist`` ((K, 2) world points)."""
+    if len(blacklist) == 0 or not frontiers:
+        return frontiers
+    bad = np.asarray(blacklist, dtype=np.float64).reshape(-1, 2)
+    centres = np.array([f.centre_xy for f in frontiers])
+    far = (np.linalg.norm(centres[:, None, :] - bad[None, :, :], axis=-1) > radius_m).all(axis=1)
+    return [f for f, keep in zip(frontiers, far) if keep]
+
+
+def make_simulation(world: World, config: ExploreConfig, seed: int):
+    """The simulation backend the config asks for (same interface either way)."""
+    if config.backend == "kinematic":
+        from mjexplore.sim.kinematic import KinematicSimulation
+
+        return KinematicSimulation(world, config.sim, seed=seed, kinematic=config.kinematic)
+    return Simulation(world, config.sim, seed=seed)
+
+
+def reachable_from(costmap: Costmap, start_rc: tuple[int, int] | None) -> np.ndarray:
+    """(H, W) bool: traversable cells 4-connected to ``start_rc`` (all False without a start, or from a cell
+    that is not traversable).
+
+    4-connectivity never joins cells that only A*'s forbidden corner cuts would connect. A flood fill from the
+    start touches its region alone (labelling every component of the map took 1.7x as long).
+    """
+    if start_rc is None or not costmap.traversable[start_rc]:
+        return np.zeros(costmap.shape, dtype=bool)
+    image = costmap.traversable.astype(np.uint8)
+    border = np.zeros((image.shape[0] + 2, image.shape[1] + 2), dtype=np.uint8)  # floodFill's own mask
+    cv2.floodFill(image, border, (int(start_rc[1]), int(start_rc[0])), 2, 0, 0, 4 | cv2.FLOODFILL_FIXED_RANGE)
+    return image == 2
+
+
+@njit(cache=True)
+def _note_seen(cells, scanned, seen_bits, bit):  # pragma: no cover - compiled
+    """Marks flat ``cells`` in the robot's step mask ``scanned`` and sets its ``bit`` in ``seen_bits``."""
+    for k in range(cells.shape[0]):
+        scanned[cells[k]] = True
+        seen_bits[cells[k]] |= bit
+
+
+def overlap_metrics(seen_bits: np.ndarray) -> dict[str, float]:
+    """Redundant scanning over an episode, by the two usual definitions.
+
+    Args:
+        seen_bits: (H, W) uint8, bit i set where robot i's own LiDAR observed the cell.
+
+    Returns:
+        ``sum_minus_one``: the sum over robots of the area each scanned, over the area scanned by anyone,
+        minus one (0: no cell seen twice; n - 1: every robot saw everything). ``multi_seen``: the fraction
+        of the scanned area that more than one robot scanned.
+    """
+    counts = np.unpackbits(np.asarray(seen_bits, dtype=np.uint8)[..., None], axis=-1).sum(axis=-1)
+    union = np.count_nonzero(counts)
+    if union == 0:
+        return {"sum_minus_one": 0.0, "multi_seen": 0.0}
+    return {"sum_minus_one": round(float(counts.sum()) / union - 1.0, 5),
+            "multi_seen": round(float(np.count_nonzero(counts >= 2)) / union, 5)}
+
+
+def _config_dict(config: ExploreConfig) -> dict:
+    return asdict(config)
+
+
+def explore(exp: Exploration, on_step=None) -> dict:
+    """Run an episode to its end with the exploration's own selector; return its metrics."""
+    while not exp.done:
+        if exp.needs_decision:
+            exp.decide()
+            if exp.done:
+                break
+        report = exp.run_until_decision()
+        if on_step is not None:
+            on_step(exp, report)
+    return exp.metrics()

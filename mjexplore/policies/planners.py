@@ -1,0 +1,194 @@
+"""Learned planners behind the selector protocol: the MR-SAC teacher (``mrsac``) and the students (``student``).
+
+``mrsac`` decides for the whole team at once from the team view (the robots' maps merged: it is meant to
+run with full communication, as it was trained). ``student``: every robot runs its own student network
+on its own local observation (its map, its frontiers, teammates where it last heard of them) with its
+own recurrent state. Re-decision rule (the runner's, shared by every planner): all robots re-decide when
+any robot reaches its goal or its goal becomes unreachable, hopeless or explored, and idle robots every
+few seconds; a robot hears a teammate's new goal when they are linked.
+
+Goal commitment (``commit=True``, the default; a deviation from the paper, where every robot re-decides):
+a robot keeps its goal while that goal is still a frontier it may go to, and the network chooses for the
+others. Measured: without it a deterministic actor re-deciding every 5 s (an idle robot's trigger) can swap
+two robots' goals back and forth and never arrive; classic selectors are stable by construction.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from mjexplore.errors import MjexploreError
+from mjexplore.decision.observation import OBS_SIZE
+from mjexplore.paths import CHECKPOINT_DIR
+from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
+
+
+def default_checkpoint(kind: str, n_robots: int, variant: int = 6) -> Path:
+    name = f"mrsac-{n_robots}robots.pt" if kind == "mrsac" else f"student-v{variant}-{n_robots}robots.pt"
+    path = CHECKPOINT_DIR / name
+    if not path.exists():
+        raise MjexploreError(f"no shipped {kind} checkpoint for {n_robots} robots ({path}); "
+                             f"train one and pass --checkpoint PATH")
+    return path
+
+
+def checkpoint_for(path: str | Path | None, kind: str, n_robots: int, variant: int = 6) -> Path:
+    """The checkpoint a learned planner loads for a team of ``n_robots``: the shipped one when ``path`` is None;
+    ``{n}`` in ``path`` stands for the team size (``student=runs/s1-{n}robots/best.pt`` in a sweep over sizes)."""
+    if path is None:
+        return default_checkpoint(kind, n_robots, variant)
+    return Path(str(path).replace("{n}", str(n_robots)))
+
+
+COMMIT_RADIUS_M = 1.0
+"""A kept goal must still have a frontier centre (of the robot's own view) this close."""
+
+
+def _still_frontier(view: RobotView, goal_xy) -> bool:
+    """Whether ``goal_xy`` is still near a frontier the robot may go to (blacklisted ones are not in its view)."""
+    if not view.frontiers:
+        return False
+    centres = np.array([f.centre_xy for f in view.frontiers], dtype=np.float64)
+    return bool((np.linalg.norm(centres - np.asarray(goal_xy), axis=1) <= COMMIT_RADIUS_M).any())
+
+
+def _tensor(obs) -> tuple[torch.Tensor, torch.Tensor]:
+    return (torch.from_numpy(obs.layers).float()[None],
+            torch.tensor([[obs.scale_m_per_px]], dtype=torch.float32))
+
+
+class MrSacPlanner(GoalSelector):
+    """The MR-SAC actor choosing every robot's frontier from the merged team view."""
+
+    name = "mrsac"
+    joint = True
+
+    def __init__(self, checkpoint: str | Path | None = None, n_robots: int | None = None, deterministic: bool = True,
+                 commit: bool = True):
+        self._path = checkpoint
+        self._n = n_robots
+        self.deterministic = deterministic
+        self.commit = commit
+        self.actor = None
+
+    def reset(self, n_robots: int, rng: np.random.Generator) -> None:
+        from mjexplore.policies.checkpoint import load_actor
+
+        super().reset(n_robots, rng)
+        if self.actor is None or self.actor.config.n_robots != n_robots:
+            self.actor = load_actor(checkpoint_for(self._path, "mrsac", n_robots), n_robots=n_robots)
+        self.hidden = None
+        self.generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
+        self._goals: list[tuple[float, float] | None] = [None] * n_robots
+
+    def choose(self, view: RobotView) -> Goal | None:  # pragma: no cover - joint selector
+        raise RuntimeError("mrsac decides for the team: use choose_team")
+
+    def choose_team(self, views: Sequence[RobotView]) -> list[Goal | None]:
+        from mjexplore.envs.team import assign_goals, candidates_from_classes
+        from mjexplore.planning import CostmapConfig
+
+        classes = np.maximum.reduce([v.classes for v in views])  # occupied > free > unknown
+        robot_xy = np.array([v.pose[:2] for v in views])
+        cand = candidates_from_classes(classes, views[0].frame, robot_xy, CostmapConfig(), 1.0, 4,
+                                       views[0].max_range_m, OBS_SIZE)
+        mask = cand.mask.copy()
+        if self.commit:
+            pixels = np.array(list(cand.pixel_to_frontier), dtype=np.int64)
+            kept: dict[int, int] = {}
+            for i, g in enumerate(self._goals):
+                if g is None or not pixels.size or not _still_frontier(views[i], g):
+                    continue
+                d = np.linalg.norm(cand.frontier_xy[[cand.pixel_to_frontier[p] for p in pixels]] - g, axis=1)
+                if d.min() <= COMMIT_RADIUS_M and int(pixels[np.argmin(d)]) not in kept.values():
+                    kept[i] = int(pixels[np.argmin(d)])
+            for i in range(len(views)):
+                if i in kept:
+                    mask[i] = False
+                    mask[i, kept[i]] = True
+                else:
+                    mask[i, list(kept.values())] = False
+                    if not mask[i].any():
+                        mask[i, cand.robot_pixel[i]] = True
+        obs, scale = _tensor(cand.obs)
+        actions, self.hidden = self.actor.act(obs, scale, torch.from_numpy(mask)[None], self.hidden,
+                                              deterministic=self.deterministic, generator=self.generator)
+        goals, _ = assign_goals(actions[0].numpy(), dataclasses.replace(cand, mask=mask), OBS_SIZE)  # the env's rule
+        self._goals = [None if g is None else g.xy for g in goals]
+        return [None if g is None else Goal(g.xy, None) for g in goals]
+
+
+class StudentPlanner(GoalSelector):
+    """Each robot's own student network on its own local observation, with its own recurrent state."""
+
+    name = "student"
+
+    def __init__(self, checkpoint: str | Path | None = None, variant: int = 6, deterministic: bool = True,
+                 commit: bool = True):
+        self._path = checkpoint
+        self.variant = variant
+        self.deterministic = deterministic
+        self.commit = commit
+        self.students: list = []
+        self._n: int | None = None
+
+    def reset(self, n_robots: int, rng: np.random.Generator) -> None:
+        from mjexplore.policies.checkpoint import load_students
+
+        super().reset(n_robots, rng)
+        if not self.students or self._n != n_robots:
+            path = checkpoint_for(self._path, "student", n_robots, self.variant)
+            self.students = load_students(path, n_robots=n_robots)  # one network per robot (paper 3.4)
+            self._n = n_robots
+        self.hidden: list = [None] * n_robots
+        self.generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
+        self._goals: list[tuple[float, float] | None] = [None] * n_robots
+
+    def choose(self, view: RobotView) -> Goal | None:
+        from mjexplore.envs.parallel import candidates_from_view
+
+        cand = candidates_from_view(view, OBS_SIZE)
+        if not cand.pixel_to_frontier:
+            return None
+        obs, scale = _tensor(cand.obs)
+        mask = torch.from_numpy(cand.mask)[None]
+        student, before = self.students[view.index], self.hidden[view.index]
+        action, self.hidden[view.index] = student.act(obs, scale, mask, before, deterministic=self.deterministic,
+                                                      generator=self.generator)
+        prev = self._goals[view.index]
+        if self.commit and prev is not None and _still_frontier(view, prev) \
+                and not self._claimed_by_teammate(view, np.asarray(prev)):
+            return Goal(prev, None)  # its goal is still there and still its own: keep it (the RNN has seen the step)
+        k = cand.pixel_to_frontier.get(int(action.reshape(-1)[0]))
+        if k is None and self._unclaimed(view, cand.frontier_xy):
+            # Staying is for robots with no frontier to go to (the team env's rule, applied with what this robot
+            # knows): with a frontier no teammate is heading for, take the student's best frontier instead.
+            mask = mask.clone()
+            mask[0, cand.own_pixel] = bool(cand.own_pixel in cand.pixel_to_frontier)
+            action, _ = student.act(obs, scale, mask, before, deterministic=self.deterministic,
+                                    generator=self.generator)
+            k = cand.pixel_to_frontier.get(int(action.reshape(-1)[0]))
+        goal = None if k is None else Goal(tuple(map(float, cand.frontier_xy[k])), k)
+        self._goals[view.index] = None if goal is None else goal.xy
+        return goal
+
+    @staticmethod
+    def _claimed_by_teammate(view: RobotView, xy: np.ndarray, radius_m: float = COMMIT_RADIUS_M) -> bool:
+        goals = view.teammate_goal_xy[np.isfinite(view.teammate_goal_xy).all(axis=1)]
+        return bool(len(goals) and (np.linalg.norm(goals - xy, axis=1) <= radius_m).any())
+
+    @staticmethod
+    def _unclaimed(view: RobotView, frontier_xy: np.ndarray, radius_m: float = 1.0) -> bool:
+        """Whether some frontier has no known teammate goal within ``radius_m``."""
+        goals = view.teammate_goal_xy[np.isfinite(view.teammate_goal_xy).all(axis=1)]
+        if len(frontier_xy) == 0:
+            return False
+        if len(goals) == 0:
+            return True
+        d = np.linalg.norm(frontier_xy[:, None, :] - goals[None, :, :], axis=-1)
+        return bool((d.min(axis=1) > radius_m).any())

@@ -1,0 +1,63 @@
+"""Every planner by name: the classic selectors and the learned ones (which import torch only when made)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from mjexplore.decision.selectors import CLASSIC, GoalSelector
+from mjexplore.errors import MjexploreError
+
+
+def _learned(class_name: str) -> Callable[..., GoalSelector]:
+    """A factory that imports the learned planners (and torch, 1.5-2 s) only when one is made."""
+
+    def make(**kwargs) -> GoalSelector:
+        try:
+            from mjexplore.policies import planners
+        except ModuleNotFoundError as exc:
+            if exc.name != "torch":
+                raise
+            raise MjexploreError("the learned planners need PyTorch, which is not installed: "
+                                 "pip install 'mjexplore[learn]'") from None
+        return getattr(planners, class_name)(**kwargs)
+
+    return make
+
+
+_REGISTRY: dict[str, Callable[..., GoalSelector]] = dict(CLASSIC) | {
+    "mrsac": _learned("MrSacPlanner"),  # a classic exploration does without torch
+    "student": _learned("StudentPlanner"),
+}
+LEARNED = ("mrsac", "student")
+"""Planners that take a ``checkpoint`` (by default the shipped one for the team size)."""
+
+
+def register(name: str, factory: Callable[..., GoalSelector]) -> None:
+    """Make a selector available by name."""
+    _REGISTRY[name] = factory
+
+
+def planner_names() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def make_selector(name: str, **kwargs) -> GoalSelector:
+    """The selector called ``name``; ``"student=PATH"`` / ``"mrsac=PATH"`` name a learned planner's checkpoint
+    (how sweeps pass checkpoints: ``--planners nearest student=runs/s6/best.pt``).
+
+    Raises:
+        MjexploreError: unknown name, listing the valid ones.
+    """
+    name, sep, checkpoint = name.partition("=")
+    if sep:
+        if name not in LEARNED:
+            raise MjexploreError(f"planner {name!r} takes no checkpoint (only {', '.join(LEARNED)} do)")
+        kwargs = {"checkpoint": checkpoint} | kwargs
+    try:
+        factory = _REGISTRY[name]
+    except KeyError:
+        raise MjexploreError(f"unknown planner {name!r}; valid planners: {', '.join(planner_names())}") from None
+    return factory(**kwargs)
+
+
+__all__ = ["LEARNED", "make_selector", "planner_names", "register"]
