@@ -49,9 +49,10 @@ wheel-check: $(STAMP)
 	$(PYTHON) -m venv .venv-wheel
 	.venv-wheel/bin/python -m pip install -q -c $(LOCK) out/wheel/mjexplore-*.whl
 	cd "$$(mktemp -d)" && $(CURDIR)/.venv-wheel/bin/mjexplore --version && \
-	  $(CURDIR)/.venv-wheel/bin/mjexplore explore room-32-32-4 --robots 3 --seed 0 --out wheel-run && \
-	  test -s wheel-run/metrics.json
-	rm -rf .venv-wheel
+	  $(CURDIR)/.venv-wheel/bin/mjexplore explore room-32-32-4 --robots 3 --planner minpos --seed 0 --out wheel-run \
+	    --video wheel-run/exploration.mp4 --frame-period 5 && \
+	  test -s wheel-run/metrics.json && test -s wheel-run/exploration.mp4 && test -s wheel-run/final.png
+	rm -rf .venv-wheel build
 
 # The main job: a team explores a bundled map; writes $(OUT)/metrics.json, exploration.mp4 and final.png.
 explore: $(STAMP)
