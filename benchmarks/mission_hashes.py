@@ -66,7 +66,8 @@ def main(argv: list[str] | None = None) -> int:
         ns.out.write_text(json.dumps(rows, indent=1, sort_keys=True) + "\n")
     if ns.check is not None:
         before = json.loads(ns.check.read_text())
-        differ = sorted(k for k in rows.keys() | before.keys() if rows.get(k, {}).get("hash") != before.get(k, {}).get("hash"))
+        differ = sorted(k for k in rows.keys() | before.keys()
+                        if rows.get(k, {}).get("hash") != before.get(k, {}).get("hash"))
         print(json.dumps({"missions": len(rows), "differ": differ}))
         return 1 if differ else 0
     return 0

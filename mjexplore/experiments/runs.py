@@ -431,6 +431,7 @@ def run_episode(spec: "RunSpec", lidar_noise=None) -> dict:
     selector = make_selector(spec.planner)
     # The MR-SAC teacher is the centralized reference (paper section 5): it always has full communication.
     comm = CommConfig(success_prob=spec.comm_success, full=selector.name == "mrsac")
-    config = ExploreConfig(time_limit_s=spec.time_limit_s, comm=comm, sim=SimConfig(lidar_noise=lidar_noise or LidarNoise()))
+    config = ExploreConfig(time_limit_s=spec.time_limit_s, comm=comm,
+                           sim=SimConfig(lidar_noise=lidar_noise or LidarNoise()))
     exp = Exploration(world, selector, config, seed=spec.seed)
     return explore(exp)
