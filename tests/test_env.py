@@ -177,7 +177,7 @@ def test_a_robot_whose_frontier_is_taken_is_not_sent_where_its_mask_forbids(env)
     _, info = env.reset(seed=3)
     frontiers = np.flatnonzero(info["action_mask"][0])
     assert len(frontiers) >= 2
-    mask = env._cand.mask
+    mask = env.candidates.mask
     mask[1, :] = False
     mask[1, frontiers[0]] = True  # robot 1 may only go where robot 0 goes first
     *_, info = env.step([frontiers[0], frontiers[0], int(np.flatnonzero(mask[2])[0])])
@@ -186,7 +186,7 @@ def test_a_robot_whose_frontier_is_taken_is_not_sent_where_its_mask_forbids(env)
 
 
 def _cands(n_robots, frontier_px, robot_px, size=10):
-    from mjexplore.envs.team import Candidates
+    from mjexplore.decision.candidates import Candidates
 
     mask = np.zeros((n_robots, size * size), dtype=bool)
     mask[:, frontier_px] = True
@@ -197,7 +197,7 @@ def _cands(n_robots, frontier_px, robot_px, size=10):
 
 
 def test_no_more_robots_stay_than_there_are_robots_to_spare():
-    from mjexplore.envs.team import assign_goals
+    from mjexplore.decision.candidates import assign_goals
 
     cand = _cands(3, frontier_px=[5, 95], robot_px=[0, 50, 99])
     goals, executed = assign_goals(np.array([0, 50, 99]), cand, 10)  # everyone asks to stay, 2 frontiers

@@ -9,7 +9,8 @@ import pytest
 from mjexplore.app.cli import main
 from mjexplore.mission.comm import CommConfig, CommModel
 from mjexplore.errors import MjexploreError
-from mjexplore.mission.runner import Exploration, ExploreConfig, explore, overlap_metrics
+from mjexplore.mission.metrics import mission_metrics, overlap_metrics
+from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.policies.registry import make_selector, planner_names
 from mjexplore.world.builder import build_world
@@ -58,6 +59,18 @@ def test_metrics_contract_and_monotone_curve():
     assert set(split) == {"physics", "lidar", "mapping", "comm", "frontiers", "planning", "control"}
     assert all(v > 0 for v in split.values()) and sum(split.values()) <= m["wall_time_s"]
     json.dumps(m)  # serialisable as is
+
+
+def test_metrics_of_a_mission_not_yet_run_say_running_and_time_the_first_scans():
+    world = build_world(resolve_map("tiny/four_rooms"), 2, seed=1)
+    exp = Exploration(world, make_selector("nearest"), ExploreConfig(time_limit_s=TIME_BOUND_S), seed=1)
+    m = mission_metrics(exp)
+    assert m["termination_reason"] == "running" and not m["completed"] and m["decisions"] == 0
+    assert 0 < m["coverage"] == m["curve"]["coverage"][-1] < 1  # the start's scans, integrated by reset
+    assert set(m["time_split_s"]) == set(exp.watch.totals)
+    split = exp.watch.totals  # unrounded: reset's stages take a few milliseconds
+    assert split["mapping"] > 0 and split["comm"] > 0 and split["planning"] == split["control"] == 0.0
+    assert exp.watch.elapsed_s() >= sum(split.values())
 
 
 def test_same_seed_same_metrics():
@@ -171,7 +184,7 @@ def _bfs4(traversable: np.ndarray, start: tuple[int, int]) -> np.ndarray:
 
 def test_reachable_from_is_the_start_cells_4_connected_component():
     """Against a breadth-first fill on random grids (edges included); a lethal start reaches nothing."""
-    from mjexplore.mission.runner import reachable_from
+    from mjexplore.planning.reach import reachable_from
     from mjexplore.maps.grid import GridMap
     from mjexplore.planning import Costmap
 
@@ -296,6 +309,6 @@ def test_a_mission_out_of_frontiers_whose_last_scans_met_the_goal_ends_completed
             exp.decide()
         exp.run_until_decision()
     assert not exp.done and exp._team_coverage()[0] >= 0.7
-    exp._finish("no_frontiers")
+    exp.finish("no_frontiers")
     m = exp.metrics()
     assert m["termination_reason"] == "coverage" and m["completed"]

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from pettingzoo.test import parallel_api_test
+from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from mjexplore.envs import EnvConfig, ParallelTeamExploreEnv, TeamExploreEnv
 from mjexplore.envs.team import InvalidActionError
@@ -24,6 +24,12 @@ def first_allowed(infos: dict, agents: list[str], k: int = 0) -> dict[str, int]:
 def test_parallel_api_test_passes():
     env = ParallelTeamExploreEnv(maps=MAP, robots=2, invalid_action="raise")  # it samples with infos' masks
     parallel_api_test(env, num_cycles=4)
+
+
+def test_parallel_seed_test_passes():
+    """PettingZoo's own check that a seed fixes observations, rewards and spaces' samples."""
+    parallel_seed_test(lambda: ParallelTeamExploreEnv(EnvConfig(maps=("tiny/two_rooms",), robots=2, max_decisions=6)),
+                       num_cycles=4)
 
 
 def test_masks_are_int8_and_each_agents_space_samples_with_its_own():
@@ -107,7 +113,7 @@ def test_masks_allow_only_frontier_centres_of_the_robots_own_view():
             assert frontier_px <= allowed <= frontier_px | {own_px}
             assert (own_px in allowed) == (own_px in frontier_px or len(frontier_px) < 3)
             # The frontier layer is the robot's own view, not the team's.
-            view_px = env._team.local[i].obs.pixel_of(env.exp.view(i).centres_xy)
+            view_px = env.candidates[i].obs.pixel_of(env.exp.view(i).centres_xy)
             assert frontier_px == set((view_px[:, 0] * s + view_px[:, 1]).tolist())
         actions = first_allowed(infos, env.agents, k=step)
         obs, rewards, _, _, infos = env.step(actions)

@@ -2,8 +2,8 @@
 
 Each robot decides from its own, communication-limited knowledge (decentralized execution); ``state()`` is the
 team view of `TeamExploreEnv` (centralized training: the teacher's observation). The two share one episode:
-this env drives a `TeamExploreEnv` whose only change is how actions become goals, so reward terms, episode
-ends and the team view are the team env's own.
+this env drives a `TeamExploreEnv`, handing it goals read robot by robot from each robot's own candidates
+(`TeamExploreEnv.step_goals`), so reward terms, episode ends and the team view are the team env's own.
 
 Local observation of robot i (same layout as the team observation, ``(4 + n, S, S)`` uint8 and a scale):
 robot i's own map (``exp.maps[i]``: its scans plus what teammates sent it), the centres of the frontiers of
@@ -30,112 +30,22 @@ Defaults differ from `TeamExploreEnv` in one place: communication is limited (``
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
-
 import gymnasium as gym
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from mjexplore.decision.candidates import LocalCandidates, candidates_from_view, local_goals
 from mjexplore.envs.team import MAX_SCALE_M_PER_PX, EnvConfig, InvalidActionError, TeamExploreEnv, handed_out_mask
 from mjexplore.mission.runner import Exploration
-from mjexplore.decision.observation import N_MAP_LAYERS, Observation, build_observation
-from mjexplore.decision.selectors.base import Goal, RobotView
+from mjexplore.decision.observation import N_MAP_LAYERS
 
 LOCAL_DEFAULTS = {"full_comm": False, "comm_success": 0.8}
 """Config values this env uses where the caller does not set them (limited communication)."""
 
 
-@dataclass(frozen=True)
-class LocalCandidates:
-    """What one robot may choose at a decision, from its own knowledge.
-
-    Attributes:
-        obs: its local observation; ``robot_px`` rows of teammates never heard of are (-1, -1).
-        frontier_xy: (F, 2) float64 frontier centres of its own view (``exp.view(i).frontiers`` order).
-        mask: (S*S,) bool allowed pixels (handed out in ``infos`` as int8).
-        pixel_to_frontier: flat pixel -> index into ``frontier_xy`` (the largest frontier of a pixel).
-        own_pixel: flat pixel of the robot itself.
-    """
-
-    obs: Observation
-    frontier_xy: np.ndarray
-    mask: np.ndarray
-    pixel_to_frontier: dict[int, int]
-    own_pixel: int
-
-
 def local_candidates(exp: Exploration, i: int, size: int) -> LocalCandidates:
     """Robot i's local observation and choices: its own map and frontiers, teammates where it last heard of them."""
     return candidates_from_view(exp.view(i), size)
-
-
-def candidates_from_view(view: RobotView, size: int) -> LocalCandidates:
-    """`local_candidates` from what a robot knows (its `RobotView`); the student planner uses it directly."""
-    n, i = view.n_robots, view.index
-    frontier_xy = view.centres_xy
-    robot_xy = view.teammate_xy.copy()
-    robot_xy[i] = view.pose[:2]  # its own position is current (teammate rows are refreshed at comm rounds only)
-    heard = np.isfinite(robot_xy).all(axis=1)
-    built = build_observation(view.classes, view.frame, frontier_xy, robot_xy[heard], size)
-    layers = np.zeros((N_MAP_LAYERS + n, size, size), dtype=np.uint8)
-    layers[:N_MAP_LAYERS] = built.layers[:N_MAP_LAYERS]
-    layers[N_MAP_LAYERS + np.flatnonzero(heard)] = built.layers[N_MAP_LAYERS:]
-    robot_px = np.full((n, 2), -1, dtype=np.int64)
-    robot_px[heard] = built.robot_px
-    obs = dataclasses.replace(built, layers=layers, robot_px=robot_px)
-
-    flat_f = obs.frontier_px[:, 0] * size + obs.frontier_px[:, 1]
-    pixel_to_frontier: dict[int, int] = {}
-    for k, px in enumerate(flat_f.tolist()):
-        pixel_to_frontier.setdefault(px, k)  # several frontiers in one pixel: the largest (listed first)
-    own_pixel = int(robot_px[i, 0] * size + robot_px[i, 1])
-    mask = np.zeros(size * size, dtype=bool)
-    mask[list(pixel_to_frontier)] = True
-    if len(pixel_to_frontier) < n:
-        mask[own_pixel] = True  # too few frontiers: the robot may stay where it is
-    return LocalCandidates(obs, frontier_xy, mask, pixel_to_frontier, own_pixel)
-
-
-class _LocallyDecidedTeam(TeamExploreEnv):
-    """`TeamExploreEnv` whose joint action is read robot by robot on each robot's own candidates.
-
-    `_goals_from_action` is the one thing replaced: rewards, episode ends and the team view (the parallel
-    env's state) stay the team env's. ``local`` is refreshed after every reset and step.
-    """
-
-    local: list[LocalCandidates]
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        out = super().reset(seed=seed, options=options)
-        self.local = self._local()
-        return out
-
-    def step(self, action):
-        out = super().step(action)
-        self.local = self._local()
-        return out
-
-    def _local(self) -> list[LocalCandidates]:
-        return [local_candidates(self.exp, i, self.config.obs_size) for i in range(self.config.robots)]
-
-    def _goals_from_action(self, action) -> tuple[list[Goal | None], np.ndarray]:
-        s = self.config.obs_size
-        executed = np.empty(len(action), dtype=np.int64)
-        goals: list[Goal | None] = []
-        for i, (a, cand) in enumerate(zip(action, self.local)):
-            a = int(a)
-            if not (0 <= a < s * s) or not cand.mask[a]:
-                if self.config.invalid_action == "raise":
-                    where = f"pixel {a}" + (f" (row {a // s}, col {a % s})" if 0 <= a < s * s else "")
-                    raise InvalidActionError(f"robot {i}: action {where} is not a frontier centre of its own map "
-                                             f"allowed by infos['robot_{i}']['action_mask']")
-                allowed = np.flatnonzero(cand.mask)
-                a = int(allowed[np.argmin((allowed // s - a // s) ** 2 + (allowed % s - a % s) ** 2)])
-            executed[i] = a
-            k = cand.pixel_to_frontier.get(a)
-            goals.append(None if k is None else Goal(tuple(map(float, cand.frontier_xy[k])), k))  # None: stay
-        return goals, executed
 
 
 class ParallelTeamExploreEnv(ParallelEnv):
@@ -150,7 +60,9 @@ class ParallelTeamExploreEnv(ParallelEnv):
             raise TypeError("pass either an EnvConfig or keyword overrides, not both")
         self.config = config
         self.render_mode = render_mode
-        self._team = _LocallyDecidedTeam(config, render_mode=render_mode)
+        self._team = TeamExploreEnv(config, render_mode=render_mode)
+        self._local: list[LocalCandidates] = []
+        """Each robot's own candidates at the current decision (refreshed after every reset and step)."""
         self.possible_agents = [f"robot_{i}" for i in range(config.robots)]
         self.agents: list[str] = []
         n, s = config.robots, config.obs_size
@@ -182,8 +94,14 @@ class ParallelTeamExploreEnv(ParallelEnv):
         """The running exploration (for inspection and metrics)."""
         return self._team.exp
 
+    @property
+    def candidates(self) -> list[LocalCandidates]:
+        """Each robot's own choices at the current decision (what its observation and action mask show)."""
+        return self._local
+
     def reset(self, seed: int | None = None, options: dict | None = None):
         _, team_info = self._team.reset(seed=seed, options=options)
+        self._local = self._local_candidates()
         self.agents = list(self.possible_agents)
         self._ended = False
         return self._observations(), self._infos(team_info, None)
@@ -197,7 +115,10 @@ class ParallelTeamExploreEnv(ParallelEnv):
             raise InvalidActionError(f"actions must hold one pixel for each of {self.agents}; "
                                      f"missing {missing}, unknown {extra}")
         joint = [int(np.asarray(actions[a]).reshape(())) for a in self.possible_agents]
-        _, reward, terminated, truncated, team_info = self._team.step(joint)
+        s, invalid = self.config.obs_size, self.config.invalid_action
+        _, reward, terminated, truncated, team_info = self._team.step_goals(
+            lambda: local_goals(joint, self._local, s, invalid))
+        self._local = self._local_candidates()
         agents = self.agents
         observations = self._observations()
         rewards = {a: reward for a in agents}
@@ -211,7 +132,7 @@ class ParallelTeamExploreEnv(ParallelEnv):
 
     def state(self) -> np.ndarray:
         """(4 + n, S, S) uint8: the team view (`TeamExploreEnv`'s observation "map"), built from the merged map."""
-        return self._team._obs()["map"].copy()
+        return self._team.observation()["map"].copy()
 
     def render(self):
         return self._team.render()
@@ -223,9 +144,12 @@ class ParallelTeamExploreEnv(ParallelEnv):
         self._team.close()
 
     # ------------------------------------------------------------------------------------------ parts
+    def _local_candidates(self) -> list[LocalCandidates]:
+        return [local_candidates(self.exp, i, self.config.obs_size) for i in range(self.config.robots)]
+
     def _observations(self) -> dict[str, dict]:
         return {agent: {"map": c.obs.layers.copy(), "scale": np.array([c.obs.scale_m_per_px], dtype=np.float32)}
-                for agent, c in zip(self.possible_agents, self._team.local)}
+                for agent, c in zip(self.possible_agents, self._local)}
 
     def _infos(self, team_info: dict, executed: np.ndarray | None) -> dict[str, dict]:
         """Per agent: its mask, executed pixel and frontier count; the shared reward terms; monitoring values of
@@ -234,4 +158,4 @@ class ParallelTeamExploreEnv(ParallelEnv):
         return {agent: {"action_mask": handed_out_mask(c.mask), "reward_terms": dict(team_info["reward_terms"]),
                         "executed_action": None if executed is None else int(executed[i]),
                         "frontiers": len(c.frontier_xy), **shared}
-                for i, (agent, c) in enumerate(zip(self.possible_agents, self._team.local))}
+                for i, (agent, c) in enumerate(zip(self.possible_agents, self._local))}

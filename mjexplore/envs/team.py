@@ -34,30 +34,26 @@ cannot say so, so the first step then only reports the end: terminated, zero rew
 
 from __future__ import annotations
 
-import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
 
 from mjexplore.mission.comm import CommConfig
-from mjexplore.errors import MjexploreError
-from mjexplore.mission.runner import Exploration, ExploreConfig, drop_blacklisted, reachable_from
-from mjexplore.mapping.frontiers import find_frontiers
+from mjexplore.decision.candidates import (Candidates, InvalidActionError, allowed_action, assign_goals,
+                                          candidates_from_classes, without_given_up)
+from mjexplore.mission.runner import Exploration, ExploreConfig
+from mjexplore.sim import check_backend
 from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.sim.lidar import LidarNoise
-from mjexplore.decision.observation import OBS_SIZE, Observation, build_observation
-from mjexplore.planning import build_costmap, nearest_traversable
+from mjexplore.decision.observation import OBS_SIZE
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.sim.physics import SimConfig
 
 
 MAX_SCALE_M_PER_PX = 1000.0
 """Metres per pixel at most: a 100 km map on 100 pixels."""
-
-
-class InvalidActionError(MjexploreError, ValueError):
-    """An action outside the action mask (or a mask of the wrong shape)."""
 
 
 @dataclass(frozen=True)
@@ -92,8 +88,7 @@ class EnvConfig:
             raise ValueError("EnvConfig.maps needs at least one map")
         if self.map_order not in ("cycle", "random") or self.invalid_action not in ("raise", "nearest"):
             raise ValueError(f"invalid EnvConfig {self}")
-        if self.backend not in ("physics", "kinematic"):
-            raise ValueError(f"EnvConfig.backend must be 'physics' or 'kinematic', got {self.backend!r}")
+        check_backend("EnvConfig", self.backend)
         from mjexplore.validation import require_int, require_nonnegative, require_positive, require_prob
 
         require_int(self, "robots", "max_decisions", minimum=1)
@@ -126,103 +121,6 @@ class _ExternalGoals(GoalSelector):
 
     def choose(self, view: RobotView) -> Goal | None:  # pragma: no cover - never called
         raise RuntimeError("goals come from env.step")
-
-
-@dataclass(frozen=True)
-class Candidates:
-    """The team's choices at a decision: frontiers and where they land in the observation."""
-
-    obs: Observation
-    frontier_xy: np.ndarray
-    mask: np.ndarray
-    """(n, S*S) bool (handed out as int8, see `handed_out_mask`)."""
-    pixel_to_frontier: dict[int, int]
-    robot_pixel: np.ndarray
-    """(n,) flat pixel of each robot."""
-
-
-def candidates_from_classes(
-    classes: np.ndarray, frame, robot_xy: np.ndarray, costmap_config, snap_radius_m: float, min_size_cells: int,
-    max_range_m: float, obs_size: int, blacklist=(), blacklist_radius_m: float = 1.0,
-) -> Candidates:
-    """The team's choices on a classified map: frontiers reachable by some robot, the observation, the mask.
-
-    Shared by the environment (on the team map) and the ``mrsac`` planner (on the robots' merged views).
-    """
-    costmap = build_costmap(classes, frame, costmap_config)
-    reachable = np.zeros(classes.shape, dtype=bool)
-    radius = int(np.ceil(snap_radius_m / frame.cell_size_m))
-    for x, y in np.asarray(robot_xy, dtype=np.float64).reshape(-1, 2):
-        rc = frame.world_to_cell(float(x), float(y))
-        if frame.in_bounds(*rc) and not costmap.traversable[rc]:
-            rc = nearest_traversable(costmap, rc, radius)
-        if rc is not None and frame.in_bounds(*rc):
-            reachable |= reachable_from(costmap, rc)
-    frontiers = find_frontiers(classes, frame, min_size_cells, reachable=reachable, max_range_m=max_range_m, n_rays=8)
-    frontiers = drop_blacklisted(frontiers, blacklist, blacklist_radius_m)
-    fxy = np.array([f.centre_xy for f in frontiers], dtype=np.float64).reshape(-1, 2)
-    obs = build_observation(classes, frame, fxy, robot_xy, obs_size)
-    flat_f = obs.frontier_px[:, 0] * obs_size + obs.frontier_px[:, 1]
-    pixel_to_frontier: dict[int, int] = {}
-    for k, px in enumerate(flat_f.tolist()):
-        pixel_to_frontier.setdefault(px, k)  # several frontiers in one pixel: the largest (listed first)
-    n = len(robot_xy)
-    mask = np.zeros((n, obs_size * obs_size), dtype=bool)
-    mask[:, list(pixel_to_frontier)] = True
-    robot_pixel = obs.robot_px[:, 0] * obs_size + obs.robot_px[:, 1]
-    if len(pixel_to_frontier) < n:
-        mask[np.arange(n), robot_pixel] = True  # too few frontiers: a robot may stay where it is
-    return Candidates(obs, fxy, mask, pixel_to_frontier, robot_pixel)
-
-
-def assign_goals(action: np.ndarray, cand: Candidates, obs_size: int) -> tuple[list[Goal | None], np.ndarray]:
-    """Goals for allowed pixel actions (one per robot); returns them and the pixels actually executed.
-
-    Goals are distinct: a robot whose frontier an earlier robot took goes to the nearest frontier no one took
-    that its mask allows. A robot may keep its position (its own pixel) only while there are fewer frontiers
-    than robots, and only as many robots as there are robots to spare: the others that asked to stay go to the
-    nearest free frontier they may go to. Without that limit a deterministic policy that has every robot stay
-    would leave the team idle, re-deciding the same thing, until the time limit.
-    """
-    n, s = len(action), obs_size
-    frontier_px = list(cand.pixel_to_frontier)
-    executed = np.asarray(action, dtype=np.int64).reshape(-1).copy()
-    goals: list[Goal | None] = [None] * n
-    taken: set[int] = set()
-
-    def nearest_free(i: int, a: int) -> int | None:
-        free = np.array([p for p in frontier_px if p not in taken and cand.mask[i, p]], dtype=np.int64)
-        return int(free[np.argmin((free // s - a // s) ** 2 + (free % s - a % s) ** 2)]) if free.size else None
-
-    def go(i: int, a: int) -> None:
-        executed[i] = a
-        taken.add(a)
-        k = cand.pixel_to_frontier[a]
-        goals[i] = Goal(tuple(map(float, cand.frontier_xy[k])), k)
-
-    staying: list[int] = []
-    for i in range(n):  # robots heading for a frontier claim it first, in robot order
-        a = int(executed[i])
-        staying_allowed = len(frontier_px) < n or not cand.mask[i, frontier_px].any()
-        if a not in cand.pixel_to_frontier or (a == cand.robot_pixel[i] and staying_allowed):
-            staying.append(i)
-        elif a in taken:
-            b = nearest_free(i, a)
-            if b is None:
-                executed[i] = cand.robot_pixel[i]  # nothing left for it: it stays
-            else:
-                go(i, b)
-        else:
-            go(i, a)
-    spare = max(n - len(frontier_px), 0)
-    for i in staying:
-        b = nearest_free(i, int(cand.robot_pixel[i])) if spare <= 0 else None
-        if b is None:
-            spare -= 1
-            executed[i] = cand.robot_pixel[i]
-        else:
-            go(i, b)
-    return goals, executed
 
 
 class TeamExploreEnv(gym.Env):
@@ -278,7 +176,7 @@ class TeamExploreEnv(gym.Env):
         self._cand = self._candidates()
         self._end_reported = False
         scanned = self.exp.step_scanned.copy()
-        return self._obs(), self._info(scanned=scanned, terms=None, executed=None)
+        return self.observation(), self._info(scanned=scanned, terms=None, executed=None)
 
     # ----------------------------------------------------------------------------------- candidates
     def _candidates(self) -> Candidates:
@@ -289,20 +187,15 @@ class TeamExploreEnv(gym.Env):
             exp.team_map().classes(), exp.frame, exp.sim.estimated_poses()[:, :2], cfg.navigator.costmap,
             cfg.navigator.snap_radius_m, cfg.frontier_min_size_cells, exp.world.lidar.max_range_m,
             self.config.obs_size)
-        mask = cand.mask.copy()
-        for i, bl in enumerate(exp.blacklist):
-            if not bl or not len(cand.frontier_xy):
-                continue
-            bad = np.asarray(bl).reshape(-1, 2)
-            near = (np.linalg.norm(cand.frontier_xy[:, None] - bad[None], axis=-1) <= cfg.blacklist_radius_m).any(1)
-            for px, k in cand.pixel_to_frontier.items():
-                if near[k]:
-                    mask[i, px] = False
-            if not mask[i].any():
-                mask[i, cand.robot_pixel[i]] = True  # nothing left for this robot: it may stay
-        return dataclasses.replace(cand, mask=mask)
+        return without_given_up(cand, exp.blacklist, cfg.blacklist_radius_m)
 
-    def _obs(self) -> dict:
+    @property
+    def candidates(self) -> Candidates | None:
+        """The team's choices at the current decision (what the observation and the action mask show)."""
+        return self._cand
+
+    def observation(self) -> dict:
+        """The team observation of the current decision, as `reset` and `step` return it."""
         obs = self._cand.obs
         return {"map": obs.layers, "scale": np.array([obs.scale_m_per_px], dtype=np.float32)}
 
@@ -311,12 +204,6 @@ class TeamExploreEnv(gym.Env):
         return handed_out_mask(self._cand.mask)
 
     # ------------------------------------------------------------------------------------------- step
-    def _snap_action(self, i: int, a: int) -> int:
-        allowed = np.flatnonzero(self._cand.mask[i])
-        s = self.config.obs_size
-        d = (allowed // s - a // s) ** 2 + (allowed % s - a % s) ** 2
-        return int(allowed[np.argmin(d)])
-
     def _goals_from_action(self, action) -> tuple[list[Goal | None], np.ndarray]:
         c, cand = self.config, self._cand
         n, s = c.robots, c.obs_size
@@ -324,16 +211,20 @@ class TeamExploreEnv(gym.Env):
         if action.shape != (n,):
             raise InvalidActionError(f"action must hold {n} pixel indices, got shape {np.shape(action)}")
         for i in range(n):
-            a = int(action[i])
-            if not (0 <= a < s * s) or not cand.mask[i, a]:
-                if c.invalid_action == "raise":
-                    where = f"pixel {a}" + (f" (row {a // s}, col {a % s})" if 0 <= a < s * s else "")
-                    raise InvalidActionError(f"robot {i}: action {where} is not a frontier centre allowed by "
-                                             f"info['action_mask']")
-                action[i] = self._snap_action(i, a)
+            action[i] = allowed_action(int(action[i]), cand.mask[i], s, c.invalid_action, i,
+                                       "allowed by info['action_mask']")
         return assign_goals(action, cand, s)
 
     def step(self, action):
+        return self.step_goals(lambda: self._goals_from_action(action))
+
+    def step_goals(self, choose: Callable[[], tuple[list[Goal | None], np.ndarray]]):
+        """`step` with the decision's goals and executed pixels from ``choose()`` instead of a team action.
+
+        ``choose`` is called only when the mission still runs (not on the step that reports an end met in
+        `reset`). Views that read actions otherwise (the PettingZoo env, robot by robot) share the team
+        env's rewards and episode ends this way.
+        """
         if self.exp is None:
             raise RuntimeError("call reset() before step()")
         exp, c = self.exp, self.config
@@ -343,9 +234,9 @@ class TeamExploreEnv(gym.Env):
             self._end_reported = True
             terms = dict.fromkeys(("explored_m2", "overlap", "distance", "time", "decision"), 0.0)
             terminated = exp.termination_reason in ("coverage", "no_frontiers")
-            return (self._obs(), 0.0, terminated, not terminated,
+            return (self.observation(), 0.0, terminated, not terminated,
                     self._info(np.zeros_like(exp.step_scanned), terms, self._cand.robot_pixel.copy()))
-        goals, executed = self._goals_from_action(action)
+        goals, executed = choose()
         exp.apply_goals(goals)
         report = exp.run_until_decision()
         cell_area = exp.cell_area_m2
@@ -365,14 +256,14 @@ class TeamExploreEnv(gym.Env):
         truncated = (exp.done and not terminated) or exp.decisions >= c.max_decisions
         self._cand = self._candidates()
         if not exp.done and not self._cand.pixel_to_frontier:
-            exp._finish("no_frontiers")  # the team view has no frontier left: the mission is over
+            exp.finish("no_frontiers")  # the team view has no frontier left: the mission is over
             terminated = True
         elif not exp.done and not self._cand.mask[:, list(self._cand.pixel_to_frontier)].any():
-            exp._finish("frontiers_given_up")  # frontiers remain, but every robot gave up on all of them
+            exp.finish("frontiers_given_up")  # frontiers remain, but every robot gave up on all of them
             terminated = exp.termination_reason == "coverage"  # its last scans may have met the goal after all
             truncated = truncated or not terminated
         self._end_reported = terminated or truncated
-        return self._obs(), reward, terminated, truncated, self._info(report.scanned, terms, executed)
+        return self.observation(), reward, terminated, truncated, self._info(report.scanned, terms, executed)
 
     def _info(self, scanned: np.ndarray, terms: dict | None, executed: np.ndarray | None) -> dict:
         exp = self.exp

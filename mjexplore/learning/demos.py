@@ -27,7 +27,7 @@ def expert_action(env: TeamExploreEnv, selector: GoalSelector) -> np.ndarray:
     """(n,) pixel actions, all allowed by the current action mask, for the goals ``selector`` picks now."""
     exp = env.exp
     n = exp.world.n_robots
-    cand = env._cand
+    cand = env.candidates
     mask = env.action_mask() != 0  # int8 as handed out; bool to index with
     if selector.joint:
         goals = selector.choose_team([exp.view(i) for i in range(n)])

@@ -10,7 +10,7 @@ Per recorded episode and per *view* (one seeded draw of link outcomes; a record 
    what each robot knew *before* it (direct links only). Knowledge is a boolean mask per robot; its classes are
    the truth's (free -> FREE, wall -> OCCUPIED) where known, UNKNOWN elsewhere. Teammate positions known to
    robot i are their poses at its last link with them; its own is exact.
-2. **Local observation.** Built by `mjexplore.envs.parallel.candidates_from_view`, the very function the robots
+2. **Local observation.** Built by `mjexplore.decision.candidates.candidates_from_view`, the very function the robots
    use online, from a `RobotView` of the replayed knowledge. Frontiers come from `find_frontiers` on the
    local classes with ``reachable=None``: the records hold no costmaps, so a frontier the robot could not reach
    online (behind a gap narrower than the robot) can be a label here; the online view also drops blacklisted
@@ -45,7 +45,7 @@ import numpy as np
 import torch
 
 from mjexplore.mission.comm import CommConfig, CommModel
-from mjexplore.envs.parallel import LocalCandidates, candidates_from_view
+from mjexplore.decision.candidates import LocalCandidates, candidates_from_view
 from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_bytes, atomic_write_json
 from mjexplore.mapping.frontiers import Frontier, find_frontiers

@@ -17,8 +17,7 @@ robot keeps its position only when it knows no frontier it can reach, and idle r
 from __future__ import annotations
 
 import math
-import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -26,15 +25,19 @@ from numba import njit
 
 from mjexplore.mission.activity import ActivityClock
 from mjexplore.mission.comm import CommConfig, CommModel, CommRound
+from mjexplore.mission.metrics import mission_metrics
+from mjexplore.mission.stopwatch import Stopwatch
 from mjexplore.errors import PhysicsError
 from mjexplore.mapping.frontiers import find_frontiers, frontier_mask, frontier_near
+from mjexplore.sim import check_backend
 from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.mapping import (OccupancyConfig, OccupancyMap, coverage, exchange_maps, merge, reachable_free_truth,
                                union_team_free)
 from mjexplore.navigation.navigator import Navigator, NavigatorConfig, NavStatus
 from mjexplore.mapping.occupancy import FREE, OCCUPIED, free_truth
-from mjexplore.planning import (Costmap, CostmapConfig, build_costmap, coarsen, costmap_of, first_unbeaten,
-                                nearest_traversable, path_costs_to)
+from mjexplore.planning import CostmapConfig, build_costmap, coarsen, costmap_of, first_unbeaten, path_costs_to
+from mjexplore.planning.reach import reachable_from, snap_to_traversable
+from mjexplore.decision.candidates import drop_blacklisted
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.sim.physics import SimConfig, Simulation
 from mjexplore.navigation.traffic import TrafficConfig, blockers, right_of_way
@@ -89,8 +92,7 @@ class ExploreConfig:
     """Options of the kinematic backend (its scan mode above all); unused by physics."""
 
     def __post_init__(self) -> None:
-        if self.backend not in ("physics", "kinematic"):
-            raise ValueError(f"ExploreConfig.backend must be 'physics' or 'kinematic', got {self.backend!r}")
+        check_backend("ExploreConfig", self.backend)
         if (self.time_limit_s is not None and not (math.isfinite(self.time_limit_s) and self.time_limit_s > 0)) \
                 or not 0 < self.coverage_goal <= 1:
             raise ValueError(f"invalid ExploreConfig time limit / coverage goal: {self.time_limit_s}, {self.coverage_goal}")
@@ -174,12 +176,11 @@ class Exploration:
         self.curve_cov: list[float] = []
         self.curve_area: list[float] = []
         self.trails: list[list[tuple[float, float]]] = [[] for _ in range(n)]
-        self.timing = {"physics": 0.0, "lidar": 0.0, "mapping": 0.0, "comm": 0.0, "frontiers": 0.0, "planning": 0.0,
-                       "control": 0.0}
+        self.watch = Stopwatch(("physics", "lidar", "mapping", "comm", "frontiers", "planning", "control"))
         """Wall seconds per stage: physics (or the kinematic backend's motion), LiDAR (posing the rings, culling,
         MuJoCo's rangefinders, scans), mapping, comm, frontiers, planning (views and selectors, first plans),
         control (navigators, replans, right of way)."""
-        self._wall0 = time.perf_counter()
+        self._sim_watch = self.watch.split("physics", "lidar", lambda: self.sim.lidar_wall_s)
         self._next_goal_check = 0.0
         self._next_curve = 0.0
         self._next_trail = 0.0
@@ -203,35 +204,33 @@ class Exploration:
         return coverage(self.team_map().free, self.reachable)
 
     def _integrate(self, scans) -> None:
-        t0 = time.perf_counter()
-        for i, scan in enumerate(scans):
-            if scan is None:  # the kinematic backend's distance-triggered LiDAR: this robot did not scan
-                continue
-            cells = self.maps[i].update_cells(scan)
-            self._seen_since_sample.append(cells)
-            _note_seen(cells, self.step_scanned[i].reshape(-1), self.seen_bits.reshape(-1), np.uint8(1 << i))
-        self.timing["mapping"] += time.perf_counter() - t0
+        with self.watch("mapping"):
+            for i, scan in enumerate(scans):
+                if scan is None:  # the kinematic backend's distance-triggered LiDAR: this robot did not scan
+                    continue
+                cells = self.maps[i].update_cells(scan)
+                self._seen_since_sample.append(cells)
+                _note_seen(cells, self.step_scanned[i].reshape(-1), self.seen_bits.reshape(-1), np.uint8(1 << i))
 
     def _exchange(self) -> CommRound:
         """One comm round: linked robots swap maps (as they were before the round), poses and goals."""
-        t0 = time.perf_counter()
-        poses = self.sim.estimated_poses()
-        rnd = self.comm.round(self.sim.time_s, poses[:, :2])
-        n = self.world.n_robots
-        for i in range(n):
-            self.known_xy[i, i] = poses[i, :2]
-        pairs = rnd.pairs()
-        if pairs:
-            partners: list[list[int]] = [[] for _ in range(n)]
-            for i, j in pairs:
-                for a, b in ((i, j), (j, i)):
-                    partners[a].append(b)
-                    self.known_xy[a, b] = poses[b, :2]
-                    self.known_goal[a, b] = self._goal_xy(b)
-            exchange_maps(self.maps, partners)
-            map_bytes = self.maps[0].nbytes
-            self.comm.count(2 * len(pairs), 2 * len(pairs) * (map_bytes + POSE_BYTES + GOAL_BYTES))
-        self.timing["comm"] += time.perf_counter() - t0
+        with self.watch("comm"):
+            poses = self.sim.estimated_poses()
+            rnd = self.comm.round(self.sim.time_s, poses[:, :2])
+            n = self.world.n_robots
+            for i in range(n):
+                self.known_xy[i, i] = poses[i, :2]
+            pairs = rnd.pairs()
+            if pairs:
+                partners: list[list[int]] = [[] for _ in range(n)]
+                for i, j in pairs:
+                    for a, b in ((i, j), (j, i)):
+                        partners[a].append(b)
+                        self.known_xy[a, b] = poses[b, :2]
+                        self.known_goal[a, b] = self._goal_xy(b)
+                exchange_maps(self.maps, partners)
+                map_bytes = self.maps[0].nbytes
+                self.comm.count(2 * len(pairs), 2 * len(pairs) * (map_bytes + POSE_BYTES + GOAL_BYTES))
         return rnd
 
     def _goal_xy(self, j: int) -> np.ndarray:
@@ -250,62 +249,52 @@ class Exploration:
     # -------------------------------------------------------------------------------------- decision
     def view(self, i: int, ignore_claims: bool = False) -> RobotView:
         """What robot i knows now, with its reachable frontiers and their path costs."""
-        t0 = time.perf_counter()
-        occ = self.maps[i]
-        classes = occ.classes()
-        costmap = costmap_of(occ, self.config.navigator.costmap)
-        pose = self.sim.estimated_poses()[i]
-        start = self._snap(costmap, pose[:2])
-        reachable = reachable_from(costmap, start)
-        t1 = time.perf_counter()
-        frontiers = find_frontiers(classes, self.frame, self.config.frontier_min_size_cells,
-                                   reachable=reachable, max_range_m=self.world.lidar.max_range_m,
-                                   n_rays=GAIN_RAYS if self.selector.uses_info_gain else 0)
-        frontiers = drop_blacklisted(frontiers, self.blacklist[i], self.config.blacklist_radius_m)
-        cells = np.array([f.centre_cell for f in frontiers], dtype=np.int64).reshape(-1, 2)
-        self.timing["frontiers"] += time.perf_counter() - t1
-        t2 = time.perf_counter()
-        # Goal selection ranks frontiers by path costs on a 2x coarser costmap (0.5 m cells, 4x fewer nodes; a
-        # coarse cell is open where any of its cells is, so every reachable frontier keeps a finite cost). The
-        # robot's own costs and its teammates' (MinPos, coordination) come from the same grid, so they compare
-        # like with like; driving plans A* on the full-resolution costmap.
-        coarse = coarsen(costmap, COARSE_FACTOR)
-        coarse_cells = cells // COARSE_FACTOR
+        with self.watch("planning"):
+            occ = self.maps[i]
+            classes = occ.classes()
+            costmap = costmap_of(occ, self.config.navigator.costmap)
+            pose = self.sim.estimated_poses()[i]
+            start = snap_to_traversable(costmap, pose[:2], self.config.navigator.snap_radius_m)
+            reachable = reachable_from(costmap, start)
+        with self.watch("frontiers"):
+            frontiers = find_frontiers(classes, self.frame, self.config.frontier_min_size_cells,
+                                       reachable=reachable, max_range_m=self.world.lidar.max_range_m,
+                                       n_rays=GAIN_RAYS if self.selector.uses_info_gain else 0)
+            frontiers = drop_blacklisted(frontiers, self.blacklist[i], self.config.blacklist_radius_m)
+            cells = np.array([f.centre_cell for f in frontiers], dtype=np.int64).reshape(-1, 2)
+        with self.watch("planning"):
+            # Goal selection ranks frontiers by path costs on a 2x coarser costmap (0.5 m cells, 4x fewer nodes; a
+            # coarse cell is open where any of its cells is, so every reachable frontier keeps a finite cost). The
+            # robot's own costs and its teammates' (MinPos, coordination) come from the same grid, so they compare
+            # like with like; driving plans A* on the full-resolution costmap.
+            coarse = coarsen(costmap, COARSE_FACTOR)
+            coarse_cells = cells // COARSE_FACTOR
 
-        def starts_at(xy: np.ndarray) -> np.ndarray:
-            snapped = [self._snap(coarse, p) for p in np.asarray(xy, dtype=np.float64).reshape(-1, 2)]
-            return np.array([rc for rc in snapped if rc is not None], dtype=np.int64).reshape(-1, 2)
+            def starts_at(xy: np.ndarray) -> np.ndarray:
+                snapped = [snap_to_traversable(coarse, p, self.config.navigator.snap_radius_m)
+                           for p in np.asarray(xy, dtype=np.float64).reshape(-1, 2)]
+                return np.array([rc for rc in snapped if rc is not None], dtype=np.int64).reshape(-1, 2)
 
-        def costs_from(xy: np.ndarray, max_cost_m: float = np.inf) -> np.ndarray:
-            return path_costs_to(coarse, starts_at(xy), coarse_cells, max_cost_m)
+            def costs_from(xy: np.ndarray, max_cost_m: float = np.inf) -> np.ndarray:
+                return path_costs_to(coarse, starts_at(xy), coarse_cells, max_cost_m)
 
-        def unbeaten(xy: np.ndarray, frontiers: np.ndarray, own_costs_m: np.ndarray) -> int:
-            return first_unbeaten(coarse, starts_at(xy), coarse_cells[np.asarray(frontiers, dtype=np.int64)],
-                                  own_costs_m)
+            def unbeaten(xy: np.ndarray, frontiers: np.ndarray, own_costs_m: np.ndarray) -> int:
+                return first_unbeaten(coarse, starts_at(xy), coarse_cells[np.asarray(frontiers, dtype=np.int64)],
+                                      own_costs_m)
 
-        path_cost = costs_from(pose[:2]) if start is not None else np.full(len(cells), np.inf)
+            path_cost = costs_from(pose[:2]) if start is not None else np.full(len(cells), np.inf)
 
-        goals = self.known_goal[i].copy()
-        goals[i] = np.nan
-        if ignore_claims:
-            goals[:] = np.nan
-        view = RobotView(index=i, time_s=self.sim.time_s, pose=pose, classes=classes, frame=self.frame,
-                         frontiers=frontiers, path_cost_m=path_cost, teammate_xy=self.known_xy[i].copy(),
-                         teammate_goal_xy=goals, costs_from=costs_from, first_unbeaten=unbeaten,
-                         max_range_m=self.world.lidar.max_range_m)
-        if not ignore_claims and all_reachable_claimed(view, self.selector.claim_radius_m):
-            view = replace(view, teammate_goal_xy=np.full_like(goals, np.nan))  # share a frontier, not stand
-        self.timing["planning"] += (t1 - t0) + (time.perf_counter() - t2)
+            goals = self.known_goal[i].copy()
+            goals[i] = np.nan
+            if ignore_claims:
+                goals[:] = np.nan
+            view = RobotView(index=i, time_s=self.sim.time_s, pose=pose, classes=classes, frame=self.frame,
+                             frontiers=frontiers, path_cost_m=path_cost, teammate_xy=self.known_xy[i].copy(),
+                             teammate_goal_xy=goals, costs_from=costs_from, first_unbeaten=unbeaten,
+                             max_range_m=self.world.lidar.max_range_m)
+            if not ignore_claims and all_reachable_claimed(view, self.selector.claim_radius_m):
+                view = replace(view, teammate_goal_xy=np.full_like(goals, np.nan))  # share a frontier, not stand
         return view
-
-    def _snap(self, costmap: Costmap, xy) -> tuple[int, int] | None:
-        frame = costmap.frame
-        rc = frame.world_to_cell(float(xy[0]), float(xy[1]))
-        if not frame.in_bounds(*rc):
-            return None
-        if costmap.traversable[rc]:
-            return rc
-        return nearest_traversable(costmap, rc, int(np.ceil(self.config.navigator.snap_radius_m / frame.cell_size_m)))
 
     def decide(self) -> list[Goal | None]:
         """Give every robot a goal with the selector (the classic path; the RL env calls `apply_goals`)."""
@@ -313,9 +302,8 @@ class Exploration:
         for attempt in range(2):
             if self.selector.joint:
                 views = [self.view(i, ignore_claims=attempt > 0) for i in range(n)]
-                t0 = time.perf_counter()
-                goals = self.selector.choose_team(views)
-                self.timing["planning"] += time.perf_counter() - t0  # selectors search path costs too
+                with self.watch("planning"):  # selectors search path costs too
+                    goals = self.selector.choose_team(views)
                 any_frontier = any(v.frontiers for v in views)
                 for i, g in enumerate(goals):
                     self._set_goal(i, g)
@@ -324,9 +312,8 @@ class Exploration:
                 for i in range(n):
                     v = self.view(i, ignore_claims=attempt > 0)
                     any_frontier |= bool(v.frontiers)
-                    t0 = time.perf_counter()
-                    goals.append(self.selector.choose(v))
-                    self.timing["planning"] += time.perf_counter() - t0
+                    with self.watch("planning"):
+                        goals.append(self.selector.choose(v))
                     self._set_goal(i, goals[-1])
             # Everyone idle with frontiers left means stale claims (teammates' goals heard long ago): retry.
             if any(g is not None for g in goals) or not any_frontier:
@@ -335,7 +322,7 @@ class Exploration:
         if all(g is None for g in goals) and not any_frontier and not self.done:
             # Frontiers that every robot gave up on (unreachable, hopeless, or reached without clearing them)
             # are not "no frontier": the mission ends, but not as a completed exploration.
-            self._finish("frontiers_given_up" if self._given_up_frontiers_remain() else "no_frontiers")
+            self.finish("frontiers_given_up" if self._given_up_frontiers_remain() else "no_frontiers")
         return goals
 
     def _given_up_frontiers_remain(self) -> bool:
@@ -369,9 +356,8 @@ class Exploration:
             nav.cancel()
             self._idle_since[i] = self.sim.time_s
         else:
-            t0 = time.perf_counter()
-            status = nav.set_goal(goal.xy, self.maps[i], self.sim.estimated_poses()[i], self.sim.time_s)
-            self.timing["planning"] += time.perf_counter() - t0
+            with self.watch("planning"):
+                status = nav.set_goal(goal.xy, self.maps[i], self.sim.estimated_poses()[i], self.sim.time_s)
             if status is NavStatus.UNREACHABLE:
                 self.blacklist[i].append(np.array(goal.xy))
                 self.goals[i] = None
@@ -397,40 +383,37 @@ class Exploration:
         wheels = np.zeros((n, 2))
         triggers: list[str] = []
         while not self.done and not triggers:
-            t0 = time.perf_counter()
-            poses = self.sim.estimated_poses()
-            truth = self.sim.true_poses()
-            now = self.sim.time_s
-            moving = np.array([nav.status is NavStatus.DRIVING for nav in self.navigators])
-            near = blockers(truth, moving, cfg.traffic.blocker_range_m)
-            for i, nav in enumerate(self.navigators):
-                nav.blockers_xy = near[i]
-                out = nav.update(poses[i], self.maps[i], now)
-                wheels[i] = out.wheels_radps
-                if out.status in (NavStatus.REACHED, NavStatus.UNREACHABLE, NavStatus.STUCK) and self.goals[i] is not None:
-                    # Unreachable and hopeless goals are given up; a reached goal whose frontier is still
-                    # there cannot be cleared by going there again. Either way, not this robot's goal again.
-                    self.blacklist[i].append(np.array(self.goals[i].xy))
-                    triggers.append(f"r{i}:{out.status.value}")
-                    if out.status is NavStatus.STUCK:
-                        self.activity.gave_up(i, nav.stuck_since_s, now)
-            if triggers:
-                self.timing["control"] += time.perf_counter() - t0
-                break
-            moving = np.array([nav.status is NavStatus.DRIVING for nav in self.navigators])
-            wheels, yielded = right_of_way(truth, wheels, moving, self.world.robot_params, cfg.traffic)
-            held = yielded >= 0
-            for nav, h in zip(self.navigators, held):
-                nav.held = bool(h)
-            self.timing["control"] += time.perf_counter() - t0
-            t0, lidar0 = time.perf_counter(), self.sim.lidar_wall_s
+            with self.watch("control"):
+                poses = self.sim.estimated_poses()
+                truth = self.sim.true_poses()
+                now = self.sim.time_s
+                moving = np.array([nav.status is NavStatus.DRIVING for nav in self.navigators])
+                near = blockers(truth, moving, cfg.traffic.blocker_range_m)
+                for i, nav in enumerate(self.navigators):
+                    nav.blockers_xy = near[i]
+                    out = nav.update(poses[i], self.maps[i], now)
+                    wheels[i] = out.wheels_radps
+                    if (out.status in (NavStatus.REACHED, NavStatus.UNREACHABLE, NavStatus.STUCK)
+                            and self.goals[i] is not None):
+                        # Unreachable and hopeless goals are given up; a reached goal whose frontier is still
+                        # there cannot be cleared by going there again. Either way, not this robot's goal again.
+                        self.blacklist[i].append(np.array(self.goals[i].xy))
+                        triggers.append(f"r{i}:{out.status.value}")
+                        if out.status is NavStatus.STUCK:
+                            self.activity.gave_up(i, nav.stuck_since_s, now)
+                if triggers:
+                    break
+                moving = np.array([nav.status is NavStatus.DRIVING for nav in self.navigators])
+                wheels, yielded = right_of_way(truth, wheels, moving, self.world.robot_params, cfg.traffic)
+                held = yielded >= 0
+                for nav, h in zip(self.navigators, held):
+                    nav.held = bool(h)
             try:
-                sweeps = self.sim.step(wheels, cfg.control_period_s)
+                with self._sim_watch:
+                    sweeps = self.sim.step(wheels, cfg.control_period_s)
             except PhysicsError as exc:
-                self._time_sim(t0, lidar0)
-                self._finish(f"physics_error: {exc}")
+                self.finish(f"physics_error: {exc}")
                 break
-            self._time_sim(t0, lidar0)
             for sweep in sweeps:
                 self._integrate(sweep)
             self.activity.tick(now, self.sim.time_s, self.sim.true_poses()[:, :2],
@@ -455,7 +438,7 @@ class Exploration:
             if self._sample_curve():
                 break
             if now + 1e-9 >= self.time_limit_s:
-                self._finish("time_limit")
+                self.finish("time_limit")
         if not self.done:
             if self._refresh_scans() and self._check_coverage(self.sim.time_s):  # they may complete the map
                 triggers.append("done")
@@ -473,18 +456,11 @@ class Exploration:
         """Before a decision, every robot's scan from where it is now: the kinematic backend's distance mode
         may not have scanned since a robot drove its last stretch (physics scans every LiDAR period: none).
         Returns whether there were any."""
-        t0, lidar0 = time.perf_counter(), self.sim.lidar_wall_s
-        sweeps = self.sim.refresh_scans(np.arange(self.world.n_robots))
-        self._time_sim(t0, lidar0)
+        with self._sim_watch:
+            sweeps = self.sim.refresh_scans(np.arange(self.world.n_robots))
         for sweep in sweeps:
             self._integrate(sweep)
         return bool(sweeps)
-
-    def _time_sim(self, t0: float, lidar0: float) -> None:
-        """Split the wall time of a `sim.step` begun at ``t0`` into LiDAR (the backend's own count) and physics."""
-        lidar = self.sim.lidar_wall_s - lidar0
-        self.timing["lidar"] += lidar
-        self.timing["physics"] += time.perf_counter() - t0 - lidar
 
     def _explored_goals(self) -> list[str]:
         """Robots whose goal has no frontier cell near it on their own map any more."""
@@ -523,7 +499,7 @@ class Exploration:
             if self.time_to[mark] is None and cov >= mark:
                 self.time_to[mark] = round(now, 3)
         if cov >= self.config.coverage_goal and not self.done:
-            self._finish("coverage")
+            self.finish("coverage")
             return True
         return False
 
@@ -543,9 +519,10 @@ class Exploration:
         self.curve_area.append(round(area, 3))
         return ended
 
-    def _finish(self, reason: str) -> None:
-        """End the episode. A mission out of goals ("no_frontiers", "frontiers_given_up") whose last scans
-        reached the coverage goal ends as "coverage": goals are checked every ``goal_check_period_s`` only."""
+    def finish(self, reason: str) -> None:
+        """End the episode (public: the team env, which decides goals itself, ends it too). A mission out of
+        goals ("no_frontiers", "frontiers_given_up") whose last scans reached the coverage goal ends as
+        "coverage": goals are checked every ``goal_check_period_s`` only."""
         if reason in ("no_frontiers", "frontiers_given_up") and not self.done and self._check_coverage(self.sim.time_s):
             return
         self.done = True
@@ -553,56 +530,9 @@ class Exploration:
         self._sample_curve(force=True)
 
     # --------------------------------------------------------------------------------------- metrics
-    def overlap(self) -> dict[str, float]:
-        return overlap_metrics(self.seen_bits)
-
     def metrics(self) -> dict:
-        """The mission's record (JSON-ready).
-
-        ``completed`` is true only when the team reached ``coverage_goal`` of the free area reachable from the
-        starts; ``termination_reason`` says how it ended: "coverage", "no_frontiers" (no robot had a frontier
-        left, below the goal), "frontiers_given_up" (frontiers remain, every robot gave up on them),
-        "time_limit" (``time_limit_s``, the limit applied), "physics_error: ..." or "running". Free space the
-        robots cannot reach (sealed off, or behind gaps narrower than a robot) is not in ``free_area_m2`` nor
-        in ``coverage``: it is ``unreachable_free_m2``. ``idle_time_s`` and ``stuck_time_s`` (per robot) are
-        defined in `mjexplore.mission.activity`.
-        """
-        wall = time.perf_counter() - self._wall0
-        sim_t = self.sim.time_s
-        completed = self.termination_reason == "coverage"  # no frontier left below the goal is not completion
-        return {
-            "map": self.world.grid.name,
-            "robots": self.world.n_robots,
-            "planner": self.selector.name,
-            "seed": self.seed,
-            "completed": completed,
-            "termination_reason": self.termination_reason or "running",
-            "coverage": self.curve_cov[-1] if self.curve_cov else 0.0,
-            "sim_time_s": round(sim_t, 3),
-            "time_to_coverage_s": {str(m): t for m, t in self.time_to.items()},
-            "distance_m": [round(float(d), 3) for d in self.sim.distance_m],
-            "idle_time_s": [round(float(t), 3) for t in self.activity.idle_s],
-            "stuck_time_s": [round(float(t), 3) for t in self.activity.stuck_s],
-            "overlap": self.overlap(),
-            "decisions": self.decisions,
-            "collisions": int(self.sim.collisions.sum()),
-            "collisions_per_robot": self.sim.collisions.tolist(),
-            "comm_messages": self.comm.messages,
-            "comm_bytes": self.comm.bytes,
-            "comm_attempts": self.comm.attempts,
-            "comm_failures": self.comm.failures,
-            "wall_time_s": round(wall, 3),
-            "real_time_factor": round(sim_t / wall, 2) if wall > 0 else None,
-            "time_split_s": {k: round(v, 4) for k, v in self.timing.items()},
-            "time_limit_s": round(self.time_limit_s, 3),
-            "free_area_m2": round(self.reachable_cells * self.cell_area_m2, 3),
-            "unreachable_free_m2": round(self.unreachable_free_m2, 3),
-            "explored_m2": self.curve_area[-1] if self.curve_area else 0.0,
-            "curve": {"t_s": self.curve_t, "coverage": self.curve_cov, "explored_m2": self.curve_area},
-            "occupancy": {"mode": self.config.occupancy.mode, "resolution_m": self.frame.cell_size_m,
-                          "map_cell_size_m": self.world.grid.cell_size_m},
-            "config": _config_dict(self.config),
-        }
+        """The mission's record (JSON-ready); see `mjexplore.mission.metrics.mission_metrics`."""
+        return mission_metrics(self)
 
 
 def auto_time_limit_s(free_area_m2: float, n_robots: int) -> float:
@@ -635,14 +565,9 @@ def within_drive(reachable: np.ndarray, frame, starts_xy: np.ndarray, costmap_co
     """
     classes = np.where(reachable, np.uint8(FREE), np.uint8(OCCUPIED))
     costmap = build_costmap(classes, frame, costmap_config)
-    radius = int(np.ceil(snap_radius_m / frame.cell_size_m))
     drive = np.zeros(reachable.shape, dtype=bool)
-    for x, y in np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2):
-        rc = frame.world_to_cell(float(x), float(y))
-        if not frame.in_bounds(*rc):
-            continue
-        if not costmap.traversable[rc]:
-            rc = nearest_traversable(costmap, rc, radius)
+    for xy in np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2):
+        rc = snap_to_traversable(costmap, xy, snap_radius_m)
         if rc is not None and not drive[rc]:
             drive |= reachable_from(costmap, rc)
     if not drive.any():
@@ -666,16 +591,6 @@ def all_reachable_claimed(view: RobotView, claim_radius_m: float) -> bool:
     return bool(reachable.any() and view.claimed(claim_radius_m)[reachable].all())
 
 
-def drop_blacklisted(frontiers: list, blacklist, radius_m: float) -> list:
-    """Frontiers farther than ``radius_m`` from every given-up goal in ``blacklist`` ((K, 2) world points)."""
-    if len(blacklist) == 0 or not frontiers:
-        return frontiers
-    bad = np.asarray(blacklist, dtype=np.float64).reshape(-1, 2)
-    centres = np.array([f.centre_xy for f in frontiers])
-    far = (np.linalg.norm(centres[:, None, :] - bad[None, :, :], axis=-1) > radius_m).all(axis=1)
-    return [f for f, keep in zip(frontiers, far) if keep]
-
-
 def make_simulation(world: World, config: ExploreConfig, seed: int):
     """The simulation backend the config asks for (same interface either way)."""
     if config.backend == "kinematic":
@@ -685,50 +600,12 @@ def make_simulation(world: World, config: ExploreConfig, seed: int):
     return Simulation(world, config.sim, seed=seed)
 
 
-def reachable_from(costmap: Costmap, start_rc: tuple[int, int] | None) -> np.ndarray:
-    """(H, W) bool: traversable cells 4-connected to ``start_rc`` (all False without a start, or from a cell
-    that is not traversable).
-
-    4-connectivity never joins cells that only A*'s forbidden corner cuts would connect. A flood fill from the
-    start touches its region alone (labelling every component of the map took 1.7x as long).
-    """
-    if start_rc is None or not costmap.traversable[start_rc]:
-        return np.zeros(costmap.shape, dtype=bool)
-    image = costmap.traversable.astype(np.uint8)
-    border = np.zeros((image.shape[0] + 2, image.shape[1] + 2), dtype=np.uint8)  # floodFill's own mask
-    cv2.floodFill(image, border, (int(start_rc[1]), int(start_rc[0])), 2, 0, 0, 4 | cv2.FLOODFILL_FIXED_RANGE)
-    return image == 2
-
-
 @njit(cache=True)
 def _note_seen(cells, scanned, seen_bits, bit):  # pragma: no cover - compiled
     """Marks flat ``cells`` in the robot's step mask ``scanned`` and sets its ``bit`` in ``seen_bits``."""
     for k in range(cells.shape[0]):
         scanned[cells[k]] = True
         seen_bits[cells[k]] |= bit
-
-
-def overlap_metrics(seen_bits: np.ndarray) -> dict[str, float]:
-    """Redundant scanning over an episode, by the two usual definitions.
-
-    Args:
-        seen_bits: (H, W) uint8, bit i set where robot i's own LiDAR observed the cell.
-
-    Returns:
-        ``sum_minus_one``: the sum over robots of the area each scanned, over the area scanned by anyone,
-        minus one (0: no cell seen twice; n - 1: every robot saw everything). ``multi_seen``: the fraction
-        of the scanned area that more than one robot scanned.
-    """
-    counts = np.unpackbits(np.asarray(seen_bits, dtype=np.uint8)[..., None], axis=-1).sum(axis=-1)
-    union = np.count_nonzero(counts)
-    if union == 0:
-        return {"sum_minus_one": 0.0, "multi_seen": 0.0}
-    return {"sum_minus_one": round(float(counts.sum()) / union - 1.0, 5),
-            "multi_seen": round(float(np.count_nonzero(counts >= 2)) / union, 5)}
-
-
-def _config_dict(config: ExploreConfig) -> dict:
-    return asdict(config)
 
 
 def explore(exp: Exploration, on_step=None) -> dict:

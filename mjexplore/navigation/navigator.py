@@ -15,7 +15,8 @@ from numba import njit
 
 from mjexplore.navigation.control import ControllerConfig, Status, WaypointController
 from mjexplore.mapping.occupancy import OccupancyMap
-from mjexplore.planning import Costmap, CostmapConfig, Path, astar, costmap_of, nearest_traversable, with_discs
+from mjexplore.planning import Costmap, CostmapConfig, Path, astar, costmap_of, with_discs
+from mjexplore.planning.reach import snap_to_traversable
 from mjexplore.world.robot import RobotParams
 
 
@@ -260,16 +261,7 @@ def _speed_scale_at(cost, ox, oy, cell, x, y, weight):  # pragma: no cover - com
 
 def plan_path(costmap: Costmap, start_xy, goal_xy, snap_radius_m: float) -> Path | None:
     """A* between world points, snapping either end out of the inflated zone; None when impossible."""
-    frame = costmap.frame
-    radius = int(np.ceil(snap_radius_m / frame.cell_size_m))
-    ends = []
-    for xy in (start_xy, goal_xy):
-        rc = frame.world_to_cell(float(xy[0]), float(xy[1]))
-        if not frame.in_bounds(*rc):
-            return None
-        if not costmap.traversable[rc]:
-            rc = nearest_traversable(costmap, rc, radius)
-            if rc is None:
-                return None
-        ends.append(rc)
+    ends = [snap_to_traversable(costmap, xy, snap_radius_m) for xy in (start_xy, goal_xy)]
+    if ends[0] is None or ends[1] is None:
+        return None
     return astar(costmap, ends[0], ends[1])

@@ -2,3 +2,12 @@
 for every reported figure), `kinematic` (poses set along commanded arcs; a training speed lever); the LiDAR sweeps
 (`lidar`: scans and noise; `rig` and `culling`: the rangefinders read against the walls a sweep can hit; `raycast`:
 the same readings cast on the truth grid); the physics robot's `motion` model."""
+
+BACKENDS = ("physics", "kinematic")
+"""The simulation backends a config may name: "physics" (the reference) and "kinematic" (fast, for training)."""
+
+
+def check_backend(owner: str, backend: str) -> None:
+    """ValueError naming ``owner``'s field unless ``backend`` is one of `BACKENDS` (every config checks alike)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"{owner}.backend must be {' or '.join(map(repr, BACKENDS))}, got {backend!r}")
