@@ -14,7 +14,8 @@ from mjexplore.learning.sac import MrSac, build_networks
 from mjexplore.learning.train_sac import env_config, train
 from test_train_sac import tiny
 
-DEMO = dict(demo_planner="minpos", demo_episodes=2, bc_updates=6, bc_weight=0.5, kinematic_scan_mode="distance")
+DEMO = dict(demo_planner="minpos", demo_episodes=2, bc_updates=6, bc_weight=0.5,
+            kinematic={"scan_mode": "distance", "scan_distance_m": 0.25})
 
 
 def test_expert_actions_are_allowed_and_follow_the_planner():

@@ -15,6 +15,7 @@ from mjexplore.learning.config import SacConfig, load_config
 from mjexplore.learning.replay import Batch
 from mjexplore.learning.sac import MrSac, build_networks
 from mjexplore.learning.train_sac import train
+from mjexplore.sim.kinematic import KinematicConfig
 
 TINY = dict(maps=("tiny/four_rooms",), validation_map="tiny/two_rooms", robots=2, backend="kinematic",
             time_limit_s=120.0, max_decisions=12, total_env_steps=14, learning_starts=4, updates_per_step=0.25,
@@ -129,6 +130,13 @@ def test_config_file_errors_name_the_key(tmp_path):
     ("maps: tiny/four_rooms", "key 'maps' must be a list of strings, got 'tiny/four_rooms'"),
     ("demo_planner: best\ndemo_episodes: 2", "key 'demo_planner' names no planner (unknown planner 'best'"),
     ("seed: 1\nseed: 2", "key 'seed' given twice (first on line 2)"),
+    ("kinematic: {scan_mode: sometimes}", "key 'kinematic.scan_mode' must be one of ('rate', 'distance'), got 'sometimes'"),
+    ("kinematic:\n  scan_distance_m: -1", "key 'kinematic.scan_distance_m' must be a number > 0 (inf allowed), got -1"),
+    ("kinematic: {scan_every: 2}", "key 'kinematic.scan_every' is unknown; valid keys: contact_bisections"),
+    ("kinematic: {contact_bisections: 1.5}", "key 'kinematic.contact_bisections' must be an integer, got 1.5"),
+    ("kinematic: distance", "key 'kinematic' must be a mapping of KinematicConfig fields, got 'distance'"),
+    ("kinematic_scan_mode: distance",
+     "key 'kinematic_scan_mode' is now 'scan_mode' under 'kinematic' (write `kinematic: {scan_mode: distance}`)"),
 ])
 def test_every_config_value_is_checked_at_load_in_one_line(tmp_path, capsys, line, message):
     """Through the CLI: one line naming the file, the line and the key with its value, exit 2, before any training."""
@@ -136,7 +144,7 @@ def test_every_config_value_is_checked_at_load_in_one_line(tmp_path, capsys, lin
     cfg.write_text(f"# a run\n{line}\n")
     assert main(["train", "sac", "--config", str(cfg), "--out", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err
-    where = f"{cfg}:{2 + line.count(chr(10)) if 'twice' in message else 2}: "
+    where = f"{cfg}:{2 + line.count(chr(10)) if 'twice' in message or 'kinematic.' in message else 2}: "
     assert err.startswith(f"mjexplore: error: {where}{message}")
     assert err.count("\n") == 1 and "Traceback" not in err and not (tmp_path / "run").exists()
 
@@ -261,3 +269,53 @@ def test_a_run_resumes_with_another_budget(tmp_path):
     train(tiny(total_env_steps=6, learning_starts=2), tmp_path, progress=False)
     longer = train(tiny(total_env_steps=12, learning_starts=2), tmp_path, resume=True, progress=False)
     assert longer.env_steps >= 12
+
+
+def test_mrsac_planner_builds_its_candidates_with_the_costmap_it_is_given(tmp_path, monkeypatch):
+    from mjexplore.decision import candidates
+    from mjexplore.maps.catalog import resolve_map
+    from mjexplore.mission.comm import CommConfig
+    from mjexplore.mission.runner import Exploration, ExploreConfig
+    from mjexplore.planning import CostmapConfig
+    from mjexplore.policies.registry import make_selector
+    from mjexplore.world.builder import build_world
+
+    train(tiny(total_env_steps=6, learning_starts=2), tmp_path / "run", progress=False)
+    cautious = CostmapConfig(unknown_is_free=False, robot_radius_m=0.25)
+    used = []
+    real = candidates.candidates_from_classes
+    monkeypatch.setattr(candidates, "candidates_from_classes", lambda *a, **k: used.append(a[3]) or real(*a, **k))
+    planner = make_selector("mrsac", checkpoint=tmp_path / "run" / "checkpoint.pt", costmap=cautious)
+    world = build_world(resolve_map("tiny/four_rooms"), 2, seed=0)
+    exp = Exploration(world, planner, ExploreConfig(time_limit_s=20.0, backend="kinematic",
+                                                   comm=CommConfig(full=True)), seed=0)
+    exp.decide()
+    assert used and all(c == cautious for c in used)
+
+
+def test_kinematic_options_nest_with_the_training_default_and_reach_the_env():
+    from mjexplore.learning.train_sac import env_config
+
+    assert SacConfig().kinematic == KinematicConfig(scan_mode="rate", scan_distance_m=0.25)  # as shipped, not 1 m
+    teacher = load_config("mjexplore/learning/configs/teacher.yaml")
+    assert teacher.kinematic == KinematicConfig(scan_mode="distance", scan_distance_m=0.25)
+    assert env_config(teacher).kinematic is teacher.kinematic
+    made = tiny(kinematic={"scan_mode": "distance", "max_accel_mps2": float("inf")})
+    assert made.kinematic == KinematicConfig(scan_mode="distance")  # a mapping fills in KinematicConfig's defaults
+    assert SacConfig.stored_dict(made.to_dict()) == made.to_dict()
+
+
+def test_a_checkpoint_stored_with_the_flat_kinematic_keys_resumes(tmp_path):
+    """Runs made before the kinematic options nested store ``kinematic_scan_mode``/``_distance_m`` flat."""
+    from mjexplore.policies.checkpoint import load_checkpoint, save_checkpoint
+
+    config = tiny(total_env_steps=6, learning_starts=2, kinematic={"scan_mode": "distance", "scan_distance_m": 0.25})
+    train(config, tmp_path, progress=False)
+    state = load_checkpoint(tmp_path / "checkpoint.pt")
+    flat = {k: v for k, v in state["sac_config"].items() if k != "kinematic"}
+    state["sac_config"] = flat | {"kinematic_scan_mode": "distance", "kinematic_scan_distance_m": 0.25}
+    save_checkpoint(tmp_path / "checkpoint.pt", state)
+    moved = dataclasses.replace(config, kinematic=KinematicConfig(scan_mode="distance", scan_distance_m=0.5))
+    with pytest.raises(MjexploreError, match=r"config differs from the run's \(kinematic\)"):
+        train(moved, tmp_path, resume=True, progress=False)
+    assert train(dataclasses.replace(config, total_env_steps=8), tmp_path, resume=True, progress=False).env_steps >= 8

@@ -13,7 +13,7 @@ import math
 import numbers
 import typing
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -21,6 +21,8 @@ import yaml
 
 from mjexplore.errors import MjexploreError
 from mjexplore.decision.observation import OBS_SIZE
+from mjexplore.sim import BACKENDS
+from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.world.builder import MAX_ROBOTS
 
 MAX_SEED = 2**63 - 1
@@ -112,6 +114,33 @@ def check_fields(config: Any, rules: dict[str, Rule]) -> None:
             raise ConfigError(f.name, rule[1], given)
 
 
+def nested_config(key: str, cls: type, value: Any) -> Any:
+    """``value`` (a ``cls``, or a mapping of its fields, as YAML gives) as a ``cls``: every key and type checked,
+    then ``cls``'s own validation; an error names ``key.field`` (so the YAML loader finds the nested line)."""
+    if isinstance(value, cls):
+        return value
+    if not isinstance(value, dict):
+        raise ConfigError(key, f"must be a mapping of {cls.__name__} fields", value)
+    hints = typing.get_type_hints(cls)
+    fields = [f.name for f in dataclasses.fields(cls) if f.init]
+    for k in value:
+        if k not in fields:
+            raise ConfigError(f"{key}.{k}", f"is unknown; valid keys: {', '.join(sorted(fields))}", value[k])
+    kwargs = {}
+    for k, v in value.items():  # inf is a value some component fields allow (a disabled limit): cls decides
+        infinite = hints[k] is float and isinstance(v, float) and math.isinf(v)
+        kwargs[k] = v if infinite else typed_value(f"{key}.{k}", hints[k], v)
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:  # e.g. "KinematicConfig.scan_mode must be one of ..., got 'x'"
+        message = str(exc)
+        name = next((f for f in fields if message.startswith(f"{cls.__name__}.{f} ")), None)
+        if name is None:
+            raise ConfigError(key, f"is not valid ({message})", value) from None
+        problem = message.removeprefix(f"{cls.__name__}.{name} ").rsplit(", got ", 1)[0]
+        raise ConfigError(f"{key}.{name}", problem, value.get(name, getattr(cls(), name))) from None
+
+
 def check_references(config: Any) -> None:
     """Resolve the maps (``MAP_KEYS``) and planners (``PLANNER_KEYS``) a config names: a typo fails now.
 
@@ -155,12 +184,11 @@ class SacConfig:
     robots: int = 3
     backend: str = "kinematic"
     """"kinematic" for speed or "physics" (the reference)."""
-    kinematic_scan_mode: str = "rate"
-    """Kinematic backend only: "rate" (every LiDAR period, as physics) or "distance" (after moving
-    ``kinematic_scan_distance_m``, and before every decision; the speed and completion-time gap of each are
-    in benchmarks/results/backends.json)."""
-    kinematic_scan_distance_m: float = 0.25
-    """0.25 m, as the shipped checkpoints were trained (`KinematicConfig`'s own default is 1 m)."""
+    kinematic: KinematicConfig = field(default_factory=lambda: KinematicConfig(scan_distance_m=0.25))
+    """Kinematic backend only (YAML: a mapping, e.g. ``kinematic: {scan_mode: distance}``). ``scan_mode`` "rate"
+    scans every LiDAR period, as physics; "distance" after moving ``scan_distance_m``, and before every decision
+    (the speed and completion-time gap of each are in benchmarks/results/backends.json). ``scan_distance_m`` is
+    0.25 m here, as the shipped checkpoints were trained (`KinematicConfig`'s own default is 1 m)."""
     comm_success: float = 0.8
     time_limit_s: float = 300.0
     max_decisions: int = 80
@@ -221,8 +249,7 @@ class SacConfig:
 
     RULES: ClassVar[dict[str, Rule]] = {
         "maps": names(allow_empty=True), "procedural_maps": at_least(0), "validation_map": ((lambda v: v != ""), "must name a map"),
-        "robots": between(1, MAX_ROBOTS), "backend": one_of("physics", "kinematic"),
-        "kinematic_scan_mode": one_of("rate", "distance"), "kinematic_scan_distance_m": positive(),
+        "robots": between(1, MAX_ROBOTS), "backend": one_of(*BACKENDS),
         "comm_success": between(0, 1), "time_limit_s": positive(), "max_decisions": at_least(1),
         "total_env_steps": at_least(1), "buffer_episodes": at_least(1), "batch_size": at_least(1),
         "seq_len": at_least(1), "learning_starts": at_least(0), "updates_per_step": positive(), "gamma": between(0, 1),
@@ -236,7 +263,15 @@ class SacConfig:
         "head_conv_channels": widths(allow_empty=True),
     }
 
+    NESTED: ClassVar[dict[str, type]] = {"kinematic": KinematicConfig}
+    """Fields that hold a component's own config (given as a mapping in YAML and in stored configs)."""
+    RENAMED: ClassVar[dict[str, str]] = {"kinematic_scan_mode": "kinematic.scan_mode",
+                                         "kinematic_scan_distance_m": "kinematic.scan_distance_m"}
+    """Flat keys of older configs (checkpoints store theirs) and the nested field each became."""
+
     def __post_init__(self) -> None:
+        for key, cls in self.NESTED.items():
+            object.__setattr__(self, key, nested_config(key, cls, getattr(self, key)))
         check_fields(self, self.RULES)
         if not self.training_maps():
             raise ConfigError("maps", "must name at least one map (or set procedural_maps)", self.maps)
@@ -258,6 +293,21 @@ class SacConfig:
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def stored_dict(cls, stored: dict) -> dict:
+        """A config dict stored by any version (a checkpoint's ``sac_config``, a run's config.json) in today's
+        shape: flat keys of older versions moved into their nested config, keys added since read as defaults."""
+        stored = dict(stored)
+        out = cls().to_dict()
+        for key in cls.NESTED:
+            if isinstance(stored.get(key), dict):
+                out[key] = out[key] | stored.pop(key)
+        for old, new in cls.RENAMED.items():
+            if old in stored:
+                key, name = new.split(".")
+                out[key] = out[key] | {name: stored.pop(old)}
+        return out | stored
 
 
 T = typing.TypeVar("T")
@@ -283,14 +333,7 @@ def load_config(path: str | Path, cls: type[T] = SacConfig) -> T:
         raise MjexploreError(f"{where}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
     if not isinstance(raw, dict):
         raise MjexploreError(f"{path}: a config must be a mapping of keys to values")
-    lines: dict[str, int] = {}
-    for key_node, _ in node.value if isinstance(node, yaml.MappingNode) else ():
-        if isinstance(key_node, yaml.ScalarNode):
-            line = key_node.start_mark.line + 1
-            if key_node.value in lines:
-                raise MjexploreError(f"{path}:{line}: key {key_node.value!r} given twice (first on line "
-                                     f"{lines[key_node.value]})")
-            lines[key_node.value] = line
+    lines = _key_lines(node, path)
     config = config_from_mapping(raw, cls, source=str(path), lines=lines)
     try:
         check_references(config)
@@ -299,8 +342,22 @@ def load_config(path: str | Path, cls: type[T] = SacConfig) -> T:
     return config
 
 
+def _key_lines(node: Any, path: Path, prefix: str = "") -> dict[str, int]:
+    """The line of every key of a YAML mapping node, nested keys as ``outer.inner``; a key given twice is an error."""
+    lines: dict[str, int] = {}
+    for key_node, value_node in node.value if isinstance(node, yaml.MappingNode) else ():
+        if isinstance(key_node, yaml.ScalarNode):
+            key, line = prefix + key_node.value, key_node.start_mark.line + 1
+            if key in lines:
+                raise MjexploreError(f"{path}:{line}: key {key!r} given twice (first on line {lines[key]})")
+            lines[key] = line
+            if not prefix:
+                lines |= _key_lines(value_node, path, f"{key}.")
+    return lines
+
+
 def _located(exc: ConfigError, source: str, lines: dict[str, int]) -> MjexploreError:
-    line = lines.get(exc.key)
+    line = lines.get(exc.key, lines.get(exc.key.split(".")[0]))  # a nested key's own line, else its mapping's
     return MjexploreError(f"{source}{'' if line is None else f':{line}'}: {exc}")
 
 
@@ -312,6 +369,11 @@ def config_from_mapping(raw: dict, cls: type[T], source: str = "config", lines: 
     unknown = [k for k in raw if k not in fields]
     if unknown:
         line = lines.get(str(unknown[0]))
+        renamed = getattr(cls, "RENAMED", {}).get(unknown[0])
+        if renamed:
+            outer, inner = renamed.split(".")
+            raise MjexploreError(f"{source}{'' if line is None else f':{line}'}: key {unknown[0]!r} is now {inner!r} "
+                                 f"under {outer!r} (write `{outer}: {{{inner}: {raw[unknown[0]]}}}`)")
         raise MjexploreError(f"{source}{'' if line is None else f':{line}'}: unknown key {unknown[0]!r}; valid keys: "
                              f"{', '.join(sorted(fields))}")
     try:

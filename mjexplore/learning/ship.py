@@ -57,7 +57,7 @@ def _done(run: Path, config: dict | None = None) -> bool:
     if not (run / "summary.json").exists():
         return False
     if config is not None:
-        saved = json.loads((run / "config.json").read_text())
+        saved = SacConfig.stored_dict(json.loads((run / "config.json").read_text()))
         changed = sorted(k for k in config if k not in EXECUTION_KEYS and saved.get(k) != config[k])
         if changed:
             raise MjexploreError(f"{run}: finished with another config ({', '.join(changed)}); "
@@ -119,7 +119,7 @@ def _teacher_card(n: int, shipped: Path, stages: list[Path]) -> dict:
         cfg = json.loads((run / "config.json").read_text())
         card["stages"].append({
             "folder": run.name, "backend": cfg["backend"], "config": cfg, "maps": list(SacConfig(
-                **{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()}).training_maps()),
+                **{k: tuple(v) if isinstance(v, list) else v for k, v in SacConfig.stored_dict(cfg).items()}).training_maps()),
             "episodes": summary["episodes"], "env_steps": summary["env_steps"], "updates": summary["updates"],
             "wall_time_s": summary["wall_time_s"], "seed": cfg["seed"],
             "validation_curve": [{k: r[k] for k in ("env_steps", "updates", "completion_time_s", "coverage")}

@@ -3,7 +3,8 @@
 Reads top to bottom: build the learner; (resume: restore weights, optimisers, counters, RNG and replay);
 then repeat — collect ``episodes_per_round`` episodes with the current actor (in parallel rollout
 processes when ``rollout_workers > 0``), store them, run the updates they pay for, log, evaluate and
-checkpoint — until ``total_env_steps`` decisions are collected.
+checkpoint — until ``total_env_steps`` decisions are collected. `train` is that loop; `_Run` holds the state
+a checkpoint saves, and each step (`_resume`, `_collect`, `_learn`, `_evaluate`, `_checkpoint`) is a function of it.
 
 Everything random is keyed: episode k always runs with the env seed and sampling seed of k, and the batch
 sampler's RNG state is checkpointed, so a resumed run continues exactly as the uninterrupted one would.
@@ -26,9 +27,8 @@ import torch
 from mjexplore.envs import EnvConfig
 from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
-from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.decision.observation import N_MAP_LAYERS
-from mjexplore.policies.networks import ActorConfig
+from mjexplore.policies.networks import ActorConfig, CriticConfig
 from mjexplore.policies.checkpoint import FORMAT, load_checkpoint, save_checkpoint
 from mjexplore.learning.config import SacConfig, check_references
 from mjexplore.learning.csvlog import append_rows, trim_rows
@@ -67,10 +67,9 @@ class TrainResult:
 
 
 def env_config(config: SacConfig, map_spec: str | None = None) -> EnvConfig:
-    kinematic = KinematicConfig(scan_mode=config.kinematic_scan_mode, scan_distance_m=config.kinematic_scan_distance_m)
     return EnvConfig(maps=(map_spec,) if map_spec else config.training_maps(), robots=config.robots,
                      backend=config.backend, full_comm=True, comm_success=config.comm_success,
-                     time_limit_s=config.time_limit_s, max_decisions=config.max_decisions, kinematic=kinematic,
+                     time_limit_s=config.time_limit_s, max_decisions=config.max_decisions, kinematic=config.kinematic,
                      invalid_action="raise")  # the actor samples inside the mask: an off-mask action is a bug
 
 
@@ -167,6 +166,257 @@ def _load_replay(path: Path, ckpt_path: Path) -> EpisodeBuffer:
                              "and optimisers carry over; the replay refills)") from None
 
 
+@dataclass
+class _Run:
+    """What a training run carries from round to round: the learner, its replays and RNG, the counters its
+    checkpoint saves and a resume restores."""
+
+    config: SacConfig
+    out: Path
+    sac: MrSac
+    actor_cfg: ActorConfig
+    critic_cfg: CriticConfig
+    buffer: EpisodeBuffer
+    demo_buffer: EpisodeBuffer
+    rng: np.random.Generator
+    t_start: float
+    logs: _Logs | None = None
+    env_steps: int = 0
+    updates: int = 0
+    episodes: int = 0
+    rounds: int = 0
+    demos: int = 0
+    bc_done: int = 0
+    bc_evaluated: bool = False
+    eval_rows: int | None = None
+    """Evaluation rows of the checkpoint (rows logged after it are dropped on resume)."""
+    wall_before: float = 0.0
+    """Wall time of the run's earlier calls (a resumed run adds to it)."""
+    best_score: float = math.inf
+    last_ckpt: int = 0
+    last_eval: int = 0
+    empty_in_a_row: int = 0
+
+    @property
+    def ckpt_path(self) -> Path:
+        return self.out / CHECKPOINT
+
+    def wall_time_s(self) -> float:
+        return round(self.wall_before + time.perf_counter() - self.t_start, 2)
+
+    def counters(self) -> dict:
+        return {"env_steps": self.env_steps, "updates": self.updates, "episodes": self.episodes,
+                "rounds": self.rounds, "last_eval": self.last_eval, "demos": self.demos, "bc_updates": self.bc_done,
+                "best_score": self.best_score, "bc_evaluated": self.bc_evaluated, "eval_rows": self.logs.eval_rows,
+                "wall_time_s": self.wall_time_s()}
+
+
+def _new_run(config: SacConfig, out: Path, t_start: float) -> _Run:
+    """A fresh learner and empty replays, seeded by ``config.seed``."""
+    torch.manual_seed(config.seed)
+    actor_cfg, critic_cfg = build_networks(config)
+    sac = MrSac(config, actor_cfg, critic_cfg)
+    obs_shape = (N_MAP_LAYERS + config.robots, actor_cfg.map_size, actor_cfg.map_size)
+    buffer = EpisodeBuffer(config.buffer_episodes, obs_shape, config.robots)
+    rng = np.random.default_rng(config.seed)
+    demo_buffer = EpisodeBuffer(max(config.demo_episodes, 1), obs_shape, config.robots)
+    return _Run(config, out, sac, actor_cfg, critic_cfg, buffer, demo_buffer, rng, t_start)
+
+
+def _resume(run: _Run) -> None:
+    """Restore weights, optimisers, counters, RNG and replays from the run's checkpoint (same config only)."""
+    config, ckpt_path = run.config, run.ckpt_path
+    if not ckpt_path.exists():
+        raise MjexploreError(f"{run.out}: nothing to resume (no {CHECKPOINT}); run without --resume to start")
+    state = load_checkpoint(ckpt_path)
+    if state["n_robots"] != config.robots:
+        raise MjexploreError(f"{ckpt_path}: run was for {state['n_robots']} robots, the config says {config.robots}")
+    free = EXECUTION_KEYS + BUDGET_KEYS
+    learning = {k: v for k, v in config.to_dict().items() if k not in free}
+    # Keys added to SacConfig after the run started read as their defaults; older flat keys as nested ones.
+    saved = {k: v for k, v in SacConfig.stored_dict(state["sac_config"]).items() if k not in free}
+    if saved != learning:
+        changed = sorted(k for k, v in learning.items() if saved.get(k) != v)
+        raise MjexploreError(f"{ckpt_path}: config differs from the run's ({', '.join(changed)}); "
+                             "resume with the same config")
+    run.sac.load_state_dict(state["sac"])
+    counters = state["counters"]
+    run.env_steps, run.updates, run.episodes, run.rounds = (
+        counters[k] for k in ("env_steps", "updates", "episodes", "rounds"))
+    run.demos, run.bc_done = counters.get("demos", 0), counters.get("bc_updates", 0)
+    run.bc_evaluated, run.eval_rows = counters.get("bc_evaluated", False), counters.get("eval_rows")
+    run.wall_before = counters.get("wall_time_s", 0.0)
+    run.best_score = counters.get("best_score", math.inf)
+    if (run.out / BEST).exists():  # an evaluation may have improved on it after the last checkpoint
+        saved_best = load_checkpoint(run.out / BEST).get("validation", {}).get("mean_completion_time_s")
+        run.best_score = min(run.best_score, saved_best if saved_best is not None else math.inf)
+    run.last_ckpt, run.last_eval = run.updates, counters["last_eval"]
+    run.rng.bit_generator.state = state["numpy_rng"]
+    torch.set_rng_state(state["torch_rng"])
+    run.buffer = _load_replay(run.out / BUFFER, ckpt_path)
+    # The replay is written first: it may hold episodes the checkpoint has not.
+    run.buffer.truncate_to(run.episodes + run.demos)
+    if run.demos:
+        run.demo_buffer = _load_replay(run.out / DEMOS, ckpt_path)
+        run.demo_buffer.truncate_to(run.demos)
+
+
+def _checkpoint(run: _Run, save_demos: bool = False) -> None:
+    run.buffer.save(run.out / BUFFER)  # first: a checkpoint never points at a replay older than itself
+    if save_demos:
+        run.demo_buffer.save(run.out / DEMOS)
+    save_checkpoint(run.ckpt_path, {
+        "format": FORMAT, "n_robots": run.config.robots, "actor_config": run.actor_cfg.to_dict(),
+        "critic_config": run.critic_cfg.to_dict(), "sac_config": run.config.to_dict(), "sac": run.sac.state_dict(),
+        "counters": run.counters(), "numpy_rng": run.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
+    })
+
+
+def _evaluate(run: _Run) -> None:
+    """Deterministic episodes on the validation map; the best mean completion time so far is kept as best.pt
+    (an unfinished episode counts as the time limit)."""
+    config = run.config
+    times = []
+    for e in range(config.eval_episodes):
+        _, _, m = run_episode(run.sac.actor, env_config(config, config.validation_map), config.validation_map,
+                              episode_seed(config.seed + 7919, e), deterministic=True)
+        times.append(float(m["sim_time_s"]) if m["completed"] else config.time_limit_s)
+        run.logs.evaluation({"round": run.rounds, "env_steps": run.env_steps, "updates": run.updates, "episode": e,
+                             "completion_time_s": _completion_time(m), "coverage": m["coverage"],
+                             "sim_time_s": m["sim_time_s"], "completed": m["completed"]})
+    score = float(np.mean(times))
+    if score < run.best_score:
+        run.best_score = score
+        save_checkpoint(run.out / BEST, {
+            "format": FORMAT, "n_robots": config.robots, "actor_config": run.actor_cfg.to_dict(),
+            "actor": run.sac.actor.state_dict(), "sac_config": config.to_dict(), "counters": run.counters(),
+            "validation": {"map": config.validation_map, "episodes": config.eval_episodes,
+                           "mean_completion_time_s": score},
+        })
+
+
+class _Rollouts:
+    """Where episodes run: rollout worker processes, Ray actors, or this process."""
+
+    def __init__(self, config: SacConfig):
+        self.pool = self.ray = self.actors = None
+        self.ray_started = False
+        if config.rollout_backend == "ray":
+            from mjexplore.ray_cluster import connect, require_ray
+
+            self.ray = require_ray()
+            self.ray_started = connect(self.ray, config.ray_address or None, max(config.rollout_workers, 1))
+            self.actors = ray_workers(self.ray, max(config.rollout_workers, 1))
+        elif config.rollout_workers > 0:
+            self.pool = ProcessPoolExecutor(config.rollout_workers, mp_context=multiprocessing.get_context("spawn"))
+
+    @property
+    def remote(self) -> bool:
+        return self.pool is not None or self.ray is not None
+
+    def run(self, worker, local, args: list[tuple]) -> list:
+        """Episodes in the rollout workers (or here), returned in index order whatever finished first."""
+        if self.pool is not None:
+            done = [f.result() for f in [self.pool.submit(worker, a) for a in args]]
+        elif self.ray is not None:  # Ray actors (on a cluster, or a local Ray): same episodes, same order
+            method = "run" if worker is worker_episode else "demo"
+            done = self.ray.get([getattr(self.actors[j % len(self.actors)], method).remote(a)
+                                 for j, a in enumerate(args)])
+        else:
+            done = [local(a) for a in args]
+        return sorted(done, key=lambda r: r[0])
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
+        if self.ray_started:
+            self.ray.shutdown()
+
+
+def _demonstrations(run: _Run, rollouts: _Rollouts, progress: bool) -> None:
+    """Seed the replay with the classic planner's episodes, then clone it (SAC from demonstrations)."""
+    from tqdm import tqdm
+
+    config, maps = run.config, run.config.training_maps()
+    chunk = max(config.rollout_workers, 1) * 2
+    while run.demos < config.demo_episodes:
+        ks = range(run.demos, min(run.demos + chunk, config.demo_episodes))
+        args = [(k, config.demo_planner, env_config(config), maps[k % len(maps)],
+                 episode_seed(config.seed + DEMO_SEED_OFFSET, k)) for k in ks]
+        for _, episode, shape, _ in rollouts.run(worker_demo, lambda a: (a[0], *demo_episode(*a[1:])), args):
+            run.buffer.add(episode, shape)
+            run.demo_buffer.add(episode, shape)
+            run.demos += 1
+        _checkpoint(run, save_demos=True)
+    bc_bar = tqdm(total=config.bc_updates, initial=run.bc_done, unit="update", desc="imitation",
+                  disable=not progress or None, leave=False)
+    while run.bc_done < config.bc_updates:
+        loss = run.sac.bc_update(run.demo_buffer.sample(config.batch_size, config.seq_len, run.rng))
+        run.bc_done += 1
+        bc_bar.update(1)
+        run.logs.imitation({"bc_updates": run.bc_done, "bc_loss": round(loss, 5)})
+        if run.bc_done % max(config.checkpoint_every, 1) == 0:
+            _checkpoint(run)
+    bc_bar.close()
+    if config.eval_every and not run.bc_evaluated:
+        _evaluate(run)  # where imitation left the actor: the validation curve's first point
+    run.bc_evaluated = True
+    _checkpoint(run)
+
+
+def _collect(run: _Run, rollouts: _Rollouts, bar) -> list:
+    """One round's episodes with the current actor, stored in the replay; returns them in index order."""
+    config, maps = run.config, run.config.training_maps()
+    indices = list(range(run.episodes, run.episodes + config.episodes_per_round))
+    jobs = [(k, maps[k % len(maps)], episode_seed(config.seed, k)) for k in indices]
+    env_cfg = env_config(config)
+    # Workers rebuild the actor from a copy of its weights; in this process it acts itself.
+    state = ({k: v.detach().clone() for k, v in run.sac.actor.state_dict().items()} if rollouts.remote else None)
+    args = [(k, run.actor_cfg.to_dict(), state, env_cfg, m, s) for k, m, s in jobs]
+    results = rollouts.run(worker_episode, lambda a: (a[0], *run_episode(run.sac.actor, *a[3:])), args)
+    for k, episode, shape, metrics in results:
+        run.buffer.add(episode, shape)
+        run.env_steps += len(episode)
+        run.episodes += 1
+        bar.update(len(episode))
+        run.empty_in_a_row = 0 if len(episode) else run.empty_in_a_row + 1
+    if run.empty_in_a_row >= EMPTY_EPISODES_LIMIT:
+        raise MjexploreError(f"the last {run.empty_in_a_row} episodes ended at their start, before any decision "
+                             f"(the first scans already cover the maps {', '.join(maps)}): train on larger maps")
+    return results
+
+
+def _learn(run: _Run) -> UpdateStats | None:
+    """The updates the collected decisions pay for (``updates_per_step`` each, after ``learning_starts``)."""
+    config, stats = run.config, None
+    if run.env_steps >= config.learning_starts:
+        due = int((run.env_steps - config.learning_starts) * config.updates_per_step) + 1
+        while run.updates < due:
+            demo = (run.demo_buffer.sample(config.batch_size, config.seq_len, run.rng)
+                    if config.bc_weight > 0 and run.demo_buffer.episodes else None)
+            stats = run.sac.update(run.buffer.sample(config.batch_size, config.seq_len, run.rng), demo)
+            run.updates += 1
+    return stats
+
+
+def _log_round(run: _Run, results: list, stats: UpdateStats | None, bar) -> None:
+    """One training-log row: the round's last episode and the last update's losses and temperatures."""
+    _, episode, _, metrics = results[-1]
+    row = {"round": run.rounds, "env_steps": run.env_steps, "updates": run.updates, "episodes": run.episodes,
+           "episode_reward": round(sum(episode.reward), 4), "completion_time_s": _completion_time(metrics),
+           "coverage": metrics["coverage"]}
+    for t in TERM_NAMES:
+        row[f"term_{t}"] = round(sum(tr.get(t, 0.0) for tr in episode.terms), 4)
+    if stats is not None:
+        row |= {"critic_loss": stats.critic_loss, "actor_loss": stats.actor_loss, "q_mean": stats.q_mean}
+        for i in range(run.config.robots):
+            row |= {f"alpha_{i}": stats.alpha[i], f"entropy_{i}": stats.entropy[i],
+                    f"target_entropy_{i}": stats.target_entropy[i]}
+    run.logs.train(row)
+    if stats is not None:
+        bar.set_postfix(reward=f"{row['episode_reward']:.1f}", critic=f"{stats.critic_loss:.3f}", refresh=False)
+
+
 def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress: bool = True,
           max_rounds: int | None = None) -> TrainResult:
     """Run (or resume) an MR-SAC training run in ``out_dir``.
@@ -180,221 +430,46 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
     if not resume:
         refuse_nonempty_run_folder(out, CHECKPOINT)
     out.mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(config.seed)
-    actor_cfg, critic_cfg = build_networks(config)
-    sac = MrSac(config, actor_cfg, critic_cfg)
-    obs_shape = (N_MAP_LAYERS + config.robots, actor_cfg.map_size, actor_cfg.map_size)
-    buffer = EpisodeBuffer(config.buffer_episodes, obs_shape, config.robots)
-    rng = np.random.default_rng(config.seed)
-    demo_buffer = EpisodeBuffer(max(config.demo_episodes, 1), obs_shape, config.robots)
-    env_steps = updates = episodes = rounds = 0
-    demos = bc_done = 0
-    bc_evaluated, eval_rows, wall_before = False, None, 0.0
-    best_score = math.inf
-    last_ckpt = last_eval = 0
-    ckpt_path = out / CHECKPOINT
+    run = _new_run(config, out, t_start)
     if resume:
-        if not ckpt_path.exists():
-            raise MjexploreError(f"{out}: nothing to resume (no {CHECKPOINT}); run without --resume to start")
-        state = load_checkpoint(ckpt_path)
-        if state["n_robots"] != config.robots:
-            raise MjexploreError(f"{ckpt_path}: run was for {state['n_robots']} robots, the config says {config.robots}")
-        free = EXECUTION_KEYS + BUDGET_KEYS
-        learning = {k: v for k, v in config.to_dict().items() if k not in free}
-        # Keys added to SacConfig after the run started read as their defaults.
-        saved = {k: v for k, v in (SacConfig().to_dict() | state["sac_config"]).items() if k not in free}
-        if saved != learning:
-            changed = sorted(k for k, v in learning.items() if saved.get(k) != v)
-            raise MjexploreError(f"{ckpt_path}: config differs from the run's ({', '.join(changed)}); "
-                                 "resume with the same config")
-        sac.load_state_dict(state["sac"])
-        counters = state["counters"]
-        env_steps, updates, episodes, rounds = (counters[k] for k in ("env_steps", "updates", "episodes", "rounds"))
-        demos, bc_done = counters.get("demos", 0), counters.get("bc_updates", 0)
-        bc_evaluated, eval_rows = counters.get("bc_evaluated", False), counters.get("eval_rows")
-        wall_before = counters.get("wall_time_s", 0.0)
-        best_score = counters.get("best_score", math.inf)
-        if (out / BEST).exists():  # an evaluation may have improved on it after the last checkpoint
-            saved_best = load_checkpoint(out / BEST).get("validation", {}).get("mean_completion_time_s")
-            best_score = min(best_score, saved_best if saved_best is not None else math.inf)
-        last_ckpt, last_eval = updates, counters["last_eval"]
-        rng.bit_generator.state = state["numpy_rng"]
-        torch.set_rng_state(state["torch_rng"])
-        buffer = _load_replay(out / BUFFER, ckpt_path)
-        # The replay is written first: it may hold episodes the checkpoint has not.
-        buffer.truncate_to(episodes + demos)
-        if demos:
-            demo_buffer = _load_replay(out / DEMOS, ckpt_path)
-            demo_buffer.truncate_to(demos)
+        _resume(run)
     elif config.init_checkpoint:
-        _initialise(sac, config)
+        _initialise(run.sac, config)
     atomic_write_json(out / "config.json", config.to_dict())
-    logs = _Logs(out, config, rounds if resume else None, bc_done, eval_rows)
-    maps = config.training_maps()
-    pool = ray = ray_actors = None
-    ray_started = False
-    if config.rollout_backend == "ray":
-        from mjexplore.ray_cluster import connect, require_ray
-
-        ray = require_ray()
-        ray_started = connect(ray, config.ray_address or None, max(config.rollout_workers, 1))
-        ray_actors = ray_workers(ray, max(config.rollout_workers, 1))
-    elif config.rollout_workers > 0:
-        pool = ProcessPoolExecutor(config.rollout_workers, mp_context=multiprocessing.get_context("spawn"))
+    run.logs = _Logs(out, config, run.rounds if resume else None, run.bc_done, run.eval_rows)
+    rollouts = _Rollouts(config)
     from tqdm import tqdm
 
-    bar = tqdm(total=config.total_env_steps, initial=env_steps, unit="decision", desc="MR-SAC", disable=not progress
-               or None, leave=False)
+    bar = tqdm(total=config.total_env_steps, initial=run.env_steps, unit="decision", desc="MR-SAC",
+               disable=not progress or None, leave=False)
     rounds_here = 0
-    empty_in_a_row = 0
-
-    def counters() -> dict:
-        return {"env_steps": env_steps, "updates": updates, "episodes": episodes, "rounds": rounds,
-                "last_eval": last_eval, "demos": demos, "bc_updates": bc_done, "best_score": best_score,
-                "bc_evaluated": bc_evaluated, "eval_rows": logs.eval_rows,
-                "wall_time_s": round(wall_before + time.perf_counter() - t_start, 2)}
-
-    def checkpoint(save_demos: bool = False) -> None:
-        buffer.save(out / BUFFER)  # first: a checkpoint never points at a replay older than itself
-        if save_demos:
-            demo_buffer.save(out / DEMOS)
-        save_checkpoint(ckpt_path, {
-            "format": FORMAT, "n_robots": config.robots, "actor_config": actor_cfg.to_dict(),
-            "critic_config": critic_cfg.to_dict(), "sac_config": config.to_dict(), "sac": sac.state_dict(),
-            "counters": counters(), "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
-        })
-
-    def evaluate() -> None:
-        """Deterministic episodes on the validation map; the best mean completion time so far is kept as best.pt
-        (an unfinished episode counts as the time limit)."""
-        nonlocal best_score
-        times = []
-        for e in range(config.eval_episodes):
-            _, _, m = run_episode(sac.actor, env_config(config, config.validation_map), config.validation_map,
-                                  episode_seed(config.seed + 7919, e), deterministic=True)
-            times.append(float(m["sim_time_s"]) if m["completed"] else config.time_limit_s)
-            logs.evaluation({"round": rounds, "env_steps": env_steps, "updates": updates, "episode": e,
-                             "completion_time_s": _completion_time(m), "coverage": m["coverage"],
-                             "sim_time_s": m["sim_time_s"], "completed": m["completed"]})
-        score = float(np.mean(times))
-        if score < best_score:
-            best_score = score
-            save_checkpoint(out / BEST, {
-                "format": FORMAT, "n_robots": config.robots, "actor_config": actor_cfg.to_dict(),
-                "actor": sac.actor.state_dict(), "sac_config": config.to_dict(), "counters": counters(),
-                "validation": {"map": config.validation_map, "episodes": config.eval_episodes,
-                               "mean_completion_time_s": score},
-            })
-
-    def run_jobs(worker, local, args: list[tuple]) -> list:
-        """Episodes in the rollout workers (or here), returned in index order whatever finished first."""
-        if pool is not None:
-            done = [f.result() for f in [pool.submit(worker, a) for a in args]]
-        elif ray is not None:  # Ray actors (on a cluster, or a local Ray): same episodes, same order
-            method = "run" if worker is worker_episode else "demo"
-            done = ray.get([getattr(ray_actors[j % len(ray_actors)], method).remote(a) for j, a in enumerate(args)])
-        else:
-            done = [local(a) for a in args]
-        return sorted(done, key=lambda r: r[0])
-
-    def demonstrations() -> None:
-        """Seed the replay with the classic planner's episodes, then clone it (SAC from demonstrations)."""
-        nonlocal demos, bc_done, bc_evaluated
-        chunk = max(config.rollout_workers, 1) * 2
-        while demos < config.demo_episodes:
-            ks = range(demos, min(demos + chunk, config.demo_episodes))
-            args = [(k, config.demo_planner, env_config(config), maps[k % len(maps)],
-                     episode_seed(config.seed + DEMO_SEED_OFFSET, k)) for k in ks]
-            for _, episode, shape, _ in run_jobs(worker_demo, lambda a: (a[0], *demo_episode(*a[1:])), args):
-                buffer.add(episode, shape)
-                demo_buffer.add(episode, shape)
-                demos += 1
-            checkpoint(save_demos=True)
-        bc_bar = tqdm(total=config.bc_updates, initial=bc_done, unit="update", desc="imitation",
-                      disable=not progress or None, leave=False)
-        while bc_done < config.bc_updates:
-            loss = sac.bc_update(demo_buffer.sample(config.batch_size, config.seq_len, rng))
-            bc_done += 1
-            bc_bar.update(1)
-            logs.imitation({"bc_updates": bc_done, "bc_loss": round(loss, 5)})
-            if bc_done % max(config.checkpoint_every, 1) == 0:
-                checkpoint()
-        bc_bar.close()
-        if config.eval_every and not bc_evaluated:
-            evaluate()  # where imitation left the actor: the validation curve's first point
-        bc_evaluated = True
-        checkpoint()
-
     try:
-        if config.demo_episodes and (demos < config.demo_episodes or bc_done < config.bc_updates or not bc_evaluated):
-            demonstrations()
+        if config.demo_episodes and (run.demos < config.demo_episodes or run.bc_done < config.bc_updates
+                                     or not run.bc_evaluated):
+            _demonstrations(run, rollouts, progress)
         elif config.init_checkpoint and config.eval_every and not resume:
-            evaluate()  # the inherited actor on this stage's backend: the curve's first point
-        while env_steps < config.total_env_steps and (max_rounds is None or rounds_here < max_rounds):
-            # ---- collect
-            indices = list(range(episodes, episodes + config.episodes_per_round))
-            jobs = [(k, maps[k % len(maps)], episode_seed(config.seed, k)) for k in indices]
-            env_cfg = env_config(config)
-            # Workers rebuild the actor from a copy of its weights; in this process it acts itself.
-            state = ({k: v.detach().clone() for k, v in sac.actor.state_dict().items()}
-                if pool is not None or ray is not None else None)
-            args = [(k, actor_cfg.to_dict(), state, env_cfg, m, s) for k, m, s in jobs]
-            results = run_jobs(worker_episode, lambda a: (a[0], *run_episode(sac.actor, *a[3:])), args)
-            stats: UpdateStats | None = None
-            for k, episode, shape, metrics in results:
-                buffer.add(episode, shape)
-                env_steps += len(episode)
-                episodes += 1
-                bar.update(len(episode))
-                empty_in_a_row = 0 if len(episode) else empty_in_a_row + 1
-            if empty_in_a_row >= EMPTY_EPISODES_LIMIT:
-                raise MjexploreError(f"the last {empty_in_a_row} episodes ended at their start, before any decision "
-                                     f"(the first scans already cover the maps {', '.join(maps)}): train on larger maps")
-            # ---- learn
-            if env_steps >= config.learning_starts:
-                due = int((env_steps - config.learning_starts) * config.updates_per_step) + 1
-                while updates < due:
-                    demo = (demo_buffer.sample(config.batch_size, config.seq_len, rng)
-                            if config.bc_weight > 0 and demo_buffer.episodes else None)
-                    stats = sac.update(buffer.sample(config.batch_size, config.seq_len, rng), demo)
-                    updates += 1
-            rounds += 1
+            _evaluate(run)  # the inherited actor on this stage's backend: the curve's first point
+        while run.env_steps < config.total_env_steps and (max_rounds is None or rounds_here < max_rounds):
+            results = _collect(run, rollouts, bar)
+            stats = _learn(run)
+            run.rounds += 1
             rounds_here += 1
-            # ---- log (the last episode of the round)
-            _, episode, _, metrics = results[-1]
-            row = {"round": rounds, "env_steps": env_steps, "updates": updates, "episodes": episodes,
-                   "episode_reward": round(sum(episode.reward), 4), "completion_time_s": _completion_time(metrics),
-                   "coverage": metrics["coverage"]}
-            for t in TERM_NAMES:
-                row[f"term_{t}"] = round(sum(tr.get(t, 0.0) for tr in episode.terms), 4)
-            if stats is not None:
-                row |= {"critic_loss": stats.critic_loss, "actor_loss": stats.actor_loss, "q_mean": stats.q_mean}
-                for i in range(config.robots):
-                    row |= {f"alpha_{i}": stats.alpha[i], f"entropy_{i}": stats.entropy[i],
-                            f"target_entropy_{i}": stats.target_entropy[i]}
-            logs.train(row)
-            if stats is not None:
-                bar.set_postfix(reward=f"{row['episode_reward']:.1f}", critic=f"{stats.critic_loss:.3f}", refresh=False)
-            # ---- evaluate
-            if config.eval_every and updates - last_eval >= config.eval_every:
-                last_eval = updates
-                evaluate()
-            # ---- checkpoint
-            if updates - last_ckpt >= config.checkpoint_every:
-                last_ckpt = updates
-                checkpoint()
-        checkpoint()
+            _log_round(run, results, stats, bar)
+            if config.eval_every and run.updates - run.last_eval >= config.eval_every:
+                run.last_eval = run.updates
+                _evaluate(run)
+            if run.updates - run.last_ckpt >= config.checkpoint_every:
+                run.last_ckpt = run.updates
+                _checkpoint(run)
+        _checkpoint(run)
     finally:
         bar.close()
-        logs.close()
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
-        if ray_started:
-            ray.shutdown()
-    summary = {"env_steps": env_steps, "updates": updates, "episodes": episodes,
-               "wall_time_s": round(wall_before + time.perf_counter() - t_start, 2)}  # all calls of the run
+        run.logs.close()
+        rollouts.close()
+    summary = {"env_steps": run.env_steps, "updates": run.updates, "episodes": run.episodes,
+               "wall_time_s": run.wall_time_s()}  # all calls of the run
     atomic_write_json(out / "summary.json", summary)
-    return TrainResult(out, ckpt_path, env_steps, updates, episodes, summary["wall_time_s"])
+    return TrainResult(out, run.ckpt_path, run.env_steps, run.updates, run.episodes, summary["wall_time_s"])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -25,6 +25,7 @@ import torch
 from mjexplore.errors import MjexploreError
 from mjexplore.decision.observation import OBS_SIZE
 from mjexplore.paths import CHECKPOINT_DIR
+from mjexplore.planning.reach import within_radius
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 
 
@@ -54,7 +55,7 @@ def _still_frontier(view: RobotView, goal_xy) -> bool:
     if not view.frontiers:
         return False
     centres = np.array([f.centre_xy for f in view.frontiers], dtype=np.float64)
-    return bool((np.linalg.norm(centres - np.asarray(goal_xy), axis=1) <= COMMIT_RADIUS_M).any())
+    return bool(within_radius(np.asarray(goal_xy)[None], centres, COMMIT_RADIUS_M)[0])
 
 
 def _tensor(obs) -> tuple[torch.Tensor, torch.Tensor]:
@@ -69,9 +70,13 @@ class MrSacPlanner(GoalSelector):
     joint = True
 
     def __init__(self, checkpoint: str | Path | None = None, n_robots: int | None = None, deterministic: bool = True,
-                 commit: bool = True):
+                 commit: bool = True, costmap=None):
+        """``costmap``: the `CostmapConfig` of the candidates (default: the training env's, the navigator's own)."""
+        from mjexplore.planning import CostmapConfig
+
         self._path = checkpoint
         self._n = n_robots
+        self.costmap = costmap if costmap is not None else CostmapConfig()
         self.deterministic = deterministic
         self.commit = commit
         self.actor = None
@@ -90,12 +95,11 @@ class MrSacPlanner(GoalSelector):
         raise RuntimeError("mrsac decides for the team: use choose_team")
 
     def choose_team(self, views: Sequence[RobotView]) -> list[Goal | None]:
-        from mjexplore.envs.team import assign_goals, candidates_from_classes
-        from mjexplore.planning import CostmapConfig
+        from mjexplore.decision.candidates import assign_goals, candidates_from_classes
 
         classes = np.maximum.reduce([v.classes for v in views])  # occupied > free > unknown
         robot_xy = np.array([v.pose[:2] for v in views])
-        cand = candidates_from_classes(classes, views[0].frame, robot_xy, CostmapConfig(), 1.0, 4,
+        cand = candidates_from_classes(classes, views[0].frame, robot_xy, self.costmap, 1.0, 4,
                                        views[0].max_range_m, OBS_SIZE)
         mask = cand.mask.copy()
         if self.commit:
@@ -150,7 +154,7 @@ class StudentPlanner(GoalSelector):
         self._goals: list[tuple[float, float] | None] = [None] * n_robots
 
     def choose(self, view: RobotView) -> Goal | None:
-        from mjexplore.envs.parallel import candidates_from_view
+        from mjexplore.decision.candidates import candidates_from_view
 
         cand = candidates_from_view(view, OBS_SIZE)
         if not cand.pixel_to_frontier:
@@ -180,15 +184,10 @@ class StudentPlanner(GoalSelector):
     @staticmethod
     def _claimed_by_teammate(view: RobotView, xy: np.ndarray, radius_m: float = COMMIT_RADIUS_M) -> bool:
         goals = view.teammate_goal_xy[np.isfinite(view.teammate_goal_xy).all(axis=1)]
-        return bool(len(goals) and (np.linalg.norm(goals - xy, axis=1) <= radius_m).any())
+        return bool(within_radius(np.asarray(xy)[None], goals, radius_m)[0])
 
     @staticmethod
     def _unclaimed(view: RobotView, frontier_xy: np.ndarray, radius_m: float = 1.0) -> bool:
         """Whether some frontier has no known teammate goal within ``radius_m``."""
         goals = view.teammate_goal_xy[np.isfinite(view.teammate_goal_xy).all(axis=1)]
-        if len(frontier_xy) == 0:
-            return False
-        if len(goals) == 0:
-            return True
-        d = np.linalg.norm(frontier_xy[:, None, :] - goals[None, :, :], axis=-1)
-        return bool((d.min(axis=1) > radius_m).any())
+        return bool((~within_radius(frontier_xy, goals, radius_m)).any())
