@@ -41,6 +41,21 @@ may have picked either cell."""
 
 
 @njit(cache=True)
+def traversal_start(x0, u0, dx, du):  # pragma: no cover - compiled
+    """Amanatides & Woo's start for a beam from (x0, u0) along (dx, du), in cells (u counted from the bottom):
+    the first cell (c, u), the steps, the beam length per cell crossed in each axis, and the lengths to the first
+    column and row lines."""
+    c, u = int(np.floor(x0)), int(np.floor(u0))
+    step_c = 1 if dx > 0 else -1
+    step_u = 1 if du > 0 else -1
+    t_dc = abs(1.0 / dx) if dx != 0 else np.inf
+    t_du = abs(1.0 / du) if du != 0 else np.inf
+    t_c = ((c + 1 - x0) if dx > 0 else (x0 - c)) * t_dc if dx != 0 else np.inf
+    t_u = ((u + 1 - u0) if du > 0 else (u0 - u)) * t_du if du != 0 else np.inf
+    return c, u, step_c, step_u, t_dc, t_du, t_c, t_u
+
+
+@njit(cache=True)
 def _mark_first_walls(cell_wall, cell, ox, oy, origins, dirs, max_range, mark):
     """Grid traversal (Amanatides & Woo) of each beam up to ``max_range``; marks in ``mark`` (bool, one per wall
     box) the wall covering the first wall cell of every beam, and the walls covering the 3x3 cells around it
@@ -56,13 +71,7 @@ def _mark_first_walls(cell_wall, cell, ox, oy, origins, dirs, max_range, mark):
             if norm == 0.0:
                 continue  # a vertical beam meets no wall
             dx, du = dx / norm, du / norm
-            c, u = int(np.floor(x0)), int(np.floor(u0))
-            step_c = 1 if dx > 0 else -1
-            step_u = 1 if du > 0 else -1
-            t_dc = abs(1.0 / dx) if dx != 0 else np.inf
-            t_du = abs(1.0 / du) if du != 0 else np.inf
-            t_c = ((c + 1 - x0) if dx > 0 else (x0 - c)) * t_dc if dx != 0 else np.inf
-            t_u = ((u + 1 - u0) if du > 0 else (u0 - u)) * t_du if du != 0 else np.inf
+            c, u, step_c, step_u, t_dc, t_du, t_c, t_u = traversal_start(x0, u0, dx, du)
             t = 0.0
             across = -1  # how the beam entered the cell: 0 over a column line, 1 over a row line, -1 it starts there
             while t <= limit:

@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from mjexplore.sim.culling import traversal_start
 from mjexplore.world import names
 from mjexplore.world.builder import World
 
@@ -44,13 +45,7 @@ def cast_grid_rays(occupied, cell, ox, oy, poses, offset, angles, max_range, out
         for b in range(angles.shape[0]):
             a = poses[r, 2] + angles[b]
             dx, du = np.cos(a), np.sin(a)
-            c, u = int(np.floor(x0)), int(np.floor(u0))
-            step_c = 1 if dx > 0 else -1
-            step_u = 1 if du > 0 else -1
-            t_dc = abs(1.0 / dx) if dx != 0 else np.inf
-            t_du = abs(1.0 / du) if du != 0 else np.inf
-            t_c = ((c + 1 - x0) if dx > 0 else (x0 - c)) * t_dc if dx != 0 else np.inf
-            t_u = ((u + 1 - u0) if du > 0 else (u0 - u)) * t_du if du != 0 else np.inf
+            c, u, step_c, step_u, t_dc, t_du, t_c, t_u = traversal_start(x0, u0, dx, du)
             t = 0.0
             reading = -1.0
             while True:
