@@ -1,0 +1,90 @@
+"""The classic selectors on hand-made views: frontiers, costs and teammates set by hand, straight-line path costs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mjexplore.decision.selectors import InformationGain, MinPos, NearestFrontier, RandomFrontier, RobotView
+from mjexplore.mapping.frontiers import Frontier
+from mjexplore.maps.grid import GridMap
+
+NAN2 = (np.nan, np.nan)
+
+
+def view(centres, me=(0.0, 0.0), teammates=(), goals=(), gains=None, index=0) -> RobotView:
+    """Robot ``index`` at ``me`` with teammates at ``teammates`` (their known goals ``goals``, NaN for none);
+    frontiers at ``centres``; every path cost is the straight-line distance."""
+    centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    gains = np.full(len(centres), np.nan) if gains is None else np.asarray(gains, dtype=np.float64)
+    frontiers = [Frontier(size=5, centroid_xy=tuple(c), centre_xy=tuple(c), centre_cell=(0, 0),
+                          cells=np.zeros((1, 2), dtype=np.int64), info_gain_m2=float(g))
+                 for c, g in zip(centres, gains)]
+    positions = [tuple(me), *teammates]
+    if index:
+        positions[0], positions[index] = positions[index], positions[0]
+    xy = np.array(positions, dtype=np.float64).reshape(-1, 2)
+    goal_rows = [NAN2, *(goals or [NAN2] * len(teammates))]
+    goal_xy = np.array(goal_rows, dtype=np.float64).reshape(-1, 2)
+
+    def costs_from(p, max_cost_m=np.inf):
+        return np.linalg.norm(centres - np.asarray(p, dtype=np.float64).reshape(-1, 2)[:, None, :], axis=-1).min(0)
+
+    def first_unbeaten(ps, order, own):
+        theirs = costs_from(ps)[np.asarray(order)]
+        unbeaten = np.flatnonzero(theirs >= np.asarray(own))
+        return int(unbeaten[0]) if unbeaten.size else -1
+
+    return RobotView(index=index, time_s=0.0, pose=np.array([*me, 0.0]), classes=np.zeros((4, 4), dtype=np.int8),
+                     frame=GridMap(np.zeros((4, 4), dtype=bool), 1.0), frontiers=frontiers,
+                     path_cost_m=costs_from(me), teammate_xy=xy, teammate_goal_xy=goal_xy, costs_from=costs_from,
+                     first_unbeaten=first_unbeaten, max_range_m=25.0)
+
+
+def selector(cls):
+    s = cls()
+    s.reset(2, np.random.default_rng(0))
+    return s
+
+
+def test_nearest_takes_the_cheapest_unclaimed_frontier_and_stays_without_one():
+    v = view([(4, 0), (2, 0), (-3, 0)], teammates=[(10, 0)], goals=[(2.5, 0)])  # (2, 0) is a teammate's
+    assert selector(NearestFrontier).choose(v).xy == (-3.0, 0.0)
+    assert selector(NearestFrontier).choose(view([(4, 0), (2, 0)])).xy == (2.0, 0.0)
+    assert selector(NearestFrontier).choose(view([])) is None
+
+
+def test_minpos_leaves_the_frontier_a_teammate_is_nearer_to():
+    # (2, 0) is mine by 2 m but the teammate at (3, 0) is 1 m away; (-5, 0) no one is nearer to.
+    v = view([(2, 0), (-5, 0)], teammates=[(3, 0)])
+    assert selector(NearestFrontier).choose(v).xy == (2.0, 0.0)
+    assert selector(MinPos).choose(v).xy == (-5.0, 0.0)
+
+
+def test_minpos_counts_ranks_when_every_frontier_is_beaten():
+    # Both frontiers have a nearer teammate; (6, 0) has one (rank 1), (-6, 0) has two (rank 2).
+    v = view([(-6, 0), (6, 0)], teammates=[(5, 0), (-5, 0), (-6.5, 0)])
+    assert selector(NearestFrontier).choose(v).xy == (-6.0, 0.0)  # equal costs: the first
+    assert selector(MinPos).choose(v).xy == (6.0, 0.0)
+
+
+def test_minpos_is_nearest_without_teammates_heard_from():
+    v = view([(3, 0), (1, 1)], teammates=[NAN2])
+    assert selector(MinPos).choose(v).xy == selector(NearestFrontier).choose(v).xy == (1.0, 1.0)
+
+
+def test_infogain_trades_gain_against_distance_and_spreads_from_teammates():
+    near_small, far_large = (1, 0), (8, 0)
+    assert selector(InformationGain).choose(view([near_small, far_large], gains=[1.0, 100.0])).xy == (8.0, 0.0)
+    assert selector(InformationGain).choose(view([near_small, far_large], gains=[90.0, 100.0])).xy == (1.0, 0.0)
+    # Equal gain and cost: the frontier farther from the teammate's goal wins.
+    v = view([(0, 5), (0, -5)], gains=[10.0, 10.0], teammates=[(20, 20)], goals=[(0, 6)])
+    assert selector(InformationGain).choose(v).xy == (0.0, -5.0)
+
+
+@pytest.mark.parametrize("cls", [NearestFrontier, MinPos, InformationGain, RandomFrontier])
+def test_every_classic_selector_picks_an_open_frontier_of_the_view(cls):
+    v = view([(1, 2), (-4, 1), (3, -3)], gains=[5.0, 7.0, 3.0], teammates=[(9, 9)], goals=[(1, 2.5)])
+    goal = selector(cls).choose(v)
+    assert goal is not None and goal.xy in {(-4.0, 1.0), (3.0, -3.0)}  # (1, 2) is claimed
+    assert v.frontiers[goal.frontier].centre_xy == goal.xy
