@@ -54,9 +54,7 @@ def test_stages_import_only_earlier_stages():
         for t in targets:
             there = _stage(t)
             if there is None or there in LEAVES:
-                if here in LEAVES and there in LEAVES and t != mod:
-                    continue
-                continue
+                continue  # the package root and the leaves serve every stage
             if here in LEAVES or (here in order and order[there] > order[here]):
                 wrong.append(f"{mod} -> {t}")
     assert sorted(wrong) == []

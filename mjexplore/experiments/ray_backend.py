@@ -22,7 +22,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from mjexplore.experiments.runs import RunSpec, SweepConfig, call_runner, init_worker, one_line
-from mjexplore.ray_cluster import RAY_MISSING, connect, require_ray  # noqa: F401  (RAY_MISSING: the sweep's message)
+from mjexplore.ray_cluster import connect, require_ray
 
 MAX_RETRIES = 3
 """Times Ray runs a task again after its worker process died."""

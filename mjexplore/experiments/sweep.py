@@ -184,7 +184,7 @@ def _check_inputs(config: SweepConfig, runner: Callable[[RunSpec], dict]) -> Non
     from mjexplore.maps.catalog import resolve_map
 
     if config.backend == "ray":
-        from mjexplore.experiments.ray_backend import require_ray
+        from mjexplore.ray_cluster import require_ray
 
         require_ray()
     for name in config.maps:

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from mjexplore.validation import require_nonnegative, require_prob, require_within
-from mjexplore.world.lidar import LidarConfig, _beam_angles
+from mjexplore.world.lidar import LidarConfig, beam_angles
 
 
 MIN_RANGE_M = 0.05
@@ -24,7 +24,7 @@ MIN_RANGE_M = 0.05
 @functools.lru_cache(maxsize=32)
 def _reported_angles(n_beams: int, fov_rad: float) -> np.ndarray:
     """The float32 angles a jitter-free scan reports: one read-only array shared by every such scan."""
-    angles = _beam_angles(n_beams, fov_rad).astype(np.float32)
+    angles = beam_angles(n_beams, fov_rad).astype(np.float32)
     angles.setflags(write=False)
     return angles
 
@@ -140,7 +140,7 @@ def make_scan(
     hit = (raw >= 0.0) & (raw < max_r)
     true_r = np.where(hit, raw, max_r)
     ranges = true_r.copy()
-    angles = _beam_angles(config.n_beams, config.fov_rad)
+    angles = beam_angles(config.n_beams, config.fov_rad)
     valid = np.ones(raw.shape, dtype=bool)
     n = raw.shape[0]
     sigma = noise.range_sigma_m + noise.range_sigma_frac * true_r

@@ -17,7 +17,8 @@ from mjexplore.world import names
 
 
 @functools.lru_cache(maxsize=32)
-def _beam_angles(n_beams: int, fov_rad: float) -> np.ndarray:
+def beam_angles(n_beams: int, fov_rad: float) -> np.ndarray:
+    """(n_beams,) float64 beam angles in the robot frame, one read-only array shared by the ring and its scans."""
     if np.isclose(fov_rad, 2 * np.pi):
         angles = np.arange(n_beams) * (2 * np.pi / n_beams)
     else:
@@ -44,7 +45,7 @@ class LidarConfig:
     @property
     def angles_rad(self) -> np.ndarray:
         """(n_beams,) float64 beam angles in the robot frame (0 = forward, counter-clockwise); a fresh copy."""
-        return _beam_angles(self.n_beams, self.fov_rad).copy()
+        return beam_angles(self.n_beams, self.fov_rad).copy()
 
     @property
     def period_s(self) -> float:
