@@ -1,9 +1,9 @@
-"""Physics vs kinematic backend: the same explorations on both, wall time and completion-time gap.
+"""Physics vs the training backends: the same explorations on each, wall time and completion-time gap.
 
 Run: ``python benchmarks/bench_backends.py [--maps ...] [--planners ...] [--seeds K]``. For every (map, planner,
 seed) the mission runs once per backend: ``physics`` (`Simulation`, the reference), ``kinematic-rate`` and
 ``kinematic-distance`` (`KinematicSimulation` with that scan mode; ``--kinematic-*`` flags set the rest of its
-`KinematicConfig`). Prints one JSON line per run and per (map, planner) summary, writes
+`KinematicConfig`) and ``event`` (`EventSimulation`, default `EventConfig`). Prints one JSON line per run and per (map, planner) summary, writes
 ``benchmarks/results/backends.json`` and ends with a markdown table. Single process: the figures are per core.
 
 Summary fields per backend: mean wall time and process CPU time (steadier on a shared machine), real-time
@@ -34,7 +34,7 @@ from mjexplore.maps.catalog import resolve_map
 from mjexplore.policies.registry import make_selector
 from mjexplore.world.builder import build_world
 
-BACKENDS = ("physics", "kinematic-rate", "kinematic-distance")
+BACKENDS = ("physics", "kinematic-rate", "kinematic-distance", "event")
 TARGET_SPEEDUP = 10.0
 TARGET_GAP_PCT = 10.0
 
@@ -52,7 +52,9 @@ def run_one(map_name: str, robots: int, planner: str, seed: int, backend: str, c
     """One mission on one backend; the kinematic backend replaces the runner's `Simulation` for its duration."""
     world = build_world(resolve_map(map_name), robots, seed=seed)
     selector = make_selector(planner)
-    if backend != "physics":
+    if backend == "event":
+        config = dataclasses.replace(config, backend="event")
+    elif backend != "physics":
         kc = dataclasses.replace(kinematic, scan_mode=backend.removeprefix("kinematic-"))
         config = dataclasses.replace(config, backend="kinematic", kinematic=kc)
     exp = _CountingExploration(world, selector, config, seed=seed)
@@ -113,6 +115,20 @@ def summarise(rows: list[dict]) -> dict:
     return out
 
 
+def pooled(summaries: list[dict]) -> dict:
+    """Per backend, the relative completion gap of every (map, planner, seed) pooled: mean and standard error."""
+    out = {}
+    for backend in BACKENDS:
+        gaps = [g for s in summaries for g in s["backends"].get(backend, {}).get("completion_gap_pct_per_seed", [])]
+        if len(gaps) > 1:
+            out[backend] = {"runs": len(gaps), "completion_gap_pct": round(float(np.mean(gaps)), 2),
+                            "completion_gap_pct_se": round(float(np.std(gaps, ddof=1) / np.sqrt(len(gaps))), 2),
+                            "mean_abs_pair_gap_pct": round(float(np.mean(
+                                [abs(s["backends"][backend]["completion_gap_pct"]) for s in summaries
+                                 if backend in s["backends"]])), 2)}
+    return out
+
+
 def markdown(summaries: list[dict]) -> str:
     lines = ["| map | planner | backend | done | sim time s | wall s | RTF | speedup | CPU speedup "
              "| sim-stage speedup | gap s | gap % (± s.e.) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -153,15 +169,20 @@ def main(argv: list[str] | None = None) -> int:
             summaries.append(summarise(rows))
             print(json.dumps({"summary": summaries[-1]}), flush=True)
             runs += rows
-    atomic_write_json(args.out, {
+            write(args.out, kinematic, summaries, runs)  # a sweep that dies keeps the pairs it finished
+    print(json.dumps({"pooled": pooled(summaries)}))
+    print(markdown(summaries))
+    return 0
+
+
+def write(path: Path, kinematic: KinematicConfig, summaries: list[dict], runs: list[dict]) -> None:
+    atomic_write_json(path, {
         "machine": platform.processor() or platform.machine(), "python": platform.python_version(),
         "kinematic_config": {k: v if np.isfinite(v) else str(v) if isinstance(v, float) else v
                              for k, v in dataclasses.asdict(kinematic).items() if k != "scan_mode"},
         "targets": {"speedup": TARGET_SPEEDUP, "completion_gap_pct": TARGET_GAP_PCT},
-        "summaries": summaries, "runs": runs,
+        "pooled": pooled(summaries), "summaries": summaries, "runs": runs,
     })
-    print(markdown(summaries))
-    return 0
 
 
 if __name__ == "__main__":

@@ -32,6 +32,10 @@ def _cli_module(root: Path) -> str:
     return "mjexplore.app.cli" if (root / "mjexplore" / "app" / "cli.py").exists() else "mjexplore.cli"
 
 
+ADDED_CONFIG = ("event",)
+"""Config sections added since the stored hashes (defaults that change nothing on these missions' backends)."""
+
+
 def mission_hash(root: Path, spec: tuple, work: Path) -> tuple[str, dict]:
     """Run one mission of ``spec`` with the checkout at ``root``; the hash of its metrics and a few of them."""
     map_spec, robots, planner, backend, extra = spec
@@ -45,6 +49,8 @@ def mission_hash(root: Path, spec: tuple, work: Path) -> tuple[str, dict]:
     for key in WALL_CLOCK:
         metrics.pop(key, None)
     metrics.get("world", {}).pop("build_time_s", None)
+    for key in ADDED_CONFIG:
+        metrics.get("config", {}).pop(key, None)
     digest = hashlib.sha256(json.dumps(metrics, sort_keys=True).encode()).hexdigest()[:16]
     return digest, {k: metrics.get(k) for k in ("termination_reason", "coverage", "sim_time_s", "decisions")}
 

@@ -8,7 +8,8 @@ import torch
 
 from mjexplore.envs import TeamExploreEnv
 from mjexplore.policies.registry import make_selector
-from mjexplore.learning.demos import demo_episode, expert_action
+from mjexplore.learning.demos import demo_episode
+from mjexplore.policies.expert import expert_action
 from mjexplore.learning.replay import EpisodeBuffer
 from mjexplore.learning.sac import MrSac, build_networks
 from mjexplore.learning.train_sac import env_config, train

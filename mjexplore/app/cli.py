@@ -18,6 +18,9 @@ from mjexplore.world.lidar import LidarConfig
 from mjexplore.maps.mesh import MeshSliceConfig
 from mjexplore.world.robot import RobotParams
 from mjexplore.sim.physics import SimConfig
+from mjexplore.sim import BACKENDS
+from mjexplore.sim.event import EventConfig
+from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.validation import integer, positive
 from mjexplore.world.builder import WorldConfig
 
@@ -215,7 +218,9 @@ def cmd_explore(ns: argparse.Namespace) -> int:
         comm = dataclass_from_args(ns, CommConfig, "comm", success_prob=ns.comm_success, full=ns.full_comm)
         config = dataclass_from_args(ns, ExploreConfig, "explore", time_limit_s=ns.time_limit, comm=comm,
                                      sim=_sim_config(ns), occupancy=dataclass_from_args(ns, OccupancyConfig,
-                                                                                        "occupancy"))
+                                                                                        "occupancy"),
+                                     backend=ns.backend, event=dataclass_from_args(ns, EventConfig, "event"),
+                                     kinematic=dataclass_from_args(ns, KinematicConfig, "kinematic"))
     except ValueError as exc:
         raise MjexploreError(str(exc)) from None
     out = Path(ns.out)
@@ -370,8 +375,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frame-period", type=float, default=0.5, metavar="S", help="simulated seconds per video frame")
     p.add_argument("--frame-size", type=int, default=512, metavar="PX", help="side of each video half")
     add_dataclass_args(p, CommConfig, "comm", exclude=("success_prob", "full"))
-    add_dataclass_args(p, ExploreConfig, "explore", exclude=("time_limit_s",))
+    p.add_argument("--backend", "--explore-backend", dest="backend", choices=BACKENDS, default="physics",
+                   help="physics (MuJoCo dynamics, the reference for every reported figure), kinematic or event "
+                        "(speed levers for training; see the README)")
+    add_dataclass_args(p, ExploreConfig, "explore", exclude=("time_limit_s", "backend"))
     add_dataclass_args(p, OccupancyConfig, "occupancy")
+    add_dataclass_args(p, EventConfig, "event")
+    add_dataclass_args(p, KinematicConfig, "kinematic")
     p.set_defaults(func=cmd_explore)
 
     from mjexplore.experiments import sweep
@@ -414,6 +424,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=float, default=20.0, help="simulated seconds")
     p.add_argument("--repeats", type=int, default=3, help="runs timed; the fastest counts")
     p.set_defaults(func=cmd_bench_sim)
+    from mjexplore.app import bench_env
+
+    p = bsub.add_parser("env", help="team environment decisions/s and completion times per backend, side by side")
+    bench_env.add_arguments(p)
+    p.set_defaults(func=bench_env.cmd_bench_env)
     return parser
 
 

@@ -40,17 +40,23 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
-from mjexplore.mission.comm import CommConfig
-from mjexplore.decision.candidates import (Candidates, InvalidActionError, allowed_action, assign_goals,
-                                          candidates_from_classes, without_given_up)
-from mjexplore.mission.runner import Exploration, ExploreConfig
-from mjexplore.sim import check_backend
-from mjexplore.sim.kinematic import KinematicConfig
-from mjexplore.sim.lidar import LidarNoise
+from mjexplore.decision.candidates import (
+    Candidates,
+    InvalidActionError,
+    allowed_action,
+    assign_goals,
+    candidates_from_classes,
+    without_given_up,
+)
 from mjexplore.decision.observation import OBS_SIZE
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
+from mjexplore.mission.comm import CommConfig
+from mjexplore.mission.runner import Exploration, ExploreConfig
+from mjexplore.sim import check_backend
+from mjexplore.sim.event import EventConfig
+from mjexplore.sim.kinematic import KinematicConfig
+from mjexplore.sim.lidar import LidarNoise
 from mjexplore.sim.physics import SimConfig
-
 
 MAX_SCALE_M_PER_PX = 1000.0
 """Metres per pixel at most: a 100 km map on 100 pixels."""
@@ -66,7 +72,7 @@ class EnvConfig:
     """"cycle" through ``maps`` in order, or "random"."""
     robots: int = 3
     backend: str = "physics"
-    """"physics" (the reference) or "kinematic" (fast, for training)."""
+    """"physics" (the reference), "kinematic" or "event" (fast, for training; see `ExploreConfig.backend`)."""
     full_comm: bool = True
     """The teacher decides for the team with every map shared (the centralized case)."""
     comm_success: float = 0.8
@@ -81,7 +87,9 @@ class EnvConfig:
     space is valid, as Gymnasium expects); "raise" raises `InvalidActionError` (catches masking bugs)."""
     lidar_noise: LidarNoise = field(default_factory=LidarNoise)
     kinematic: KinematicConfig = field(default_factory=KinematicConfig)
-    """Kinematic backend options (scan mode); unused by physics."""
+    """Kinematic backend options (scan mode); unused by the others."""
+    event: EventConfig = field(default_factory=EventConfig)
+    """Event backend options (scan spacing, periodic replans, motion model); unused by the others."""
 
     def __post_init__(self) -> None:
         if not self.maps:
@@ -149,7 +157,7 @@ class TeamExploreEnv(gym.Env):
     # ------------------------------------------------------------------------------------------ reset
     def _explore_config(self) -> ExploreConfig:
         c = self.config
-        return ExploreConfig(time_limit_s=c.time_limit_s, backend=c.backend, kinematic=c.kinematic,
+        return ExploreConfig(time_limit_s=c.time_limit_s, backend=c.backend, kinematic=c.kinematic, event=c.event,
                              comm=CommConfig(success_prob=c.comm_success, full=c.full_comm),
                              sim=SimConfig(lidar_noise=c.lidar_noise))
 

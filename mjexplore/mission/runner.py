@@ -23,24 +23,33 @@ import cv2
 import numpy as np
 from numba import njit
 
-from mjexplore.mission.activity import ActivityClock
-from mjexplore.mission.comm import CommConfig, CommModel, CommRound
-from mjexplore.mission.metrics import mission_metrics
-from mjexplore.mission.stopwatch import Stopwatch
-from mjexplore.errors import PhysicsError
-from mjexplore.mapping.frontiers import find_frontiers, frontier_mask, frontier_near
-from mjexplore.sim import check_backend
-from mjexplore.sim.kinematic import KinematicConfig
-from mjexplore.mapping import (OccupancyConfig, OccupancyMap, coverage, exchange_maps, merge, reachable_free_truth,
-                               union_team_free)
-from mjexplore.navigation.navigator import Navigator, NavigatorConfig, NavStatus
-from mjexplore.mapping.occupancy import FREE, OCCUPIED, free_truth
-from mjexplore.planning import CostmapConfig, build_costmap, coarsen, costmap_of, first_unbeaten, path_costs_to
-from mjexplore.planning.reach import reachable_from, snap_to_traversable
 from mjexplore.decision.candidates import drop_blacklisted
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
-from mjexplore.sim.physics import SimConfig, Simulation
+from mjexplore.errors import PhysicsError
+from mjexplore.mapping import (
+    OccupancyConfig,
+    OccupancyMap,
+    coverage,
+    exchange_maps,
+    merge,
+    reachable_free_truth,
+    union_team_free,
+)
+from mjexplore.mapping.frontiers import find_frontiers, frontier_mask, frontier_near
+from mjexplore.mapping.occupancy import FREE, OCCUPIED, free_truth
+from mjexplore.mission.activity import ActivityClock
+from mjexplore.mission.comm import CommConfig, CommModel, CommRound
+from mjexplore.mission.events import EventLoop
+from mjexplore.mission.metrics import mission_metrics
+from mjexplore.mission.stopwatch import Stopwatch
+from mjexplore.navigation.navigator import Navigator, NavigatorConfig, NavStatus
 from mjexplore.navigation.traffic import TrafficConfig, blockers, right_of_way
+from mjexplore.planning import CostmapConfig, build_costmap, coarsen, costmap_of, first_unbeaten, path_costs_to
+from mjexplore.planning.reach import reachable_from, snap_to_traversable
+from mjexplore.sim import check_backend
+from mjexplore.sim.event import EventConfig
+from mjexplore.sim.kinematic import KinematicConfig
+from mjexplore.sim.physics import SimConfig, Simulation
 from mjexplore.world.builder import World
 
 COVERAGE_MARKS = (0.8, 0.9, 0.95, 0.99)
@@ -87,9 +96,12 @@ class ExploreConfig:
     sim: SimConfig = field(default_factory=SimConfig)
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
     backend: str = "physics"
-    """"physics" (MuJoCo dynamics, the reference) or "kinematic" (poses set directly; for training)."""
+    """"physics" (MuJoCo dynamics, the reference), "kinematic" (poses set along commanded arcs) or "event" (robots
+    on motion-model timetables, nothing ticks); the last two are speed levers for training."""
     kinematic: KinematicConfig = field(default_factory=KinematicConfig)
-    """Options of the kinematic backend (its scan mode above all); unused by physics."""
+    """Options of the kinematic backend (its scan mode above all); unused by the others."""
+    event: EventConfig = field(default_factory=EventConfig)
+    """Options of the event backend (scan spacing, periodic replans, motion model); unused by the others."""
 
     def __post_init__(self) -> None:
         check_backend("ExploreConfig", self.backend)
@@ -189,6 +201,7 @@ class Exploration:
         self._ever_counts = (0, 0)  # cells of _ever_free: reachable ones, all
         self._seen_since_sample: list[np.ndarray] = []  # cells the sweeps observed since the last coverage sample
         self.tick_hooks: list = getattr(self, "tick_hooks", [])
+        self._events = EventLoop(self) if cfg.backend == "event" else None
         self._integrate(self.sim.scans)
         self._exchange()
         self._sample_curve(force=True)
@@ -378,6 +391,22 @@ class Exploration:
             raise RuntimeError("a decision is due: call decide() or apply_goals() first")
         t_start = self.sim.time_s
         dist_start = self.sim.distance_m.copy()
+        triggers = self._events.run() if self._events is not None else self._run_ticks()
+        if not self.done:
+            if self._refresh_scans() and self._check_coverage(self.sim.time_s):  # they may complete the map
+                triggers.append("done")
+            else:
+                self.needs_decision = True
+        else:
+            triggers.append("done")
+        self._triggers = triggers
+        scanned = self.step_scanned.copy()
+        union = scanned.any(axis=0)
+        new_area = float(np.count_nonzero(union & self._team_unknown_at_decision)) * self.cell_area_m2
+        return StepReport(self.sim.time_s - t_start, self.sim.distance_m - dist_start, new_area, scanned, triggers)
+
+    def _run_ticks(self) -> list[str]:
+        """The stepped backends' loop: control, step, map, every control period until a trigger."""
         cfg = self.config
         n = self.world.n_robots
         wheels = np.zeros((n, 2))
@@ -418,39 +447,41 @@ class Exploration:
                 self._integrate(sweep)
             self.activity.tick(now, self.sim.time_s, self.sim.true_poses()[:, :2],
                                np.array([g is not None for g in self.goals]), held)
-            now = self.sim.time_s
-            if self.comm.due(now):
-                self._exchange()
-            if now + 1e-9 >= self._next_trail:
-                self._next_trail = now + cfg.trail_period_s
-                for i, p in enumerate(self.sim.true_poses()):
-                    self.trails[i].append((float(p[0]), float(p[1])))
-            if now + 1e-9 >= self._next_goal_check:
-                self._next_goal_check = now + cfg.goal_check_period_s
-                if self._check_coverage(now):
-                    break
-                triggers += self._explored_goals()
-                idle = [i for i in range(n) if self.goals[i] is None and now - self._idle_since[i] >= cfg.idle_redecide_s]
-                if idle:
-                    triggers += [f"r{i}:idle" for i in idle]
-            for hook in self.tick_hooks:
-                hook(self)
-            if self._sample_curve():
+            if self.bookkeeping(triggers):
                 break
-            if now + 1e-9 >= self.time_limit_s:
-                self.finish("time_limit")
-        if not self.done:
-            if self._refresh_scans() and self._check_coverage(self.sim.time_s):  # they may complete the map
-                triggers.append("done")
-            else:
-                self.needs_decision = True
-        else:
-            triggers.append("done")
-        self._triggers = triggers
-        scanned = self.step_scanned.copy()
-        union = scanned.any(axis=0)
-        new_area = float(np.count_nonzero(union & self._team_unknown_at_decision)) * self.cell_area_m2
-        return StepReport(self.sim.time_s - t_start, self.sim.distance_m - dist_start, new_area, scanned, triggers)
+        return triggers
+
+    def bookkeeping(self, triggers: list[str]) -> bool:
+        """What follows every advance of the state to ``sim.time_s`` on every backend: the comm round when one is
+        due, the trail, goal checks (coverage, explored goals, idle robots: appended to ``triggers``), tick hooks,
+        the coverage curve and the time limit. True when the episode just ended at its coverage goal."""
+        cfg = self.config
+        now = self.sim.time_s
+        if self.comm.due(now):
+            self._exchange()
+        if now + 1e-9 >= self._next_trail:
+            self._next_trail = now + cfg.trail_period_s
+            for i, p in enumerate(self.sim.true_poses()):
+                self.trails[i].append((float(p[0]), float(p[1])))
+        if now + 1e-9 >= self._next_goal_check:
+            self._next_goal_check = now + cfg.goal_check_period_s
+            if self._check_coverage(now):
+                return True
+            triggers += self._explored_goals()
+            triggers += [f"r{i}:idle" for i in range(self.world.n_robots)
+                         if self.goals[i] is None and now - self._idle_since[i] >= cfg.idle_redecide_s]
+        for hook in self.tick_hooks:
+            hook(self)
+        if self._sample_curve():
+            return True
+        if now + 1e-9 >= self.time_limit_s:
+            self.finish("time_limit")
+        return False
+
+    def next_bookkeeping_s(self) -> float:
+        """The earliest time at which `bookkeeping` has something due (the event backend jumps there)."""
+        return min(self.comm.next_round_s, self._next_trail, self._next_goal_check, self._next_curve,
+                   self.time_limit_s)
 
     def _refresh_scans(self) -> bool:
         """Before a decision, every robot's scan from where it is now: the kinematic backend's distance mode
@@ -593,6 +624,10 @@ def all_reachable_claimed(view: RobotView, claim_radius_m: float) -> bool:
 
 def make_simulation(world: World, config: ExploreConfig, seed: int):
     """The simulation backend the config asks for (same interface either way)."""
+    if config.backend == "event":
+        from mjexplore.sim.event import EventSimulation
+
+        return EventSimulation(world, config.sim, seed=seed, event=config.event)
     if config.backend == "kinematic":
         from mjexplore.sim.kinematic import KinematicSimulation
 

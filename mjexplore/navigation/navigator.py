@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from mjexplore.navigation.control import ControllerConfig, Status, WaypointController
 from mjexplore.mapping.occupancy import OccupancyMap
+from mjexplore.navigation.control import ControllerConfig, Status, WaypointController
 from mjexplore.planning import Costmap, CostmapConfig, Path, astar, costmap_of, with_discs
 from mjexplore.planning.reach import snap_to_traversable
 from mjexplore.world.robot import RobotParams
@@ -146,6 +146,31 @@ class Navigator:
         self.controller.set_path(dense[1:] if len(dense) > 1 else dense, now_s, reset_progress=new_goal)
         self.status = NavStatus.DRIVING
         return self.status
+
+    @property
+    def costmap(self) -> Costmap | None:
+        """The costmap of the latest plan (teammates standing nearby included as discs)."""
+        return self._costmap
+
+    def arrive(self) -> None:
+        """The robot is at its goal (the event backend's timetable says so; `update` finds it on the others)."""
+        if self.status is NavStatus.DRIVING:
+            self.status = NavStatus.REACHED
+
+    def replan_due(self, occ: OccupancyMap, now_s: float, periodic: bool = True) -> bool:
+        """Whether `update` would replan now: the replan period is over (``periodic``) or a wall appeared on the
+        path. The event backend asks at its events instead of every control tick."""
+        if self.status is not NavStatus.DRIVING:
+            return False
+        return (periodic and now_s + 1e-9 >= self.next_replan_s()) or self._path_blocked(occ)
+
+    def next_replan_s(self) -> float:
+        """When the replan period of the latest plan is over."""
+        return self._last_plan_s + self.config.replan_period_s
+
+    def replan(self, occ: OccupancyMap, pose: np.ndarray, now_s: float) -> NavStatus:
+        """Plan again to the current goal from ``pose`` (DRIVING, or UNREACHABLE when no path is left)."""
+        return self._plan(occ, pose, now_s)
 
     def _path_blocked(self, occ: OccupancyMap) -> bool:
         """A wall appeared on the planned cells (read from log-odds there, without classifying the map)."""

@@ -1,0 +1,128 @@
+"""``mjexplore bench env``: the team environment's decisions per second on each backend, side by side.
+
+The same seeded episodes (seeds ``seed .. seed + episodes - 1``) run on every backend named, in one process
+and on one core, with a classic planner choosing the actions through the environment (`expert_action`), so
+that a decision costs what it costs in training (observation, mask, reward) less the network. Absolute rates
+vary 3x between machines; the ratios between backends of one run are the figures to quote::
+
+    mjexplore bench env room-64-64-8 --robots 3 --backends physics kinematic event --planner nearest \\
+        --episodes 3 --seed 0
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mjexplore.envs import EnvConfig, TeamExploreEnv
+from mjexplore.errors import MjexploreError
+from mjexplore.fileio import atomic_write_json
+from mjexplore.sim import BACKENDS
+from mjexplore.sim.kinematic import SCAN_MODES, KinematicConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class BackendFigures:
+    """One backend's totals over the episodes."""
+
+    decisions: int
+    decisions_per_s: float
+    wall_time_s: float
+    sim_time_s: float
+    mean_completion_time_s: float
+    """Mean simulated time at which an episode ended (a time-limited one counts at its limit)."""
+    completed: int
+    """Episodes that reached the coverage goal."""
+    completion_time_s: list[float]
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def run_backend(config: EnvConfig, planner: str, episodes: int, seed: int) -> BackendFigures:
+    """The episodes of ``config`` driven by ``planner``; wall time counts resets and steps, not world building."""
+    from mjexplore.policies.expert import expert_action
+    from mjexplore.policies.registry import make_selector
+
+    env = TeamExploreEnv(config)
+    decisions, wall, sim, times, completed = 0, 0.0, 0.0, [], 0
+    for k in range(episodes):
+        selector = make_selector(planner)
+        selector.reset(config.robots, np.random.default_rng(seed + k))
+        t0 = time.perf_counter()
+        env.reset(seed=seed + k)
+        done = False
+        while not done:
+            _, _, terminated, truncated, _ = env.step(expert_action(env, selector))
+            decisions += 1
+            done = terminated or truncated
+        wall += time.perf_counter() - t0
+        exp = env.exp
+        sim += exp.sim.time_s
+        times.append(round(exp.sim.time_s, 3))
+        completed += exp.termination_reason == "coverage"
+    return BackendFigures(decisions=decisions, decisions_per_s=decisions / wall if wall > 0 else math.inf,
+                          wall_time_s=wall, sim_time_s=sim, mean_completion_time_s=float(np.mean(times)),
+                          completed=completed, completion_time_s=times)
+
+
+def bench_env(map_spec: str, robots: int, backends: list[str], planner: str, episodes: int, seed: int,
+              env: EnvConfig | None = None) -> dict:
+    """Per backend `BackendFigures`, and the event backend's ratios to physics when both ran."""
+    base = env if env is not None else EnvConfig()
+    base = dataclasses.replace(base, maps=(map_spec,), robots=robots)
+    out: dict = {"map": map_spec, "robots": robots, "planner": planner, "episodes": episodes, "seed": seed,
+                 "kinematic_scan_mode": base.kinematic.scan_mode, "backends": {}}
+    for b in backends:
+        out["backends"][b] = run_backend(dataclasses.replace(base, backend=b), planner, episodes, seed).to_dict()
+    figs = out["backends"]
+    if "event" in figs and "physics" in figs:
+        ev, ph = figs["event"], figs["physics"]
+        out["event_vs_physics_decisions_ratio"] = ev["decisions_per_s"] / ph["decisions_per_s"]
+        out["event_vs_physics_completion_gap"] = (ev["mean_completion_time_s"] - ph["mean_completion_time_s"]) \
+            / ph["mean_completion_time_s"]
+    if "event" in figs and "kinematic" in figs:
+        out["event_vs_kinematic_decisions_ratio"] = figs["event"]["decisions_per_s"] / figs["kinematic"]["decisions_per_s"]
+    return out
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("map", help="map spec (bundled name, file, maze:SEED, rooms:SEED)")
+    p.add_argument("--robots", type=int, default=3, metavar="N")
+    p.add_argument("--backends", nargs="+", default=list(BACKENDS), choices=BACKENDS, metavar="B",
+                   help=f"backends to run, in order ({', '.join(BACKENDS)})")
+    p.add_argument("--planner", default="nearest", help="classic planner that chooses the actions")
+    p.add_argument("--episodes", type=int, default=3, metavar="E")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="first episode's seed")
+    p.add_argument("--kinematic-scan-mode", default="distance", choices=SCAN_MODES,
+                   help="the kinematic backend's scan mode (default: distance, as training uses it)")
+    p.add_argument("--time-limit", type=float, default=900.0, metavar="S", help="simulated seconds per episode")
+    p.add_argument("--full-comm", action=argparse.BooleanOptionalAction, default=True,
+                   help="every pair always linked (the teacher's case; default)")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE.json", help="also write the JSON here")
+
+
+def cmd_bench_env(ns: argparse.Namespace) -> int:
+    from mjexplore.app.bench import one_core
+    from mjexplore.policies.registry import LEARNED, planner_names
+
+    if ns.robots < 1 or ns.episodes < 1:
+        raise MjexploreError(f"--robots and --episodes must be at least 1, got {ns.robots}, {ns.episodes}")
+    if ns.planner not in planner_names() or ns.planner in LEARNED:
+        raise MjexploreError(f"--planner must be a classic planner, got {ns.planner!r}")
+    if not (math.isfinite(ns.time_limit) and ns.time_limit > 0):
+        raise MjexploreError(f"--time-limit must be a positive number of seconds, got {ns.time_limit}")
+    env = EnvConfig(maps=(ns.map,), robots=ns.robots, time_limit_s=ns.time_limit, max_decisions=1_000_000,
+                    full_comm=ns.full_comm, kinematic=KinematicConfig(scan_mode=ns.kinematic_scan_mode))
+    with one_core():
+        result = bench_env(ns.map, ns.robots, list(dict.fromkeys(ns.backends)), ns.planner, ns.episodes, ns.seed, env)
+    print(json.dumps(result))
+    if ns.out is not None:
+        atomic_write_json(ns.out, result)
+    return 0

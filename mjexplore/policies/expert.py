@@ -1,0 +1,46 @@
+"""A classic planner acting in the team environment: its goals as the environment's pixel actions.
+
+The expert decides as in `Exploration.decide` (one view per robot, each robot hearing the goals chosen
+before it; without decide's retry that ignores stale claims). Its goals (world points on the robot's own
+map) become the environment's actions: the allowed pixel whose frontier centre lies nearest each goal (a
+robot with no goal stays where allowed). Demonstrations (`mjexplore.learning.demos`) and ``mjexplore bench
+env`` drive the environment so.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjexplore.decision.selectors.base import GoalSelector
+from mjexplore.envs import TeamExploreEnv
+
+
+def expert_action(env: TeamExploreEnv, selector: GoalSelector) -> np.ndarray:
+    """(n,) pixel actions, all allowed by the current action mask, for the goals ``selector`` picks now."""
+    exp = env.exp
+    n = exp.world.n_robots
+    cand = env.candidates
+    mask = env.action_mask() != 0  # int8 as handed out; bool to index with
+    if selector.joint:
+        goals = selector.choose_team([exp.view(i) for i in range(n)])
+    else:
+        goals = []
+        for i in range(n):
+            g = selector.choose(exp.view(i))
+            goals.append(g)
+            # The next robots hear this goal (or that there is none), as they do in Exploration.decide.
+            exp.known_goal[:, i] = g.xy if g is not None else np.nan
+    pixels = np.array(list(cand.pixel_to_frontier), dtype=np.int64)
+    centres = cand.frontier_xy[[cand.pixel_to_frontier[p] for p in pixels]] if pixels.size else np.zeros((0, 2))
+    action = np.empty(n, dtype=np.int64)
+    taken: set[int] = set()
+    for i, g in enumerate(goals):
+        ok = mask[i, pixels] & ~np.isin(pixels, list(taken)) if pixels.size else np.zeros(0, dtype=bool)
+        if g is None or not ok.any():
+            own = int(cand.robot_pixel[i])
+            action[i] = own if mask[i, own] else int(np.flatnonzero(mask[i])[0])
+            continue
+        d = np.linalg.norm(centres[ok] - np.asarray(g.xy), axis=1)
+        action[i] = int(pixels[ok][np.argmin(d)])  # distinct pixels: the environment executes them as given
+        taken.add(int(action[i]))
+    return action

@@ -1,0 +1,231 @@
+"""`EventSimulation`: robots that follow their A* paths on a timetable instead of being stepped.
+
+The training world of the event backend (``backend="event"``): between decisions nothing ticks. A robot given a
+path drives it on the timetable of the fitted `MotionModel` (`mjexplore.sim.motion`), so its pose at any time
+is a lookup; the mission's event loop (`mjexplore.mission.events`) jumps from event to event (a scan point, a
+goal reached, a comm round, a replan, a goal check) and asks this class where the robots are and what they see.
+Scans are cast on the truth grid (`GridLidar`, the MuJoCo rangefinders' readings) with the same noise models.
+
+Simplifications, by design (their effect on completion times is measured by ``mjexplore bench env``):
+    * teammates do not block each other: there is no right-of-way and no contact; robots that meet pass through;
+    * there are no collisions and no physics failures (``collisions`` stays zero);
+    * a robot scans every ``EventConfig.scan_distance_m`` of path, when it stops and before every decision
+      (`refresh_scans`), not every LiDAR period.
+
+``data`` is MjData of ``World.physics_model`` posed at the current state when read, so the renderers work.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mjexplore.sim.lidar import Scan, make_scan
+from mjexplore.sim.motion import MotionModel, Timetable, arc_at_time, pose_at, time_at_arc, timetable
+from mjexplore.sim.physics import SimConfig, odometry_step
+from mjexplore.sim.raycast import GridLidar
+from mjexplore.world.builder import World
+from mjexplore.world.spawn import Pose2D
+
+
+@dataclass(frozen=True)
+class EventConfig:
+    """Options of the event backend (the sensing options stay in `SimConfig`)."""
+
+    scan_distance_m: float = 1.0
+    """Path length between two scans of a driving robot (plus one where it stops and one before each decision)."""
+    periodic_replans: bool = True
+    """Replan every ``NavigatorConfig.replan_period_s`` as the navigator does on the other backends (shortcuts
+    through newly known space); False: only when a wall appears on the path."""
+    motion_model: str | None = None
+    """A motion model file written by ``mjexplore fit-motion``; None: the one fitted to physics and shipped."""
+
+    def __post_init__(self) -> None:
+        from mjexplore.validation import require_positive
+
+        require_positive(self, "scan_distance_m")
+        if not isinstance(self.periodic_replans, bool):
+            raise ValueError(f"EventConfig.periodic_replans must be true or false, got {self.periodic_replans!r}")
+
+    def model(self) -> MotionModel:
+        return MotionModel.default() if self.motion_model is None else MotionModel.from_json(Path(self.motion_model))
+
+
+@dataclass
+class _Trajectory:
+    """One robot's drive along a path that began at ``start_s``."""
+
+    xy: np.ndarray
+    table: Timetable
+    start_s: float
+    arc_m: float = 0.0
+    """Path length driven so far."""
+    next_scan_arc_m: float = 0.0
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.table.total_s
+
+
+class EventSimulation:
+    """`Simulation`'s state interface (time, poses, scans, distance, collisions) for robots on timetables.
+
+    The event loop calls `follow` when a robot gets a path, `stop` when it gives one up, `advance_to` to move
+    time forward, and `scan` for the robots that scan then. `step` does not exist here: nothing is stepped.
+    """
+
+    def __init__(self, world: World, config: SimConfig = SimConfig(), seed: int = 0,
+                 event: EventConfig = EventConfig()):
+        self.world = world
+        self.config = config
+        self.event = event
+        self.motion = event.model()
+        self.model = world.physics_model
+        self._data = mujoco.MjData(self.model)
+        self._qpos = np.array([h.qpos_adr for h in world.robots], dtype=np.int64)
+        self._seed = seed
+        self.lidar = GridLidar(world)
+        self.lidar_wall_s = 0.0
+        """Wall seconds spent casting scans (as `Simulation.lidar_wall_s`)."""
+        self.reset()
+
+    # ----------------------------------------------------------------------------------------- state
+    def reset(self, poses: list[Pose2D] | None = None, seed: int | None = None) -> list[Scan]:
+        """Put robots at ``poses`` (default: the world's start poses), at rest; return the first scans."""
+        poses = list(self.world.start_poses if poses is None else poses)
+        n = self.world.n_robots
+        if len(poses) != n:
+            raise ValueError(f"{len(poses)} poses for {n} robots")
+        if seed is not None:
+            self._seed = seed
+        self.rng = np.random.default_rng(self._seed)
+        self._time_s = 0.0
+        self._pose = np.array([list(p) for p in poses], dtype=np.float64).reshape(n, 3)
+        self._pose[:, 2] = np.arctan2(np.sin(self._pose[:, 2]), np.cos(self._pose[:, 2]))
+        self._trajectories: list[_Trajectory | None] = [None] * n
+        self.collisions = np.zeros(n, dtype=np.int64)
+        self.distance_m = np.zeros(n)
+        self.odometry = self._pose.copy()
+        self._last_scan_pose = self._pose.copy()
+        self._data_time = -1.0
+        self.scans = self.scan(np.arange(n))
+        return self.scans
+
+    @property
+    def time_s(self) -> float:
+        return self._time_s
+
+    def true_poses(self) -> np.ndarray:
+        """(N, 3) float64 ground-truth (x, y, yaw) of every robot."""
+        return self._pose.copy()
+
+    def estimated_poses(self) -> np.ndarray:
+        """(N, 3) poses the robots believe they have (truth, or odometry when so configured)."""
+        return self.odometry.copy() if self.config.pose_source == "odometry" else self.true_poses()
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """MjData with the robots at their current poses (for renderers)."""
+        if self._data_time != self._time_s:
+            d = self._data
+            for i, adr in enumerate(self._qpos):
+                x, y, yaw = self._pose[i]
+                d.qpos[adr:adr + 7] = (x, y, self.world.robot_params.wheel_radius_m, math.cos(yaw / 2), 0.0, 0.0,
+                                       math.sin(yaw / 2))
+            d.time = self._time_s
+            mujoco.mj_kinematics(self.model, d)
+            self._data_time = self._time_s
+        return self._data
+
+    def step(self, wheel_speeds, duration_s, lidar: bool = True):
+        raise RuntimeError("the event backend is not stepped: the mission's event loop moves it (advance_to)")
+
+    # ------------------------------------------------------------------------------------ trajectories
+    def follow(self, i: int, path_xy: np.ndarray, speed_scale: np.ndarray, from_rest: bool) -> None:
+        """Robot i drives ``path_xy`` ((K, 2), its first point where the robot is) from now on.
+
+        ``speed_scale``: (K,) the navigator's clearance factor at the vertices; ``from_rest``: False for a replan
+        of a robot that is driving (no start-up time)."""
+        table = timetable(path_xy, float(self._pose[i, 2]), self.motion, speed_scale, from_rest=from_rest)
+        self._trajectories[i] = _Trajectory(np.ascontiguousarray(path_xy, dtype=np.float64), table, self._time_s,
+                                            next_scan_arc_m=self.event.scan_distance_m)
+
+    def stop(self, i: int) -> None:
+        """Robot i stands where it is."""
+        self._trajectories[i] = None
+
+    def driving(self, i: int) -> bool:
+        """Whether robot i follows a path it has not reached the end of."""
+        tr = self._trajectories[i]
+        return tr is not None and self._time_s < tr.end_s
+
+    def arrival_s(self, i: int) -> float:
+        """When robot i reaches its goal (inf: it is not driving)."""
+        tr = self._trajectories[i]
+        return tr.end_s if tr is not None else math.inf
+
+    def next_scan_s(self, i: int) -> float:
+        """When robot i has driven ``scan_distance_m`` since its last scan (inf: it will stop first)."""
+        tr = self._trajectories[i]
+        if tr is None or tr.next_scan_arc_m >= tr.table.final_arc_m:
+            return math.inf
+        return tr.start_s + time_at_arc(tr.table, tr.next_scan_arc_m)
+
+    def advance_to(self, t_s: float) -> None:
+        """Move time to ``t_s`` (not backwards): every robot on a path goes where its timetable has it."""
+        if t_s < self._time_s:
+            raise ValueError(f"time cannot go back: {t_s} < {self._time_s}")
+        noise = self.config.odometry_noise
+        noisy = noise.trans_sigma_frac > 0 or noise.rot_sigma_frac > 0
+        for i, tr in enumerate(self._trajectories):
+            if tr is None:
+                continue
+            local = min(t_s, tr.end_s) - tr.start_s
+            arc = arc_at_time(tr.table, local)
+            pose = pose_at(tr.xy, tr.table, local)
+            ds = arc - tr.arc_m
+            dth = float(np.arctan2(np.sin(pose[2] - self._pose[i, 2]), np.cos(pose[2] - self._pose[i, 2])))
+            tr.arc_m = arc
+            self.distance_m[i] += ds
+            self._pose[i] = pose
+            if noisy:
+                odometry_step(self.odometry[i:i + 1], np.array([ds]), np.array([dth]), noise, self.rng)
+            else:
+                self.odometry[i] = pose
+        self._time_s = float(t_s)
+
+    # ------------------------------------------------------------------------------------------ scan
+    def scan(self, robots: np.ndarray) -> list[Scan | None]:
+        """A sweep of ``robots`` (indices) from where they are: their entries, None for the others."""
+        robots = np.asarray(robots, dtype=np.int64).reshape(-1)
+        t0 = time.perf_counter()
+        raws = self.lidar.ranges(self._pose[robots])
+        poses = self.estimated_poses()
+        lidar, noise = self.world.lidar, self.config.lidar_noise
+        sweep: list[Scan | None] = [None] * self.world.n_robots
+        latest = list(getattr(self, "scans", sweep))
+        for k, i in enumerate(robots):
+            sweep[i] = latest[i] = make_scan(raws[k], lidar, tuple(poses[i]), self._time_s, noise, self.rng)
+            tr = self._trajectories[i]
+            if tr is not None:
+                tr.next_scan_arc_m = tr.arc_m + self.event.scan_distance_m
+        self._last_scan_pose[robots] = self._pose[robots]
+        self.scans = latest
+        self.lidar_wall_s += time.perf_counter() - t0
+        return sweep
+
+    def refresh_scans(self, robots: np.ndarray) -> list[list[Scan | None]]:
+        """A sweep of those of ``robots`` that moved or turned since their last scan (`KinematicSimulation`'s
+        contract: the maps of a decision are as fresh as physics'); ``[]`` when none did."""
+        robots = np.asarray(robots, dtype=np.int64).reshape(-1)
+        delta = self._pose[robots] - self._last_scan_pose[robots]
+        turned = np.abs(np.arctan2(np.sin(delta[:, 2]), np.cos(delta[:, 2])))
+        moved = (np.hypot(delta[:, 0], delta[:, 1]) > 1e-9) | (turned > 1e-9)
+        if not moved.any():
+            return []
+        return [self.scan(robots[moved])]
