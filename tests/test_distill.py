@@ -43,7 +43,8 @@ def one_thread():
 @pytest.fixture(scope="module")
 def teacher_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("mrsac")
-    train(SacConfig(maps=("tiny/four_rooms",), validation_map="tiny/two_rooms", robots=2, backend="kinematic",
+    # The event backend: the records distillation reads are those of the training world.
+    train(SacConfig(maps=("tiny/four_rooms",), validation_map="tiny/two_rooms", robots=2, backend="event",
                     time_limit_s=120.0, max_decisions=12, total_env_steps=14, learning_starts=4, updates_per_step=0.25,
                     batch_size=2, seq_len=2, checkpoint_every=1, eval_every=0, encoder_channels=(4, 4, 4),
                     feature_dim=16, lstm_hidden=16, head_tconv_channels=(4, 4, 4), head_conv_channels=(4,), seed=3),

@@ -227,12 +227,13 @@ def test_train_cli(tmp_path, capsys):
     assert main(["train", "sac", "--config", str(tmp_path / "missing.yaml"), "--out", str(tmp_path)]) == 2
 
 
-def test_rollout_workers_feed_the_same_learner(tmp_path):
+@pytest.mark.parametrize("backend", ["kinematic", "event"])
+def test_rollout_workers_feed_the_same_learner(tmp_path, backend):
     """Episodes collected in worker processes are the ones the learner's process would have collected."""
-    local = train(tiny(total_env_steps=8, learning_starts=3, episodes_per_round=2), tmp_path / "local",
-                  progress=False)
-    remote = train(tiny(total_env_steps=8, learning_starts=3, episodes_per_round=2, rollout_workers=2),
-                   tmp_path / "remote", progress=False)
+    local = train(tiny(total_env_steps=8, learning_starts=3, episodes_per_round=2, backend=backend),
+                  tmp_path / "local", progress=False)
+    remote = train(tiny(total_env_steps=8, learning_starts=3, episodes_per_round=2, rollout_workers=2,
+                        backend=backend), tmp_path / "remote", progress=False)
     assert (local.env_steps, local.updates) == (remote.env_steps, remote.updates)
     a, b = _weights(local.checkpoint), _weights(remote.checkpoint)
     assert all(torch.equal(a[k], b[k]) for k in a)
