@@ -246,6 +246,14 @@ class SacConfig:
     head_conv_channels: tuple[int, ...] = (8,)
     distance_features: bool = False
     """Actor heads also see each pixel's distance to their robot and its nearest teammate (ActorConfig)."""
+    device: str = "auto"
+    """Where the learner's networks and batches live: "cpu", "cuda", or "auto" (CUDA when torch sees a GPU).
+    Rollouts and checkpoints stay on the CPU."""
+    torch_threads: int = 0
+    """Threads of the learner's torch ops (``torch.set_num_threads``); 0 leaves torch's default (one per core).
+    1 when a rollout worker has the other core."""
+    channels_last: bool = True
+    """Conv stacks in the channels-last layout (oneDNN's fast one on CPU); the same values up to float rounding."""
 
     RULES: ClassVar[dict[str, Rule]] = {
         "maps": names(allow_empty=True), "procedural_maps": at_least(0), "validation_map": ((lambda v: v != ""), "must name a map"),
@@ -260,7 +268,8 @@ class SacConfig:
         "episodes_per_round": at_least(1), "rollout_backend": one_of("local", "ray"), "demo_episodes": at_least(0),
         "bc_updates": at_least(0), "bc_weight": at_least(0), "seed": SEED_RULE, "encoder_channels": widths(),
         "feature_dim": at_least(1), "lstm_hidden": at_least(1), "head_tconv_channels": widths(),
-        "head_conv_channels": widths(allow_empty=True),
+        "head_conv_channels": widths(allow_empty=True), "device": one_of("auto", "cpu", "cuda"),
+        "torch_threads": at_least(0),
     }
 
     NESTED: ClassVar[dict[str, type]] = {"kinematic": KinematicConfig}

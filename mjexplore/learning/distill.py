@@ -40,6 +40,7 @@ import torch
 from mjexplore.envs import EnvConfig
 from mjexplore.envs.parallel import ParallelTeamExploreEnv
 from mjexplore.errors import MjexploreError
+from mjexplore.sim import BACKENDS
 from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
 from mjexplore.policies.checkpoint import load_checkpoint, save_checkpoint
 from mjexplore.policies.networks import Hidden
@@ -91,6 +92,7 @@ class DistillConfig:
     time_limit_s: float = 300.0
     max_decisions: int = 80
     backend: str = "kinematic"
+    """The evaluation episodes' backend (`mjexplore.sim.BACKENDS`)."""
     device: str = "cpu"
     """Where the students train: "cpu", "cuda" or "auto" (cuda when available); they act on it too."""
     seed: int = 0
@@ -113,7 +115,7 @@ class DistillConfig:
                                           "eval_episodes", "max_decisions")},
         "comm_success": between(0, 1), "comm_range_m": positive(), "comm_outage_s": at_least(0),
         "comm_period_s": positive(), "lr": positive(), "min_improvement_s": at_least(0), "time_limit_s": positive(),
-        "backend": one_of("physics", "kinematic"), "device": one_of("cpu", "cuda", "auto"), "seed": SEED_RULE,
+        "backend": one_of(*BACKENDS), "device": one_of("cpu", "cuda", "auto"), "seed": SEED_RULE,
         "student_conv_channels": widths(allow_empty=True), "student_fc_dim": at_least(0),
         "student_rnn_hidden": at_least(0), "student_tconv_channels": widths(allow_empty=True),
         "student_conv_width": at_least(0),

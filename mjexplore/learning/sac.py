@@ -7,6 +7,9 @@
 Expectations over actions are exact (the critic takes action distributions: one-hot for replayed
 actions, the actor's probabilities otherwise), with twin critics (minimum) and soft target updates.
 H_d,i is a fixed fraction of the maximum entropy log(#allowed actions) of robot i at each sample.
+
+The networks and batches live on ``SacConfig.device`` (CUDA when asked for or, with "auto", present); state
+dicts are always handed out on the CPU, so checkpoints load anywhere with ``weights_only=True``.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from mjexplore.policies.networks import Actor, ActorConfig, Critic, CriticConfig
+from mjexplore.errors import MjexploreError
+from mjexplore.policies.networks import Actor, ActorConfig, Critic, CriticConfig, conv_layout, set_channels_last
 from mjexplore.learning.config import SacConfig
 from mjexplore.learning.replay import Batch
 
@@ -44,19 +48,46 @@ def build_networks(config: SacConfig) -> tuple[ActorConfig, CriticConfig]:
     return actor, critic
 
 
+def resolve_device(name: str) -> torch.device:
+    """``SacConfig.device`` as a torch device: "auto" is CUDA when torch sees a GPU, else the CPU.
+
+    Raises:
+        MjexploreError: "cuda" asked for where torch sees no GPU.
+    """
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise MjexploreError("key 'device' is 'cuda' but torch sees no CUDA GPU here; use device: auto or cpu")
+    return torch.device(name)
+
+
+def cpu_state(state):
+    """A (nested) state dict with every tensor copied to the CPU: what checkpoints and rollout workers get."""
+    if isinstance(state, torch.Tensor):
+        return state.detach().to("cpu", copy=True)
+    if isinstance(state, dict):
+        return {k: cpu_state(v) for k, v in state.items()}
+    if isinstance(state, (list, tuple)):
+        return type(state)(cpu_state(v) for v in state)
+    return state
+
+
 class MrSac:
     """Networks, optimisers and the update rule."""
 
     def __init__(self, config: SacConfig, actor_config: ActorConfig, critic_config: CriticConfig):
         self.config = config
-        self.actor = Actor(actor_config)
-        self.critics = torch.nn.ModuleList([Critic(critic_config), Critic(critic_config)])
+        self.device = resolve_device(config.device)
+        # Built on the CPU (the same initial weights for a seed on any device), then moved.
+        self.actor = set_channels_last(Actor(actor_config), config.channels_last).to(self.device)
+        critics = [set_channels_last(Critic(critic_config), config.channels_last) for _ in range(2)]
+        self.critics = torch.nn.ModuleList(critics).to(self.device)
         self.targets = copy.deepcopy(self.critics)
         for p in self.targets.parameters():
             p.requires_grad_(False)
         self.targets.eval()
         n = config.robots
-        self.log_alpha = torch.full((n,), float(np.log(config.init_alpha)), requires_grad=True)
+        self.log_alpha = torch.full((n,), float(np.log(config.init_alpha)), device=self.device, requires_grad=True)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr_actor)
         self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=config.lr_critic)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=config.lr_alpha)
@@ -65,10 +96,19 @@ class MrSac:
     def alpha(self) -> torch.Tensor:
         return self.log_alpha.exp()
 
+    def to_device(self, batch: Batch) -> Batch:
+        """``batch`` (the replay's CPU tensors) on the learner's device."""
+        return Batch(*(x.to(self.device, non_blocking=True) for x in batch))
+
+    def _layout(self, obs: torch.Tensor) -> torch.Tensor:
+        """Observations laid out once for all the conv passes that read them (no re-layout in each network)."""
+        return conv_layout(obs, self.actor.encoder.memory_format)
+
     def bc_loss(self, batch: Batch) -> torch.Tensor:
         """Mean negative log-likelihood of the batch's actions under the actor (imitation of demonstrations)."""
+        batch = self.to_device(batch)
         t = batch.action.shape[1]
-        _, logp, _, _ = self.actor(batch.obs[:, :t], batch.scale[:, :t], batch.mask[:, :t])
+        _, logp, _, _ = self.actor(self._layout(batch.obs[:, :t]), batch.scale[:, :t], batch.mask[:, :t])
         taken = logp.gather(-1, batch.action[..., None])[..., 0]  # (B, T, n)
         # A robot the environment sent elsewhere (its frontier taken, nothing else allowed) executed an action
         # off its mask: nothing to imitate there.
@@ -88,8 +128,10 @@ class MrSac:
     def update(self, batch: Batch, demo: Batch | None = None) -> UpdateStats:
         """One MR-SAC update; with ``demo`` (and ``bc_weight`` > 0) the actor also keeps imitating it."""
         cfg = self.config
-        obs, scale, mask = batch.obs, batch.scale, batch.mask
+        batch = self.to_device(batch)
+        obs, scale, mask = self._layout(batch.obs), batch.scale, batch.mask
         t = batch.action.shape[1]
+        obs_t = self._layout(batch.obs[:, :t])
         valid = batch.valid
         denom = valid.sum().clamp(min=1.0)
         alpha = self.alpha.detach()
@@ -104,7 +146,7 @@ class MrSac:
             y = cfg.reward_scale * batch.reward + cfg.gamma * (1.0 - batch.done) * v_next
         one_hot = F.one_hot(batch.action, mask.shape[-1]).float()
         self.critics.train()
-        qs = [q(obs[:, :t], scale[:, :t], one_hot)[0] for q in self.critics]
+        qs = [q(obs_t, scale[:, :t], one_hot)[0] for q in self.critics]
         critic_loss = sum(0.5 * (((qv - y) ** 2) * valid).sum() / denom for qv in qs)
         self.critic_opt.zero_grad()
         critic_loss.backward()
@@ -112,11 +154,11 @@ class MrSac:
         self.critic_opt.step()
 
         # ---- actor: E[sum_i alpha_i log p_i - Q(s, p)] with exact expectations over each robot's actions
-        _, logp, p, _ = self.actor(obs[:, :t], scale[:, :t], mask[:, :t])
+        _, logp, p, _ = self.actor(obs_t, scale[:, :t], mask[:, :t])
         entropy = -(p * logp).sum(-1)  # (B, T, n)
         for param in self.critics.parameters():
             param.requires_grad_(False)
-        q_pi = torch.min(*(q(obs[:, :t], scale[:, :t], p)[0] for q in self.critics))
+        q_pi = torch.min(*(q(obs_t, scale[:, :t], p)[0] for q in self.critics))
         for param in self.critics.parameters():
             param.requires_grad_(True)
         actor_loss = (((-(alpha * entropy).sum(-1)) - q_pi) * valid).sum() / denom
@@ -155,12 +197,17 @@ class MrSac:
 
     # --------------------------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict:
-        return {
+        """Everything a checkpoint keeps, on the CPU whatever the learner's device."""
+        return cpu_state({
             "actor": self.actor.state_dict(), "critics": self.critics.state_dict(),
             "targets": self.targets.state_dict(), "log_alpha": self.log_alpha.detach().clone(),
             "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
             "alpha_opt": self.alpha_opt.state_dict(),
-        }
+        })
+
+    def actor_state(self) -> dict:
+        """The actor's weights on the CPU (for best.pt and the rollout workers)."""
+        return cpu_state(self.actor.state_dict())
 
     def load_state_dict(self, state: dict) -> None:
         self.actor.load_state_dict(state["actor"])

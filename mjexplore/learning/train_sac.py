@@ -39,8 +39,8 @@ from mjexplore.learning.workers import ray_workers, worker_demo, worker_episode
 from mjexplore.learning.sac import MrSac, UpdateStats, build_networks
 
 CHECKPOINT = "checkpoint.pt"
-EXECUTION_KEYS = ("rollout_backend", "ray_address", "rollout_workers")
-"""Config keys that change where rollouts run, not what is learned: a run may resume with others."""
+EXECUTION_KEYS = ("rollout_backend", "ray_address", "rollout_workers", "device", "torch_threads", "channels_last")
+"""Config keys that change where rollouts and updates run, not what is learned: a run may resume with others."""
 BUDGET_KEYS = ("total_env_steps", "bc_updates")
 """How long the run goes on: a run may resume with a larger or smaller budget (stop earlier, train longer)."""
 BUFFER = "replay.npz"
@@ -289,7 +289,7 @@ def _evaluate(run: _Run) -> None:
         run.best_score = score
         save_checkpoint(run.out / BEST, {
             "format": FORMAT, "n_robots": config.robots, "actor_config": run.actor_cfg.to_dict(),
-            "actor": run.sac.actor.state_dict(), "sac_config": config.to_dict(), "counters": run.counters(),
+            "actor": run.sac.actor_state(), "sac_config": config.to_dict(), "counters": run.counters(),
             "validation": {"map": config.validation_map, "episodes": config.eval_episodes,
                            "mean_completion_time_s": score},
         })
@@ -371,7 +371,7 @@ def _collect(run: _Run, rollouts: _Rollouts, bar) -> list:
     jobs = [(k, maps[k % len(maps)], episode_seed(config.seed, k)) for k in indices]
     env_cfg = env_config(config)
     # Workers rebuild the actor from a copy of its weights; in this process it acts itself.
-    state = ({k: v.detach().clone() for k, v in run.sac.actor.state_dict().items()} if rollouts.remote else None)
+    state = run.sac.actor_state() if rollouts.remote else None
     args = [(k, run.actor_cfg.to_dict(), state, env_cfg, m, s) for k, m, s in jobs]
     results = rollouts.run(worker_episode, lambda a: (a[0], *run_episode(run.sac.actor, *a[3:])), args)
     for k, episode, shape, metrics in results:
@@ -443,6 +443,9 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
     bar = tqdm(total=config.total_env_steps, initial=run.env_steps, unit="decision", desc="MR-SAC",
                disable=not progress or None, leave=False)
     rounds_here = 0
+    threads_before = torch.get_num_threads()
+    if config.torch_threads:  # the learner's threads (rollout workers run one each)
+        torch.set_num_threads(config.torch_threads)
     try:
         if config.demo_episodes and (run.demos < config.demo_episodes or run.bc_done < config.bc_updates
                                      or not run.bc_evaluated):
@@ -463,6 +466,7 @@ def train(config: SacConfig, out_dir: str | Path, resume: bool = False, progress
                 _checkpoint(run)
         _checkpoint(run)
     finally:
+        torch.set_num_threads(threads_before)
         bar.close()
         run.logs.close()
         rollouts.close()

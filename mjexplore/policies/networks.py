@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import Any, TypeVar
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 Hidden = torch.Tensor | tuple[torch.Tensor, torch.Tensor]
@@ -103,7 +104,8 @@ def masked_policy(logits: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tenso
     """
     masked = logits.float().masked_fill(~as_bool_mask(mask), MASKED_LOGIT)
     log_probs = torch.log_softmax(masked, dim=-1)
-    return masked, log_probs, log_probs.exp()
+    # softmax, not log_probs.exp(): exp of the -1e9 off-mask log-probs takes a slow path on CPU.
+    return masked, log_probs, torch.softmax(masked, dim=-1)
 
 
 def sample_masked(
@@ -139,8 +141,53 @@ def sample_masked(
 
 CONV_MEMORY_FORMAT = torch.channels_last
 """Layout of the conv stacks' weights and inputs: oneDNN's convolutions, pooling and batch norm run on
-channels-last (NHWC) tensors without reordering them; measured on this 2-core CPU, an MR-SAC update of the
-default networks took 1.3x less time than with the default NCHW layout. The same values up to float rounding."""
+channels-last (NHWC) tensors without reordering them (docs/learner.md has the measured gain). The same values up
+to float rounding. A module's layout is its ``memory_format`` attribute; `set_channels_last` switches a network."""
+
+Parts = torch.Tensor | Sequence[torch.Tensor]
+"""One (N, C, H, W) tensor, or its channels given as several tensors (N, C_k, H, W) that are never concatenated."""
+
+
+def set_channels_last(module: nn.Module, enabled: bool) -> nn.Module:
+    """Switch every conv stack of ``module`` (weights and the inputs it lays out) to channels-last or to NCHW."""
+    fmt = torch.channels_last if enabled else torch.contiguous_format
+    for m in module.modules():
+        if isinstance(m, (MapEncoder, UpsamplingHead)):
+            m.memory_format = fmt
+            m.to(memory_format=fmt)
+    return module
+
+
+def conv_layout(x: torch.Tensor, memory_format: torch.memory_format) -> torch.Tensor:
+    """(B, T, C, H, W) -> the same values with each image laid out as a conv stack reads it (``memory_format``).
+
+    Flattening B and T then costs no copy, and the conv stacks no re-layout: a batch laid out once serves every
+    network pass of an update.
+    """
+    b, t = x.shape[:2]
+    return x.flatten(0, 1).contiguous(memory_format=memory_format).view(b, t, *x.shape[2:])
+
+
+def conv_of_parts(conv: nn.Conv2d, parts: Parts, memory_format: torch.memory_format) -> torch.Tensor:
+    """``conv`` of the channel concatenation of ``parts``, without building it.
+
+    A convolution is linear in its input channels: one conv per part on its slice of the weights, summed. That
+    saves writing (and re-laying out) the concatenation, and in backward the gradient of the parts that need none
+    (the observation layers); the same values up to float rounding.
+    """
+    if isinstance(parts, torch.Tensor):
+        return conv(parts.contiguous(memory_format=memory_format))
+    total = sum(part.shape[1] for part in parts)
+    if total != conv.in_channels:
+        raise ValueError(f"parts with {total} channels in all, the conv takes {conv.in_channels}")
+    out, start = None, 0
+    for part in parts:
+        c = part.shape[1]
+        y = F.conv2d(part.contiguous(memory_format=memory_format), conv.weight[:, start:start + c],
+                     conv.bias if out is None else None, conv.stride, conv.padding, conv.dilation, conv.groups)
+        out = y if out is None else out + y
+        start += c
+    return out
 
 
 class MapEncoder(nn.Module):
@@ -187,13 +234,21 @@ class MapEncoder(nn.Module):
         self.out_channels = prev
         self.grid = grid
         self.linear = nn.Linear(prev * grid * grid + 1, feature_dim)
-        self.convs.to(memory_format=CONV_MEMORY_FORMAT)
+        self.memory_format = CONV_MEMORY_FORMAT
+        self.convs.to(memory_format=self.memory_format)
 
-    def forward(self, x: torch.Tensor, scale: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """x: (N, C, S, S) float; scale: (N, 1) metres per pixel."""
-        check_shape("MapEncoder input", x, (None, self.in_channels, self.map_size, self.map_size))
-        check_shape("MapEncoder scale", scale, (x.shape[0], 1))
-        spatial = self.convs(x.contiguous(memory_format=CONV_MEMORY_FORMAT))
+    def forward(self, x: Parts, scale: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """x: (N, C, S, S) float, or its channels in parts (`conv_of_parts`); scale: (N, 1) metres per pixel."""
+        parts = [x] if isinstance(x, torch.Tensor) else list(x)
+        n = parts[0].shape[0]
+        for part in parts:
+            check_shape("MapEncoder input", part, (n, None, self.map_size, self.map_size))
+        if sum(part.shape[1] for part in parts) != self.in_channels:
+            shapes = " + ".join(str(tuple(part.shape)) for part in parts)
+            raise ValueError(f"MapEncoder input must have {self.in_channels} channels, got {shapes}")
+        check_shape("MapEncoder scale", scale, (n, 1))
+        first = conv_of_parts(self.convs[0], x, self.memory_format)
+        spatial = self.convs[1:](first)
         flat = torch.cat([spatial.flatten(1), log_scale(scale).to(spatial.dtype)], dim=1)
         return spatial, torch.relu(self.linear(flat))
 
@@ -248,15 +303,18 @@ class UpsamplingHead(nn.Module):
         convs.append(nn.Conv2d(prev, 1, 1))
         self.convs = nn.Sequential(*convs)
         self.skip_channels = skip_channels
-        self.to(memory_format=CONV_MEMORY_FORMAT)
+        self.memory_format = CONV_MEMORY_FORMAT
+        self.to(memory_format=self.memory_format)
 
-    def forward(self, x: torch.Tensor, skip: torch.Tensor | None = None) -> torch.Tensor:
-        up = self.tconvs(x.contiguous(memory_format=CONV_MEMORY_FORMAT))
+    def forward(self, x: torch.Tensor, skip: Parts | None = None) -> torch.Tensor:
+        """x (N, in_channels, g, g), skip (N, skip_channels, S, S) or its channels in parts -> (N, S * S)."""
+        up = self.tconvs(x.contiguous(memory_format=self.memory_format))
+        parts = [up]
         if self.skip_channels:
             if skip is None:
                 raise ValueError(f"this head concatenates a {self.skip_channels}-channel skip input; pass skip")
-            up = torch.cat([up, skip.to(up.dtype)], dim=1)
-        return self.convs(up).flatten(1)
+            parts += [p.to(up.dtype) for p in ([skip] if isinstance(skip, torch.Tensor) else skip)]
+        return self.convs[1:](conv_of_parts(self.convs[0], parts, self.memory_format)).flatten(1)
 
 
 @dataclass(frozen=True)
@@ -387,7 +445,8 @@ class Actor(nn.Module):
         b, t = obs.shape[:2]
         check_shape("Actor scale", scale, (b, t, 1))
         check_shape("Actor mask", mask, (b, t, cfg.n_robots, cfg.n_actions))
-        flat_obs = obs.flatten(0, 1)
+        # The observation is laid out once for the encoder and all heads, and never concatenated with a head's layers.
+        flat_obs = obs.flatten(0, 1).contiguous(memory_format=self.encoder.memory_format)
         spatial, feature = self.encoder(flat_obs, scale.flatten(0, 1))
         seq, new_hidden = self.lstm(feature.view(b, t, -1), hidden)
         vector = seq.reshape(b * t, -1)
@@ -395,9 +454,9 @@ class Actor(nn.Module):
             dist = robot_distances(flat_obs[:, 4:])
             others = [torch.cat([dist[:, :i], dist[:, i + 1:]], 1).amin(1, keepdim=True) if cfg.n_robots > 1
                       else torch.ones_like(dist[:, :1]) for i in range(cfg.n_robots)]
-            skips = [torch.cat([flat_obs, dist[:, i:i + 1], others[i]], 1) for i in range(cfg.n_robots)]
+            skips = [(flat_obs, torch.cat([dist[:, i:i + 1], others[i]], 1)) for i in range(cfg.n_robots)]
         else:
-            skips = [flat_obs] * cfg.n_robots
+            skips = [(flat_obs,)] * cfg.n_robots
         logits = torch.stack([head(spatial, vector, skip) for head, skip in zip(self.heads, skips)], dim=1)
         masked, log_probs, probs = masked_policy(logits.view(b, t, cfg.n_robots, cfg.n_actions), mask)
         return masked, log_probs, probs, new_hidden
@@ -427,8 +486,10 @@ class Actor(nn.Module):
             Distinct goals per robot are the environment's business, not enforced here.
         """
         obs, scale, mask = as_single_step(obs, scale, mask)
-        masked, _, _, new_hidden = self(obs, scale, mask, hidden)
-        return sample_masked(masked[:, 0], mask[:, 0], deterministic, generator), new_hidden
+        device = self.lstm.weight_hh_l0.device  # a learner on CUDA acting on the env's CPU tensors
+        masked, _, _, new_hidden = self(obs.to(device), scale.to(device), mask.to(device), hidden)
+        # Sampled where the inputs (and the generator) are: the same actions whatever device the network is on.
+        return sample_masked(masked[:, 0].to(obs.device), mask[:, 0], deterministic, generator), new_hidden
 
 
 def as_single_step(obs: torch.Tensor, scale: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, ...]:
@@ -511,7 +572,8 @@ class Critic(nn.Module):
         check_shape("Critic scale", scale, (b, t, 1))
         check_shape("Critic action_dists", action_dists, (b, t, cfg.n_robots, cfg.n_actions))
         actions = action_dists.to(obs.dtype).view(b, t, cfg.n_robots, cfg.map_size, cfg.map_size)
-        x = torch.cat([obs, actions], dim=2).flatten(0, 1)
-        _, feature = self.encoder(x, scale.flatten(0, 1))
+        # Observation and action layers enter the first conv as two parts: no concatenated copy, and no gradient
+        # for the observation's channels when the actor's loss differentiates Q by the actions.
+        _, feature = self.encoder((obs.flatten(0, 1), actions.flatten(0, 1)), scale.flatten(0, 1))
         seq, new_hidden = self.lstm(feature.view(b, t, -1), hidden)
         return self.q(seq).squeeze(-1), new_hidden

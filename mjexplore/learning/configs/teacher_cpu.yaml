@@ -1,0 +1,42 @@
+# MR-SAC teacher sized for training at scale on a 2-core CPU: the shipped teacher (teacher.yaml: same maps,
+# demonstrations, imitation and network widths) on the event backend, with one core for a rollout worker and one
+# for the learner. Measured update cost and the choices below: docs/learner.md (benchmarks/bench_learner.py).
+# - batch 4 x 8 = 32 decisions: the same decisions as 8 x 4 from fewer images (36 instead of 40 with the
+#   sequences' next observations), and longer sequences for the LSTMs;
+# - no 3x3 conv after the heads' observation skip (head_conv_channels: []): a full-resolution conv per robot
+#   was a quarter of the update; the 1x1 logit conv still reads each pixel's own layers and distances;
+# - one torch thread, channels-last conv stacks, the learner on CUDA when there is one (device: auto).
+maps: [room-32-32-4, maze-32-32-2, random-32-32-10]
+procedural_maps: 5
+validation_map: rooms:1999
+robots: 3
+backend: event
+kinematic: {scan_mode: distance, scan_distance_m: 0.25}
+time_limit_s: 900
+max_decisions: 150
+total_env_steps: 100000
+buffer_episodes: 200
+batch_size: 4
+seq_len: 8
+learning_starts: 0
+updates_per_step: 0.1
+checkpoint_every: 1000
+eval_every: 2000
+eval_episodes: 2
+demo_planner: minpos
+demo_episodes: 24
+bc_updates: 300
+bc_weight: 1.0
+lr_actor: 0.0001
+rollout_workers: 1
+episodes_per_round: 1
+encoder_channels: [8, 16, 16]
+feature_dim: 64
+lstm_hidden: 64
+head_tconv_channels: [8, 8, 4]
+head_conv_channels: []
+distance_features: true
+device: auto
+torch_threads: 1
+channels_last: true
+seed: 0
