@@ -84,7 +84,7 @@ def test_the_mission_completes_and_is_deterministic_for_a_seed():
     physics = explore(Exploration(world, make_selector("nearest"), ExploreConfig(time_limit_s=300.0), seed=2))
     assert set(a) == set(physics)  # the same record on every backend
     assert a["config"]["backend"] == "event" and a["config"]["event"] == {
-        "scan_distance_m": 1.0, "periodic_replans": True, "motion_model": None}
+        "scan_distance_m": 0.25, "periodic_replans": True, "motion_model": None}
 
 
 def test_lossy_links_and_a_time_limit_end_a_mission_as_on_the_other_backends():
@@ -158,11 +158,17 @@ def test_event_episodes_are_reproducible_in_the_env():
 
 
 def test_explore_cli_takes_backend_and_event_options(tmp_path, capsys):
+    video = tmp_path / "v.mp4"
     code = main(["explore", "tiny/four_rooms", "--robots", "2", "--backend", "event", "--event-scan-distance-m",
-                 "0.5", "--time-limit", "200", "--out", str(tmp_path)])
+                 "0.5", "--time-limit", "200", "--out", str(tmp_path), "--video", str(video), "--frame-period", "0.5",
+                 "--frame-size", "64"])
     assert code == 0, capsys.readouterr().err
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["config"]["backend"] == "event" and m["config"]["event"]["scan_distance_m"] == 0.5
+    import cv2
+
+    frames = cv2.VideoCapture(str(video)).get(cv2.CAP_PROP_FRAME_COUNT)
+    assert abs(frames - (m["sim_time_s"] / 0.5 + 1)) <= 1.5  # the frame period holds though nothing ticks
     with pytest.raises(SystemExit) as exc:
         main(["explore", "tiny/four_rooms", "--backend", "ticks", "--out", str(tmp_path)])
     assert exc.value.code == 2 and "--backend" in capsys.readouterr().err

@@ -201,6 +201,8 @@ class Exploration:
         self._ever_counts = (0, 0)  # cells of _ever_free: reachable ones, all
         self._seen_since_sample: list[np.ndarray] = []  # cells the sweeps observed since the last coverage sample
         self.tick_hooks: list = getattr(self, "tick_hooks", [])
+        """Called after every advance (each control tick; each event on the event backend, where a hook's
+        ``next_s`` attribute, if it has one, is an event too)."""
         self._events = EventLoop(self) if cfg.backend == "event" else None
         self._integrate(self.sim.scans)
         self._exchange()
@@ -480,8 +482,9 @@ class Exploration:
 
     def next_bookkeeping_s(self) -> float:
         """The earliest time at which `bookkeeping` has something due (the event backend jumps there)."""
+        hooks = (getattr(hook, "next_s", math.inf) for hook in self.tick_hooks)  # e.g. a video's next frame
         return min(self.comm.next_round_s, self._next_trail, self._next_goal_check, self._next_curve,
-                   self.time_limit_s)
+                   self.time_limit_s, *hooks)
 
     def _refresh_scans(self) -> bool:
         """Before a decision, every robot's scan from where it is now: the kinematic backend's distance mode

@@ -37,8 +37,10 @@ from mjexplore.world.spawn import Pose2D
 class EventConfig:
     """Options of the event backend (the sensing options stay in `SimConfig`)."""
 
-    scan_distance_m: float = 1.0
-    """Path length between two scans of a driving robot (plus one where it stops and one before each decision)."""
+    scan_distance_m: float = 0.25
+    """Path length between two scans of a driving robot (plus one where it stops and one before each decision).
+    Sparser scans leave maps staler between scans, and the team drives further for the same coverage
+    (``python benchmarks/bench_backends.py`` measures the completion-time gap to physics; docs/backends.md)."""
     periodic_replans: bool = True
     """Replan every ``NavigatorConfig.replan_period_s`` as the navigator does on the other backends (shortcuts
     through newly known space); False: only when a wall appears on the path."""

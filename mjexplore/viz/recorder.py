@@ -55,6 +55,11 @@ class ExplorationRecorder:
         panel = draw_map_panel(classes, exp.frame, self.size_px, robots, centres, links, lines)
         return compose_side_by_side(self.renderer.render(exp.sim.data), panel)
 
+    @property
+    def next_s(self) -> float:
+        """When the next frame is due (the event backend makes it an event, so frames keep their period)."""
+        return self._next_s
+
     def __call__(self, exp: Exploration) -> None:
         if exp.sim.time_s + 1e-9 < self._next_s:
             return
