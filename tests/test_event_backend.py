@@ -200,3 +200,18 @@ def test_event_config_checks_its_fields():
     with pytest.raises(ValueError, match="backend must be"):
         ExploreConfig(backend="events")
     assert EnvConfig(backend="event").event == EventConfig()
+
+
+def test_training_configs_nest_the_event_options_and_pass_them_to_the_env(tmp_path):
+    from mjexplore.errors import MjexploreError
+    from mjexplore.learning.config import SacConfig, load_config
+    from mjexplore.learning.train_sac import env_config
+
+    cfg = SacConfig(backend="event", event={"scan_distance_m": 0.5})
+    assert env_config(cfg).event == EventConfig(scan_distance_m=0.5) and env_config(cfg).backend == "event"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("backend: event\nevent:\n  scan_distance_m: 0\n")
+    with pytest.raises(MjexploreError, match=r"bad.yaml:3: .*event.scan_distance_m"):
+        load_config(bad)
+    shipped = load_config("mjexplore/learning/configs/teacher_cpu.yaml")
+    assert shipped.backend == "event" and shipped.event == EventConfig()

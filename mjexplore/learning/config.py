@@ -22,6 +22,7 @@ import yaml
 from mjexplore.errors import MjexploreError
 from mjexplore.decision.observation import OBS_SIZE
 from mjexplore.sim import BACKENDS
+from mjexplore.sim.event import EventConfig
 from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.world.builder import MAX_ROBOTS
 
@@ -183,12 +184,14 @@ class SacConfig:
     """Map of the periodic evaluation (completion time)."""
     robots: int = 3
     backend: str = "kinematic"
-    """"kinematic" for speed or "physics" (the reference)."""
+    """"kinematic" or "event" for speed, "physics" (the reference); see the README's Backends."""
     kinematic: KinematicConfig = field(default_factory=lambda: KinematicConfig(scan_distance_m=0.25))
     """Kinematic backend only (YAML: a mapping, e.g. ``kinematic: {scan_mode: distance}``). ``scan_mode`` "rate"
     scans every LiDAR period, as physics; "distance" after moving ``scan_distance_m``, and before every decision
     (the speed and completion-time gap of each are in benchmarks/results/backends.json). ``scan_distance_m`` is
     0.25 m here, as the shipped checkpoints were trained (`KinematicConfig`'s own default is 1 m)."""
+    event: EventConfig = field(default_factory=EventConfig)
+    """Event backend only (YAML: a mapping, e.g. ``event: {scan_distance_m: 0.5}``)."""
     comm_success: float = 0.8
     time_limit_s: float = 300.0
     max_decisions: int = 80
@@ -272,7 +275,7 @@ class SacConfig:
         "torch_threads": at_least(0),
     }
 
-    NESTED: ClassVar[dict[str, type]] = {"kinematic": KinematicConfig}
+    NESTED: ClassVar[dict[str, type]] = {"kinematic": KinematicConfig, "event": EventConfig}
     """Fields that hold a component's own config (given as a mapping in YAML and in stored configs)."""
     RENAMED: ClassVar[dict[str, str]] = {"kinematic_scan_mode": "kinematic.scan_mode",
                                          "kinematic_scan_distance_m": "kinematic.scan_distance_m"}
