@@ -320,3 +320,22 @@ def test_a_checkpoint_stored_with_the_flat_kinematic_keys_resumes(tmp_path):
     with pytest.raises(MjexploreError, match=r"config differs from the run's \(kinematic\)"):
         train(moved, tmp_path, resume=True, progress=False)
     assert train(dataclasses.replace(config, total_env_steps=8), tmp_path, resume=True, progress=False).env_steps >= 8
+
+
+def test_overlapped_rollouts_are_the_same_run_with_workers_or_without_and_resume_exactly(tmp_path):
+    """``overlap_rollouts``: round r + 1 acts with the weights from before round r's updates, wherever it runs."""
+    kw = dict(total_env_steps=10, learning_starts=3, episodes_per_round=1, overlap_rollouts=True, backend="event")
+    local = train(tiny(**kw), tmp_path / "local", progress=False)
+    remote = train(tiny(**kw, rollout_workers=1), tmp_path / "remote", progress=False)
+    assert (local.env_steps, local.updates) == (remote.env_steps, remote.updates)
+    a, b = _weights(local.checkpoint), _weights(remote.checkpoint)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    split = tmp_path / "split"
+    train(tiny(**kw, rollout_workers=1), split, progress=False, max_rounds=2)  # stops with a round in flight
+    state = torch.load(split / "checkpoint.pt", weights_only=True)
+    behind, now = state["behaviour_actor"], _weights(split / "checkpoint.pt")
+    assert state["counters"]["updates"] > 0 and not all(torch.equal(behind[k], now[k]) for k in now)  # a round behind
+    train(tiny(**kw), split, progress=False, resume=True)
+    c = _weights(split / "checkpoint.pt")
+    assert all(torch.equal(a[k], c[k]) for k in a)
+    assert (tmp_path / "local" / "train_log.csv").read_text() == (split / "train_log.csv").read_text()

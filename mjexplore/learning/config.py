@@ -225,6 +225,10 @@ class SacConfig:
     """Parallel rollout processes (0: collect in the learner's process)."""
     episodes_per_round: int = 1
     """Episodes collected between learning phases (by the workers, in parallel)."""
+    overlap_rollouts: bool = False
+    """The workers collect round r + 1 while the learner makes round r's updates, acting with the weights from
+    before those updates (one round behind): the learner and the rollout workers run at once. The same seed
+    gives the same run with or without workers, and a resumed run goes on as an uninterrupted one would."""
     rollout_backend: str = "local"
     """"local" worker processes, or "ray": ``rollout_workers`` Ray actors (on a local Ray, or a cluster)."""
     ray_address: str = ""

@@ -28,7 +28,7 @@ from mjexplore.envs import EnvConfig
 from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
 from mjexplore.decision.observation import N_MAP_LAYERS
-from mjexplore.policies.networks import ActorConfig, CriticConfig
+from mjexplore.policies.networks import Actor, ActorConfig, CriticConfig
 from mjexplore.policies.checkpoint import FORMAT, load_checkpoint, save_checkpoint
 from mjexplore.learning.config import SacConfig, check_references
 from mjexplore.learning.csvlog import append_rows, trim_rows
@@ -196,6 +196,10 @@ class _Run:
     last_ckpt: int = 0
     last_eval: int = 0
     empty_in_a_row: int = 0
+    pending: _Pending | None = None
+    """``overlap_rollouts``: the round the workers are collecting."""
+    behaviour_state: dict | None = None
+    """The weights that round acts with (kept in the checkpoint, so that a resumed run collects it alike)."""
 
     @property
     def ckpt_path(self) -> Path:
@@ -251,6 +255,7 @@ def _resume(run: _Run) -> None:
         saved_best = load_checkpoint(run.out / BEST).get("validation", {}).get("mean_completion_time_s")
         run.best_score = min(run.best_score, saved_best if saved_best is not None else math.inf)
     run.last_ckpt, run.last_eval = run.updates, counters["last_eval"]
+    run.behaviour_state = state.get("behaviour_actor")
     run.rng.bit_generator.state = state["numpy_rng"]
     torch.set_rng_state(state["torch_rng"])
     run.buffer = _load_replay(run.out / BUFFER, ckpt_path)
@@ -269,6 +274,7 @@ def _checkpoint(run: _Run, save_demos: bool = False) -> None:
         "format": FORMAT, "n_robots": run.config.robots, "actor_config": run.actor_cfg.to_dict(),
         "critic_config": run.critic_cfg.to_dict(), "sac_config": run.config.to_dict(), "sac": run.sac.state_dict(),
         "counters": run.counters(), "numpy_rng": run.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
+        "behaviour_actor": run.behaviour_state,
     })
 
 
@@ -316,14 +322,24 @@ class _Rollouts:
 
     def run(self, worker, local, args: list[tuple]) -> list:
         """Episodes in the rollout workers (or here), returned in index order whatever finished first."""
+        return self.gather(self.submit(worker, local, args))
+
+    def submit(self, worker, local, args: list[tuple]) -> list:
+        """Start the episodes in the workers and return at once (here: run them now); `gather` collects them."""
         if self.pool is not None:
-            done = [f.result() for f in [self.pool.submit(worker, a) for a in args]]
-        elif self.ray is not None:  # Ray actors (on a cluster, or a local Ray): same episodes, same order
+            return [self.pool.submit(worker, a) for a in args]
+        if self.ray is not None:  # Ray actors (on a cluster, or a local Ray): same episodes, same order
             method = "run" if worker is worker_episode else "demo"
-            done = self.ray.get([getattr(self.actors[j % len(self.actors)], method).remote(a)
-                                 for j, a in enumerate(args)])
+            return [getattr(self.actors[j % len(self.actors)], method).remote(a) for j, a in enumerate(args)]
+        return [local(a) for a in args]
+
+    def gather(self, handle: list) -> list:
+        if self.pool is not None:
+            done = [f.result() for f in handle]
+        elif self.ray is not None:
+            done = self.ray.get(handle)
         else:
-            done = [local(a) for a in args]
+            done = handle
         return sorted(done, key=lambda r: r[0])
 
     def close(self) -> None:
@@ -364,16 +380,40 @@ def _demonstrations(run: _Run, rollouts: _Rollouts, progress: bool) -> None:
     _checkpoint(run)
 
 
-def _collect(run: _Run, rollouts: _Rollouts, bar) -> list:
-    """One round's episodes with the current actor, stored in the replay; returns them in index order."""
+@dataclass
+class _Pending:
+    """A round of episodes handed to the rollout workers."""
+
+    handle: list
+    state: dict | None
+    """The actor weights they act with (a copy); None: the learner's own actor, which acted at once."""
+
+
+def _submit(run: _Run, rollouts: _Rollouts, state: dict | None = None, snapshot: bool = False) -> _Pending:
+    """Start the next round's episodes with ``state`` (default: the actor now; copied when the episodes run in
+    workers or ``snapshot`` asks, so that updates made meanwhile do not reach them)."""
     config, maps = run.config, run.config.training_maps()
     indices = list(range(run.episodes, run.episodes + config.episodes_per_round))
     jobs = [(k, maps[k % len(maps)], episode_seed(config.seed, k)) for k in indices]
     env_cfg = env_config(config)
-    # Workers rebuild the actor from a copy of its weights; in this process it acts itself.
-    state = run.sac.actor_state() if rollouts.remote else None
+    if state is None and (rollouts.remote or snapshot):
+        state = {k: v.detach().clone() for k, v in run.sac.actor_state().items()}
     args = [(k, run.actor_cfg.to_dict(), state, env_cfg, m, s) for k, m, s in jobs]
-    results = rollouts.run(worker_episode, lambda a: (a[0], *run_episode(run.sac.actor, *a[3:])), args)
+    if state is None:  # in this process the learner's actor acts itself
+        return _Pending(rollouts.submit(worker_episode, lambda a: (a[0], *run_episode(run.sac.actor, *a[3:])), args),
+                        None)
+
+    def local(a: tuple):
+        actor = Actor(run.actor_cfg)
+        actor.load_state_dict(a[2])
+        return a[0], *run_episode(actor, *a[3:])
+
+    return _Pending(rollouts.submit(worker_episode, local, args), state)
+
+
+def _receive(run: _Run, rollouts: _Rollouts, pending: _Pending, bar) -> list:
+    """A round's episodes, stored in the replay; returns them in index order."""
+    results = rollouts.gather(pending.handle)
     for k, episode, shape, metrics in results:
         run.buffer.add(episode, shape)
         run.env_steps += len(episode)
@@ -381,8 +421,21 @@ def _collect(run: _Run, rollouts: _Rollouts, bar) -> list:
         bar.update(len(episode))
         run.empty_in_a_row = 0 if len(episode) else run.empty_in_a_row + 1
     if run.empty_in_a_row >= EMPTY_EPISODES_LIMIT:
+        maps = run.config.training_maps()
         raise MjexploreError(f"the last {run.empty_in_a_row} episodes ended at their start, before any decision "
                              f"(the first scans already cover the maps {', '.join(maps)}): train on larger maps")
+    return results
+
+
+def _collect(run: _Run, rollouts: _Rollouts, bar) -> list:
+    """One round's episodes: with the current actor, or (``overlap_rollouts``) the round that was started before
+    the last updates; in the latter case the next round starts now, before this round's updates."""
+    if not run.config.overlap_rollouts:
+        return _receive(run, rollouts, _submit(run, rollouts), bar)
+    pending = run.pending or _submit(run, rollouts, run.behaviour_state)
+    results = _receive(run, rollouts, pending, bar)
+    run.pending = (_submit(run, rollouts, snapshot=True) if run.env_steps < run.config.total_env_steps else None)
+    run.behaviour_state = run.pending.state if run.pending is not None else None
     return results
 
 

@@ -5,7 +5,8 @@
 #   sequences' next observations), and longer sequences for the LSTMs;
 # - no 3x3 conv after the heads' observation skip (head_conv_channels: []): a full-resolution conv per robot
 #   was a quarter of the update; the 1x1 logit conv still reads each pixel's own layers and distances;
-# - one torch thread, channels-last conv stacks, the learner on CUDA when there is one (device: auto).
+# - one torch thread, channels-last conv stacks, the learner on CUDA when there is one (device: auto);
+# - the rollout worker collects the next episode while the learner updates (overlap_rollouts: one round behind).
 maps: [room-32-32-4, maze-32-32-2, random-32-32-10]
 procedural_maps: 5
 validation_map: rooms:1999
@@ -30,6 +31,7 @@ bc_weight: 1.0
 lr_actor: 0.0001
 rollout_workers: 1
 episodes_per_round: 1
+overlap_rollouts: true
 encoder_channels: [8, 16, 16]
 feature_dim: 64
 lstm_hidden: 64
