@@ -4,12 +4,22 @@ One env step is one decision: every robot gets a goal (a pixel of the observatio
 centre), then the world runs, with physics, until the next decision or the end. Travel distance and
 time therefore come from the simulation itself.
 
-Reward per step (paper 3.3.3)::
+Reward per step, ``reward="paper"`` (paper 3.3.3, the default)::
 
     r = s_cell * |U_t ∩ ∪ E_i|  -  0.3 * s_cell * sum_{i<j} |E_i ∩ E_j|  -  sum_i d_i  -  Δt  -  5
 
 U_t: cells unknown to the team at the decision, E_i: cells robot i scanned during the step, d_i its
-distance driven, Δt the step's duration; each term is in ``info["reward_terms"]``.
+distance driven, Δt the step's duration; each term is in ``info["reward_terms"]``. Its overlap term counts
+every cell two robots scanned, known or not, and dominates the return (robots that start together cannot
+avoid it), so the return does not order planners as their completion times do. ``reward="completion"``::
+
+    r = -Δt  +  B * |F_t| / |A|  -  w * B * sum_{i<j} |E_i ∩ E_j ∩ F_t| / |A|
+
+F_t: the cells of U_t ∩ ∪ E_i that the team's map holds free after the step, A: the free area reachable from
+the start, B = ``explore_bonus_s``, w = ``overlap_weight``. Over an episode the bonus telescopes to B times
+the coverage gained (the same for every completed episode), so the return is minus the completion time,
+less the overlap on newly seen cells, and a mission that ends at the time limit ranks by the coverage it
+reached (``python benchmarks/reward_order.py`` measures how the return orders planners).
 
 Actions: ``MultiDiscrete([S*S] * n)``, row-major pixels. ``info["action_mask"]`` (also `action_mask()`):
 (n, S*S) int8, 1 where allowed (Gymnasium's mask dtype), allows the frontier centres' pixels (and, when
@@ -58,6 +68,7 @@ from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.sim.lidar import LidarNoise
 from mjexplore.sim.physics import SimConfig
 
+REWARDS = ("paper", "completion")
 MAX_SCALE_M_PER_PX = 1000.0
 """Metres per pixel at most: a 100 km map on 100 pixels."""
 
@@ -80,8 +91,13 @@ class EnvConfig:
     max_decisions: int = 400
     """Episodes are truncated after this many decisions."""
     obs_size: int = OBS_SIZE
+    reward: str = "paper"
+    """"paper" (paper 3.3.3) or "completion" (the return is minus the completion time; see the module)."""
     overlap_weight: float = 0.3
     decision_penalty: float = 5.0
+    """"paper" reward only."""
+    explore_bonus_s: float = 300.0
+    """"completion" reward only: the return for exploring the whole reachable free area, in seconds."""
     invalid_action: str = "nearest"
     """What an action off the mask does: "nearest" snaps it to the nearest allowed pixel (any action of the
     space is valid, as Gymnasium expects); "raise" raises `InvalidActionError` (catches masking bugs)."""
@@ -103,7 +119,9 @@ class EnvConfig:
         require_int(self, "obs_size", minimum=8)
         require_prob(self, "comm_success")
         require_positive(self, "time_limit_s")
-        require_nonnegative(self, "overlap_weight", "decision_penalty")
+        require_nonnegative(self, "overlap_weight", "decision_penalty", "explore_bonus_s")
+        if self.reward not in REWARDS:
+            raise ValueError(f"EnvConfig.reward must be one of {REWARDS}, got {self.reward!r}")
 
 
 def handed_out_mask(mask: np.ndarray) -> np.ndarray:
@@ -247,17 +265,7 @@ class TeamExploreEnv(gym.Env):
         goals, executed = choose()
         exp.apply_goals(goals)
         report = exp.run_until_decision()
-        cell_area = exp.cell_area_m2
-        sc = report.scanned.reshape(len(goals), -1)
-        counts = sc.sum(axis=0, dtype=np.int64)
-        pairwise = float(((counts * (counts - 1)) // 2).sum()) * cell_area  # sum over i<j of |E_i ∩ E_j|
-        terms = {
-            "explored_m2": report.new_area_m2,
-            "overlap": -c.overlap_weight * pairwise,
-            "distance": -float(report.distance_m.sum()),
-            "time": -report.duration_s,
-            "decision": -c.decision_penalty,
-        }
+        terms = self._reward_terms(report)
         reward = float(sum(terms.values()))
         # No frontier left ends the MDP (terminated) though the metrics do not call it completed below the goal.
         terminated = exp.done and exp.termination_reason in ("coverage", "no_frontiers")
@@ -272,6 +280,29 @@ class TeamExploreEnv(gym.Env):
             truncated = truncated or not terminated
         self._end_reported = terminated or truncated
         return self.observation(), reward, terminated, truncated, self._info(report.scanned, terms, executed)
+
+    def _reward_terms(self, report) -> dict:
+        """The step's reward terms (their sum is the reward) under ``config.reward``."""
+        c, exp = self.config, self.exp
+        if c.reward == "completion":
+            area = max(exp.reachable_cells, 1) * exp.cell_area_m2
+            return {
+                "explored_m2": c.explore_bonus_s * report.new_free_m2 / area,
+                "overlap": -c.overlap_weight * c.explore_bonus_s * report.new_overlap_m2 / area,
+                "distance": 0.0,
+                "time": -report.duration_s,
+                "decision": 0.0,
+            }
+        sc = report.scanned.reshape(report.scanned.shape[0], -1)
+        counts = sc.sum(axis=0, dtype=np.int64)
+        pairwise = float(((counts * (counts - 1)) // 2).sum()) * exp.cell_area_m2  # sum over i<j of |E_i ∩ E_j|
+        return {
+            "explored_m2": report.new_area_m2,
+            "overlap": -c.overlap_weight * pairwise,
+            "distance": -float(report.distance_m.sum()),
+            "time": -report.duration_s,
+            "decision": -c.decision_penalty,
+        }
 
     def _info(self, scanned: np.ndarray, terms: dict | None, executed: np.ndarray | None) -> dict:
         exp = self.exp

@@ -22,6 +22,7 @@ import yaml
 from mjexplore.errors import MjexploreError
 from mjexplore.decision.observation import OBS_SIZE
 from mjexplore.sim import BACKENDS
+from mjexplore.envs.team import REWARDS
 from mjexplore.sim.event import EventConfig
 from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.world.builder import MAX_ROBOTS
@@ -213,6 +214,11 @@ class SacConfig:
     init_alpha: float = 0.1
     target_entropy_ratio: float = 0.3
     """H_d per robot = ratio * log(number of allowed actions), per sample."""
+    reward: str = "paper"
+    """The env's reward: "paper" (3.3.3) or "completion" (the return is minus the completion time, shaped by the
+    coverage gained; `mjexplore.envs.team`)."""
+    explore_bonus_s: float = 300.0
+    """"completion" reward: the return for exploring a whole map, in seconds."""
     reward_scale: float = 0.01
     """Rewards (square metres, metres, seconds) times this before the Bellman backup."""
     grad_clip: float = 10.0
@@ -270,7 +276,7 @@ class SacConfig:
         "seq_len": at_least(1), "learning_starts": at_least(0), "updates_per_step": positive(), "gamma": between(0, 1),
         "tau": ((lambda v: 0 < v <= 1), "must be in (0, 1]"), "lr_actor": positive(), "lr_critic": positive(),
         "lr_alpha": positive(), "init_alpha": positive(), "target_entropy_ratio": between(0, 1),
-        "reward_scale": positive(), "grad_clip": positive(), "checkpoint_every": at_least(1),
+        "reward": one_of(*REWARDS), "explore_bonus_s": at_least(0), "reward_scale": positive(), "grad_clip": positive(), "checkpoint_every": at_least(1),
         "eval_every": at_least(0), "eval_episodes": at_least(1), "rollout_workers": at_least(0),
         "episodes_per_round": at_least(1), "rollout_backend": one_of("local", "ray"), "demo_episodes": at_least(0),
         "bc_updates": at_least(0), "bc_weight": at_least(0), "seed": SEED_RULE, "encoder_channels": widths(),

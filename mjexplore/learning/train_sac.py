@@ -70,7 +70,8 @@ def env_config(config: SacConfig, map_spec: str | None = None) -> EnvConfig:
     return EnvConfig(maps=(map_spec,) if map_spec else config.training_maps(), robots=config.robots,
                      backend=config.backend, full_comm=True, comm_success=config.comm_success,
                      time_limit_s=config.time_limit_s, max_decisions=config.max_decisions, kinematic=config.kinematic,
-                     event=config.event, invalid_action="raise")  # the actor samples inside the mask: an off-mask action is a bug
+                     event=config.event, reward=config.reward, explore_bonus_s=config.explore_bonus_s,
+                     invalid_action="raise")  # the actor samples inside the mask: an off-mask action is a bug
 
 
 class _Logs:

@@ -129,6 +129,8 @@ class StepReport:
         new_area_m2: area unknown to the team before the step and scanned by some robot during it.
         scanned: (N, H, W) bool, cells each robot's own LiDAR observed during the step.
         triggers: why the step ended, e.g. ["r0:reached", "r2:explored"], or ["done"].
+        new_free_m2: the part of ``new_area_m2`` that the team's merged map holds free after the step.
+        new_overlap_m2: sum over robot pairs of the new free area that both scanned (seen twice for nothing).
     """
 
     duration_s: float
@@ -136,6 +138,8 @@ class StepReport:
     new_area_m2: float
     scanned: np.ndarray
     triggers: list[str]
+    new_free_m2: float = 0.0
+    new_overlap_m2: float = 0.0
 
 
 class Exploration:
@@ -403,9 +407,13 @@ class Exploration:
             triggers.append("done")
         self._triggers = triggers
         scanned = self.step_scanned.copy()
-        union = scanned.any(axis=0)
-        new_area = float(np.count_nonzero(union & self._team_unknown_at_decision)) * self.cell_area_m2
-        return StepReport(self.sim.time_s - t_start, self.sim.distance_m - dist_start, new_area, scanned, triggers)
+        new = scanned.any(axis=0) & self._team_unknown_at_decision
+        new_free = new & self.team_map().free
+        seen_by = scanned[:, new_free].sum(axis=0, dtype=np.int64)  # robots that scanned each new free cell
+        a = self.cell_area_m2
+        return StepReport(self.sim.time_s - t_start, self.sim.distance_m - dist_start, float(np.count_nonzero(new)) * a,
+                          scanned, triggers, new_free_m2=float(new_free.sum()) * a,
+                          new_overlap_m2=float(((seen_by * (seen_by - 1)) // 2).sum()) * a)
 
     def _run_ticks(self) -> list[str]:
         """The stepped backends' loop: control, step, map, every control period until a trigger."""

@@ -6,7 +6,9 @@
 # - no 3x3 conv after the heads' observation skip (head_conv_channels: []): a full-resolution conv per robot
 #   was a quarter of the update; the 1x1 logit conv still reads each pixel's own layers and distances;
 # - one torch thread, channels-last conv stacks, the learner on CUDA when there is one (device: auto);
-# - the rollout worker collects the next episode while the learner updates (overlap_rollouts: one round behind).
+# - the rollout worker collects the next episode while the learner updates (overlap_rollouts: one round behind);
+# - the "completion" reward: the return is minus the completion time plus 300 s for the coverage gained, less the
+#   overlap on newly seen cells (benchmarks/reward_order.py: it orders planners as their completion times do).
 maps: [room-32-32-4, maze-32-32-2, random-32-32-10]
 procedural_maps: 5
 validation_map: rooms:1999
@@ -32,6 +34,7 @@ lr_actor: 0.0001
 rollout_workers: 1
 episodes_per_round: 1
 overlap_rollouts: true
+reward: completion
 encoder_channels: [8, 16, 16]
 feature_dim: 64
 lstm_hidden: 64

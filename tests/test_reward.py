@@ -1,0 +1,65 @@
+"""The team env's two rewards: the paper's, and "completion", whose return is minus the completion time."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mjexplore.envs import EnvConfig, TeamExploreEnv
+from mjexplore.policies.expert import expert_action
+from mjexplore.policies.registry import make_selector
+
+
+def _episode(reward: str, seed: int = 1):
+    env = TeamExploreEnv(EnvConfig(maps=("tiny/four_rooms",), robots=2, backend="event", reward=reward,
+                                   time_limit_s=300.0, max_decisions=200))
+    selector = make_selector("nearest")
+    selector.reset(2, np.random.default_rng(seed))
+    env.reset(seed=seed)
+    rewards, terms, done = [], [], False
+    start_cov = env.exp.coverage()
+    while not done:
+        _, r, terminated, truncated, info = env.step(expert_action(env, selector))
+        rewards.append(r)
+        terms.append(info["reward_terms"])
+        done = terminated or truncated
+    return env, rewards, terms, start_cov
+
+
+def test_the_completion_return_is_minus_the_time_plus_the_coverage_gained():
+    env, rewards, terms, start_cov = _episode("completion")
+    m = env.metrics()
+    assert m["completed"]
+    for r, t in zip(rewards, terms):
+        assert r == pytest.approx(sum(t.values())) and t["distance"] == 0.0 and t["decision"] == 0.0
+        assert t["overlap"] <= 0.0 <= t["explored_m2"]
+    assert sum(t["time"] for t in terms) == pytest.approx(-m["sim_time_s"])
+    bonus = sum(t["explored_m2"] for t in terms)  # new free area over the reachable area, times 300 s
+    assert bonus == pytest.approx(300.0 * (m["coverage"] - start_cov), abs=300.0 * 0.03)
+
+
+def test_the_paper_reward_stays_the_default_and_its_terms_sum_to_the_reward():
+    assert EnvConfig().reward == "paper"
+    env, rewards, terms, _ = _episode("paper")
+    for r, t in zip(rewards, terms):
+        assert r == pytest.approx(sum(t.values())) and t["decision"] == -5.0
+    # Overlap counts every cell scanned twice, known before or not: it outweighs the new-cell overlap.
+    env2, _, terms2, _ = _episode("completion")
+    assert sum(t["overlap"] for t in terms) < sum(t["overlap"] for t in terms2)
+
+
+def test_reward_options_are_checked(tmp_path):
+    from mjexplore.errors import MjexploreError
+    from mjexplore.learning.config import SacConfig, load_config
+    from mjexplore.learning.train_sac import env_config
+
+    with pytest.raises(ValueError, match="EnvConfig.reward must be one of"):
+        EnvConfig(reward="coverage")
+    with pytest.raises(ValueError, match="explore_bonus_s"):
+        EnvConfig(explore_bonus_s=-1.0)
+    cfg = SacConfig(reward="completion", explore_bonus_s=100.0)
+    assert (env_config(cfg).reward, env_config(cfg).explore_bonus_s) == ("completion", 100.0)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("robots: 2\nreward: fast\n")
+    with pytest.raises(MjexploreError, match=r"bad.yaml:2: .*reward"):
+        load_config(bad)
