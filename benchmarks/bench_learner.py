@@ -101,6 +101,8 @@ def cases(with_compile: bool, with_two_threads: bool) -> list[Case]:
         Case("default", SacConfig(), 1),
         Case("teacher_cpu", cpu, cpu.torch_threads or 1),
         Case("teacher_cpu, NCHW", dataclasses.replace(cpu, channels_last=False), cpu.torch_threads or 1),
+        *(Case(f"teacher_cpu, norm {n}", dataclasses.replace(cpu, norm=n), cpu.torch_threads or 1)
+          for n in ("batch", "layer", "none") if n != cpu.norm),
     ]
     if with_two_threads:
         out += [Case("teacher, 2 threads", teacher, 2), Case("teacher_cpu, 2 threads", cpu, 2)]

@@ -42,9 +42,9 @@ def build_networks(config: SacConfig) -> tuple[ActorConfig, CriticConfig]:
                         feature_dim=config.feature_dim, lstm_hidden=config.lstm_hidden,
                         head_tconv_channels=tuple(config.head_tconv_channels),
                         head_conv_channels=tuple(config.head_conv_channels),
-                        distance_features=config.distance_features)
+                        distance_features=config.distance_features, norm=config.norm)
     critic = CriticConfig(n_robots=config.robots, encoder_channels=tuple(config.encoder_channels),
-                          feature_dim=config.feature_dim, lstm_hidden=config.lstm_hidden)
+                          feature_dim=config.feature_dim, lstm_hidden=config.lstm_hidden, norm=config.norm)
     return actor, critic
 
 

@@ -60,6 +60,16 @@ class SerializableConfig:
         return cls(**kwargs)
 
 
+NORMS = ("batch", "layer", "none")
+"""Normalisation after each encoder conv: batch norm (the paper's networks), layer norm (over channels and pixels:
+the same in training and acting, so an off-policy critic's online and target values agree), or none."""
+
+
+def check_norm(owner: str, norm: str) -> None:
+    if norm not in NORMS:
+        raise ValueError(f"{owner}.norm must be one of {NORMS}, got {norm!r}")
+
+
 def halving_sizes(map_size: int, n_halvings: int) -> list[int]:
     """Spatial sizes after 0..n_halvings MaxPool2d(2) layers: ``[100, 50, 25, 12, ...]`` for 100."""
     sizes = [map_size]
@@ -206,19 +216,19 @@ class MapEncoder(nn.Module):
         map_size: int = 100,
         kernel_size: int = 3,
         out_grid: int | None = None,
+        norm: str = "batch",
     ) -> None:
         super().__init__()
         if not channels:
             raise ValueError("MapEncoder needs at least one conv block")
+        check_norm("MapEncoder", norm)
         layers: list[nn.Module] = []
         prev = in_channels
         for width in channels:
-            layers += [
-                nn.Conv2d(prev, width, kernel_size, padding=kernel_size // 2, bias=False),
-                nn.BatchNorm2d(width),
-                nn.ReLU(inplace=True),
-                nn.MaxPool2d(2),
-            ]
+            layers.append(nn.Conv2d(prev, width, kernel_size, padding=kernel_size // 2, bias=norm == "none"))
+            if norm != "none":
+                layers.append(nn.BatchNorm2d(width) if norm == "batch" else nn.GroupNorm(1, width))
+            layers += [nn.ReLU(inplace=True), nn.MaxPool2d(2)]
             prev = width
         grid = halving_sizes(map_size, len(channels))[-1]
         if out_grid is not None and out_grid != grid:
@@ -342,8 +352,11 @@ class ActorConfig(SerializableConfig):
     """Give each head two more skip layers: every pixel's distance to its robot and to the nearest teammate
     (computed from the robot layers, so the observation stays the paper's). Convolutions see only a few
     pixels; "near me, far from the others" is then one weight away instead of a receptive field away."""
+    norm: str = "batch"
+    """The encoder's normalisation (`NORMS`)."""
 
     def __post_init__(self) -> None:
+        check_norm("ActorConfig", self.norm)
         positive = ("n_robots", "map_size", "kernel_size", "feature_dim", "lstm_hidden", "lstm_layers",
                     "head_vector_channels")
         for name in positive:
@@ -409,7 +422,7 @@ class Actor(nn.Module):
         super().__init__()
         self.config = config
         self.encoder = MapEncoder(config.obs_channels, config.encoder_channels, config.feature_dim,
-                                  config.map_size, config.kernel_size)
+                                  config.map_size, config.kernel_size, norm=config.norm)
         self.lstm = nn.LSTM(config.feature_dim, config.lstm_hidden, config.lstm_layers, batch_first=True)
         self.heads = nn.ModuleList(
             _ActorHead(config, self.encoder.out_channels, self.encoder.grid) for _ in range(config.n_robots)
@@ -514,8 +527,12 @@ class CriticConfig(SerializableConfig):
     feature_dim: int = 256
     lstm_hidden: int = 256
     lstm_layers: int = 1
+    norm: str = "batch"
+    """The encoder's normalisation (`NORMS`). Batch norm in an off-policy critic computes the online values on
+    batch statistics and the targets on running ones; "layer" or "none" do not."""
 
     def __post_init__(self) -> None:
+        check_norm("CriticConfig", self.norm)
         for name in ("n_robots", "map_size", "kernel_size", "feature_dim", "lstm_hidden", "lstm_layers"):
             if getattr(self, name) < 1:
                 raise ValueError(f"CriticConfig.{name} must be >= 1, got {getattr(self, name)}")
@@ -537,7 +554,7 @@ class Critic(nn.Module):
         super().__init__()
         self.config = config
         self.encoder = MapEncoder(config.obs_channels + config.n_robots, config.encoder_channels, config.feature_dim,
-                                  config.map_size, config.kernel_size)
+                                  config.map_size, config.kernel_size, norm=config.norm)
         self.lstm = nn.LSTM(config.feature_dim, config.lstm_hidden, config.lstm_layers, batch_first=True)
         self.q = nn.Linear(config.lstm_hidden, 1)
 

@@ -8,7 +8,9 @@
 # - one torch thread, channels-last conv stacks, the learner on CUDA when there is one (device: auto);
 # - the rollout worker collects the next episode while the learner updates (overlap_rollouts: one round behind);
 # - the "completion" reward: the return is minus the completion time plus 300 s for the coverage gained, less the
-#   overlap on newly seen cells (benchmarks/reward_order.py: it orders planners as their completion times do).
+#   overlap on newly seen cells (benchmarks/reward_order.py: it orders planners as their completion times do);
+# - layer norm instead of batch norm in the encoders: the same in training and acting, no TD-target bias, and
+#   0.84x the update time of batch norm in the same run (norm: none 0.75x).
 maps: [room-32-32-4, maze-32-32-2, random-32-32-10]
 procedural_maps: 5
 validation_map: rooms:1999
@@ -35,6 +37,7 @@ rollout_workers: 1
 episodes_per_round: 1
 overlap_rollouts: true
 reward: completion
+norm: layer
 encoder_channels: [8, 16, 16]
 feature_dim: 64
 lstm_hidden: 64
