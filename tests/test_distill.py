@@ -422,3 +422,19 @@ def test_benchmark_sweep_takes_learned_planners(teacher_run, tmp_path, capsys):
     assert cli(["benchmark", "--maps", "tiny/four_rooms", "--planners", "student=/nope.pt", "--robots", "2",
                 "--seeds", "1", "--out", str(tmp_path / "x")]) == 2
     assert "no such checkpoint" in capsys.readouterr().err
+
+
+def test_students_are_evaluated_in_the_world_their_teacher_trained_in(teacher_run):
+    from mjexplore.policies.checkpoint import load_checkpoint
+    from mjexplore.sim.event import EventConfig
+    from mjexplore.sim.kinematic import KinematicConfig
+
+    stored = load_checkpoint(teacher_run / "checkpoint.pt")["sac_config"]
+    cfg = DistillConfig(backend="kinematic")
+    plain = evaluation_env_config(cfg, "tiny/two_rooms", 2)
+    assert plain.kinematic == KinematicConfig()
+    taught = evaluation_env_config(cfg, "tiny/two_rooms", 2, stored | {"kinematic": {"scan_mode": "distance",
+                                                                                     "scan_distance_m": 0.25}})
+    assert taught.kinematic == KinematicConfig(scan_mode="distance", scan_distance_m=0.25)
+    ev = stored | {"event": {"scan_distance_m": 0.5}}
+    assert evaluation_env_config(cfg, "tiny/two_rooms", 2, ev).event == EventConfig(scan_distance_m=0.5)

@@ -41,13 +41,15 @@ from mjexplore.envs import EnvConfig
 from mjexplore.envs.parallel import ParallelTeamExploreEnv
 from mjexplore.errors import MjexploreError
 from mjexplore.sim import BACKENDS
+from mjexplore.sim.event import EventConfig
+from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
 from mjexplore.policies.checkpoint import load_checkpoint, save_checkpoint
 from mjexplore.policies.networks import Hidden
 from mjexplore.policies.student import Student, StudentConfig
 from mjexplore.policies.checkpoint import STUDENT_FORMAT
-from mjexplore.learning.config import (SEED_RULE, Rule, at_least, between, check_fields, load_config, one_of, positive,
-                                       widths)
+from mjexplore.learning.config import (SEED_RULE, Rule, SacConfig, at_least, between, check_fields, load_config,
+                                       one_of, positive, widths)
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.distill_data import DatasetInfo, DistillDataset, build_dataset
 from mjexplore.learning.rollout import episode_seed
@@ -251,10 +253,17 @@ def window_loss(student: Student, data: DistillDataset, window: Window, hidden: 
 
 
 # ------------------------------------------------------------------------------------------------ evaluation
-def evaluation_env_config(config: DistillConfig, map_spec: str, n_robots: int) -> EnvConfig:
+def evaluation_env_config(config: DistillConfig, map_spec: str, n_robots: int,
+                          teacher_config: dict | None = None) -> EnvConfig:
+    """The students' evaluation world; with ``teacher_config`` (the teacher checkpoint's stored SacConfig) its
+    kinematic and event options, so that the students are scored in the world their teacher trained in."""
+    world = {}
+    if teacher_config is not None:
+        stored = SacConfig.stored_dict(teacher_config)
+        world = {"kinematic": KinematicConfig(**stored["kinematic"]), "event": EventConfig(**stored["event"])}
     return EnvConfig(maps=(map_spec,), robots=n_robots, backend=config.backend, full_comm=False,
                      comm_success=config.comm_success, time_limit_s=config.time_limit_s,
-                     max_decisions=config.max_decisions, invalid_action="raise")
+                     max_decisions=config.max_decisions, invalid_action="raise", **world)
 
 
 @torch.no_grad()
@@ -292,9 +301,9 @@ def run_students(students: list[Student], env_config: EnvConfig, map_spec: str, 
             s.train(mode)
 
 
-def evaluate(students: list[Student], config: DistillConfig, map_spec: str) -> dict:
+def evaluate(students: list[Student], config: DistillConfig, map_spec: str, teacher_config: dict | None = None) -> dict:
     """Mean completion time (unfinished episodes count as the time limit), completed fraction, mean coverage."""
-    env_cfg = evaluation_env_config(config, map_spec, len(students))
+    env_cfg = evaluation_env_config(config, map_spec, len(students), teacher_config)
     runs = [run_students(students, env_cfg, map_spec, episode_seed(config.seed + 7919, e))
             for e in range(config.eval_episodes)]
     times = [float(m["sim_time_s"]) if m["completed"] else config.time_limit_s for m in runs]
@@ -433,7 +442,7 @@ def distill(teacher_ckpt: str | Path, records_dir: str | Path, variant: int, out
         epoch += 1
         epochs_here += 1
         # ---- evaluate on the validation map
-        ev = evaluate(students, config, val_map)
+        ev = evaluate(students, config, val_map, teacher_payload.get("sac_config"))
         better = ev["completion_time_s"] < best["score"] - config.min_improvement_s
         if better or ev["completion_time_s"] == best["score"]:
             # A tie keeps the later, longer-trained students (common when every evaluation hits the time
