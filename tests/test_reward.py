@@ -63,3 +63,18 @@ def test_reward_options_are_checked(tmp_path):
     bad.write_text("robots: 2\nreward: fast\n")
     with pytest.raises(MjexploreError, match=r"bad.yaml:2: .*reward"):
         load_config(bad)
+
+
+def test_a_mission_that_stops_short_of_the_goal_is_charged_the_rest_of_the_time_limit():
+    from mjexplore.mission.runner import StepReport
+
+    env = TeamExploreEnv(EnvConfig(maps=("tiny/four_rooms",), robots=2, backend="event", reward="completion",
+                                   time_limit_s=300.0))
+    env.reset(seed=0)
+    exp = env.exp
+    exp.finish("frontiers_given_up")  # as the env ends a mission whose robots gave up every frontier left
+    if exp.termination_reason == "coverage":
+        pytest.skip("the first scans met the goal")
+    report = StepReport(2.0, np.zeros(2), 0.0, np.zeros((2, *exp.frame.shape), dtype=bool), ["done"])
+    terms = env._reward_terms(report)
+    assert terms["time"] == pytest.approx(-2.0 - (300.0 - exp.sim.time_s))

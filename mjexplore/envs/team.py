@@ -16,10 +16,12 @@ avoid it), so the return does not order planners as their completion times do. `
     r = -Δt  +  B * |F_t| / |A|  -  w * B * sum_{i<j} |E_i ∩ E_j ∩ F_t| / |A|
 
 F_t: the cells of U_t ∩ ∪ E_i that the team's map holds free after the step, A: the free area reachable from
-the start, B = ``explore_bonus_s``, w = ``overlap_weight``. Over an episode the bonus telescopes to B times
+the start, B = ``explore_bonus_s``, w = ``new_overlap_weight``. Over an episode the bonus telescopes to B times
 the coverage gained (the same for every completed episode), so the return is minus the completion time,
-less the overlap on newly seen cells, and a mission that ends at the time limit ranks by the coverage it
-reached (``python benchmarks/reward_order.py`` measures how the return orders planners).
+less the overlap on newly seen cells. A mission that ends short of the coverage goal (out of frontiers it can
+reach, or at the time limit) is charged the time limit: its "time" terms add up to minus the limit, and it
+ranks by the coverage it reached. ``python benchmarks/reward_order.py`` measures how each reward's return
+orders planners against their completion times.
 
 Actions: ``MultiDiscrete([S*S] * n)``, row-major pixels. ``info["action_mask"]`` (also `action_mask()`):
 (n, S*S) int8, 1 where allowed (Gymnasium's mask dtype), allows the frontier centres' pixels (and, when
@@ -98,6 +100,9 @@ class EnvConfig:
     """"paper" reward only."""
     explore_bonus_s: float = 300.0
     """"completion" reward only: the return for exploring the whole reachable free area, in seconds."""
+    new_overlap_weight: float = 0.05
+    """"completion" reward only: the weight of newly seen free area that two robots both scanned (0.3 let it
+    reorder planners whose completion times differ; benchmarks/results/reward_order.json)."""
     invalid_action: str = "nearest"
     """What an action off the mask does: "nearest" snaps it to the nearest allowed pixel (any action of the
     space is valid, as Gymnasium expects); "raise" raises `InvalidActionError` (catches masking bugs)."""
@@ -119,7 +124,7 @@ class EnvConfig:
         require_int(self, "obs_size", minimum=8)
         require_prob(self, "comm_success")
         require_positive(self, "time_limit_s")
-        require_nonnegative(self, "overlap_weight", "decision_penalty", "explore_bonus_s")
+        require_nonnegative(self, "overlap_weight", "decision_penalty", "explore_bonus_s", "new_overlap_weight")
         if self.reward not in REWARDS:
             raise ValueError(f"EnvConfig.reward must be one of {REWARDS}, got {self.reward!r}")
 
@@ -265,8 +270,6 @@ class TeamExploreEnv(gym.Env):
         goals, executed = choose()
         exp.apply_goals(goals)
         report = exp.run_until_decision()
-        terms = self._reward_terms(report)
-        reward = float(sum(terms.values()))
         # No frontier left ends the MDP (terminated) though the metrics do not call it completed below the goal.
         terminated = exp.done and exp.termination_reason in ("coverage", "no_frontiers")
         truncated = (exp.done and not terminated) or exp.decisions >= c.max_decisions
@@ -279,6 +282,8 @@ class TeamExploreEnv(gym.Env):
             terminated = exp.termination_reason == "coverage"  # its last scans may have met the goal after all
             truncated = truncated or not terminated
         self._end_reported = terminated or truncated
+        terms = self._reward_terms(report)  # after the ends found here: an unfinished mission is charged for it
+        reward = float(sum(terms.values()))
         return self.observation(), reward, terminated, truncated, self._info(report.scanned, terms, executed)
 
     def _reward_terms(self, report) -> dict:
@@ -286,11 +291,13 @@ class TeamExploreEnv(gym.Env):
         c, exp = self.config, self.exp
         if c.reward == "completion":
             area = max(exp.reachable_cells, 1) * exp.cell_area_m2
+            unfinished = exp.done and exp.termination_reason != "coverage"
+            left_s = max(exp.time_limit_s - exp.sim.time_s, 0.0) if unfinished else 0.0
             return {
                 "explored_m2": c.explore_bonus_s * report.new_free_m2 / area,
-                "overlap": -c.overlap_weight * c.explore_bonus_s * report.new_overlap_m2 / area,
+                "overlap": -c.new_overlap_weight * c.explore_bonus_s * report.new_overlap_m2 / area,
                 "distance": 0.0,
-                "time": -report.duration_s,
+                "time": -report.duration_s - left_s,
                 "decision": 0.0,
             }
         sc = report.scanned.reshape(report.scanned.shape[0], -1)
