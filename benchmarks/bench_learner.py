@@ -103,6 +103,8 @@ def cases(with_compile: bool, with_two_threads: bool) -> list[Case]:
         Case("teacher_cpu, NCHW", dataclasses.replace(cpu, channels_last=False), cpu.torch_threads or 1),
         *(Case(f"teacher_cpu, norm {n}", dataclasses.replace(cpu, norm=n), cpu.torch_threads or 1)
           for n in ("batch", "layer", "none") if n != cpu.norm),
+        *(Case(f"teacher_cpu, {h} critic", dataclasses.replace(cpu, critic_head=h), cpu.torch_threads or 1)
+          for h in ("scalar", "pixel") if h != cpu.critic_head),
     ]
     if with_two_threads:
         out += [Case("teacher, 2 threads", teacher, 2), Case("teacher_cpu, 2 threads", cpu, 2)]

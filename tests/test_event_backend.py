@@ -123,14 +123,14 @@ def test_the_environment_and_its_views_run_on_the_event_backend():
     env = gym.make("mjexplore/TeamExplore-v0", config=EnvConfig(maps=("tiny/four_rooms",), robots=2, backend="event",
                                                                 max_decisions=5))
     obs, info = env.reset(seed=0)
-    total = 0
+    times = [0.0]
     for _ in range(5):
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample(mask=sample_mask(info["action_mask"])))
-        total += 1
         assert np.isfinite(reward) and set(info["reward_terms"]) >= {"explored_m2", "distance", "time"}
+        assert env.observation_space.contains(obs) and info["sim_time_s"] > times[-1]  # each step drove the team
+        times.append(info["sim_time_s"])
         if terminated or truncated:
             break
-    assert total >= 1
     from pettingzoo.test import parallel_api_test
 
     from mjexplore.envs.parallel import ParallelTeamExploreEnv
@@ -215,3 +215,34 @@ def test_training_configs_nest_the_event_options_and_pass_them_to_the_env(tmp_pa
         load_config(bad)
     shipped = load_config("mjexplore/learning/configs/teacher_cpu.yaml")
     assert shipped.backend == "event" and shipped.event == EventConfig()
+
+
+def test_a_wall_seen_on_the_way_makes_the_goal_unreachable_in_the_event_loop():
+    from mjexplore.mapping.occupancy import CLASS_CHANGED, OCCUPIED_CHANGED
+
+    world = build_world(resolve_map("room-32-32-4"), 2, seed=0)
+    exp = Exploration(world, make_selector("nearest"), ExploreConfig(time_limit_s=200.0, backend="event"), seed=0)
+    exp.decide()
+    goal = np.array(exp.goals[0].xy)
+    occ = exp.maps[0]
+    r, c = exp.frame.world_to_cell(*goal)
+    k = int(np.ceil(1.5 / exp.frame.cell_size_m))
+    occ.logodds[max(r - k, 0):r + k + 1, max(c - k, 0):c + k + 1] = occ.config.occupied_above + 1.0  # walled in
+    occ._changed(CLASS_CHANGED | OCCUPIED_CHANGED)
+    report = exp.run_until_decision()
+    assert "r0:unreachable" in report.triggers
+    assert any(np.allclose(b, goal) for b in exp.blacklist[0]) and exp.sim.arrival_s(0) == math.inf
+
+
+def test_benchmark_sweeps_take_a_sim_backend_kept_in_the_folder_conditions(tmp_path, capsys):
+    from mjexplore.experiments.runs import CONDITIONS_JSON, RUNS_DIR
+
+    out = tmp_path / "sweep"
+    flags = ["benchmark", "--maps", "tiny/room5", "--planners", "nearest", "--robots", "1", "--comm-success", "0.8",
+             "--seeds", "1", "--time-limit", "60", "--out", str(out), "--no-progress"]
+    assert main([*flags, "--sim-backend", "event"]) == 0, capsys.readouterr().err
+    assert json.loads((out / CONDITIONS_JSON).read_text()) == {"sim_backend": "event"}
+    run = json.loads(next((out / RUNS_DIR).glob("*.json")).read_text())
+    assert run["config"]["backend"] == "event"
+    assert main(flags) == 2  # physics runs do not join an event-backend folder
+    assert "made under" in capsys.readouterr().err

@@ -59,7 +59,7 @@ def assert_same_learning(a: tuple[list, dict], b: tuple[list, dict], rtol: float
 def test_auto_is_cuda_exactly_when_torch_sees_a_gpu():
     assert resolve_device("auto").type == ("cuda" if torch.cuda.is_available() else "cpu")
     assert resolve_device("cpu").type == "cpu"
-    assert SacConfig().device == "auto"
+    assert SacConfig().device == "cpu"  # bit-exact runs by default; teacher_cpu.yaml asks for auto
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")

@@ -58,3 +58,42 @@ def test_updates_run_with_every_norm_and_old_configs_read_as_batch_norm():
         CriticConfig(n_robots=2, norm="group")
     with pytest.raises(Exception, match="norm"):
         SacConfig(norm="instance")
+
+
+def _expectation_gap(head: str) -> float:
+    """|E_{a ~ p}[Q(s, one-hot a)] - Q(s, p)| for two robots on an 8 x 8 map, the expectation enumerated."""
+    torch.manual_seed(0)
+    cfg = CriticConfig(n_robots=2, map_size=8, encoder_channels=(4, 4), feature_dim=8, lstm_hidden=8, head=head,
+                       head_tconv_channels=(4, 4), head_conv_channels=(), norm="layer")
+    critic = Critic(cfg).eval()
+    obs = (torch.rand(1, 1, 6, 8, 8) > 0.5).float()
+    p = torch.softmax(3 * torch.randn(1, 1, 2, 64), dim=-1)
+    a0, a1 = torch.meshgrid(torch.arange(64), torch.arange(64), indexing="ij")
+    joint = torch.stack([a0.flatten(), a1.flatten()], dim=-1)  # (4096, 2)
+    one_hot = torch.nn.functional.one_hot(joint, 64).float()[:, None]  # (4096, 1, 2, 64)
+    with torch.no_grad():
+        q_each, _ = critic(obs.expand(4096, -1, -1, -1, -1), torch.ones(4096, 1, 1), one_hot)
+        weight = p[0, 0, 0][joint[:, 0]] * p[0, 0, 1][joint[:, 1]]
+        expected = (weight * q_each[:, 0]).sum()
+        q_dist, _ = critic(obs, torch.ones(1, 1, 1), p)
+    return float((expected - q_dist[0, 0]).abs())
+
+
+def test_a_pixel_critic_gives_the_exact_expectation_of_q_under_the_policy_the_scalar_one_does_not():
+    assert _expectation_gap("pixel") < 1e-5
+    assert _expectation_gap("scalar") > 1e-4
+
+
+def test_updates_run_with_a_pixel_critic():
+    cfg = SacConfig(robots=2, critic_head="pixel", norm="layer", head_tconv_channels=(4, 4, 4), head_conv_channels=(),
+                    **SMALL)
+    sac = MrSac(cfg, *build_networks(cfg))
+    before = [p.detach().clone() for p in sac.critics.parameters()]
+    stats = sac.update(_batch())
+    assert torch.isfinite(torch.tensor([stats.critic_loss, stats.actor_loss, stats.q_mean])).all()
+    assert any(not torch.equal(a, b) for a, b in zip(before, sac.critics.parameters()))
+    state = sac.state_dict()
+    again = MrSac(cfg, *build_networks(cfg))
+    again.load_state_dict(state)
+    with pytest.raises(ValueError, match="head must be one of"):
+        CriticConfig(n_robots=2, head="map")

@@ -43,9 +43,6 @@ def test_the_paper_reward_stays_the_default_and_its_terms_sum_to_the_reward():
     env, rewards, terms, _ = _episode("paper")
     for r, t in zip(rewards, terms):
         assert r == pytest.approx(sum(t.values())) and t["decision"] == -5.0
-    # Overlap counts every cell scanned twice, known before or not: it outweighs the new-cell overlap.
-    env2, _, terms2, _ = _episode("completion")
-    assert sum(t["overlap"] for t in terms) < sum(t["overlap"] for t in terms2)
 
 
 def test_reward_options_are_checked(tmp_path):
@@ -78,3 +75,21 @@ def test_a_mission_that_stops_short_of_the_goal_is_charged_the_rest_of_the_time_
     report = StepReport(2.0, np.zeros(2), 0.0, np.zeros((2, *exp.frame.shape), dtype=bool), ["done"])
     terms = env._reward_terms(report)
     assert terms["time"] == pytest.approx(-2.0 - (300.0 - exp.sim.time_s))
+
+
+def test_new_overlap_counts_only_newly_seen_free_cells_scanned_twice():
+    from mjexplore.mission.runner import Exploration, ExploreConfig
+    from mjexplore.maps.catalog import resolve_map
+    from mjexplore.world.builder import build_world
+
+    world = build_world(resolve_map("tiny/four_rooms"), 2, seed=1)
+    exp = Exploration(world, make_selector("nearest"), ExploreConfig(time_limit_s=300.0, backend="event"), seed=1)
+    exp.decide()
+    report = exp.run_until_decision()
+    counts = report.scanned.reshape(2, -1).sum(0)
+    every_pair = float(((counts * (counts - 1)) // 2).sum()) * exp.cell_area_m2  # the paper's overlap
+    assert 0.0 <= report.new_overlap_m2 <= min(every_pair, report.new_free_m2) + 1e-9
+    assert report.new_free_m2 <= report.new_area_m2
+    exp.apply_goals([None, None])  # standing still: the step's scans (if any) see nothing new
+    report = exp.run_until_decision()
+    assert report.new_free_m2 == 0.0 and report.new_overlap_m2 == 0.0

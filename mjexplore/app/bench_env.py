@@ -2,8 +2,9 @@
 
 The same seeded episodes (seeds ``seed .. seed + episodes - 1``) run on every backend named, in one process
 and on one core, with a classic planner choosing the actions through the environment (`expert_action`), so
-that a decision costs what it costs in training (observation, mask, reward) less the network. Absolute rates
-vary 3x between machines; the ratios between backends of one run are the figures to quote::
+that a decision costs what it costs in training (observation, mask, reward) less the network. Only the steps
+are timed (a reset builds the world), after one untimed warm-up episode per backend (numba's caches, the
+first world). Quote the ratios between backends of one run, not the absolute rates::
 
     mjexplore bench env room-64-64-8 --robots 3 --backends physics kinematic event --planner nearest \\
         --episodes 3 --seed 0
@@ -36,7 +37,8 @@ class BackendFigures:
     wall_time_s: float
     sim_time_s: float
     mean_completion_time_s: float
-    """Mean simulated time at which an episode ended (a time-limited one counts at its limit)."""
+    """Mean simulated time to the coverage goal; an episode that ended otherwise (time limit, frontiers given
+    up) counts as the time limit."""
     completed: int
     """Episodes that reached the coverage goal."""
     completion_time_s: list[float]
@@ -45,28 +47,38 @@ class BackendFigures:
         return dataclasses.asdict(self)
 
 
-def run_backend(config: EnvConfig, planner: str, episodes: int, seed: int) -> BackendFigures:
-    """The episodes of ``config`` driven by ``planner``; wall time counts resets and steps, not world building."""
+def _episode(env: TeamExploreEnv, planner: str, seed: int) -> tuple[int, float]:
+    """One episode from a reset with ``seed``: (decisions, wall seconds of its steps)."""
     from mjexplore.policies.expert import expert_action
     from mjexplore.policies.registry import make_selector
 
+    selector = make_selector(planner)
+    selector.reset(env.config.robots, np.random.default_rng(seed))
+    env.reset(seed=seed)
+    decisions, wall, done = 0, 0.0, False
+    while not done:
+        t0 = time.perf_counter()
+        _, _, terminated, truncated, _ = env.step(expert_action(env, selector))
+        wall += time.perf_counter() - t0
+        decisions += 1
+        done = terminated or truncated
+    return decisions, wall
+
+
+def run_backend(config: EnvConfig, planner: str, episodes: int, seed: int) -> BackendFigures:
+    """The episodes of ``config`` driven by ``planner`` (after an untimed warm-up episode)."""
     env = TeamExploreEnv(config)
+    _episode(env, planner, seed + episodes)  # warm-up, on a seed of its own
     decisions, wall, sim, times, completed = 0, 0.0, 0.0, [], 0
     for k in range(episodes):
-        selector = make_selector(planner)
-        selector.reset(config.robots, np.random.default_rng(seed + k))
-        t0 = time.perf_counter()
-        env.reset(seed=seed + k)
-        done = False
-        while not done:
-            _, _, terminated, truncated, _ = env.step(expert_action(env, selector))
-            decisions += 1
-            done = terminated or truncated
-        wall += time.perf_counter() - t0
+        d, w = _episode(env, planner, seed + k)
+        decisions += d
+        wall += w
         exp = env.exp
         sim += exp.sim.time_s
-        times.append(round(exp.sim.time_s, 3))
-        completed += exp.termination_reason == "coverage"
+        done = exp.termination_reason == "coverage"
+        times.append(round(exp.sim.time_s if done else exp.time_limit_s, 3))
+        completed += done
     return BackendFigures(decisions=decisions, decisions_per_s=decisions / wall if wall > 0 else math.inf,
                           wall_time_s=wall, sim_time_s=sim, mean_completion_time_s=float(np.mean(times)),
                           completed=completed, completion_time_s=times)
@@ -78,7 +90,9 @@ def bench_env(map_spec: str, robots: int, backends: list[str], planner: str, epi
     base = env if env is not None else EnvConfig()
     base = dataclasses.replace(base, maps=(map_spec,), robots=robots)
     out: dict = {"map": map_spec, "robots": robots, "planner": planner, "episodes": episodes, "seed": seed,
-                 "kinematic_scan_mode": base.kinematic.scan_mode, "backends": {}}
+                 "kinematic_scan_mode": base.kinematic.scan_mode,
+                 "kinematic_scan_distance_m": base.kinematic.scan_distance_m,
+                 "event_scan_distance_m": base.event.scan_distance_m, "backends": {}}
     for b in backends:
         out["backends"][b] = run_backend(dataclasses.replace(base, backend=b), planner, episodes, seed).to_dict()
     figs = out["backends"]
@@ -101,7 +115,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=int, default=3, metavar="E")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="first episode's seed")
     p.add_argument("--kinematic-scan-mode", default="distance", choices=SCAN_MODES,
-                   help="the kinematic backend's scan mode (default: distance, as training uses it)")
+                   help="the kinematic backend's scan mode (default: distance, as the training configs use it)")
+    p.add_argument("--kinematic-scan-distance-m", type=float, default=0.25, metavar="M",
+                   help="its scan spacing in distance mode (default: 0.25, as the training configs use it)")
     p.add_argument("--time-limit", type=float, default=900.0, metavar="S", help="simulated seconds per episode")
     p.add_argument("--full-comm", action=argparse.BooleanOptionalAction, default=True,
                    help="every pair always linked (the teacher's case; default)")
@@ -118,8 +134,12 @@ def cmd_bench_env(ns: argparse.Namespace) -> int:
         raise MjexploreError(f"--planner must be a classic planner, got {ns.planner!r}")
     if not (math.isfinite(ns.time_limit) and ns.time_limit > 0):
         raise MjexploreError(f"--time-limit must be a positive number of seconds, got {ns.time_limit}")
+    try:
+        kinematic = KinematicConfig(scan_mode=ns.kinematic_scan_mode, scan_distance_m=ns.kinematic_scan_distance_m)
+    except ValueError as exc:
+        raise MjexploreError(f"--kinematic-scan-distance-m: {exc}") from None
     env = EnvConfig(maps=(ns.map,), robots=ns.robots, time_limit_s=ns.time_limit, max_decisions=1_000_000,
-                    full_comm=ns.full_comm, kinematic=KinematicConfig(scan_mode=ns.kinematic_scan_mode))
+                    full_comm=ns.full_comm, kinematic=kinematic)
     with one_core():
         result = bench_env(ns.map, ns.robots, list(dict.fromkeys(ns.backends)), ns.planner, ns.episodes, ns.seed, env)
     print(json.dumps(result))

@@ -101,8 +101,8 @@ class EnvConfig:
     explore_bonus_s: float = 300.0
     """"completion" reward only: the return for exploring the whole reachable free area, in seconds."""
     new_overlap_weight: float = 0.05
-    """"completion" reward only: the weight of newly seen free area that two robots both scanned (0.3 let it
-    reorder planners whose completion times differ; benchmarks/results/reward_order.json)."""
+    """"completion" reward only: the weight of newly seen free area that two robots both scanned; kept small, as a
+    larger one reorders planners whose completion times differ (benchmarks/reward_order.py)."""
     invalid_action: str = "nearest"
     """What an action off the mask does: "nearest" snaps it to the nearest allowed pixel (any action of the
     space is valid, as Gymnasium expects); "raise" raises `InvalidActionError` (catches masking bugs)."""

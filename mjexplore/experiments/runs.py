@@ -188,29 +188,40 @@ CONDITIONS_JSON = "conditions.json"
 
 @dataclass(frozen=True)
 class NoisyRunner:
-    """``run_episode`` with LiDAR noise on every robot (picklable, so it runs in worker processes and on Ray).
+    """``run_episode`` with LiDAR noise on every robot, or on a training backend (picklable, so it runs in worker
+    processes and on Ray).
 
-    The noise is a property of the whole sweep folder (``conditions.json``), not a column: one folder per
-    noise condition keeps ``results.csv`` and its keys the same as a noise-free sweep's.
+    The noise and the backend are properties of the whole sweep folder (``conditions.json``), not columns: one
+    folder per condition keeps ``results.csv`` and its keys the same as a plain (noise-free, physics) sweep's.
     """
 
     range_sigma_m: float = 0.0
     dropout_prob: float = 0.0
+    sim_backend: str = "physics"
 
     def __post_init__(self) -> None:
+        from mjexplore.sim import BACKENDS as SIM_BACKENDS
         from mjexplore.validation import nonnegative, probability
 
         nonnegative(self.range_sigma_m, "--range-noise")  # NaN and inf refused too
         probability(self.dropout_prob, "--dropout")
+        if self.sim_backend not in SIM_BACKENDS:
+            raise MjexploreError(f"--sim-backend must be one of {', '.join(SIM_BACKENDS)}, got {self.sim_backend!r}")
 
     def __call__(self, spec: RunSpec) -> dict:
         from mjexplore.sim.lidar import LidarNoise
 
-        return run_episode(spec, LidarNoise(range_sigma_m=self.range_sigma_m, dropout_prob=self.dropout_prob))
+        return run_episode(spec, LidarNoise(range_sigma_m=self.range_sigma_m, dropout_prob=self.dropout_prob),
+                           sim_backend=self.sim_backend)
 
     def conditions(self) -> dict:
-        """{} without noise: such a folder is interchangeable with a plain sweep's."""
-        return {"lidar_noise": dataclasses.asdict(self)} if self.range_sigma_m or self.dropout_prob else {}
+        """{} without noise on physics: such a folder is interchangeable with a plain sweep's."""
+        out = {}
+        if self.range_sigma_m or self.dropout_prob:
+            out["lidar_noise"] = {"range_sigma_m": self.range_sigma_m, "dropout_prob": self.dropout_prob}
+        if self.sim_backend != "physics":
+            out["sim_backend"] = self.sim_backend
+        return out
 
 
 def _check_conditions(out_dir: Path, runner) -> None:
@@ -416,9 +427,10 @@ def _watch_parent(parent_pid: int) -> None:
     os._exit(1)
 
 
-def run_episode(spec: "RunSpec", lidar_noise=None) -> dict:
+def run_episode(spec: "RunSpec", lidar_noise=None, sim_backend: str = "physics") -> dict:
     """One sweep run: ``spec`` has ``map, planner, robots, comm_success, seed, time_limit_s`` (a `RunSpec`);
-    ``lidar_noise`` perturbs every robot's LiDAR (robustness studies)."""
+    ``lidar_noise`` perturbs every robot's LiDAR (robustness studies); ``sim_backend`` as `ExploreConfig.backend`
+    (physics for every reported figure)."""
     from mjexplore.maps.catalog import resolve_map
     from mjexplore.mission.comm import CommConfig
     from mjexplore.mission.runner import Exploration, ExploreConfig, explore
@@ -431,7 +443,7 @@ def run_episode(spec: "RunSpec", lidar_noise=None) -> dict:
     selector = make_selector(spec.planner)
     # The MR-SAC teacher is the centralized reference (paper section 5): it always has full communication.
     comm = CommConfig(success_prob=spec.comm_success, full=selector.name == "mrsac")
-    config = ExploreConfig(time_limit_s=spec.time_limit_s, comm=comm,
+    config = ExploreConfig(time_limit_s=spec.time_limit_s, comm=comm, backend=sim_backend,
                            sim=SimConfig(lidar_noise=lidar_noise or LidarNoise()))
     exp = Exploration(world, selector, config, seed=spec.seed)
     return explore(exp)

@@ -41,6 +41,7 @@ from pathlib import Path
 
 from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_json
+from mjexplore.sim import BACKENDS as SIM_BACKENDS
 from mjexplore.experiments.runs import (BACKENDS, RESULTS_CSV, RUNS_DIR, LOCK_FILE, COLUMNS, RunSpec, SweepConfig,
                                         SweepOutcome, expand, default_runner, NoisyRunner, _check_conditions,
                                         load_results, _csv_line, _write_results, _limit_text, row_from_metrics,
@@ -335,6 +336,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Gaussian LiDAR range noise, metres (default: 0; kept in DIR/conditions.json)")
     parser.add_argument("--dropout", type=float, default=0.0, metavar="P",
                         help="probability that a LiDAR beam returns nothing (default: 0)")
+    parser.add_argument("--sim-backend", choices=SIM_BACKENDS, default="physics",
+                        help="simulation backend of every run: physics (default; every reported figure) or the "
+                             "training backends kinematic and event (kept in DIR/conditions.json)")
     parser.add_argument("--retry-errors", action="store_true", help="run again the runs recorded as errors")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.epilog = ("exit status: 0 when the sweep finished, also when some runs failed (a warning says how many); "
@@ -351,8 +355,8 @@ def config_from_args(ns: argparse.Namespace) -> SweepConfig:
 def cmd_benchmark(ns: argparse.Namespace) -> int:
     """Run the sweep from parsed flags and print its outcome as one JSON line (exit status: module docstring)."""
     runner = default_runner
-    if ns.range_noise or ns.dropout:
-        runner = NoisyRunner(range_sigma_m=ns.range_noise, dropout_prob=ns.dropout)
+    if ns.range_noise or ns.dropout or ns.sim_backend != "physics":
+        runner = NoisyRunner(range_sigma_m=ns.range_noise, dropout_prob=ns.dropout, sim_backend=ns.sim_backend)
     config = config_from_args(ns)
     try:
         outcome = run_sweep(config, runner, progress=not ns.no_progress, retry_errors=ns.retry_errors)

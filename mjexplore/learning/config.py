@@ -23,7 +23,7 @@ from mjexplore.errors import MjexploreError
 from mjexplore.decision.observation import OBS_SIZE
 from mjexplore.sim import BACKENDS
 from mjexplore.envs.team import REWARDS
-from mjexplore.policies.networks import NORMS
+from mjexplore.policies.networks import CRITIC_HEADS, NORMS
 from mjexplore.sim.event import EventConfig
 from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.world.builder import MAX_ROBOTS
@@ -260,10 +260,13 @@ class SacConfig:
     head_conv_channels: tuple[int, ...] = (8,)
     distance_features: bool = False
     """Actor heads also see each pixel's distance to their robot and its nearest teammate (ActorConfig)."""
+    critic_head: str = "scalar"
+    """"scalar" (the paper's critic) or "pixel" (per-robot Q maps: Q of the policy's distributions is exact;
+    `mjexplore.policies.networks.CriticConfig.head`)."""
     norm: str = "batch"
-    """The actor's and critics' encoder normalisation: "batch" (as shipped), "layer" or "none"
+    """The actor's and critics' encoder normalisation: "batch", "layer" or "none"
     (`mjexplore.policies.networks.NORMS`; batch norm biases an off-policy critic's TD targets)."""
-    device: str = "auto"
+    device: str = "cpu"
     """Where the learner's networks and batches live: "cpu", "cuda", or "auto" (CUDA when torch sees a GPU).
     Rollouts and checkpoints stay on the CPU."""
     torch_threads: int = 0
@@ -280,7 +283,7 @@ class SacConfig:
         "seq_len": at_least(1), "learning_starts": at_least(0), "updates_per_step": positive(), "gamma": between(0, 1),
         "tau": ((lambda v: 0 < v <= 1), "must be in (0, 1]"), "lr_actor": positive(), "lr_critic": positive(),
         "lr_alpha": positive(), "init_alpha": positive(), "target_entropy_ratio": between(0, 1),
-        "reward": one_of(*REWARDS), "norm": one_of(*NORMS), "explore_bonus_s": at_least(0), "reward_scale": positive(), "grad_clip": positive(), "checkpoint_every": at_least(1),
+        "reward": one_of(*REWARDS), "norm": one_of(*NORMS), "critic_head": one_of(*CRITIC_HEADS), "explore_bonus_s": at_least(0), "reward_scale": positive(), "grad_clip": positive(), "checkpoint_every": at_least(1),
         "eval_every": at_least(0), "eval_episodes": at_least(1), "rollout_workers": at_least(0),
         "episodes_per_round": at_least(1), "rollout_backend": one_of("local", "ray"), "demo_episodes": at_least(0),
         "bc_updates": at_least(0), "bc_weight": at_least(0), "seed": SEED_RULE, "encoder_channels": widths(),

@@ -44,7 +44,9 @@ def build_networks(config: SacConfig) -> tuple[ActorConfig, CriticConfig]:
                         head_conv_channels=tuple(config.head_conv_channels),
                         distance_features=config.distance_features, norm=config.norm)
     critic = CriticConfig(n_robots=config.robots, encoder_channels=tuple(config.encoder_channels),
-                          feature_dim=config.feature_dim, lstm_hidden=config.lstm_hidden, norm=config.norm)
+                          feature_dim=config.feature_dim, lstm_hidden=config.lstm_hidden, norm=config.norm,
+                          head=config.critic_head, head_tconv_channels=tuple(config.head_tconv_channels),
+                          head_conv_channels=tuple(config.head_conv_channels))
     return actor, critic
 
 
@@ -144,9 +146,14 @@ class MrSac:
             q_next = torch.min(*(q(obs, scale, p_all)[0] for q in self.targets))  # (B, T+1)
             v_next = q_next[:, 1:] + (alpha * entropy_all[:, 1:]).sum(-1)
             y = cfg.reward_scale * batch.reward + cfg.gamma * (1.0 - batch.done) * v_next
-        one_hot = F.one_hot(batch.action, mask.shape[-1]).float()
         self.critics.train()
-        qs = [q(obs_t, scale[:, :t], one_hot)[0] for q in self.critics]
+        pixel = self.critics[0].config.head == "pixel"
+        if pixel:  # Q maps: Q of the executed actions is a gather, Q of the policy an exact sum (below)
+            maps = [q.q_maps(obs_t, scale[:, :t])[0] for q in self.critics]
+            qs = [m.gather(-1, batch.action[..., None])[..., 0].sum(-1) for m in maps]
+        else:
+            one_hot = F.one_hot(batch.action, mask.shape[-1]).float()
+            qs = [q(obs_t, scale[:, :t], one_hot)[0] for q in self.critics]
         critic_loss = sum(0.5 * (((qv - y) ** 2) * valid).sum() / denom for qv in qs)
         self.critic_opt.zero_grad()
         critic_loss.backward()
@@ -156,11 +163,14 @@ class MrSac:
         # ---- actor: E[sum_i alpha_i log p_i - Q(s, p)] with exact expectations over each robot's actions
         _, logp, p, _ = self.actor(obs_t, scale[:, :t], mask[:, :t])
         entropy = -(p * logp).sum(-1)  # (B, T, n)
-        for param in self.critics.parameters():
-            param.requires_grad_(False)
-        q_pi = torch.min(*(q(obs_t, scale[:, :t], p)[0] for q in self.critics))
-        for param in self.critics.parameters():
-            param.requires_grad_(True)
+        if pixel:  # the maps of this update's critics, before their step: no second critic pass
+            q_pi = torch.min(*((m.detach() * p).sum((-1, -2)) for m in maps))
+        else:
+            for param in self.critics.parameters():
+                param.requires_grad_(False)
+            q_pi = torch.min(*(q(obs_t, scale[:, :t], p)[0] for q in self.critics))
+            for param in self.critics.parameters():
+                param.requires_grad_(True)
         actor_loss = (((-(alpha * entropy).sum(-1)) - q_pi) * valid).sum() / denom
         if demo is not None and cfg.bc_weight > 0:
             actor_loss = actor_loss + cfg.bc_weight * self.bc_loss(demo)

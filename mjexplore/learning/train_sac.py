@@ -405,7 +405,8 @@ def _submit(run: _Run, rollouts: _Rollouts, state: dict | None = None, snapshot:
                         None)
 
     def local(a: tuple):
-        actor = Actor(run.actor_cfg)
+        with torch.random.fork_rng(devices=[]):  # building an actor draws initial weights: not from the run's RNG
+            actor = Actor(run.actor_cfg)
         actor.load_state_dict(a[2])
         return a[0], *run_episode(actor, *a[3:])
 
@@ -435,8 +436,12 @@ def _collect(run: _Run, rollouts: _Rollouts, bar) -> list:
         return _receive(run, rollouts, _submit(run, rollouts), bar)
     pending = run.pending or _submit(run, rollouts, run.behaviour_state)
     results = _receive(run, rollouts, pending, bar)
-    run.pending = (_submit(run, rollouts, snapshot=True) if run.env_steps < run.config.total_env_steps else None)
-    run.behaviour_state = run.pending.state if run.pending is not None else None
+    if run.env_steps < run.config.total_env_steps:
+        run.pending = _submit(run, rollouts, snapshot=True)
+        run.behaviour_state = run.pending.state
+    else:  # the budget is spent; a resume with a larger one collects the next round with these weights
+        run.pending = None
+        run.behaviour_state = {k: v.detach().clone() for k, v in run.sac.actor_state().items()}
     return results
 
 

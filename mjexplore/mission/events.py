@@ -59,7 +59,15 @@ class EventLoop:
             self._scan_and_arrive(triggers)
             if exp.bookkeeping(triggers):
                 break
+        self._sense_blockers()  # the decision's plans go round teammates where they stand now, as on the others
         return triggers
+
+    def _sense_blockers(self) -> None:
+        truth = self.sim.true_poses()
+        moving = np.array([self.sim.driving(j) for j in range(len(truth))])
+        near = blockers(truth, moving, self.exp.config.traffic.blocker_range_m)
+        for nav, xy in zip(self.exp.navigators, near):
+            nav.blockers_xy = xy
 
     # ------------------------------------------------------------------------------------------ steps
     def _sync(self, i: int) -> None:
@@ -86,9 +94,7 @@ class EventLoop:
     def _replan(self, i: int, triggers: list[str]) -> None:
         exp = self.exp
         nav = exp.navigators[i]
-        truth = self.sim.true_poses()
-        moving = np.array([self.sim.driving(j) for j in range(len(truth))])
-        nav.blockers_xy = blockers(truth, moving, exp.config.traffic.blocker_range_m)[i]
+        self._sense_blockers()
         with exp.watch("planning"):
             status = nav.replan(exp.maps[i], self.sim.estimated_poses()[i], self.sim.time_s)
         if status is NavStatus.DRIVING:

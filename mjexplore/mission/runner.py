@@ -129,8 +129,9 @@ class StepReport:
         new_area_m2: area unknown to the team before the step and scanned by some robot during it.
         scanned: (N, H, W) bool, cells each robot's own LiDAR observed during the step.
         triggers: why the step ended, e.g. ["r0:reached", "r2:explored"], or ["done"].
-        new_free_m2: the part of ``new_area_m2`` that the team's merged map holds free after the step.
-        new_overlap_m2: sum over robot pairs of the new free area that both scanned (seen twice for nothing).
+        new_free_m2: the part of ``new_area_m2`` that the team's merged map holds free after the step, within
+            the free area reachable from the start (what coverage counts).
+        new_overlap_m2: sum over robot pairs of that new free area that both scanned (seen twice for nothing).
     """
 
     duration_s: float
@@ -408,7 +409,7 @@ class Exploration:
         self._triggers = triggers
         scanned = self.step_scanned.copy()
         new = scanned.any(axis=0) & self._team_unknown_at_decision
-        new_free = new & self.team_map().free
+        new_free = new & self.team_map().free & self.reachable
         seen_by = scanned[:, new_free].sum(axis=0, dtype=np.int64)  # robots that scanned each new free cell
         a = self.cell_area_m2
         return StepReport(self.sim.time_s - t_start, self.sim.distance_m - dist_start, float(np.count_nonzero(new)) * a,

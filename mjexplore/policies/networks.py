@@ -530,9 +530,23 @@ class CriticConfig(SerializableConfig):
     norm: str = "batch"
     """The encoder's normalisation (`NORMS`). Batch norm in an off-policy critic computes the online values on
     batch statistics and the targets on running ones; "layer" or "none" do not."""
+    head: str = "scalar"
+    """"scalar": the paper's Figure 4, Q of the observation and every robot's action layer; a soft distribution
+    in those layers is not its expectation over actions (the network is not linear in them). "pixel": one Q map
+    per robot over the pixels, Q(s, a) = sum_i Q_i(s)[a_i], so that Q of a distribution is exactly its
+    expectation (a sum); the maps come from upsampling heads like the actor's."""
+    head_vector_channels: int = 16
+    head_tconv_channels: tuple[int, ...] = (32, 16, 8)
+    head_conv_channels: tuple[int, ...] = (8,)
+    """"pixel" heads only: as `ActorConfig`'s."""
 
     def __post_init__(self) -> None:
         check_norm("CriticConfig", self.norm)
+        if self.head not in CRITIC_HEADS:
+            raise ValueError(f"CriticConfig.head must be one of {CRITIC_HEADS}, got {self.head!r}")
+        if self.head == "pixel" and len(self.head_tconv_channels) < len(self.encoder_channels):
+            raise ValueError("CriticConfig.head_tconv_channels needs at least one transposed conv per encoder block "
+                             f"({len(self.encoder_channels)}), got {self.head_tconv_channels}")
         for name in ("n_robots", "map_size", "kernel_size", "feature_dim", "lstm_hidden", "lstm_layers"):
             if getattr(self, name) < 1:
                 raise ValueError(f"CriticConfig.{name} must be >= 1, got {getattr(self, name)}")
@@ -547,16 +561,58 @@ class CriticConfig(SerializableConfig):
         return self.map_size * self.map_size
 
 
+CRITIC_HEADS = ("scalar", "pixel")
+
+
+class _QHead(nn.Module):
+    """One robot's Q map of a "pixel" critic: the actor head's shape, a value per pixel instead of a logit."""
+
+    def __init__(self, config: CriticConfig, grid_channels: int, grid: int) -> None:
+        super().__init__()
+        self.vector = nn.Linear(config.lstm_hidden, config.head_vector_channels)
+        self.up = UpsamplingHead(grid_channels + config.head_vector_channels, grid, config.map_size,
+                                 config.head_tconv_channels, config.head_conv_channels,
+                                 skip_channels=config.obs_channels, kernel_size=config.kernel_size)
+
+    def forward(self, spatial: torch.Tensor, vector: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        v = torch.relu(self.vector(vector))[:, :, None, None].expand(-1, -1, *spatial.shape[2:])
+        return self.up(torch.cat([spatial, v], dim=1), skip=obs)
+
+
 class Critic(nn.Module):
     """Soft Q-function of a team action distribution; twin critics are two instances."""
 
     def __init__(self, config: CriticConfig) -> None:
         super().__init__()
         self.config = config
-        self.encoder = MapEncoder(config.obs_channels + config.n_robots, config.encoder_channels, config.feature_dim,
-                                  config.map_size, config.kernel_size, norm=config.norm)
+        pixel = config.head == "pixel"
+        in_channels = config.obs_channels + (0 if pixel else config.n_robots)
+        self.encoder = MapEncoder(in_channels, config.encoder_channels, config.feature_dim, config.map_size,
+                                  config.kernel_size, norm=config.norm)
         self.lstm = nn.LSTM(config.feature_dim, config.lstm_hidden, config.lstm_layers, batch_first=True)
-        self.q = nn.Linear(config.lstm_hidden, 1)
+        if pixel:
+            self.heads = nn.ModuleList(_QHead(config, self.encoder.out_channels, self.encoder.grid)
+                                       for _ in range(config.n_robots))
+        else:
+            self.q = nn.Linear(config.lstm_hidden, 1)
+
+    def q_maps(self, obs: torch.Tensor, scale: torch.Tensor,
+               hidden: tuple[torch.Tensor, torch.Tensor] | None = None
+               ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """A "pixel" critic's per-robot Q maps: ``(maps (B, T, n, S * S), new_hidden)``; Q of a team action
+        distribution is ``(maps * dists).sum((-1, -2))``."""
+        cfg = self.config
+        if cfg.head != "pixel":
+            raise ValueError("q_maps needs a critic with head 'pixel'")
+        check_shape("Critic obs", obs, (None, None, cfg.obs_channels, cfg.map_size, cfg.map_size))
+        b, t = obs.shape[:2]
+        check_shape("Critic scale", scale, (b, t, 1))
+        flat_obs = obs.flatten(0, 1).contiguous(memory_format=self.encoder.memory_format)
+        spatial, feature = self.encoder(flat_obs, scale.flatten(0, 1))
+        seq, new_hidden = self.lstm(feature.view(b, t, -1), hidden)
+        vector = seq.reshape(b * t, -1)
+        maps = torch.stack([head(spatial, vector, (flat_obs,)) for head in self.heads], dim=1)
+        return maps.view(b, t, cfg.n_robots, cfg.n_actions), new_hidden
 
     def initial_hidden(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Zero LSTM state ``(h, c)``, each (lstm_layers, batch, lstm_hidden), on the module's device."""
@@ -588,6 +644,9 @@ class Critic(nn.Module):
         b, t = obs.shape[:2]
         check_shape("Critic scale", scale, (b, t, 1))
         check_shape("Critic action_dists", action_dists, (b, t, cfg.n_robots, cfg.n_actions))
+        if cfg.head == "pixel":
+            maps, new_hidden = self.q_maps(obs, scale, hidden)
+            return (maps * action_dists.to(maps.dtype)).sum((-1, -2)), new_hidden
         actions = action_dists.to(obs.dtype).view(b, t, cfg.n_robots, cfg.map_size, cfg.map_size)
         # Observation and action layers enter the first conv as two parts: no concatenated copy, and no gradient
         # for the observation's channels when the actor's loss differentiates Q by the actions.

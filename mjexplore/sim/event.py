@@ -10,7 +10,9 @@ Simplifications, by design (their effect on completion times is measured by ``mj
     * teammates do not block each other: there is no right-of-way and no contact; robots that meet pass through;
     * there are no collisions and no physics failures (``collisions`` stays zero);
     * a robot scans every ``EventConfig.scan_distance_m`` of path, when it stops and before every decision
-      (`refresh_scans`), not every LiDAR period.
+      (`refresh_scans`), not every LiDAR period;
+    * robots drive their planned cells in true coordinates: odometry noise (``pose_source="odometry"``) errs the
+      poses the robots believe, drawn once per event interval, but never moves them off the plan.
 
 ``data`` is MjData of ``World.physics_model`` posed at the current state when read, so the renderers work.
 """
@@ -53,6 +55,9 @@ class EventConfig:
         require_positive(self, "scan_distance_m")
         if not isinstance(self.periodic_replans, bool):
             raise ValueError(f"EventConfig.periodic_replans must be true or false, got {self.periodic_replans!r}")
+        if self.motion_model is not None and not Path(self.motion_model).is_file():
+            raise ValueError(f"EventConfig.motion_model must be a file written by mjexplore fit-motion, got "
+                             f"{self.motion_model!r} (no such file)")
 
     def model(self) -> MotionModel:
         return MotionModel.default() if self.motion_model is None else MotionModel.from_json(Path(self.motion_model))
@@ -114,6 +119,7 @@ class EventSimulation:
         self.distance_m = np.zeros(n)
         self.odometry = self._pose.copy()
         self._last_scan_pose = self._pose.copy()
+        self._scan_distance_at = np.zeros(n)  # distance_m at each robot's last scan
         self._data_time = -1.0
         self.scans = self.scan(np.arange(n))
         return self.scans
@@ -154,8 +160,10 @@ class EventSimulation:
         ``speed_scale``: (K,) the navigator's clearance factor at the vertices; ``from_rest``: False for a replan
         of a robot that is driving (no start-up time)."""
         table = timetable(path_xy, float(self._pose[i, 2]), self.motion, speed_scale, from_rest=from_rest)
+        # The scan spacing runs on across replans: the next scan is due scan_distance_m after the last one.
+        since_scan = self.distance_m[i] - self._scan_distance_at[i]
         self._trajectories[i] = _Trajectory(np.ascontiguousarray(path_xy, dtype=np.float64), table, self._time_s,
-                                            next_scan_arc_m=self.event.scan_distance_m)
+                                            next_scan_arc_m=max(self.event.scan_distance_m - since_scan, 0.0))
 
     def stop(self, i: int) -> None:
         """Robot i stands where it is."""
@@ -190,13 +198,13 @@ class EventSimulation:
             local = min(t_s, tr.end_s) - tr.start_s
             arc = arc_at_time(tr.table, local)
             pose = pose_at(tr.xy, tr.table, local)
-            ds = arc - tr.arc_m
-            dth = float(np.arctan2(np.sin(pose[2] - self._pose[i, 2]), np.cos(pose[2] - self._pose[i, 2])))
+            prev = self._pose[i].copy()
+            dth = float(np.arctan2(np.sin(pose[2] - prev[2]), np.cos(pose[2] - prev[2])))
+            self.distance_m[i] += arc - tr.arc_m
             tr.arc_m = arc
-            self.distance_m[i] += ds
             self._pose[i] = pose
             if noisy:
-                odometry_step(self.odometry[i:i + 1], np.array([ds]), np.array([dth]), noise, self.rng)
+                _odometry_advance(self.odometry[i:i + 1], prev, pose, dth, noise, self.rng)
             else:
                 self.odometry[i] = pose
         self._time_s = float(t_s)
@@ -217,6 +225,7 @@ class EventSimulation:
             if tr is not None:
                 tr.next_scan_arc_m = tr.arc_m + self.event.scan_distance_m
         self._last_scan_pose[robots] = self._pose[robots]
+        self._scan_distance_at[robots] = self.distance_m[robots]
         self.scans = latest
         self.lidar_wall_s += time.perf_counter() - t0
         return sweep
@@ -231,3 +240,17 @@ class EventSimulation:
         if not moved.any():
             return []
         return [self.scan(robots[moved])]
+
+
+def _odometry_advance(odometry: np.ndarray, prev: np.ndarray, pose: np.ndarray, dth: float, noise, rng) -> None:
+    """Dead reckoning of one robot's true motion from ``prev`` to ``pose`` with `odometry_step`'s noise: the
+    motion split into its part along the mean heading (noisy, as wheel odometry measures it) and the sideways
+    part a heading that lags the path leaves, which is added as it was (exact with the noise off)."""
+    mid = prev[2] + 0.5 * dth
+    dx, dy = pose[0] - prev[0], pose[1] - prev[1]
+    forward = dx * np.cos(mid) + dy * np.sin(mid)
+    sideways = -dx * np.sin(mid) + dy * np.cos(mid)
+    odo_mid = odometry[0, 2] + 0.5 * dth
+    odometry_step(odometry, np.array([forward]), np.array([dth]), noise, rng)
+    odometry[0, 0] -= sideways * np.sin(odo_mid)
+    odometry[0, 1] += sideways * np.cos(odo_mid)

@@ -1,16 +1,13 @@
 # MR-SAC teacher sized for training at scale on a 2-core CPU: the shipped teacher (teacher.yaml: same maps,
 # demonstrations, imitation and network widths) on the event backend, with one core for a rollout worker and one
-# for the learner. Measured update cost and the choices below: docs/learner.md (benchmarks/bench_learner.py).
-# - batch 4 x 8 = 32 decisions: the same decisions as 8 x 4 from fewer images (36 instead of 40 with the
-#   sequences' next observations), and longer sequences for the LSTMs;
-# - no 3x3 conv after the heads' observation skip (head_conv_channels: []): a full-resolution conv per robot
-#   was a quarter of the update; the 1x1 logit conv still reads each pixel's own layers and distances;
+# for the learner. What each choice costs and gives: docs/learner.md (benchmarks/bench_learner.py).
+# - batch 4 x 8 = 32 decisions (fewer images than 8 x 4, longer sequences for the LSTMs);
+# - no 3x3 conv after the heads' observation skip (head_conv_channels: []);
 # - one torch thread, channels-last conv stacks, the learner on CUDA when there is one (device: auto);
 # - the rollout worker collects the next episode while the learner updates (overlap_rollouts: one round behind);
-# - the "completion" reward: the return is minus the completion time plus 300 s for the coverage gained, less the
-#   overlap on newly seen cells (benchmarks/reward_order.py: it orders planners as their completion times do);
-# - layer norm instead of batch norm in the encoders: the same in training and acting, no TD-target bias, and
-#   0.84x the update time of batch norm in the same run (norm: none 0.75x).
+# - the "completion" reward: its return orders planners as their completion times do (benchmarks/reward_order.py);
+# - layer norm in the encoders (the same in training and acting: no TD-target bias) and per-robot Q maps in the
+#   critics (critic_head: pixel), so that Q of the policy's distributions is exactly their expectation.
 maps: [room-32-32-4, maze-32-32-2, random-32-32-10]
 procedural_maps: 5
 validation_map: rooms:1999
@@ -38,6 +35,7 @@ episodes_per_round: 1
 overlap_rollouts: true
 reward: completion
 norm: layer
+critic_head: pixel
 encoder_channels: [8, 16, 16]
 feature_dim: 64
 lstm_hidden: 64
