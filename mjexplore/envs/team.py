@@ -63,7 +63,7 @@ from mjexplore.decision.candidates import (
 from mjexplore.decision.observation import OBS_SIZE
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.mission.comm import CommConfig
-from mjexplore.mission.runner import Exploration, ExploreConfig
+from mjexplore.mission.runner import Exploration, ExploreConfig, pair_overlaps
 from mjexplore.sim import check_backend
 from mjexplore.sim.event import EventConfig
 from mjexplore.sim.kinematic import KinematicConfig
@@ -300,9 +300,7 @@ class TeamExploreEnv(gym.Env):
                 "time": -report.duration_s - left_s,
                 "decision": 0.0,
             }
-        sc = report.scanned.reshape(report.scanned.shape[0], -1)
-        counts = sc.sum(axis=0, dtype=np.int64)
-        pairwise = float(((counts * (counts - 1)) // 2).sum()) * exp.cell_area_m2  # sum over i<j of |E_i ∩ E_j|
+        pairwise = pair_overlaps(report.scanned) * exp.cell_area_m2  # sum over i<j of |E_i ∩ E_j|
         return {
             "explored_m2": report.new_area_m2,
             "overlap": -c.overlap_weight * pairwise,

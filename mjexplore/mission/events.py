@@ -80,14 +80,11 @@ class EventLoop:
             self._drive(i, nav, from_rest=not self.sim.driving(i))
 
     def _drive(self, i: int, nav: Navigator, from_rest: bool) -> None:
-        path, costmap = nav.path, nav.costmap
-        frame = costmap.frame
-        xs, ys = frame.cell_to_world(path.cells[:, 0], path.cells[:, 1])
-        dense = np.column_stack([np.atleast_1d(xs), np.atleast_1d(ys)])
-        scale = speed_scales(costmap, path.cells, nav.config.costmap.clearance_cost_weight)
-        # From where the robot is along the cells after its own (the controller follows ``dense[1:]``).
-        ahead = slice(1, None) if len(dense) > 1 else slice(0, None)
-        xy = np.vstack([self.sim.true_poses()[i, :2], dense[ahead]])
+        cells = nav.path.cells
+        scale = speed_scales(nav.costmap, cells, nav.config.costmap.clearance_cost_weight)
+        # From where the robot is along the points its navigator follows (the cells after its own).
+        ahead = slice(1, None) if len(cells) > 1 else slice(0, None)
+        xy = np.vstack([self.sim.true_poses()[i, :2], nav.followed_xy()])
         self.sim.follow(i, xy, np.concatenate([scale[:1], scale[ahead]]), from_rest=from_rest)
         self._plan_driven[i] = nav.plans
 
@@ -104,12 +101,9 @@ class EventLoop:
 
     def _give_up(self, i: int, status: NavStatus, triggers: list[str]) -> None:
         """As on the other backends: the goal is not robot i's again, and the step ends."""
-        exp = self.exp
         self.sim.stop(i)
         self._plan_driven[i] = -1
-        if exp.goals[i] is not None:
-            exp.blacklist[i].append(np.array(exp.goals[i].xy))
-            triggers.append(f"r{i}:{status.value}")
+        self.exp.drop_goal(i, status, triggers)
 
     def _next_event_s(self, periodic: bool) -> float:
         exp, sim = self.exp, self.sim

@@ -410,11 +410,10 @@ class Exploration:
         scanned = self.step_scanned.copy()
         new = scanned.any(axis=0) & self._team_unknown_at_decision
         new_free = new & self.team_map().free & self.reachable
-        seen_by = scanned[:, new_free].sum(axis=0, dtype=np.int64)  # robots that scanned each new free cell
         a = self.cell_area_m2
         return StepReport(self.sim.time_s - t_start, self.sim.distance_m - dist_start, float(np.count_nonzero(new)) * a,
                           scanned, triggers, new_free_m2=float(new_free.sum()) * a,
-                          new_overlap_m2=float(((seen_by * (seen_by - 1)) // 2).sum()) * a)
+                          new_overlap_m2=pair_overlaps(scanned[:, new_free]) * a)
 
     def _run_ticks(self) -> list[str]:
         """The stepped backends' loop: control, step, map, every control period until a trigger."""
@@ -435,10 +434,7 @@ class Exploration:
                     wheels[i] = out.wheels_radps
                     if (out.status in (NavStatus.REACHED, NavStatus.UNREACHABLE, NavStatus.STUCK)
                             and self.goals[i] is not None):
-                        # Unreachable and hopeless goals are given up; a reached goal whose frontier is still
-                        # there cannot be cleared by going there again. Either way, not this robot's goal again.
-                        self.blacklist[i].append(np.array(self.goals[i].xy))
-                        triggers.append(f"r{i}:{out.status.value}")
+                        self.drop_goal(i, out.status, triggers)
                         if out.status is NavStatus.STUCK:
                             self.activity.gave_up(i, nav.stuck_since_s, now)
                 if triggers:
@@ -461,6 +457,14 @@ class Exploration:
             if self.bookkeeping(triggers):
                 break
         return triggers
+
+    def drop_goal(self, i: int, status: NavStatus, triggers: list[str]) -> None:
+        """Robot i's navigator is done with its goal (``status``): reached, unreachable or hopeless. Unreachable and
+        hopeless goals are given up; a reached goal whose frontier is still there cannot be cleared by going there
+        again. Either way, not this robot's goal again, and a decision is due."""
+        if self.goals[i] is not None:
+            self.blacklist[i].append(np.array(self.goals[i].xy))
+            triggers.append(f"r{i}:{status.value}")
 
     def bookkeeping(self, triggers: list[str]) -> bool:
         """What follows every advance of the state to ``sim.time_s`` on every backend: the comm round when one is
@@ -576,6 +580,12 @@ class Exploration:
     def metrics(self) -> dict:
         """The mission's record (JSON-ready); see `mjexplore.mission.metrics.mission_metrics`."""
         return mission_metrics(self)
+
+
+def pair_overlaps(scanned: np.ndarray) -> int:
+    """Sum over robot pairs i < j of the cells both scanned: ``scanned`` is (N, ...) bool, one row per robot."""
+    seen_by = scanned.reshape(scanned.shape[0], -1).sum(axis=0, dtype=np.int64)
+    return int(((seen_by * (seen_by - 1)) // 2).sum())
 
 
 def auto_time_limit_s(free_area_m2: float, n_robots: int) -> float:

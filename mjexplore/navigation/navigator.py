@@ -125,7 +125,6 @@ class Navigator:
     def _plan(self, occ: OccupancyMap, pose: np.ndarray, now_s: float, new_goal: bool = False) -> NavStatus:
         self._last_plan_s = now_s
         self.plans += 1
-        frame = occ.frame
         costmap = self._walls = costmap_of(occ, self.config.costmap)
         if len(self.blockers_xy):
             # A teammate standing still is a disc of twice the footprint radius for this robot's centre.
@@ -141,11 +140,17 @@ class Navigator:
         self._costmap = costmap
         # Follow the dense A* cells, not the line-of-sight waypoints: the cells carry the clearance cost
         # that keeps the robot off walls, which straightened segments would throw away at every corner.
-        xs, ys = frame.cell_to_world(path.cells[:, 0], path.cells[:, 1])
-        dense = np.column_stack([np.atleast_1d(xs), np.atleast_1d(ys)])
-        self.controller.set_path(dense[1:] if len(dense) > 1 else dense, now_s, reset_progress=new_goal)
+        self.controller.set_path(self.followed_xy(), now_s, reset_progress=new_goal)
         self.status = NavStatus.DRIVING
         return self.status
+
+    def followed_xy(self) -> np.ndarray:
+        """(K, 2) world points the robot follows: the plan's dense cells after its own (the whole path when it is
+        one cell)."""
+        cells = self.path.cells
+        xs, ys = self._costmap.frame.cell_to_world(cells[:, 0], cells[:, 1])
+        dense = np.column_stack([np.atleast_1d(xs), np.atleast_1d(ys)])
+        return dense[1:] if len(dense) > 1 else dense
 
     @property
     def costmap(self) -> Costmap | None:

@@ -29,7 +29,7 @@ import numpy as np
 
 from mjexplore.sim.lidar import Scan, make_scan
 from mjexplore.sim.motion import MotionModel, Timetable, arc_at_time, pose_at, time_at_arc, timetable
-from mjexplore.sim.physics import SimConfig, odometry_step
+from mjexplore.sim.physics import SimConfig, odometry_step, start_poses
 from mjexplore.sim.raycast import GridLidar
 from mjexplore.world.builder import World
 from mjexplore.world.spawn import Pose2D
@@ -104,10 +104,8 @@ class EventSimulation:
     # ----------------------------------------------------------------------------------------- state
     def reset(self, poses: list[Pose2D] | None = None, seed: int | None = None) -> list[Scan]:
         """Put robots at ``poses`` (default: the world's start poses), at rest; return the first scans."""
-        poses = list(self.world.start_poses if poses is None else poses)
+        poses = start_poses(self.world, poses)
         n = self.world.n_robots
-        if len(poses) != n:
-            raise ValueError(f"{len(poses)} poses for {n} robots")
         if seed is not None:
             self._seed = seed
         self.rng = np.random.default_rng(self._seed)

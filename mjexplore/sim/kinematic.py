@@ -23,7 +23,7 @@ from numba import njit
 from mjexplore.sim.lidar import Scan, make_scan
 from mjexplore.maps.grid import GridMap
 from mjexplore.sim.rig import LidarRig
-from mjexplore.sim.physics import SimConfig, count_onsets, odometry_step
+from mjexplore.sim.physics import SimConfig, count_onsets, odometry_step, start_poses
 from mjexplore.world.spawn import Pose2D
 from mjexplore.world.builder import World
 
@@ -419,10 +419,8 @@ class KinematicSimulation:
     # ----------------------------------------------------------------------------------------- state
     def reset(self, poses: list[Pose2D] | None = None, seed: int | None = None) -> list[Scan]:
         """Put robots at ``poses`` (default: the world's start poses), at rest; return the first scans."""
-        poses = list(self.world.start_poses if poses is None else poses)
+        poses = start_poses(self.world, poses)
         n = self.world.n_robots
-        if len(poses) != n:
-            raise ValueError(f"{len(poses)} poses for {n} robots")
         if seed is not None:
             self._seed = seed
         self.rng = np.random.default_rng(self._seed)

@@ -59,6 +59,14 @@ class SimConfig:
         require_nonnegative(self, "collision_gap_s")
 
 
+def start_poses(world: World, poses: list[Pose2D] | None) -> list[Pose2D]:
+    """A reset's poses: ``poses``, or the world's start poses; ValueError unless there is one per robot."""
+    poses = list(world.start_poses if poses is None else poses)
+    if len(poses) != world.n_robots:
+        raise ValueError(f"{len(poses)} poses for {world.n_robots} robots")
+    return poses
+
+
 def odometry_step(odometry: np.ndarray, ds: np.ndarray, dth: np.ndarray, noise: OdometryNoise,
                   rng: np.random.Generator) -> None:
     """Advance (N, 3) dead-reckoned poses in place by travelled ``ds`` and turned ``dth``, with `OdometryNoise`.
@@ -198,9 +206,7 @@ class Simulation:
     # ----------------------------------------------------------------------------------------- state
     def reset(self, poses: list[Pose2D] | None = None, seed: int | None = None) -> list[Scan]:
         """Put robots at ``poses`` (default: the world's start poses), at rest; return the first scans."""
-        poses = list(self.world.start_poses if poses is None else poses)
-        if len(poses) != self.world.n_robots:
-            raise ValueError(f"{len(poses)} poses for {self.world.n_robots} robots")
+        poses = start_poses(self.world, poses)
         if seed is not None:
             self._seed = seed
         self.rng = np.random.default_rng(self._seed)
