@@ -339,3 +339,20 @@ def test_overlapped_rollouts_are_the_same_run_with_workers_or_without_and_resume
     c = _weights(split / "checkpoint.pt")
     assert all(torch.equal(a[k], c[k]) for k in a)
     assert (tmp_path / "local" / "train_log.csv").read_text() == (split / "train_log.csv").read_text()
+
+
+def test_validation_episodes_have_no_decision_cap(tmp_path, monkeypatch):
+    """best.pt is chosen on episodes that end at the goal or the time limit, not at the training cap."""
+    import mjexplore.learning.train_sac as ts
+
+    seen = []
+    real = ts.run_episode
+
+    def spy(actor, env_cfg, *args, **kw):
+        if kw.get("deterministic"):
+            seen.append(env_cfg.max_decisions)
+        return real(actor, env_cfg, *args, **kw)
+
+    monkeypatch.setattr(ts, "run_episode", spy)
+    train(tiny(total_env_steps=6, learning_starts=2, eval_every=1, max_decisions=3), tmp_path, progress=False)
+    assert seen and all(cap >= 10**6 for cap in seen)

@@ -92,7 +92,9 @@ class DistillConfig:
     """Map of the per-epoch evaluation; "" takes the teacher run's validation map."""
     eval_episodes: int = 3
     time_limit_s: float = 300.0
-    max_decisions: int = 80
+    max_decisions: int = 0
+    """Decisions per evaluation episode at most; 0: no cap (an episode ends at the coverage goal or the time
+    limit), so that best.pt is not chosen on episodes cut short."""
     backend: str = "kinematic"
     """The evaluation episodes' backend (`mjexplore.sim.BACKENDS`)."""
     device: str = "cpu"
@@ -114,7 +116,8 @@ class DistillConfig:
 
     RULES: ClassVar[dict[str, Rule]] = {
         **{name: at_least(1) for name in ("views_per_record", "batch_size", "seq_len", "max_epochs", "patience",
-                                          "eval_episodes", "max_decisions")},
+                                          "eval_episodes")},
+        "max_decisions": at_least(0),
         "comm_success": between(0, 1), "comm_range_m": positive(), "comm_outage_s": at_least(0),
         "comm_period_s": positive(), "lr": positive(), "min_improvement_s": at_least(0), "time_limit_s": positive(),
         "backend": one_of(*BACKENDS), "device": one_of("cpu", "cuda", "auto"), "seed": SEED_RULE,
@@ -263,7 +266,7 @@ def evaluation_env_config(config: DistillConfig, map_spec: str, n_robots: int,
         world = {"kinematic": KinematicConfig(**stored["kinematic"]), "event": EventConfig(**stored["event"])}
     return EnvConfig(maps=(map_spec,), robots=n_robots, backend=config.backend, full_comm=False,
                      comm_success=config.comm_success, time_limit_s=config.time_limit_s,
-                     max_decisions=config.max_decisions, invalid_action="raise", **world)
+                     max_decisions=config.max_decisions or 10**9, invalid_action="raise", **world)
 
 
 @torch.no_grad()

@@ -12,6 +12,7 @@ sampler's RNG state is checkpointed, so a resumed run continues exactly as the u
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import multiprocessing
@@ -48,6 +49,8 @@ DEMOS = "demos.npz"
 BEST = "best.pt"
 """The actor alone, at its best validation completion time so far: what gets shipped."""
 DEMO_SEED_OFFSET = 104_729
+UNCAPPED_DECISIONS = 10**9
+"""The decision cap of validation episodes: none in effect."""
 """Demonstration k runs with ``episode_seed(seed + DEMO_SEED_OFFSET, k)``: other starts than the learner's."""
 LOG = "train_log.csv"
 EVAL_LOG = "eval_log.csv"
@@ -284,9 +287,11 @@ def _evaluate(run: _Run) -> None:
     (an unfinished episode counts as the time limit)."""
     config = run.config
     times = []
+    # No decision cap: a validation episode ends at the coverage goal or the time limit, never cut short.
+    validation = dataclasses.replace(env_config(config, config.validation_map), max_decisions=UNCAPPED_DECISIONS)
     for e in range(config.eval_episodes):
-        _, _, m = run_episode(run.sac.actor, env_config(config, config.validation_map), config.validation_map,
-                              episode_seed(config.seed + 7919, e), deterministic=True)
+        _, _, m = run_episode(run.sac.actor, validation, config.validation_map, episode_seed(config.seed + 7919, e),
+                              deterministic=True)
         times.append(float(m["sim_time_s"]) if m["completed"] else config.time_limit_s)
         run.logs.evaluation({"round": run.rounds, "env_steps": run.env_steps, "updates": run.updates, "episode": e,
                              "completion_time_s": _completion_time(m), "coverage": m["coverage"],

@@ -9,7 +9,7 @@ max_epochs: 3
 patience: 2
 eval_episodes: 1
 time_limit_s: 900
-max_decisions: 150
+max_decisions: 0
 backend: kinematic
 seed: 0
 student_conv_channels: [8, 16, 16, 16]

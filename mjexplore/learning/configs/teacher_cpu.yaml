@@ -24,7 +24,7 @@ learning_starts: 0
 updates_per_step: 0.1
 checkpoint_every: 1000
 eval_every: 2000
-eval_episodes: 2
+eval_episodes: 4
 demo_planner: minpos
 demo_episodes: 24
 bc_updates: 300
