@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 from torch import nn
@@ -97,3 +98,42 @@ def test_updates_run_with_a_pixel_critic():
     again.load_state_dict(state)
     with pytest.raises(ValueError, match="head must be one of"):
         CriticConfig(n_robots=2, head="map")
+
+
+def test_stored_actor_states_start_training_windows_where_the_actor_acted(tmp_path):
+    from mjexplore.envs import EnvConfig
+    from mjexplore.learning.replay import EpisodeBuffer
+    from mjexplore.learning.rollout import run_episode
+    from mjexplore.policies.networks import Actor
+
+    torch.manual_seed(0)
+    acfg = ActorConfig(n_robots=2, encoder_channels=(4, 4, 4), feature_dim=16, lstm_hidden=16,
+                       head_tconv_channels=(4, 4, 4), head_conv_channels=(), norm="layer")
+    actor = Actor(acfg)
+    env = EnvConfig(maps=("tiny/four_rooms",), robots=2, backend="event", max_decisions=6, invalid_action="raise")
+    episode, shape, _ = run_episode(actor, env, "tiny/four_rooms", seed=3)
+    assert len(episode.hidden) == len(episode) >= 3 and not episode.hidden[0].any() and episode.hidden[2].any()
+    buf = EpisodeBuffer(4, (6, 100, 100), 2)
+    buf.add(episode, shape)
+    buf.save(tmp_path / "replay.npz")
+    again = EpisodeBuffer.load(tmp_path / "replay.npz")
+    np.testing.assert_array_equal(again.episodes[0].hidden[2], episode.hidden[2])
+    # The actor run over the first k + 1 observations from zeros and over the k-th alone from its stored state
+    # give the same policy at step k.
+    k = 2
+    obs = torch.from_numpy(np.stack([buf._obs(o) for o in episode.obs[:k + 1]])).float()[None]
+    scale = torch.tensor(episode.scale[:k + 1]).float()[None, :, None]
+    mask = torch.from_numpy(np.stack([buf._mask(m) for m in episode.mask[:k + 1]]))[None]
+    actor.eval()
+    with torch.no_grad():
+        full, _, _, _ = actor(obs, scale, mask)
+        h = torch.from_numpy(episode.hidden[k])
+        alone, _, _, _ = actor(obs[:, k:], scale[:, k:], mask[:, k:], (h[0][:, None], h[1][:, None]))
+    torch.testing.assert_close(full[:, k], alone[:, 0])
+    batch = again.sample(2, 2, np.random.default_rng(0), hidden_shape=(1, 16))
+    assert batch.actor_hidden.shape == (2, 2, 1, 16)
+    cfg = SacConfig(robots=2, stored_hidden=True, norm="layer", critic_head="pixel", head_tconv_channels=(4, 4, 4),
+                    head_conv_channels=(), **SMALL)
+    sac = MrSac(cfg, *build_networks(cfg))
+    stats = sac.update(batch)
+    assert np.isfinite(stats.critic_loss) and np.isfinite(stats.actor_loss)

@@ -260,6 +260,9 @@ class SacConfig:
     head_conv_channels: tuple[int, ...] = (8,)
     distance_features: bool = False
     """Actor heads also see each pixel's distance to their robot and its nearest teammate (ActorConfig)."""
+    stored_hidden: bool = False
+    """Start the actor's LSTM in each training window from the state it acted in (stored with the episode)
+    instead of from zeros: the actor carries its state through a whole episode when it acts."""
     critic_head: str = "scalar"
     """"scalar" (the paper's critic) or "pixel" (per-robot Q maps: Q of the policy's distributions is exact;
     `mjexplore.policies.networks.CriticConfig.head`)."""

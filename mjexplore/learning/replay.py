@@ -48,6 +48,9 @@ class Episode:
     terms: list[dict] = field(default_factory=list)
     time_s: list[float] = field(default_factory=list)
     """Simulation time of each observation (T + 1): the comm model's clock when records are replayed."""
+    hidden: list[np.ndarray] = field(default_factory=list)
+    """(2, L, H) float32 per decision (T, or none): the actor's LSTM state (h, c) before it chose the action, so
+    that training windows start from the state the actor acted in, not from zero."""
     metrics: dict = field(default_factory=dict)
 
     def add_obs(self, obs: dict, info: dict) -> None:
@@ -85,6 +88,9 @@ class Batch(NamedTuple):
     """(B, T) float (1 at a terminal step)."""
     valid: torch.Tensor
     """(B, T) float (0 past an episode's end)."""
+    actor_hidden: torch.Tensor | None = None
+    """(B, 2, L, H) float32: the acting actor's LSTM state (h, c) at each sequence's first decision (zeros where
+    none was stored); None unless asked for."""
 
 
 class EpisodeBuffer:
@@ -135,8 +141,10 @@ class EpisodeBuffer:
         h, w = self.map_shapes[episode.map]
         return np.unpackbits(episode.scanned[t], count=self.n * h * w).reshape(self.n, h, w).astype(bool)
 
-    def sample(self, batch_size: int, seq_len: int, rng: np.random.Generator) -> Batch:
-        """Sequences starting at uniformly drawn steps (episodes weighted by length), padded past their end."""
+    def sample(self, batch_size: int, seq_len: int, rng: np.random.Generator, hidden_shape: tuple[int, int] | None = None
+               ) -> Batch:
+        """Sequences starting at uniformly drawn steps (episodes weighted by length), padded past their end; with
+        ``hidden_shape`` (L, H), also the stored actor states at their starts (`Batch.actor_hidden`)."""
         lengths = np.array([len(e) for e in self.episodes], dtype=np.float64)
         which = rng.choice(len(self.episodes), size=batch_size, p=lengths / lengths.sum())
         c, s, _ = self.obs_shape
@@ -148,9 +156,12 @@ class EpisodeBuffer:
         reward = np.zeros((batch_size, seq_len), np.float32)
         done = np.zeros((batch_size, seq_len), np.float32)
         valid = np.zeros((batch_size, seq_len), np.float32)
+        hidden = np.zeros((batch_size, 2, *hidden_shape), np.float32) if hidden_shape is not None else None
         for b, k in enumerate(which):
             ep = self.episodes[k]
             start = int(rng.integers(len(ep)))
+            if hidden is not None and start < len(ep.hidden):
+                hidden[b] = ep.hidden[start]
             for j in range(seq_len + 1):
                 t = min(start + j, len(ep))
                 obs[b, j] = self._obs(ep.obs[t])
@@ -162,7 +173,8 @@ class EpisodeBuffer:
                     done[b, j] = float(ep.done[t])
                     valid[b, j] = 1.0
         t = torch.from_numpy
-        return Batch(t(obs), t(scale), t(mask), t(action), t(reward), t(done), t(valid))
+        return Batch(t(obs), t(scale), t(mask), t(action), t(reward), t(done), t(valid),
+                     t(hidden) if hidden is not None else None)
 
     # ------------------------------------------------------------------------------------ persistence
     def save(self, path: str | Path) -> None:
@@ -186,6 +198,8 @@ class EpisodeBuffer:
             arrays[p + "seed"] = np.array(ep.seed)
             arrays[p + "map_shape"] = np.array(self.map_shapes[ep.map])
             arrays[p + "terms"] = np.array([[t.get(n, 0.0) for n in TERM_NAMES] for t in ep.terms], np.float32)
+            if ep.hidden:
+                arrays[p + "hidden"] = np.stack(ep.hidden).astype(np.float32)
         buf = io.BytesIO()
         np.savez_compressed(buf, **arrays)
         atomic_write_bytes(path, buf.getvalue())
@@ -225,6 +239,7 @@ class EpisodeBuffer:
                 ep.scanned = list(z[p + "scanned"])
                 ep.time_s = [float(v) for v in z[p + "time_s"]]
                 ep.terms = [dict(zip(TERM_NAMES, map(float, row))) for row in z[p + "terms"]]
+                ep.hidden = list(z[p + "hidden"]) if p + "hidden" in z else []
                 buf.episodes.append(ep)
                 buf.map_shapes[ep.map] = tuple(int(v) for v in z[p + "map_shape"])
                 k += 1

@@ -21,16 +21,22 @@ def run_episode(actor: Actor, env_config: EnvConfig, map_spec: str, seed: int, d
     generator = torch.Generator().manual_seed(seed)
     actor.eval()
     hidden = None
+    states: list[np.ndarray] = []  # the LSTM state each decision was taken in (zeros at the first)
+    cfg = actor.config
 
     def act(env: TeamExploreEnv, obs: dict, info: dict) -> np.ndarray:
         nonlocal hidden
         o = torch.from_numpy(obs["map"]).float()[None]
         s = torch.from_numpy(obs["scale"]).float()[None]
         m = torch.from_numpy(info["action_mask"])[None]
+        states.append(np.zeros((2, cfg.lstm_layers, cfg.lstm_hidden), np.float32) if hidden is None else
+                      torch.stack([hidden[0][:, 0], hidden[1][:, 0]]).float().cpu().numpy())
         actions, hidden = actor.act(o, s, m, hidden, deterministic=deterministic, generator=generator)
         return actions[0].numpy()
 
-    return record_episode(env_config, map_spec, seed, act)
+    episode, shape, metrics = record_episode(env_config, map_spec, seed, act)
+    episode.hidden = states
+    return episode, shape, metrics
 
 
 def record_episode(env_config: EnvConfig, map_spec: str, seed: int, act) -> tuple[Episode, tuple[int, int], dict]:

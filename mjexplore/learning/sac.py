@@ -100,7 +100,15 @@ class MrSac:
 
     def to_device(self, batch: Batch) -> Batch:
         """``batch`` (the replay's CPU tensors) on the learner's device."""
-        return Batch(*(x.to(self.device, non_blocking=True) for x in batch))
+        return Batch(*(x.to(self.device, non_blocking=True) if x is not None else None for x in batch))
+
+    @staticmethod
+    def _actor_hidden(batch: Batch) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """The actor's stored LSTM state at the sequences' starts as ``(h, c)``, each (L, B, H); None: zeros."""
+        if batch.actor_hidden is None:
+            return None
+        h = batch.actor_hidden.transpose(0, 2)  # (B, 2, L, H) -> (L, 2, B, H)
+        return h[:, 0].contiguous(), h[:, 1].contiguous()
 
     def _layout(self, obs: torch.Tensor) -> torch.Tensor:
         """Observations laid out once for all the conv passes that read them (no re-layout in each network)."""
@@ -110,7 +118,8 @@ class MrSac:
         """Mean negative log-likelihood of the batch's actions under the actor (imitation of demonstrations)."""
         batch = self.to_device(batch)
         t = batch.action.shape[1]
-        _, logp, _, _ = self.actor(self._layout(batch.obs[:, :t]), batch.scale[:, :t], batch.mask[:, :t])
+        _, logp, _, _ = self.actor(self._layout(batch.obs[:, :t]), batch.scale[:, :t], batch.mask[:, :t],
+                                   self._actor_hidden(batch))
         taken = logp.gather(-1, batch.action[..., None])[..., 0]  # (B, T, n)
         # A robot the environment sent elsewhere (its frontier taken, nothing else allowed) executed an action
         # off its mask: nothing to imitate there.
@@ -141,7 +150,7 @@ class MrSac:
         # ---- critic: soft Bellman residual on the replayed one-hot actions
         self.actor.train()
         with torch.no_grad():
-            _, logp_all, p_all, _ = self.actor(obs, scale, mask)
+            _, logp_all, p_all, _ = self.actor(obs, scale, mask, self._actor_hidden(batch))
             entropy_all = -(p_all * logp_all).sum(-1)  # (B, T+1, n)
             q_next = torch.min(*(q(obs, scale, p_all)[0] for q in self.targets))  # (B, T+1)
             v_next = q_next[:, 1:] + (alpha * entropy_all[:, 1:]).sum(-1)
@@ -161,7 +170,7 @@ class MrSac:
         self.critic_opt.step()
 
         # ---- actor: E[sum_i alpha_i log p_i - Q(s, p)] with exact expectations over each robot's actions
-        _, logp, p, _ = self.actor(obs_t, scale[:, :t], mask[:, :t])
+        _, logp, p, _ = self.actor(obs_t, scale[:, :t], mask[:, :t], self._actor_hidden(batch))
         entropy = -(p * logp).sum(-1)  # (B, T, n)
         if pixel:  # the maps of this update's critics, before their step: no second critic pass
             q_pi = torch.min(*((m.detach() * p).sum((-1, -2)) for m in maps))

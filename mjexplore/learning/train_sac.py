@@ -455,10 +455,11 @@ def _learn(run: _Run) -> UpdateStats | None:
     config, stats = run.config, None
     if run.env_steps >= config.learning_starts:
         due = int((run.env_steps - config.learning_starts) * config.updates_per_step) + 1
+        shape = (run.actor_cfg.lstm_layers, run.actor_cfg.lstm_hidden) if config.stored_hidden else None
         while run.updates < due:
-            demo = (run.demo_buffer.sample(config.batch_size, config.seq_len, run.rng)
+            demo = (run.demo_buffer.sample(config.batch_size, config.seq_len, run.rng, shape)
                     if config.bc_weight > 0 and run.demo_buffer.episodes else None)
-            stats = run.sac.update(run.buffer.sample(config.batch_size, config.seq_len, run.rng), demo)
+            stats = run.sac.update(run.buffer.sample(config.batch_size, config.seq_len, run.rng, shape), demo)
             run.updates += 1
     return stats
 
