@@ -41,5 +41,5 @@ def test_every_config_rejects_an_unknown_backend_alike():
 
     check_backend("X", "kinematic")
     for config in (EnvConfig, ExploreConfig):
-        with pytest.raises(ValueError, match=rf"{config.__name__}\.backend must be 'physics' or 'kinematic', got 'mj'"):
+        with pytest.raises(ValueError, match=rf"{config.__name__}\.backend must be 'physics', 'kinematic' or 'event', got 'mj'"):
             config(backend="mj")

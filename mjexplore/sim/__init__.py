@@ -12,4 +12,5 @@ training)."""
 def check_backend(owner: str, backend: str) -> None:
     """ValueError naming ``owner``'s field unless ``backend`` is one of `BACKENDS` (every config checks alike)."""
     if backend not in BACKENDS:
-        raise ValueError(f"{owner}.backend must be {' or '.join(map(repr, BACKENDS))}, got {backend!r}")
+        names = ", ".join(map(repr, BACKENDS[:-1])) + f" or {BACKENDS[-1]!r}"
+        raise ValueError(f"{owner}.backend must be {names}, got {backend!r}")
