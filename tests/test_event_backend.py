@@ -175,6 +175,16 @@ def test_explore_cli_takes_backend_and_event_options(tmp_path, capsys):
     assert main(["explore", "tiny/four_rooms", "--backend", "event", "--event-scan-distance-m", "0",
                  "--out", str(tmp_path / "x")]) == 2
     assert "scan_distance_m" in capsys.readouterr().err
+    assert main(["explore", "tiny/four_rooms", "--backend", "event", "--event-motion-model", str(tmp_path / "no.json"),
+                 "--out", str(tmp_path / "y")]) == 2
+    err = capsys.readouterr().err
+    assert "motion_model" in err and "no such file" in err and len(err.strip().splitlines()) == 1
+    from mjexplore.sim.motion import MODEL_FILE
+
+    assert main(["explore", "tiny/four_rooms", "--robots", "2", "--backend", "event", "--time-limit", "60",
+                 "--event-motion-model", str(MODEL_FILE), "--out", str(tmp_path / "z")]) == 0
+    m = json.loads((tmp_path / "z" / "metrics.json").read_text())
+    assert m["config"]["event"]["motion_model"] == str(MODEL_FILE)
 
 
 def test_bench_env_prints_figures_per_backend_and_the_event_ratios(tmp_path, capsys):

@@ -219,7 +219,9 @@ def cmd_explore(ns: argparse.Namespace) -> int:
         config = dataclass_from_args(ns, ExploreConfig, "explore", time_limit_s=ns.time_limit, comm=comm,
                                      sim=_sim_config(ns), occupancy=dataclass_from_args(ns, OccupancyConfig,
                                                                                         "occupancy"),
-                                     backend=ns.backend, event=dataclass_from_args(ns, EventConfig, "event"),
+                                     backend=ns.backend, event=dataclass_from_args(
+                                         ns, EventConfig, "event", **({"motion_model": str(ns.event_motion_model)}
+                                                                      if ns.event_motion_model else {})),
                                      kinematic=dataclass_from_args(ns, KinematicConfig, "kinematic"))
     except ValueError as exc:
         raise MjexploreError(str(exc)) from None
@@ -381,6 +383,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_dataclass_args(p, ExploreConfig, "explore", exclude=("time_limit_s", "backend"))
     add_dataclass_args(p, OccupancyConfig, "occupancy")
     add_dataclass_args(p, EventConfig, "event")
+    p.add_argument("--event-motion-model", type=Path, default=None, metavar="FILE.json",
+                   help="the event backend's motion model, written by mjexplore fit-motion (default: the shipped fit)")
     add_dataclass_args(p, KinematicConfig, "kinematic")
     p.set_defaults(func=cmd_explore)
 
