@@ -114,3 +114,18 @@ def test_a_crash_in_the_evaluation_after_imitation_resumes_cleanly(tmp_path, mon
     for name in ("eval_log.csv", "bc_log.csv", "train_log.csv"):
         assert (straight / name).read_text() == (split / name).read_text(), name
     assert (split / "best.pt").exists()
+
+
+def test_the_expert_sees_the_views_its_own_selector_needs():
+    """The team env's own selector is a stand-in that needs no information gains; an information-gain expert
+    acting through the env must get them (without them it timed out on rooms:1999)."""
+    from mjexplore.envs import EnvConfig, TeamExploreEnv
+    from mjexplore.policies.registry import make_selector
+
+    env = TeamExploreEnv(EnvConfig(maps=("tiny/four_rooms",), robots=2, backend="event"))
+    env.reset(seed=0)
+    infogain = make_selector("infogain")
+    assert infogain.uses_info_gain and not env.exp.selector.uses_info_gain
+    gains = [f.info_gain_m2 for f in env.exp.view(0, selector=infogain).frontiers]
+    assert gains and max(gains) > 0
+    assert all(np.isnan(f.info_gain_m2) for f in env.exp.view(0).frontiers)  # not computed

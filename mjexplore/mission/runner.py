@@ -267,8 +267,10 @@ class Exploration:
             self.known_goal[j, i] = self._goal_xy(i)
 
     # -------------------------------------------------------------------------------------- decision
-    def view(self, i: int, ignore_claims: bool = False) -> RobotView:
-        """What robot i knows now, with its reachable frontiers and their path costs."""
+    def view(self, i: int, ignore_claims: bool = False, selector: GoalSelector | None = None) -> RobotView:
+        """What robot i knows now, with its reachable frontiers and their path costs, as ``selector`` (default: the
+        exploration's own) needs it: information gains for a selector that uses them, its claim radius."""
+        selector = selector if selector is not None else self.selector
         with self.watch("planning"):
             occ = self.maps[i]
             classes = occ.classes()
@@ -279,7 +281,7 @@ class Exploration:
         with self.watch("frontiers"):
             frontiers = find_frontiers(classes, self.frame, self.config.frontier_min_size_cells,
                                        reachable=reachable, max_range_m=self.world.lidar.max_range_m,
-                                       n_rays=GAIN_RAYS if self.selector.uses_info_gain else 0)
+                                       n_rays=GAIN_RAYS if selector.uses_info_gain else 0)
             frontiers = drop_blacklisted(frontiers, self.blacklist[i], self.config.blacklist_radius_m)
             cells = np.array([f.centre_cell for f in frontiers], dtype=np.int64).reshape(-1, 2)
         with self.watch("planning"):
@@ -312,7 +314,7 @@ class Exploration:
                              frontiers=frontiers, path_cost_m=path_cost, teammate_xy=self.known_xy[i].copy(),
                              teammate_goal_xy=goals, costs_from=costs_from, first_unbeaten=unbeaten,
                              max_range_m=self.world.lidar.max_range_m)
-            if not ignore_claims and all_reachable_claimed(view, self.selector.claim_radius_m):
+            if not ignore_claims and all_reachable_claimed(view, selector.claim_radius_m):
                 view = replace(view, teammate_goal_xy=np.full_like(goals, np.nan))  # share a frontier, not stand
         return view
 

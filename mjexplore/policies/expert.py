@@ -22,11 +22,11 @@ def expert_action(env: TeamExploreEnv, selector: GoalSelector) -> np.ndarray:
     cand = env.candidates
     mask = env.action_mask() != 0  # int8 as handed out; bool to index with
     if selector.joint:
-        goals = selector.choose_team([exp.view(i) for i in range(n)])
+        goals = selector.choose_team([exp.view(i, selector=selector) for i in range(n)])
     else:
         goals = []
         for i in range(n):
-            g = selector.choose(exp.view(i))
+            g = selector.choose(exp.view(i, selector=selector))
             goals.append(g)
             # The next robots hear this goal (or that there is none), as they do in Exploration.decide.
             exp.known_goal[:, i] = g.xy if g is not None else np.nan
