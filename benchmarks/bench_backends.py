@@ -42,9 +42,9 @@ TARGET_GAP_PCT = 10.0
 class _CountingExploration(Exploration):
     """Counts the scans it maps (the "distance" sweeps leave some robots out)."""
 
-    def _integrate(self, scans) -> None:
+    def integrate(self, scans) -> None:
         self.scans_mapped = getattr(self, "scans_mapped", 0) + sum(scan is not None for scan in scans)
-        super()._integrate(scans)
+        super().integrate(scans)
 
 
 def run_one(map_name: str, robots: int, planner: str, seed: int, backend: str, config: ExploreConfig,

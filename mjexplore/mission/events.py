@@ -129,7 +129,7 @@ class EventLoop:
         if scanning:
             with exp.watch("lidar"):
                 sweep = sim.scan(np.array(scanning))
-            exp._integrate(sweep)
+            exp.integrate(sweep)
         for i in arrived:
             exp.navigators[i].arrive()
             self._give_up(i, NavStatus.REACHED, triggers)

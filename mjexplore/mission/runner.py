@@ -209,7 +209,7 @@ class Exploration:
         """Called after every advance (each control tick; each event on the event backend, where a hook's
         ``next_s`` attribute, if it has one, is an event too)."""
         self._events = EventLoop(self) if cfg.backend == "event" else None
-        self._integrate(self.sim.scans)
+        self.integrate(self.sim.scans)
         self._exchange()
         self._sample_curve(force=True)
         self.needs_decision = True
@@ -223,7 +223,8 @@ class Exploration:
     def coverage(self) -> float:
         return coverage(self.team_map().free, self.reachable)
 
-    def _integrate(self, scans) -> None:
+    def integrate(self, scans) -> None:
+        """Each robot's entry of a sweep into its map (None: it did not scan), noted as seen this step."""
         with self.watch("mapping"):
             for i, scan in enumerate(scans):
                 if scan is None:  # the kinematic backend's distance-triggered LiDAR: this robot did not scan
@@ -453,7 +454,7 @@ class Exploration:
                 self.finish(f"physics_error: {exc}")
                 break
             for sweep in sweeps:
-                self._integrate(sweep)
+                self.integrate(sweep)
             self.activity.tick(now, self.sim.time_s, self.sim.true_poses()[:, :2],
                                np.array([g is not None for g in self.goals]), held)
             if self.bookkeeping(triggers):
@@ -508,7 +509,7 @@ class Exploration:
         with self._sim_watch:
             sweeps = self.sim.refresh_scans(np.arange(self.world.n_robots))
         for sweep in sweeps:
-            self._integrate(sweep)
+            self.integrate(sweep)
         return bool(sweeps)
 
     def _explored_goals(self) -> list[str]:

@@ -390,26 +390,28 @@ def robot_distances(layers: torch.Tensor) -> torch.Tensor:
     return torch.where(mass[..., None, None] > 0, d, torch.ones_like(d))
 
 
-class _ActorHead(nn.Module):
-    """One robot's policy head: tile the LSTM vector over the grid, concat with the map features, upsample."""
+class _TiledHead(nn.Module):
+    """One robot's map head: tile the LSTM vector over the grid, concat with the map features, upsample to one
+    value per pixel (a policy logit in the actor, a Q value in a "pixel" critic)."""
 
-    def __init__(self, config: ActorConfig, grid_channels: int, grid: int) -> None:
+    def __init__(self, lstm_hidden: int, vector_channels: int, grid_channels: int, grid: int, map_size: int,
+                 tconv_channels: Sequence[int], conv_channels: Sequence[int], skip_channels: int,
+                 kernel_size: int) -> None:
         super().__init__()
-        self.vector = nn.Linear(config.lstm_hidden, config.head_vector_channels)
-        self.up = UpsamplingHead(
-            grid_channels + config.head_vector_channels,
-            grid,
-            config.map_size,
-            config.head_tconv_channels,
-            config.head_conv_channels,
-            skip_channels=config.obs_channels + (2 if config.distance_features else 0),
-            kernel_size=config.kernel_size,
-        )
+        self.vector = nn.Linear(lstm_hidden, vector_channels)
+        self.up = UpsamplingHead(grid_channels + vector_channels, grid, map_size, tconv_channels, conv_channels,
+                                 skip_channels=skip_channels, kernel_size=kernel_size)
 
-    def forward(self, spatial: torch.Tensor, vector: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
-        """spatial (N, Ce, g, g), vector (N, H), obs (N, C, S, S) -> logits (N, S * S)."""
+    def forward(self, spatial: torch.Tensor, vector: torch.Tensor, skip: Parts) -> torch.Tensor:
+        """spatial (N, Ce, g, g), vector (N, H), skip (N, C, S, S) or its parts -> (N, S * S)."""
         v = torch.relu(self.vector(vector))[:, :, None, None].expand(-1, -1, *spatial.shape[2:])
-        return self.up(torch.cat([spatial, v], dim=1), skip=obs)
+        return self.up(torch.cat([spatial, v], dim=1), skip=skip)
+
+
+def _actor_head(config: ActorConfig, grid_channels: int, grid: int) -> _TiledHead:
+    return _TiledHead(config.lstm_hidden, config.head_vector_channels, grid_channels, grid, config.map_size,
+                      config.head_tconv_channels, config.head_conv_channels,
+                      config.obs_channels + (2 if config.distance_features else 0), config.kernel_size)
 
 
 class Actor(nn.Module):
@@ -425,7 +427,7 @@ class Actor(nn.Module):
                                   config.map_size, config.kernel_size, norm=config.norm)
         self.lstm = nn.LSTM(config.feature_dim, config.lstm_hidden, config.lstm_layers, batch_first=True)
         self.heads = nn.ModuleList(
-            _ActorHead(config, self.encoder.out_channels, self.encoder.grid) for _ in range(config.n_robots)
+            _actor_head(config, self.encoder.out_channels, self.encoder.grid) for _ in range(config.n_robots)
         )
 
     def initial_hidden(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -564,21 +566,6 @@ class CriticConfig(SerializableConfig):
 CRITIC_HEADS = ("scalar", "pixel")
 
 
-class _QHead(nn.Module):
-    """One robot's Q map of a "pixel" critic: the actor head's shape, a value per pixel instead of a logit."""
-
-    def __init__(self, config: CriticConfig, grid_channels: int, grid: int) -> None:
-        super().__init__()
-        self.vector = nn.Linear(config.lstm_hidden, config.head_vector_channels)
-        self.up = UpsamplingHead(grid_channels + config.head_vector_channels, grid, config.map_size,
-                                 config.head_tconv_channels, config.head_conv_channels,
-                                 skip_channels=config.obs_channels, kernel_size=config.kernel_size)
-
-    def forward(self, spatial: torch.Tensor, vector: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
-        v = torch.relu(self.vector(vector))[:, :, None, None].expand(-1, -1, *spatial.shape[2:])
-        return self.up(torch.cat([spatial, v], dim=1), skip=obs)
-
-
 class Critic(nn.Module):
     """Soft Q-function of a team action distribution; twin critics are two instances."""
 
@@ -591,8 +578,10 @@ class Critic(nn.Module):
                                   config.kernel_size, norm=config.norm)
         self.lstm = nn.LSTM(config.feature_dim, config.lstm_hidden, config.lstm_layers, batch_first=True)
         if pixel:
-            self.heads = nn.ModuleList(_QHead(config, self.encoder.out_channels, self.encoder.grid)
-                                       for _ in range(config.n_robots))
+            self.heads = nn.ModuleList(
+                _TiledHead(config.lstm_hidden, config.head_vector_channels, self.encoder.out_channels,
+                           self.encoder.grid, config.map_size, config.head_tconv_channels, config.head_conv_channels,
+                           config.obs_channels, config.kernel_size) for _ in range(config.n_robots))
         else:
             self.q = nn.Linear(config.lstm_hidden, 1)
 

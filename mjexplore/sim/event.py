@@ -27,6 +27,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mjexplore.sim.kinematic import pose_into_data
 from mjexplore.sim.lidar import Scan, make_scan
 from mjexplore.sim.motion import MotionModel, Timetable, arc_at_time, pose_at, time_at_arc, timetable
 from mjexplore.sim.physics import SimConfig, odometry_step, start_poses
@@ -95,6 +96,7 @@ class EventSimulation:
         self.model = world.physics_model
         self._data = mujoco.MjData(self.model)
         self._qpos = np.array([h.qpos_adr for h in world.robots], dtype=np.int64)
+        self._qvel = np.array([h.qvel_adr for h in world.robots], dtype=np.int64)
         self._seed = seed
         self.lidar = GridLidar(world)
         self.lidar_wall_s = 0.0
@@ -119,7 +121,8 @@ class EventSimulation:
         self._last_scan_pose = self._pose.copy()
         self._scan_distance_at = np.zeros(n)  # distance_m at each robot's last scan
         self._data_time = -1.0
-        self.scans = self.scan(np.arange(n))
+        self.scans: list[Scan | None] = [None] * n
+        self.scan(np.arange(n))
         return self.scans
 
     @property
@@ -139,10 +142,8 @@ class EventSimulation:
         """MjData with the robots at their current poses (for renderers)."""
         if self._data_time != self._time_s:
             d = self._data
-            for i, adr in enumerate(self._qpos):
-                x, y, yaw = self._pose[i]
-                d.qpos[adr:adr + 7] = (x, y, self.world.robot_params.wheel_radius_m, math.cos(yaw / 2), 0.0, 0.0,
-                                       math.sin(yaw / 2))
+            pose_into_data(self._pose, np.zeros((len(self._pose), 2)), self._qpos, self._qvel,
+                           self.world.robot_params.wheel_radius_m, d.qpos, d.qvel)
             d.time = self._time_s
             mujoco.mj_kinematics(self.model, d)
             self._data_time = self._time_s
@@ -216,7 +217,7 @@ class EventSimulation:
         poses = self.estimated_poses()
         lidar, noise = self.world.lidar, self.config.lidar_noise
         sweep: list[Scan | None] = [None] * self.world.n_robots
-        latest = list(getattr(self, "scans", sweep))
+        latest = list(self.scans)
         for k, i in enumerate(robots):
             sweep[i] = latest[i] = make_scan(raws[k], lidar, tuple(poses[i]), self._time_s, noise, self.rng)
             tr = self._trajectories[i]

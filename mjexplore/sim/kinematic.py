@@ -344,7 +344,7 @@ def _scan_due(pose, last_scan_pose, ticks_now, last_scan_tick, distance_m, turn_
 
 
 @njit(cache=True)
-def _pose_into_data(pose, twist, qpos_adr, qvel_adr, height, qpos, qvel):
+def pose_into_data(pose, twist, qpos_adr, qvel_adr, height, qpos, qvel):
     """Each robot's (x, y, yaw) and twist into its free joint: at ``height``, upright, moving along its heading
     (every LiDAR period: compiled)."""
     for i in range(pose.shape[0]):
@@ -459,7 +459,7 @@ class KinematicSimulation:
     def _write_poses(self) -> None:
         """Robot poses and twists into MjData (free joints at wheel height, upright)."""
         d = self.data
-        _pose_into_data(self._pose, self._twist, self._qpos, self._qvel, self.world.robot_params.wheel_radius_m,
+        pose_into_data(self._pose, self._twist, self._qpos, self._qvel, self.world.robot_params.wheel_radius_m,
                         d.qpos, d.qvel)
         d.time = self.time_s
 
