@@ -307,6 +307,18 @@ def cmd_train_sac(ns: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train_dagger(ns: argparse.Namespace) -> int:
+    _require_torch()
+    from mjexplore.learning.dagger import dagger, read_config
+
+    result = dagger(read_config(ns.config), ns.out, resume=ns.resume)
+    print(json.dumps({"out": str(result.out_dir), "checkpoint": str(result.checkpoint),
+                      "best": str(result.best_checkpoint), "iterations": result.iterations, "samples": result.samples,
+                      "best_iteration": result.best_iteration, "best_completion_s": result.best_completion_s,
+                      "expert_completion_s": result.expert_completion_s, "wall_time_s": result.wall_time_s}))
+    return 0
+
+
 def cmd_distill(ns: argparse.Namespace) -> int:
     _require_torch()
     from mjexplore.learning.distill import main as distill_main
@@ -410,6 +422,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rollout workers as local processes or Ray actors (default: the config's rollout_backend)")
     p.add_argument("--address", default=None, metavar="ADDR", help="Ray cluster address (with --backend ray)")
     p.set_defaults(func=cmd_train_sac)
+    p = tsub.add_parser("dagger", help="students that imitate an expert planner on their own states (DAgger)")
+    p.add_argument("--config", required=True, metavar="F", help="YAML config (e.g. mjexplore/learning/configs/dagger_smoke.yaml)")
+    p.add_argument("--out", required=True, metavar="DIR", help="run folder: data, checkpoints, log")
+    p.add_argument("--resume", action="store_true", help="continue the run in DIR after its last checkpoint")
+    p.set_defaults(func=cmd_train_dagger)
 
     p = sub.add_parser("distill", help="distil an MR-SAC teacher into per-robot students (paper 3.4, Table 1)")
     p.add_argument("--teacher", required=True, type=Path, metavar="CKPT", help="MR-SAC checkpoint")

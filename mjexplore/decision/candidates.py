@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjexplore.decision.features import feature_layers
 from mjexplore.decision.observation import N_MAP_LAYERS, Observation, build_observation
 from mjexplore.decision.selectors.base import Goal, RobotView
 from mjexplore.errors import MjexploreError
@@ -48,6 +49,7 @@ class LocalCandidates:
         mask: (S*S,) bool allowed pixels (handed out in ``infos`` as int8).
         pixel_to_frontier: flat pixel -> index into ``frontier_xy`` (the largest frontier of a pixel).
         own_pixel: flat pixel of the robot itself.
+        features: (5, S, S) float32 frontier feature layers (`mjexplore.decision.features`), when asked for.
     """
 
     obs: Observation
@@ -55,6 +57,7 @@ class LocalCandidates:
     mask: np.ndarray
     pixel_to_frontier: dict[int, int]
     own_pixel: int
+    features: np.ndarray | None = None
 
 
 def drop_blacklisted(frontiers: list, blacklist, radius_m: float) -> list:
@@ -184,9 +187,10 @@ def allowed_action(a: int, allowed: np.ndarray, size: int, invalid_action: str, 
     return nearest_pixel(np.flatnonzero(allowed), a, size)
 
 
-def candidates_from_view(view: RobotView, size: int) -> LocalCandidates:
+def candidates_from_view(view: RobotView, size: int, features: bool = False) -> LocalCandidates:
     """One robot's local observation and choices from what it knows (its `RobotView`): its own map and
-    frontiers, teammates where it last heard of them. The parallel env and the student planner both use it."""
+    frontiers, teammates where it last heard of them. The parallel env and the student planner both use it.
+    ``features`` adds the frontier feature layers (the view must then carry information gains)."""
     n, i = view.n_robots, view.index
     frontier_xy = view.centres_xy
     robot_xy = view.teammate_xy.copy()
@@ -206,7 +210,8 @@ def candidates_from_view(view: RobotView, size: int) -> LocalCandidates:
     mask[list(pixel_to_frontier)] = True
     if len(pixel_to_frontier) < n:
         mask[own_pixel] = True  # too few frontiers: the robot may stay where it is
-    return LocalCandidates(obs, frontier_xy, mask, pixel_to_frontier, own_pixel)
+    return LocalCandidates(obs, frontier_xy, mask, pixel_to_frontier, own_pixel,
+                           feature_layers(view, obs) if features else None)
 
 
 def local_goals(action, local: list[LocalCandidates], size: int, invalid_action: str

@@ -84,10 +84,14 @@ def load_students(path: str | Path, n_robots: int | None = None) -> list:
     Raises:
         MjexploreError: not a student checkpoint, or distilled for another team size.
     """
+    return students_from_payload(load_checkpoint(path, STUDENT_FORMAT), path, n_robots)
+
+
+def students_from_payload(payload: dict, path: str | Path, n_robots: int | None = None) -> list:
+    """The students of a loaded student checkpoint (see `load_students`)."""
     from mjexplore.policies.student import Student, StudentConfig
 
-    payload = load_checkpoint(path, STUDENT_FORMAT)
-    with _contents_of(path):
+    with _contents_of(Path(path)):
         if n_robots is not None and payload["n_robots"] != n_robots:
             raise MjexploreError(f"{path}: students are for {payload['n_robots']} robots, not {n_robots}")
         cfg = StudentConfig.from_dict(payload["student_config"])

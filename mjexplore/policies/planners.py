@@ -58,9 +58,12 @@ def _still_frontier(view: RobotView, goal_xy) -> bool:
     return bool(within_radius(np.asarray(goal_xy)[None], centres, COMMIT_RADIUS_M)[0])
 
 
-def _tensor(obs) -> tuple[torch.Tensor, torch.Tensor]:
-    return (torch.from_numpy(obs.layers).float()[None],
-            torch.tensor([[obs.scale_m_per_px]], dtype=torch.float32))
+def _tensor(obs, features: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """(1, C, S, S) float input (the feature layers after the observation's, when given) and (1, 1) scale."""
+    layers = torch.from_numpy(obs.layers).float()
+    if features is not None:
+        layers = torch.cat([layers, torch.from_numpy(features)])
+    return layers[None], torch.tensor([[obs.scale_m_per_px]], dtype=torch.float32)
 
 
 class MrSacPlanner(GoalSelector):
@@ -128,38 +131,64 @@ class MrSacPlanner(GoalSelector):
 
 
 class StudentPlanner(GoalSelector):
-    """Each robot's own student network on its own local observation, with its own recurrent state."""
+    """Each robot's own student network on its own local observation, with its own recurrent state.
+
+    Students with frontier feature layers (``n_feature_layers > 0``, trained by `mjexplore.learning.dagger`)
+    get them built from each robot's view. ``commit=None`` takes the checkpoint's rule (``"commit"`` in it;
+    True for checkpoints without one); imitation-trained students were trained without goal commitment.
+    """
 
     name = "student"
 
     def __init__(self, checkpoint: str | Path | None = None, variant: int = 6, deterministic: bool = True,
-                 commit: bool = True):
+                 commit: bool | None = None, students: Sequence | None = None):
+        """``students``: networks to act with (one per robot) instead of a checkpoint's (training uses it)."""
         self._path = checkpoint
         self.variant = variant
         self.deterministic = deterministic
-        self.commit = commit
-        self.students: list = []
-        self._n: int | None = None
+        self._commit_arg = commit
+        self.commit = True if commit is None else commit
+        self.students: list = list(students) if students is not None else []
+        self._given = students is not None
+        self._n: int | None = len(self.students) if students is not None else None
+        self._set_features()
+
+    def _set_features(self) -> None:
+        self.features = bool(self.students) and self.students[0].config.n_feature_layers > 0
+        self.uses_info_gain = self.features  # the gain layer needs the frontiers' information gains
 
     def reset(self, n_robots: int, rng: np.random.Generator) -> None:
-        from mjexplore.policies.checkpoint import load_students
+        from mjexplore.policies.checkpoint import STUDENT_FORMAT, load_checkpoint, students_from_payload
 
         super().reset(n_robots, rng)
+        if self._given and self._n != n_robots:
+            raise MjexploreError(f"{self._n} students for a team of {n_robots} robots")
         if not self.students or self._n != n_robots:
             path = checkpoint_for(self._path, "student", n_robots, self.variant)
-            self.students = load_students(path, n_robots=n_robots)  # one network per robot (paper 3.4)
+            payload = load_checkpoint(path, STUDENT_FORMAT)
+            self.students = students_from_payload(payload, path, n_robots)  # one network per robot (paper 3.4)
+            if self._commit_arg is None:
+                self.commit = bool(payload.get("commit", True))
             self._n = n_robots
+            self._set_features()
         self.hidden: list = [None] * n_robots
         self.generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
         self._goals: list[tuple[float, float] | None] = [None] * n_robots
 
-    def choose(self, view: RobotView) -> Goal | None:
+    def candidates(self, view: RobotView):
+        """Robot ``view.index``'s local candidates, with feature layers when its student takes them."""
         from mjexplore.decision.candidates import candidates_from_view
 
-        cand = candidates_from_view(view, OBS_SIZE)
+        return candidates_from_view(view, OBS_SIZE, features=self.features)
+
+    def choose(self, view: RobotView) -> Goal | None:
+        return self.goal_from(view, self.candidates(view))
+
+    def goal_from(self, view: RobotView, cand) -> Goal | None:
+        """The student's goal on candidates ``cand`` of ``view`` (its recurrent state steps once)."""
         if not cand.pixel_to_frontier:
             return None
-        obs, scale = _tensor(cand.obs)
+        obs, scale = _tensor(cand.obs, cand.features)
         mask = torch.from_numpy(cand.mask)[None]
         student, before = self.students[view.index], self.hidden[view.index]
         action, self.hidden[view.index] = student.act(obs, scale, mask, before, deterministic=self.deterministic,

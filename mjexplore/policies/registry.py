@@ -43,11 +43,14 @@ def planner_names() -> list[str]:
 
 def make_selector(name: str, **kwargs) -> GoalSelector:
     """The selector called ``name``; ``"student=PATH"`` / ``"mrsac=PATH"`` name a learned planner's checkpoint
-    (how sweeps pass checkpoints: ``--planners nearest student=runs/s6/best.pt``).
+    (how sweeps pass checkpoints: ``--planners nearest student=runs/s6/best.pt``); ``"infogain:G,D,C"`` is
+    information gain with weights gain G, distance D and coordination C (`InfoGainWeights`).
 
     Raises:
         MjexploreError: unknown name, listing the valid ones.
     """
+    if name.startswith("infogain:"):
+        return _weighted_infogain(name)
     name, sep, checkpoint = name.partition("=")
     if sep:
         if name not in LEARNED:
@@ -58,6 +61,17 @@ def make_selector(name: str, **kwargs) -> GoalSelector:
     except KeyError:
         raise MjexploreError(f"unknown planner {name!r}; valid planners: {', '.join(planner_names())}") from None
     return factory(**kwargs)
+
+
+def _weighted_infogain(spec: str) -> GoalSelector:
+    from mjexplore.decision.selectors.infogain import InfoGainWeights, InformationGain
+
+    try:
+        g, d, c = (float(v) for v in spec.removeprefix("infogain:").split(","))
+        return InformationGain(InfoGainWeights(gain=g, distance=d, coordination=c))
+    except ValueError:
+        raise MjexploreError(f"planner {spec!r}: infogain weights are three numbers, gain,distance,coordination "
+                             "(e.g. infogain:1,2,1)") from None
 
 
 __all__ = ["LEARNED", "make_selector", "planner_names", "register"]

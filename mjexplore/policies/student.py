@@ -85,6 +85,8 @@ class StudentConfig(SerializableConfig):
     distance_features: bool = False
     """With ``obs_skip``, also each pixel's distance to every robot layer's position (as the actor's
     ``distance_features``; the student learns which layer is its own robot)."""
+    n_feature_layers: int = 0
+    """Frontier feature layers after the observation layers (`mjexplore.decision.features`; 0: the paper's input)."""
 
     def __post_init__(self) -> None:
         if self.rnn not in ("gru", "lstm"):
@@ -99,6 +101,8 @@ class StudentConfig(SerializableConfig):
                      "rnn_layers", "head_grid", "head_channels", "conv_width"):
             if getattr(self, name) < 1:
                 raise ValueError(f"StudentConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.n_feature_layers < 0:
+            raise ValueError(f"StudentConfig.n_feature_layers must be >= 0, got {self.n_feature_layers}")
 
     @classmethod
     def table1(cls, index: int, **overrides: object) -> StudentConfig:
@@ -112,6 +116,11 @@ class StudentConfig(SerializableConfig):
     def n_actions(self) -> int:
         return self.map_size * self.map_size
 
+    @property
+    def in_channels(self) -> int:
+        """Channels of the input tensor: observation layers, then feature layers."""
+        return self.n_obs_channels + self.n_feature_layers
+
 
 class Student(nn.Module):
     """A robot's decentralised policy over the pixels of its local observation.
@@ -123,7 +132,7 @@ class Student(nn.Module):
         super().__init__()
         self.config = config
         cfg = config
-        self.encoder = MapEncoder(cfg.n_obs_channels, cfg.conv_channels[: cfg.c1], cfg.fc_dim, cfg.map_size,
+        self.encoder = MapEncoder(cfg.in_channels, cfg.conv_channels[: cfg.c1], cfg.fc_dim, cfg.map_size,
                                   cfg.kernel_size, out_grid=cfg.feature_grid)
         self.fc = nn.Linear(cfg.fc_dim, cfg.fc_dim)
         rnn_type = nn.GRU if cfg.rnn == "gru" else nn.LSTM
@@ -135,7 +144,7 @@ class Student(nn.Module):
             cfg.map_size,
             cfg.tconv_channels[len(cfg.tconv_channels) - cfg.tc :],
             (cfg.conv_width,) * (cfg.c2 - 1),
-            skip_channels=(cfg.n_obs_channels + (cfg.n_obs_channels - 4) * cfg.distance_features) if cfg.obs_skip else 0,
+            skip_channels=(cfg.in_channels + (cfg.n_obs_channels - 4) * cfg.distance_features) if cfg.obs_skip else 0,
             kernel_size=cfg.kernel_size,
         )
 
@@ -151,7 +160,7 @@ class Student(nn.Module):
         """Run a batch of decision sequences.
 
         Args:
-            obs: (B, T, n_obs_channels, S, S) float local observation layers.
+            obs: (B, T, in_channels, S, S) float local observation layers (then the feature layers).
             scale: (B, T, 1) float metres per pixel.
             mask: (B, T, S * S) bool, True at the robot's allowed pixels.
             hidden: RNN state from the previous step, or None for zeros.
@@ -160,7 +169,7 @@ class Student(nn.Module):
             ``(log_probs, new_hidden)``; log_probs (B, T, S * S) float32, finite, exp() exactly 0 off-mask.
         """
         cfg = self.config
-        check_shape("Student obs", obs, (None, None, cfg.n_obs_channels, cfg.map_size, cfg.map_size))
+        check_shape("Student obs", obs, (None, None, cfg.in_channels, cfg.map_size, cfg.map_size))
         b, t = obs.shape[:2]
         check_shape("Student scale", scale, (b, t, 1))
         check_shape("Student mask", mask, (b, t, cfg.n_actions))
@@ -172,7 +181,8 @@ class Student(nn.Module):
                                                                       cfg.head_grid)
         skip = None
         if cfg.obs_skip:
-            skip = torch.cat([flat_obs, robot_distances(flat_obs[:, 4:])], 1) if cfg.distance_features else flat_obs
+            robots = flat_obs[:, 4 : cfg.n_obs_channels]
+            skip = torch.cat([flat_obs, robot_distances(robots)], 1) if cfg.distance_features else flat_obs
         logits = self.head(grid, skip=skip).view(b, t, cfg.n_actions)
         _, log_probs, _ = masked_policy(logits, mask)
         return log_probs, new_hidden
@@ -190,7 +200,7 @@ class Student(nn.Module):
         """One decision step.
 
         Args:
-            obs: (B, n_obs_channels, S, S) float (a (B, 1, ...) step axis is also accepted, likewise for the others).
+            obs: (B, in_channels, S, S) float (a (B, 1, ...) step axis is also accepted, likewise for the others).
             scale: (B, 1) float metres per pixel.
             mask: (B, S * S) bool, or the env's int8 ``infos[agent]["action_mask"]``; an allowed pixel per row.
             hidden: RNN state from the previous step, or None at the start of an episode.

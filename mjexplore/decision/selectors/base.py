@@ -70,6 +70,14 @@ class RobotView:
         """Indices of the teammates."""
         return np.array([j for j in range(self.n_robots) if j != self.index], dtype=np.int64)
 
+    def teammate_anchors(self) -> np.ndarray:
+        """(K, 2) where teammates are expected to be: their known goal, else their last known position."""
+        others = self.others()
+        goals = self.teammate_goal_xy[others]
+        pos = self.teammate_xy[others]
+        anchors = np.where(np.isfinite(goals).all(axis=1, keepdims=True), goals, pos)
+        return anchors[np.isfinite(anchors).all(axis=1)]
+
     def claimed(self, radius_m: float) -> np.ndarray:
         """(F,) bool: frontiers within ``radius_m`` of a goal that a teammate is known to pursue."""
         goals = self.teammate_goal_xy[self.others()]

@@ -42,18 +42,10 @@ class InformationGain(GoalSelector):
         gain = np.array([view.frontiers[k].info_gain_m2 for k in open_])
         dist = view.path_cost_m[open_]
         utility = w.gain * gain / max(gain.max(), 1e-9) - w.distance * dist / max(dist.max(), 1e-9)
-        anchors = _teammate_anchors(view)
+        anchors = view.teammate_anchors()
         if len(anchors):
             centres = view.centres_xy[open_]
             sep = np.linalg.norm(centres[:, None, :] - anchors[None, :, :], axis=-1).min(axis=1)
             utility = utility + w.coordination * np.minimum(sep / view.max_range_m, 1.0)
         return goal_at(view, int(open_[np.argmax(utility)]))
 
-
-def _teammate_anchors(view: RobotView) -> np.ndarray:
-    """(K, 2) where teammates are expected to be: their known goal, else their last known position."""
-    others = view.others()
-    goals = view.teammate_goal_xy[others]
-    pos = view.teammate_xy[others]
-    anchors = np.where(np.isfinite(goals).all(axis=1, keepdims=True), goals, pos)
-    return anchors[np.isfinite(anchors).all(axis=1)]

@@ -1,0 +1,97 @@
+"""Which classic planner makes the strongest demonstrator: information gain's weights searched on training maps.
+
+Run: ``python benchmarks/expert_search.py [--maps ...] [--robots 3] [--seeds 2] [--backend event]
+[--variants infogain:1,1,0.5 infogain:1,2,0.5 minpos ...] [--out benchmarks/results/expert_search.json]``.
+
+A variant is a planner name as ``--planner`` takes it; ``infogain:G,D,C`` is information gain with weights
+gain G, distance D, coordination C. Every variant runs the same (map, seed) missions; the maps default to
+training maps only (none of the report's unseen maps). Each finished mission is appended to ``OUT.jsonl``
+at once, so a run that dies keeps its missions and a rerun skips them. The summary per variant: completed
+missions, mean completion time (unfinished missions counted at their time limit) and the geometric mean,
+with a 95 % interval, of its completion time over the reference variant's (the first listed) on the same
+missions. Benchmarks are not tests: this prints figures and writes them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mjexplore.fileio import atomic_write_json
+from mjexplore.maps.catalog import resolve_map
+from mjexplore.mission.runner import Exploration, ExploreConfig, explore
+from mjexplore.policies.registry import make_selector
+from mjexplore.world.builder import build_world
+
+TRAINING_MAPS = ("rooms:101", "rooms:102", "rooms:103", "maze:201", "maze:202", "room-64-64-8",
+                 "random-32-32-10", "maze-32-32-2")
+VARIANTS = ("infogain:1,1,0.5", "infogain:1,0.5,0.5", "infogain:1,2,0.5", "infogain:1,1,0",
+            "infogain:1,1,1", "infogain:1,1,2", "infogain:1,2,1", "infogain:1,0.5,1", "infogain:1,2,2",
+            "minpos", "nearest")
+
+
+def run_one(spec: str, map_name: str, robots: int, seed: int, backend: str) -> dict:
+    world = build_world(resolve_map(map_name), robots, seed=seed)
+    m = explore(Exploration(world, make_selector(spec), ExploreConfig(backend=backend), seed=seed))
+    return {"variant": spec, "map": map_name, "robots": robots, "seed": seed, "backend": backend,
+            "completed": m["completed"], "termination_reason": m["termination_reason"],
+            "completion_s": m["sim_time_s"] if m["completed"] else m["time_limit_s"],
+            "sim_time_s": m["sim_time_s"], "wall_time_s": m["wall_time_s"]}
+
+
+def summarise(rows: list[dict], reference: str) -> dict:
+    by_key = {(r["variant"], r["map"], r["seed"]): r for r in rows}
+    out = {}
+    for spec in dict.fromkeys(r["variant"] for r in rows):
+        mine = [r for r in rows if r["variant"] == spec]
+        logs = [math.log(r["completion_s"] / by_key[(reference, r["map"], r["seed"])]["completion_s"])
+                for r in mine if (reference, r["map"], r["seed"]) in by_key]
+        entry = {"missions": len(mine), "completed": sum(r["completed"] for r in mine),
+                 "mean_completion_s": round(float(np.mean([r["completion_s"] for r in mine])), 1)}
+        if len(logs) > 1:
+            mean, half = float(np.mean(logs)), 1.96 * float(np.std(logs, ddof=1)) / math.sqrt(len(logs))
+            entry |= {"ratio_to_reference": round(math.exp(mean), 3),
+                      "ratio_ci95": [round(math.exp(mean - half), 3), round(math.exp(mean + half), 3)]}
+        out[spec] = entry
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--maps", nargs="+", default=list(TRAINING_MAPS))
+    p.add_argument("--variants", nargs="+", default=list(VARIANTS))
+    p.add_argument("--robots", type=int, default=3)
+    p.add_argument("--seeds", type=int, default=2)
+    p.add_argument("--backend", default="event", choices=("physics", "kinematic", "event"))
+    p.add_argument("--out", type=Path, default=Path("benchmarks/results/expert_search.json"))
+    args = p.parse_args(argv)
+    log = args.out.with_suffix(".jsonl")
+    rows = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
+    done = {(r["variant"], r["map"], r["robots"], r["seed"], r["backend"]) for r in rows}
+    log.parent.mkdir(parents=True, exist_ok=True)
+    for seed in range(args.seeds):
+        for map_name in args.maps:
+            for spec in args.variants:
+                if (spec, map_name, args.robots, seed, args.backend) in done:
+                    continue
+                row = run_one(spec, map_name, args.robots, seed, args.backend)
+                with log.open("a") as f:
+                    f.write(json.dumps(row) + "\n")
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+    mine = [r for r in rows if r["robots"] == args.robots and r["backend"] == args.backend
+            and r["map"] in args.maps and r["variant"] in args.variants and r["seed"] < args.seeds]
+    summary = {"robots": args.robots, "backend": args.backend, "maps": args.maps, "seeds": args.seeds,
+               "reference": args.variants[0], "variants": summarise(mine, args.variants[0])}
+    atomic_write_json(args.out, summary)
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,71 @@
+"""Frontier feature layers: what the classic planners weigh, drawn at each frontier centre's pixel.
+
+Why: a convolutional policy sees a few pixels around each candidate, while nearest frontier, MinPos and
+information gain decide on path costs over the whole map, visible area and teammates' goals. Given these as
+input layers (issue "learned planners": geodesic cost, information gain, teammates' goals), each planner's
+utility is a per-pixel function of the layers, so a network can imitate any of them and learn to do better.
+
+Layers, each (S, S) float32, zero off the frontier pixels (the frontier layer says where they are), all in
+[0, 1]; values of several frontiers in one pixel: the first (largest) frontier's, as the action mask takes it:
+
+- ``cost``: the robot's path cost to the frontier centre over the largest such cost of its candidates.
+- ``teammate_cost``: the nearest known teammate's path cost, on the same scale (clipped at 1; 1 with none).
+- ``gain``: the unknown area visible from the centre over the largest gain.
+- ``separation``: distance to the nearest teammate anchor (its known goal, else its last known position)
+  over the LiDAR range, clipped at 1 (information gain's coordination term; 1 with no teammate known).
+- ``claimed``: 1 where a teammate is known to pursue a goal within the claim radius.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjexplore.decision.observation import Observation
+from mjexplore.decision.selectors.base import RobotView
+
+FEATURE_LAYERS = ("cost", "teammate_cost", "gain", "separation", "claimed")
+CLAIM_RADIUS_M = 2.0
+"""`GoalSelector.claim_radius_m`'s default: the radius the classic planners treat a goal as taken within."""
+
+
+def frontier_values(view: RobotView) -> np.ndarray:
+    """(F, 5) float32 feature values of each frontier of ``view`` (columns in `FEATURE_LAYERS` order).
+
+    The view must carry information gains (a selector with ``uses_info_gain``); NaN gains count as 0.
+    """
+    n_f = len(view.frontiers)
+    out = np.zeros((n_f, len(FEATURE_LAYERS)), dtype=np.float32)
+    if n_f == 0:
+        return out
+    own = np.asarray(view.path_cost_m, dtype=np.float64)
+    finite = np.isfinite(own)
+    scale = max(float(own[finite].max()) if finite.any() else 1.0, 1e-6)
+    out[:, 0] = np.where(finite, np.minimum(own / scale, 1.0), 1.0)
+    known = [j for j in view.others() if np.isfinite(view.teammate_xy[j]).all()]
+    if known:
+        mate = view.costs_from(view.teammate_xy[known])
+        out[:, 1] = np.where(np.isfinite(mate), np.minimum(mate / scale, 1.0), 1.0)
+    else:
+        out[:, 1] = 1.0
+    gain = np.nan_to_num(np.array([f.info_gain_m2 for f in view.frontiers], dtype=np.float64), nan=0.0)
+    out[:, 2] = gain / max(float(gain.max()), 1e-9)
+    anchors = view.teammate_anchors()
+    if len(anchors):
+        sep = np.linalg.norm(view.centres_xy[:, None, :] - anchors[None, :, :], axis=-1).min(axis=1)
+        out[:, 3] = np.minimum(sep / view.max_range_m, 1.0)
+    else:
+        out[:, 3] = 1.0
+    out[:, 4] = view.claimed(CLAIM_RADIUS_M)
+    return out
+
+
+def feature_layers(view: RobotView, obs: Observation) -> np.ndarray:
+    """(5, S, S) float32 layers of ``view``'s frontiers drawn at their pixels in ``obs`` (frontiers in view order)."""
+    s = obs.size
+    layers = np.zeros((len(FEATURE_LAYERS), s, s), dtype=np.float32)
+    values = frontier_values(view)
+    px = obs.frontier_px
+    # Reversed, so that of several frontiers in one pixel the first (largest) is written last and stays.
+    for k in range(len(px) - 1, -1, -1):
+        layers[:, px[k, 0], px[k, 1]] = values[k]
+    return layers

@@ -1,0 +1,179 @@
+"""Imitation by DAgger: the frontier feature layers say what the classic planners weigh, labels are the expert's
+frontier on the robot's own candidates, the sparse dataset gives back the inputs the students saw, a run trains,
+resumes exactly, refuses a changed config, and its students explore through ``--planner student``."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from mjexplore.app.cli import main as cli_main
+from mjexplore.decision.features import FEATURE_LAYERS, feature_layers, frontier_values
+from mjexplore.decision.observation import FRONTIER_LAYER
+from mjexplore.decision.selectors.infogain import InformationGain
+from mjexplore.errors import MjexploreError
+from mjexplore.learning.config import load_config
+from mjexplore.learning.dagger import (DaggerConfig, DaggerSelector, ImitationData, chunk_from_samples, dagger,
+                                       expert_pixel, load_chunk, save_chunk)
+from mjexplore.maps.catalog import resolve_map
+from mjexplore.mission.runner import Exploration, ExploreConfig, explore
+from mjexplore.policies.checkpoint import load_students
+from mjexplore.policies.planners import StudentPlanner
+from mjexplore.policies.registry import make_selector
+from mjexplore.policies.student import Student
+from mjexplore.world.builder import build_world
+
+SMOKE = load_config("mjexplore/learning/configs/dagger_smoke.yaml", DaggerConfig)
+SLIM3 = dataclasses.replace(SMOKE, robots=3).student_config()
+"""Slim students for a team of 3."""
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _view_with_frontiers(robots: int = 3, map_name: str = "tiny/offices"):
+    """A mid-mission view of robot 0 with several frontiers and a teammate's goal known."""
+    world = build_world(resolve_map(map_name), robots, seed=1)
+    exp = Exploration(world, InformationGain(), ExploreConfig(backend="event", time_limit_s=60.0), seed=1)
+    exp.decide()
+    exp.run_until_decision()
+    exp.decide()
+    return exp, exp.view(0)
+
+
+def test_feature_values_rank_as_the_planners_weigh():
+    exp, view = _view_with_frontiers()
+    assert len(view.frontiers) >= 2
+    values = frontier_values(view)
+    assert values.shape == (len(view.frontiers), len(FEATURE_LAYERS))
+    assert ((values >= 0) & (values <= 1)).all()
+    cost, mate, gain, sep, claimed = values.T
+    # Normalised by the largest: the farthest frontier at 1, the order of the path costs kept.
+    assert cost.max() == pytest.approx(1.0)
+    assert (np.argsort(cost, kind="stable") == np.argsort(view.path_cost_m, kind="stable")).all()
+    assert gain.max() == pytest.approx(1.0)
+    np.testing.assert_array_equal(claimed, view.claimed(2.0))
+    # The teammates' costs are those of the nearest known teammate, on the robot's own scale.
+    known = [j for j in view.others() if np.isfinite(view.teammate_xy[j]).all()]
+    expect = np.minimum(view.costs_from(view.teammate_xy[known]) / np.max(view.path_cost_m), 1.0)
+    np.testing.assert_allclose(mate, expect, rtol=1e-6)
+    anchors = view.teammate_anchors()
+    d = np.linalg.norm(view.centres_xy[:, None] - anchors[None], axis=-1).min(axis=1)
+    np.testing.assert_allclose(sep, np.minimum(d / view.max_range_m, 1.0), rtol=1e-6)
+
+
+def test_feature_layers_sit_on_frontier_pixels_only():
+    exp, view = _view_with_frontiers()
+    planner = StudentPlanner(students=[Student(SLIM3)] * 3, commit=False)
+    cand = planner.candidates(view)
+    assert cand.features.shape == (len(FEATURE_LAYERS), 100, 100)
+    off = cand.obs.layers[FRONTIER_LAYER] == 0
+    assert not cand.features[:, off].any()
+    # Of several frontiers in one pixel the first (largest) one's values, as the action mask takes it.
+    values = frontier_values(view)
+    for px, k in cand.pixel_to_frontier.items():
+        np.testing.assert_allclose(cand.features[:, px // 100, px % 100], values[k])
+    np.testing.assert_array_equal(feature_layers(view, cand.obs), cand.features)
+
+
+def test_labels_are_the_experts_frontier_and_the_dataset_gives_back_the_inputs():
+    exp, view = _view_with_frontiers()
+    students = StudentPlanner(students=[Student(SLIM3)] * 3, commit=False)
+    students.reset(3, np.random.default_rng(0))
+    expert = InformationGain()
+    sel = DaggerSelector(expert, students, beta=1.0, rng=np.random.default_rng(0), episode=5)
+    sel.reset(3, np.random.default_rng(0))
+    goal = sel.choose(view)
+    assert goal == expert.choose(view)  # beta 1: the expert's goal is executed
+    (sample,) = sel.samples
+    cand = students.candidates(view)
+    assert sample["label"] == expert_pixel(cand, goal)
+    k = cand.pixel_to_frontier[sample["label"]]
+    assert np.linalg.norm(cand.frontier_xy[k] - np.asarray(goal.xy)) < 1.0
+    data = ImitationData.concat([chunk_from_samples(sel.samples)] * 2, 3)
+    x = data.observations(np.array([1]))[0]
+    np.testing.assert_array_equal(x[:7], cand.obs.layers)
+    np.testing.assert_allclose(x[7:], cand.features, atol=1e-3)  # stored as float16
+    assert data.masks(np.array([0]))[0].tolist() == cand.mask.tolist()
+    assert [s.tolist() for s in data.sequences([0])] == [[0, 1]]  # one (episode, robot) sequence, in step order
+    assert data.sequences([1]) == []
+
+
+def test_chunks_round_trip(tmp_path):
+    exp, view = _view_with_frontiers()
+    students = StudentPlanner(students=[Student(SLIM3)] * 3, commit=False)
+    students.reset(3, np.random.default_rng(0))
+    sel = DaggerSelector(InformationGain(), students, 1.0, np.random.default_rng(0), 0)
+    sel.reset(3, np.random.default_rng(0))
+    for i in range(3):
+        sel.choose(exp.view(i))
+    arrays = chunk_from_samples(sel.samples)
+    save_chunk(tmp_path / "c.npz", arrays)
+    back = load_chunk(tmp_path / "c.npz")
+    for key, value in arrays.items():
+        np.testing.assert_array_equal(back[key], value)
+
+
+def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
+    whole = dagger(SMOKE, tmp_path / "whole")
+    assert whole.iterations == 2 and whole.samples > 0
+    part = dagger(SMOKE, tmp_path / "part", max_iterations_here=1)
+    assert part.iterations == 1
+    resumed = dagger(SMOKE, tmp_path / "part", resume=True)
+    assert resumed.iterations == 2 and resumed.samples == whole.samples
+    a = torch.load(tmp_path / "whole" / "checkpoint.pt", weights_only=True)
+    b = torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=True)
+    for key in a["students"][0]:
+        torch.testing.assert_close(a["students"][0][key], b["students"][0][key], rtol=0, atol=0)
+    rows = (tmp_path / "part" / "dagger_log.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["1", "2"]
+    # Shared: one network, stored once per robot, loaded as any student checkpoint.
+    students = load_students(tmp_path / "whole" / "best.pt", n_robots=2)
+    assert len(students) == 2 and students[0].config.n_feature_layers == len(FEATURE_LAYERS)
+    planner = make_selector(f"student={tmp_path / 'whole' / 'best.pt'}")
+    world = build_world(resolve_map("tiny/offices"), 2, seed=0)
+    m = explore(Exploration(world, planner, ExploreConfig(backend="event", time_limit_s=120.0), seed=0))
+    assert planner.commit is False and planner.uses_info_gain
+    assert m["decisions"] > 0 and m["coverage"] > 0.5
+
+
+def test_resume_refuses_a_changed_config_and_a_fresh_run_refuses_a_used_folder(tmp_path):
+    dagger(SMOKE, tmp_path / "run", max_iterations_here=1)
+    with pytest.raises(MjexploreError, match="config differs"):
+        dagger(dataclasses.replace(SMOKE, lr=0.5), tmp_path / "run", resume=True)
+    with pytest.raises(MjexploreError, match="--resume"):
+        dagger(SMOKE, tmp_path / "run")
+    with pytest.raises(MjexploreError, match="nothing to resume"):
+        dagger(SMOKE, tmp_path / "empty", resume=True)
+
+
+def test_cli_trains_and_bad_configs_are_one_line(tmp_path, capsys):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(Path("mjexplore/learning/configs/dagger_smoke.yaml").read_text().replace("iterations: 2", "iterations: 1"))
+    assert cli_main(["train", "dagger", "--config", str(cfg), "--out", str(tmp_path / "run")]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["iterations"] == 1 and out["samples"] > 0
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("expert: infogain:1,x\n")
+    assert cli_main(["train", "dagger", "--config", str(bad), "--out", str(tmp_path / "r2")]) != 0
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "expert" in err
+    bad.write_text("beta0: 2\n")
+    assert cli_main(["train", "dagger", "--config", str(bad), "--out", str(tmp_path / "r3")]) != 0
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "beta0" in err and "bad.yaml:1:" in err
+
+
+def test_weighted_infogain_by_name():
+    sel = make_selector("infogain:1,2,0.5")
+    assert (sel.weights.gain, sel.weights.distance, sel.weights.coordination) == (1.0, 2.0, 0.5)
+    with pytest.raises(MjexploreError, match="three numbers"):
+        make_selector("infogain:1,2")
