@@ -49,7 +49,8 @@ def summarise(rows: list[dict], reference: str) -> dict:
     out = {}
     for spec in dict.fromkeys(r["variant"] for r in rows):
         mine = [r for r in rows if r["variant"] == spec]
-        logs = [math.log(r["completion_s"] / by_key[(reference, r["map"], r["seed"])]["completion_s"])
+        # Missions that the start's scans finish (0 s for every planner) have no ratio.
+        logs = [math.log(max(r["completion_s"], 1.0) / max(by_key[(reference, r["map"], r["seed"])]["completion_s"], 1.0))
                 for r in mine if (reference, r["map"], r["seed"]) in by_key]
         entry = {"missions": len(mine), "completed": sum(r["completed"] for r in mine),
                  "mean_completion_s": round(float(np.mean([r["completion_s"] for r in mine])), 1)}

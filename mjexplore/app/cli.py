@@ -309,9 +309,14 @@ def cmd_train_sac(ns: argparse.Namespace) -> int:
 
 def cmd_train_dagger(ns: argparse.Namespace) -> int:
     _require_torch()
+    import dataclasses
+
     from mjexplore.learning.dagger import dagger, read_config
 
-    result = dagger(read_config(ns.config), ns.out, resume=ns.resume)
+    config = read_config(ns.config)
+    if ns.robots is not None:
+        config = dataclasses.replace(config, robots=ns.robots)
+    result = dagger(config, ns.out, resume=ns.resume)
     print(json.dumps({"out": str(result.out_dir), "checkpoint": str(result.checkpoint),
                       "best": str(result.best_checkpoint), "iterations": result.iterations, "samples": result.samples,
                       "best_iteration": result.best_iteration, "best_completion_s": result.best_completion_s,
@@ -426,6 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", required=True, metavar="F", help="YAML config (e.g. mjexplore/learning/configs/dagger_smoke.yaml)")
     p.add_argument("--out", required=True, metavar="DIR", help="run folder: data, checkpoints, log")
     p.add_argument("--resume", action="store_true", help="continue the run in DIR after its last checkpoint")
+    p.add_argument("--robots", type=int, default=None, metavar="N", help="team size (default: the config's)")
     p.set_defaults(func=cmd_train_dagger)
 
     p = sub.add_parser("distill", help="distil an MR-SAC teacher into per-robot students (paper 3.4, Table 1)")

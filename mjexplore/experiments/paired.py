@@ -1,0 +1,131 @@
+"""Paired comparisons of planners on the same missions: completion-time ratios with bootstrap intervals.
+
+    python -m mjexplore.experiments.paired DIR [DIR ...] --method M --baselines nearest infogain [--out F.json]
+
+Runs are paired by (map, robots, comm success, seed): both planners faced the same start poses and link
+draws. A run that ends without completing counts at its time limit (so a failure is never faster than a
+success), and failures are counted apart. Per (map, robots, comm) cell the ratio is the method's mean completion
+time over the baseline's, with a 95 % interval from a paired bootstrap over seeds (2000 resamples, fixed RNG);
+the summary says in how many cells the method meets each target ratio (the issue's goal: <= 0.90 x nearest
+frontier and <= 0.95 x information gain) and whether it failed no more often than the baseline.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mjexplore.errors import MjexploreError, error_line
+from mjexplore.experiments.runs import load_results
+from mjexplore.fileio import atomic_write_json
+
+TARGETS = {"nearest": 0.90, "infogain": 0.95}
+"""The goal's ratios; any other baseline is held to 1.0 (no slower)."""
+RESAMPLES = 2000
+
+
+@dataclass(frozen=True)
+class CellComparison:
+    map: str
+    robots: int
+    comm_success: float
+    baseline: str
+    seeds: int
+    method_mean_s: float
+    baseline_mean_s: float
+    ratio: float
+    ratio_ci95: tuple[float, float]
+    method_failures: int
+    baseline_failures: int
+    meets_target: bool
+    """ratio <= target and no more failures than the baseline."""
+
+
+def completion_or_limit(row: dict) -> float:
+    return float(row["sim_time_s"]) if row["completed"] else float(row["time_limit_s"] or row["sim_time_s"])
+
+
+def compare(rows: list[dict], method: str, baseline: str, target: float, rng_seed: int = 0) -> list[CellComparison]:
+    """One comparison per (map, robots, comm) cell where both planners ran on the same seeds."""
+    runs: dict[tuple, dict[str, dict[int, dict]]] = {}
+    for r in rows:
+        cell = (r["map"], int(r["robots"]), float(r["comm_success"]))
+        runs.setdefault(cell, {}).setdefault(r["planner"], {})[int(r["seed"])] = r
+    out = []
+    rng = np.random.default_rng(rng_seed)
+    for (map_name, robots, comm), by_planner in sorted(runs.items(), key=lambda kv: (kv[0][1], kv[0][2], kv[0][0])):
+        a, b = by_planner.get(method, {}), by_planner.get(baseline, {})
+        seeds = sorted(set(a) & set(b))
+        if not seeds:
+            continue
+        ta = np.array([completion_or_limit(a[s]) for s in seeds])
+        tb = np.array([completion_or_limit(b[s]) for s in seeds])
+        idx = rng.integers(0, len(seeds), size=(RESAMPLES, len(seeds)))
+        boot = ta[idx].mean(axis=1) / np.maximum(tb[idx].mean(axis=1), 1e-9)
+        ratio = float(ta.mean() / max(tb.mean(), 1e-9))
+        fa = sum(not a[s]["completed"] for s in seeds)
+        fb = sum(not b[s]["completed"] for s in seeds)
+        out.append(CellComparison(map_name, robots, comm, baseline, len(seeds), round(float(ta.mean()), 1),
+                                  round(float(tb.mean()), 1), round(ratio, 3),
+                                  (round(float(np.percentile(boot, 2.5)), 3), round(float(np.percentile(boot, 97.5)), 3)),
+                                  fa, fb, bool(ratio <= target and fa <= fb)))
+    return out
+
+
+def summarise(rows: list[dict], method: str, baselines: list[str]) -> dict:
+    """Per baseline: the cells, how many meet the target, and the geometric mean ratio over cells."""
+    result: dict = {"method": method, "baselines": {}}
+    all_met: dict[tuple, bool] = {}
+    for base in baselines:
+        target = TARGETS.get(base, 1.0)
+        cells = compare(rows, method, base, target)
+        for c in cells:
+            key = (c.map, c.robots, c.comm_success)
+            all_met[key] = all_met.get(key, True) and c.meets_target
+        logs = [math.log(c.ratio) for c in cells if c.ratio > 0]
+        result["baselines"][base] = {
+            "target_ratio": target, "cells": len(cells), "cells_meeting_target": sum(c.meets_target for c in cells),
+            "geometric_mean_ratio": round(math.exp(float(np.mean(logs))), 3) if logs else None,
+            "method_failures": sum(c.method_failures for c in cells),
+            "baseline_failures": sum(c.baseline_failures for c in cells),
+            "per_cell": [asdict(c) for c in cells],
+        }
+    result["cells_meeting_every_target"] = sum(all_met.values())
+    result["cells_compared"] = len(all_met)
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m mjexplore.experiments.paired", description=__doc__.splitlines()[0])
+    p.add_argument("dirs", nargs="+", type=Path, help="benchmark folders (their results.csv are pooled)")
+    p.add_argument("--method", required=True, help="the planner compared, as the sweep names it")
+    p.add_argument("--baselines", nargs="+", default=["nearest", "infogain"])
+    p.add_argument("--out", type=Path, default=None, help="write the comparison as JSON")
+    ns = p.parse_args(argv)
+    try:
+        rows = [r for d in ns.dirs for r in load_results(d)[0]]
+        planners = {r["planner"] for r in rows}
+        missing = [m for m in [ns.method, *ns.baselines] if m not in planners]
+        if missing:
+            raise MjexploreError(f"no runs of {missing[0]!r} in {', '.join(map(str, ns.dirs))}; "
+                                 f"planners there: {', '.join(sorted(planners))}")
+    except MjexploreError as exc:
+        print(error_line(exc), file=sys.stderr)
+        return 2
+    result = summarise(rows, ns.method, ns.baselines)
+    if ns.out is not None:
+        atomic_write_json(ns.out, result)
+    brief = {k: v for k, v in result.items() if k != "baselines"} | {
+        b: {k: v for k, v in s.items() if k != "per_cell"} for b, s in result["baselines"].items()}
+    print(json.dumps(brief, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,32 @@
+"""Paired comparisons: runs pair by seed, failures count at the time limit and are counted, targets per baseline."""
+
+import pytest
+
+from mjexplore.experiments.paired import compare, summarise
+
+
+def _row(planner, seed, t, completed=True, map_name="m", robots=3, comm=0.8, limit=600.0):
+    return {"map": map_name, "planner": planner, "robots": robots, "comm_success": comm, "seed": seed,
+            "completed": completed, "sim_time_s": t if completed else limit, "time_limit_s": limit}
+
+
+def test_ratio_interval_and_targets():
+    rows = [_row("s", k, 80.0 + k) for k in range(6)] + [_row("nearest", k, 100.0 + k) for k in range(6)]
+    rows += [_row("nearest", 9, 50.0)]  # unpaired: ignored
+    (cell,) = compare(rows, "s", "nearest", 0.9)
+    assert cell.seeds == 6
+    assert cell.ratio == pytest.approx(82.5 / 102.5, abs=1e-3)
+    assert cell.ratio_ci95[0] <= cell.ratio <= cell.ratio_ci95[1]
+    assert cell.meets_target
+    out = summarise(rows, "s", ["nearest", "infogain"])
+    assert out["baselines"]["nearest"]["cells_meeting_target"] == 1
+    assert out["baselines"]["infogain"]["cells"] == 0
+
+
+def test_a_failure_counts_at_the_limit_and_blocks_the_target():
+    rows = [_row("s", 0, 10.0), _row("s", 1, 0.0, completed=False)]
+    rows += [_row("infogain", 0, 300.0), _row("infogain", 1, 300.0)]
+    (cell,) = compare(rows, "s", "infogain", 0.95)
+    assert cell.method_mean_s == pytest.approx((10.0 + 600.0) / 2)
+    assert cell.method_failures == 1 and cell.baseline_failures == 0
+    assert cell.ratio < 1.1 and not cell.meets_target  # slower by the failure, and failing more often
