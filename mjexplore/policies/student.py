@@ -211,5 +211,6 @@ class Student(nn.Module):
             ``(actions, new_hidden)``: actions (B,) int64 flat pixel indices inside the mask.
         """
         obs, scale, mask = as_single_step(obs, scale, mask)
-        log_probs, new_hidden = self(obs, scale, mask, hidden)
-        return sample_masked(log_probs[:, 0], mask[:, 0], deterministic, generator), new_hidden
+        device = self.rnn.weight_hh_l0.device  # a student training on CUDA acting on CPU tensors
+        log_probs, new_hidden = self(obs.to(device), scale.to(device), mask.to(device), hidden)
+        return sample_masked(log_probs[:, 0].to(obs.device), mask[:, 0], deterministic, generator), new_hidden
