@@ -60,7 +60,7 @@ LOG = "dagger_log.csv"
 DATA = "data"
 LOG_FIELDS = ["iteration", "beta", "samples", "episodes", "collect_completion_s", "train_loss", "train_accuracy",
               "updates", "val_completion_s", "val_completed", "expert_val_completion_s", "best_iteration",
-              "wall_time_s"]
+              "collect_s", "train_s", "validate_s", "wall_time_s"]
 _RESUMABLE_CHANGES = ("iterations", "device")
 N_FEATURES = len(FEATURE_LAYERS)
 
@@ -417,6 +417,7 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
         beta = config.beta0 * config.beta_decay ** iteration
         chunk_path = out / DATA / f"iter_{iteration:03d}.npz"
         meta_path = chunk_path.with_suffix(".json")
+        t_collect = time.perf_counter()
         if not (chunk_path.exists() and meta_path.exists()):
             samples, times = [], []
             for e in range(config.episodes_per_iteration):
@@ -435,8 +436,11 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
         chunks = [load_chunk(p) for p in sorted((out / DATA).glob("iter_*.npz"))
                   if int(p.stem.split("_")[1]) <= iteration]
         data = ImitationData.concat(chunks, n)
+        t_train = time.perf_counter()
         losses = [train_epoch(students, data, config, optimizer, rng) for _ in range(config.epochs_per_iteration)]
+        t_validate = time.perf_counter()
         ev = validate(lambda: StudentPlanner(students=team, commit=False), config)
+        t_end = time.perf_counter()
         iteration += 1
         here += 1
         if ev["completion_s"] <= best["score"]:
@@ -448,7 +452,9 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
             "train_loss": round(losses[-1][0], 5), "train_accuracy": round(losses[-1][1], 4),
             "updates": sum(x[2] for x in losses), "val_completion_s": round(ev["completion_s"], 1),
             "val_completed": ev["completed"], "expert_val_completion_s": round(expert_val["completion_s"], 1),
-            "best_iteration": best["iteration"], "wall_time_s": round(time.perf_counter() - t0, 1)}], LOG_FIELDS)
+            "best_iteration": best["iteration"], "collect_s": round(t_train - t_collect, 1),
+            "train_s": round(t_validate - t_train, 1), "validate_s": round(t_end - t_validate, 1),
+            "wall_time_s": round(t_end - t0, 1)}], LOG_FIELDS)
         save_checkpoint(ckpt_path, payload("checkpoint"))
     if not ckpt_path.exists():
         save_checkpoint(ckpt_path, payload("checkpoint"))
