@@ -177,3 +177,15 @@ def test_weighted_infogain_by_name():
     assert (sel.weights.gain, sel.weights.distance, sel.weights.coordination) == (1.0, 2.0, 0.5)
     with pytest.raises(MjexploreError, match="three numbers"):
         make_selector("infogain:1,2")
+
+
+def test_explore_config_nests_with_lines_named(tmp_path):
+    cfg = load_config("mjexplore/learning/configs/dagger.yaml", DaggerConfig)
+    assert cfg.explore.backend == "event" and cfg.explore.comm.success_prob == 0.8
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("robots: 3\nexplore:\n  backend: event\n  comm: {success_prob: 1.5}\n")
+    with pytest.raises(MjexploreError, match=r"bad.yaml:4: .*explore.comm.success_prob"):
+        load_config(bad, DaggerConfig)
+    bad.write_text("explore:\n  comm: {sucess_prob: 0.5}\n")
+    with pytest.raises(MjexploreError, match=r"explore.comm.sucess_prob.*unknown"):
+        load_config(bad, DaggerConfig)

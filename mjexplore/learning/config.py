@@ -131,6 +131,9 @@ def nested_config(key: str, cls: type, value: Any) -> Any:
             raise ConfigError(f"{key}.{k}", f"is unknown; valid keys: {', '.join(sorted(fields))}", value[k])
     kwargs = {}
     for k, v in value.items():  # inf is a value some component fields allow (a disabled limit): cls decides
+        if dataclasses.is_dataclass(hints[k]):  # a component's own component, e.g. explore.comm
+            kwargs[k] = nested_config(f"{key}.{k}", hints[k], v)
+            continue
         infinite = hints[k] is float and isinstance(v, float) and math.isinf(v)
         kwargs[k] = v if infinite else typed_value(f"{key}.{k}", hints[k], v)
     try:
@@ -383,13 +386,14 @@ def _key_lines(node: Any, path: Path, prefix: str = "") -> dict[str, int]:
             if key in lines:
                 raise MjexploreError(f"{path}:{line}: key {key!r} given twice (first on line {lines[key]})")
             lines[key] = line
-            if not prefix:
-                lines |= _key_lines(value_node, path, f"{key}.")
+            lines |= _key_lines(value_node, path, f"{key}.")
     return lines
 
 
 def _located(exc: ConfigError, source: str, lines: dict[str, int]) -> MjexploreError:
-    line = lines.get(exc.key, lines.get(exc.key.split(".")[0]))  # a nested key's own line, else its mapping's
+    parts = exc.key.split(".")
+    # A nested key's own line, else that of the nearest mapping holding it.
+    line = next((lines[k] for k in (".".join(parts[:j]) for j in range(len(parts), 0, -1)) if k in lines), None)
     return MjexploreError(f"{source}{'' if line is None else f':{line}'}: {exc}")
 
 

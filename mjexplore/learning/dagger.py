@@ -27,7 +27,7 @@ import dataclasses
 import json
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
@@ -39,19 +39,17 @@ from mjexplore.decision.observation import N_MAP_LAYERS, OBS_SIZE
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_bytes, atomic_write_json, refuse_nonempty_run_folder
-from mjexplore.learning.config import (SEED_RULE, Rule, at_least, between, check_fields, load_config, names,
-                                       one_of, positive, widths)
+from mjexplore.learning.config import (SEED_RULE, ConfigError, Rule, at_least, between, check_fields, load_config,
+                                       names, nested_config, one_of, positive, widths)
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.distill import plan_windows, window_loss
 from mjexplore.learning.rollout import episode_seed
 from mjexplore.maps.catalog import resolve_map
-from mjexplore.mission.comm import CommConfig
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.policies.checkpoint import STUDENT_FORMAT, load_checkpoint, save_checkpoint
 from mjexplore.policies.planners import StudentPlanner
 from mjexplore.policies.registry import make_selector
 from mjexplore.policies.student import Student, StudentConfig
-from mjexplore.sim import BACKENDS
 from mjexplore.world.builder import build_world
 
 CHECKPOINT = "checkpoint.pt"
@@ -78,11 +76,9 @@ class DaggerConfig:
     robots: int = 3
     expert: str = "infogain"
     """The labelling planner, as ``--planner`` names it (``infogain:G,D,C`` for other weights)."""
-    backend: str = "event"
-    comm_success: float = 0.8
-    full_comm: bool = False
-    time_limit_s: float = 0.0
-    """0: the runner's automatic limit for the map and team."""
+    explore: ExploreConfig = field(default_factory=lambda: ExploreConfig(backend="event"))
+    """The missions of collection and validation (YAML: a mapping, e.g. ``explore: {backend: event, comm:
+    {success_prob: 0.8}}``); the event world and the comm model's default 80 % links unless it says otherwise."""
     iterations: int = 8
     episodes_per_iteration: int = 12
     beta0: float = 1.0
@@ -111,9 +107,9 @@ class DaggerConfig:
     RULES: ClassVar[dict[str, Rule]] = {
         **{k: at_least(1) for k in ("robots", "iterations", "episodes_per_iteration", "epochs_per_iteration",
                                     "batch_size", "seq_len", "validation_episodes")},
-        "procedural_maps": at_least(0), "time_limit_s": at_least(0), "comm_success": between(0, 1),
+        "procedural_maps": at_least(0),
         "beta0": between(0, 1), "beta_decay": between(0, 1), "lr": positive(), "variant": between(1, 12),
-        "backend": one_of(*BACKENDS), "device": one_of("cpu", "cuda", "auto"), "seed": SEED_RULE,
+        "device": one_of("cpu", "cuda", "auto"), "seed": SEED_RULE,
         "maps": names(allow_empty=True), "validation_maps": names(),
         "student_conv_channels": widths(allow_empty=True), "student_fc_dim": at_least(0),
         "student_rnn_hidden": at_least(0), "student_tconv_channels": widths(allow_empty=True),
@@ -121,12 +117,14 @@ class DaggerConfig:
     }
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "explore", nested_config("explore", ExploreConfig, self.explore))
         check_fields(self, self.RULES)
         if not self.training_maps():
-            raise MjexploreError("DaggerConfig: no training maps (set maps or procedural_maps)")
+            raise ConfigError("maps", "must name at least one map (or set procedural_maps)", self.maps)
 
     def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+        """Plain JSON values (tuples as lists, at every depth), as a checkpoint stores them."""
+        return json.loads(json.dumps(dataclasses.asdict(self)))
 
     def training_maps(self) -> list[str]:
         procedural = [f"{'rooms' if k % 2 == 0 else 'maze'}:{10000 + k}" for k in range(self.procedural_maps)]
@@ -141,10 +139,6 @@ class DaggerConfig:
                                         n_feature_layers=N_FEATURES, **{k: v for k, v in sizes.items() if v})
         except ValueError as exc:
             raise MjexploreError(f"student variant {self.variant}: {exc}") from None
-
-    def explore_config(self) -> ExploreConfig:
-        return ExploreConfig(time_limit_s=self.time_limit_s or None, backend=self.backend,
-                             comm=CommConfig(success_prob=self.comm_success, full=self.full_comm))
 
     def torch_device(self) -> torch.device:
         if self.device == "auto":
@@ -292,7 +286,7 @@ def expert_pixel(cand, goal: Goal | None) -> int | None:
 
 def run_episode(selector: GoalSelector, map_spec: str, config: DaggerConfig, seed: int) -> dict:
     world = build_world(resolve_map(map_spec), config.robots, seed=seed)
-    return explore(Exploration(world, selector, config.explore_config(), seed=seed))
+    return explore(Exploration(world, selector, config.explore, seed=seed))
 
 
 def completion_s(metrics: dict) -> float:

@@ -6,8 +6,9 @@ maps: [room-32-32-4, maze-32-32-2, random-32-32-10, room-64-64-8, empty-32-32, r
 procedural_maps: 16
 robots: 3
 expert: "infogain:1,2,2"
-backend: event
-comm_success: 0.8
+explore:
+  backend: event
+  comm: {success_prob: 0.8}
 iterations: 12
 episodes_per_iteration: 12
 beta0: 1.0

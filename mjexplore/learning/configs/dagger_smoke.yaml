@@ -3,9 +3,10 @@
 maps: [tiny/four_rooms, tiny/two_rooms]
 robots: 2
 expert: infogain
-backend: event
-comm_success: 0.8
-time_limit_s: 120
+explore:
+  backend: event
+  comm: {success_prob: 0.8}
+  time_limit_s: 120
 iterations: 2
 episodes_per_iteration: 2
 beta0: 1.0
