@@ -24,6 +24,7 @@ import numpy as np
 
 from mjexplore.fileio import atomic_write_json
 from mjexplore.maps.catalog import resolve_map
+from mjexplore.mission.metrics import completion_or_limit_s
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.policies.registry import make_selector
 from mjexplore.world.builder import build_world
@@ -40,7 +41,7 @@ def run_one(spec: str, map_name: str, robots: int, seed: int, backend: str) -> d
     m = explore(Exploration(world, make_selector(spec), ExploreConfig(backend=backend), seed=seed))
     return {"variant": spec, "map": map_name, "robots": robots, "seed": seed, "backend": backend,
             "completed": m["completed"], "termination_reason": m["termination_reason"],
-            "completion_s": m["sim_time_s"] if m["completed"] else m["time_limit_s"],
+            "completion_s": completion_or_limit_s(m),
             "sim_time_s": m["sim_time_s"], "wall_time_s": m["wall_time_s"]}
 
 

@@ -16,8 +16,8 @@ from mjexplore.decision.observation import FRONTIER_LAYER
 from mjexplore.decision.selectors.infogain import InformationGain
 from mjexplore.errors import MjexploreError
 from mjexplore.learning.config import load_config
-from mjexplore.learning.dagger import (DaggerConfig, DaggerSelector, ImitationData, chunk_from_samples, dagger,
-                                       expert_pixel, load_chunk, save_chunk)
+from mjexplore.learning.dagger import DaggerConfig, DaggerSelector, dagger, expert_pixel
+from mjexplore.learning.imitation_data import ImitationData, chunk_arrays, load_chunk, save_chunk
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.policies.checkpoint import load_students
@@ -52,7 +52,7 @@ def _view_with_frontiers(robots: int = 3, map_name: str = "tiny/offices"):
 def test_feature_values_rank_as_the_planners_weigh():
     exp, view = _view_with_frontiers()
     assert len(view.frontiers) >= 2
-    values = frontier_values(view)
+    values = frontier_values(view, 2.0)
     assert values.shape == (len(view.frontiers), len(FEATURE_LAYERS))
     assert ((values >= 0) & (values <= 1)).all()
     cost, mate, gain, sep, claimed = values.T
@@ -64,10 +64,10 @@ def test_feature_values_rank_as_the_planners_weigh():
     # The teammates' costs are those of the nearest known teammate, on the robot's own scale.
     known = [j for j in view.others() if np.isfinite(view.teammate_xy[j]).all()]
     expect = np.minimum(view.costs_from(view.teammate_xy[known]) / np.max(view.path_cost_m), 1.0)
-    np.testing.assert_allclose(mate, expect, rtol=1e-6)
+    np.testing.assert_allclose(mate, expect, rtol=1e-3)  # float16
     anchors = view.teammate_anchors()
     d = np.linalg.norm(view.centres_xy[:, None] - anchors[None], axis=-1).min(axis=1)
-    np.testing.assert_allclose(sep, np.minimum(d / view.max_range_m, 1.0), rtol=1e-6)
+    np.testing.assert_allclose(sep, np.minimum(d / view.max_range_m, 1.0), rtol=1e-3)
 
 
 def test_feature_layers_sit_on_frontier_pixels_only():
@@ -78,10 +78,10 @@ def test_feature_layers_sit_on_frontier_pixels_only():
     off = cand.obs.layers[FRONTIER_LAYER] == 0
     assert not cand.features[:, off].any()
     # Of several frontiers in one pixel the first (largest) one's values, as the action mask takes it.
-    values = frontier_values(view)
+    values = frontier_values(view, 2.0)
     for px, k in cand.pixel_to_frontier.items():
         np.testing.assert_allclose(cand.features[:, px // 100, px % 100], values[k])
-    np.testing.assert_array_equal(feature_layers(view, cand.obs), cand.features)
+    np.testing.assert_array_equal(feature_layers(view, cand.obs, 2.0), cand.features)
 
 
 def test_labels_are_the_experts_frontier_and_the_dataset_gives_back_the_inputs():
@@ -93,15 +93,15 @@ def test_labels_are_the_experts_frontier_and_the_dataset_gives_back_the_inputs()
     sel.reset(3, np.random.default_rng(0))
     goal = sel.choose(view)
     assert goal == expert.choose(view)  # beta 1: the expert's goal is executed
-    (sample,) = sel.samples
+    (sample,) = sel.decisions
     cand = students.candidates(view)
-    assert sample["label"] == expert_pixel(cand, goal)
-    k = cand.pixel_to_frontier[sample["label"]]
+    assert sample.label == expert_pixel(cand, goal) and sample.weight == 1.0
+    k = cand.pixel_to_frontier[sample.label]
     assert np.linalg.norm(cand.frontier_xy[k] - np.asarray(goal.xy)) < 1.0
-    data = ImitationData.concat([chunk_from_samples(sel.samples)] * 2, 3)
+    data = ImitationData.concat([chunk_arrays(sel.decisions)] * 2, 3)
     x = data.observations(np.array([1]))[0]
     np.testing.assert_array_equal(x[:7], cand.obs.layers)
-    np.testing.assert_allclose(x[7:], cand.features, atol=1e-3)  # stored as float16
+    np.testing.assert_array_equal(x[7:], cand.features)  # float16 values, as acting computes them
     assert data.masks(np.array([0]))[0].tolist() == cand.mask.tolist()
     assert [s.tolist() for s in data.sequences([0])] == [[0, 1]]  # one (episode, robot) sequence, in step order
     assert data.sequences([1]) == []
@@ -115,7 +115,7 @@ def test_chunks_round_trip(tmp_path):
     sel.reset(3, np.random.default_rng(0))
     for i in range(3):
         sel.choose(exp.view(i))
-    arrays = chunk_from_samples(sel.samples)
+    arrays = chunk_arrays(sel.decisions)
     save_chunk(tmp_path / "c.npz", arrays)
     back = load_chunk(tmp_path / "c.npz")
     for key, value in arrays.items():
@@ -189,3 +189,74 @@ def test_explore_config_nests_with_lines_named(tmp_path):
     bad.write_text("explore:\n  comm: {sucess_prob: 0.5}\n")
     with pytest.raises(MjexploreError, match=r"explore.comm.sucess_prob.*unknown"):
         load_config(bad, DaggerConfig)
+
+
+def test_an_interruption_inside_an_iteration_resumes_with_the_chunk_it_collected(tmp_path, monkeypatch):
+    import mjexplore.learning.dagger as dg
+
+    whole = dagger(SMOKE, tmp_path / "whole")
+    real = dg.train_epoch
+    calls = {"n": 0}
+
+    def crash_in_iteration(k):
+        def train(*args, **kwargs):
+            calls["n"] += 1
+            if calls["n"] == k:
+                raise KeyboardInterrupt
+            return real(*args, **kwargs)
+        return train
+
+    # In iteration 0, before any checkpoint: a fresh start continues the folder and reuses the chunk.
+    monkeypatch.setattr(dg, "train_epoch", crash_in_iteration(1))
+    with pytest.raises(KeyboardInterrupt):
+        dagger(SMOKE, tmp_path / "run")
+    assert (tmp_path / "run" / "data" / "iter_000.npz").exists() and not (tmp_path / "run" / "checkpoint.pt").exists()
+    collected = (tmp_path / "run" / "data" / "iter_000.npz").stat().st_mtime_ns
+    # In iteration 1, after its collection: resume.
+    calls["n"] = 0
+    monkeypatch.setattr(dg, "train_epoch", crash_in_iteration(2))
+    with pytest.raises(KeyboardInterrupt):
+        dagger(SMOKE, tmp_path / "run")
+    assert (tmp_path / "run" / "data" / "iter_000.npz").stat().st_mtime_ns == collected  # reused, not collected again
+    assert (tmp_path / "run" / "data" / "iter_001.npz").exists()
+    # A log row past the checkpoint (written by a later, lost iteration) is dropped on resume.
+    log = tmp_path / "run" / "dagger_log.csv"
+    row = log.read_text().splitlines()[1]
+    log.write_text(log.read_text() + "2" + row[row.index(","):] + "\n")
+    monkeypatch.setattr(dg, "train_epoch", real)
+    resumed = dagger(SMOKE, tmp_path / "run", resume=True)
+    assert resumed.samples == whole.samples and resumed.iterations == 2
+    a = torch.load(tmp_path / "whole" / "checkpoint.pt", weights_only=True)
+    b = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=True)
+    for key in a["students"][0]:
+        torch.testing.assert_close(a["students"][0][key], b["students"][0][key], rtol=0, atol=0)
+    assert a["numpy_rng"] == b["numpy_rng"] and a["best"] == b["best"]
+    # The log as the uninterrupted run's, up to its wall-clock columns (collect_s onwards).
+    rows_a = [r.split(",")[:12] for r in (tmp_path / "whole" / "dagger_log.csv").read_text().splitlines()]
+    rows_b = [r.split(",")[:12] for r in log.read_text().splitlines()]
+    assert rows_a == rows_b and len(rows_b) == 3
+    # A chunk of another config is never mixed in.
+    other = dataclasses.replace(SMOKE, expert="nearest")
+    (tmp_path / "run" / "checkpoint.pt").unlink()
+    for name in ("best.pt", "dagger_log.csv", "summary.json"):
+        (tmp_path / "run" / name).unlink()
+    with pytest.raises(MjexploreError, match="another config"):
+        dagger(other, tmp_path / "run")
+
+
+def test_students_of_older_checkpoints_keep_their_rules():
+    planner = make_selector("student")  # the shipped, distilled students: no feature layers, goal commitment
+    planner.reset(3, np.random.default_rng(0))
+    assert planner.commit is True and planner.features is False and planner.uses_info_gain is False
+    assert planner.students[0].config.n_feature_layers == 0
+
+
+def test_explore_mapping_changes_only_what_it_names_and_joint_experts_are_refused(tmp_path):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("explore: {comm: {success_prob: 0.6}}\n")
+    loaded = load_config(cfg, DaggerConfig)
+    assert loaded.explore.backend == "event" and loaded.explore.comm.success_prob == 0.6
+    assert loaded.explore.comm.range_m == 30.0
+    cfg.write_text("expert: mrsac\n")
+    with pytest.raises(MjexploreError, match="c.yaml:1: .*expert.*whole team"):
+        load_config(cfg, DaggerConfig)

@@ -30,3 +30,13 @@ def test_a_failure_counts_at_the_limit_and_blocks_the_target():
     assert cell.method_mean_s == pytest.approx((10.0 + 600.0) / 2)
     assert cell.method_failures == 1 and cell.baseline_failures == 0
     assert cell.ratio < 1.1 and not cell.meets_target  # slower by the failure, and failing more often
+
+
+def test_overlapping_folders_are_refused_and_a_cell_needs_every_baseline():
+    from mjexplore.errors import MjexploreError
+
+    rows = [_row("s", 0, 50.0), _row("nearest", 0, 100.0)]
+    with pytest.raises(MjexploreError, match="twice"):
+        compare(rows + [_row("s", 0, 60.0)], "s", "nearest", 0.9)
+    out = summarise(rows, "s", ["nearest", "infogain"])
+    assert out["cells_compared"] == 0 and out["cells_meeting_every_target"] == 0

@@ -187,10 +187,12 @@ def allowed_action(a: int, allowed: np.ndarray, size: int, invalid_action: str, 
     return nearest_pixel(np.flatnonzero(allowed), a, size)
 
 
-def candidates_from_view(view: RobotView, size: int, features: bool = False) -> LocalCandidates:
+def candidates_from_view(view: RobotView, size: int, features: bool = False, claim_radius_m: float = 2.0
+                         ) -> LocalCandidates:
     """One robot's local observation and choices from what it knows (its `RobotView`): its own map and
     frontiers, teammates where it last heard of them. The parallel env and the student planner both use it.
-    ``features`` adds the frontier feature layers (the view must then carry information gains)."""
+    ``features`` adds the frontier feature layers (the view must then carry information gains; ``claim_radius_m``
+    is the planner's claim radius they mark teammates' goals with)."""
     n, i = view.n_robots, view.index
     frontier_xy = view.centres_xy
     robot_xy = view.teammate_xy.copy()
@@ -211,7 +213,7 @@ def candidates_from_view(view: RobotView, size: int, features: bool = False) -> 
     if len(pixel_to_frontier) < n:
         mask[own_pixel] = True  # too few frontiers: the robot may stay where it is
     return LocalCandidates(obs, frontier_xy, mask, pixel_to_frontier, own_pixel,
-                           feature_layers(view, obs) if features else None)
+                           feature_layers(view, obs, claim_radius_m) if features else None)
 
 
 def local_goals(action, local: list[LocalCandidates], size: int, invalid_action: str

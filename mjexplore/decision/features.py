@@ -14,6 +14,11 @@ Layers, each (S, S) float32, zero off the frontier pixels (the frontier layer sa
 - ``separation``: distance to the nearest teammate anchor (its known goal, else its last known position)
   over the LiDAR range, clipped at 1 (information gain's coordination term; 1 with no teammate known).
 - ``claimed``: 1 where a teammate is known to pursue a goal within the claim radius.
+
+Values are rounded to float16, the precision imitation data stores. The scales are the largest over all the
+view's frontiers, while information gain normalises over the unclaimed ones only; the two differ when the
+farthest (or richest) frontier is claimed, so its utility is a per-pixel function of the layers up to that
+factor (a candidate for the next feature version; checkpoints trained on these layers expect them as they are).
 """
 
 from __future__ import annotations
@@ -24,11 +29,9 @@ from mjexplore.decision.observation import Observation
 from mjexplore.decision.selectors.base import RobotView
 
 FEATURE_LAYERS = ("cost", "teammate_cost", "gain", "separation", "claimed")
-CLAIM_RADIUS_M = 2.0
-"""`GoalSelector.claim_radius_m`'s default: the radius the classic planners treat a goal as taken within."""
 
 
-def frontier_values(view: RobotView) -> np.ndarray:
+def frontier_values(view: RobotView, claim_radius_m: float) -> np.ndarray:
     """(F, 5) float32 feature values of each frontier of ``view`` (columns in `FEATURE_LAYERS` order).
 
     The view must carry information gains (a selector with ``uses_info_gain``); NaN gains count as 0.
@@ -55,15 +58,17 @@ def frontier_values(view: RobotView) -> np.ndarray:
         out[:, 3] = np.minimum(sep / view.max_range_m, 1.0)
     else:
         out[:, 3] = 1.0
-    out[:, 4] = view.claimed(CLAIM_RADIUS_M)
-    return out
+    out[:, 4] = view.claimed(claim_radius_m)
+    # At float16 precision, as imitation data stores them: acting sees exactly what training saw.
+    return out.astype(np.float16).astype(np.float32)
 
 
-def feature_layers(view: RobotView, obs: Observation) -> np.ndarray:
-    """(5, S, S) float32 layers of ``view``'s frontiers drawn at their pixels in ``obs`` (frontiers in view order)."""
+def feature_layers(view: RobotView, obs: Observation, claim_radius_m: float) -> np.ndarray:
+    """(5, S, S) float32 layers of ``view``'s frontiers drawn at their pixels in ``obs`` (frontiers in view order);
+    ``claimed`` marks frontiers within ``claim_radius_m`` of a teammate's goal (the planner's claim radius)."""
     s = obs.size
     layers = np.zeros((len(FEATURE_LAYERS), s, s), dtype=np.float32)
-    values = frontier_values(view)
+    values = frontier_values(view, claim_radius_m)
     px = obs.frontier_px
     # Reversed, so that of several frontiers in one pixel the first (largest) is written last and stays.
     for k in range(len(px) - 1, -1, -1):

@@ -3,7 +3,7 @@
     python -m mjexplore.experiments.paired DIR [DIR ...] --method M --baselines nearest infogain [--out F.json]
 
 Runs are paired by (map, robots, comm success, seed): both planners faced the same start poses and link
-draws. A run that ends without completing counts at its time limit (so a failure is never faster than a
+draws (pool folders of one protocol: the same backend and time limit; a run found twice is refused). A run that ends without completing counts at its time limit (so a failure is never faster than a
 success), and failures are counted apart. Per (map, robots, comm) cell the ratio is the method's mean completion
 time over the baseline's, with a 95 % interval from a paired bootstrap over seeds (2000 resamples, fixed RNG);
 the summary says in how many cells the method meets each target ratio (the issue's goal: <= 0.90 x nearest
@@ -24,6 +24,7 @@ import numpy as np
 from mjexplore.errors import MjexploreError, error_line
 from mjexplore.experiments.runs import load_results
 from mjexplore.fileio import atomic_write_json
+from mjexplore.mission.metrics import completion_or_limit_s
 
 TARGETS = {"nearest": 0.90, "infogain": 0.95}
 """The goal's ratios; any other baseline is held to 1.0 (no slower)."""
@@ -47,16 +48,16 @@ class CellComparison:
     """ratio <= target and no more failures than the baseline."""
 
 
-def completion_or_limit(row: dict) -> float:
-    return float(row["sim_time_s"]) if row["completed"] else float(row["time_limit_s"] or row["sim_time_s"])
-
-
 def compare(rows: list[dict], method: str, baseline: str, target: float, rng_seed: int = 0) -> list[CellComparison]:
     """One comparison per (map, robots, comm) cell where both planners ran on the same seeds."""
     runs: dict[tuple, dict[str, dict[int, dict]]] = {}
     for r in rows:
         cell = (r["map"], int(r["robots"]), float(r["comm_success"]))
-        runs.setdefault(cell, {}).setdefault(r["planner"], {})[int(r["seed"])] = r
+        seeds = runs.setdefault(cell, {}).setdefault(r["planner"], {})
+        if int(r["seed"]) in seeds:
+            raise MjexploreError(f"{r['planner']} on {r['map']}, {r['robots']} robots, comm {r['comm_success']}, seed "
+                                 f"{r['seed']} is in the results twice (pooled folders overlap); pool disjoint sweeps")
+        seeds[int(r["seed"])] = r
     out = []
     rng = np.random.default_rng(rng_seed)
     for (map_name, robots, comm), by_planner in sorted(runs.items(), key=lambda kv: (kv[0][1], kv[0][2], kv[0][0])):
@@ -64,8 +65,8 @@ def compare(rows: list[dict], method: str, baseline: str, target: float, rng_see
         seeds = sorted(set(a) & set(b))
         if not seeds:
             continue
-        ta = np.array([completion_or_limit(a[s]) for s in seeds])
-        tb = np.array([completion_or_limit(b[s]) for s in seeds])
+        ta = np.array([completion_or_limit_s(a[s]) for s in seeds])
+        tb = np.array([completion_or_limit_s(b[s]) for s in seeds])
         idx = rng.integers(0, len(seeds), size=(RESAMPLES, len(seeds)))
         boot = ta[idx].mean(axis=1) / np.maximum(tb[idx].mean(axis=1), 1e-9)
         ratio = float(ta.mean() / max(tb.mean(), 1e-9))
@@ -81,13 +82,12 @@ def compare(rows: list[dict], method: str, baseline: str, target: float, rng_see
 def summarise(rows: list[dict], method: str, baselines: list[str]) -> dict:
     """Per baseline: the cells, how many meet the target, and the geometric mean ratio over cells."""
     result: dict = {"method": method, "baselines": {}}
-    all_met: dict[tuple, bool] = {}
+    met: dict[tuple, list[bool]] = {}
     for base in baselines:
         target = TARGETS.get(base, 1.0)
         cells = compare(rows, method, base, target)
         for c in cells:
-            key = (c.map, c.robots, c.comm_success)
-            all_met[key] = all_met.get(key, True) and c.meets_target
+            met.setdefault((c.map, c.robots, c.comm_success), []).append(c.meets_target)
         logs = [math.log(c.ratio) for c in cells if c.ratio > 0]
         result["baselines"][base] = {
             "target_ratio": target, "cells": len(cells), "cells_meeting_target": sum(c.meets_target for c in cells),
@@ -96,8 +96,9 @@ def summarise(rows: list[dict], method: str, baselines: list[str]) -> dict:
             "baseline_failures": sum(c.baseline_failures for c in cells),
             "per_cell": [asdict(c) for c in cells],
         }
-    result["cells_meeting_every_target"] = sum(all_met.values())
-    result["cells_compared"] = len(all_met)
+    full = [v for v in met.values() if len(v) == len(baselines)]  # cells compared with every baseline
+    result["cells_meeting_every_target"] = sum(all(v) for v in full)
+    result["cells_compared"] = len(full)
     return result
 
 

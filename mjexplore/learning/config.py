@@ -117,9 +117,10 @@ def check_fields(config: Any, rules: dict[str, Rule]) -> None:
             raise ConfigError(f.name, rule[1], given)
 
 
-def nested_config(key: str, cls: type, value: Any) -> Any:
+def nested_config(key: str, cls: type, value: Any, base: Any = None) -> Any:
     """``value`` (a ``cls``, or a mapping of its fields, as YAML gives) as a ``cls``: every key and type checked,
-    then ``cls``'s own validation; an error names ``key.field`` (so the YAML loader finds the nested line)."""
+    then ``cls``'s own validation; an error names ``key.field`` (so the YAML loader finds the nested line).
+    A mapping sets fields of ``base`` (a ``cls``: the owner's default for the field), or of ``cls()`` without."""
     if isinstance(value, cls):
         return value
     if not isinstance(value, dict):
@@ -132,12 +133,12 @@ def nested_config(key: str, cls: type, value: Any) -> Any:
     kwargs = {}
     for k, v in value.items():  # inf is a value some component fields allow (a disabled limit): cls decides
         if dataclasses.is_dataclass(hints[k]):  # a component's own component, e.g. explore.comm
-            kwargs[k] = nested_config(f"{key}.{k}", hints[k], v)
+            kwargs[k] = nested_config(f"{key}.{k}", hints[k], v, None if base is None else getattr(base, k))
             continue
         infinite = hints[k] is float and isinstance(v, float) and math.isinf(v)
         kwargs[k] = v if infinite else typed_value(f"{key}.{k}", hints[k], v)
     try:
-        return cls(**kwargs)
+        return dataclasses.replace(base, **kwargs) if base is not None else cls(**kwargs)
     except ValueError as exc:  # e.g. "KinematicConfig.scan_mode must be one of ..., got 'x'"
         message = str(exc)
         name = next((f for f in fields if message.startswith(f"{cls.__name__}.{f} ")), None)

@@ -27,6 +27,7 @@ import dataclasses
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -34,17 +35,20 @@ from typing import ClassVar
 import numpy as np
 import torch
 
-from mjexplore.decision.features import FEATURE_LAYERS
-from mjexplore.decision.observation import N_MAP_LAYERS, OBS_SIZE
+from mjexplore.decision.candidates import LocalCandidates
+from mjexplore.decision.observation import N_MAP_LAYERS
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.errors import MjexploreError
-from mjexplore.fileio import atomic_write_bytes, atomic_write_json, refuse_nonempty_run_folder
+from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
 from mjexplore.learning.config import (SEED_RULE, ConfigError, Rule, at_least, between, check_fields, load_config,
-                                       names, nested_config, one_of, positive, widths)
+                                       names, nested_config, one_of, positive)
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.distill import plan_windows, window_loss
+from mjexplore.learning.imitation_data import (N_FEATURES, Decision, ImitationData, chunk_arrays, load_chunk,
+                                               save_chunk)
 from mjexplore.learning.rollout import episode_seed
 from mjexplore.maps.catalog import resolve_map
+from mjexplore.mission.metrics import completion_or_limit_s
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.policies.checkpoint import STUDENT_FORMAT, load_checkpoint, save_checkpoint
 from mjexplore.policies.planners import StudentPlanner
@@ -60,7 +64,9 @@ LOG_FIELDS = ["iteration", "beta", "samples", "episodes", "collect_completion_s"
               "updates", "val_completion_s", "val_completed", "expert_val_completion_s", "best_iteration",
               "collect_s", "train_s", "validate_s", "wall_time_s"]
 _RESUMABLE_CHANGES = ("iterations", "device")
-N_FEATURES = len(FEATURE_LAYERS)
+"""Config keys a resumed run may change."""
+_RUN_FILES = (DATA, "config.json", "expert_validation.json")
+"""What a run writes before its first checkpoint: a fresh start in a folder holding only these continues it."""
 
 
 @dataclass(frozen=True)
@@ -71,39 +77,46 @@ class DaggerConfig:
     PLANNER_KEYS: ClassVar[tuple[str, ...]] = ("expert",)
 
     maps: tuple[str, ...] = ("room-32-32-4", "maze-32-32-2", "random-32-32-10")
+    """Training maps, taken in turn by the collected episodes."""
     procedural_maps: int = 0
     """Adds this many procedural maps, alternating ``rooms:`` and ``maze:`` with seeds from 10000."""
     robots: int = 3
     expert: str = "infogain"
-    """The labelling planner, as ``--planner`` names it (``infogain:G,D,C`` for other weights)."""
+    """The labelling planner, as ``--planner`` names it (``infogain:G,D,C`` for other weights); one that decides
+    robot by robot (a joint planner labels no single robot's decision)."""
     explore: ExploreConfig = field(default_factory=lambda: ExploreConfig(backend="event"))
-    """The missions of collection and validation (YAML: a mapping, e.g. ``explore: {backend: event, comm:
-    {success_prob: 0.8}}``); the event world and the comm model's default 80 % links unless it says otherwise."""
+    """The missions of collection and validation (YAML: a mapping of the fields to change, e.g. ``explore:
+    {comm: {success_prob: 0.6}}``); by default the event world and the comm model's 80 % links."""
     iterations: int = 8
     episodes_per_iteration: int = 12
     beta0: float = 1.0
-    """Probability that the expert's goal is executed, in iteration 0."""
+    """Probability that the expert's goal is executed in iteration 0 (1: behaviour cloning)."""
     beta_decay: float = 0.5
+    """beta of iteration k: beta0 * beta_decay ** k."""
     epochs_per_iteration: int = 2
+    """Passes over all the labels so far after each iteration's collection."""
     batch_size: int = 16
-    """Parallel sequences (lanes) per update."""
+    """Parallel decision sequences (lanes) per update."""
     seq_len: int = 16
+    """Decisions per lane per update (truncated backpropagation through time)."""
     lr: float = 1e-3
+    """Adam's learning rate."""
     variant: int = 6
-    """Table 1's student network."""
+    """Table 1's student network (sets ``student``'s c1, rnn, tc, c2)."""
+    student: StudentConfig = field(default_factory=StudentConfig)
+    """Sizes Table 1 leaves open (YAML: a mapping, e.g. ``student: {fc_dim: 32}``); the layer counts come from
+    ``variant``, the input channels from ``robots`` and the feature layers."""
     shared: bool = True
-    student_conv_channels: tuple[int, ...] = ()
-    """Extractor conv widths; empty: `StudentConfig`'s (small for smoke runs)."""
-    student_fc_dim: int = 0
-    student_rnn_hidden: int = 0
-    student_tconv_channels: tuple[int, ...] = ()
-    student_conv_width: int = 0
+    """One network for every robot (else one per robot, as the paper distils)."""
     validation_maps: tuple[str, ...] = ("rooms:1999",)
     validation_episodes: int = 2
     """Episodes per validation map, each with its own seed."""
     seed: int = 0
+    """Seeds the students' weights, the episodes, the expert/student mixing and the training order."""
     device: str = "cpu"
+    """Where the students train and act: "cpu", "cuda" or "auto"."""
 
+    NESTED: ClassVar[dict[str, type]] = {"explore": ExploreConfig, "student": StudentConfig}
     RULES: ClassVar[dict[str, Rule]] = {
         **{k: at_least(1) for k in ("robots", "iterations", "episodes_per_iteration", "epochs_per_iteration",
                                     "batch_size", "seq_len", "validation_episodes")},
@@ -111,16 +124,21 @@ class DaggerConfig:
         "beta0": between(0, 1), "beta_decay": between(0, 1), "lr": positive(), "variant": between(1, 12),
         "device": one_of("cpu", "cuda", "auto"), "seed": SEED_RULE,
         "maps": names(allow_empty=True), "validation_maps": names(),
-        "student_conv_channels": widths(allow_empty=True), "student_fc_dim": at_least(0),
-        "student_rnn_hidden": at_least(0), "student_tconv_channels": widths(allow_empty=True),
-        "student_conv_width": at_least(0),
     }
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "explore", nested_config("explore", ExploreConfig, self.explore))
+        defaults = {f.name: f.default_factory() for f in dataclasses.fields(self) if f.name in self.NESTED}
+        for key, cls in self.NESTED.items():
+            object.__setattr__(self, key, nested_config(key, cls, getattr(self, key), defaults[key]))
         check_fields(self, self.RULES)
         if not self.training_maps():
             raise ConfigError("maps", "must name at least one map (or set procedural_maps)", self.maps)
+        try:
+            joint = make_selector(self.expert).joint
+        except MjexploreError as exc:
+            raise ConfigError("expert", f"names no planner ({exc})", self.expert) from None
+        if joint:
+            raise ConfigError("expert", "decides for the whole team; imitation needs a per-robot planner", self.expert)
 
     def to_dict(self) -> dict:
         """Plain JSON values (tuples as lists, at every depth), as a checkpoint stores them."""
@@ -131,12 +149,10 @@ class DaggerConfig:
         return list(self.maps) + procedural
 
     def student_config(self) -> StudentConfig:
-        sizes = {"conv_channels": self.student_conv_channels, "fc_dim": self.student_fc_dim,
-                 "rnn_hidden": self.student_rnn_hidden, "tconv_channels": self.student_tconv_channels,
-                 "conv_width": self.student_conv_width}
         try:
-            return StudentConfig.table1(self.variant, n_obs_channels=N_MAP_LAYERS + self.robots,
-                                        n_feature_layers=N_FEATURES, **{k: v for k, v in sizes.items() if v})
+            layers = StudentConfig.table1(self.variant)
+            return dataclasses.replace(self.student, c1=layers.c1, rnn=layers.rnn, tc=layers.tc, c2=layers.c2,
+                                       n_obs_channels=N_MAP_LAYERS + self.robots, n_feature_layers=N_FEATURES)
         except ValueError as exc:
             raise MjexploreError(f"student variant {self.variant}: {exc}") from None
 
@@ -145,100 +161,19 @@ class DaggerConfig:
             return torch.device("cuda" if torch.cuda.is_available() else "cpu")
         return torch.device(self.device)
 
+    def collection_key(self) -> dict:
+        """What a collected chunk depends on: the config less what a resumed run may change."""
+        return {k: v for k, v in self.to_dict().items() if k not in _RESUMABLE_CHANGES}
+
 
 def read_config(path: str | Path) -> DaggerConfig:
     return load_config(path, DaggerConfig)
 
 
-# ---------------------------------------------------------------------------------------------- the dataset
-class ImitationData:
-    """Labelled decisions in memory: bit-packed layers and masks, sparse feature values (frontier pixels only).
-
-    Arrays (N samples): ``obs`` (N, P) uint8, ``mask`` (N, Q) uint8, ``scale`` (N,) float32, ``label``, ``robot``,
-    ``episode``, ``step`` (N,) int64; ``feat_start`` (N + 1,) offsets into ``feat_px`` (M,) int32 flat pixels and
-    ``feat_val`` (M, 5) float16.
-    """
-
-    FIELDS = ("obs", "mask", "scale", "label", "robot", "episode", "step", "feat_start", "feat_px", "feat_val")
-
-    def __init__(self, arrays: dict[str, np.ndarray], n_robots: int, size: int = OBS_SIZE):
-        self.arrays = arrays
-        self.n_robots = n_robots
-        self.size = size
-        self.obs_shape = (N_MAP_LAYERS + n_robots + N_FEATURES, size, size)
-
-    @classmethod
-    def concat(cls, chunks: list[dict[str, np.ndarray]], n_robots: int) -> ImitationData:
-        if not chunks:
-            raise MjexploreError("no labelled decisions collected yet")
-        arrays = {k: np.concatenate([c[k] for c in chunks]) for k in cls.FIELDS if k != "feat_start"}
-        starts, base = [], 0
-        for c in chunks:
-            starts.append(c["feat_start"][:-1] + base)
-            base += int(c["feat_start"][-1])
-        arrays["feat_start"] = np.concatenate(starts + [np.array([base], np.int64)])
-        return cls(arrays, n_robots)
-
-    def __len__(self) -> int:
-        return int(self.arrays["label"].shape[0])
-
-    def sequences(self, robots: list[int]) -> list[np.ndarray]:
-        """Sample indices of each (episode, robot) decision sequence of ``robots``, each in step order."""
-        out = []
-        for r in robots:
-            idx = np.flatnonzero(self.arrays["robot"] == r)
-            if idx.size:
-                cuts = np.flatnonzero(np.diff(self.arrays["episode"][idx])) + 1
-                out += np.split(idx, cuts)
-        return out
-
-    def observations(self, idx: np.ndarray) -> np.ndarray:
-        """(K, C, S, S) float32 inputs of samples ``idx``: the layers, then the feature layers."""
-        idx = np.asarray(idx)
-        c_obs = N_MAP_LAYERS + self.n_robots
-        s = self.size
-        out = np.zeros((len(idx), *self.obs_shape), dtype=np.float32)
-        out[:, :c_obs] = np.unpackbits(self.arrays["obs"][idx], axis=1, count=c_obs * s * s).reshape(len(idx), c_obs, s, s)
-        feats = out[:, c_obs:].reshape(len(idx), N_FEATURES, s * s)
-        for row, k in enumerate(idx):
-            a, b = self.arrays["feat_start"][k], self.arrays["feat_start"][k + 1]
-            feats[row][:, self.arrays["feat_px"][a:b]] = self.arrays["feat_val"][a:b].T
-        return out
-
-    def masks(self, idx: np.ndarray) -> np.ndarray:
-        return np.unpackbits(self.arrays["mask"][np.asarray(idx)], axis=1, count=self.size**2).astype(bool)
-
-
-def chunk_from_samples(samples: list[dict]) -> dict[str, np.ndarray]:
-    """The arrays of one chunk of `DaggerSelector` samples."""
-    px = [s["feat_px"] for s in samples]
-    starts = np.concatenate([[0], np.cumsum([len(p) for p in px])]).astype(np.int64)
-    return {
-        "obs": np.stack([s["obs"] for s in samples]), "mask": np.stack([s["mask"] for s in samples]),
-        "scale": np.array([s["scale"] for s in samples], np.float32),
-        **{k: np.array([s[k] for s in samples], np.int64) for k in ("label", "robot", "episode", "step")},
-        "feat_start": starts, "feat_px": np.concatenate(px).astype(np.int32),
-        "feat_val": np.concatenate([s["feat_val"] for s in samples]).astype(np.float16),
-    }
-
-
-def save_chunk(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    import io
-
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
-
-
-def load_chunk(path: Path) -> dict[str, np.ndarray]:
-    with np.load(path, allow_pickle=False) as z:
-        return {k: z[k] for k in ImitationData.FIELDS}
-
-
 # ------------------------------------------------------------------------------------------------ collection
 class DaggerSelector(GoalSelector):
-    """Executes the expert's goal with probability ``beta``, else the students'; records the expert's label of
-    every decision on the deciding robot's own candidates."""
+    """Executes the expert's goal with probability ``beta``, else the students'; records every decision at which
+    the students' recurrent state steps, labelled with the expert's pixel on the robot's own candidates."""
 
     name = "dagger"
     uses_info_gain = True
@@ -246,8 +181,8 @@ class DaggerSelector(GoalSelector):
     def __init__(self, expert: GoalSelector, students: StudentPlanner, beta: float, rng: np.random.Generator,
                  episode: int):
         self.expert, self.students, self.beta, self.mix, self.episode = expert, students, beta, rng, episode
-        self.claim_radius_m = expert.claim_radius_m
-        self.samples: list[dict] = []
+        self.claim_radius_m = students.claim_radius_m = expert.claim_radius_m
+        self.decisions: list[Decision] = []
         self._steps: list[int] = []
 
     def reset(self, n_robots: int, rng: np.random.Generator) -> None:
@@ -258,22 +193,16 @@ class DaggerSelector(GoalSelector):
 
     def choose(self, view: RobotView) -> Goal | None:
         cand = self.students.candidates(view)
-        mine = self.students.goal_from(view, cand)  # the students' recurrent state steps at every decision
+        mine = self.students.goal_from(view, cand)
         theirs = self.expert.choose(view)
-        label = expert_pixel(cand, theirs)
-        if label is not None:
-            nz = np.flatnonzero(cand.features.reshape(N_FEATURES, -1).any(axis=0) | cand.obs.layers[3].reshape(-1).astype(bool))
-            self.samples.append({
-                "obs": np.packbits(cand.obs.layers), "mask": np.packbits(cand.mask),
-                "scale": cand.obs.scale_m_per_px, "label": label, "robot": view.index, "episode": self.episode,
-                "step": self._steps[view.index], "feat_px": nz,
-                "feat_val": cand.features.reshape(N_FEATURES, -1)[:, nz].T,
-            })
+        if cand.pixel_to_frontier:  # the students acted (and stepped their state): a sample, weighted 0 without a label
+            self.decisions.append(Decision.of(cand, expert_pixel(cand, theirs), view.index, self.episode,
+                                              self._steps[view.index]))
             self._steps[view.index] += 1
         return theirs if self.mix.random() < self.beta else mine
 
 
-def expert_pixel(cand, goal: Goal | None) -> int | None:
+def expert_pixel(cand: LocalCandidates, goal: Goal | None) -> int | None:
     """The flat pixel of the expert's goal on the robot's candidates (its own pixel for "stay" where the mask
     allows it); None when the label has no pixel the student may choose."""
     size = cand.obs.size
@@ -289,34 +218,38 @@ def run_episode(selector: GoalSelector, map_spec: str, config: DaggerConfig, see
     return explore(Exploration(world, selector, config.explore, seed=seed))
 
 
-def completion_s(metrics: dict) -> float:
-    """Simulated seconds to the coverage goal; an unfinished mission counts as its time limit."""
-    return float(metrics["sim_time_s"] if metrics["completed"] else metrics["time_limit_s"])
+def collect(config: DaggerConfig, iteration: int, team: list[Student]) -> tuple[list[Decision], list[float]]:
+    """Iteration ``iteration``'s episodes: their decisions and completion times."""
+    beta = config.beta0 * config.beta_decay ** iteration
+    maps = config.training_maps()
+    decisions, times = [], []
+    for e in range(config.episodes_per_iteration):
+        gid = iteration * config.episodes_per_iteration + e
+        seed = episode_seed(config.seed, gid)
+        sel = DaggerSelector(make_selector(config.expert), StudentPlanner(students=team, commit=False), beta,
+                             np.random.default_rng(seed), gid)
+        times.append(completion_or_limit_s(run_episode(sel, maps[gid % len(maps)], config, seed)))
+        decisions += sel.decisions
+    return decisions, times
 
 
-def validation_runs(config: DaggerConfig) -> list[tuple[str, int]]:
-    return [(m, episode_seed(config.seed + 7919, e)) for m in config.validation_maps
-            for e in range(config.validation_episodes)]
-
-
-def validate(make: callable, config: DaggerConfig) -> dict:
-    """Mean completion time and completed fraction of a planner over the validation runs."""
-    runs = [run_episode(make(), m, config, s) for m, s in validation_runs(config)]
-    return {"completion_s": float(np.mean([completion_s(r) for r in runs])),
+def validate(make: Callable[[], GoalSelector], config: DaggerConfig) -> dict:
+    """Mean completion time (unfinished: the time limit) and completed fraction over the validation runs."""
+    runs = [run_episode(make(), m, config, episode_seed(config.seed + 7919, e))
+            for m in config.validation_maps for e in range(config.validation_episodes)]
+    return {"completion_s": float(np.mean([completion_or_limit_s(r) for r in runs])),
             "completed": float(np.mean([r["completed"] for r in runs]))}
 
 
 # -------------------------------------------------------------------------------------------------- training
-def _states(students: list[Student], n: int) -> list[dict]:
-    states = [{k: v.detach().cpu().clone() for k, v in s.state_dict().items()} for s in students]
-    return states * n if len(states) == 1 else states
-
-
 def train_epoch(students: list[Student], data: ImitationData, config: DaggerConfig, optimizer,
                 rng: np.random.Generator) -> tuple[float, float, int]:
-    """One pass over every decision sequence; returns (mean loss, accuracy, updates)."""
+    """One pass over every decision sequence; returns (mean loss, accuracy, updates). Samples of weight 0 step
+    the recurrent state but carry no loss."""
     groups = [list(range(config.robots))] if len(students) == 1 else [[i] for i in range(config.robots)]
-    plans = [plan_windows(data.sequences(g), config.batch_size, config.seq_len, rng) for g in groups]
+    weight = data.arrays["weight"] > 0
+    plans = [[w._replace(valid=w.valid & weight[w.index])
+              for w in plan_windows(data.sequences(g), config.batch_size, config.seq_len, rng)] for g in groups]
     hidden: list = [None] * len(students)
     loss_sum = correct = count = updates = 0
     for s in students:
@@ -340,6 +273,16 @@ def train_epoch(students: list[Student], data: ImitationData, config: DaggerConf
     return loss_sum / max(count, 1), correct / max(count, 1), updates
 
 
+@dataclass
+class Progress:
+    """What a checkpoint restores besides weights and optimiser."""
+
+    iteration: int = 0
+    """Iterations finished."""
+    best_score: float = math.inf
+    best_iteration: int = 0
+
+
 @dataclass(frozen=True)
 class DaggerResult:
     out_dir: Path
@@ -353,13 +296,38 @@ class DaggerResult:
     wall_time_s: float
 
 
+def _student_payload(config: DaggerConfig, student_cfg: StudentConfig, students: list[Student], progress: Progress
+                     ) -> dict:
+    """What loads as any student checkpoint (`mjexplore.policies.checkpoint.load_students`)."""
+    states = [{k: v.detach().cpu().clone() for k, v in s.state_dict().items()} for s in students]
+    return {"format": STUDENT_FORMAT, "variant": config.variant, "n_robots": config.robots, "trainer": "dagger",
+            "student_config": student_cfg.to_dict(), "students": states * config.robots if len(states) == 1 else states,
+            "commit": False, "expert": config.expert, "iteration": progress.iteration,
+            "best": {"score": progress.best_score, "iteration": progress.best_iteration},
+            "validation_maps": list(config.validation_maps)}
+
+
+def _check_resumable(config: DaggerConfig, saved: dict, path: Path) -> None:
+    def flat(d: dict, prefix: str = "") -> dict:
+        out = {}
+        for k, v in d.items():
+            out |= flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v}
+        return out
+
+    now, then = flat(config.to_dict()), flat(saved)
+    changed = sorted(k for k in now.keys() | then.keys()
+                     if now.get(k) != then.get(k) and k.split(".")[0] not in _RESUMABLE_CHANGES)
+    if changed:
+        raise MjexploreError(f"{path}: config differs from the run's ({', '.join(changed)}); resume with the same config")
+
+
 def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
            max_iterations_here: int | None = None) -> DaggerResult:
     """Run (or resume) a DAgger run in ``out_dir``; ``max_iterations_here`` stops early (tests: an interruption)."""
     t0 = time.perf_counter()
     out = Path(out_dir)
     if not resume:
-        refuse_nonempty_run_folder(out, CHECKPOINT, reusable=(DATA,))
+        refuse_nonempty_run_folder(out, CHECKPOINT, reusable=_RUN_FILES)
     (out / DATA).mkdir(parents=True, exist_ok=True)
     ckpt_path, best_path, log_path = out / CHECKPOINT, out / BEST, out / LOG
     state = None
@@ -367,97 +335,89 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
         if not ckpt_path.exists():
             raise MjexploreError(f"{out}: nothing to resume (no {CHECKPOINT}); run without --resume to start")
         state = load_checkpoint(ckpt_path, STUDENT_FORMAT)
-        saved = state.get("dagger_config", {})
-        changed = sorted(k for k, v in config.to_dict().items() if saved.get(k) != v and k not in _RESUMABLE_CHANGES)
-        if changed:
-            raise MjexploreError(f"{ckpt_path}: config differs from the run's ({', '.join(changed)}); "
-                                 "resume with the same config")
-    n = config.robots
+        _check_resumable(config, state.get("dagger_config", {}), ckpt_path)
     student_cfg = config.student_config()
-    device = config.torch_device()
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed)
-        students = [Student(student_cfg).to(device) for _ in range(1 if config.shared else n)]
+        students = [Student(student_cfg).to(config.torch_device()) for _ in range(1 if config.shared else config.robots)]
     for s in students:
         s.eval()
     optimizer = torch.optim.Adam([p for s in students for p in s.parameters()], lr=config.lr)
     rng = np.random.default_rng(config.seed)
-    iteration, best = 0, {"score": math.inf, "iteration": 0}
+    progress = Progress()
     if state is not None:
         for s, sd in zip(students, state["students"]):
             s.load_state_dict(sd)
         optimizer.load_state_dict(state["optimizer"])
         rng.bit_generator.state = state["numpy_rng"]
-        iteration, best = int(state["iteration"]), dict(state["best"])
-        trim_rows(log_path, lambda rows: [r for r in rows if int(r["iteration"]) <= iteration])
-    else:
-        log_path.unlink(missing_ok=True)
+        progress = Progress(int(state["iteration"]), float(state["best"]["score"]), int(state["best"]["iteration"]))
+    trim_rows(log_path, lambda rows: [r for r in rows if int(r["iteration"]) <= progress.iteration])
     atomic_write_json(out / "config.json", {"dagger_config": config.to_dict(), "student_config": student_cfg.to_dict()})
     expert_val = _expert_validation(config, out)
-    maps = config.training_maps()
-    team = [students[0]] * n if config.shared else students
+    team = students * config.robots if config.shared else students
 
-    def payload(kind: str) -> dict:
-        body = {"format": STUDENT_FORMAT, "variant": config.variant, "n_robots": n, "trainer": "dagger",
-                "student_config": student_cfg.to_dict(), "students": _states(students, n), "commit": False,
-                "expert": config.expert, "iteration": iteration, "best": best, "validation_maps": list(config.validation_maps)}
-        if kind == "checkpoint":
+    def save(path: Path, with_training_state: bool) -> None:
+        body = _student_payload(config, student_cfg, students, progress)
+        if with_training_state:
             body |= {"dagger_config": config.to_dict(), "optimizer": optimizer.state_dict(),
                      "numpy_rng": rng.bit_generator.state}
-        return body
+        save_checkpoint(path, body)
 
     here = 0
-    while iteration < config.iterations and (max_iterations_here is None or here < max_iterations_here):
-        beta = config.beta0 * config.beta_decay ** iteration
-        chunk_path = out / DATA / f"iter_{iteration:03d}.npz"
-        meta_path = chunk_path.with_suffix(".json")
+    while progress.iteration < config.iterations and (max_iterations_here is None or here < max_iterations_here):
+        k = progress.iteration
         t_collect = time.perf_counter()
-        if not (chunk_path.exists() and meta_path.exists()):
-            samples, times = [], []
-            for e in range(config.episodes_per_iteration):
-                gid = iteration * config.episodes_per_iteration + e
-                seed = episode_seed(config.seed, gid)
-                sel = DaggerSelector(make_selector(config.expert), StudentPlanner(students=team, commit=False),
-                                     beta, np.random.default_rng(seed), gid)
-                times.append(completion_s(run_episode(sel, maps[gid % len(maps)], config, seed)))
-                samples += sel.samples
-            if not samples:
-                raise MjexploreError("an iteration collected no labelled decisions (no frontiers on the maps?)")
-            save_chunk(chunk_path, chunk_from_samples(samples))
-            atomic_write_json(meta_path, {"episodes": config.episodes_per_iteration, "beta": beta,
-                                          "completion_s": times})
-        meta = json.loads(meta_path.read_text())
-        chunks = [load_chunk(p) for p in sorted((out / DATA).glob("iter_*.npz"))
-                  if int(p.stem.split("_")[1]) <= iteration]
-        data = ImitationData.concat(chunks, n)
+        meta = _chunk(config, out / DATA, k, team)
+        data = ImitationData.concat([load_chunk(out / DATA / f"iter_{j:03d}.npz") for j in range(k + 1)], config.robots)
         t_train = time.perf_counter()
         losses = [train_epoch(students, data, config, optimizer, rng) for _ in range(config.epochs_per_iteration)]
         t_validate = time.perf_counter()
         ev = validate(lambda: StudentPlanner(students=team, commit=False), config)
         t_end = time.perf_counter()
-        iteration += 1
+        progress.iteration += 1
         here += 1
-        if ev["completion_s"] <= best["score"]:
-            best = {"score": ev["completion_s"], "iteration": iteration}
-            save_checkpoint(best_path, payload("best"))
+        if ev["completion_s"] <= progress.best_score:  # a tie keeps the later, longer-trained students
+            progress.best_score, progress.best_iteration = ev["completion_s"], progress.iteration
+            save(best_path, with_training_state=False)
         append_rows(log_path, [{
-            "iteration": iteration, "beta": round(beta, 4), "samples": len(data), "episodes": meta["episodes"],
-            "collect_completion_s": round(float(np.mean(meta["completion_s"])), 1),
+            "iteration": progress.iteration, "beta": round(meta["beta"], 4), "samples": len(data),
+            "episodes": meta["episodes"], "collect_completion_s": round(float(np.mean(meta["completion_s"])), 1),
             "train_loss": round(losses[-1][0], 5), "train_accuracy": round(losses[-1][1], 4),
             "updates": sum(x[2] for x in losses), "val_completion_s": round(ev["completion_s"], 1),
             "val_completed": ev["completed"], "expert_val_completion_s": round(expert_val["completion_s"], 1),
-            "best_iteration": best["iteration"], "collect_s": round(t_train - t_collect, 1),
+            "best_iteration": progress.best_iteration, "collect_s": round(t_train - t_collect, 1),
             "train_s": round(t_validate - t_train, 1), "validate_s": round(t_end - t_validate, 1),
             "wall_time_s": round(t_end - t0, 1)}], LOG_FIELDS)
-        save_checkpoint(ckpt_path, payload("checkpoint"))
+        save(ckpt_path, with_training_state=True)
     if not ckpt_path.exists():
-        save_checkpoint(ckpt_path, payload("checkpoint"))
-    samples = sum(int(np.load(p)["label"].shape[0]) for p in (out / DATA).glob("iter_*.npz"))
-    result = DaggerResult(out, ckpt_path, best_path, iteration, samples, best["iteration"], best["score"],
-                          expert_val["completion_s"], round(time.perf_counter() - t0, 2))
+        save(ckpt_path, with_training_state=True)
+    samples = sum(json.loads((out / DATA / f"iter_{j:03d}.json").read_text())["samples"]
+                  for j in range(progress.iteration))
+    result = DaggerResult(out, ckpt_path, best_path, progress.iteration, samples, progress.best_iteration,
+                          progress.best_score, expert_val["completion_s"], round(time.perf_counter() - t0, 2))
     atomic_write_json(out / "summary.json", {k: str(v) if isinstance(v, Path) else v
                                              for k, v in dataclasses.asdict(result).items()})
     return result
+
+
+def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, team: list[Student]) -> dict:
+    """Iteration ``iteration``'s collected decisions on disk (collected now unless an interrupted call of the same
+    run left them); returns its record (episodes, beta, completion times, samples)."""
+    chunk_path = data_dir / f"iter_{iteration:03d}.npz"
+    meta_path = chunk_path.with_suffix(".json")
+    if chunk_path.exists() and meta_path.exists():
+        meta = json.loads(meta_path.read_text())
+        if meta.get("config") != config.collection_key():
+            raise MjexploreError(f"{meta_path}: collected with another config; use another --out folder")
+        return meta
+    decisions, times = collect(config, iteration, team)
+    if not decisions:
+        raise MjexploreError("an iteration collected no decisions (no robot ever had a frontier on the maps?)")
+    save_chunk(chunk_path, chunk_arrays(decisions))
+    meta = {"episodes": config.episodes_per_iteration, "beta": config.beta0 * config.beta_decay ** iteration,
+            "completion_s": times, "samples": len(decisions), "config": config.collection_key()}
+    atomic_write_json(meta_path, meta)
+    return meta
 
 
 def _expert_validation(config: DaggerConfig, out: Path) -> dict:

@@ -61,6 +61,12 @@ def mission_metrics(exp) -> dict:
     }
 
 
+def completion_or_limit_s(metrics: dict) -> float:
+    """Simulated seconds to the coverage goal; a mission that did not complete counts as its time limit, so that a
+    failure is never faster than a success (``metrics`` or a sweep's results row)."""
+    return float(metrics["sim_time_s"] if metrics["completed"] else (metrics["time_limit_s"] or metrics["sim_time_s"]))
+
+
 def overlap_metrics(seen_bits: np.ndarray) -> dict[str, float]:
     """Redundant scanning over an episode, by the two usual definitions.
 

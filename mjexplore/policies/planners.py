@@ -179,7 +179,7 @@ class StudentPlanner(GoalSelector):
         """Robot ``view.index``'s local candidates, with feature layers when its student takes them."""
         from mjexplore.decision.candidates import candidates_from_view
 
-        return candidates_from_view(view, OBS_SIZE, features=self.features)
+        return candidates_from_view(view, OBS_SIZE, features=self.features, claim_radius_m=self.claim_radius_m)
 
     def choose(self, view: RobotView) -> Goal | None:
         return self.goal_from(view, self.candidates(view))

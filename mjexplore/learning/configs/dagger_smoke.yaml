@@ -16,11 +16,7 @@ batch_size: 4
 seq_len: 4
 variant: 1
 shared: true
-student_conv_channels: [4, 8, 8, 8]
-student_fc_dim: 32
-student_rnn_hidden: 32
-student_tconv_channels: [8, 8, 4, 4]
-student_conv_width: 4
+student: {conv_channels: [4, 8, 8, 8], fc_dim: 32, rnn_hidden: 32, tconv_channels: [8, 8, 4, 4], conv_width: 4}
 validation_maps: [tiny/offices]
 validation_episodes: 1
 seed: 0

@@ -1,0 +1,134 @@
+"""Labelled decisions for imitation: what a student saw at each of its decisions and the expert's pixel there.
+
+Stored compactly because DAgger keeps every decision of every iteration: observation layers and action masks
+bit-packed, feature values only at the pixels that have any (frontier centres). A sample whose expert gave no
+pixel the student may choose keeps its place in the student's decision sequence (its recurrent state stepped)
+with weight 0, so that training steps the network exactly as acting did.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from mjexplore.decision.candidates import LocalCandidates
+from mjexplore.decision.features import FEATURE_LAYERS
+from mjexplore.decision.observation import N_MAP_LAYERS, OBS_SIZE
+from mjexplore.errors import MjexploreError
+from mjexplore.fileio import atomic_write_bytes
+
+N_FEATURES = len(FEATURE_LAYERS)
+
+
+class Decision(NamedTuple):
+    """One robot's decision: its candidates as the student saw them and the expert's label."""
+
+    obs: np.ndarray
+    """packbits of the (4 + n, S, S) layers."""
+    mask: np.ndarray
+    """packbits of the (S*S,) action mask."""
+    scale: float
+    label: int
+    """Flat pixel of the expert's choice (0 where ``weight`` is 0)."""
+    weight: float
+    robot: int
+    episode: int
+    step: int
+    feat_px: np.ndarray
+    """(K,) flat pixels where some feature layer is non-zero (or a frontier centre is drawn)."""
+    feat_val: np.ndarray
+    """(K, 5) the feature values there."""
+
+    @classmethod
+    def of(cls, cand: LocalCandidates, label: int | None, robot: int, episode: int, step: int) -> Decision:
+        flat = cand.features.reshape(N_FEATURES, -1)
+        px = np.flatnonzero(flat.any(axis=0) | cand.obs.layers[3].reshape(-1).astype(bool))
+        return cls(np.packbits(cand.obs.layers), np.packbits(cand.mask), cand.obs.scale_m_per_px,
+                   0 if label is None else label, 0.0 if label is None else 1.0, robot, episode, step, px,
+                   flat[:, px].T)
+
+
+FIELDS = ("obs", "mask", "scale", "label", "weight", "robot", "episode", "step", "feat_start", "feat_px", "feat_val")
+
+
+def chunk_arrays(decisions: list[Decision]) -> dict[str, np.ndarray]:
+    """The arrays of a chunk of decisions (see `ImitationData`)."""
+    px = [d.feat_px for d in decisions]
+    return {
+        "obs": np.stack([d.obs for d in decisions]), "mask": np.stack([d.mask for d in decisions]),
+        "scale": np.array([d.scale for d in decisions], np.float32),
+        "weight": np.array([d.weight for d in decisions], np.float32),
+        **{k: np.array([getattr(d, k) for d in decisions], np.int64) for k in ("label", "robot", "episode", "step")},
+        "feat_start": np.concatenate([[0], np.cumsum([len(p) for p in px])]).astype(np.int64),
+        "feat_px": np.concatenate(px).astype(np.int32),
+        "feat_val": np.concatenate([d.feat_val for d in decisions]).astype(np.float16),
+    }
+
+
+def save_chunk(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_chunk(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in FIELDS}
+
+
+class ImitationData:
+    """Labelled decisions in memory, read as `mjexplore.learning.distill.window_loss` reads a dataset.
+
+    Arrays (N samples): ``obs`` (N, P) uint8, ``mask`` (N, Q) uint8, ``scale`` and ``weight`` (N,) float32,
+    ``label``, ``robot``, ``episode``, ``step`` (N,) int64; ``feat_start`` (N + 1,) offsets into ``feat_px`` (M,)
+    int32 flat pixels and ``feat_val`` (M, 5) float16.
+    """
+
+    def __init__(self, arrays: dict[str, np.ndarray], n_robots: int, size: int = OBS_SIZE):
+        self.arrays = arrays
+        self.n_robots = n_robots
+        self.size = size
+        self.obs_shape = (N_MAP_LAYERS + n_robots + N_FEATURES, size, size)
+
+    @classmethod
+    def concat(cls, chunks: list[dict[str, np.ndarray]], n_robots: int) -> ImitationData:
+        if not chunks:
+            raise MjexploreError("no labelled decisions collected yet")
+        arrays = {k: np.concatenate([c[k] for c in chunks]) for k in FIELDS if k != "feat_start"}
+        starts, base = [], 0
+        for c in chunks:
+            starts.append(c["feat_start"][:-1] + base)
+            base += int(c["feat_start"][-1])
+        arrays["feat_start"] = np.concatenate(starts + [np.array([base], np.int64)])
+        return cls(arrays, n_robots)
+
+    def __len__(self) -> int:
+        return int(self.arrays["label"].shape[0])
+
+    def sequences(self, robots: list[int]) -> list[np.ndarray]:
+        """Sample indices of each (episode, robot) decision sequence of ``robots``, each in step order."""
+        out = []
+        for r in robots:
+            idx = np.flatnonzero(self.arrays["robot"] == r)
+            if idx.size:
+                cuts = np.flatnonzero(np.diff(self.arrays["episode"][idx])) + 1
+                out += np.split(idx, cuts)
+        return out
+
+    def observations(self, idx: np.ndarray) -> np.ndarray:
+        """(K, C, S, S) float32 inputs of samples ``idx``: the layers, then the feature layers."""
+        idx = np.asarray(idx)
+        c_obs, s = N_MAP_LAYERS + self.n_robots, self.size
+        out = np.zeros((len(idx), *self.obs_shape), dtype=np.float32)
+        out[:, :c_obs] = np.unpackbits(self.arrays["obs"][idx], axis=1, count=c_obs * s * s).reshape(len(idx), c_obs, s, s)
+        feats = out[:, c_obs:].reshape(len(idx), N_FEATURES, s * s)
+        for row, k in enumerate(idx):
+            a, b = self.arrays["feat_start"][k], self.arrays["feat_start"][k + 1]
+            feats[row][:, self.arrays["feat_px"][a:b]] = self.arrays["feat_val"][a:b].T
+        return out
+
+    def masks(self, idx: np.ndarray) -> np.ndarray:
+        return np.unpackbits(self.arrays["mask"][np.asarray(idx)], axis=1, count=self.size**2).astype(bool)
