@@ -9,7 +9,7 @@ expert: "infogain:1,2,2"
 explore:
   backend: event
   comm: {success_prob: 0.8}
-iterations: 12
+iterations: 8
 episodes_per_iteration: 12
 beta0: 1.0
 beta_decay: 0.6
