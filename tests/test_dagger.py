@@ -143,6 +143,14 @@ def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
     m = explore(Exploration(world, planner, ExploreConfig(backend="event", time_limit_s=120.0), seed=0))
     assert planner.commit is False and planner.uses_info_gain
     assert m["decisions"] > 0 and m["coverage"] > 0.5
+    # Shipped with a card that says how it was trained.
+    from mjexplore.learning.ship import ship_dagger
+
+    (card,) = ship_dagger([tmp_path / "whole"], tmp_path / "ck")
+    assert card["trainer"] == "dagger" and card["file"] == "student-v1-2robots.pt" and card["iterations"] == 2
+    assert card["decisions_labelled"] == whole.samples and len(card["validation_curve"]) == 2
+    assert "imitates `infogain` by DAgger" in (tmp_path / "ck" / "MODEL_CARD.md").read_text()
+    assert len(load_students(tmp_path / "ck" / "student-v1-2robots.pt", n_robots=2)) == 2
 
 
 def test_resume_refuses_a_changed_config_and_a_fresh_run_refuses_a_used_folder(tmp_path):

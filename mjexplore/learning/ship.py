@@ -1,6 +1,10 @@
 """Train, distill and ship the default checkpoints: MR-SAC teachers for each team size and their students.
 
     python -m mjexplore.learning.ship --work runs/ship [--teams 3 4 5] [--variants 6 1]
+    python -m mjexplore.learning.ship --dagger-runs runs/dagger-3robots runs/dagger-4robots
+
+The second form ships students trained by imitation (`mjexplore train dagger`, docs/imitation.md) in place of
+the distilled ones of the same variant and team size.
 
 Per team size n, each stage in its own folder under ``--work``, each resumable (run the same command again
 after an interruption: finished stages are skipped, an interrupted one resumes from its last checkpoint):
@@ -34,6 +38,7 @@ from mjexplore.fileio import atomic_write_bytes, atomic_write_json, atomic_write
 from mjexplore.learning.config import SacConfig, load_config
 from mjexplore.learning.distill import DistillConfig, distill, read_config
 from mjexplore.learning.csvlog import read_rows
+from mjexplore.learning.dagger import DaggerConfig
 from mjexplore.learning.train_sac import BEST, CHECKPOINT, EXECUTION_KEYS, train
 
 
@@ -145,6 +150,43 @@ def _student_card(n: int, v: int, shipped: Path, run: Path, teacher_file: str) -
                                  for r in read_rows(run / "distill_log.csv")]}
 
 
+def dagger_card(run: Path, shipped: Path) -> dict:
+    """The card of students trained by `mjexplore.learning.dagger` in ``run`` and shipped as ``shipped``."""
+    cfg = json.loads((run / "config.json").read_text())
+    summary = json.loads((run / "summary.json").read_text())
+    rows = read_rows(run / "dagger_log.csv")
+    dc = cfg["dagger_config"]
+    return {"kind": "student", "trainer": "dagger", "robots": dc["robots"], "variant": dc["variant"],
+            "file": shipped.name, "expert": dc["expert"], "hardware": _hardware(), "dagger_config": dc,
+            "student_config": cfg["student_config"], "maps": DaggerConfig(**{
+                k: tuple(v) if isinstance(v, list) else v for k, v in dc.items()}).training_maps(),
+            "iterations": summary["iterations"], "best_iteration": summary["best_iteration"],
+            "decisions_labelled": summary["samples"], "episodes": summary["iterations"] * dc["episodes_per_iteration"],
+            "updates": sum(int(r["updates"]) for r in rows), "wall_time_s": float(rows[-1]["wall_time_s"]) if rows else 0.0,
+            "best_validation_completion_time_s": summary["best_completion_s"],
+            "expert_validation_completion_time_s": summary["expert_completion_s"], "seed": dc["seed"],
+            "validation_curve": [{"epoch": r["iteration"], "train_loss": r["train_loss"],
+                                  "train_accuracy": r["train_accuracy"], "val_completion_time_s": r["val_completion_s"]}
+                                 for r in rows]}
+
+
+def ship_dagger(runs: list[Path], out: Path) -> list[dict]:
+    """Ship each DAgger run's ``best.pt`` as ``student-v{variant}-{n}robots.pt`` with its card."""
+    cards = []
+    for run in runs:
+        if not (run / "summary.json").exists() or not (run / "best.pt").exists():
+            raise MjexploreError(f"{run}: not a finished DAgger run (no summary.json or best.pt)")
+        dc = json.loads((run / "config.json").read_text())["dagger_config"]
+        name = f"student-v{dc['variant']}-{dc['robots']}robots"
+        _ship_file(run / "best.pt", out / f"{name}.pt")
+        card = dagger_card(run, out / f"{name}.pt")
+        atomic_write_json(out / f"{name}.json", card)
+        cards.append(card)
+    every = [json.loads(p.read_text()) for p in sorted(out.glob("*.json"))]
+    atomic_write_text(out / "MODEL_CARD.md", model_card([c for c in every if c.get("kind")]))
+    return cards
+
+
 def _time(value) -> str:
     """A validation completion time for the card: "unfinished" for an episode that hit a limit."""
     try:
@@ -175,6 +217,15 @@ def model_card(cards: list[dict]) -> str:
                           f"{s['episodes']} episodes, {s['env_steps']} decisions, {s['imitation_updates']} imitation + "
                           f"{s['updates']} MR-SAC updates, {s['wall_time_s']:.0f} s wall, seed {s['seed']}; "
                           f"validation completion times (s): {curve or 'none'}"]
+        elif c.get("trainer") == "dagger":
+            curve = ", ".join(_time(r["val_completion_time_s"]) for r in c["validation_curve"])
+            lines += [f"## {c['file']} — student variant {c['variant']} with feature layers, {c['robots']} robots", "",
+                      f"- imitates `{c['expert']}` by DAgger (docs/imitation.md): {c['iterations']} iterations "
+                      f"(best {c['best_iteration']}), {c['episodes']} episodes, {c['decisions_labelled']} decisions "
+                      f"labelled, {c['updates']} updates, {c['wall_time_s']:.0f} s wall on {c['hardware']}, seed {c['seed']}",
+                      f"- maps: {', '.join(c['maps'])}",
+                      f"- validation completion time per iteration (s): {curve}; the expert's: "
+                      f"{_time(c['expert_validation_completion_time_s'])}"]
         else:
             curve = ", ".join(_time(r["val_completion_time_s"]) for r in c["validation_curve"])
             lines += [f"## {c['file']} — student variant {c['variant']}, {c['robots']} robots", "",
@@ -211,7 +262,9 @@ def ship(plan: ShipPlan) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m mjexplore.learning.ship", description=__doc__.split("\n")[0])
-    ap.add_argument("--work", type=Path, required=True, help="folder of the training runs (resumed if present)")
+    ap.add_argument("--work", type=Path, default=None, help="folder of the training runs (resumed if present)")
+    ap.add_argument("--dagger-runs", type=Path, nargs="+", default=None, metavar="DIR",
+                    help="instead: ship the students of these finished `mjexplore train dagger` runs")
     ap.add_argument("--out", type=Path, default=ShipPlan.out, help="where the checkpoints go (default: mjexplore/checkpoints)")
     ap.add_argument("--teams", type=int, nargs="+", default=list(ShipPlan.teams))
     ap.add_argument("--variants", type=int, nargs="+", default=list(ShipPlan.variants))
@@ -219,6 +272,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--physics-steps", type=int, default=ShipPlan.physics_steps)
     ap.add_argument("--student-config", type=Path, default=ShipPlan.student_config)
     ns = ap.parse_args(argv)
+    if ns.dagger_runs:
+        try:
+            cards = ship_dagger(ns.dagger_runs, ns.out)
+        except MjexploreError as exc:
+            print(f"mjexplore.learning.ship: error: {error_line(exc)}", file=sys.stderr)
+            return 2
+        print(json.dumps([{k: c[k] for k in ("file", "robots", "kind")} for c in cards]))
+        return 0
+    if ns.work is None:
+        ap.error("--work is required (or --dagger-runs)")
     plan = ShipPlan(work=ns.work, out=ns.out, teams=tuple(ns.teams), variants=tuple(ns.variants),
                     teacher_config=ns.teacher_config, physics_steps=ns.physics_steps, student_config=ns.student_config)
     try:
