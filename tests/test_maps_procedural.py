@@ -144,3 +144,24 @@ def test_largest_component_walls_islands():
     expected = np.zeros_like(free)
     expected[1:4, 1:3] = True
     np.testing.assert_array_equal(kept, expected)
+
+
+def test_halls_are_open_closed_connected_and_seeded():
+    from mjexplore.maps.catalog import resolve_map
+    from mjexplore.maps.procedural import hall_map
+
+    halls = [hall_map(seed) for seed in range(8)]
+    np.testing.assert_array_equal(hall_map(5).occupied, halls[5].occupied)
+    assert len({h.occupied.tobytes() for h in halls}) == 8
+    for h in halls:
+        assert 32 <= min(h.shape) and max(h.shape) <= 56
+        assert h.boundary_is_closed()
+        assert ndimage.label(h.free)[1] == 1
+        assert h.free_count / h.occupied.size > 0.7  # open: mostly floor
+        assert largest_free_square(h.free) >= 8  # with open areas, unlike the corridor maps
+    assert resolve_map("hall:3").name == "hall-s3"
+    assert hall_map(1, partial_walls=0, obstacle_fraction=0.0).free_count == (halls[1].shape[0] - 2) * (halls[1].shape[1] - 2)
+    for kwargs, problem in [({"obstacle_fraction": 0.9}, "obstacle_fraction"), ({"min_side_cells": 5}, "sides"),
+                            ({"partial_walls": -1}, "partial_walls")]:
+        with pytest.raises(MapError, match=problem):
+            hall_map(0, **kwargs)

@@ -107,7 +107,7 @@ def bench_env(map_spec: str, robots: int, backends: list[str], planner: str, epi
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("map", help="map spec (bundled name, file, maze:SEED, rooms:SEED)")
+    p.add_argument("map", help="map spec (bundled name, file, maze:SEED, rooms:SEED, hall:SEED)")
     p.add_argument("--robots", type=int, default=3, metavar="N")
     p.add_argument("--backends", nargs="+", default=list(BACKENDS), choices=BACKENDS, metavar="B",
                    help=f"backends to run, in order ({', '.join(BACKENDS)})")

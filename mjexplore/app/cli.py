@@ -26,7 +26,7 @@ from mjexplore.world.builder import WorldConfig
 
 
 def _add_world_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("map", metavar="MAP", help="map file, bundled map name (e.g. room-64-64-8), or maze:SEED / rooms:SEED")
+    p.add_argument("map", metavar="MAP", help="map file, bundled map name (e.g. room-64-64-8), or maze:SEED / rooms:SEED / hall:SEED")
     p.add_argument("--robots", type=int, default=1, help="number of robots (0-8)")
     p.add_argument("--seed", type=int, default=0, help="seed for start poses and noise")
     p.add_argument("--cell-size", type=float, default=None, metavar="M",
@@ -361,7 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("goto", help="one robot maps and drives to a goal in the physics world (prints JSON)")
-    p.add_argument("map", metavar="MAP", help="map file, bundled map name, or maze:SEED / rooms:SEED")
+    p.add_argument("map", metavar="MAP", help="map file, bundled map name, or maze:SEED / rooms:SEED / hall:SEED")
     p.add_argument("--start", required=True, metavar="X,Y[,YAW]", help="start pose in world metres")
     p.add_argument("--goal", required=True, metavar="X,Y", help="goal position in world metres")
     p.add_argument("--seed", type=int, default=0, help="seed for sensor noise")

@@ -80,7 +80,7 @@ class EnvConfig:
     """Options of the team environment."""
 
     maps: tuple[str, ...] = ("tiny/four_rooms",)
-    """Map specs (bundled names, files, maze:SEED, rooms:SEED); episodes cycle through them."""
+    """Map specs (bundled names, files, maze:SEED, rooms:SEED, hall:SEED); episodes cycle through them."""
     map_order: str = "cycle"
     """"cycle" through ``maps`` in order, or "random"."""
     robots: int = 3

@@ -8,10 +8,10 @@ from mjexplore.errors import MapError
 from mjexplore.maps.grid import GridMap
 from mjexplore.maps.loaders import SUPPORTED_SUFFIXES, load_map
 from mjexplore.maps.mesh import MeshSliceConfig
-from mjexplore.maps.procedural import maze_map, rooms_map
+from mjexplore.maps.procedural import hall_map, maze_map, rooms_map
 from mjexplore.paths import MAPS_DIR
 
-_GENERATORS = {"maze": maze_map, "rooms": rooms_map}
+_GENERATORS = {"maze": maze_map, "rooms": rooms_map, "hall": hall_map}
 
 
 def _bundled_files() -> dict[str, Path]:
@@ -37,7 +37,7 @@ def bundled_maps() -> list[str]:
 
 def resolve_map(spec: str, cell_size_m: float | None = None, mesh: MeshSliceConfig | None = None) -> GridMap:
     """Load ``spec``: a path; a bundled map name like ``room-64-64-8`` or ``tiny/room5``; or
-    ``maze:SEED`` / ``rooms:SEED`` for a procedural map. ``mesh`` says how a building mesh file is sliced.
+    ``maze:SEED`` / ``rooms:SEED`` / ``hall:SEED`` for a procedural map. ``mesh`` says how a building mesh file is sliced.
 
     Raises:
         MapError: naming the spec and, for a name that matches nothing, the bundled maps.
@@ -59,6 +59,6 @@ def resolve_map(spec: str, cell_size_m: float | None = None, mesh: MeshSliceConf
     if path.suffix:
         return load_map(path, cell_size_m=cell_size_m, mesh=mesh)  # reports the missing file
     raise MapError(
-        f"no such map file or bundled map; bundled: {', '.join(bundled_maps())}; procedural: maze:SEED, rooms:SEED",
+        f"no such map file or bundled map; bundled: {', '.join(bundled_maps())}; procedural: maze:SEED, rooms:SEED, hall:SEED",
         spec,
     )

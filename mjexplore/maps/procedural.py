@@ -1,4 +1,5 @@
-"""Seeded procedural maps for training variety: mazes and rooms-with-corridors from dm_control's ``labmaze``.
+"""Seeded procedural maps for training variety: mazes and rooms-with-corridors from dm_control's ``labmaze``, and
+open halls with clutter (``hall_map``), the open, game-level kind of map where information gain does best.
 
 labmaze draws on a lattice whose odd rows and columns are corridor lines and whose even ones are wall lines
 (rooms span both). Scaling the two kinds separately (odd lines -> ``corridor_width_cells``, even lines ->
@@ -105,6 +106,65 @@ def rooms_map(
         extra_connection_probability=extra_connection_probability,
         loop_probability=0.0,
     )
+
+
+def hall_map(
+    seed: int,
+    min_side_cells: int = 32,
+    max_side_cells: int = 56,
+    partial_walls: int = 3,
+    obstacle_fraction: float = 0.1,
+    cell_size_m: float = 1.0,
+) -> GridMap:
+    """An open hall: a few partial walls with doorways, then scattered blocks (pillars, shelves, crates).
+
+    Args:
+        seed: same seed, same map; in [0, 2**31 - 1].
+        min_side_cells / max_side_cells: each side is drawn in this range.
+        partial_walls: straight interior walls, each across 40-90 % of the hall with a 3-6 cell doorway.
+        obstacle_fraction: the blocks' share of the hall's floor (before the largest free region is kept).
+        cell_size_m: metres per cell.
+
+    Returns:
+        A closed map, named ``hall-s{seed}``, whose free cells form one 4-connected region.
+    """
+    if not _is_int(seed) or not 0 <= seed <= MAX_SEED:
+        raise MapError(f"seed must be an integer in [0, {MAX_SEED}], got {seed!r}")
+    if not (_is_int(min_side_cells) and _is_int(max_side_cells) and 12 <= min_side_cells <= max_side_cells):
+        raise MapError(f"hall sides must be integers with 12 <= min <= max, got {min_side_cells!r}, {max_side_cells!r}")
+    if not _is_int(partial_walls) or partial_walls < 0:
+        raise MapError(f"partial_walls must be a non-negative integer, got {partial_walls!r}")
+    if real_or_none(obstacle_fraction) is None or not 0.0 <= obstacle_fraction <= 0.4:
+        raise MapError(f"obstacle_fraction must be a number in [0, 0.4], got {obstacle_fraction!r}")
+    rng = np.random.default_rng(seed)
+    rows, cols = (int(rng.integers(min_side_cells, max_side_cells + 1)) for _ in range(2))
+    occupied = np.zeros((rows, cols), dtype=bool)
+    occupied[[0, -1], :] = occupied[:, [0, -1]] = True
+    for _ in range(partial_walls):
+        vertical = bool(rng.integers(2))
+        span, across = (rows, cols) if vertical else (cols, rows)
+        at = int(rng.integers(across // 4, 3 * across // 4))
+        length = int(span * rng.uniform(0.4, 0.9))
+        start = 0 if rng.integers(2) else span - length
+        line = np.zeros(span, dtype=bool)
+        line[start:start + length] = True
+        door = int(rng.integers(start + 1, max(start + 2, start + length - 6)))
+        line[door:door + int(rng.integers(3, 7))] = False
+        if vertical:
+            occupied[:, at] |= line
+        else:
+            occupied[at, :] |= line
+    target = obstacle_fraction * (rows - 2) * (cols - 2)
+    placed = 0
+    while placed < target:
+        h, w = (int(v) for v in rng.integers(1, [4, 7]))
+        if rng.integers(2):
+            h, w = w, h
+        r, c = int(rng.integers(2, rows - 2 - h + 1)), int(rng.integers(2, cols - 2 - w + 1))
+        placed += int((~occupied[r:r + h, c:c + w]).sum())
+        occupied[r:r + h, c:c + w] = True
+    free = _largest_component(~occupied)
+    return GridMap(~free, cell_size_m, (0.0, 0.0), f"hall-s{seed}")
 
 
 def _labmaze_map(
