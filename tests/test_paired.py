@@ -40,3 +40,12 @@ def test_overlapping_folders_are_refused_and_a_cell_needs_every_baseline():
         compare(rows + [_row("s", 0, 60.0)], "s", "nearest", 0.9)
     out = summarise(rows, "s", ["nearest", "infogain"])
     assert out["cells_compared"] == 0 and out["cells_meeting_every_target"] == 0
+
+
+def test_markdown_lists_every_cell():
+    from mjexplore.experiments.paired import markdown
+
+    rows = [_row("s", k, 80.0, map_name=m) for k in range(3) for m in ("a", "b")]
+    rows += [_row("nearest", k, 100.0, map_name=m) for k in range(3) for m in ("a", "b")]
+    text = markdown(summarise(rows, "s", ["nearest"]))
+    assert text.count("| 0.80 [0.80, 0.80] **met** |") == 2 and "Every target met in 2 of 2 cells." in text

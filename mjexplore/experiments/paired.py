@@ -23,7 +23,7 @@ import numpy as np
 
 from mjexplore.errors import MjexploreError, error_line
 from mjexplore.experiments.runs import load_results
-from mjexplore.fileio import atomic_write_json
+from mjexplore.fileio import atomic_write_json, atomic_write_text
 from mjexplore.mission.metrics import completion_or_limit_s
 
 TARGETS = {"nearest": 0.90, "infogain": 0.95}
@@ -102,12 +102,32 @@ def summarise(rows: list[dict], method: str, baselines: list[str]) -> dict:
     return result
 
 
+def markdown(result: dict) -> str:
+    """A table per baseline: each cell's means, ratio and interval, failures; then the count of cells meeting it."""
+    lines = []
+    for base, s in result["baselines"].items():
+        lines += [f"{result['method']} against {base} (target ratio {s['target_ratio']:g}):", "",
+                  "| map | robots | comm | seeds | method (s) | baseline (s) | ratio [95 % CI] | failures (method / baseline) |",
+                  "|---|---:|---:|---:|---:|---:|---|---|"]
+        for c in s["per_cell"]:
+            mark = " **met**" if c["meets_target"] else ""
+            lines.append(f"| {c['map']} | {c['robots']} | {c['comm_success']:g} | {c['seeds']} | {c['method_mean_s']:.0f} "
+                         f"| {c['baseline_mean_s']:.0f} | {c['ratio']:.2f} [{c['ratio_ci95'][0]:.2f}, "
+                         f"{c['ratio_ci95'][1]:.2f}]{mark} | {c['method_failures']} / {c['baseline_failures']} |")
+        gm = s["geometric_mean_ratio"]
+        lines += ["", f"Target met in {s['cells_meeting_target']} of {s['cells']} cells; geometric mean ratio "
+                  f"{'—' if gm is None else f'{gm:.2f}'}.", ""]
+    lines.append(f"Every target met in {result['cells_meeting_every_target']} of {result['cells_compared']} cells.")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mjexplore.experiments.paired", description=__doc__.splitlines()[0])
     p.add_argument("dirs", nargs="+", type=Path, help="benchmark folders (their results.csv are pooled)")
     p.add_argument("--method", required=True, help="the planner compared, as the sweep names it")
     p.add_argument("--baselines", nargs="+", default=["nearest", "infogain"])
     p.add_argument("--out", type=Path, default=None, help="write the comparison as JSON")
+    p.add_argument("--markdown", type=Path, default=None, help="write the tables as markdown")
     ns = p.parse_args(argv)
     try:
         rows = [r for d in ns.dirs for r in load_results(d)[0]]
@@ -122,6 +142,8 @@ def main(argv: list[str] | None = None) -> int:
     result = summarise(rows, ns.method, ns.baselines)
     if ns.out is not None:
         atomic_write_json(ns.out, result)
+    if ns.markdown is not None:
+        atomic_write_text(ns.markdown, markdown(result) + "\n")
     brief = {k: v for k, v in result.items() if k != "baselines"} | {
         b: {k: v for k, v in s.items() if k != "per_cell"} for b, s in result["baselines"].items()}
     print(json.dumps(brief, indent=1))
