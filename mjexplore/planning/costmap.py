@@ -97,7 +97,7 @@ class Costmap:
         The graph both searches walk, neighbours in this order: a step costs its length (1, or sqrt 2
         diagonally) times 1 + the entered cell's extra cost; lethal cells (inf) are never entered, and a diagonal
         step needs both cells beside it passable (no cutting past a lethal corner). Both searches write the step
-        out: as a function numba leaves it uninlined (2x slower), and its forced inlining is 10x slower still.
+        out: as a function numba leaves it uninlined, and its forced inlining is slower still (docs/performance.md).
         """
         return _framed(self.cost)
 
@@ -271,8 +271,8 @@ def _obstacle_box(obstacle: np.ndarray, reach_cells: float) -> tuple[int, int, i
 def _costs(obstacle: np.ndarray, cell_size_m: float, config: CostmapConfig) -> tuple[np.ndarray, np.ndarray]:
     """(cost without the lethal zone, lethal) of a window holding obstacles."""
     # Distance between cell centres (in cells, float32) by the 5x5 chamfer: exact along rows and columns,
-    # within 2 % elsewhere, and 6x cheaper than the exact transform on one core (0.25 against 1.5 ms for
-    # 256 x 256), which every plan pays. It only shapes the soft clearance cost; the lethal zone is exact.
+    # within 2 % elsewhere, and several times cheaper than the exact transform (docs/performance.md), which every
+    # plan pays. It only shapes the soft clearance cost; the lethal zone is exact.
     # Turned in place into metres of clearance: a 1024 x 1024 costmap stays at a few temporaries.
     clearance_m = cv2.distanceTransform((~obstacle).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
     clearance_m -= 0.5
@@ -320,7 +320,7 @@ def coarsen(costmap: Costmap, factor: int) -> Costmap:
     if pad_rows or pad_cols:
         fine = np.pad(fine, ((0, pad_rows), (0, pad_cols)), constant_values=np.inf)
     cost = np.array(fine[0::factor, 0::factor], dtype=np.float32)
-    for dr in range(factor):  # the minimum over each block, as f*f strided slices (a 4-axis min is 30x slower)
+    for dr in range(factor):  # the minimum over each block, as f*f strided slices (a 4-axis min is far slower)
         for dc in range(factor):
             if dr or dc:
                 np.minimum(cost, fine[dr::factor, dc::factor], out=cost)

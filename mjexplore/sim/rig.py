@@ -58,7 +58,7 @@ class _Tier:
 
     The robots are identical (one `RobotParams`, one ring), so robot 0's ring model serves every robot: a
     sweep poses the robot's free joint there and fills the slots before it reads. The team compiles each tier
-    once instead of once per robot (about 14 ms each, mostly on the first sweeps of a mission)."""
+    once instead of once per robot."""
 
     def __init__(self, world: World, n_slots: int):
         m = world.ring_model(0, n_slots)

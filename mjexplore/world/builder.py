@@ -29,7 +29,7 @@ _RING_MODELS: dict[tuple, mujoco.MjModel] = {}
 """`World.ring_model`s by what makes them (the map's rectangle, the configs, robot and slot count), shared by
 the worlds of a process: a ring model holds no walls and the start pose only sets its qpos0, which the LiDAR
 rig overwrites, so every world on one map rectangle has the same ones. A training run builds a world per
-episode, and each ring model costs 8-12 ms to compile. The LiDAR rig fills a model's slots before every
+episode, and compiling a ring model is not free. The LiDAR rig fills a model's slots before every
 read, so worlds can share them as long as sweeps run one at a time (one process each, as everywhere here)."""
 _RING_MODELS_KEPT = 64
 """Ring models kept (the oldest goes first): a map rectangle needs up to 4 (one per slot tier), so 16
@@ -87,7 +87,7 @@ class World:
     ``model`` is the world as built: every robot carries its ring of rangefinders. ``physics_model`` is the
     same world compiled without the beam sites and rangefinders, with identical bodies, joints, geoms and
     actuators (so the same qpos and ids): it is what the physics steps. MuJoCo updates every site on every
-    step, and 1440 beam sites made a 4-robot step 1.4-1.7x slower; the rings are needed only at the LiDAR
+    step, and the beam sites of every ring would slow each step (docs/performance.md); the rings are needed only at the LiDAR
     rate, where `mjexplore.sim.rig.LidarRig` poses each robot in a `ring_model` (robot 0's serves the
     team: the robots are identical) from the physics state and reads its rangefinders.
     """
