@@ -165,7 +165,8 @@ def test_resume_refuses_a_changed_config_and_a_fresh_run_refuses_a_used_folder(t
 
 def test_cli_trains_and_bad_configs_are_one_line(tmp_path, capsys):
     cfg = tmp_path / "c.yaml"
-    cfg.write_text(Path("mjexplore/learning/configs/dagger_smoke.yaml").read_text().replace("iterations: 2", "iterations: 1"))
+    smoke = Path("mjexplore/learning/configs/dagger_smoke.yaml").read_text()
+    cfg.write_text(smoke.replace("iterations: 2", "iterations: 1"))
     assert cli_main(["train", "dagger", "--config", str(cfg), "--out", str(tmp_path / "run")]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["iterations"] == 1 and out["samples"] > 0

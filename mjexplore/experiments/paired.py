@@ -3,7 +3,8 @@
     python -m mjexplore.experiments.paired DIR [DIR ...] --method M --baselines nearest infogain [--out F.json]
 
 Runs are paired by (map, robots, comm success, seed): both planners faced the same start poses and link
-draws (pool folders of one protocol: the same backend and time limit; a run found twice is refused). A run that ends without completing counts at its time limit (so a failure is never faster than a
+draws (pool folders of one protocol: the same backend and time limit; a run found twice is refused). A run
+that ends without completing counts at its time limit (so a failure is never faster than a
 success), and failures are counted apart. Per (map, robots, comm) cell the ratio is the method's mean completion
 time over the baseline's, with a 95 % interval from a paired bootstrap over seeds (2000 resamples, fixed RNG);
 the summary says in how many cells the method meets each target ratio (the issue's goal: <= 0.90 x nearest
@@ -74,7 +75,7 @@ def compare(rows: list[dict], method: str, baseline: str, target: float, rng_see
         fb = sum(not b[s]["completed"] for s in seeds)
         out.append(CellComparison(map_name, robots, comm, baseline, len(seeds), round(float(ta.mean()), 1),
                                   round(float(tb.mean()), 1), round(ratio, 3),
-                                  (round(float(np.percentile(boot, 2.5)), 3), round(float(np.percentile(boot, 97.5)), 3)),
+                                  tuple(round(float(v), 3) for v in np.percentile(boot, [2.5, 97.5])),
                                   fa, fb, bool(ratio <= target and fa <= fb)))
     return out
 
@@ -107,11 +108,13 @@ def markdown(result: dict) -> str:
     lines = []
     for base, s in result["baselines"].items():
         lines += [f"{result['method']} against {base} (target ratio {s['target_ratio']:g}):", "",
-                  "| map | robots | comm | seeds | method (s) | baseline (s) | ratio [95 % CI] | failures (method / baseline) |",
+                  "| map | robots | comm | seeds | method (s) | baseline (s) | ratio [95 % CI] "
+                  "| failures (method / baseline) |",
                   "|---|---:|---:|---:|---:|---:|---|---|"]
         for c in s["per_cell"]:
             mark = " **met**" if c["meets_target"] else ""
-            lines.append(f"| {c['map']} | {c['robots']} | {c['comm_success']:g} | {c['seeds']} | {c['method_mean_s']:.0f} "
+            lines.append(f"| {c['map']} | {c['robots']} | {c['comm_success']:g} | {c['seeds']} "
+                         f"| {c['method_mean_s']:.0f} "
                          f"| {c['baseline_mean_s']:.0f} | {c['ratio']:.2f} [{c['ratio_ci95'][0]:.2f}, "
                          f"{c['ratio_ci95'][1]:.2f}]{mark} | {c['method_failures']} / {c['baseline_failures']} |")
         gm = s["geometric_mean_ratio"]

@@ -318,7 +318,8 @@ def _check_resumable(config: DaggerConfig, saved: dict, path: Path) -> None:
     changed = sorted(k for k in now.keys() | then.keys()
                      if now.get(k) != then.get(k) and k.split(".")[0] not in _RESUMABLE_CHANGES)
     if changed:
-        raise MjexploreError(f"{path}: config differs from the run's ({', '.join(changed)}); resume with the same config")
+        raise MjexploreError(f"{path}: config differs from the run's ({', '.join(changed)}); "
+                             "resume with the same config")
 
 
 def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
@@ -339,7 +340,8 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
     student_cfg = config.student_config()
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed)
-        students = [Student(student_cfg).to(config.torch_device()) for _ in range(1 if config.shared else config.robots)]
+        n_nets = 1 if config.shared else config.robots
+        students = [Student(student_cfg).to(config.torch_device()) for _ in range(n_nets)]
     for s in students:
         s.eval()
     optimizer = torch.optim.Adam([p for s in students for p in s.parameters()], lr=config.lr)

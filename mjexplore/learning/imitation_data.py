@@ -123,7 +123,8 @@ class ImitationData:
         idx = np.asarray(idx)
         c_obs, s = N_MAP_LAYERS + self.n_robots, self.size
         out = np.zeros((len(idx), *self.obs_shape), dtype=np.float32)
-        out[:, :c_obs] = np.unpackbits(self.arrays["obs"][idx], axis=1, count=c_obs * s * s).reshape(len(idx), c_obs, s, s)
+        layers = np.unpackbits(self.arrays["obs"][idx], axis=1, count=c_obs * s * s)
+        out[:, :c_obs] = layers.reshape(len(idx), c_obs, s, s)
         feats = out[:, c_obs:].reshape(len(idx), N_FEATURES, s * s)
         for row, k in enumerate(idx):
             a, b = self.arrays["feat_start"][k], self.arrays["feat_start"][k + 1]

@@ -162,7 +162,8 @@ def dagger_card(run: Path, shipped: Path) -> dict:
                 k: tuple(v) if isinstance(v, list) else v for k, v in dc.items()}).training_maps(),
             "iterations": summary["iterations"], "best_iteration": summary["best_iteration"],
             "decisions_labelled": summary["samples"], "episodes": summary["iterations"] * dc["episodes_per_iteration"],
-            "updates": sum(int(r["updates"]) for r in rows), "wall_time_s": float(rows[-1]["wall_time_s"]) if rows else 0.0,
+            "updates": sum(int(r["updates"]) for r in rows),
+            "wall_time_s": float(rows[-1]["wall_time_s"]) if rows else 0.0,
             "best_validation_completion_time_s": summary["best_completion_s"],
             "expert_validation_completion_time_s": summary["expert_completion_s"], "seed": dc["seed"],
             "validation_curve": [{"epoch": r["iteration"], "train_loss": r["train_loss"],
@@ -219,10 +220,12 @@ def model_card(cards: list[dict]) -> str:
                           f"validation completion times (s): {curve or 'none'}"]
         elif c.get("trainer") == "dagger":
             curve = ", ".join(_time(r["val_completion_time_s"]) for r in c["validation_curve"])
-            lines += [f"## {c['file']} — student variant {c['variant']} with feature layers, {c['robots']} robots", "",
+            lines += [f"## {c['file']} — student variant {c['variant']} with feature layers, {c['robots']} robots",
+                      "",
                       f"- imitates `{c['expert']}` by DAgger (docs/imitation.md): {c['iterations']} iterations "
                       f"(best {c['best_iteration']}), {c['episodes']} episodes, {c['decisions_labelled']} decisions "
-                      f"labelled, {c['updates']} updates, {c['wall_time_s']:.0f} s wall on {c['hardware']}, seed {c['seed']}",
+                      f"labelled, {c['updates']} updates, {c['wall_time_s']:.0f} s wall on {c['hardware']}, "
+                      f"seed {c['seed']}",
                       f"- maps: {', '.join(c['maps'])}",
                       f"- validation completion time per iteration (s): {curve}; the expert's: "
                       f"{_time(c['expert_validation_completion_time_s'])}"]

@@ -87,8 +87,8 @@ class World:
     ``model`` is the world as built: every robot carries its ring of rangefinders. ``physics_model`` is the
     same world compiled without the beam sites and rangefinders, with identical bodies, joints, geoms and
     actuators (so the same qpos and ids): it is what the physics steps. MuJoCo updates every site on every
-    step, and the beam sites of every ring would slow each step (docs/performance.md); the rings are needed only at the LiDAR
-    rate, where `mjexplore.sim.rig.LidarRig` poses each robot in a `ring_model` (robot 0's serves the
+    step, and the beam sites of every ring would slow each step (docs/performance.md); the rings are needed only
+    at the LiDAR rate, where `mjexplore.sim.rig.LidarRig` poses each robot in a `ring_model` (robot 0's serves the
     team: the robots are identical) from the physics state and reads its rangefinders.
     """
 
