@@ -79,11 +79,14 @@ def label(planner: str) -> str:
 def check_unseen(config: ReportConfig) -> None:
     """Refuse test maps that a shipped checkpoint was trained on (its card lists its maps)."""
     seen: dict[str, str] = {}
-    for card_path in sorted(Path(config.checkpoints).glob("mrsac-*.json")):
+    for card_path in sorted(Path(config.checkpoints).glob("*.json")):
         card = json.loads(card_path.read_text())
         for stage in card.get("stages", []):
             for m in stage.get("maps", []) + [stage.get("config", {}).get("validation_map", "")]:
                 seen[m] = card_path.name
+        # Students trained by imitation list their own training and validation maps.
+        for m in card.get("maps", []) + card.get("dagger_config", {}).get("validation_maps", []):
+            seen[m] = card_path.name
     clash = [m for m in config.maps + (config.noise_map,) if m in seen]
     if clash:
         raise MjexploreError(f"test map {clash[0]!r} was used to train {seen[clash[0]]}; pick maps never trained on")

@@ -38,7 +38,6 @@ from mjexplore.fileio import atomic_write_bytes, atomic_write_json, atomic_write
 from mjexplore.learning.config import SacConfig, load_config
 from mjexplore.learning.distill import DistillConfig, distill, read_config
 from mjexplore.learning.csvlog import read_rows
-from mjexplore.learning.dagger import DaggerConfig
 from mjexplore.learning.train_sac import BEST, CHECKPOINT, EXECUTION_KEYS, train
 
 
@@ -151,21 +150,25 @@ def _student_card(n: int, v: int, shipped: Path, run: Path, teacher_file: str) -
 
 
 def dagger_card(run: Path, shipped: Path) -> dict:
-    """The card of students trained by `mjexplore.learning.dagger` in ``run`` and shipped as ``shipped``."""
+    """The card of the students of the DAgger run in ``run`` (finished, or stopped after some iterations: its log,
+    data and ``best.pt`` say how far it got), shipped as ``shipped``."""
     cfg = json.loads((run / "config.json").read_text())
-    summary = json.loads((run / "summary.json").read_text())
-    rows = read_rows(run / "dagger_log.csv")
     dc = cfg["dagger_config"]
+    rows = read_rows(run / "dagger_log.csv")
+    best = torch.load(run / "best.pt", map_location="cpu", weights_only=True)
+    iterations = int(rows[-1]["iteration"]) if rows else 0
+    samples = sum(int(r["samples"]) for r in rows[-1:])  # the last row counts every label so far
+    expert = json.loads((run / "expert_validation.json").read_text())
+    procedural = [f"{'rooms' if k % 2 == 0 else 'maze'}:{10000 + k}" for k in range(dc.get("procedural_maps", 0))]
     return {"kind": "student", "trainer": "dagger", "robots": dc["robots"], "variant": dc["variant"],
             "file": shipped.name, "expert": dc["expert"], "hardware": _hardware(), "dagger_config": dc,
-            "student_config": cfg["student_config"], "maps": DaggerConfig(**{
-                k: tuple(v) if isinstance(v, list) else v for k, v in dc.items()}).training_maps(),
-            "iterations": summary["iterations"], "best_iteration": summary["best_iteration"],
-            "decisions_labelled": summary["samples"], "episodes": summary["iterations"] * dc["episodes_per_iteration"],
+            "student_config": cfg["student_config"], "maps": list(dc["maps"]) + procedural,
+            "iterations": iterations, "best_iteration": int(best["best"]["iteration"]),
+            "decisions_labelled": samples, "episodes": iterations * dc["episodes_per_iteration"],
             "updates": sum(int(r["updates"]) for r in rows),
             "wall_time_s": float(rows[-1]["wall_time_s"]) if rows else 0.0,
-            "best_validation_completion_time_s": summary["best_completion_s"],
-            "expert_validation_completion_time_s": summary["expert_completion_s"], "seed": dc["seed"],
+            "best_validation_completion_time_s": float(best["best"]["score"]),
+            "expert_validation_completion_time_s": float(expert["completion_s"]), "seed": dc["seed"],
             "validation_curve": [{"epoch": r["iteration"], "train_loss": r["train_loss"],
                                   "train_accuracy": r["train_accuracy"], "val_completion_time_s": r["val_completion_s"]}
                                  for r in rows]}
@@ -175,8 +178,8 @@ def ship_dagger(runs: list[Path], out: Path) -> list[dict]:
     """Ship each DAgger run's ``best.pt`` as ``student-v{variant}-{n}robots.pt`` with its card."""
     cards = []
     for run in runs:
-        if not (run / "summary.json").exists() or not (run / "best.pt").exists():
-            raise MjexploreError(f"{run}: not a finished DAgger run (no summary.json or best.pt)")
+        if not (run / "best.pt").exists() or not (run / "dagger_log.csv").exists():
+            raise MjexploreError(f"{run}: not a DAgger run with a finished iteration (no best.pt or dagger_log.csv)")
         dc = json.loads((run / "config.json").read_text())["dagger_config"]
         name = f"student-v{dc['variant']}-{dc['robots']}robots"
         _ship_file(run / "best.pt", out / f"{name}.pt")
