@@ -135,9 +135,12 @@ def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
         torch.testing.assert_close(a["students"][0][key], b["students"][0][key], rtol=0, atol=0)
     rows = (tmp_path / "part" / "dagger_log.csv").read_text().splitlines()
     assert [r.split(",")[0] for r in rows[1:]] == ["1", "2"]
-    # Shared: one network, stored once per robot, loaded as any student checkpoint.
+    # Shared: one network, stored once, handed to every robot by the student loader.
     students = load_students(tmp_path / "whole" / "best.pt", n_robots=2)
-    assert len(students) == 2 and students[0].config.n_feature_layers == len(FEATURE_LAYERS)
+    assert len(students) == 2 and students[0] is students[1]
+    assert students[0].config.n_feature_layers == len(FEATURE_LAYERS)
+    stored = torch.load(tmp_path / "whole" / "best.pt", weights_only=True)
+    assert stored["shared"] is True and len(stored["students"]) == 1
     planner = make_selector(f"student={tmp_path / 'whole' / 'best.pt'}")
     world = build_world(resolve_map("tiny/offices"), 2, seed=0)
     m = explore(Exploration(world, planner, ExploreConfig(backend="event", time_limit_s=120.0), seed=0))
@@ -254,7 +257,8 @@ def test_an_interruption_inside_an_iteration_resumes_with_the_chunk_it_collected
 
 
 def test_students_of_older_checkpoints_keep_their_rules():
-    planner = make_selector("student")  # the shipped, distilled students: no feature layers, goal commitment
+    # The shipped distilled variant-1 students: no feature layers, goal commitment.
+    planner = make_selector("student=mjexplore/checkpoints/student-v1-3robots.pt")
     planner.reset(3, np.random.default_rng(0))
     assert planner.commit is True and planner.features is False and planner.uses_info_gain is False
     assert planner.students[0].config.n_feature_layers == 0

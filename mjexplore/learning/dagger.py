@@ -11,7 +11,7 @@ The students take the frontier feature layers (`mjexplore.decision.features`: pa
 information gain, separation, claims), so the expert's utility is a per-pixel function of their input. They act
 through `StudentPlanner`, in the exploration runner (the same re-decision rule as every planner), without goal
 commitment, as the expert does. ``shared``: one network for every robot (the feature layers say which robot it
-is), its weights stored once per robot so that checkpoints load as any student's; else one per robot (paper).
+is), stored once (``"shared": true``; `load_students` hands it to every robot); else one per robot (paper).
 
 Per iteration k: collect ``episodes_per_iteration`` episodes on the training maps (beta = beta0 * decay^k),
 append their labelled decisions to ``data/iter_k.npz`` (atomic), train ``epochs_per_iteration`` passes over the
@@ -301,8 +301,8 @@ def _student_payload(config: DaggerConfig, student_cfg: StudentConfig, students:
     """What loads as any student checkpoint (`mjexplore.policies.checkpoint.load_students`)."""
     states = [{k: v.detach().cpu().clone() for k, v in s.state_dict().items()} for s in students]
     return {"format": STUDENT_FORMAT, "variant": config.variant, "n_robots": config.robots, "trainer": "dagger",
-            "student_config": student_cfg.to_dict(), "students": states * config.robots if len(states) == 1 else states,
-            "commit": False, "expert": config.expert, "iteration": progress.iteration,
+            "student_config": student_cfg.to_dict(), "students": states, "shared": config.shared, "commit": False,
+            "expert": config.expert, "iteration": progress.iteration,
             "best": {"score": progress.best_score, "iteration": progress.best_iteration},
             "validation_maps": list(config.validation_maps)}
 

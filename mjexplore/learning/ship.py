@@ -38,6 +38,7 @@ from mjexplore.fileio import atomic_write_bytes, atomic_write_json, atomic_write
 from mjexplore.learning.config import SacConfig, load_config
 from mjexplore.learning.distill import DistillConfig, distill, read_config
 from mjexplore.learning.csvlog import read_rows
+from mjexplore.policies.checkpoint import save_checkpoint
 from mjexplore.learning.train_sac import BEST, CHECKPOINT, EXECUTION_KEYS, train
 
 
@@ -182,7 +183,11 @@ def ship_dagger(runs: list[Path], out: Path) -> list[dict]:
             raise MjexploreError(f"{run}: not a DAgger run with a finished iteration (no best.pt or dagger_log.csv)")
         dc = json.loads((run / "config.json").read_text())["dagger_config"]
         name = f"student-v{dc['variant']}-{dc['robots']}robots"
-        _ship_file(run / "best.pt", out / f"{name}.pt")
+        payload = torch.load(run / "best.pt", map_location="cpu", weights_only=True)
+        if dc.get("shared", True) and not payload.get("shared") and len(payload["students"]) > 1:
+            # Runs of before "shared" stored the one network once per robot: ship it once.
+            payload = payload | {"students": payload["students"][:1], "shared": True}
+        save_checkpoint(out / f"{name}.pt", payload)
         card = dagger_card(run, out / f"{name}.pt")
         atomic_write_json(out / f"{name}.json", card)
         cards.append(card)

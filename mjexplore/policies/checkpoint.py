@@ -95,6 +95,12 @@ def students_from_payload(payload: dict, path: str | Path, n_robots: int | None 
         if n_robots is not None and payload["n_robots"] != n_robots:
             raise MjexploreError(f"{path}: students are for {payload['n_robots']} robots, not {n_robots}")
         cfg = StudentConfig.from_dict(payload["student_config"])
+        if payload.get("shared"):  # one network for every robot, stored once
+            (state,) = payload["students"]
+            student = Student(cfg)
+            student.load_state_dict(state)
+            student.eval()
+            return [student] * payload["n_robots"]
         students = []
         for state in payload["students"]:
             student = Student(cfg)
