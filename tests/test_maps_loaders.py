@@ -33,6 +33,8 @@ BUNDLED_PASSABLE = {
     "room-64-64-8.map": 3232,
     "warehouse-10-20-10-2-1.map": 5699,
     "Berlin_1_256.map": 47540,
+    "empty-32-32.map": 1024,
+    "random-64-64-10.map": 3687,
 }
 BUNDLED_SHAPES = {"warehouse-10-20-10-2-1.map": (63, 161), "Berlin_1_256.map": (256, 256), "den312d.map": (81, 65), "ht_chantry.map": (141, 162)}
 
