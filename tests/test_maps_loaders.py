@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import struct
-import time
 import zlib
 from pathlib import Path
 
@@ -143,18 +142,13 @@ def test_moving_ai_file_far_longer_than_header_refused(tmp_path):
     assert "far longer" in raise_message(path)
 
 
-def test_moving_ai_512_parses_fast(tmp_path):
+def test_moving_ai_512_parses_exactly(tmp_path):
+    # Its speed is a benchmark, not a test: python benchmarks/bench_map_loading.py.
     rng = np.random.default_rng(0)
     cells = np.where(rng.random((512, 512)) < 0.3, ord("@"), ord("."))
     cells[:, 5] = ord("T")
     rows = ["".join(map(chr, row)) for row in cells]
-    path = write(tmp_path, "big.map", moving_ai(rows))
-    best = np.inf
-    for _ in range(3):
-        start = time.perf_counter()
-        grid = load_map(path, close_boundary=False)
-        best = min(best, time.perf_counter() - start)
-    assert best < 0.1
+    grid = load_map(write(tmp_path, "big.map", moving_ai(rows)), close_boundary=False)
     np.testing.assert_array_equal(grid.occupied, cells != ord("."))
 
 
