@@ -29,3 +29,14 @@ def box_grid():
 @pytest.fixture(scope="session")
 def two_rooms_grid():
     return parse_ascii(TWO_ROOMS, name="two_rooms")
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """Tiny convolutions run faster on one thread, and far faster when other work shares the CPU."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

@@ -31,12 +31,7 @@ SLIM3 = dataclasses.replace(SMOKE, robots=3).student_config()
 """Slim students for a team of 3."""
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _view_with_frontiers(robots: int = 3, map_name: str = "tiny/offices"):

@@ -31,13 +31,7 @@ SLIM = dict(student_conv_channels=(4, 8, 8, 8), student_fc_dim=32, student_rnn_h
 """Small students: the tests check the machinery, not the paper's sizes (the variants test uses those)."""
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    # Tiny convolutions run faster on one thread, and far faster when other work shares the CPU.
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

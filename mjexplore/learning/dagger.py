@@ -47,6 +47,7 @@ from mjexplore.learning.distill import plan_windows, window_loss
 from mjexplore.learning.imitation_data import (N_FEATURES, Decision, ImitationData, chunk_arrays, load_chunk,
                                                save_chunk)
 from mjexplore.learning.rollout import episode_seed
+from mjexplore.learning.sac import resolve_device
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.metrics import completion_or_limit_s
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
@@ -157,9 +158,7 @@ class DaggerConfig:
             raise MjexploreError(f"student variant {self.variant}: {exc}") from None
 
     def torch_device(self) -> torch.device:
-        if self.device == "auto":
-            return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-        return torch.device(self.device)
+        return resolve_device(self.device)
 
     def collection_key(self) -> dict:
         """What a collected chunk depends on: the config less what a resumed run may change."""
@@ -366,11 +365,14 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
         save_checkpoint(path, body)
 
     here = 0
+    chunks: list[dict[str, np.ndarray]] = []
     while progress.iteration < config.iterations and (max_iterations_here is None or here < max_iterations_here):
         k = progress.iteration
         t_collect = time.perf_counter()
         meta = _chunk(config, out / DATA, k, team)
-        data = ImitationData.concat([load_chunk(out / DATA / f"iter_{j:03d}.npz") for j in range(k + 1)], config.robots)
+        while len(chunks) <= k:  # each chunk read once per call, not once per iteration
+            chunks.append(load_chunk(out / DATA / f"iter_{len(chunks):03d}.npz"))
+        data = ImitationData.concat(chunks, config.robots)
         t_train = time.perf_counter()
         losses = [train_epoch(students, data, config, optimizer, rng) for _ in range(config.epochs_per_iteration)]
         t_validate = time.perf_counter()

@@ -125,10 +125,13 @@ class ImitationData:
         out = np.zeros((len(idx), *self.obs_shape), dtype=np.float32)
         layers = np.unpackbits(self.arrays["obs"][idx], axis=1, count=c_obs * s * s)
         out[:, :c_obs] = layers.reshape(len(idx), c_obs, s, s)
+        # Every sample's sparse entries at once: (row, entry) pairs from the offsets, no loop over samples.
+        starts, ends = self.arrays["feat_start"][idx], self.arrays["feat_start"][idx + 1]
+        counts = ends - starts
+        rows = np.repeat(np.arange(len(idx)), counts)
+        entries = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
         feats = out[:, c_obs:].reshape(len(idx), N_FEATURES, s * s)
-        for row, k in enumerate(idx):
-            a, b = self.arrays["feat_start"][k], self.arrays["feat_start"][k + 1]
-            feats[row][:, self.arrays["feat_px"][a:b]] = self.arrays["feat_val"][a:b].T
+        feats[rows, :, self.arrays["feat_px"][entries]] = self.arrays["feat_val"][entries]
         return out
 
     def masks(self, idx: np.ndarray) -> np.ndarray:
