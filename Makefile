@@ -11,7 +11,7 @@ OUT     ?= out/explore
 LOCK   := requirements.lock
 EXTRAS := learn,test,plots,ray
 
-.PHONY: setup explore demo test bench lock wheel-check clean
+.PHONY: setup explore demo test bench lock wheel-check clean gallery
 
 setup: $(STAMP)
 
@@ -58,6 +58,10 @@ wheel-check: $(STAMP)
 explore: $(STAMP)
 	$(VENV)/bin/mjexplore explore $(MAP) --robots $(ROBOTS) --planner $(PLANNER) --comm-success 0.8 --seed 0 \
 	  --out $(OUT) --video $(OUT)/exploration.mp4
+
+# The README's gallery: a still of each 3D view of the main job, its summary picture and a small video.
+gallery: $(STAMP)
+	$(PY) -m mjexplore.viz.gallery docs/gallery
 
 demo: $(STAMP)
 	$(VENV)/bin/mjexplore demo $(MAP) --robots $(ROBOTS) --seconds 30 --seed 0 --out out/demo

@@ -22,6 +22,7 @@ from mjexplore.sim import BACKENDS
 from mjexplore.sim.event import EventConfig
 from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.validation import integer, positive
+from mjexplore.viz.scene import VIEWS
 from mjexplore.world.builder import WorldConfig
 
 
@@ -231,7 +232,8 @@ def cmd_explore(ns: argparse.Namespace) -> int:
     if ns.video is not None:
         from mjexplore.viz.recorder import ExplorationRecorder
 
-        recorder = ExplorationRecorder(exp, ns.video, frame_period_s=ns.frame_period, size_px=ns.frame_size)
+        recorder = ExplorationRecorder(exp, ns.video, frame_period_s=ns.frame_period, size_px=ns.frame_size,
+                                       view=ns.view)
         exp.tick_hooks.append(recorder)
     bar = _progress(exp, exp.time_limit_s)
     try:
@@ -393,6 +395,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", type=Path, default=None, metavar="FILE.mp4", help="write an H.264 video here")
     p.add_argument("--frame-period", type=float, default=0.5, metavar="S", help="simulated seconds per video frame")
     p.add_argument("--frame-size", type=int, default=512, metavar="PX", help="side of each video half")
+    p.add_argument("--view", choices=VIEWS, default="track",
+                   help="the video's 3D camera: track (follows the team), orbit (circles it), top (the whole map)")
     add_dataclass_args(p, CommConfig, "comm", exclude=("success_prob", "full"))
     p.add_argument("--backend", "--explore-backend", dest="backend", choices=BACKENDS, default="physics",
                    help="physics (MuJoCo dynamics, the reference for every reported figure), kinematic or event "

@@ -232,17 +232,29 @@ def _figure8(plt, cells: list[Cell], maps: list[str], planners: list[str], color
                              squeeze=False, layout="constrained")
     for ax, robots in zip(axes[:, 0], team_sizes):
         for j, planner in enumerate(planners):
-            xs, heights, errs = [], [], []
+            xs, heights, errs, notes = [], [], [], []
             for b, comm in enumerate(comms):
                 for i, m in enumerate(maps):
                     c = by_key.get((m, planner, robots, comm))
-                    if c is None or c.completion_time.n == 0:
+                    if c is None:
                         continue
-                    xs.append(b * block + i + (j - (len(planners) - 1) / 2) * width)
-                    heights.append(c.completion_time.mean)
-                    errs.append(0.0 if math.isnan(c.completion_time.std) else c.completion_time.std)
+                    x = b * block + i + (j - (len(planners) - 1) / 2) * width
+                    if c.completion_time.n == 0:  # every run failed: a red cross on the axis, no bar
+                        ax.plot([x], [0], "x", color="red", markersize=6, clip_on=False)
+                    else:
+                        xs.append(x)
+                        heights.append(c.completion_time.mean)
+                        errs.append(0.0 if math.isnan(c.completion_time.std) else c.completion_time.std)
+                    notes.append((x, c.completion_time.mean + (errs[-1] if c.completion_time.n else 0.0), c))
             ax.bar(xs, heights, width, yerr=errs, capsize=2, color=colors[planner], label=planner,
-                   error_kw={"linewidth": 0.8})
+                          error_kw={"linewidth": 0.8})
+            for x, y, c in notes:  # n completed runs per bar; failures in red
+                y = 0.0 if math.isnan(y) else y
+                ax.annotate(f"{c.completion_time.n}", (x, y), xytext=(0, 2), textcoords="offset points",
+                            ha="center", va="bottom", fontsize=5.5, color="0.25")
+                if c.failures:
+                    ax.annotate(f"{c.failures}\u2717", (x, y), xytext=(0, 9), textcoords="offset points",
+                                ha="center", va="bottom", fontsize=5.5, color="red")
         ticks = [b * block + i for b in range(len(comms)) for i in range(len(maps))]
         ax.set_xticks(ticks, [m for _ in comms for m in maps], rotation=20, ha="right", fontsize=8)
         for b, comm in enumerate(comms):
@@ -254,6 +266,8 @@ def _figure8(plt, cells: list[Cell], maps: list[str], planners: list[str], color
     handles, labels = axes[0, 0].get_legend_handles_labels()
     if handles:
         fig.legend(handles, labels, loc="outside upper center", ncols=min(len(planners), 6), fontsize=8)
+    fig.supxlabel("bars: mean \u00b1 std of the completed runs; grey number: completed runs;\n"
+                  "red n\u2717: runs that hit the time limit (a cross on the axis: none completed)", fontsize=8)
     return fig
 
 
@@ -278,10 +292,11 @@ def _curve(m: dict) -> tuple[np.ndarray, np.ndarray] | None:
 
 def _figure9(plt, rows: list[dict], metrics: dict[str, dict], choice: tuple | None, planners: list[str],
              colors: dict):
-    fig, ax = plt.subplots(figsize=(7.0, 4.2), layout="constrained")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("explored area (m²)")
+    """Small multiples, one panel per planner on shared axes: every run thin, the median bold, the
+    interquartile band shaded, and the other planners' medians in grey for comparison."""
     if choice is None:
+        fig, ax = plt.subplots(figsize=(7.0, 4.2), layout="constrained")
+        ax.set(xlabel="simulated time (s)", ylabel="explored area (m²)")
         ax.text(0.5, 0.5, "no runs with metrics", ha="center", va="center", transform=ax.transAxes)
         return fig
     map_name, robots, comm = choice
@@ -291,24 +306,43 @@ def _figure9(plt, rows: list[dict], metrics: dict[str, dict], choice: tuple | No
             curve = _curve(metrics[r["key"]])
             if curve is not None:
                 curves.setdefault(r["planner"], []).append(curve)
-    t_end = max((t[-1] for runs in curves.values() for t, _ in runs), default=0.0)
+    shown = [p for p in planners if p in curves] or ["—"]
+    cols = min(3, len(shown))
+    nrows = math.ceil(len(shown) / cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(3.6 * cols, 2.8 * nrows + 0.6), sharex=True, sharey=True,
+                             squeeze=False, layout="constrained")
+    t_end = max((t[-1] for runs in curves.values() for t, _ in runs), default=1.0)
     grid = np.linspace(0.0, t_end, CURVE_POINTS)
-    for planner in planners:
-        if planner not in curves:
-            continue
-        # np.interp holds each run at its last value after it ends (and at its first before it starts).
-        stacked = np.stack([np.interp(grid, t, a) for t, a in curves[planner]])
-        mean = stacked.mean(axis=0)
-        ax.plot(grid, mean, color=colors[planner], label=f"{planner} (n={len(stacked)})")
-        if len(stacked) > 1:
-            std = stacked.std(axis=0, ddof=1)
-            ax.fill_between(grid, mean - std, mean + std, color=colors[planner], alpha=0.2, linewidth=0)
+    # np.interp holds each run at its last value after it ends (and at its first before it starts).
+    stacked = {p: np.stack([np.interp(grid, t, a) for t, a in curves[p]]) for p in shown if p in curves}
+    medians = {p: np.median(v, axis=0) for p, v in stacked.items()}
     free = max((float(metrics[r["key"]]["free_area_m2"]) for r in rows
                 if r["map"] == map_name and "free_area_m2" in metrics.get(r["key"], {})), default=None)
-    if free is not None:
-        ax.axhline(free, color="0.5", linestyle="--", linewidth=0.8, label=f"free area {free:.1f} m²")
-    ax.set_title(f"{map_name}: {robots} robots, comm success {comm:.0%}", fontsize=10)
-    ax.set_xlim(0.0, t_end if t_end > 0 else 1.0)
-    ax.set_ylim(bottom=0)
-    ax.legend(fontsize=8, loc="lower right")
+    for ax, planner in zip(axes.flat, shown):
+        if planner not in stacked:
+            continue
+        runs = stacked[planner]
+        for other, med in medians.items():
+            if other != planner:
+                ax.plot(grid, med, color="0.75", linewidth=0.8)
+        for run in runs:
+            ax.plot(grid, run, color=colors[planner], linewidth=0.5, alpha=0.35)
+        if len(runs) > 1:
+            lo, hi = np.percentile(runs, [25, 75], axis=0)
+            ax.fill_between(grid, lo, hi, color=colors[planner], alpha=0.25, linewidth=0)
+        ax.plot(grid, medians[planner], color=colors[planner], linewidth=2)
+        if free is not None:
+            ax.axhline(free, color="0.4", linestyle="--", linewidth=0.8)
+        ax.set_title(f"{planner} (n={len(runs)})", fontsize=9)
+    for ax in axes.flat[len(shown):]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("simulated time (s)")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("explored area (m²)")
+    axes[0, 0].set_xlim(0.0, t_end if t_end > 0 else 1.0)
+    axes[0, 0].set_ylim(bottom=0)
+    note = f"; dashed: free area {free:.0f} m²" if free is not None else ""
+    fig.suptitle(f"Explored area, {map_name}, {robots} robots, comm success {comm:.0%}\n"
+                 f"median bold, quartiles shaded, runs thin, other planners' medians grey{note}", fontsize=9)
     return fig

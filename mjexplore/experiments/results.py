@@ -218,7 +218,15 @@ def _noise_table(config: ReportConfig, methods: list[str]) -> list[str]:
 
 
 # ---------------------------------------------------------------------------------------------- learning
+def _student_limit_s(card: dict) -> float:
+    """The validation time limit of a student's card, inf when it was automatic (per map) or not recorded."""
+    limit = float((card.get("distill_config") or card.get("dagger_config") or {}).get("time_limit_s") or 0.0)
+    return limit if limit > 0 else math.inf
+
+
 def _learning_figure(cards: list[dict], path: Path) -> bool:
+    """Teachers' reward and validation, students' validation; every listed line is drawn (with markers where
+    it has few points) and validation runs that ended at the time limit are crosses on the top edge."""
     teachers = [c for c in cards if c.get("kind") == "mrsac"]
     if not teachers:
         return False
@@ -226,35 +234,60 @@ def _learning_figure(cards: list[dict], path: Path) -> bool:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     from mjexplore.experiments.report import _save
 
-    fig, axes = plt.subplots(1, 3, figsize=(13.5, 3.8), layout="constrained")
+    fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.0), layout="constrained")
+    top = axes[1].get_xaxis_transform()
+    failed_any = [False, False, False]
     for c in teachers:
         offset = 0
         for s in c["stages"]:
+            name = f"{c['robots']} robots, {s['backend']}"
             curve = s.get("training_curve", [])
             steps = np.array([float(r["env_steps"]) for r in curve]) + offset
             rew = np.array([float(r["episode_reward"]) for r in curve])
             if rew.size:
-                k = max(1, min(5, rew.size))
+                k = max(1, min(5, rew.size // 2))
                 smooth = np.convolve(rew, np.ones(k) / k, mode="valid")
-                axes[0].plot(steps[k - 1:], smooth, label=f"{c['robots']} robots, {s['backend']}")
-            val = [(float(r["env_steps"]) + offset, float(r["completion_time_s"])) for r in s["validation_curve"]
-                   if r["completion_time_s"] not in ("", "nan")]
-            val = [(x, y) for x, y in val if math.isfinite(y)]
-            if val:
-                axes[1].plot(*zip(*val), marker="o", label=f"{c['robots']} robots, {s['backend']}")
+                axes[0].plot(steps[k - 1:], smooth, marker="o" if smooth.size < 20 else None, markersize=3,
+                             label=name)
+            val = [(float(r["env_steps"]) + offset, float(r["completion_time_s"])) for r in s["validation_curve"]]
+            done = [(x, y) for x, y in val if math.isfinite(y)]
+            failed = [x for x, y in val if not math.isfinite(y)]
+            color = None
+            if done:
+                (line,) = axes[1].plot(*zip(*done), marker="o", markersize=4, label=name)
+                color = line.get_color()
+            if failed:
+                failed_any[1] = True
+                axes[1].plot(failed, [0.97] * len(failed), "x", color=color, transform=top,
+                             label=None if done else f"{name} (all at the limit)")
             offset = steps[-1] if steps.size else offset
     for c in (c for c in cards if c.get("kind") == "student"):
         pts = [(int(r["epoch"]), float(r["val_completion_time_s"])) for r in c["validation_curve"]]
-        if pts:
-            axes[2].plot(*zip(*pts), marker="o", label=f"v{c['variant']}, {c['robots']} robots")
-    axes[0].set(title="MR-SAC episode reward (5-episode mean)", xlabel="decisions collected", ylabel="reward")
-    axes[1].set(title="teacher validation completion time", xlabel="decisions collected", ylabel="s")
-    axes[2].set(title="student validation completion time", xlabel="epoch", ylabel="s")
-    for ax in axes:
-        ax.legend(fontsize=7)
+        if not pts:
+            continue
+        limit = _student_limit_s(c)
+        trainer = "DAgger" if c.get("trainer") == "dagger" or "dagger_config" in c else "distilled"
+        name = f"v{c['variant']}, {c['robots']} robots, {trainer}"
+        (line,) = axes[2].plot(*zip(*pts), marker="o", markersize=4, label=name)
+        at_limit = [(x, y) for x, y in pts if y >= limit - 1e-6]
+        if at_limit:
+            failed_any[2] = True
+            axes[2].plot(*zip(*at_limit), "x", color="k", markersize=7)
+    axes[0].set(title="MR-SAC episode reward (running mean)", xlabel="decisions collected", ylabel="reward")
+    axes[1].set(title="teacher validation completion time", xlabel="decisions collected", ylabel="completion time (s)")
+    axes[2].set(title="student validation completion time", xlabel="epoch (distilled) or DAgger iteration",
+                ylabel="completion time (s)")
+    for i, ax in enumerate(axes):
+        handles, labels = ax.get_legend_handles_labels()
+        if failed_any[i]:
+            handles.append(Line2D([], [], linestyle="", marker="x", color="k"))
+            labels.append("time limit reached (no completion)")
+        if handles:
+            ax.legend(handles, labels, fontsize=7)
     _save(path, fig)
     plt.close(fig)
     return True

@@ -290,11 +290,16 @@ class VideoWriter:
         frame_shape: (H, W, 3) of the first frame, None before it.
     """
 
-    def __init__(self, path: str | Path, fps: float = 10):
+    def __init__(self, path: str | Path, fps: float = 10, threads: int = 0, preset: str = "veryfast"):
         if not fps > 0:
             raise ValueError(f"fps must be positive, got {fps}")
         self.path = Path(path)
         self.fps = fps
+        self.threads = threads
+        """Encoder threads (0: ffmpeg's choice); 1 keeps a video made beside a simulation on one core."""
+        self.preset = preset
+        """libx264's speed preset: "veryfast" encodes these flat, synthetic frames at the same quality setting
+        (CRF 23) about 4x faster than the default "medium", for files about 1.3x larger (docs/video.md)."""
         self.frames = 0
         self.frame_shape: tuple[int, int, int] | None = None
         self._tmp: Path | None = None
@@ -334,7 +339,8 @@ class VideoWriter:
         self._tmp = Path(tmp)
         self._writer = imageio.get_writer(
             tmp, format="FFMPEG", mode="I", fps=self.fps, codec="libx264", pixelformat="yuv420p",
-            macro_block_size=BLOCK_PX, ffmpeg_log_level="error", output_params=["-movflags", "+faststart"],
+            macro_block_size=BLOCK_PX, ffmpeg_log_level="error", output_params=["-movflags", "+faststart", "-preset", self.preset,
+                           *(["-threads", str(self.threads)] if self.threads else [])],
         )
 
     def close(self) -> Path:

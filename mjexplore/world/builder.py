@@ -21,9 +21,13 @@ ROBOT_COLORS = (
     (0.60, 0.35, 0.80), (0.10, 0.75, 0.75), (0.90, 0.45, 0.65), (0.50, 0.50, 0.50),
 )
 MAX_ROBOTS = 8
-WALL_RGBA = (0.62, 0.58, 0.52, 1.0)
+WALL_RGBA = (0.36, 0.38, 0.43, 1.0)
+"""Dark walls on a light floor, as on the map panel."""
 FLOOR_SQUARE_MIN_M = 0.25
 """Smallest checker square of the floor: a SLAM map's 5 cm squares would render as grey noise."""
+FLOOR_QUAD_M = 4.0
+"""Side of the quads the renderer draws the floor plane with (a plane's third size; rendering only). A fine grid
+is what made frames slow on a software renderer: 0.1 m cost 10^5 quads on a 32 m map (docs/performance.md)."""
 
 _RING_MODELS: dict[tuple, mujoco.MjModel] = {}
 """`World.ring_model`s by what makes them (the map's rectangle, the configs, robot and slot count), shared by
@@ -194,14 +198,14 @@ def _add_scenery(spec: mujoco.MjSpec, grid: GridMap, config: WorldConfig) -> Non
     cx = grid.origin_xy_m[0] + width_m / 2
     cy = grid.origin_xy_m[1] + height_m / 2
     spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-                     rgb1=[0.32, 0.34, 0.36], rgb2=[0.28, 0.30, 0.32], width=64, height=64)
+                     rgb1=[0.86, 0.86, 0.84], rgb2=[0.80, 0.80, 0.78], width=64, height=64)
     square = max(grid.cell_size_m, FLOOR_SQUARE_MIN_M)  # one checker square per map cell, but not finer
     spec.add_material(name="floor", textures=["", "grid"], texrepeat=[width_m / (2 * square), height_m / (2 * square)])
     spec.worldbody.add_geom(name=names.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[cx, cy, 0],
-                            size=[width_m / 2 + 1, height_m / 2 + 1, 0.1], material="floor",
+                            size=[width_m / 2 + 1, height_m / 2 + 1, FLOOR_QUAD_M], material="floor",
                             friction=[1.0, 0.005, 0.0001],
                             contype=2, conaffinity=3)  # the ground bit, met by chassis too: see the robot asset
-    spec.worldbody.add_light(name="sun", pos=[cx, cy, 50], dir=[0.2, 0.3, -1],
+    spec.worldbody.add_light(name="sun", pos=[cx, cy, 50], dir=[0.45, 0.6, -1],
                              type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.45, 0.45, 0.45],
                              specular=[0.05, 0.05, 0.05], castshadow=0)
     spec.visual.headlight.ambient = [0.25, 0.25, 0.25]
