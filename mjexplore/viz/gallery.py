@@ -3,7 +3,7 @@
     python -m mjexplore.viz.gallery docs/gallery        (what `make gallery` runs)
 
 Writes ``{view}.jpg`` (the frame at 40 % of the mission), ``summary.png`` and ``exploration.mp4`` (the track
-view, at a smaller frame size so that the repository can hold it).
+view with smaller and half as many frames, about 1 MB, so that the repository can hold it).
 """
 
 from __future__ import annotations
@@ -29,10 +29,10 @@ MAP, ROBOTS, PLANNER, SEED = "room-32-32-4", 3, "minpos", 0
 STILL_AT = 0.4
 
 
-def record(view: str, video: Path, png: Path | None, size_px: int) -> None:
+def record(view: str, video: Path, png: Path | None, size_px: int, frame_period_s: float = 0.5) -> None:
     world = build_world(resolve_map(MAP), ROBOTS, seed=SEED)
     exp = Exploration(world, make_selector(PLANNER), ExploreConfig(comm=CommConfig(success_prob=0.8)), seed=SEED)
-    rec = ExplorationRecorder(exp, video, size_px=size_px, view=view)
+    rec = ExplorationRecorder(exp, video, size_px=size_px, view=view, frame_period_s=frame_period_s)
     exp.tick_hooks.append(rec)
     explore(exp)
     rec.close(png_path=png)
@@ -51,7 +51,8 @@ def still(video: Path, at: float = STILL_AT):
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("out", type=Path)
-    p.add_argument("--video-size", type=int, default=384, help="side of each half of the committed video")
+    p.add_argument("--video-size", type=int, default=320, help="side of each half of the committed video")
+    p.add_argument("--video-period", type=float, default=1.0, help="simulated seconds per frame of that video")
     a = p.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
@@ -61,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
             ok, jpg = cv2.imencode(".jpg", still(video), [cv2.IMWRITE_JPEG_QUALITY, 88])
             atomic_write_bytes(a.out / f"{view}.jpg", jpg.tobytes())
             print(f"wrote {a.out / f'{view}.jpg'}")
-        record("track", Path(tmp) / "small.mp4", None, a.video_size)
+        record("track", Path(tmp) / "small.mp4", None, a.video_size, a.video_period)
         atomic_write_bytes(a.out / "exploration.mp4", (Path(tmp) / "small.mp4").read_bytes())
     print(f"wrote {a.out / 'summary.png'} and {a.out / 'exploration.mp4'}")
     return 0
