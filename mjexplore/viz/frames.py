@@ -123,7 +123,7 @@ class FrameComposer:
                            nice_ceiling(max(30.0, 1.05 * state.time_s)), s.panel)
         return np.concatenate([np.concatenate([left, right], axis=1), strip], axis=0)
 
-    def _markers(self, state: FrameState, full_trails: bool = False) -> list[RobotMarker]:
+    def _markers(self, state: FrameState) -> list[RobotMarker]:
         s = self.setup
         return [RobotMarker(xy=(float(p[0]), float(p[1])), yaw=float(p[2]), color=s.colors[i % len(s.colors)],
                             trail_xy=np.concatenate([self.trails[i], p[None, :2]]), goal_xy=state.goals[i],

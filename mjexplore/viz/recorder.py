@@ -216,6 +216,8 @@ class ExplorationRecorder:
             self._shutdown()
             if status == "error":
                 raise VideoError(f"video {self.setup.video_path}: {message}")
+            if status != want:
+                raise VideoError(f"video {self.setup.video_path}: the video process answered {status!r}, not {want!r}")
             return message
 
     def discard(self) -> None:

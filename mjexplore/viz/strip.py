@@ -11,7 +11,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from mjexplore.viz.video import RGB, MapPanelStyle, _rgb255
+from mjexplore.viz.video import RGB, MapPanelStyle, rgb255
 
 _REFERENCE_WIDTH_PX = 1024
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
@@ -19,7 +19,7 @@ _AA = cv2.LINE_AA
 
 
 def _text(img: np.ndarray, s: str, xy: tuple[int, int], scale: float, color: RGB, thick: int = 1) -> None:
-    cv2.putText(img, s, (int(xy[0]), int(xy[1])), _FONT, scale, _rgb255(color), thick, _AA)
+    cv2.putText(img, s, (int(xy[0]), int(xy[1])), _FONT, scale, rgb255(color), thick, _AA)
 
 
 def nice_ceiling(x: float) -> float:
@@ -42,8 +42,8 @@ def draw_curve(img: np.ndarray, box: tuple[int, int, int, int], t: np.ndarray, y
     scale = 0.42 * k
     left, bottom, top = round(34 * k), round(20 * k), round(18 * k)
     px0, py0, pw, ph = x0 + left, y0 + top, max(1, w - left - round(8 * k)), max(1, h - top - bottom)
-    fg = _rgb255(style.text)
-    grid = _rgb255((0.45, 0.45, 0.47))
+    fg = rgb255(style.text)
+    grid = rgb255((0.45, 0.45, 0.47))
     _text(img, title, (x0 + left, y0 + round(13 * k)), scale, style.text)
     for frac in (0.0, 0.5, 1.0):
         yy = round(py0 + ph * (1 - frac))
@@ -57,13 +57,13 @@ def draw_curve(img: np.ndarray, box: tuple[int, int, int, int], t: np.ndarray, y
         _text(img, label, (min(xx - tw // 2, x0 + w - tw), py0 + ph + round(15 * k)), scale, style.text)
     for tm, c in marks:
         xx = round(px0 + pw * min(1.0, tm / t_max))
-        cv2.line(img, (xx, py0), (xx, py0 + ph), _rgb255(c), max(1, round(k)), _AA)
+        cv2.line(img, (xx, py0), (xx, py0 + ph), rgb255(c), max(1, round(k)), _AA)
     t, y = np.asarray(t, dtype=np.float64), np.asarray(y, dtype=np.float64)
     if len(t) >= 2:
         u = px0 + pw * np.clip(t / t_max, 0, 1)
         v = py0 + ph * (1 - np.clip(y, 0, 1))
         pts = np.round(np.stack([u, v], axis=1) * 16).astype(np.int32)
-        cv2.polylines(img, [pts], False, _rgb255(color), max(1, round(2 * k)), _AA, 4)
+        cv2.polylines(img, [pts], False, rgb255(color), max(1, round(2 * k)), _AA, 4)
 
 
 def legend_entries(style: MapPanelStyle) -> list[tuple[str, str, RGB]]:
@@ -85,10 +85,10 @@ def draw_legend(img: np.ndarray, box: tuple[int, int, int, int], style: MapPanel
     for n, (kind, label, color) in enumerate(entries):
         cx = round(x0 + (n // rows) * col_w)
         cy = round(y0 + (n % rows) * row_h + row_h / 2)
-        c = _rgb255(color)
+        c = rgb255(color)
         if kind == "cell":
             cv2.rectangle(img, (cx, cy - sw // 2), (cx + sw, cy + sw // 2), c, -1)
-            cv2.rectangle(img, (cx, cy - sw // 2), (cx + sw, cy + sw // 2), _rgb255((0.6, 0.6, 0.6)), 1)
+            cv2.rectangle(img, (cx, cy - sw // 2), (cx + sw, cy + sw // 2), rgb255((0.6, 0.6, 0.6)), 1)
         elif kind == "dot":
             cv2.circle(img, (cx + sw // 2, cy), max(2, round(3 * k)), c, -1, _AA)
         elif kind == "line":
@@ -107,7 +107,7 @@ def draw_strip(width: int, height: int, lines: Sequence[str], curve_t: np.ndarra
                t_max: float, style: MapPanelStyle = MapPanelStyle()) -> np.ndarray:
     """(height, width, 3) uint8: caption lines on the left, the legend in the middle, the coverage curve right."""
     img = np.empty((height, width, 3), dtype=np.uint8)
-    img[:] = _rgb255(style.background)
+    img[:] = rgb255(style.background)
     k = width / _REFERENCE_WIDTH_PX
     pad = round(10 * k)
     text_w, legend_w = round(0.30 * width), round(0.30 * width)

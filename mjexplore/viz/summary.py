@@ -11,7 +11,7 @@ import numpy as np
 
 from mjexplore.maps.grid import GridMap
 from mjexplore.viz.strip import _text, draw_curve, draw_legend, nice_ceiling
-from mjexplore.viz.video import BLOCK_PX, MapPanelStyle, RobotMarker, _rgb255, draw_map_panel, pad_to_block, \
+from mjexplore.viz.video import BLOCK_PX, MapPanelStyle, RobotMarker, rgb255, draw_map_panel, pad_to_block, \
     world_to_panel_px
 
 
@@ -27,14 +27,14 @@ def draw_summary(classes: np.ndarray, frame: GridMap, size_px: int, robots: Sequ
     bare = [dataclasses.replace(r, goal_xy=None, planned_xy=np.zeros((0, 2))) for r in robots]
     panel = draw_map_panel(classes, frame, size_px, bare, np.zeros((0, 2)), [], [],
                            dataclasses.replace(style, trail_alpha=0.8))
-    outline = _rgb255(style.outline)
+    outline = rgb255(style.outline)
     for r, goals in zip(robots, end.reached):
         for uv in world_to_panel_px(np.asarray(goals).reshape(-1, 2), frame, size_px):
             c = (int(round(uv[0])), int(round(uv[1])))
             cv2.circle(panel, c, max(3, round(5 * k)), outline, max(2, round(3 * k)), cv2.LINE_AA)
-            cv2.circle(panel, c, max(3, round(5 * k)), _rgb255(r.color), max(1, round(1.5 * k)), cv2.LINE_AA)
+            cv2.circle(panel, c, max(3, round(5 * k)), rgb255(r.color), max(1, round(1.5 * k)), cv2.LINE_AA)
     side = np.empty((size_px, size_px, 3), dtype=np.uint8)
-    side[:] = _rgb255(style.background)
+    side[:] = rgb255(style.background)
     t_end = float(curve_t[-1]) if len(curve_t) else 0.0
     t_max = nice_ceiling(max(30.0, t_end))
     limit = end.time_limit_s
@@ -48,10 +48,10 @@ def draw_summary(classes: np.ndarray, frame: GridMap, size_px: int, robots: Sequ
         y += round(22 * k)
     legend_h = round(0.16 * size_px)
     draw_legend(side, (round(14 * k), size_px - legend_h - round(8 * k), size_px - round(28 * k), legend_h),
-                dataclasses.replace(style), k)
+                style, k)
     for i, r in enumerate(robots):  # the team's colours, so the trails can be told apart
         cx = round(14 * k + i * 74 * k)
         cy = size_px - legend_h - round(22 * k)
-        cv2.circle(side, (cx + round(6 * k), cy), max(3, round(6 * k)), _rgb255(r.color), -1, cv2.LINE_AA)
+        cv2.circle(side, (cx + round(6 * k), cy), max(3, round(6 * k)), rgb255(r.color), -1, cv2.LINE_AA)
         _text(side, f"robot {i}", (cx + round(16 * k), cy + round(5 * k)), 0.42 * k, style.text)
     return pad_to_block(np.concatenate([panel, side], axis=1), BLOCK_PX)

@@ -124,7 +124,8 @@ def _fixed(uv: np.ndarray) -> np.ndarray:
     return np.round((uv - 0.5) * _ONE).astype(np.int32)
 
 
-def _rgb255(color: RGB) -> tuple[int, int, int]:
+def rgb255(color: RGB) -> tuple[int, int, int]:
+    """A [0, 1] colour as 0-255 integers, for OpenCV."""
     return tuple(int(round(255 * min(1.0, max(0.0, float(c))))) for c in color)  # type: ignore[return-value]
 
 
@@ -138,9 +139,9 @@ def _map_image(classes: np.ndarray, size_px: int, style: MapPanelStyle) -> np.nd
         labels[cv2.resize(walls, (dst_w, dst_h), interpolation=cv2.INTER_AREA) > 0] = OCCUPIED
     palette = np.zeros((3, 3), dtype=np.uint8)
     for label, color in ((UNKNOWN, style.unknown), (FREE, style.free), (OCCUPIED, style.occupied)):
-        palette[label] = _rgb255(color)
+        palette[label] = rgb255(color)
     img = np.empty((size_px, size_px, 3), dtype=np.uint8)
-    img[:] = _rgb255(style.background)
+    img[:] = rgb255(style.background)
     img[off_y : off_y + dst_h, off_x : off_x + dst_w] = palette[labels]
     return img
 
@@ -156,10 +157,10 @@ def _draw_text_box(img: np.ndarray, lines: Sequence[str], style: MapPanelStyle, 
     box_w = min(img.shape[1], max(w for (w, _), _ in sizes) + 2 * pad)
     box_h = min(img.shape[0], line_h * len(lines) + pad)
     roi = img[:box_h, :box_w]
-    box = np.array(_rgb255(style.text_box), dtype=np.float32)
+    box = np.array(rgb255(style.text_box), dtype=np.float32)
     roi[:] = np.round(roi * (1.0 - style.text_box_alpha) + box * style.text_box_alpha).astype(np.uint8)
     for i, (line, ((_, h), _)) in enumerate(zip(lines, sizes)):
-        cv2.putText(img, line, (pad, pad + i * line_h + h), font, scale, _rgb255(style.text), thick, cv2.LINE_AA)
+        cv2.putText(img, line, (pad, pad + i * line_h + h), font, scale, rgb255(style.text), thick, cv2.LINE_AA)
 
 
 def draw_map_panel(
@@ -215,7 +216,7 @@ def draw_map_panel(
         return _fixed(world_to_panel_px(np.asarray(xy, dtype=np.float64).reshape(-1, 2), frame, size_px))
 
     centres = [to_px(r.xy) for r in robots]
-    colours = [_rgb255(r.color) for r in robots]
+    colours = [rgb255(r.color) for r in robots]
     trails = [(to_px(r.trail_xy), c) for r, c in zip(robots, colours)]
     if any(len(t) > 1 for t, _ in trails):
         drawn = img.copy()
@@ -228,12 +229,12 @@ def draw_map_panel(
             cv2.polylines(img, [np.concatenate([p, to_px(r.planned_xy), g])], False, c, px(style.line_px), aa, _SHIFT)
     for i, j in links:
         if len(centres[i]) and len(centres[j]):
-            cv2.line(img, tuple(centres[i][0]), tuple(centres[j][0]), _rgb255(style.link), px(2 * style.line_px),
+            cv2.line(img, tuple(centres[i][0]), tuple(centres[j][0]), rgb255(style.link), px(2 * style.line_px),
                      aa, _SHIFT)
-    frontier_colour, frontier_r = _rgb255(style.frontier), radius(style.frontier_radius_px)
+    frontier_colour, frontier_r = rgb255(style.frontier), radius(style.frontier_radius_px)
     for f in to_px(frontiers_xy):
         cv2.circle(img, tuple(f), frontier_r, frontier_colour, -1, aa, _SHIFT)
-    outline = _rgb255(style.outline)
+    outline = rgb255(style.outline)
     for g, c in zip(goals, colours):  # a ring with a centre dot, rimmed in the outline colour
         if len(g):
             ring, dot = radius(style.goal_radius_px), radius(style.goal_radius_px / 3)
