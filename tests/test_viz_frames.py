@@ -170,6 +170,7 @@ def test_background_video_matches_the_one_drawn_in_process(world, tmp_path):
         exp.tick_hooks.append(rec)
         explore(exp)
         rec.close(png_path=tmp_path / f"{background}.png")
+        assert rec._proc is None or not rec._proc.is_alive()
         pictures.append(cv2.imread(str(tmp_path / f"{background}.png")))
         cap = cv2.VideoCapture(str(tmp_path / f"{background}.mp4"))
         frames = 0
@@ -180,16 +181,29 @@ def test_background_video_matches_the_one_drawn_in_process(world, tmp_path):
 
 
 def test_a_failing_video_process_names_its_error_and_discard_leaves_nothing(world, tmp_path):
-    exp = _mission(world, 3.0)
-    rec = ExplorationRecorder(exp, tmp_path / "bad.mp4", size_px=64, view="sideways")
+    (tmp_path / "a_file").write_text("")
+    exp = _mission(world, 30.0)  # 60 frames: more than the backlog the simulation may run ahead
+    rec = ExplorationRecorder(exp, tmp_path / "a_file" / "bad.mp4", size_px=64)  # no folder can be made there
     exp.tick_hooks.append(rec)
-    with pytest.raises(VideoError, match="view must be one of") as exc:
+    with pytest.raises(VideoError, match="a_file") as exc:
         explore(exp)
         rec.close()
     assert len(str(exc.value).splitlines()) == 1
+    rec.discard()  # what the CLI does next: no second error
+    assert not rec._proc.is_alive()
     exp = _mission(world, 3.0)
     rec = ExplorationRecorder(exp, tmp_path / "gone.mp4", size_px=64)
     exp.tick_hooks.append(rec)
     explore(exp)
     rec.discard()
-    assert not any(p.name.startswith((".gone", "gone")) for p in tmp_path.iterdir())
+    assert not rec._proc.is_alive()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
+
+
+def test_bad_recorder_settings_are_refused_before_any_process_starts(world, tmp_path):
+    exp = _mission(world, 3.0)
+    with pytest.raises(ValueError, match="view must be one of"):
+        ExplorationRecorder(exp, tmp_path / "v.mp4", view="sideways")
+    with pytest.raises(ValueError, match="size_px"):
+        ExplorationRecorder(exp, tmp_path / "v.mp4", size_px=8)
+    assert list(tmp_path.iterdir()) == []

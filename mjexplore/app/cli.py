@@ -246,7 +246,6 @@ def cmd_explore(ns: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     if recorder is not None:
-        recorder.close(png_path=out / "final.png")
         metrics["video"] = str(ns.video)
         metrics["picture"] = str(out / "final.png")
     metrics["world"] = world.summary()
@@ -255,7 +254,13 @@ def cmd_explore(ns: argparse.Namespace) -> int:
     metrics["config"]["world"] = dataclasses.asdict(world.config)
     metrics["config"]["robot"] = dataclasses.asdict(world.robot_params)
     metrics["config"]["lidar"] = dataclasses.asdict(world.lidar)
-    atomic_write_json(out / "metrics.json", metrics)
+    atomic_write_json(out / "metrics.json", metrics)  # before the video is finished: a failure there loses no result
+    if recorder is not None:
+        try:
+            recorder.close(png_path=out / "final.png")
+        except BaseException:
+            recorder.discard()
+            raise
     keys = ("completed", "termination_reason", "coverage", "sim_time_s", "decisions", "collisions",
             "real_time_factor")
     print(json.dumps({k: metrics[k] for k in keys} | {"metrics": str(out / "metrics.json")}))

@@ -247,7 +247,7 @@ def _figure8(plt, cells: list[Cell], maps: list[str], planners: list[str], color
                         errs.append(0.0 if math.isnan(c.completion_time.std) else c.completion_time.std)
                     notes.append((x, c.completion_time.mean + (errs[-1] if c.completion_time.n else 0.0), c))
             ax.bar(xs, heights, width, yerr=errs, capsize=2, color=colors[planner], label=planner,
-                          error_kw={"linewidth": 0.8})
+                   error_kw={"linewidth": 0.8})
             for x, y, c in notes:  # n completed runs per bar; failures in red
                 y = 0.0 if math.isnan(y) else y
                 ax.annotate(f"{c.completion_time.n}", (x, y), xytext=(0, 2), textcoords="offset points",

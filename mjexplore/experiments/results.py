@@ -253,7 +253,8 @@ def _learning_figure(cards: list[dict], path: Path) -> bool:
                 smooth = np.convolve(rew, np.ones(k) / k, mode="valid")
                 axes[0].plot(steps[k - 1:], smooth, marker="o" if smooth.size < 20 else None, markersize=3,
                              label=name)
-            val = [(float(r["env_steps"]) + offset, float(r["completion_time_s"])) for r in s["validation_curve"]]
+            val = [(float(r["env_steps"]) + offset, float(r["completion_time_s"] or "nan"))
+                   for r in s["validation_curve"]]
             done = [(x, y) for x, y in val if math.isfinite(y)]
             failed = [x for x, y in val if not math.isfinite(y)]
             color = None
@@ -262,7 +263,7 @@ def _learning_figure(cards: list[dict], path: Path) -> bool:
                 color = line.get_color()
             if failed:
                 failed_any[1] = True
-                axes[1].plot(failed, [0.97] * len(failed), "x", color=color, transform=top,
+                axes[1].plot(failed, [0.97] * len(failed), "x", color=color or "k", transform=top,
                              label=None if done else f"{name} (all at the limit)")
             offset = steps[-1] if steps.size else offset
     for c in (c for c in cards if c.get("kind") == "student"):

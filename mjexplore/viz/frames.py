@@ -152,15 +152,27 @@ class FrameComposer:
 def run_worker(setup: VideoSetup, inbox, outbox) -> None:
     """A video process: frames from ``inbox`` (`FrameState`s, then a `MissionEnd` or None to discard) into the
     mp4 (and the summary PNG); puts ``("ok", path)`` or ``("error", one line)`` in ``outbox``."""
+    import multiprocessing
+    import queue
+    import signal
+
     import cv2
 
-    cv2.setNumThreads(1)  # this process has one core to itself; the simulation has the other
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole process group; the parent decides
+    cv2.setNumThreads(1)  # the simulation has the other core
+    parent = multiprocessing.parent_process()
     writer = VideoWriter(setup.video_path, fps=setup.fps, threads=1)
     composer = None
     try:
         composer = FrameComposer(setup)
         while True:
-            item = inbox.get()
+            try:
+                item = inbox.get(timeout=1.0)
+            except queue.Empty:
+                if parent is not None and not parent.is_alive():  # killed: nobody will finish or discard us
+                    writer.discard()
+                    return
+                continue
             if item is None:
                 writer.discard()
                 outbox.put(("discarded", None))

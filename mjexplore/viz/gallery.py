@@ -15,6 +15,7 @@ from pathlib import Path
 
 import cv2
 
+from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_bytes
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.comm import CommConfig
@@ -34,8 +35,12 @@ def record(view: str, video: Path, png: Path | None, size_px: int, frame_period_
     exp = Exploration(world, make_selector(PLANNER), ExploreConfig(comm=CommConfig(success_prob=0.8)), seed=SEED)
     rec = ExplorationRecorder(exp, video, size_px=size_px, view=view, frame_period_s=frame_period_s)
     exp.tick_hooks.append(rec)
-    explore(exp)
-    rec.close(png_path=png)
+    try:
+        explore(exp)
+        rec.close(png_path=png)
+    except BaseException:
+        rec.discard()
+        raise
 
 
 def still(video: Path, at: float = STILL_AT):
@@ -44,7 +49,7 @@ def still(video: Path, at: float = STILL_AT):
     cap.set(cv2.CAP_PROP_POS_FRAMES, int(at * max(0, n - 1)))
     ok, frame = cap.read()
     if not ok:
-        raise RuntimeError(f"could not read a frame of {video}")
+        raise MjexploreError(f"could not read frame {int(at * max(0, n - 1))} of {video}")
     return frame  # BGR, as cv2.imencode wants
 
 
@@ -60,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
             video = Path(tmp) / f"{view}.mp4"
             record(view, video, a.out / "summary.png" if view == "track" else None, 512)
             ok, jpg = cv2.imencode(".jpg", still(video), [cv2.IMWRITE_JPEG_QUALITY, 88])
+            if not ok:
+                raise MjexploreError(f"could not encode the still of {video} as JPEG")
             atomic_write_bytes(a.out / f"{view}.jpg", jpg.tobytes())
             print(f"wrote {a.out / f'{view}.jpg'}")
         record("track", Path(tmp) / "small.mp4", None, a.video_size, a.video_period)

@@ -50,12 +50,21 @@ class ExplorationRecorder:
 
     Frames: one at the start, then one per period, then the final state when `close` is called. With
     ``background`` (the default) a spawned process draws and encodes them, so the simulation only pays for the
-    snapshots; without it they are drawn in this process.
+    snapshots; without it they are drawn in this process. A spawned process imports the script that started
+    it, so a script that records must keep its work under ``if __name__ == "__main__":``.
     """
 
     def __init__(self, exp: Exploration, video_path: str | Path, frame_period_s: float = 0.5, fps: float = 10,
                  size_px: int = 512, view: str = "track", background: bool = True,
                  scene: SceneStyle = SceneStyle()):
+        from mjexplore.viz.scene import VIEWS
+
+        if view not in VIEWS:
+            raise ValueError(f"view must be one of {', '.join(VIEWS)}, got {view!r}")
+        if size_px < 16:
+            raise ValueError(f"size_px must be at least 16 (frames have sides in multiples of 16), got {size_px}")
+        if not frame_period_s > 0:
+            raise ValueError(f"frame_period_s must be positive, got {frame_period_s}")
         self.exp = exp
         self.frame_period_s = frame_period_s
         n = exp.world.n_robots
@@ -70,6 +79,7 @@ class ExplorationRecorder:
         self._goals: list = [None] * n
         self._reached: list[list[tuple[float, float]]] = [[] for _ in range(n)]
         self._proc = None
+        self._stopped = False
         self._composer = None
         self._writer = None
         if background:
@@ -138,6 +148,7 @@ class ExplorationRecorder:
             if isinstance(item, FrameState):
                 self._writer.write(self._composer.add(item))
             return
+        self._check_worker()  # a failure shows at the next frame, not when the backlog fills
         while True:
             try:
                 self._inbox.put(item, timeout=1.0)
@@ -158,10 +169,13 @@ class ExplorationRecorder:
             self._shutdown()
             raise VideoError(f"video {self.setup.video_path}: {message}")
 
-    def _shutdown(self) -> None:
+    def _shutdown(self, wait_s: float = 10.0) -> None:
         """End the video process and drop what it did not read (or this process would wait at exit to hand
         frames to a reader that is gone)."""
-        self._proc.join(timeout=10)
+        if self._stopped:
+            return
+        self._stopped = True
+        self._proc.join(timeout=wait_s)
         if self._proc.is_alive():
             self._proc.terminate()
             self._proc.join(timeout=5)
@@ -221,15 +235,16 @@ class ExplorationRecorder:
             return message
 
     def discard(self) -> None:
-        """Stop and delete the partial video."""
+        """Stop and delete the partial video (at once: after Ctrl-C nobody wants to wait for the backlog)."""
         if self._proc is None:
             self._writer.discard()
             self._composer.close()
             return
-        try:
-            self._inbox.put(None, timeout=5.0)
-            self._wait("discarded")
-        except (queue.Full, VideoError):
-            self._shutdown()
-            for part in self.setup.video_path.parent.glob(f".{self.setup.video_path.name}.*.part.mp4"):
-                part.unlink(missing_ok=True)  # the writer's temporary file, if the process died holding it
+        if not self._stopped:
+            try:
+                self._inbox.put_nowait(None)
+            except (queue.Full, ValueError):
+                pass
+            self._shutdown(wait_s=2.0)  # a worker behind its backlog is terminated
+        for part in self.setup.video_path.parent.glob(f".{self.setup.video_path.name}.*.part.mp4"):
+            part.unlink(missing_ok=True)  # the writer's temporary file, if the process died holding it

@@ -191,8 +191,8 @@ class SceneRenderer:
             if not front[0]:
                 continue
             color = tuple(int(round(255 * c)) for c in beam.color)
-            fixed = np.round(uv[1:] * 16).astype(np.int64)  # cv2 fixed point, 4 bits
-            o = tuple(np.round(uv[0] * 16).astype(np.int64))
+            fixed = np.round((uv[1:] - 0.5) * 16).astype(np.int64)  # cv2 fixed point (4 bits), pixel centres
+            o = tuple(np.round((uv[0] - 0.5) * 16).astype(np.int64))
             for k in range(0, len(ends), s.beam_every):
                 if front[k + 1]:
                     cv2.line(lines, o, tuple(fixed[k]), color, max(1, round(s.beam_width_px)), cv2.LINE_AA, 4)

@@ -18,7 +18,8 @@ _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _AA = cv2.LINE_AA
 
 
-def _text(img: np.ndarray, s: str, xy: tuple[int, int], scale: float, color: RGB, thick: int = 1) -> None:
+def put_text(img: np.ndarray, s: str, xy: tuple[int, int], scale: float, color: RGB, thick: int = 1) -> None:
+    """Anti-aliased Hershey text (ASCII only) with its baseline at ``xy``."""
     cv2.putText(img, s, (int(xy[0]), int(xy[1])), _FONT, scale, rgb255(color), thick, _AA)
 
 
@@ -44,17 +45,17 @@ def draw_curve(img: np.ndarray, box: tuple[int, int, int, int], t: np.ndarray, y
     px0, py0, pw, ph = x0 + left, y0 + top, max(1, w - left - round(8 * k)), max(1, h - top - bottom)
     fg = rgb255(style.text)
     grid = rgb255((0.45, 0.45, 0.47))
-    _text(img, title, (x0 + left, y0 + round(13 * k)), scale, style.text)
+    put_text(img, title, (x0 + left, y0 + round(13 * k)), scale, style.text)
     for frac in (0.0, 0.5, 1.0):
         yy = round(py0 + ph * (1 - frac))
         cv2.line(img, (px0, yy), (px0 + pw, yy), grid, 1, _AA)
-        _text(img, f"{round(100 * frac)}", (x0 + round(4 * k), yy + round(4 * k)), scale, style.text)
+        put_text(img, f"{round(100 * frac)}", (x0 + round(4 * k), yy + round(4 * k)), scale, style.text)
     for frac in (0.0, 0.5, 1.0):
         xx = round(px0 + pw * frac)
         cv2.line(img, (xx, py0 + ph), (xx, py0 + ph + round(3 * k)), fg, 1, _AA)
         label = f"{t_max * frac:g} s" if frac == 1.0 else f"{t_max * frac:g}"
         (tw, _), _ = cv2.getTextSize(label, _FONT, scale, 1)
-        _text(img, label, (min(xx - tw // 2, x0 + w - tw), py0 + ph + round(15 * k)), scale, style.text)
+        put_text(img, label, (min(xx - tw // 2, x0 + w - tw), py0 + ph + round(15 * k)), scale, style.text)
     for tm, c in marks:
         xx = round(px0 + pw * min(1.0, tm / t_max))
         cv2.line(img, (xx, py0), (xx, py0 + ph), rgb255(c), max(1, round(k)), _AA)
@@ -100,7 +101,7 @@ def draw_legend(img: np.ndarray, box: tuple[int, int, int, int], style: MapPanel
         else:  # beams fanning from a dot
             for a in (-0.5, 0.0, 0.5):
                 cv2.line(img, (cx, cy), (cx + sw, round(cy + a * sw)), c, 1, _AA)
-        _text(img, label, (cx + sw + round(6 * k), cy + round(5 * k)), scale, style.text)
+        put_text(img, label, (cx + sw + round(6 * k), cy + round(5 * k)), scale, style.text)
 
 
 def draw_strip(width: int, height: int, lines: Sequence[str], curve_t: np.ndarray, curve_cov: np.ndarray,
@@ -114,7 +115,7 @@ def draw_strip(width: int, height: int, lines: Sequence[str], curve_t: np.ndarra
     scale = 0.5 * k
     line_h = (height - 2 * pad) / max(1, len(lines))
     for i, s in enumerate(lines):
-        _text(img, s, (pad, round(pad + line_h * (i + 0.72))), scale, style.text, max(1, round(k)))
+        put_text(img, s, (pad, round(pad + line_h * (i + 0.72))), scale, style.text, max(1, round(k)))
     draw_legend(img, (text_w + pad, pad, legend_w - 2 * pad, height - 2 * pad), style, k)
     x = text_w + legend_w
     draw_curve(img, (x, pad // 2, width - x - pad // 2, height - pad), curve_t, curve_cov, t_max, style, k)

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 from mjexplore.maps.grid import GridMap
-from mjexplore.viz.strip import _text, draw_curve, draw_legend, nice_ceiling
+from mjexplore.viz.strip import draw_curve, draw_legend, nice_ceiling, put_text
 from mjexplore.viz.video import BLOCK_PX, MapPanelStyle, RobotMarker, rgb255, draw_map_panel, pad_to_block, \
     world_to_panel_px
 
@@ -44,14 +44,15 @@ def draw_summary(classes: np.ndarray, frame: GridMap, size_px: int, robots: Sequ
                title="team coverage (%) against simulated time", marks=marks)
     y = curve_h + round(34 * k)
     for line in end.lines:
-        _text(side, line, (round(14 * k), y), 0.5 * k, style.text, max(1, round(k)))
+        put_text(side, line, (round(14 * k), y), 0.5 * k, style.text, max(1, round(k)))
         y += round(22 * k)
     legend_h = round(0.16 * size_px)
     draw_legend(side, (round(14 * k), size_px - legend_h - round(8 * k), size_px - round(28 * k), legend_h),
                 style, k)
+    step = min(74 * k, (size_px - 28 * k) / max(1, len(robots)))
     for i, r in enumerate(robots):  # the team's colours, so the trails can be told apart
-        cx = round(14 * k + i * 74 * k)
+        cx = round(14 * k + i * step)
         cy = size_px - legend_h - round(22 * k)
         cv2.circle(side, (cx + round(6 * k), cy), max(3, round(6 * k)), rgb255(r.color), -1, cv2.LINE_AA)
-        _text(side, f"robot {i}", (cx + round(16 * k), cy + round(5 * k)), 0.42 * k, style.text)
+        put_text(side, f"robot {i}", (cx + round(16 * k), cy + round(5 * k)), 0.42 * k, style.text)
     return pad_to_block(np.concatenate([panel, side], axis=1), BLOCK_PX)

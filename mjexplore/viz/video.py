@@ -299,8 +299,8 @@ class VideoWriter:
         self.threads = threads
         """Encoder threads (0: ffmpeg's choice); 1 keeps a video made beside a simulation on one core."""
         self.preset = preset
-        """libx264's speed preset: "veryfast" encodes these flat, synthetic frames at the same quality setting
-        (CRF 23) about 4x faster than the default "medium", for files about 1.3x larger (docs/video.md)."""
+        """libx264's speed preset, at the same quality setting (CRF 23): "veryfast" rather than the default
+        "medium", whose extra effort buys little on these flat, synthetic frames (docs/video.md)."""
         self.frames = 0
         self.frame_shape: tuple[int, int, int] | None = None
         self._tmp: Path | None = None

@@ -26,8 +26,8 @@ WALL_RGBA = (0.36, 0.38, 0.43, 1.0)
 FLOOR_SQUARE_MIN_M = 0.25
 """Smallest checker square of the floor: a SLAM map's 5 cm squares would render as grey noise."""
 FLOOR_QUAD_M = 4.0
-"""Side of the quads the renderer draws the floor plane with (a plane's third size; rendering only). A fine grid
-is what made frames slow on a software renderer: 0.1 m cost 10^5 quads on a 32 m map (docs/performance.md)."""
+"""Side of the quads the renderer draws the floor plane with (a plane's third size; rendering only): a fine grid
+makes every frame slow on a software renderer (docs/video.md)."""
 
 _RING_MODELS: dict[tuple, mujoco.MjModel] = {}
 """`World.ring_model`s by what makes them (the map's rectangle, the configs, robot and slot count), shared by
