@@ -42,6 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--view", default="track")
+    p.add_argument("--no-shadows", action="store_true", help="time --video --no-shadows")
     p.add_argument("--out", type=Path, default=None, help="write the figures here as JSON")
     p.add_argument("--previous", type=Path, default=None, metavar="CHECKOUT",
                    help="also time --video with the code of this checkout (e.g. `git worktree add /tmp/prev HEAD~1`)")
@@ -51,12 +52,13 @@ def main(argv: list[str] | None = None) -> int:
         run_once(False, [], Path(tmp))  # warm the caches (numba, the OS's file cache) before timing
         for _ in range(a.repeats):
             plain.append(run_once(False, [], Path(tmp)))
-            video.append(run_once(True, ["--view", a.view], Path(tmp)))
+            video.append(run_once(True, ["--view", a.view] + (["--no-shadows"] if a.no_shadows else []), Path(tmp)))
             if a.previous is not None:
                 previous.append(run_once(True, [], Path(tmp), a.previous.resolve()))
     ratios = [v / q for v, q in zip(video, plain)]
     result = {
-        "command": "mjexplore " + " ".join(MAIN_JOB), "view": a.view, "cpus": os.cpu_count(),
+        "command": "mjexplore " + " ".join(MAIN_JOB), "view": a.view, "shadows": not a.no_shadows,
+        "cpus": os.cpu_count(),
         "repeats": a.repeats, "plain_wall_s": [round(x, 2) for x in plain], "video_wall_s": [round(x, 2) for x in video],
         "video_vs_plain_ratio": round(statistics.median(ratios), 2),
         "ratio_range": [round(min(ratios), 2), round(max(ratios), 2)],

@@ -207,3 +207,17 @@ def test_bad_recorder_settings_are_refused_before_any_process_starts(world, tmp_
     with pytest.raises(ValueError, match="size_px"):
         ExplorationRecorder(exp, tmp_path / "v.mp4", size_px=8)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_walls_cast_shadows_towards_the_camera(world):
+    d = posed(world)
+    frames = []
+    for shadows in (True, False):
+        r = SceneRenderer(world.physics_model, extent(world), "track", 96, world.n_robots, SceneStyle(shadows=shadows))
+        try:
+            frames.append(r.render(d.qpos).astype(int))
+        finally:
+            r.close()
+    darker = (frames[1] - frames[0]).sum(axis=-1) > 30
+    assert darker.mean() > 0.02  # shadowed floor in view (the sun shines from the north-east)
+    assert ((frames[0] - frames[1]).sum(axis=-1) > 30).mean() < 0.005  # and nothing got brighter

@@ -232,8 +232,10 @@ def cmd_explore(ns: argparse.Namespace) -> int:
     if ns.video is not None:
         from mjexplore.viz.recorder import ExplorationRecorder
 
+        from mjexplore.viz.scene import SceneStyle
+
         recorder = ExplorationRecorder(exp, ns.video, frame_period_s=ns.frame_period, size_px=ns.frame_size,
-                                       view=ns.view)
+                                       view=ns.view, scene=SceneStyle(shadows=ns.shadows))
         exp.tick_hooks.append(recorder)
     bar = _progress(exp, exp.time_limit_s)
     try:
@@ -402,6 +404,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frame-size", type=int, default=512, metavar="PX", help="side of each video half")
     p.add_argument("--view", choices=VIEWS, default="track",
                    help="the video's 3D camera: track (follows the team), orbit (circles it), top (the whole map)")
+    p.add_argument("--shadows", action=argparse.BooleanOptionalAction, default=True,
+                   help="shadows in the 3D view (--no-shadows: frames about 1.7x cheaper on a CPU renderer)")
     add_dataclass_args(p, CommConfig, "comm", exclude=("success_prob", "full"))
     p.add_argument("--backend", "--explore-backend", dest="backend", choices=BACKENDS, default="physics",
                    help="physics (MuJoCo dynamics, the reference for every reported figure), kinematic or event "

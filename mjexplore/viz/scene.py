@@ -42,10 +42,13 @@ class SceneStyle:
     beam_alpha: float = 0.45
     sky: tuple[float, float, float] = (0.20, 0.20, 0.22)
     """Beyond the floor (the map panel's letterbox colour)."""
-    shadows: bool = False
-    """MuJoCo's shadow maps. Off by default: Mesa's software renderer (llvmpipe, what a machine without a GPU
-    draws with) renders them with heavy acne and they double a frame's cost (docs/video.md)."""
+    shadows: bool = True
+    """MuJoCo's shadow maps, cast by the world's sun (it shines from the north-east, so that shadows fall
+    towards a camera looking north instead of hiding behind the walls)."""
     shadow_size_px: int = 2048
+    shadow_clip: float = 0.6
+    """The sun's shadow frustum as a share of the model's extent: smaller is sharper, 0.5 starts to cut
+    the corners of the map."""
     samples: int = 0
     """Multisample anti-aliasing of the offscreen buffer: 4 costs the software renderer 1.5-2x a frame for
     edges that look the same after H.264 (docs/video.md)."""
@@ -57,7 +60,7 @@ class SceneStyle:
         require_int(self, "beam_every", "hit_every", minimum=1)
         require_int(self, "shadow_size_px", minimum=64)
         require_int(self, "samples", minimum=0)
-        require_positive(self, "min_distance_m", "beam_width_px", "hit_radius_px")
+        require_positive(self, "min_distance_m", "beam_width_px", "hit_radius_px", "shadow_clip")
 
 
 @dataclass(frozen=True)
@@ -220,6 +223,7 @@ def _render_copy(model: mujoco.MjModel, style: SceneStyle, size_px: int) -> mujo
     m = copy.copy(model)
     m.light_castshadow[:] = style.shadows
     m.vis.quality.shadowsize = style.shadow_size_px
+    m.vis.map.shadowclip = style.shadow_clip
     m.vis.quality.offsamples = style.samples
     m.vis.global_.offwidth = max(m.vis.global_.offwidth, size_px)
     m.vis.global_.offheight = max(m.vis.global_.offheight, size_px)

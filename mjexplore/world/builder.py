@@ -205,7 +205,11 @@ def _add_scenery(spec: mujoco.MjSpec, grid: GridMap, config: WorldConfig) -> Non
                             size=[width_m / 2 + 1, height_m / 2 + 1, FLOOR_QUAD_M], material="floor",
                             friction=[1.0, 0.005, 0.0001],
                             contype=2, conaffinity=3)  # the ground bit, met by chassis too: see the robot asset
-    spec.worldbody.add_light(name="sun", pos=[cx, cy, 50], dir=[0.45, 0.6, -1],
+    sun = np.array([-0.3, -0.5, -1.0]) / np.linalg.norm([-0.3, -0.5, -1.0])
+    # From the north-east, so that shadows fall towards a camera looking north. A directional light's shadow map
+    # is taken from its position, within a depth range that scales with the model's extent: keep it near.
+    sun_pos = np.array([cx, cy, 0.0]) - sun * 0.5 * max(width_m, height_m)
+    spec.worldbody.add_light(name="sun", pos=sun_pos.tolist(), dir=sun.tolist(),
                              type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.45, 0.45, 0.45],
                              specular=[0.05, 0.05, 0.05], castshadow=0)
     spec.visual.headlight.ambient = [0.25, 0.25, 0.25]
