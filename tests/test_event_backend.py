@@ -161,7 +161,7 @@ def test_explore_cli_takes_backend_and_event_options(tmp_path, capsys):
     video = tmp_path / "v.mp4"
     code = main(["explore", "tiny/four_rooms", "--robots", "2", "--backend", "event", "--event-scan-distance-m",
                  "0.5", "--time-limit", "200", "--out", str(tmp_path), "--video", str(video), "--frame-period", "0.5",
-                 "--frame-size", "64"])
+                 "--frame-size", "64", "--view", "orbit", "--no-shadows"])
     assert code == 0, capsys.readouterr().err
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["config"]["backend"] == "event" and m["config"]["event"]["scan_distance_m"] == 0.5
