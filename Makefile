@@ -61,7 +61,7 @@ explore: $(STAMP)
 
 # The README's gallery: a still of each 3D view of the main job, its summary picture and a small video.
 gallery: $(STAMP)
-	$(PY) -m mjexplore.viz.gallery docs/gallery
+	$(PY) -m mjexplore.app.gallery docs/gallery
 
 demo: $(STAMP)
 	$(VENV)/bin/mjexplore demo $(MAP) --robots $(ROBOTS) --seconds 30 --seed 0 --out out/demo

@@ -1,6 +1,6 @@
 """The README's gallery: the main job recorded with each 3D view, a still from each, and the summary picture.
 
-    python -m mjexplore.viz.gallery docs/gallery        (what `make gallery` runs)
+    python -m mjexplore.app.gallery docs/gallery        (what `make gallery` runs)
 
 Writes ``{view}.jpg`` (the frame at 40 % of the mission), ``summary.png`` and ``exploration.mp4`` (the track
 view with smaller and half as many frames, about 1 MB, so that the repository can hold it).
