@@ -49,3 +49,30 @@ def test_markdown_lists_every_cell():
     rows += [_row("nearest", k, 100.0, map_name=m) for k in range(3) for m in ("a", "b")]
     text = markdown(summarise(rows, "s", ["nearest"]))
     assert text.count("| 0.80 [0.80, 0.80] **met** |") == 2 and "Every target met in 2 of 2 cells." in text
+
+
+def test_committed_csvs_compare_without_their_run_folders(tmp_path, capsys):
+    import json
+
+    from mjexplore.experiments.paired import main
+    from mjexplore.experiments.runs import COLUMNS, _csv_line
+
+    def write(path, planner, times):
+        lines = [_csv_line(COLUMNS)]
+        for seed, t in enumerate(times):
+            row = {c: "" for c in COLUMNS} | {"key": f"m|{planner}|3|0.8|{seed}", "map": "m", "planner": planner,
+                                               "robots": 3, "comm_success": 0.8, "seed": seed, "time_limit_s": 600.0,
+                                               "completed": True, "termination_reason": "coverage", "coverage": 0.99,
+                                               "sim_time_s": t}
+            lines.append(_csv_line([row[c] for c in COLUMNS]))
+        path.write_text("".join(lines))
+
+    write(tmp_path / "a.csv", "s", [80.0, 81.0, 82.0])
+    write(tmp_path / "b.csv", "nearest", [100.0, 100.0, 101.0])
+    assert main(["--csv", str(tmp_path / "a.csv"), str(tmp_path / "b.csv"), "--method", "s", "--baselines",
+                 "nearest", "--out", str(tmp_path / "r.json")]) == 0
+    assert json.loads((tmp_path / "r.json").read_text())["baselines"]["nearest"]["cells"] == 1
+    capsys.readouterr()
+    assert main(["--csv", str(tmp_path / "nope.csv"), "--method", "s"]) == 2
+    err = capsys.readouterr().err
+    assert "nope.csv" in err and len(err.strip().splitlines()) == 1

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from mjexplore.errors import MjexploreError, error_line
-from mjexplore.experiments.runs import load_results
+from mjexplore.experiments.runs import load_results, read_results_csv
 from mjexplore.fileio import atomic_write_json, atomic_write_text
 from mjexplore.mission.metrics import completion_or_limit_s
 
@@ -126,18 +126,22 @@ def markdown(result: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mjexplore.experiments.paired", description=__doc__.splitlines()[0])
-    p.add_argument("dirs", nargs="+", type=Path, help="benchmark folders (their results.csv are pooled)")
+    p.add_argument("dirs", nargs="*", type=Path, help="benchmark folders (their results.csv are pooled)")
+    p.add_argument("--csv", nargs="+", type=Path, default=[], metavar="FILE",
+                   help="also results CSVs kept without their folder (e.g. benchmarks/results/imitation/*.csv)")
     p.add_argument("--method", required=True, help="the planner compared, as the sweep names it")
     p.add_argument("--baselines", nargs="+", default=["nearest", "infogain"])
     p.add_argument("--out", type=Path, default=None, help="write the comparison as JSON")
     p.add_argument("--markdown", type=Path, default=None, help="write the tables as markdown")
     ns = p.parse_args(argv)
     try:
-        rows = [r for d in ns.dirs for r in load_results(d)[0]]
+        if not ns.dirs and not ns.csv:
+            raise MjexploreError("name benchmark folders or --csv files to compare")
+        rows = [r for d in ns.dirs for r in load_results(d)[0]] + [r for f in ns.csv for r in read_results_csv(f)]
         planners = {r["planner"] for r in rows}
         missing = [m for m in [ns.method, *ns.baselines] if m not in planners]
         if missing:
-            raise MjexploreError(f"no runs of {missing[0]!r} in {', '.join(map(str, ns.dirs))}; "
+            raise MjexploreError(f"no runs of {missing[0]!r} in {', '.join(map(str, [*ns.dirs, *ns.csv]))}; "
                                  f"planners there: {', '.join(sorted(planners))}")
     except MjexploreError as exc:
         print(error_line(exc), file=sys.stderr)

@@ -278,6 +278,22 @@ def spec_of(row: dict) -> RunSpec:
     return RunSpec(row["map"], row["planner"], row["robots"], row["comm_success"], row["seed"], row["time_limit_s"])
 
 
+def read_results_csv(path: str | Path) -> list[dict]:
+    """Typed rows of a results CSV kept apart from its sweep folder (as the committed ones in
+    ``benchmarks/results/`` are), without the check that each run's JSON exists; malformed rows are skipped.
+
+    Raises:
+        MjexploreError: the file is missing or its header is not :data:`COLUMNS`.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise MjexploreError(f"{path}: no such results file")
+    records = list(csv.reader(path.read_text(encoding="utf-8", errors="replace").splitlines()))
+    if not records or tuple(records[0]) != COLUMNS:
+        raise MjexploreError(f"{path}: not a results.csv of `mjexplore benchmark` (its columns differ)")
+    return [row for row in (_parse_row(f) for f in records[1:]) if row is not None]
+
+
 def load_results(out_dir: str | Path) -> tuple[list[dict], int]:
     """Typed rows of ``out_dir/results.csv`` (empty if there is none) and how many lines were dropped.
 
