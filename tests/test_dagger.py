@@ -252,9 +252,11 @@ def test_an_interruption_inside_an_iteration_resumes_with_the_chunk_it_collected
 
 
 def test_students_of_older_checkpoints_keep_their_rules():
-    # The shipped distilled variant-1 students: no feature layers, goal commitment.
-    planner = make_selector("student=mjexplore/checkpoints/student-v1-3robots.pt")
-    planner.reset(3, np.random.default_rng(0))
+    # A shipped distilled student (the 5-robot variant 1 is the last one): no feature layers, goal commitment.
+    card = json.loads(Path("mjexplore/checkpoints/student-v1-5robots.json").read_text())
+    assert "distill_config" in card, "student-v1-5robots.pt is no longer a distilled student: pick another"
+    planner = make_selector("student=mjexplore/checkpoints/student-v1-5robots.pt")
+    planner.reset(5, np.random.default_rng(0))
     assert planner.commit is True and planner.features is False and planner.uses_info_gain is False
     assert planner.students[0].config.n_feature_layers == 0
 
