@@ -22,7 +22,7 @@ from mjexplore.sim import BACKENDS
 from mjexplore.sim.event import EventConfig
 from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.validation import integer, positive
-from mjexplore.viz.scene import VIEWS
+from mjexplore.viz.scene import VIEWS, SceneStyle
 from mjexplore.world.builder import WorldConfig
 
 
@@ -231,8 +231,6 @@ def cmd_explore(ns: argparse.Namespace) -> int:
     recorder = None
     if ns.video is not None:
         from mjexplore.viz.recorder import ExplorationRecorder
-
-        from mjexplore.viz.scene import SceneStyle
 
         recorder = ExplorationRecorder(exp, ns.video, frame_period_s=ns.frame_period, size_px=ns.frame_size,
                                        view=ns.view, scene=SceneStyle(shadows=ns.shadows))

@@ -15,7 +15,7 @@ from mjexplore.errors import MjexploreError
 from mjexplore.mapping.occupancy import UNKNOWN
 from mjexplore.mission.runner import Exploration
 from mjexplore.viz.frames import FrameComposer, FrameState, MissionEnd, VideoSetup, run_worker
-from mjexplore.viz.scene import BeamSet, SceneStyle
+from mjexplore.viz.scene import VIEWS, BeamSet, SceneStyle
 from mjexplore.viz.video import VideoWriter, save_png
 from mjexplore.world.builder import ROBOT_COLORS
 
@@ -57,8 +57,6 @@ class ExplorationRecorder:
     def __init__(self, exp: Exploration, video_path: str | Path, frame_period_s: float = 0.5, fps: float = 10,
                  size_px: int = 512, view: str = "track", background: bool = True,
                  scene: SceneStyle = SceneStyle()):
-        from mjexplore.viz.scene import VIEWS
-
         if view not in VIEWS:
             raise ValueError(f"view must be one of {', '.join(VIEWS)}, got {view!r}")
         if size_px < 16:
@@ -186,10 +184,10 @@ class ExplorationRecorder:
         """Add the final frame, finish the mp4, and write the summary picture to ``png_path`` if asked."""
         self._send(self.snapshot())
         exp = self.exp
-        for i, g in enumerate(self._goals):  # the goal held at the end counts when its robot stands on it
-            p = exp.sim.true_poses()[i]
+        poses = exp.sim.true_poses()
+        for g, p, reached in zip(self._goals, poses, self._reached):  # a goal held at the end counts when reached
             if g is not None and np.hypot(p[0] - g[0], p[1] - g[1]) < GOAL_REACHED_M:
-                self._reached[i].append(g)
+                reached.append(g)
         end = MissionEnd(lines=tuple(end_lines) or self.default_lines(),
                          reached=tuple(np.array(r, dtype=np.float64).reshape(-1, 2) for r in self._reached),
                          time_limit_s=float(exp.time_limit_s), png_path=None if png_path is None else Path(png_path))

@@ -6,8 +6,10 @@ can live in another process than the simulation: it needs the model and the stat
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
+import cv2
 import mujoco
 import numpy as np
 
@@ -180,8 +182,6 @@ class SceneRenderer:
 
     def _draw_beams(self, img: np.ndarray, beams: list[tuple[int, BeamSet]]) -> None:
         """Every k-th beam as a translucent line, and hit points as 2 px dots, in each robot's colour."""
-        import cv2
-
         s = self.style
         lines = img.copy()
         dots = []
@@ -218,8 +218,6 @@ class SceneRenderer:
 
 def _render_copy(model: mujoco.MjModel, style: SceneStyle, size_px: int) -> mujoco.MjModel:
     """A copy of ``model`` with shadow-casting lights and an offscreen buffer of the frame's size."""
-    import copy
-
     m = copy.copy(model)
     m.light_castshadow[:] = style.shadows
     m.vis.quality.shadowsize = style.shadow_size_px
