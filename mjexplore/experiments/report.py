@@ -239,17 +239,18 @@ def _figure8(plt, cells: list[Cell], maps: list[str], planners: list[str], color
                     if c is None:
                         continue
                     x = b * block + i + (j - (len(planners) - 1) / 2) * width
+                    top = 0.0
                     if c.completion_time.n == 0:  # every run failed: a red cross on the axis, no bar
                         ax.plot([x], [0], "x", color="red", markersize=6, clip_on=False)
                     else:
                         xs.append(x)
                         heights.append(c.completion_time.mean)
                         errs.append(0.0 if math.isnan(c.completion_time.std) else c.completion_time.std)
-                    notes.append((x, c.completion_time.mean + (errs[-1] if c.completion_time.n else 0.0), c))
+                        top = heights[-1] + errs[-1]
+                    notes.append((x, top, c))
             ax.bar(xs, heights, width, yerr=errs, capsize=2, color=colors[planner], label=planner,
                    error_kw={"linewidth": 0.8})
             for x, y, c in notes:  # n completed runs per bar; failures in red
-                y = 0.0 if math.isnan(y) else y
                 ax.annotate(f"{c.completion_time.n}", (x, y), xytext=(0, 2), textcoords="offset points",
                             ha="center", va="bottom", fontsize=5.5, color="0.25")
                 if c.failures:

@@ -95,7 +95,6 @@ class SceneRenderer:
         self.model = model = _render_copy(model, style, size_px)
         self.data = mujoco.MjData(model)
         x0, y0, w, h = map_extent
-        self._centre = np.array([x0 + w / 2, y0 + h / 2])
         self._extent = max(w, h)
         self._bases = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, names.robot_prefix(i) + names.BASE_BODY)
                        for i in range(n_robots)]
@@ -106,7 +105,7 @@ class SceneRenderer:
         if view == "top":
             self.camera.orthographic = 1
             self.camera.elevation, self.camera.azimuth = -90.0, 90.0
-            self.camera.lookat[:] = [*self._centre, 0.0]
+            self.camera.lookat[:] = [x0 + w / 2, y0 + h / 2, 0.0]
             # An orthographic view spans distance * tan(fovy / 2) either side of the centre, as a perspective
             # one does at the look-at point.
             self.camera.distance = self._extent / 2 / np.tan(np.radians(model.vis.global_.fovy) / 2)
