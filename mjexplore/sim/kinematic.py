@@ -310,12 +310,17 @@ def _drive(ticks, ticks_now, tick_s, substep_ticks, target, instant, max_accel, 
                 twist[i, 1] = target[i, 1]
                 mean[i, 0] = target[i, 0]
                 mean[i, 1] = target[i, 1]
-            else:  # constant acceleration: the mean twist over the substep
+            else:  # constant acceleration up to the target: the exact mean twist over the substep
                 for a in range(2):
                     old = twist[i, a]
+                    delta = target[i, a] - old
                     step = max_accel[a] * h
-                    twist[i, a] = old + min(max(target[i, a] - old, -step), step)
-                    mean[i, a] = 0.5 * (old + twist[i, a])
+                    if abs(delta) <= step:  # reached after abs(delta) / accel (at once where the limit is inf)
+                        twist[i, a] = target[i, a]
+                        mean[i, a] = target[i, a] - 0.5 * delta * (abs(delta) / max_accel[a]) / h
+                    else:
+                        twist[i, a] = old + (step if delta > 0 else -step)
+                        mean[i, a] = 0.5 * (old + twist[i, a])
         advance_discs(pose, mean, h, occupied, cell, ox, oy, radius, bisections, ds, blocked)
         for i in range(n):
             pose[i, 2] = np.arctan2(np.sin(pose[i, 2]), np.cos(pose[i, 2]))
