@@ -24,7 +24,7 @@ from mjexplore.learning.config import SacConfig, load_config
 from mjexplore.learning.replay import EpisodeBuffer
 from mjexplore.learning.rollout import run_episode
 from mjexplore.learning.sac import MrSac, build_networks
-from mjexplore.learning.train_sac import env_config
+
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,7 +54,7 @@ def decisions_per_s(backend: str, map_spec: str, robots: int, n: int, seed: int 
 def updates_per_s(config: SacConfig, k: int) -> dict:
     actor_cfg, critic_cfg = build_networks(config)
     sac = MrSac(config, actor_cfg, critic_cfg)
-    episode, shape, _ = run_episode(sac.actor, env_config(config, "tiny/four_rooms"), "tiny/four_rooms", 0)
+    episode, shape, _ = run_episode(sac.actor, config.episode_env("tiny/four_rooms"), "tiny/four_rooms", 0)
     buf = EpisodeBuffer(10, (4 + config.robots, 100, 100), config.robots)
     buf.add(episode, shape)
     rng = np.random.default_rng(0)
@@ -73,11 +73,11 @@ def training_episode(config: SacConfig, map_spec: str) -> dict:
     actor_cfg, critic_cfg = build_networks(config)
     sac = MrSac(config, actor_cfg, critic_cfg)
     t0 = time.perf_counter()
-    episode, _, metrics = run_episode(sac.actor, env_config(config, map_spec), map_spec, 0)
+    episode, _, metrics = run_episode(sac.actor, config.episode_env(map_spec), map_spec, 0)
     rollout = time.perf_counter() - t0
     n_updates = int(len(episode) * config.updates_per_step)
     per_update = updates_per_s(config, 2)["s_per_update"]
-    return {"bench": "training_episode", "map": map_spec, "robots": config.robots, "backend": config.backend,
+    return {"bench": "training_episode", "map": map_spec, "robots": config.robots, "backend": config.env.backend,
             "decisions": len(episode), "rollout_wall_s": round(rollout, 2), "updates": n_updates,
             "estimated_update_wall_s": round(n_updates * per_update, 2),
             "episode_wall_s": round(rollout + n_updates * per_update, 2), "sim_time_s": metrics["sim_time_s"]}

@@ -12,16 +12,16 @@ from mjexplore.learning.demos import demo_episode
 from mjexplore.policies.expert import expert_action
 from mjexplore.learning.replay import EpisodeBuffer
 from mjexplore.learning.sac import MrSac, build_networks
-from mjexplore.learning.train_sac import env_config, train
+from mjexplore.learning.train_sac import train
 from test_train_sac import tiny
 
 DEMO = dict(demo_planner="minpos", demo_episodes=2, bc_updates=6, bc_weight=0.5,
-            kinematic={"scan_mode": "distance", "scan_distance_m": 0.25})
+            env={"kinematic": {"scan_mode": "distance", "scan_distance_m": 0.25}})
 
 
 def test_expert_actions_are_allowed_and_follow_the_planner():
     cfg = tiny()
-    env = TeamExploreEnv(env_config(cfg))
+    env = TeamExploreEnv(cfg.episode_env())
     env.reset(seed=1, options={"map": "tiny/four_rooms"})
     selector = make_selector("nearest")
     selector.reset(cfg.robots, np.random.default_rng(0))
@@ -36,7 +36,7 @@ def test_expert_actions_are_allowed_and_follow_the_planner():
 
 
 def test_demo_episode_explores_the_map():
-    ep, shape, metrics = demo_episode("minpos", env_config(tiny(max_decisions=40)), "tiny/four_rooms", seed=2)
+    ep, shape, metrics = demo_episode("minpos", tiny(env={"max_decisions": 40}).episode_env(), "tiny/four_rooms", seed=2)
     assert metrics["completed"] and metrics["coverage"] >= 0.99
     assert len(ep.obs) == len(ep) + 1 and len(ep.scanned) == len(ep) + 1 and len(shape) == 2
     assert sum(ep.done) == 1 and ep.done[-1]  # one terminal step, the last
@@ -45,7 +45,7 @@ def test_demo_episode_explores_the_map():
 def test_behaviour_cloning_fits_the_demonstrations():
     cfg = tiny(lr_actor=3e-3)
     sac = MrSac(cfg, *build_networks(cfg))
-    ep, shape, _ = demo_episode("minpos", env_config(cfg), "tiny/four_rooms", seed=2)
+    ep, shape, _ = demo_episode("minpos", cfg.episode_env(), "tiny/four_rooms", seed=2)
     buf = EpisodeBuffer(4, (4 + cfg.robots, 100, 100), cfg.robots)
     buf.add(ep, shape)
     batch = buf.sample(4, 2, np.random.default_rng(0))

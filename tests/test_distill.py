@@ -14,13 +14,14 @@ import torch
 import mjexplore.learning
 from mjexplore.errors import MjexploreError
 from mjexplore.mapping.occupancy import UNKNOWN
+from mjexplore.mission.comm import CommConfig
 from mjexplore.decision.observation import FREE_LAYER, N_MAP_LAYERS, OBSTACLE_LAYER, UNKNOWN_LAYER
 from mjexplore.policies.checkpoint import load_actor, load_students
 from mjexplore.policies.student import Student, StudentConfig
 from mjexplore.learning.config import SacConfig, load_config
 from mjexplore.learning.distill import (DistillConfig, distill, evaluation_env_config, main, plan_windows,
                                         run_students, window_loss)
-from mjexplore.learning.distill_data import (CHUNKS, DistillDataset, build_dataset, comm_config, global_observation,
+from mjexplore.learning.distill_data import (CHUNKS, DistillDataset, build_dataset, global_observation,
                                              local_views, recorded_map, replay_knowledge, robot_view, teacher_actions, view_rng)
 from mjexplore.learning.replay import Episode, EpisodeBuffer
 from mjexplore.learning.rollout import episode_seed
@@ -38,8 +39,8 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 def teacher_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("mrsac")
     # The event backend: the records distillation reads are those of the training world.
-    train(SacConfig(maps=("tiny/four_rooms",), validation_map="tiny/two_rooms", robots=2, backend="event",
-                    time_limit_s=120.0, max_decisions=12, total_env_steps=14, learning_starts=4, updates_per_step=0.25,
+    train(SacConfig(maps=("tiny/four_rooms",), validation_map="tiny/two_rooms", robots=2,
+                    env={"backend": "event", "time_limit_s": 120.0, "max_decisions": 12}, total_env_steps=14, learning_starts=4, updates_per_step=0.25,
                     batch_size=2, seq_len=2, checkpoint_every=1, eval_every=0, encoder_channels=(4, 4, 4),
                     feature_dim=16, lstm_hidden=16, head_tconv_channels=(4, 4, 4), head_conv_channels=(4,), seed=3),
           out, progress=False)
@@ -54,7 +55,7 @@ def records(teacher_run):
 @pytest.fixture(scope="module")
 def dataset(teacher_run, tmp_path_factory):
     out = tmp_path_factory.mktemp("dataset")
-    info = build_dataset(teacher_run / "checkpoint.pt", teacher_run, out, views_per_record=2, comm_success=0.8, seed=5)
+    info = build_dataset(teacher_run / "checkpoint.pt", teacher_run, out, views_per_record=2, comm=CommConfig(success_prob=0.8), seed=5)
     return info, DistillDataset.load(out)
 
 
@@ -65,7 +66,7 @@ def _own_scans(buffer, ep):
 
 # --------------------------------------------------------------------------------------------------- comm replay
 def test_without_links_a_robot_knows_only_its_own_scans(records, teacher_run, tmp_path):
-    comm = comm_config(comm_success=0.0)
+    comm = CommConfig(success_prob=0.0)
     n = records.n
     for ep in records.episodes:
         world = recorded_map(ep.map, records.map_shapes[ep.map])
@@ -82,7 +83,7 @@ def test_without_links_a_robot_knows_only_its_own_scans(records, teacher_run, tm
                 for j in range(n):
                     assert local.obs.layers[N_MAP_LAYERS + j].sum() == (1 if j == i else 0)
     # The same through the dataset: no sample shows a teammate.
-    build_dataset(teacher_run / "checkpoint.pt", teacher_run, tmp_path, views_per_record=1, comm_success=0.0)
+    build_dataset(teacher_run / "checkpoint.pt", teacher_run, tmp_path, views_per_record=1, comm=CommConfig(success_prob=0.0))
     data = DistillDataset.load(tmp_path)
     assert len(data) > 0
     obs = data.observations(np.arange(len(data)))
@@ -93,7 +94,7 @@ def test_without_links_a_robot_knows_only_its_own_scans(records, teacher_run, tm
 
 
 def test_with_sure_links_in_range_everyone_knows_everything_after_a_round(records):
-    comm = comm_config(comm_success=1.0)
+    comm = CommConfig(success_prob=1.0)
     for ep in records.episodes:
         union = _own_scans(records, ep).any(axis=1)
         assert max(np.linalg.norm(p[:, None, :2] - p[None, :, :2], axis=-1).max() for p in ep.poses) < comm.range_m
@@ -125,7 +126,7 @@ def _synthetic(times, xs, shape=(4, 6)):
 def test_rounds_follow_the_recorded_clock_range_and_outage():
     # Apart (40 m > 30 m) at 0 and 0.5 s; together at 3 s: the rounds at 1, 2, 3 s use the later step's poses.
     buffer, ep = _synthetic([0.0, 0.5, 3.0], [40.0, 40.0, 10.0])
-    steps = list(replay_knowledge(buffer, ep, comm_config(comm_success=1.0), np.random.default_rng(0)))
+    steps = list(replay_knowledge(buffer, ep, CommConfig(success_prob=1.0), np.random.default_rng(0)))
     assert [k.rounds for k in steps] == [1, 0, 3]
     assert not steps[0].known[0, :, 5].any() and not steps[1].known[1, :, 0].any()
     assert steps[2].known[0, :, 5].all() and steps[2].known[1, :, 0].all()
@@ -135,8 +136,8 @@ def test_rounds_follow_the_recorded_clock_range_and_outage():
     buffer, ep = _synthetic(list(times), [1.0] * len(times))
     from mjexplore.mission.comm import CommModel
 
-    steps = list(replay_knowledge(buffer, ep, comm_config(comm_success=0.5), view_rng(1, ep, 0)))
-    model = CommModel(2, comm_config(comm_success=0.5), view_rng(1, ep, 0))
+    steps = list(replay_knowledge(buffer, ep, CommConfig(success_prob=0.5), view_rng(1, ep, 0)))
+    model = CommModel(2, CommConfig(success_prob=0.5), view_rng(1, ep, 0))
     for k in steps:
         rnd = model.round(k.time_s, np.zeros((2, 2)))
         assert np.array_equal(k.links, rnd.links)
@@ -182,7 +183,7 @@ def test_label_is_the_local_frontier_nearest_the_teachers_choice(records, datase
             a, hidden = actor.act(obs, torch.tensor([[ep.scale[s]]]), mask, hidden, deterministic=True)
         a_m = int(a[0, i])
         assert a_m == int(teacher_actions(actor, records, ep)[t, i]) == int(data.arrays["teacher_action"][k])
-        know = next(kn for kn in replay_knowledge(records, ep, comm_config(0.8), view_rng(5, ep, v)) if kn.step == t)
+        know = next(kn for kn in replay_knowledge(records, ep, CommConfig(success_prob=0.8), view_rng(5, ep, v)) if kn.step == t)
         world = recorded_map(ep.map, records.map_shapes[ep.map])
         glob = global_observation(world, know.known.any(axis=0), ep.poses[t][:, :2], size)
         target = glob.world_of(np.array([[a_m // size, a_m % size]]))[0]
@@ -283,7 +284,7 @@ def test_window_plan_covers_every_sample_once_in_order():
 
 
 def test_student_team_explores_four_rooms():
-    cfg = DistillConfig(time_limit_s=120.0, max_decisions=60, comm_success=0.8, **SLIM)
+    cfg = DistillConfig(time_limit_s=120.0, max_decisions=60, comm={"success_prob": 0.8}, **SLIM)
     torch.manual_seed(1)
     students = [Student(cfg.student_config(6, 2, 100)).eval() for _ in range(2)]
     metrics = run_students(students, evaluation_env_config(cfg, "tiny/four_rooms", 2), "tiny/four_rooms", seed=4)
@@ -306,11 +307,22 @@ def test_a_student_team_whose_episode_ends_at_its_start_is_scored_without_acting
     assert metrics["completed"] and metrics["decisions"] == 0 and metrics["sim_time_s"] == 0.0
 
 
+def test_distill_configs_stored_with_flat_link_keys_read_as_nested():
+    made = DistillConfig(comm={"success_prob": 0.6, "range_m": 20.0})
+    assert made.comm == CommConfig(success_prob=0.6, range_m=20.0)
+    nested = made.to_dict()
+    flat = {k: v for k, v in nested.items() if k != "comm"} | {
+        "comm_success": 0.6, "comm_range_m": 20.0, "comm_outage_s": 5.0, "comm_period_s": 1.0}
+    assert DistillConfig.stored_dict(flat) == nested and DistillConfig.stored_dict(nested) == nested
+
+
 @pytest.mark.parametrize("line, message", [
     ("lr: .nan", "key 'lr' must be a finite number, got nan"),
     ("validation_map: nowhere", "key 'validation_map' names a map that cannot be loaded (nowhere: no such"),
     ("batch_size: true", "key 'batch_size' must be an integer, got True"),
-    ("comm_outage_s: -1", "key 'comm_outage_s' must be >= 0, got -1"),
+    ("comm: {outage_s: -1}", "key 'comm.outage_s' must be a finite number >= 0, got -1"),
+    ("comm: {full: true}", "key 'comm.full' must be false: the students learn under limited links, got True"),
+    ("comm_outage_s: 2", "key 'comm_outage_s' is now 'outage_s' under 'comm' (write `comm: {outage_s: 2}`)"),
     ("student_conv_channels: [4, -8]", "key 'student_conv_channels' must be a list of widths >= 1, got [4, -8]"),
     ("device: gpu", "key 'device' must be one of 'cpu', 'cuda', 'auto', got 'gpu'"),
 ])
@@ -427,8 +439,10 @@ def test_students_are_evaluated_in_the_world_their_teacher_trained_in(teacher_ru
     cfg = DistillConfig(backend="kinematic")
     plain = evaluation_env_config(cfg, "tiny/two_rooms", 2)
     assert plain.kinematic == KinematicConfig()
-    taught = evaluation_env_config(cfg, "tiny/two_rooms", 2, stored | {"kinematic": {"scan_mode": "distance",
-                                                                                     "scan_distance_m": 0.25}})
+    kinematic = {"scan_mode": "distance", "scan_distance_m": 0.25}
+    taught = evaluation_env_config(cfg, "tiny/two_rooms", 2, stored | {"env": stored["env"] | {"kinematic": kinematic}})
     assert taught.kinematic == KinematicConfig(scan_mode="distance", scan_distance_m=0.25)
-    ev = stored | {"event": {"scan_distance_m": 0.5}}
+    ev = stored | {"env": stored["env"] | {"event": {"scan_distance_m": 0.5}}}
     assert evaluation_env_config(cfg, "tiny/two_rooms", 2, ev).event == EventConfig(scan_distance_m=0.5)
+    older = {k: v for k, v in stored.items() if k != "env"} | {"kinematic": kinematic}  # stored before env nested
+    assert evaluation_env_config(cfg, "tiny/two_rooms", 2, older).kinematic == taught.kinematic

@@ -215,16 +215,15 @@ def test_event_config_checks_its_fields():
 def test_training_configs_nest_the_event_options_and_pass_them_to_the_env(tmp_path):
     from mjexplore.errors import MjexploreError
     from mjexplore.learning.config import SacConfig, load_config
-    from mjexplore.learning.train_sac import env_config
 
-    cfg = SacConfig(backend="event", event={"scan_distance_m": 0.5})
-    assert env_config(cfg).event == EventConfig(scan_distance_m=0.5) and env_config(cfg).backend == "event"
+    cfg = SacConfig(env={"backend": "event", "event": {"scan_distance_m": 0.5}})
+    assert cfg.episode_env().event == EventConfig(scan_distance_m=0.5) and cfg.episode_env().backend == "event"
     bad = tmp_path / "bad.yaml"
-    bad.write_text("backend: event\nevent:\n  scan_distance_m: 0\n")
-    with pytest.raises(MjexploreError, match=r"bad.yaml:3: .*event.scan_distance_m"):
+    bad.write_text("env:\n  backend: event\n  event:\n    scan_distance_m: 0\n")
+    with pytest.raises(MjexploreError, match=r"bad.yaml:4: .*env.event.scan_distance_m"):
         load_config(bad)
     shipped = load_config("mjexplore/learning/configs/teacher_cpu.yaml")
-    assert shipped.backend == "event" and shipped.event == EventConfig()
+    assert shipped.env.backend == "event" and shipped.env.event == EventConfig()
 
 
 def test_a_wall_seen_on_the_way_makes_the_goal_unreachable_in_the_event_loop():

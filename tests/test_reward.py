@@ -48,17 +48,16 @@ def test_the_paper_reward_stays_the_default_and_its_terms_sum_to_the_reward():
 def test_reward_options_are_checked(tmp_path):
     from mjexplore.errors import MjexploreError
     from mjexplore.learning.config import SacConfig, load_config
-    from mjexplore.learning.train_sac import env_config
 
     with pytest.raises(ValueError, match="EnvConfig.reward must be one of"):
         EnvConfig(reward="coverage")
     with pytest.raises(ValueError, match="explore_bonus_s"):
         EnvConfig(explore_bonus_s=-1.0)
-    cfg = SacConfig(reward="completion", explore_bonus_s=100.0)
-    assert (env_config(cfg).reward, env_config(cfg).explore_bonus_s) == ("completion", 100.0)
+    cfg = SacConfig(env={"reward": "completion", "explore_bonus_s": 100.0})
+    assert (cfg.episode_env().reward, cfg.episode_env().explore_bonus_s) == ("completion", 100.0)
     bad = tmp_path / "bad.yaml"
-    bad.write_text("robots: 2\nreward: fast\n")
-    with pytest.raises(MjexploreError, match=r"bad.yaml:2: .*reward"):
+    bad.write_text("robots: 2\nenv:\n  reward: fast\n")
+    with pytest.raises(MjexploreError, match=r"bad.yaml:3: .*env.reward"):
         load_config(bad)
 
 

@@ -17,14 +17,15 @@ from mjexplore.learning.sac import MrSac, build_networks
 from mjexplore.learning.train_sac import train
 from mjexplore.sim.kinematic import KinematicConfig
 
-TINY = dict(maps=("tiny/four_rooms",), validation_map="tiny/two_rooms", robots=2, backend="kinematic",
-            time_limit_s=120.0, max_decisions=12, total_env_steps=14, learning_starts=4, updates_per_step=0.25,
-            batch_size=2, seq_len=2, checkpoint_every=1, eval_every=3, encoder_channels=(4, 4, 4), feature_dim=16,
-            lstm_hidden=16, head_tconv_channels=(4, 4, 4), head_conv_channels=(4,), seed=3)
+TINY = dict(maps=("tiny/four_rooms",), validation_map="tiny/two_rooms", robots=2,
+            env=dict(backend="kinematic", time_limit_s=120.0, max_decisions=12), total_env_steps=14, learning_starts=4,
+            updates_per_step=0.25, batch_size=2, seq_len=2, checkpoint_every=1, eval_every=3, encoder_channels=(4, 4, 4),
+            feature_dim=16, lstm_hidden=16, head_tconv_channels=(4, 4, 4), head_conv_channels=(4,), seed=3)
 
 
-def tiny(**kw) -> SacConfig:
-    return SacConfig(**(TINY | kw))
+def tiny(env: dict | None = None, **kw) -> SacConfig:
+    """The tiny run, ``env`` merged into its env options."""
+    return SacConfig(**(TINY | kw | {"env": TINY["env"] | (env or {})}))
 
 
 def _batch(n=2, b=2, t=2, allowed=None, seed=0):
@@ -113,7 +114,11 @@ def test_config_file_errors_name_the_key(tmp_path):
 
 
 @pytest.mark.parametrize("line, message", [
-    ("comm_success: 7", "key 'comm_success' must be in [0, 1], got 7"),
+    ("env: {comm_success: 7}", "key 'env.comm_success' must be a number in [0, 1], got 7"),
+    ("env: {backend: warp}", "key 'env.backend' must be 'physics', 'kinematic' or 'event', got 'warp'"),
+    ("env: {max_decisions: 0}", "key 'env.max_decisions' must be an integer >= 1, got 0"),
+    ("env: {maps: [a]}", "key 'env.maps' is the run's: set the top-level 'maps', got ('a',)"),
+    ("env: distance", "key 'env' must be a mapping of EnvConfig fields, got 'distance'"),
     ("lr_actor: .nan", "key 'lr_actor' must be a finite number, got nan"),
     ("validation_map: [a, b]", "key 'validation_map' must be a string, got ['a', 'b']"),
     ("validation_map: tiny/nowhere", "key 'validation_map' names a map that cannot be loaded (tiny/nowhere: no such"),
@@ -130,13 +135,16 @@ def test_config_file_errors_name_the_key(tmp_path):
     ("maps: tiny/four_rooms", "key 'maps' must be a list of strings, got 'tiny/four_rooms'"),
     ("demo_planner: best\ndemo_episodes: 2", "key 'demo_planner' names no planner (unknown planner 'best'"),
     ("seed: 1\nseed: 2", "key 'seed' given twice (first on line 2)"),
-    ("kinematic: {scan_mode: sometimes}", "key 'kinematic.scan_mode' must be one of ('rate', 'distance'), got 'sometimes'"),
-    ("kinematic:\n  scan_distance_m: -1", "key 'kinematic.scan_distance_m' must be a number > 0 (inf allowed), got -1"),
-    ("kinematic: {scan_every: 2}", "key 'kinematic.scan_every' is unknown; valid keys: contact_bisections"),
-    ("kinematic: {contact_bisections: 1.5}", "key 'kinematic.contact_bisections' must be an integer, got 1.5"),
-    ("kinematic: distance", "key 'kinematic' must be a mapping of KinematicConfig fields, got 'distance'"),
-    ("kinematic_scan_mode: distance",
-     "key 'kinematic_scan_mode' is now 'scan_mode' under 'kinematic' (write `kinematic: {scan_mode: distance}`)"),
+    ("env: {kinematic: {scan_mode: sometimes}}",
+     "key 'env.kinematic.scan_mode' must be one of ('rate', 'distance'), got 'sometimes'"),
+    ("env:\n  kinematic:\n    scan_distance_m: -1",
+     "key 'env.kinematic.scan_distance_m' must be a number > 0 (inf allowed), got -1"),
+    ("env: {kinematic: {scan_every: 2}}", "key 'env.kinematic.scan_every' is unknown; valid keys: contact_bisections"),
+    ("env: {kinematic: {contact_bisections: 1.5}}", "key 'env.kinematic.contact_bisections' must be an integer, got 1.5"),
+    ("env: {kinematic: distance}", "key 'env.kinematic' must be a mapping of KinematicConfig fields, got 'distance'"),
+    ("kinematic_scan_mode: distance", "key 'kinematic_scan_mode' is now 'scan_mode' under 'env.kinematic' "
+     "(write `env: {kinematic: {scan_mode: distance}}`)"),
+    ("time_limit_s: 900", "key 'time_limit_s' is now 'time_limit_s' under 'env' (write `env: {time_limit_s: 900}`)"),
 ])
 def test_every_config_value_is_checked_at_load_in_one_line(tmp_path, capsys, line, message):
     """Through the CLI: one line naming the file, the line and the key with its value, exit 2, before any training."""
@@ -205,13 +213,12 @@ def test_resume_with_a_damaged_replay_says_the_checkpoint_still_serves(tmp_path,
 
 def test_episodes_that_end_at_their_start_are_recorded_empty_and_never_hang_training(tmp_path):
     from mjexplore.learning.rollout import record_episode
-    from mjexplore.learning.train_sac import env_config
 
     def never(env, obs, info):
         raise AssertionError("no decision is due in an episode that is already over")
 
     # tiny/room5 is seen whole from the start: the episode is over at reset.
-    episode, _, metrics = record_episode(env_config(tiny(maps=("tiny/room5",))), "tiny/room5", 0, never)
+    episode, _, metrics = record_episode(tiny(maps=("tiny/room5",)).episode_env(), "tiny/room5", 0, never)
     assert len(episode) == 0 and len(episode.obs) == 1 and metrics["completed"] and metrics["decisions"] == 0
     with pytest.raises(MjexploreError, match="the last 20 episodes ended at their start"):
         train(tiny(maps=("tiny/room5",)), tmp_path / "run", progress=False)
@@ -230,10 +237,10 @@ def test_train_cli(tmp_path, capsys):
 @pytest.mark.parametrize("backend", ["kinematic", "event"])
 def test_rollout_workers_feed_the_same_learner(tmp_path, backend):
     """Episodes collected in worker processes are the ones the learner's process would have collected."""
-    local = train(tiny(total_env_steps=8, learning_starts=3, episodes_per_round=2, backend=backend),
+    local = train(tiny(total_env_steps=8, learning_starts=3, episodes_per_round=2, env={"backend": backend}),
                   tmp_path / "local", progress=False)
     remote = train(tiny(total_env_steps=8, learning_starts=3, episodes_per_round=2, rollout_workers=2,
-                        backend=backend), tmp_path / "remote", progress=False)
+                        env={"backend": backend}), tmp_path / "remote", progress=False)
     assert (local.env_steps, local.updates) == (remote.env_steps, remote.updates)
     a, b = _weights(local.checkpoint), _weights(remote.checkpoint)
     assert all(torch.equal(a[k], b[k]) for k in a)
@@ -294,37 +301,66 @@ def test_mrsac_planner_builds_its_candidates_with_the_costmap_it_is_given(tmp_pa
     assert used and all(c == cautious for c in used)
 
 
-def test_kinematic_options_nest_with_the_training_default_and_reach_the_env():
-    from mjexplore.learning.train_sac import env_config
-
-    assert SacConfig().kinematic == KinematicConfig(scan_mode="rate", scan_distance_m=0.25)  # as shipped, not 1 m
+def test_env_options_nest_with_the_training_defaults_and_reach_the_env():
+    assert SacConfig().env.kinematic == KinematicConfig(scan_mode="rate", scan_distance_m=0.25)  # as shipped, not 1 m
+    assert (SacConfig().env.time_limit_s, SacConfig().env.max_decisions) == (300.0, 80)
     teacher = load_config("mjexplore/learning/configs/teacher.yaml")
-    assert teacher.kinematic == KinematicConfig(scan_mode="distance", scan_distance_m=0.25)
-    assert env_config(teacher).kinematic is teacher.kinematic
-    made = tiny(kinematic={"scan_mode": "distance", "max_accel_mps2": float("inf")})
-    assert made.kinematic == KinematicConfig(scan_mode="distance")  # a mapping fills in KinematicConfig's defaults
+    assert teacher.env.kinematic == KinematicConfig(scan_mode="distance", scan_distance_m=0.25)
+    env = teacher.episode_env()
+    assert env.kinematic is teacher.env.kinematic and (env.maps, env.robots) == (teacher.training_maps(), 3)
+    assert dataclasses.replace(env, maps=teacher.env.maps, robots=teacher.env.robots) == teacher.env
+    assert teacher.episode_env("rooms:7").maps == ("rooms:7",)
+    made = tiny(env={"kinematic": {"scan_mode": "distance", "max_accel_mps2": float("inf")}})
+    # A mapping sets fields of the training default (0.25 m), not of KinematicConfig's own (1 m).
+    assert made.env.kinematic == KinematicConfig(scan_mode="distance", scan_distance_m=0.25)
+    assert made.env.time_limit_s == 120.0  # and keeps the env's other options
     assert SacConfig.stored_dict(made.to_dict()) == made.to_dict()
+    assert "maps" not in made.to_dict()["env"]  # the run's own
+    with pytest.raises(ValueError, match=r"env.robots.*the top-level 'robots'"):
+        tiny(env={"robots": 4})
+
+
+def test_configs_stored_flat_read_as_nested_and_old_yaml_keys_say_where_they_went(tmp_path):
+    """Runs made before the env options nested store ``backend``, ``time_limit_s``, ... at the top level."""
+    made = tiny(env={"backend": "event", "comm_success": 0.6, "reward": "completion"})
+    nested = made.to_dict()
+    flat = {k: v for k, v in nested.items() if k != "env"} | {
+        k: nested["env"][k] for k in ("backend", "kinematic", "event", "comm_success", "time_limit_s",
+                                      "max_decisions", "reward", "explore_bonus_s")}
+    assert SacConfig.stored_dict(flat) == nested
+    old = tmp_path / "old.yaml"
+    old.write_text("robots: 2\nbackend: event\n")
+    with pytest.raises(MjexploreError, match=r"old.yaml:2: key 'backend' is now 'backend' under 'env' "
+                                             r"\(write `env: \{backend: event\}`\)"):
+        load_config(old)
+    old.write_text("robots: 2\nkinematic_scan_mode: distance\n")
+    with pytest.raises(MjexploreError, match=r"under 'env.kinematic' \(write `env: \{kinematic: \{scan_mode: distance\}\}`"):
+        load_config(old)
 
 
 def test_a_checkpoint_stored_with_the_flat_kinematic_keys_resumes(tmp_path):
     """Runs made before the kinematic options nested store ``kinematic_scan_mode``/``_distance_m`` flat."""
     from mjexplore.policies.checkpoint import load_checkpoint, save_checkpoint
 
-    config = tiny(total_env_steps=6, learning_starts=2, kinematic={"scan_mode": "distance", "scan_distance_m": 0.25})
+    config = tiny(total_env_steps=6, learning_starts=2, env={"kinematic": {"scan_mode": "distance", "scan_distance_m": 0.25}})
     train(config, tmp_path, progress=False)
     state = load_checkpoint(tmp_path / "checkpoint.pt")
-    flat = {k: v for k, v in state["sac_config"].items() if k != "kinematic"}
+    stored = state["sac_config"]
+    env = {k: v for k, v in stored["env"].items() if k != "kinematic"}  # as stored before the env options nested
+    flat = {k: v for k, v in stored.items() if k != "env"} | {k: env[k] for k in (
+        "backend", "event", "comm_success", "time_limit_s", "max_decisions", "reward", "explore_bonus_s")}
     state["sac_config"] = flat | {"kinematic_scan_mode": "distance", "kinematic_scan_distance_m": 0.25}
     save_checkpoint(tmp_path / "checkpoint.pt", state)
-    moved = dataclasses.replace(config, kinematic=KinematicConfig(scan_mode="distance", scan_distance_m=0.5))
-    with pytest.raises(MjexploreError, match=r"config differs from the run's \(kinematic\)"):
+    moved = dataclasses.replace(config, env=dataclasses.replace(
+        config.env, kinematic=KinematicConfig(scan_mode="distance", scan_distance_m=0.5)))
+    with pytest.raises(MjexploreError, match=r"config differs from the run's \(env\)"):
         train(moved, tmp_path, resume=True, progress=False)
     assert train(dataclasses.replace(config, total_env_steps=8), tmp_path, resume=True, progress=False).env_steps >= 8
 
 
 def test_overlapped_rollouts_are_the_same_run_with_workers_or_without_and_resume_exactly(tmp_path):
     """``overlap_rollouts``: round r + 1 acts with the weights from before round r's updates, wherever it runs."""
-    kw = dict(total_env_steps=10, learning_starts=3, episodes_per_round=1, overlap_rollouts=True, backend="event")
+    kw = dict(total_env_steps=10, learning_starts=3, episodes_per_round=1, overlap_rollouts=True, env={"backend": "event"})
     local = train(tiny(**kw), tmp_path / "local", progress=False)
     remote = train(tiny(**kw, rollout_workers=1), tmp_path / "remote", progress=False)
     assert (local.env_steps, local.updates) == (remote.env_steps, remote.updates)
@@ -354,5 +390,5 @@ def test_validation_episodes_have_no_decision_cap(tmp_path, monkeypatch):
         return real(actor, env_cfg, *args, **kw)
 
     monkeypatch.setattr(ts, "run_episode", spy)
-    train(tiny(total_env_steps=6, learning_starts=2, eval_every=1, max_decisions=3), tmp_path, progress=False)
+    train(tiny(total_env_steps=6, learning_starts=2, eval_every=1, env={"max_decisions": 3}), tmp_path, progress=False)
     assert seen and all(cap >= 10**6 for cap in seen)

@@ -21,10 +21,8 @@ import yaml
 
 from mjexplore.errors import MjexploreError
 from mjexplore.decision.observation import OBS_SIZE
-from mjexplore.sim import BACKENDS
-from mjexplore.envs.team import REWARDS
+from mjexplore.envs.team import EnvConfig
 from mjexplore.policies.networks import CRITIC_HEADS, NORMS
-from mjexplore.sim.event import EventConfig
 from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.world.builder import MAX_ROBOTS
 
@@ -189,18 +187,10 @@ class SacConfig:
     validation_map: str = "tiny/two_rooms"
     """Map of the periodic evaluation (completion time)."""
     robots: int = 3
-    backend: str = "kinematic"
-    """"kinematic" or "event" for speed, "physics" (the reference); see the README's Backends."""
-    kinematic: KinematicConfig = field(default_factory=lambda: KinematicConfig(scan_distance_m=0.25))
-    """Kinematic backend only (YAML: a mapping, e.g. ``kinematic: {scan_mode: distance}``). ``scan_mode`` "rate"
-    scans every LiDAR period, as physics; "distance" after moving ``scan_distance_m``, and before every decision
-    (the speed and completion-time gap of each are in benchmarks/results/backends.json). ``scan_distance_m`` is
-    0.25 m here, as the shipped checkpoints were trained (`KinematicConfig`'s own default is 1 m)."""
-    event: EventConfig = field(default_factory=EventConfig)
-    """Event backend only (YAML: a mapping, e.g. ``event: {scan_distance_m: 0.5}``)."""
-    comm_success: float = 0.8
-    time_limit_s: float = 300.0
-    max_decisions: int = 80
+    env: EnvConfig = field(default_factory=lambda: TRAINING_ENV)
+    """Every episode's team env (YAML: a mapping, e.g. ``env: {backend: event, time_limit_s: 900}``): the backend
+    and its options, comm, the time limit, the decision cap, the reward. Its maps and robots are the run's
+    (``maps``, ``robots``). See `TRAINING_ENV` for where its defaults differ from `EnvConfig`'s."""
     total_env_steps: int = 300
     """Decisions to collect in all."""
     buffer_episodes: int = 500
@@ -219,11 +209,6 @@ class SacConfig:
     init_alpha: float = 0.1
     target_entropy_ratio: float = 0.3
     """H_d per robot = ratio * log(number of allowed actions), per sample."""
-    reward: str = "paper"
-    """The env's reward: "paper" (3.3.3) or "completion" (the return is minus the completion time, shaped by the
-    coverage gained; `mjexplore.envs.team`)."""
-    explore_bonus_s: float = 300.0
-    """"completion" reward: the return for exploring a whole map, in seconds."""
     reward_scale: float = 0.01
     """Rewards (square metres, metres, seconds) times this before the Bellman backup."""
     grad_clip: float = 10.0
@@ -284,13 +269,12 @@ class SacConfig:
 
     RULES: ClassVar[dict[str, Rule]] = {
         "maps": names(allow_empty=True), "procedural_maps": at_least(0), "validation_map": ((lambda v: v != ""), "must name a map"),
-        "robots": between(1, MAX_ROBOTS), "backend": one_of(*BACKENDS),
-        "comm_success": between(0, 1), "time_limit_s": positive(), "max_decisions": at_least(1),
+        "robots": between(1, MAX_ROBOTS),
         "total_env_steps": at_least(1), "buffer_episodes": at_least(1), "batch_size": at_least(1),
         "seq_len": at_least(1), "learning_starts": at_least(0), "updates_per_step": positive(), "gamma": between(0, 1),
         "tau": ((lambda v: 0 < v <= 1), "must be in (0, 1]"), "lr_actor": positive(), "lr_critic": positive(),
         "lr_alpha": positive(), "init_alpha": positive(), "target_entropy_ratio": between(0, 1),
-        "reward": one_of(*REWARDS), "norm": one_of(*NORMS), "critic_head": one_of(*CRITIC_HEADS), "explore_bonus_s": at_least(0), "reward_scale": positive(), "grad_clip": positive(), "checkpoint_every": at_least(1),
+        "norm": one_of(*NORMS), "critic_head": one_of(*CRITIC_HEADS), "reward_scale": positive(), "grad_clip": positive(), "checkpoint_every": at_least(1),
         "eval_every": at_least(0), "eval_episodes": at_least(1), "rollout_workers": at_least(0),
         "episodes_per_round": at_least(1), "rollout_backend": one_of("local", "ray"), "demo_episodes": at_least(0),
         "bc_updates": at_least(0), "bc_weight": at_least(0), "seed": SEED_RULE, "encoder_channels": widths(),
@@ -299,15 +283,22 @@ class SacConfig:
         "torch_threads": at_least(0),
     }
 
-    NESTED: ClassVar[dict[str, type]] = {"kinematic": KinematicConfig, "event": EventConfig}
+    NESTED: ClassVar[dict[str, type]] = {"env": EnvConfig}
     """Fields that hold a component's own config (given as a mapping in YAML and in stored configs)."""
-    RENAMED: ClassVar[dict[str, str]] = {"kinematic_scan_mode": "kinematic.scan_mode",
-                                         "kinematic_scan_distance_m": "kinematic.scan_distance_m"}
-    """Flat keys of older configs (checkpoints store theirs) and the nested field each became."""
+    RUN_OWNED: ClassVar[tuple[str, ...]] = ("maps", "robots")
+    """``env`` fields the run sets (from its own ``maps`` and ``robots``): not given, not stored."""
+    RENAMED: ClassVar[dict[str, str]] = {
+        **{k: f"env.{k}" for k in ("backend", "kinematic", "event", "comm_success", "time_limit_s", "max_decisions",
+                                   "reward", "explore_bonus_s")},
+        "kinematic_scan_mode": "env.kinematic.scan_mode", "kinematic_scan_distance_m": "env.kinematic.scan_distance_m"}
+    """Keys of older configs (checkpoints store theirs) and the nested field each became."""
 
     def __post_init__(self) -> None:
         for key, cls in self.NESTED.items():
-            object.__setattr__(self, key, nested_config(key, cls, getattr(self, key)))
+            object.__setattr__(self, key, nested_config(key, cls, getattr(self, key), TRAINING_ENV))
+        for name in self.RUN_OWNED:
+            if getattr(self.env, name) != getattr(TRAINING_ENV, name):
+                raise ConfigError(f"env.{name}", f"is the run's: set the top-level {name!r}", getattr(self.env, name))
         check_fields(self, self.RULES)
         if not self.training_maps():
             raise ConfigError("maps", "must name at least one map (or set procedural_maps)", self.maps)
@@ -328,22 +319,58 @@ class SacConfig:
         return tuple(self.maps) + tuple(f"rooms:{1000 + k}" for k in range(self.procedural_maps))
 
     def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+        out = _lists(dataclasses.asdict(self))
+        for name in self.RUN_OWNED:
+            del out["env"][name]
+        return out
+
+    def episode_env(self, map_spec: str | None = None) -> EnvConfig:
+        """The team env of a training episode (on the training maps) or of an evaluation on ``map_spec``."""
+        return dataclasses.replace(self.env, maps=(map_spec,) if map_spec else self.training_maps(), robots=self.robots)
 
     @classmethod
     def stored_dict(cls, stored: dict) -> dict:
         """A config dict stored by any version (a checkpoint's ``sac_config``, a run's config.json) in today's
-        shape: flat keys of older versions moved into their nested config, keys added since read as defaults."""
+        shape: older keys moved to their nested field, keys added since read as defaults."""
         stored = dict(stored)
         out = cls().to_dict()
-        for key in cls.NESTED:
-            if isinstance(stored.get(key), dict):
-                out[key] = out[key] | stored.pop(key)
         for old, new in cls.RENAMED.items():
             if old in stored:
-                key, name = new.split(".")
-                out[key] = out[key] | {name: stored.pop(old)}
+                *path, name = new.split(".")
+                _merge(out, _nest(path, {name: stored.pop(old)}))
+        for key in cls.NESTED:
+            if isinstance(stored.get(key), dict):
+                _merge(out[key], stored.pop(key))
         return out | stored
+
+
+TRAINING_ENV = EnvConfig(backend="kinematic", kinematic=KinematicConfig(scan_distance_m=0.25), time_limit_s=300.0,
+                         max_decisions=80, invalid_action="raise")
+"""`SacConfig.env`'s defaults: the kinematic backend (scanning every 0.25 m in "distance" mode, as the shipped
+checkpoints were trained; `KinematicConfig`'s own default is 1 m), 300 s and 80 decisions an episode, and an
+off-mask action raises (the actor samples inside the mask: one outside it is a bug)."""
+
+
+def _lists(value: Any) -> Any:
+    """``value`` with tuples as lists at any depth (as JSON stores them), so that stored and live configs compare."""
+    if isinstance(value, dict):
+        return {k: _lists(v) for k, v in value.items()}
+    return [_lists(v) for v in value] if isinstance(value, (tuple, list)) else value
+
+
+def _nest(path: list[str], value: dict) -> dict:
+    for key in reversed(path):
+        value = {key: value}
+    return value
+
+
+def _merge(base: dict, update: dict) -> None:
+    """``update`` into ``base`` in place, mappings merged key by key at any depth."""
+    for k, v in update.items():
+        if isinstance(v, dict) and isinstance(base.get(k), dict):
+            _merge(base[k], v)
+        else:
+            base[k] = v
 
 
 T = typing.TypeVar("T")
@@ -408,9 +435,10 @@ def config_from_mapping(raw: dict, cls: type[T], source: str = "config", lines: 
         line = lines.get(str(unknown[0]))
         renamed = getattr(cls, "RENAMED", {}).get(unknown[0])
         if renamed:
-            outer, inner = renamed.split(".")
-            raise MjexploreError(f"{source}{'' if line is None else f':{line}'}: key {unknown[0]!r} is now {inner!r} "
-                                 f"under {outer!r} (write `{outer}: {{{inner}: {raw[unknown[0]]}}}`)")
+            *path, name = renamed.split(".")
+            written = yaml.safe_dump(_nest(path, {name: raw[unknown[0]]}), default_flow_style=True).strip()
+            raise MjexploreError(f"{source}{'' if line is None else f':{line}'}: key {unknown[0]!r} is now {name!r} "
+                                 f"under {'.'.join(path)!r} (write `{written[1:-1]}`)")
         raise MjexploreError(f"{source}{'' if line is None else f':{line}'}: unknown key {unknown[0]!r}; valid keys: "
                              f"{', '.join(sorted(fields))}")
     try:

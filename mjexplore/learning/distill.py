@@ -14,7 +14,7 @@ state carried (detached) between updates and zeroed where a lane starts a new se
 is padded by repeating its last sample, with zero weight. An update thus sees ``batch_size * seq_len`` decisions.
 
 Evaluation: every robot runs its own student, on its own local observation, with its own recurrent state, through
-`ParallelTeamExploreEnv` (limited communication at ``comm_success``, kinematic backend, argmax actions,
+`ParallelTeamExploreEnv` (limited communication at ``comm.success_prob``, kinematic backend, argmax actions,
 ``invalid_action="raise"``). The score is the mean completion time, an unfinished episode counting as the time
 limit; lower is better.
 
@@ -40,6 +40,7 @@ import torch
 from mjexplore.envs import EnvConfig
 from mjexplore.envs.parallel import ParallelTeamExploreEnv
 from mjexplore.errors import MjexploreError
+from mjexplore.mission.comm import CommConfig
 from mjexplore.sim import BACKENDS
 from mjexplore.sim.event import EventConfig
 from mjexplore.sim.kinematic import KinematicConfig
@@ -48,8 +49,8 @@ from mjexplore.policies.checkpoint import load_checkpoint, save_checkpoint
 from mjexplore.policies.networks import Hidden
 from mjexplore.policies.student import Student, StudentConfig
 from mjexplore.policies.checkpoint import STUDENT_FORMAT
-from mjexplore.learning.config import (SEED_RULE, Rule, SacConfig, at_least, between, check_fields, load_config,
-                                       one_of, positive, widths)
+from mjexplore.learning.config import (SEED_RULE, ConfigError, Rule, SacConfig, at_least, check_fields, load_config,
+                                       nested_config, one_of, positive, widths)
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.distill_data import DatasetInfo, DistillDataset, build_dataset
 from mjexplore.learning.rollout import episode_seed
@@ -72,11 +73,10 @@ class DistillConfig:
 
     views_per_record: int = 4
     """Local views generated per record, each with its own link outcomes."""
-    comm_success: float = 0.8
-    """Link success probability of the dataset's replay and of the evaluation (the paper trains at 80 %)."""
-    comm_range_m: float = 30.0
-    comm_outage_s: float = 5.0
-    comm_period_s: float = 1.0
+    comm: CommConfig = CommConfig()
+    """The links of the dataset's replay (YAML: a mapping, e.g. ``comm: {success_prob: 0.6}``; never ``full``); the
+    evaluation episodes use its ``success_prob`` (the paper trains at 80 %) with the team env's range, outage and
+    period."""
     batch_size: int = 64
     """Parallel sequences (lanes) per update (paper: 64)."""
     seq_len: int = 4
@@ -118,19 +118,36 @@ class DistillConfig:
         **{name: at_least(1) for name in ("views_per_record", "batch_size", "seq_len", "max_epochs", "patience",
                                           "eval_episodes")},
         "max_decisions": at_least(0),
-        "comm_success": between(0, 1), "comm_range_m": positive(), "comm_outage_s": at_least(0),
-        "comm_period_s": positive(), "lr": positive(), "min_improvement_s": at_least(0), "time_limit_s": positive(),
+        "lr": positive(), "min_improvement_s": at_least(0), "time_limit_s": positive(),
         "backend": one_of(*BACKENDS), "device": one_of("cpu", "cuda", "auto"), "seed": SEED_RULE,
         "student_conv_channels": widths(allow_empty=True), "student_fc_dim": at_least(0),
         "student_rnn_hidden": at_least(0), "student_tconv_channels": widths(allow_empty=True),
         "student_conv_width": at_least(0),
     }
 
+    RENAMED: ClassVar[dict[str, str]] = {"comm_success": "comm.success_prob", "comm_range_m": "comm.range_m",
+                                         "comm_outage_s": "comm.outage_s", "comm_period_s": "comm.period_s"}
+    """Keys of older configs (checkpoints store theirs) and the nested field each became."""
+
     def __post_init__(self) -> None:
+        object.__setattr__(self, "comm", nested_config("comm", CommConfig, self.comm, CommConfig()))
+        if self.comm.full:
+            raise ConfigError("comm.full", "must be false: the students learn under limited links", True)
         check_fields(self, self.RULES)
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def stored_dict(cls, stored: dict) -> dict:
+        """A config dict stored by any version (a checkpoint's ``distill_config``) in today's shape: the flat link
+        keys of older versions moved into ``comm``."""
+        stored = dict(stored)
+        comm = dataclasses.asdict(CommConfig()) | stored.pop("comm", {})
+        for old, new in cls.RENAMED.items():
+            if old in stored:
+                comm[new.split(".")[1]] = stored.pop(old)
+        return cls().to_dict() | stored | {"comm": comm}
 
     def torch_device(self) -> torch.device:
         if self.device == "auto":
@@ -262,10 +279,10 @@ def evaluation_env_config(config: DistillConfig, map_spec: str, n_robots: int,
     kinematic and event options, so that the students are scored in the world their teacher trained in."""
     world = {}
     if teacher_config is not None:
-        stored = SacConfig.stored_dict(teacher_config)
+        stored = SacConfig.stored_dict(teacher_config)["env"]
         world = {"kinematic": KinematicConfig(**stored["kinematic"]), "event": EventConfig(**stored["event"])}
     return EnvConfig(maps=(map_spec,), robots=n_robots, backend=config.backend, full_comm=False,
-                     comm_success=config.comm_success, time_limit_s=config.time_limit_s,
+                     comm_success=config.comm.success_prob, time_limit_s=config.time_limit_s,
                      max_decisions=config.max_decisions or 10**9, invalid_action="raise", **world)
 
 
@@ -364,15 +381,14 @@ def distill(teacher_ckpt: str | Path, records_dir: str | Path, variant: int, out
         if state["variant"] != variant:
             raise MjexploreError(f"{ckpt_path}: run is for student variant {state['variant']}, not {variant}; "
                                  f"resume with --variant {state['variant']} or use another --out")
-        saved = state["distill_config"]
+        saved = DistillConfig.stored_dict(state["distill_config"])
         changed = sorted(k for k, v in config.to_dict().items() if saved.get(k) != v and k not in _RESUMABLE_CHANGES)
         if changed:
             raise MjexploreError(f"{ckpt_path}: config differs from the run's ({', '.join(changed)}); "
                                  "resume with the same config")
     teacher_payload = load_checkpoint(teacher_ckpt)
     info = build_dataset(teacher_ckpt, records_dir, out / DATASET, views_per_record=config.views_per_record,
-                         comm_success=config.comm_success, seed=config.seed, comm_range_m=config.comm_range_m,
-                         outage_s=config.comm_outage_s, period_s=config.comm_period_s, progress=progress)
+                         comm=config.comm, seed=config.seed, progress=progress)
     data = DistillDataset.load(out / DATASET)
     n = data.n_robots
     if state is not None and state["n_robots"] != n:

@@ -147,12 +147,6 @@ class Knowledge:
     links: np.ndarray
 
 
-def comm_config(comm_success: float = 0.8, range_m: float = 30.0, outage_s: float = 5.0,
-                period_s: float = 1.0) -> CommConfig:
-    """The link model of the replay (never ``full``)."""
-    return CommConfig(range_m=range_m, success_prob=comm_success, outage_s=outage_s, period_s=period_s, full=False)
-
-
 def replay_knowledge(buffer: EpisodeBuffer, episode: Episode, comm: CommConfig, rng: np.random.Generator
                      ) -> Iterator[Knowledge]:
     """Replay the link model on a record; yields one `Knowledge` per observation (T + 1), in order.
@@ -353,9 +347,9 @@ def _sha256(path: Path) -> str:
 
 
 def build_dataset(teacher_ckpt: str | Path, records_dir: str | Path, out_dir: str | Path, views_per_record: int = 4,
-                  comm_success: float = 0.8, seed: int = 0, comm_range_m: float = 30.0, outage_s: float = 5.0,
-                  period_s: float = 1.0, progress: bool = False) -> DatasetInfo:
-    """Generate (or finish) the distillation dataset of ``records_dir`` under ``out_dir``.
+                  comm: CommConfig = CommConfig(), seed: int = 0, progress: bool = False) -> DatasetInfo:
+    """Generate (or finish) the distillation dataset of ``records_dir`` under ``out_dir``, its views replayed under
+    the links of ``comm`` (never ``full``).
 
     Raises:
         MjexploreError: missing inputs, or ``out_dir`` holds a dataset built with other parameters, teacher or
@@ -368,10 +362,11 @@ def build_dataset(teacher_ckpt: str | Path, records_dir: str | Path, out_dir: st
     buffer = EpisodeBuffer.load(rec_path)
     teacher_path = Path(teacher_ckpt)
     actor = load_actor(teacher_path, n_robots=buffer.n)
-    comm = comm_config(comm_success, comm_range_m, outage_s, period_s)
+    if comm.full:
+        raise MjexploreError("the distillation dataset replays limited links: comm.full must be false")
     params = {
-        "views_per_record": views_per_record, "seed": seed, "comm_success": comm_success,
-        "comm_range_m": comm_range_m, "outage_s": outage_s, "period_s": period_s,
+        "views_per_record": views_per_record, "seed": seed, "comm_success": comm.success_prob,
+        "comm_range_m": comm.range_m, "outage_s": comm.outage_s, "period_s": comm.period_s,
         "teacher_sha256": _sha256(teacher_path),
         "records": [[ep.map, ep.seed, len(ep)] for ep in buffer.episodes],
     }

@@ -98,7 +98,7 @@ def train_teacher(plan: ShipPlan, n: int) -> tuple[Path, list[Path]]:
     if plan.physics_steps <= 0:
         return stage1 / BEST, [stage1]
     physics = dataclasses.replace(
-        base, backend="physics", init_checkpoint=str(stage1 / CHECKPOINT), demo_planner="", demo_episodes=0,
+        base, env=dataclasses.replace(base.env, backend="physics"), init_checkpoint=str(stage1 / CHECKPOINT), demo_planner="", demo_episodes=0,
         bc_updates=0, bc_weight=0.0, total_env_steps=plan.physics_steps, eval_every=max(base.eval_every // 3, 1))
     stage2 = plan.work / f"physics-{n}robots"
     if not _done(stage2, physics.to_dict()):
@@ -122,9 +122,10 @@ def _teacher_card(n: int, shipped: Path, stages: list[Path]) -> dict:
     for run in stages:
         summary = json.loads((run / "summary.json").read_text())
         cfg = json.loads((run / "config.json").read_text())
+        stored = SacConfig.stored_dict(cfg)
         card["stages"].append({
-            "folder": run.name, "backend": cfg["backend"], "config": cfg, "maps": list(SacConfig(
-                **{k: tuple(v) if isinstance(v, list) else v for k, v in SacConfig.stored_dict(cfg).items()}).training_maps()),
+            "folder": run.name, "backend": stored["env"]["backend"], "config": cfg,
+            "maps": list(SacConfig(**stored).training_maps()),
             "episodes": summary["episodes"], "env_steps": summary["env_steps"], "updates": summary["updates"],
             "wall_time_s": summary["wall_time_s"], "seed": cfg["seed"],
             "validation_curve": [{k: r[k] for k in ("env_steps", "updates", "completion_time_s", "coverage")}

@@ -33,12 +33,12 @@ from mjexplore.learning.distill import DistillConfig, distill, read_config
 FIELDS = ["robots", "variant", "run", "completed", "sim_time_s", "coverage"]
 
 
-def evaluate(checkpoint: Path, robots: int, map_spec: str, runs: int, comm_success: float, time_limit_s: float,
+def evaluate(checkpoint: Path, robots: int, map_spec: str, runs: int, comm: CommConfig, time_limit_s: float,
              seed: int = 0) -> list[dict]:
     rows = []
     for k in range(runs):
         world = build_world(resolve_map(map_spec), robots, seed=seed + k)
-        config = ExploreConfig(time_limit_s=time_limit_s, comm=CommConfig(success_prob=comm_success))
+        config = ExploreConfig(time_limit_s=time_limit_s, comm=comm)
         m = explore(Exploration(world, StudentPlanner(checkpoint), config, seed=seed + k))
         rows.append({"run": k, "completed": m["completed"], "sim_time_s": m["sim_time_s"], "coverage": m["coverage"]})
     return rows
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
             if not best.exists():
                 distill(ckpt, ckpt.parent, variant, run_dir, config, resume=(run_dir / "checkpoint.pt").exists())
             new = [{"robots": robots, "variant": variant} | r
-                   for r in evaluate(best, robots, ns.map, ns.runs, config.comm_success, ns.time_limit)]
+                   for r in evaluate(best, robots, ns.map, ns.runs, config.comm, ns.time_limit)]
             append_rows(path, new, FIELDS)
             rows += new
     print(write_table(rows, ns.out))

@@ -25,7 +25,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mjexplore.envs import EnvConfig
 from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
 from mjexplore.decision.observation import N_MAP_LAYERS
@@ -67,14 +66,6 @@ class TrainResult:
     updates: int
     episodes: int
     wall_time_s: float
-
-
-def env_config(config: SacConfig, map_spec: str | None = None) -> EnvConfig:
-    return EnvConfig(maps=(map_spec,) if map_spec else config.training_maps(), robots=config.robots,
-                     backend=config.backend, full_comm=True, comm_success=config.comm_success,
-                     time_limit_s=config.time_limit_s, max_decisions=config.max_decisions, kinematic=config.kinematic,
-                     event=config.event, reward=config.reward, explore_bonus_s=config.explore_bonus_s,
-                     invalid_action="raise")  # the actor samples inside the mask: an off-mask action is a bug
 
 
 class _Logs:
@@ -288,11 +279,11 @@ def _evaluate(run: _Run) -> None:
     config = run.config
     times = []
     # No decision cap: a validation episode ends at the coverage goal or the time limit, never cut short.
-    validation = dataclasses.replace(env_config(config, config.validation_map), max_decisions=UNCAPPED_DECISIONS)
+    validation = dataclasses.replace(config.episode_env(config.validation_map), max_decisions=UNCAPPED_DECISIONS)
     for e in range(config.eval_episodes):
         _, _, m = run_episode(run.sac.actor, validation, config.validation_map, episode_seed(config.seed + 7919, e),
                               deterministic=True)
-        times.append(float(m["sim_time_s"]) if m["completed"] else config.time_limit_s)
+        times.append(float(m["sim_time_s"]) if m["completed"] else config.env.time_limit_s)
         run.logs.evaluation({"round": run.rounds, "env_steps": run.env_steps, "updates": run.updates, "episode": e,
                              "completion_time_s": _completion_time(m), "coverage": m["coverage"],
                              "sim_time_s": m["sim_time_s"], "completed": m["completed"]})
@@ -363,7 +354,7 @@ def _demonstrations(run: _Run, rollouts: _Rollouts, progress: bool) -> None:
     chunk = max(config.rollout_workers, 1) * 2
     while run.demos < config.demo_episodes:
         ks = range(run.demos, min(run.demos + chunk, config.demo_episodes))
-        args = [(k, config.demo_planner, env_config(config), maps[k % len(maps)],
+        args = [(k, config.demo_planner, config.episode_env(), maps[k % len(maps)],
                  episode_seed(config.seed + DEMO_SEED_OFFSET, k)) for k in ks]
         for _, episode, shape, _ in rollouts.run(worker_demo, lambda a: (a[0], *demo_episode(*a[1:])), args):
             run.buffer.add(episode, shape)
@@ -401,7 +392,7 @@ def _submit(run: _Run, rollouts: _Rollouts, state: dict | None = None, snapshot:
     config, maps = run.config, run.config.training_maps()
     indices = list(range(run.episodes, run.episodes + config.episodes_per_round))
     jobs = [(k, maps[k % len(maps)], episode_seed(config.seed, k)) for k in indices]
-    env_cfg = env_config(config)
+    env_cfg = config.episode_env()
     if state is None and (rollouts.remote or snapshot):
         state = {k: v.detach().clone() for k, v in run.sac.actor_state().items()}
     args = [(k, run.actor_cfg.to_dict(), state, env_cfg, m, s) for k, m, s in jobs]

@@ -2,7 +2,7 @@
 # slim students, two short epochs with a one-episode evaluation. Checks the machinery in well under a minute on a
 # 2-core CPU; it is not meant to learn much.
 views_per_record: 2
-comm_success: 0.8
+comm: {success_prob: 0.8}
 batch_size: 8
 seq_len: 4
 lr: 0.001

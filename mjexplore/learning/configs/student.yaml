@@ -1,7 +1,7 @@
 # Students shipped in mjexplore/checkpoints/ (mjexplore/learning/ship.py): Table 1's layer counts, widths slimmed for a 2-core CPU.
 # The dataset replays the teacher run's records under 80 % link success (one view per record, three epochs: a CPU budget).
 views_per_record: 1
-comm_success: 0.8
+comm: {success_prob: 0.8}
 batch_size: 32
 seq_len: 4
 lr: 0.001

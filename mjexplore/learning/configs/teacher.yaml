@@ -6,10 +6,11 @@ maps: [room-32-32-4, maze-32-32-2, random-32-32-10]
 procedural_maps: 5
 validation_map: rooms:1999
 robots: 3
-backend: kinematic
-kinematic: {scan_mode: distance, scan_distance_m: 0.25}
-time_limit_s: 900
-max_decisions: 150
+env:
+  backend: kinematic
+  kinematic: {scan_mode: distance, scan_distance_m: 0.25}
+  time_limit_s: 900
+  max_decisions: 150
 total_env_steps: 600
 buffer_episodes: 200
 batch_size: 8

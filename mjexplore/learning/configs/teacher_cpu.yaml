@@ -13,10 +13,12 @@ maps: [room-32-32-4, maze-32-32-2, random-32-32-10]
 procedural_maps: 5
 validation_map: rooms:1999
 robots: 3
-backend: event
-kinematic: {scan_mode: distance, scan_distance_m: 0.25}
-time_limit_s: 900
-max_decisions: 150
+env:
+  backend: event
+  kinematic: {scan_mode: distance, scan_distance_m: 0.25}
+  time_limit_s: 900
+  max_decisions: 150
+  reward: completion
 total_env_steps: 100000
 buffer_episodes: 200
 batch_size: 4
@@ -34,7 +36,6 @@ lr_actor: 0.0001
 rollout_workers: 1
 episodes_per_round: 1
 overlap_rollouts: true
-reward: completion
 norm: layer
 critic_head: pixel
 stored_hidden: true
