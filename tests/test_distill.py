@@ -13,7 +13,7 @@ import torch
 
 import mjexplore.learning
 from mjexplore.errors import MjexploreError
-from mjexplore.mapping.occupancy import UNKNOWN
+from mjexplore.mapping.cells import UNKNOWN
 from mjexplore.mission.comm import CommConfig
 from mjexplore.decision.observation import FREE_LAYER, N_MAP_LAYERS, OBSTACLE_LAYER, UNKNOWN_LAYER
 from mjexplore.policies.checkpoint import load_actor, load_students
@@ -158,7 +158,7 @@ def test_rebuilt_team_observation_has_the_recorded_geometry(records, dataset):
         own = _own_scans(records, ep)
         for t in range(len(ep.obs)):
             glob = global_observation(world, own[t].any(axis=0), ep.poses[t][:, :2], size)
-            rec = records._obs(ep.obs[t])
+            rec = records.unpack_obs(ep.obs[t])
             assert glob.scale_m_per_px == pytest.approx(ep.scale[t], rel=1e-6)
             assert np.array_equal(glob.layers[N_MAP_LAYERS:], rec[N_MAP_LAYERS:])  # robot pixels: same crop
             for layer in (UNKNOWN_LAYER, FREE_LAYER, OBSTACLE_LAYER):  # truth vs log-odds: a few pixels at most
@@ -178,8 +178,8 @@ def test_label_is_the_local_frontier_nearest_the_teachers_choice(records, datase
         # The teacher, step by step as it acted (an independent path from the dataset's chunked LSTM pass).
         hidden = None
         for s in range(t + 1):
-            obs = torch.from_numpy(records._obs(ep.obs[s])).float()[None]
-            mask = torch.from_numpy(records._mask(ep.mask[s]))[None]
+            obs = torch.from_numpy(records.unpack_obs(ep.obs[s])).float()[None]
+            mask = torch.from_numpy(records.unpack_mask(ep.mask[s]))[None]
             a, hidden = actor.act(obs, torch.tensor([[ep.scale[s]]]), mask, hidden, deterministic=True)
         a_m = int(a[0, i])
         assert a_m == int(teacher_actions(actor, records, ep)[t, i]) == int(data.arrays["teacher_action"][k])

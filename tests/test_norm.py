@@ -121,9 +121,9 @@ def test_stored_actor_states_start_training_windows_where_the_actor_acted(tmp_pa
     # The actor run over the first k + 1 observations from zeros and over the k-th alone from its stored state
     # give the same policy at step k.
     k = 2
-    obs = torch.from_numpy(np.stack([buf._obs(o) for o in episode.obs[:k + 1]])).float()[None]
+    obs = torch.from_numpy(np.stack([buf.unpack_obs(o) for o in episode.obs[:k + 1]])).float()[None]
     scale = torch.tensor(episode.scale[:k + 1]).float()[None, :, None]
-    mask = torch.from_numpy(np.stack([buf._mask(m) for m in episode.mask[:k + 1]]))[None]
+    mask = torch.from_numpy(np.stack([buf.unpack_mask(m) for m in episode.mask[:k + 1]]))[None]
     actor.eval()
     with torch.no_grad():
         full, _, _, _ = actor(obs, scale, mask)

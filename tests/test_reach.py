@@ -43,3 +43,11 @@ def test_every_config_rejects_an_unknown_backend_alike():
     for config in (EnvConfig, ExploreConfig):
         with pytest.raises(ValueError, match=rf"{config.__name__}\.backend must be 'physics', 'kinematic' or 'event', got 'mj'"):
             config(backend="mj")
+
+
+def test_nearest_index_takes_the_first_of_equals_and_none_of_nothing():
+    from mjexplore.planning.reach import nearest_index
+
+    assert nearest_index(np.array([[3.0, 0.0], [1.0, 0.0], [-1.0, 0.0]]), (0.0, 0.0)) == 1
+    assert nearest_index(np.zeros((0, 2)), (0.0, 0.0)) is None
+    assert nearest_index([[5.0, 5.0]], np.array([0.0, 0.0])) == 0

@@ -88,3 +88,48 @@ def test_every_classic_selector_picks_an_open_frontier_of_the_view(cls):
     goal = selector(cls).choose(v)
     assert goal is not None and goal.xy in {(-4.0, 1.0), (3.0, -3.0)}  # (1, 2) is claimed
     assert v.frontiers[goal.frontier].centre_xy == goal.xy
+
+
+def test_the_oracle_weighs_the_area_a_frontier_truly_opens_and_needs_the_truth():
+    """Two frontiers, each facing unknown space beyond a known wall row: to the robot both open 28 unknown
+    cells, but the upper one truly opens a 4-cell closet and the lower one a 28-cell room. Information gain
+    takes the nearer; its privileged twin takes the room."""
+    import dataclasses
+
+    from mjexplore.decision.selectors.infogain import OracleInformationGain
+    from mjexplore.mapping.cells import FREE, OCCUPIED, UNKNOWN
+    from mjexplore.policies.registry import make_selector
+
+    frame = GridMap(np.zeros((9, 12), dtype=bool), 1.0)
+    classes = np.full((9, 12), UNKNOWN, dtype=np.int8)
+    classes[:, :5] = FREE
+    classes[4, :] = OCCUPIED  # a known wall row between the halves, out to the map's edge
+    free = classes == FREE
+    free[0:4, 5] = True  # the closet
+    free[5:9, 5:12] = True  # the room
+    cells = [(2, 4), (6, 4)]
+    centres = [frame.cell_to_world(r, c) for r, c in cells]
+    me = (centres[0][0] - 1.0, centres[0][1])  # nearer the closet's frontier
+    v = view(centres, me=me, gains=[28.0, 28.0])
+    frontiers = [dataclasses.replace(f, centre_cell=rc) for f, rc in zip(v.frontiers, cells)]
+    v = dataclasses.replace(v, classes=classes, frame=frame, frontiers=frontiers, max_range_m=25.0)
+    assert selector(InformationGain).choose(v).frontier == 0
+    oracle = make_selector("oracle:1,1,0.5")
+    assert isinstance(oracle, OracleInformationGain) and oracle.privileged and not InformationGain.privileged
+    oracle.reset(1, np.random.default_rng(0))
+    with pytest.raises(RuntimeError, match="bind_truth"):
+        oracle.choose(v)
+    oracle.bind_truth(free)
+    assert oracle.gains_m2(v, np.arange(2)).tolist() == [4.0, 28.0]
+    assert oracle.choose(v).frontier == 1
+
+
+def test_the_runner_binds_the_truth_of_a_privileged_selector():
+    from mjexplore.maps.catalog import resolve_map
+    from mjexplore.mission.runner import Exploration, ExploreConfig, explore
+    from mjexplore.policies.registry import make_selector
+    from mjexplore.world.builder import build_world
+
+    world = build_world(resolve_map("tiny/four_rooms"), 2, seed=0)
+    m = explore(Exploration(world, make_selector("oracle:1,2,2"), ExploreConfig(backend="event"), seed=0))
+    assert m["completed"] and m["decisions"] > 0

@@ -279,11 +279,12 @@ def test_a_run_resumes_with_another_budget(tmp_path):
     assert longer.env_steps >= 12
 
 
-def test_mrsac_planner_builds_its_candidates_with_the_costmap_it_is_given(tmp_path, monkeypatch):
+def test_mrsac_planner_builds_its_candidates_by_the_missions_rules(tmp_path, monkeypatch):
     from mjexplore.decision import candidates
     from mjexplore.maps.catalog import resolve_map
     from mjexplore.mission.comm import CommConfig
     from mjexplore.mission.runner import Exploration, ExploreConfig
+    from mjexplore.navigation.navigator import NavigatorConfig
     from mjexplore.planning import CostmapConfig
     from mjexplore.policies.registry import make_selector
     from mjexplore.world.builder import build_world
@@ -292,13 +293,14 @@ def test_mrsac_planner_builds_its_candidates_with_the_costmap_it_is_given(tmp_pa
     cautious = CostmapConfig(unknown_is_free=False, robot_radius_m=0.25)
     used = []
     real = candidates.candidates_from_classes
-    monkeypatch.setattr(candidates, "candidates_from_classes", lambda *a, **k: used.append(a[3]) or real(*a, **k))
-    planner = make_selector("mrsac", checkpoint=tmp_path / "run" / "checkpoint.pt", costmap=cautious)
+    monkeypatch.setattr(candidates, "candidates_from_classes", lambda *a, **k: used.append(a[3:6]) or real(*a, **k))
+    planner = make_selector("mrsac", checkpoint=tmp_path / "run" / "checkpoint.pt")
     world = build_world(resolve_map("tiny/four_rooms"), 2, seed=0)
-    exp = Exploration(world, planner, ExploreConfig(time_limit_s=20.0, backend="kinematic",
-                                                   comm=CommConfig(full=True)), seed=0)
+    config = ExploreConfig(time_limit_s=20.0, backend="kinematic", comm=CommConfig(full=True),
+                           navigator=NavigatorConfig(costmap=cautious, snap_radius_m=0.75), frontier_min_size_cells=3)
+    exp = Exploration(world, planner, config, seed=0)
     exp.decide()
-    assert used and all(c == cautious for c in used)
+    assert used and all(u == (cautious, 0.75, 3) for u in used)
 
 
 def test_env_options_nest_with_the_training_defaults_and_reach_the_env():

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from mjexplore.mapping.occupancy import FREE, OCCUPIED, UNKNOWN
+from mjexplore.mapping.cells import FREE, OCCUPIED, UNKNOWN
 from mjexplore.maps.grid import GridMap
 from mjexplore.viz.video import (
     MapPanelStyle,

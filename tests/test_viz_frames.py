@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjexplore.mapping.occupancy import FREE, OCCUPIED, UNKNOWN
+from mjexplore.mapping.cells import FREE, OCCUPIED, UNKNOWN
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.policies.registry import make_selector

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from mjexplore.mapping.occupancy import FREE, OCCUPIED, UNKNOWN, world_to_fractional_cell
+from mjexplore.mapping.cells import FREE, OCCUPIED, UNKNOWN
+from mjexplore.mapping.occupancy import world_to_fractional_cell
 from mjexplore.maps.grid import GridMap
 
 OBS_SIZE = 100

@@ -117,7 +117,7 @@ class EnvConfig:
             raise ValueError("EnvConfig.maps needs at least one map")
         if self.map_order not in ("cycle", "random") or self.invalid_action not in ("raise", "nearest"):
             raise ValueError(f"invalid EnvConfig {self}")
-        check_backend("EnvConfig", self.backend)
+        check_backend("EnvConfig.backend", self.backend)
         from mjexplore.validation import require_int, require_nonnegative, require_positive, require_prob
 
         require_int(self, "robots", "max_decisions", minimum=1)

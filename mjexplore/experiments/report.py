@@ -78,7 +78,8 @@ class Cell:
         return self.failure_rate, self.completion_time.mean
 
 
-def _cells(rows: list[dict]) -> list[Cell]:
+def cells_of(rows: list[dict]) -> list[Cell]:
+    """The sweep's rows grouped into (map, planner, robots, comm) cells with their statistics."""
     groups: dict[tuple, list[dict]] = {}
     for row in rows:
         groups.setdefault((row["map"], row["planner"], row["robots"], row["comm_success"]), []).append(row)
@@ -100,7 +101,8 @@ def _best(cells: list[Cell]) -> Cell | None:
     return min(ranked, key=lambda c: (c.rank, c.planner)) if ranked else None
 
 
-def _load_metrics(out_dir: Path, rows: list[dict]) -> dict[str, dict]:
+def load_metrics(out_dir: Path, rows: list[dict]) -> dict[str, dict]:
+    """Each row's full metrics (its run's JSON) by row key; rows whose file is missing or torn are left out."""
     metrics = {}
     for row in rows:
         path = out_dir / RUNS_DIR / f"{spec_of(row).safe_key}.json"
@@ -123,9 +125,9 @@ def write_report(out_dir: str | Path) -> Path:
     """Write ``summary.md``, Figure 8 and Figure 9 for the sweep in ``out_dir``; return ``summary.md``'s path."""
     out_dir = Path(out_dir)
     rows, _ = load_results(out_dir)
-    metrics = _load_metrics(out_dir, rows)
+    metrics = load_metrics(out_dir, rows)
     areas = _map_areas(metrics)
-    cells = _cells(rows)
+    cells = cells_of(rows)
     maps = sorted({r["map"] for r in rows}, key=lambda m: (areas.get(m, math.inf), m))
     planners = sorted({r["planner"] for r in rows})
     order = {m: i for i, m in enumerate(maps)}
@@ -140,7 +142,7 @@ def write_figures(rows: list[dict], metrics: dict[str, dict], fig8: Path, fig9: 
     """Figures 8 and 9 of ``rows`` (results.csv rows, possibly of several sweeps; ``metrics`` by row key), the
     planners in the order given; returns Figure 9's (map, robots, comm)."""
     areas = _map_areas(metrics)
-    cells = _cells(rows)
+    cells = cells_of(rows)
     maps = sorted({r["map"] for r in rows}, key=lambda m: (areas.get(m, math.inf), m))
     planners = planners or sorted({r["planner"] for r in rows})
     import matplotlib
@@ -150,9 +152,9 @@ def write_figures(rows: list[dict], metrics: dict[str, dict], fig8: Path, fig9: 
 
     palette = matplotlib.colormaps["tab10"]
     colors = {p: palette(i % 10) for i, p in enumerate(planners)}
-    _save(fig8, _figure8(plt, cells, maps, planners, colors))
+    save_figure(fig8, _figure8(plt, cells, maps, planners, colors))
     choice = _figure9_choice(rows, areas)
-    _save(fig9, _figure9(plt, rows, metrics, choice, planners, colors))
+    save_figure(fig9, _figure9(plt, rows, metrics, choice, planners, colors))
     plt.close("all")
     return choice
 
@@ -216,7 +218,8 @@ def _summary(out_dir: Path, rows: list[dict], cells: list[Cell], maps: list[str]
 
 # --- figures -------------------------------------------------------------------------------------------------
 
-def _save(path: Path, fig) -> None:
+def save_figure(path: Path, fig) -> None:
+    """A matplotlib figure as a PNG, written atomically."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=120)
     atomic_write_bytes(path, buf.getvalue())

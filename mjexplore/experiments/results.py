@@ -33,7 +33,7 @@ from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_text
 from mjexplore.paths import CONFIGS_DIR
 from mjexplore.experiments.sweep import NoisyRunner, SweepConfig, load_results, run_sweep
-from mjexplore.experiments.report import Stat, _cells, _load_metrics, write_figures
+from mjexplore.experiments.report import Stat, cells_of, load_metrics, write_figures
 from mjexplore.learning.config import load_config
 
 TEACHER_LABEL = "mrsac (full comm)"
@@ -236,7 +236,7 @@ def _learning_figure(cards: list[dict], path: Path) -> bool:
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
-    from mjexplore.experiments.report import _save
+    from mjexplore.experiments.report import save_figure
 
     fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.0), layout="constrained")
     top = axes[1].get_xaxis_transform()
@@ -289,7 +289,7 @@ def _learning_figure(cards: list[dict], path: Path) -> bool:
             labels.append("time limit reached (no completion)")
         if handles:
             ax.legend(handles, labels, fontsize=7)
-    _save(path, fig)
+    save_figure(path, fig)
     plt.close(fig)
     return True
 
@@ -304,10 +304,10 @@ def write_results(config: ReportConfig) -> Path:
     rows = _relabel(main_rows) + _relabel(teacher_rows, config.comm_success)
     if not rows:
         raise MjexploreError(f"{work}: no results yet; run the sweeps first (without --report-only)")
-    metrics = _load_metrics(work / "main", main_rows) | _load_metrics(work / "teacher", teacher_rows)
+    metrics = load_metrics(work / "main", main_rows) | load_metrics(work / "teacher", teacher_rows)
     methods = [label(p) for p in config.classic + (config.teacher,) + config.students]
     maps = [m for m in config.maps if any(r["map"] == m for r in rows)]
-    cells = _cells(rows)
+    cells = cells_of(rows)
     fig9 = write_figures(rows, metrics, figures / "fig8_completion_time.png", figures / "fig9_explored_area.png",
                          methods)
     cards = [json.loads(p.read_text()) for p in sorted(Path(config.checkpoints).glob("*.json"))]

@@ -200,13 +200,15 @@ class NoisyRunner:
     sim_backend: str = "physics"
 
     def __post_init__(self) -> None:
-        from mjexplore.sim import BACKENDS as SIM_BACKENDS
+        from mjexplore.sim import check_backend
         from mjexplore.validation import nonnegative, probability
 
         nonnegative(self.range_sigma_m, "--range-noise")  # NaN and inf refused too
         probability(self.dropout_prob, "--dropout")
-        if self.sim_backend not in SIM_BACKENDS:
-            raise MjexploreError(f"--sim-backend must be one of {', '.join(SIM_BACKENDS)}, got {self.sim_backend!r}")
+        try:
+            check_backend("--sim-backend", self.sim_backend)
+        except ValueError as exc:
+            raise MjexploreError(str(exc)) from None
 
     def __call__(self, spec: RunSpec) -> dict:
         from mjexplore.sim.lidar import LidarNoise

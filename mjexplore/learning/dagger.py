@@ -180,6 +180,7 @@ class DaggerSelector(GoalSelector):
     def __init__(self, expert: GoalSelector, students: StudentPlanner, beta: float, rng: np.random.Generator,
                  episode: int):
         self.expert, self.students, self.beta, self.mix, self.episode = expert, students, beta, rng, episode
+        self.privileged = expert.privileged  # the expert may see the true map; the students never do
         self.claim_radius_m = students.claim_radius_m = expert.claim_radius_m
         self.decisions: list[Decision] = []
         self._steps: list[int] = []
@@ -189,6 +190,9 @@ class DaggerSelector(GoalSelector):
         self.expert.reset(n_robots, rng)
         self.students.reset(n_robots, rng)
         self._steps = [0] * n_robots
+
+    def bind_truth(self, free: np.ndarray) -> None:
+        self.expert.bind_truth(free)
 
     def choose(self, view: RobotView) -> Goal | None:
         cand = self.students.candidates(view)

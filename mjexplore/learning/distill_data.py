@@ -22,7 +22,7 @@ Per recorded episode and per *view* (one seeded draw of link outcomes; a record 
    robot i's local observation, of the local frontier centre nearest (Euclidean, world) to that point (a
    teacher's "stay" thus becomes the local frontier nearest the robot; students learn to move). Robots whose
    local map has no frontier at a step give no sample. Only decision steps (not the final observation) are used.
-   The recorded team observations are unpacked with the buffer's own unpackers (``EpisodeBuffer._obs/_mask``).
+   The recorded team observations are unpacked with the buffer's own unpackers (``EpisodeBuffer.unpack_obs/unpack_mask``).
 
 Storage: one chunk per (episode, view), ``chunks/e{episode:05d}_v{view:03d}.npz`` written atomically, holding
 all robots' samples ordered by robot then step (so each (episode, view, robot) is a contiguous sequence in step
@@ -50,9 +50,11 @@ from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_bytes, atomic_write_json
 from mjexplore.mapping.frontiers import Frontier, find_frontiers
 from mjexplore.world.lidar import LidarConfig
-from mjexplore.mapping.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyConfig, OccupancyMap, fine_factor
+from mjexplore.mapping.cells import FREE, OCCUPIED, UNKNOWN
+from mjexplore.mapping.occupancy import OccupancyConfig, OccupancyMap, fine_factor
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.maps.grid import GridMap
+from mjexplore.planning.reach import nearest_index
 from mjexplore.decision.observation import Observation, build_observation
 from mjexplore.policies.checkpoint import load_actor
 from mjexplore.policies.networks import Actor
@@ -210,10 +212,7 @@ def local_views(world: RecordedMap, knowledge: Knowledge, poses: np.ndarray, siz
 
 def nearest_frontier(local: LocalCandidates, target_xy: np.ndarray) -> int | None:
     """Index into ``local.frontier_xy`` of the centre nearest ``target_xy`` ((2,) world), None without frontiers."""
-    if len(local.frontier_xy) == 0:
-        return None
-    d = np.linalg.norm(local.frontier_xy - np.asarray(target_xy, dtype=np.float64)[None, :], axis=1)
-    return int(np.argmin(d))
+    return nearest_index(local.frontier_xy, target_xy)
 
 
 # ----------------------------------------------------------------------------------------------------- teacher
@@ -229,9 +228,9 @@ def teacher_actions(actor: Actor, buffer: EpisodeBuffer, episode: Episode) -> np
     hidden = None
     for start in range(0, len(episode), _TEACHER_CHUNK):
         steps = range(start, min(start + _TEACHER_CHUNK, len(episode)))
-        obs = torch.from_numpy(np.stack([buffer._obs(episode.obs[t]) for t in steps]).astype(np.float32))[None]
+        obs = torch.from_numpy(np.stack([buffer.unpack_obs(episode.obs[t]) for t in steps]).astype(np.float32))[None]
         scale = torch.tensor([[[episode.scale[t]] for t in steps]], dtype=torch.float32)
-        mask = torch.from_numpy(np.stack([buffer._mask(episode.mask[t]) for t in steps]))[None]
+        mask = torch.from_numpy(np.stack([buffer.unpack_mask(episode.mask[t]) for t in steps]))[None]
         masked, _, _, hidden = actor(obs, scale, mask, hidden)
         out.append(masked[0].argmax(dim=-1).numpy())
     return np.concatenate(out).astype(np.int64) if out else np.zeros((0, buffer.n), np.int64)
@@ -270,7 +269,7 @@ def episode_samples(buffer: EpisodeBuffer, episode: Episode, episode_index: int,
             break  # the final observation: no decision was made on it
         poses = np.asarray(episode.poses[t], dtype=np.float64)
         glob = global_observation(world, know.known.any(axis=0), poses[:, :2], size)
-        recorded = buffer._obs(episode.obs[t])
+        recorded = buffer.unpack_obs(episode.obs[t])
         if (not np.isclose(glob.scale_m_per_px, episode.scale[t], rtol=1e-5)
                 or not np.array_equal(glob.layers[c - n:], recorded[c - n:])):
             mismatches += 1

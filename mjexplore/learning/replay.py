@@ -128,11 +128,13 @@ class EpisodeBuffer:
     def steps(self) -> int:
         return sum(len(e) for e in self.episodes)
 
-    def _obs(self, packed: np.ndarray) -> np.ndarray:
+    def unpack_obs(self, packed: np.ndarray) -> np.ndarray:
+        """A stored (bit-packed) team observation as its (C, S, S) 0/1 layers."""
         size = int(np.prod(self.obs_shape))
         return np.unpackbits(packed, count=size).reshape(self.obs_shape)
 
-    def _mask(self, packed: np.ndarray) -> np.ndarray:
+    def unpack_mask(self, packed: np.ndarray) -> np.ndarray:
+        """A stored (bit-packed) action mask as (n, S*S) bool."""
         a = self.obs_shape[1] * self.obs_shape[2]
         return np.unpackbits(packed, count=self.n * a).reshape(self.n, a).astype(bool)
 
@@ -164,9 +166,9 @@ class EpisodeBuffer:
                 hidden[b] = ep.hidden[start]
             for j in range(seq_len + 1):
                 t = min(start + j, len(ep))
-                obs[b, j] = self._obs(ep.obs[t])
+                obs[b, j] = self.unpack_obs(ep.obs[t])
                 scale[b, j, 0] = ep.scale[t]
-                mask[b, j] = self._mask(ep.mask[t])
+                mask[b, j] = self.unpack_mask(ep.mask[t])
                 if j < seq_len and start + j < len(ep):
                     action[b, j] = ep.action[t]
                     reward[b, j] = ep.reward[t]

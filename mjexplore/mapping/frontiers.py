@@ -8,8 +8,11 @@ import cv2
 import numpy as np
 from numba import njit
 
-from mjexplore.mapping.occupancy import FREE, OCCUPIED, UNKNOWN
+from mjexplore.mapping.cells import FREE, OCCUPIED, UNKNOWN
 from mjexplore.maps.grid import GridMap
+
+GAIN_RAYS = 180
+"""Rays cast from each frontier centre for its information gain (selectors with ``uses_info_gain``)."""
 
 _EIGHT = np.ones((3, 3), dtype=np.uint8)
 
@@ -82,7 +85,7 @@ def find_frontiers(
     min_size_cells: int = 4,
     reachable: np.ndarray | None = None,
     max_range_m: float = 25.0,
-    n_rays: int = 180,
+    n_rays: int = GAIN_RAYS,
 ) -> list[Frontier]:
     """Frontier clusters of a map, largest first (ties in raster order of their first cell).
 
@@ -114,16 +117,9 @@ def find_frontiers(
     mean_r, mean_c = means[:, 0], means[:, 1]
     has_centre = centre_idx >= 0
     centre_rc = np.ascontiguousarray(cells[np.maximum(centre_idx, 0)])
-    res = frame.cell_size_m
     gains = np.full(counts.size, np.nan)
     if n_rays > 0:
-        gain_cells = _unknown_in_view(
-            np.ascontiguousarray(classes, dtype=np.int8),
-            np.ascontiguousarray(centre_rc[has_centre]),
-            int(n_rays),
-            float(max_range_m / res),
-        )
-        gains[has_centre] = gain_cells * res**2
+        gains[has_centre] = visible_unknown_m2(classes, frame, centre_rc[has_centre], max_range_m, n_rays)
 
     cx, cy = frame.cell_to_world(mean_r, mean_c)
     ex, ey = frame.cell_to_world(centre_rc[:, 0], centre_rc[:, 1])
@@ -226,6 +222,19 @@ def _clusters(frontier, reachable, min_size):  # pragma: no cover - compiled
             n_clusters += 1
             used += size
     return cells[:used], starts[:n_clusters], counts[:n_clusters], means[:n_clusters], centre[:n_clusters]
+
+
+def visible_unknown_m2(classes: np.ndarray, frame: GridMap, centres_rc: np.ndarray, max_range_m: float,
+                       n_rays: int) -> np.ndarray:
+    """(F,) float64 unknown area that rays from each centre cell ((F, 2) row, col) cross before an occupied cell or
+    ``max_range_m``: the information gain of `find_frontiers`, for any classes (a privileged demonstrator's view of
+    the truth, for example)."""
+    centres = np.ascontiguousarray(np.asarray(centres_rc, dtype=np.int64).reshape(-1, 2))
+    if centres.shape[0] == 0:
+        return np.zeros(0)
+    cells = _unknown_in_view(np.ascontiguousarray(classes, dtype=np.int8), centres, int(n_rays),
+                             float(max_range_m / frame.cell_size_m))
+    return cells * frame.cell_size_m**2
 
 
 @njit(cache=True)

@@ -19,14 +19,9 @@ from numba import njit
 
 from mjexplore.errors import MapError
 from mjexplore.sim.lidar import Scan
-from mjexplore.maps.grid import GridMap, world_to_cell_affine
+from mjexplore.mapping.cells import FREE, OCCUPIED, UNKNOWN
+from mjexplore.maps.grid import GridMap, nearest_true_cell, world_to_cell_affine
 
-UNKNOWN = 0
-"""Class of a cell with too little evidence either way (``classes()`` value)."""
-FREE = 1
-"""Class of a cell the LiDAR saw through."""
-OCCUPIED = 2
-"""Class of a cell the LiDAR hit."""
 
 _SURFACE_EPS_CELLS = 1e-2
 """A hit lies on the obstacle's surface, which in a grid-aligned building is a cell boundary; the end point is
@@ -489,20 +484,14 @@ def reachable_free_truth(
 
 
 def _free_cell_near(frame: GridMap, free: np.ndarray, x: float, y: float) -> tuple[int, int]:
-    """The cell of ``frame`` holding (x, y) if ``free`` there, else the free one within `START_SNAP_CELLS`
-    whose centre is nearest (the first in raster order on a tie)."""
-    r, c = frame.world_to_cell(float(x), float(y))
-    if frame.in_bounds(r, c) and free[r, c]:
-        return r, c
-    r0, c0 = max(r - START_SNAP_CELLS, 0), max(c - START_SNAP_CELLS, 0)
-    rr, cc = np.nonzero(free[r0:r + START_SNAP_CELLS + 1, c0:c + START_SNAP_CELLS + 1])
-    if rr.size == 0:
+    """The cell of ``frame`` holding (x, y) if ``free`` there, else the free one within `START_SNAP_CELLS` of it
+    whose centre is nearest that cell's (the first in raster order on a tie)."""
+    rc = nearest_true_cell(free, frame.world_to_cell(float(x), float(y)), START_SNAP_CELLS)
+    if rc is None:
         raise MapError(f"the start ({x:g}, {y:g}) has no occupancy cell of {frame.cell_size_m:g} m wholly on free "
                        f"space within {START_SNAP_CELLS} cells; choose a finer occupancy resolution",
                        frame.name or None)
-    cx, cy = frame.cell_to_world(rr + r0, cc + c0)
-    k = int(np.argmin((cx - x) ** 2 + (cy - y) ** 2))
-    return int(rr[k] + r0), int(cc[k] + c0)
+    return rc
 
 
 def coverage(occ_free_mask: np.ndarray, reachable_truth: np.ndarray) -> float:

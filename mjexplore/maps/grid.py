@@ -156,6 +156,24 @@ class GridMap:
         return GridMap(self.occupied, cell_size_m, self.origin_xy_m, self.name)
 
 
+def nearest_true_cell(mask: np.ndarray, rc: tuple[int, int], max_radius_cells: int) -> tuple[int, int] | None:
+    """The True cell of ``mask`` ((H, W) bool) nearest cell ``rc`` (Euclidean between cell centres, ties in raster
+    order) within ``max_radius_cells``, or None: where a point that landed on a blocked cell snaps to."""
+    r, c = int(rc[0]), int(rc[1])
+    height, width = mask.shape
+    r_lo, r_hi = max(r - max_radius_cells, 0), min(r + max_radius_cells + 1, height)
+    c_lo, c_hi = max(c - max_radius_cells, 0), min(c + max_radius_cells + 1, width)
+    if r_lo >= r_hi or c_lo >= c_hi:
+        return None
+    rows, cols = np.nonzero(mask[r_lo:r_hi, c_lo:c_hi])
+    dist2 = (rows + r_lo - r) ** 2 + (cols + c_lo - c) ** 2
+    ok = dist2 <= max_radius_cells**2
+    if not ok.any():
+        return None
+    best = np.flatnonzero(ok)[np.argmin(dist2[ok])]  # nonzero is raster order; argmin takes the first
+    return int(rows[best] + r_lo), int(cols[best] + c_lo)
+
+
 def world_to_cell_affine(frame: GridMap) -> tuple[np.ndarray, np.ndarray]:
     """(p00, inverse basis) of ``frame``'s world -> cell map: fractional (row, col) = inverse @ (xy - p00) + 0.5,
     and ``floor`` of it is `GridMap.world_to_cell`. Read off `GridMap.cell_to_world`, so compiled kernels that

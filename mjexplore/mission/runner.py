@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from mjexplore.decision.candidates import drop_blacklisted
-from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
+from mjexplore.decision.selectors.base import Goal, GoalSelector, MapRules, RobotView
 from mjexplore.errors import PhysicsError
 from mjexplore.mapping import (
     OccupancyConfig,
@@ -35,8 +35,9 @@ from mjexplore.mapping import (
     reachable_free_truth,
     union_team_free,
 )
-from mjexplore.mapping.frontiers import find_frontiers, frontier_mask, frontier_near
-from mjexplore.mapping.occupancy import FREE, OCCUPIED, free_truth
+from mjexplore.mapping.frontiers import GAIN_RAYS, find_frontiers, frontier_mask, frontier_near
+from mjexplore.mapping.cells import FREE, OCCUPIED
+from mjexplore.mapping.occupancy import free_truth
 from mjexplore.mission.activity import ActivityClock
 from mjexplore.mission.comm import CommConfig, CommModel, CommRound
 from mjexplore.mission.events import EventLoop
@@ -47,16 +48,14 @@ from mjexplore.navigation.traffic import TrafficConfig, blockers, right_of_way
 from mjexplore.planning import CostmapConfig, build_costmap, coarsen, costmap_of, first_unbeaten, path_costs_to
 from mjexplore.planning.reach import reachable_from, snap_to_traversable
 from mjexplore.sim import check_backend
-from mjexplore.sim.event import EventConfig
-from mjexplore.sim.kinematic import KinematicConfig
+from mjexplore.sim.event import EventConfig, EventSimulation
+from mjexplore.sim.kinematic import KinematicConfig, KinematicSimulation
 from mjexplore.sim.physics import SimConfig, Simulation
 from mjexplore.world.builder import World
 
 COVERAGE_MARKS = (0.8, 0.9, 0.95, 0.99)
 COARSE_FACTOR = 2
 """Frontiers are ranked by path costs (the robot's own and its teammates') on a map this many times coarser."""
-GAIN_RAYS = 180
-"""Rays cast from each frontier centre for its information gain (selectors with ``uses_info_gain``)."""
 POSE_BYTES = 3 * 8
 GOAL_BYTES = 2 * 8
 TIME_LIMIT_FLOOR_S = 900.0
@@ -104,7 +103,7 @@ class ExploreConfig:
     """Options of the event backend (scan spacing, periodic replans, motion model); unused by the others."""
 
     def __post_init__(self) -> None:
-        check_backend("ExploreConfig", self.backend)
+        check_backend("ExploreConfig.backend", self.backend)
         if (self.time_limit_s is not None and not (math.isfinite(self.time_limit_s) and self.time_limit_s > 0)) \
                 or not 0 < self.coverage_goal <= 1:
             raise ValueError(f"invalid ExploreConfig time limit / coverage goal: {self.time_limit_s}, {self.coverage_goal}")
@@ -165,6 +164,8 @@ class Exploration:
         self.maps = [OccupancyMap.for_grid(w.grid, cfg.occupancy) for _ in range(n)]
         self.frame = self.maps[0].frame
         self.navigators = [Navigator(w.robot_params, cfg.navigator) for _ in range(n)]
+        self.rules = MapRules(cfg.navigator.costmap, cfg.navigator.snap_radius_m, cfg.frontier_min_size_cells)
+        """How the views' choices are made, for selectors that make their own."""
         self.goals: list[Goal | None] = [None] * n
         self.blacklist: list[list[np.ndarray]] = [[] for _ in range(n)]
         # known[i, j]: what robot i last heard of robot j (its own row is always current).
@@ -176,7 +177,10 @@ class Exploration:
                                       cfg.navigator.snap_radius_m)
         self.reachable_cells = int(self.reachable.sum())
         self.cell_area_m2 = self.frame.cell_size_m**2
-        free_cells = int(free_truth(w.grid, self.frame).sum())
+        free = free_truth(w.grid, self.frame)
+        if self.selector.privileged:
+            self.selector.bind_truth(free)
+        free_cells = int(free.sum())
         self.unreachable_free_m2 = (free_cells - self.reachable_cells) * self.cell_area_m2
         self.time_limit_s = (cfg.time_limit_s if cfg.time_limit_s is not None
                              else auto_time_limit_s(self.reachable_cells * self.cell_area_m2, n))
@@ -267,6 +271,11 @@ class Exploration:
         for j in np.flatnonzero(linked):
             self.known_goal[j, i] = self._goal_xy(i)
 
+    def tell_everyone(self, i: int, goal: Goal | None) -> None:
+        """Every robot hears robot i's goal (or that it has none) at once, whatever the links: how a decider that
+        plans the team's goals one robot after another lets the later robots see the earlier ones'."""
+        self.known_goal[:, i] = goal.xy if goal is not None else np.nan
+
     # -------------------------------------------------------------------------------------- decision
     def view(self, i: int, ignore_claims: bool = False, selector: GoalSelector | None = None) -> RobotView:
         """What robot i knows now, with its reachable frontiers and their path costs, as ``selector`` (default: the
@@ -314,7 +323,7 @@ class Exploration:
             view = RobotView(index=i, time_s=self.sim.time_s, pose=pose, classes=classes, frame=self.frame,
                              frontiers=frontiers, path_cost_m=path_cost, teammate_xy=self.known_xy[i].copy(),
                              teammate_goal_xy=goals, costs_from=costs_from, first_unbeaten=unbeaten,
-                             max_range_m=self.world.lidar.max_range_m)
+                             max_range_m=self.world.lidar.max_range_m, rules=self.rules)
             if not ignore_claims and all_reachable_claimed(view, selector.claim_radius_m):
                 view = replace(view, teammate_goal_xy=np.full_like(goals, np.nan))  # share a frontier, not stand
         return view
@@ -650,12 +659,8 @@ def all_reachable_claimed(view: RobotView, claim_radius_m: float) -> bool:
 def make_simulation(world: World, config: ExploreConfig, seed: int):
     """The simulation backend the config asks for (same interface either way)."""
     if config.backend == "event":
-        from mjexplore.sim.event import EventSimulation
-
         return EventSimulation(world, config.sim, seed=seed, event=config.event)
     if config.backend == "kinematic":
-        from mjexplore.sim.kinematic import KinematicSimulation
-
         return KinematicSimulation(world, config.sim, seed=seed, kinematic=config.kinematic)
     return Simulation(world, config.sim, seed=seed)
 

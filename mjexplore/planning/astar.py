@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from mjexplore.maps.grid import nearest_true_cell
 from mjexplore.planning.costmap import Costmap
 
 _SQRT2 = float(np.sqrt(2.0))
@@ -77,20 +78,7 @@ def nearest_traversable(costmap: Costmap, rc: tuple[int, int], max_radius_cells:
     For a robot that stands slightly inside the inflated zone (it brushed a wall, or the map just grew a wall
     next to it): plan from the nearest cell it may occupy instead of failing.
     """
-    r, c = int(rc[0]), int(rc[1])
-    height, width = costmap.shape
-    r_lo, r_hi = max(r - max_radius_cells, 0), min(r + max_radius_cells + 1, height)
-    c_lo, c_hi = max(c - max_radius_cells, 0), min(c + max_radius_cells + 1, width)
-    if r_lo >= r_hi or c_lo >= c_hi:
-        return None
-    window = costmap.traversable[r_lo:r_hi, c_lo:c_hi]
-    rows, cols = np.nonzero(window)
-    dist2 = (rows + r_lo - r) ** 2 + (cols + c_lo - c) ** 2
-    ok = dist2 <= max_radius_cells**2
-    if not ok.any():
-        return None
-    best = np.flatnonzero(ok)[np.argmin(dist2[ok])]  # nonzero is raster order; argmin takes the first
-    return int(rows[best] + r_lo), int(cols[best] + c_lo)
+    return nearest_true_cell(costmap.traversable, rc, max_radius_cells)
 
 
 def segment_is_traversable(traversable: np.ndarray, a_rc: np.ndarray, b_rc: np.ndarray) -> bool:

@@ -9,7 +9,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from mjexplore.mapping.occupancy import OCCUPIED, UNKNOWN, OccupancyMap
+from mjexplore.mapping.cells import OCCUPIED, UNKNOWN
+from mjexplore.mapping.occupancy import OccupancyMap
 from mjexplore.maps.grid import GridMap
 
 

@@ -48,6 +48,14 @@ def reachable_from(costmap: Costmap, start_rc: tuple[int, int] | None) -> np.nda
     return image == 2
 
 
+def nearest_index(points: np.ndarray, xy) -> int | None:
+    """The row of ``points`` ((K, 2) world) nearest the point ``xy`` (the first on a tie), None when K is 0."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if not len(p):
+        return None
+    return int(np.argmin(np.linalg.norm(p - np.asarray(xy, dtype=np.float64).reshape(1, 2), axis=1)))
+
+
 def within_radius(points: np.ndarray, centres: np.ndarray, radius_m: float) -> np.ndarray:
     """(P,) bool: which of ``points`` ((P, 2)) lie within ``radius_m`` of any of ``centres`` ((C, 2)).
 

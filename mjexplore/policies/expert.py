@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjexplore.decision.selectors.base import GoalSelector
+from mjexplore.planning.reach import nearest_index
 from mjexplore.envs import TeamExploreEnv
 
 
@@ -28,8 +29,7 @@ def expert_action(env: TeamExploreEnv, selector: GoalSelector) -> np.ndarray:
         for i in range(n):
             g = selector.choose(exp.view(i, selector=selector))
             goals.append(g)
-            # The next robots hear this goal (or that there is none), as they do in Exploration.decide.
-            exp.known_goal[:, i] = g.xy if g is not None else np.nan
+            exp.tell_everyone(i, g)  # the next robots hear it (or that there is none), as in Exploration.decide
     pixels = np.array(list(cand.pixel_to_frontier), dtype=np.int64)
     centres = cand.frontier_xy[[cand.pixel_to_frontier[p] for p in pixels]] if pixels.size else np.zeros((0, 2))
     action = np.empty(n, dtype=np.int64)
@@ -40,7 +40,6 @@ def expert_action(env: TeamExploreEnv, selector: GoalSelector) -> np.ndarray:
             own = int(cand.robot_pixel[i])
             action[i] = own if mask[i, own] else int(np.flatnonzero(mask[i])[0])
             continue
-        d = np.linalg.norm(centres[ok] - np.asarray(g.xy), axis=1)
-        action[i] = int(pixels[ok][np.argmin(d)])  # distinct pixels: the environment executes them as given
+        action[i] = int(pixels[ok][nearest_index(centres[ok], g.xy)])  # distinct pixels: executed as given
         taken.add(int(action[i]))
     return action

@@ -25,7 +25,7 @@ import torch
 from mjexplore.errors import MjexploreError
 from mjexplore.decision.observation import OBS_SIZE
 from mjexplore.paths import CHECKPOINT_DIR
-from mjexplore.planning.reach import within_radius
+from mjexplore.planning.reach import nearest_index, within_radius
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 
 
@@ -73,13 +73,11 @@ class MrSacPlanner(GoalSelector):
     joint = True
 
     def __init__(self, checkpoint: str | Path | None = None, n_robots: int | None = None, deterministic: bool = True,
-                 commit: bool = True, costmap=None):
-        """``costmap``: the `CostmapConfig` of the candidates (default: the training env's, the navigator's own)."""
-        from mjexplore.planning import CostmapConfig
-
+                 commit: bool = True):
+        """The candidates are made from the team's merged map by the mission's rules (`RobotView.rules`), as the
+        training env makes them."""
         self._path = checkpoint
         self._n = n_robots
-        self.costmap = costmap if costmap is not None else CostmapConfig()
         self.deterministic = deterministic
         self.commit = commit
         self.actor = None
@@ -102,8 +100,11 @@ class MrSacPlanner(GoalSelector):
 
         classes = np.maximum.reduce([v.classes for v in views])  # occupied > free > unknown
         robot_xy = np.array([v.pose[:2] for v in views])
-        cand = candidates_from_classes(classes, views[0].frame, robot_xy, self.costmap, 1.0, 4,
-                                       views[0].max_range_m, OBS_SIZE)
+        rules = views[0].rules
+        if rules is None:
+            raise RuntimeError("mrsac makes its candidates by the mission's rules: views made by a mission carry them")
+        cand = candidates_from_classes(classes, views[0].frame, robot_xy, rules.costmap, rules.snap_radius_m,
+                                       rules.frontier_min_size_cells, views[0].max_range_m, OBS_SIZE)
         mask = cand.mask.copy()
         if self.commit:
             pixels = np.array(list(cand.pixel_to_frontier), dtype=np.int64)
@@ -111,9 +112,10 @@ class MrSacPlanner(GoalSelector):
             for i, g in enumerate(self._goals):
                 if g is None or not pixels.size or not _still_frontier(views[i], g):
                     continue
-                d = np.linalg.norm(cand.frontier_xy[[cand.pixel_to_frontier[p] for p in pixels]] - g, axis=1)
-                if d.min() <= COMMIT_RADIUS_M and int(pixels[np.argmin(d)]) not in kept.values():
-                    kept[i] = int(pixels[np.argmin(d)])
+                xy = cand.frontier_xy[[cand.pixel_to_frontier[p] for p in pixels]]
+                k = nearest_index(xy, g)
+                if np.linalg.norm(xy[k] - g) <= COMMIT_RADIUS_M and int(pixels[k]) not in kept.values():
+                    kept[i] = int(pixels[k])
             for i in range(len(views)):
                 if i in kept:
                     mask[i] = False

@@ -44,12 +44,13 @@ def planner_names() -> list[str]:
 def make_selector(name: str, **kwargs) -> GoalSelector:
     """The selector called ``name``; ``"student=PATH"`` / ``"mrsac=PATH"`` name a learned planner's checkpoint
     (how sweeps pass checkpoints: ``--planners nearest student=runs/s6/best.pt``); ``"infogain:G,D,C"`` is
-    information gain with weights gain G, distance D and coordination C (`InfoGainWeights`).
+    information gain with weights gain G, distance D and coordination C (`InfoGainWeights`); ``"oracle:G,D,C"`` its
+    privileged twin (`OracleInformationGain`: gains on the true map, a demonstrator only).
 
     Raises:
         MjexploreError: unknown name, listing the valid ones.
     """
-    if name.startswith("infogain:"):
+    if name.startswith(("infogain:", "oracle:")):
         return _weighted_infogain(name)
     name, sep, checkpoint = name.partition("=")
     if sep:
@@ -64,14 +65,17 @@ def make_selector(name: str, **kwargs) -> GoalSelector:
 
 
 def _weighted_infogain(spec: str) -> GoalSelector:
-    from mjexplore.decision.selectors.infogain import InfoGainWeights, InformationGain
+    """``infogain:G,D,C``, or ``oracle:G,D,C`` (its privileged twin, gains on the true map)."""
+    from mjexplore.decision.selectors.infogain import InfoGainWeights, InformationGain, OracleInformationGain
 
+    kind, _, weights = spec.partition(":")
     try:
-        g, d, c = (float(v) for v in spec.removeprefix("infogain:").split(","))
-        return InformationGain(InfoGainWeights(gain=g, distance=d, coordination=c))
+        g, d, c = (float(v) for v in weights.split(","))
+        cls = OracleInformationGain if kind == "oracle" else InformationGain
+        return cls(InfoGainWeights(gain=g, distance=d, coordination=c))
     except ValueError:
-        raise MjexploreError(f"planner {spec!r}: infogain weights are three numbers, gain,distance,coordination "
-                             "(e.g. infogain:1,2,1)") from None
+        raise MjexploreError(f"planner {spec!r}: {kind} weights are three numbers, gain,distance,coordination "
+                             f"(e.g. {kind}:1,2,1)") from None
 
 
 __all__ = ["LEARNED", "make_selector", "planner_names", "register"]

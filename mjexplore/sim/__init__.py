@@ -9,8 +9,9 @@ BACKENDS = ("physics", "kinematic", "event")
 training)."""
 
 
-def check_backend(owner: str, backend: str) -> None:
-    """ValueError naming ``owner``'s field unless ``backend`` is one of `BACKENDS` (every config checks alike)."""
+def check_backend(label: str, backend: str) -> None:
+    """ValueError naming ``label`` (a config's field, ``EnvConfig.backend``, or a flag) unless ``backend`` is one of
+    `BACKENDS`: every config and flag checks alike."""
     if backend not in BACKENDS:
         names = ", ".join(map(repr, BACKENDS[:-1])) + f" or {BACKENDS[-1]!r}"
-        raise ValueError(f"{owner}.backend must be {names}, got {backend!r}")
+        raise ValueError(f"{label} must be {names}, got {backend!r}")

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from mjexplore.maps.grid import GridMap
-from mjexplore.mapping.occupancy import UNKNOWN
+from mjexplore.mapping.cells import UNKNOWN
 from mjexplore.viz.scene import BeamSet, SceneRenderer, SceneStyle
 from mjexplore.viz.strip import draw_strip, nice_ceiling
 from mjexplore.viz.video import BLOCK_PX, RGB, MapPanelStyle, RobotMarker, VideoWriter, draw_map_panel, save_png

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from mjexplore.errors import MjexploreError
-from mjexplore.mapping.occupancy import UNKNOWN
+from mjexplore.mapping.cells import UNKNOWN
 from mjexplore.mission.runner import Exploration
 from mjexplore.viz.frames import FrameComposer, FrameState, MissionEnd, VideoSetup, run_worker
 from mjexplore.viz.scene import VIEWS, BeamSet, SceneStyle

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from mjexplore.fileio import DEFAULT_FILE_MODE, atomic_write_png
-from mjexplore.mapping.occupancy import FREE, OCCUPIED, UNKNOWN
+from mjexplore.mapping.cells import FREE, OCCUPIED, UNKNOWN
 from mjexplore.maps.grid import GridMap
 
 RGB = tuple[float, float, float]

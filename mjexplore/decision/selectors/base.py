@@ -10,6 +10,8 @@ import numpy as np
 
 from mjexplore.mapping.frontiers import Frontier
 from mjexplore.maps.grid import GridMap
+from mjexplore.planning.costmap import CostmapConfig
+from mjexplore.planning.reach import within_radius
 
 
 @dataclass(frozen=True)
@@ -18,6 +20,18 @@ class Goal:
 
     xy: tuple[float, float]
     frontier: int | None = None
+
+
+@dataclass(frozen=True)
+class MapRules:
+    """How the mission turns a map into choices: selectors that build their own candidates (from the team's merged
+    map, say) build them as the mission does."""
+
+    costmap: CostmapConfig
+    snap_radius_m: float
+    """How far a robot's position snaps to a traversable cell (`NavigatorConfig.snap_radius_m`)."""
+    frontier_min_size_cells: int
+    """Smaller frontier clusters are no choices (`ExploreConfig.frontier_min_size_cells`)."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +56,7 @@ class RobotView:
             (indices, in order of their non-decreasing ``own_costs_m``) whose ``costs_from(xy)`` is not below its
             own cost, or -1; the same answer as comparing `costs_from`'s, by a search that stops there.
         max_range_m: LiDAR range.
+        rules: the mission's `MapRules` (None on views not made by a mission, e.g. replayed ones).
     """
 
     index: int
@@ -56,6 +71,7 @@ class RobotView:
     costs_from: Callable[..., np.ndarray]
     first_unbeaten: Callable[..., int]
     max_range_m: float
+    rules: MapRules | None = None
 
     @property
     def n_robots(self) -> int:
@@ -81,11 +97,7 @@ class RobotView:
     def claimed(self, radius_m: float) -> np.ndarray:
         """(F,) bool: frontiers within ``radius_m`` of a goal that a teammate is known to pursue."""
         goals = self.teammate_goal_xy[self.others()]
-        goals = goals[np.isfinite(goals).all(axis=1)]
-        if len(self.frontiers) == 0 or len(goals) == 0:
-            return np.zeros(len(self.frontiers), dtype=bool)
-        d = np.linalg.norm(self.centres_xy[:, None, :] - goals[None, :, :], axis=-1)
-        return (d < radius_m).any(axis=1)
+        return within_radius(self.centres_xy, goals[np.isfinite(goals).all(axis=1)], radius_m)
 
 
 class GoalSelector(ABC):
@@ -102,6 +114,8 @@ class GoalSelector(ABC):
     """Frontiers this close to a teammate's known goal are taken (distinct goals per robot)."""
     uses_info_gain: bool = False
     """Whether `choose` reads ``Frontier.info_gain_m2``; the runner casts the gain rays only for those that do."""
+    privileged: bool = False
+    """Whether it sees the true map (`bind_truth`): a demonstrator to imitate, never a planner to compare."""
 
     def reset(self, n_robots: int, rng: np.random.Generator) -> None:
         self.rng = rng
@@ -109,6 +123,10 @@ class GoalSelector(ABC):
     @abstractmethod
     def choose(self, view: RobotView) -> Goal | None:
         """The goal of ``view.index``, or None to stay."""
+
+    def bind_truth(self, free: np.ndarray) -> None:
+        """The true free cells of the episode's map ((H, W) bool on the robots' map frame), given at its start to a
+        ``privileged`` selector."""
 
     def choose_team(self, views: Sequence[RobotView]) -> list[Goal | None]:
         return [self.choose(v) for v in views]

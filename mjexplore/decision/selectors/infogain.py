@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView, goal_at
+from mjexplore.mapping.frontiers import GAIN_RAYS, visible_unknown_m2
+from mjexplore.mapping.cells import OCCUPIED, UNKNOWN
 
 
 @dataclass(frozen=True)
@@ -39,7 +41,7 @@ class InformationGain(GoalSelector):
         if open_.size == 0:
             return None
         w = self.weights
-        gain = np.array([view.frontiers[k].info_gain_m2 for k in open_])
+        gain = self.gains_m2(view, open_)
         dist = view.path_cost_m[open_]
         utility = w.gain * gain / max(gain.max(), 1e-9) - w.distance * dist / max(dist.max(), 1e-9)
         anchors = view.teammate_anchors()
@@ -48,4 +50,33 @@ class InformationGain(GoalSelector):
             sep = np.linalg.norm(centres[:, None, :] - anchors[None, :, :], axis=-1).min(axis=1)
             utility = utility + w.coordination * np.minimum(sep / view.max_range_m, 1.0)
         return goal_at(view, int(open_[np.argmax(utility)]))
+
+    def gains_m2(self, view: RobotView, frontiers: np.ndarray) -> np.ndarray:
+        """(K,) the information gain of each of ``frontiers`` (indices into the view's)."""
+        return np.array([view.frontiers[k].info_gain_m2 for k in frontiers])
+
+
+class OracleInformationGain(InformationGain):
+    """Information gain whose gain is the free area each frontier truly opens: the unknown cells that are free on
+    the true map and in view of its centre through the true walls. A privileged demonstrator for imitation (a
+    student cannot see it, but can learn what its own map predicts of it); it is no planner to compare."""
+
+    name = "oracle"
+    uses_info_gain = False
+    privileged = True
+
+    def __init__(self, weights: InfoGainWeights = InfoGainWeights()):
+        super().__init__(weights)
+        self._free: np.ndarray | None = None
+
+    def bind_truth(self, free: np.ndarray) -> None:
+        self._free = np.asarray(free, dtype=bool)
+
+    def gains_m2(self, view: RobotView, frontiers: np.ndarray) -> np.ndarray:
+        if self._free is None:
+            raise RuntimeError("OracleInformationGain decides on the true map: the runner binds it (bind_truth)")
+        seen_through = view.classes.copy()  # unknown cells as the truth has them: walls block, free is counted
+        seen_through[(view.classes == UNKNOWN) & ~self._free] = OCCUPIED
+        centres = np.array([view.frontiers[k].centre_cell for k in frontiers], dtype=np.int64)
+        return visible_unknown_m2(seen_through, view.frame, centres, view.max_range_m, GAIN_RAYS)
 
