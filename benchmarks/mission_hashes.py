@@ -20,10 +20,10 @@ from pathlib import Path
 MISSIONS = [
     # (map, robots, planner, backend, extra flags)
     *[("room-32-32-4", 3, p, b, []) for p in ("nearest", "infogain", "minpos", "random", "student")
-      for b in ("physics", "kinematic")],
-    ("room-32-32-4", 3, "mrsac", "physics", ["--full-comm", "--comm-success", "0.8"]),
-    ("room-32-32-4", 3, "mrsac", "kinematic", ["--full-comm", "--comm-success", "0.8"]),
+      for b in ("physics", "kinematic", "event")],
+    *[("room-32-32-4", 3, "mrsac", b, ["--full-comm", "--comm-success", "0.8"]) for b in ("physics", "kinematic", "event")],
     ("maze-32-32-2", 4, "minpos", "physics", ["--comm-success", "0.6"]),
+    ("maze-32-32-2", 4, "infogain:1,2,2", "event", ["--comm-success", "0.6"]),
 ]
 WALL_CLOCK = ("wall_time_s", "real_time_factor", "time_split_s")
 

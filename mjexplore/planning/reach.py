@@ -56,8 +56,9 @@ def nearest_index(points: np.ndarray, xy) -> int | None:
     return int(np.argmin(np.linalg.norm(p - np.asarray(xy, dtype=np.float64).reshape(1, 2), axis=1)))
 
 
-def within_radius(points: np.ndarray, centres: np.ndarray, radius_m: float) -> np.ndarray:
-    """(P,) bool: which of ``points`` ((P, 2)) lie within ``radius_m`` of any of ``centres`` ((C, 2)).
+def within_radius(points: np.ndarray, centres: np.ndarray, radius_m: float, closed: bool = True) -> np.ndarray:
+    """(P,) bool: which of ``points`` ((P, 2)) lie within ``radius_m`` of any of ``centres`` ((C, 2)); at exactly
+    ``radius_m`` too unless not ``closed`` (grid points are often exactly that far apart, so the two differ).
 
     All False when there are no centres. The one test of "near a given-up goal / a claimed goal / a kept goal".
     """
@@ -65,4 +66,5 @@ def within_radius(points: np.ndarray, centres: np.ndarray, radius_m: float) -> n
     c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
     if not len(p) or not len(c):
         return np.zeros(len(p), dtype=bool)
-    return (np.linalg.norm(p[:, None, :] - c[None, :, :], axis=-1) <= radius_m).any(axis=1)
+    d = np.linalg.norm(p[:, None, :] - c[None, :, :], axis=-1)
+    return ((d <= radius_m) if closed else (d < radius_m)).any(axis=1)

@@ -97,7 +97,7 @@ class RobotView:
     def claimed(self, radius_m: float) -> np.ndarray:
         """(F,) bool: frontiers within ``radius_m`` of a goal that a teammate is known to pursue."""
         goals = self.teammate_goal_xy[self.others()]
-        return within_radius(self.centres_xy, goals[np.isfinite(goals).all(axis=1)], radius_m)
+        return within_radius(self.centres_xy, goals[np.isfinite(goals).all(axis=1)], radius_m, closed=False)
 
 
 class GoalSelector(ABC):
