@@ -251,16 +251,6 @@ def test_an_interruption_inside_an_iteration_resumes_with_the_chunk_it_collected
         dagger(other, tmp_path / "run")
 
 
-def test_students_of_older_checkpoints_keep_their_rules():
-    # A shipped distilled student (the 5-robot variant 1 is the last one): no feature layers, goal commitment.
-    card = json.loads(Path("mjexplore/checkpoints/student-v1-5robots.json").read_text())
-    assert "distill_config" in card, "student-v1-5robots.pt is no longer a distilled student: pick another"
-    planner = make_selector("student=mjexplore/checkpoints/student-v1-5robots.pt")
-    planner.reset(5, np.random.default_rng(0))
-    assert planner.commit is True and planner.features is False and planner.uses_info_gain is False
-    assert planner.students[0].config.n_feature_layers == 0
-
-
 def test_explore_mapping_changes_only_what_it_names_and_joint_experts_are_refused(tmp_path):
     cfg = tmp_path / "c.yaml"
     cfg.write_text("explore: {comm: {success_prob: 0.6}}\n")

@@ -366,6 +366,13 @@ def test_distill_run_resumes_and_refuses_another_variant(teacher_run, tmp_path):
     assert rows["run"][1]["train_loss"] == rows["straight"][1]["train_loss"]  # resuming changes nothing
     students = load_students(tmp_path / "run" / "best.pt", n_robots=2)
     assert len(students) == 2 and students[0].config.rnn == "lstm" and not students[0].training
+    # Distilled students keep the rules they were trained under: no feature layers, goal commitment.
+    from mjexplore.policies.registry import make_selector
+
+    planner = make_selector(f"student={tmp_path / 'run' / 'best.pt'}")
+    planner.reset(2, np.random.default_rng(0))
+    assert planner.commit is True and planner.features is False and planner.uses_info_gain is False
+    assert planner.students[0].config.n_feature_layers == 0
     scores = [float(r["val_completion_time_s"]) for r in rows["run"]]
     best = torch.load(tmp_path / "run" / "best.pt", weights_only=True)
     # best.pt: the best validation time, and of tied epochs the later (longer-trained) one
