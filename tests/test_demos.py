@@ -40,6 +40,9 @@ def test_demo_episode_explores_the_map():
     assert metrics["completed"] and metrics["coverage"] >= 0.99
     assert len(ep.obs) == len(ep) + 1 and len(ep.scanned) == len(ep) + 1 and len(shape) == 2
     assert sum(ep.done) == 1 and ep.done[-1]  # one terminal step, the last
+    # A privileged demonstrator gets the truth in the team env too (the env's mission binds no selector).
+    _, _, oracle = demo_episode("oracle:1,2,2", tiny(env={"max_decisions": 40}).episode_env(), "tiny/four_rooms", seed=2)
+    assert oracle["completed"]
 
 
 def test_behaviour_cloning_fits_the_demonstrations():

@@ -234,6 +234,30 @@ def test_the_exploration_runner_completes_on_the_kinematic_backend(monkeypatch):
     assert m["sim_time_s"] < 120.0 and sum(m["distance_m"]) > 1.0
 
 
+def test_a_step_is_its_substeps_through_advance_discs(box_grid):
+    """`step` runs its substeps in one compiled loop: the same arcs as `advance_discs` substep by substep."""
+    from mjexplore.sim.kinematic import advance_discs
+
+    world = build_world(box_grid, 2, poses=[Pose2D(2.0, 4.0, 0.0), Pose2D(9.0, 2.0, 2.0)])
+    sim = KinematicSimulation(world, kinematic=KinematicConfig(integration_dt_s=0.05))
+    rp, g = world.robot_params, world.grid
+    pose = sim.true_poses()
+    travelled, blocked = np.zeros(2), np.zeros(2, dtype=bool)
+    rng = np.random.default_rng(3)
+    for _ in range(60):  # into the walls and back, turning
+        wheels = rng.uniform(0.2, 1.2, (2, 2)) * rp.max_wheel_speed_radps  # forwards, beyond the limits too
+        sim.step(wheels, 0.2)
+        v, w = rp.twist(*np.clip(wheels, -rp.max_wheel_speed_radps, rp.max_wheel_speed_radps).T)
+        twist = np.column_stack([np.clip(v, -rp.max_speed_mps, rp.max_speed_mps),
+                                 np.clip(w, -rp.max_turn_rate_radps, rp.max_turn_rate_radps)])
+        for _ in range(4):
+            advance_discs(pose, twist, 0.05, g.occupied, float(g.cell_size_m), *map(float, g.origin_xy_m),
+                          rp.body_radius_m, 8, travelled, blocked)
+            pose[:, 2] = np.arctan2(np.sin(pose[:, 2]), np.cos(pose[:, 2]))
+        np.testing.assert_allclose(sim.true_poses(), pose, atol=1e-12)
+    assert sim.collisions.sum() > 0  # the walls were met
+
+
 def test_distance_mode_due_mask_follows_its_three_triggers(box_grid):
     world = build_world(box_grid, 3, poses=[Pose2D(2.0, 4.0, 0.0), Pose2D(2.0, 2.0, 0.0), Pose2D(6.0, 6.0, 0.0)])
     kc = KinematicConfig(scan_mode="distance", scan_distance_m=0.5, scan_turn_rad=0.5, max_scan_interval_s=2.0)

@@ -3,7 +3,7 @@ and limits: free arcs, splitting a step, speed and acceleration limits, walls.""
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from mjexplore.maps import parse_ascii
@@ -52,8 +52,7 @@ def within_wheel_limits(rp, v, w):
 @PROPERTY
 @given(v=st.floats(-0.7, 0.7), w=st.floats(-1.5, 1.5), yaw=yaws, ticks=st.integers(1, 200))
 def test_a_free_arc_is_the_closed_form_circle(box_world, limits, v, w, yaw, ticks):
-    if not within_wheel_limits(limits, v, w):
-        return
+    assume(within_wheel_limits(limits, v, w))
     sim = sim_at(box_world, yaw)
     t = ticks * TICK_S
     sim.step(np.array([limits.wheel_speeds(v, w)]), t, lidar=False)

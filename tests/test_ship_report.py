@@ -103,5 +103,5 @@ def test_a_finished_stage_stored_with_the_flat_kinematic_keys_is_reused(tmp_path
     (tmp_path / "config.json").write_text(json.dumps(flat))
     assert _done(tmp_path, config)
     (tmp_path / "config.json").write_text(json.dumps(flat | {"kinematic_scan_distance_m": 1.0}))
-    with pytest.raises(MjexploreError, match=r"finished with another config \(env\)"):
+    with pytest.raises(MjexploreError, match=r"finished with another config \(env.kinematic.scan_distance_m\)"):
         _done(tmp_path, config)

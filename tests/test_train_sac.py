@@ -117,7 +117,8 @@ def test_config_file_errors_name_the_key(tmp_path):
     ("env: {comm_success: 7}", "key 'env.comm_success' must be a number in [0, 1], got 7"),
     ("env: {backend: warp}", "key 'env.backend' must be 'physics', 'kinematic' or 'event', got 'warp'"),
     ("env: {max_decisions: 0}", "key 'env.max_decisions' must be an integer >= 1, got 0"),
-    ("env: {maps: [a]}", "key 'env.maps' is the run's: set the top-level 'maps', got ('a',)"),
+    ("env: {maps: [a]}", "key 'env.maps' is the run's (its top-level 'maps' and 'robots', maps in turn), got ('a',)"),
+    ("env: {obs_size: 64}", "key 'env.obs_size' is the networks' input, 100 px, got 64"),
     ("env: distance", "key 'env' must be a mapping of EnvConfig fields, got 'distance'"),
     ("lr_actor: .nan", "key 'lr_actor' must be a finite number, got nan"),
     ("validation_map: [a, b]", "key 'validation_map' must be a string, got ['a', 'b']"),
@@ -318,7 +319,7 @@ def test_env_options_nest_with_the_training_defaults_and_reach_the_env():
     assert made.env.time_limit_s == 120.0  # and keeps the env's other options
     assert SacConfig.stored_dict(made.to_dict()) == made.to_dict()
     assert "maps" not in made.to_dict()["env"]  # the run's own
-    with pytest.raises(ValueError, match=r"env.robots.*the top-level 'robots'"):
+    with pytest.raises(ValueError, match=r"env.robots.* is the run's"):
         tiny(env={"robots": 4})
 
 
@@ -355,7 +356,7 @@ def test_a_checkpoint_stored_with_the_flat_kinematic_keys_resumes(tmp_path):
     save_checkpoint(tmp_path / "checkpoint.pt", state)
     moved = dataclasses.replace(config, env=dataclasses.replace(
         config.env, kinematic=KinematicConfig(scan_mode="distance", scan_distance_m=0.5)))
-    with pytest.raises(MjexploreError, match=r"config differs from the run's \(env\)"):
+    with pytest.raises(MjexploreError, match=r"config differs from the run's \(env.kinematic.scan_distance_m\)"):
         train(moved, tmp_path, resume=True, progress=False)
     assert train(dataclasses.replace(config, total_env_steps=8), tmp_path, resume=True, progress=False).env_steps >= 8
 

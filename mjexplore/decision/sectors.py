@@ -2,8 +2,9 @@
 the nearest frontier cell in that sector; a sector without one is masked.
 
 Sectors are fixed in the world frame, not turned with the robot: sector k spans the directions from
-``k * 360 / n`` degrees (counter-clockwise from +x) up to the next sector's start. Only the cells of the
-frontier clusters in the robot's view (those it can reach) count, and nearness is straight-line distance.
+``k * 360 / n`` degrees (counter-clockwise from +x) up to the next sector's start. The cells of the frontier
+clusters in the robot's view (those whose centre it can reach) count, and nearness is straight-line distance; a
+goal on a cell inside the inflated zone is snapped to a traversable one by the navigator, as every goal is.
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ def sector_choices(view: RobotView, n_sectors: int = N_SECTORS) -> SectorChoices
         dx, dy = np.atleast_1d(x) - view.pose[0], np.atleast_1d(y) - view.pose[1]
         d = np.hypot(dx, dy)
         sector = sector_of(dx, dy, n_sectors)
-        order = np.lexsort((d, sector))  # by sector, then distance (stable: raster order breaks ties)
+        order = np.lexsort((d, sector))  # by sector, then distance; ties: the view's cluster order, then raster
         first = order[np.r_[True, sector[order][1:] != sector[order][:-1]]]
         s = sector[first]
         goal_xy[s] = np.column_stack([np.atleast_1d(x)[first], np.atleast_1d(y)[first]])

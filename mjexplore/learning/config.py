@@ -285,8 +285,8 @@ class SacConfig:
 
     NESTED: ClassVar[dict[str, type]] = {"env": EnvConfig}
     """Fields that hold a component's own config (given as a mapping in YAML and in stored configs)."""
-    RUN_OWNED: ClassVar[tuple[str, ...]] = ("maps", "robots")
-    """``env`` fields the run sets (from its own ``maps`` and ``robots``): not given, not stored."""
+    RUN_OWNED: ClassVar[tuple[str, ...]] = ("maps", "robots", "map_order")
+    """``env`` fields the run sets (its own ``maps`` in turn, its ``robots``): not given, not stored."""
     RENAMED: ClassVar[dict[str, str]] = {
         **{k: f"env.{k}" for k in ("backend", "kinematic", "event", "comm_success", "time_limit_s", "max_decisions",
                                    "reward", "explore_bonus_s")},
@@ -298,7 +298,10 @@ class SacConfig:
             object.__setattr__(self, key, nested_config(key, cls, getattr(self, key), TRAINING_ENV))
         for name in self.RUN_OWNED:
             if getattr(self.env, name) != getattr(TRAINING_ENV, name):
-                raise ConfigError(f"env.{name}", f"is the run's: set the top-level {name!r}", getattr(self.env, name))
+                raise ConfigError(f"env.{name}", "is the run's (its top-level 'maps' and 'robots', maps in turn)",
+                                  getattr(self.env, name))
+        if self.env.obs_size != OBS_SIZE:
+            raise ConfigError("env.obs_size", f"is the networks' input, {OBS_SIZE} px", self.env.obs_size)
         check_fields(self, self.RULES)
         if not self.training_maps():
             raise ConfigError("maps", "must name at least one map (or set procedural_maps)", self.maps)
@@ -349,6 +352,18 @@ TRAINING_ENV = EnvConfig(backend="kinematic", kinematic=KinematicConfig(scan_dis
 """`SacConfig.env`'s defaults: the kinematic backend (scanning every 0.25 m in "distance" mode, as the shipped
 checkpoints were trained; `KinematicConfig`'s own default is 1 m), 300 s and 80 decisions an episode, and an
 off-mask action raises (the actor samples inside the mask: one outside it is a bug)."""
+
+
+def changed_keys(saved: dict, now: dict, prefix: str = "") -> list[str]:
+    """The keys whose values differ between two stored configs, nested ones as ``outer.inner``."""
+    out = []
+    for k in sorted(saved.keys() | now.keys()):
+        a, b = saved.get(k), now.get(k)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += changed_keys(a, b, f"{prefix}{k}.")
+        elif a != b:
+            out.append(prefix + k)
+    return out
 
 
 def _lists(value: Any) -> Any:

@@ -35,7 +35,7 @@ import torch
 
 from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_bytes, atomic_write_json, atomic_write_text
-from mjexplore.learning.config import SacConfig, load_config
+from mjexplore.learning.config import SacConfig, changed_keys, load_config
 from mjexplore.learning.distill import DistillConfig, distill, read_config
 from mjexplore.learning.csvlog import read_rows
 from mjexplore.policies.checkpoint import save_checkpoint
@@ -63,7 +63,8 @@ def _done(run: Path, config: dict | None = None) -> bool:
         return False
     if config is not None:
         saved = SacConfig.stored_dict(json.loads((run / "config.json").read_text()))
-        changed = sorted(k for k in config if k not in EXECUTION_KEYS and saved.get(k) != config[k])
+        changed = changed_keys({k: v for k, v in saved.items() if k in config and k not in EXECUTION_KEYS},
+                               {k: v for k, v in config.items() if k not in EXECUTION_KEYS})
         if changed:
             raise MjexploreError(f"{run}: finished with another config ({', '.join(changed)}); "
                                  "use another --work folder or remove it")

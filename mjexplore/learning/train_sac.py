@@ -30,7 +30,7 @@ from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
 from mjexplore.decision.observation import N_MAP_LAYERS
 from mjexplore.policies.networks import Actor, ActorConfig, CriticConfig
 from mjexplore.policies.checkpoint import FORMAT, load_checkpoint, save_checkpoint
-from mjexplore.learning.config import SacConfig, check_references
+from mjexplore.learning.config import SacConfig, changed_keys, check_references
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.demos import demo_episode
 from mjexplore.learning.replay import TERM_NAMES, EpisodeBuffer, ReplayError
@@ -235,7 +235,7 @@ def _resume(run: _Run) -> None:
     # Keys added to SacConfig after the run started read as their defaults; older flat keys as nested ones.
     saved = {k: v for k, v in SacConfig.stored_dict(state["sac_config"]).items() if k not in free}
     if saved != learning:
-        changed = sorted(k for k, v in learning.items() if saved.get(k) != v)
+        changed = changed_keys(saved, learning)
         raise MjexploreError(f"{ckpt_path}: config differs from the run's ({', '.join(changed)}); "
                              "resume with the same config")
     run.sac.load_state_dict(state["sac"])

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjexplore.decision.selectors.base import GoalSelector
+from mjexplore.mapping.occupancy import free_truth
 from mjexplore.planning.reach import nearest_index
 from mjexplore.envs import TeamExploreEnv
 
@@ -20,6 +21,8 @@ def expert_action(env: TeamExploreEnv, selector: GoalSelector) -> np.ndarray:
     """(n,) pixel actions, all allowed by the current action mask, for the goals ``selector`` picks now."""
     exp = env.exp
     n = exp.world.n_robots
+    if selector.privileged:  # the team env's mission decides through the env, so it binds no selector's truth
+        selector.bind_truth(free_truth(exp.world.grid, exp.frame))
     cand = env.candidates
     mask = env.action_mask() != 0  # int8 as handed out; bool to index with
     if selector.joint:
