@@ -314,21 +314,32 @@ def cmd_train_sac(ns: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_train_dagger(ns: argparse.Namespace) -> int:
-    _require_torch()
+def _train_team_run(ns: argparse.Namespace, read_config, run) -> int:
+    """A training verb whose run takes (config, out, resume=) and returns a result dataclass: ``--robots`` applied,
+    the result printed as one JSON object (``out`` and ``best`` for its folder and best checkpoint)."""
     import dataclasses
-
-    from mjexplore.learning.dagger import dagger, read_config
 
     config = read_config(ns.config)
     if ns.robots is not None:
         config = dataclasses.replace(config, robots=ns.robots)
-    result = dagger(config, ns.out, resume=ns.resume)
-    print(json.dumps({"out": str(result.out_dir), "checkpoint": str(result.checkpoint),
-                      "best": str(result.best_checkpoint), "iterations": result.iterations, "samples": result.samples,
-                      "best_iteration": result.best_iteration, "best_completion_s": result.best_completion_s,
-                      "expert_completion_s": result.expert_completion_s, "wall_time_s": result.wall_time_s}))
+    result = dataclasses.asdict(run(config, ns.out, resume=ns.resume))
+    names = {"out_dir": "out", "best_checkpoint": "best"}
+    print(json.dumps({names.get(k, k): str(v) if isinstance(v, Path) else v for k, v in result.items()}))
     return 0
+
+
+def cmd_train_dmedrl(ns: argparse.Namespace) -> int:
+    _require_torch()
+    from mjexplore.learning.maddpg import read_config, train
+
+    return _train_team_run(ns, read_config, train)
+
+
+def cmd_train_dagger(ns: argparse.Namespace) -> int:
+    _require_torch()
+    from mjexplore.learning.dagger import dagger, read_config
+
+    return _train_team_run(ns, read_config, dagger)
 
 
 def cmd_distill(ns: argparse.Namespace) -> int:
@@ -444,6 +455,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue the run in DIR after its last checkpoint")
     p.add_argument("--robots", type=int, default=None, metavar="N", help="team size (default: the config's)")
     p.set_defaults(func=cmd_train_dagger)
+    p = tsub.add_parser("dmedrl", help="DME-DRL's sector actors by MADDPG (the paper's learned baseline)")
+    p.add_argument("--config", required=True, metavar="F", help="YAML config (e.g. mjexplore/learning/configs/dmedrl_smoke.yaml)")
+    p.add_argument("--out", required=True, metavar="DIR", help="run folder: checkpoints, replay, log")
+    p.add_argument("--resume", action="store_true", help="continue the run in DIR after its last checkpoint")
+    p.add_argument("--robots", type=int, default=None, metavar="N", help="team size (default: the config's)")
+    p.set_defaults(func=cmd_train_dmedrl)
 
     p = sub.add_parser("distill", help="distil an MR-SAC teacher into per-robot students (paper 3.4, Table 1)")
     p.add_argument("--teacher", required=True, type=Path, metavar="CKPT", help="MR-SAC checkpoint")

@@ -146,6 +146,20 @@ def nested_config(key: str, cls: type, value: Any, base: Any = None) -> Any:
         raise ConfigError(f"{key}.{name}", problem, value.get(name, getattr(cls(), name))) from None
 
 
+def nest_components(config: Any) -> None:
+    """Each of a frozen config's ``NESTED`` fields as its component's config: a mapping (as YAML gives) sets the
+    fields of that field's default, every key and type checked (`nested_config`)."""
+    defaults = {f.name: f.default_factory() for f in dataclasses.fields(config) if f.name in config.NESTED}
+    for key, cls in config.NESTED.items():
+        object.__setattr__(config, key, nested_config(key, cls, getattr(config, key), defaults[key]))
+
+
+def procedural_maps_list(n: int) -> list[str]:
+    """``n`` procedural training maps, alternating ``rooms:`` and ``maze:`` with seeds from 10000 (never a map of
+    the report, whose procedural maps have seeds below 10000)."""
+    return [f"{'rooms' if k % 2 == 0 else 'maze'}:{10000 + k}" for k in range(n)]
+
+
 def check_references(config: Any) -> None:
     """Resolve the maps (``MAP_KEYS``) and planners (``PLANNER_KEYS``) a config names: a typo fails now.
 

@@ -41,7 +41,7 @@ from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
 from mjexplore.learning.config import (SEED_RULE, ConfigError, Rule, at_least, between, check_fields, load_config,
-                                       names, nested_config, one_of, positive)
+                                       names, nest_components, one_of, positive, procedural_maps_list)
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.distill import plan_windows, window_loss
 from mjexplore.learning.imitation_data import (N_FEATURES, Decision, ImitationData, chunk_arrays, load_chunk,
@@ -128,9 +128,7 @@ class DaggerConfig:
     }
 
     def __post_init__(self) -> None:
-        defaults = {f.name: f.default_factory() for f in dataclasses.fields(self) if f.name in self.NESTED}
-        for key, cls in self.NESTED.items():
-            object.__setattr__(self, key, nested_config(key, cls, getattr(self, key), defaults[key]))
+        nest_components(self)
         check_fields(self, self.RULES)
         if not self.training_maps():
             raise ConfigError("maps", "must name at least one map (or set procedural_maps)", self.maps)
@@ -146,8 +144,7 @@ class DaggerConfig:
         return json.loads(json.dumps(dataclasses.asdict(self)))
 
     def training_maps(self) -> list[str]:
-        procedural = [f"{'rooms' if k % 2 == 0 else 'maze'}:{10000 + k}" for k in range(self.procedural_maps)]
-        return list(self.maps) + procedural
+        return list(self.maps) + procedural_maps_list(self.procedural_maps)
 
     def student_config(self) -> StudentConfig:
         try:

@@ -497,6 +497,7 @@ class Exploration:
             triggers += self._explored_goals()
             triggers += [f"r{i}:idle" for i in range(self.world.n_robots)
                          if self.goals[i] is None and now - self._idle_since[i] >= cfg.idle_redecide_s]
+            triggers += self._revealed_enough()
         for hook in self.tick_hooks:
             hook(self)
         if self._sample_curve():
@@ -520,6 +521,15 @@ class Exploration:
         for sweep in sweeps:
             self.integrate(sweep)
         return bool(sweeps)
+
+    def _revealed_enough(self) -> list[str]:
+        """Robots with a goal whose scans since the decision revealed the selector's ``redecide_after_new_m2`` of
+        what the team did not know then."""
+        limit = self.selector.redecide_after_new_m2
+        if not math.isfinite(limit):
+            return []
+        return [f"r{i}:revealed" for i, g in enumerate(self.goals) if g is not None and
+                np.count_nonzero(self.step_scanned[i] & self._team_unknown_at_decision) * self.cell_area_m2 >= limit]
 
     def _explored_goals(self) -> list[str]:
         """Robots whose goal has no frontier cell near it on their own map any more."""

@@ -30,7 +30,7 @@ from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 
 
 def default_checkpoint(kind: str, n_robots: int, variant: int = 6) -> Path:
-    name = f"mrsac-{n_robots}robots.pt" if kind == "mrsac" else f"student-v{variant}-{n_robots}robots.pt"
+    name = f"student-v{variant}-{n_robots}robots.pt" if kind == "student" else f"{kind}-{n_robots}robots.pt"
     path = CHECKPOINT_DIR / name
     if not path.exists():
         raise MjexploreError(f"no shipped {kind} checkpoint for {n_robots} robots ({path}); "

@@ -8,12 +8,14 @@ from mjexplore.decision.selectors import CLASSIC, GoalSelector
 from mjexplore.errors import MjexploreError
 
 
-def _learned(class_name: str) -> Callable[..., GoalSelector]:
+def _learned(class_name: str, module: str = "planners") -> Callable[..., GoalSelector]:
     """A factory that imports the learned planners (and torch, 1.5-2 s) only when one is made."""
 
     def make(**kwargs) -> GoalSelector:
+        import importlib
+
         try:
-            from mjexplore.policies import planners
+            planners = importlib.import_module(f"mjexplore.policies.{module}")
         except ModuleNotFoundError as exc:
             if exc.name != "torch":
                 raise
@@ -27,8 +29,9 @@ def _learned(class_name: str) -> Callable[..., GoalSelector]:
 _REGISTRY: dict[str, Callable[..., GoalSelector]] = dict(CLASSIC) | {
     "mrsac": _learned("MrSacPlanner"),  # a classic exploration does without torch
     "student": _learned("StudentPlanner"),
+    "dmedrl": _learned("DmeDrlPlanner", "dmedrl"),
 }
-LEARNED = ("mrsac", "student")
+LEARNED = ("mrsac", "student", "dmedrl")
 """Planners that take a ``checkpoint`` (by default the shipped one for the team size)."""
 
 

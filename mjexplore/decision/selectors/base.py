@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -116,6 +117,9 @@ class GoalSelector(ABC):
     """Whether `choose` reads ``Frontier.info_gain_m2``; the runner casts the gain rays only for those that do."""
     privileged: bool = False
     """Whether it sees the true map (`bind_truth`): a demonstrator to imitate, never a planner to compare."""
+    redecide_after_new_m2: float = math.inf
+    """A robot whose scans since the last decision revealed this much area the team did not know then decides
+    again, its goal not yet reached (DME-DRL cuts its moves short so)."""
 
     def reset(self, n_robots: int, rng: np.random.Generator) -> None:
         self.rng = rng

@@ -1,0 +1,114 @@
+"""DME-DRL: MADDPG's losses on a toy problem, cut-short moves in the runner, and a smoke run that trains, resumes
+exactly and explores."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from mjexplore.errors import MjexploreError
+from mjexplore.learning.maddpg import (DmeDrlTrainConfig, Learner, SectorReplay, gumbel_softmax_hard, read_config,
+                                       train, update)
+from mjexplore.maps.catalog import resolve_map
+from mjexplore.mission.runner import Exploration, ExploreConfig
+from mjexplore.policies.dmedrl import ACTOR_CHANNELS, FRAME_CHANNELS, DmeDrlConfig, load_actor
+from mjexplore.policies.registry import make_selector
+from mjexplore.world.builder import build_world
+
+SMOKE = Path("mjexplore/learning/configs/dmedrl_smoke.yaml")
+
+
+def test_gumbel_samples_are_one_hot_on_allowed_sectors_and_reproducible():
+    logits = torch.tensor([[0.0, 2.0, -1e9, 1.0]]).repeat(500, 1)
+    a = gumbel_softmax_hard(logits, 1.0, torch.Generator().manual_seed(0))
+    b = gumbel_softmax_hard(logits, 1.0, torch.Generator().manual_seed(0))
+    assert torch.equal(a, b) and torch.all(a.sum(dim=1) == 1) and a[:, 2].sum() == 0
+    counts = a.sum(dim=0)
+    assert counts[1] > counts[3] > counts[0]  # softmax order: 2 > 1 > 0
+
+
+def test_maddpg_learns_the_rewarded_sector_of_a_one_step_game(one_torch_thread):
+    """Every decision is terminal and pays 1 when robot 0 picks sector 5 (any allowed): the critic learns the
+    payoff and the shared actor moves its mass to sector 5."""
+    net = dict(obs_size=8, channels=(4,), hidden=16, history=2)
+    config = DmeDrlTrainConfig(maps=("tiny/four_rooms",), robots=2, network=net, batch_size=32, lr_actor=3e-3,
+                               lr_critic=3e-3, tau=0.1, seed=1)
+    learner = Learner.fresh(config)
+    replay = SectorReplay(256, 2, config.network)
+    rng = np.random.default_rng(0)
+    obs = np.zeros((2, ACTOR_CHANNELS, 8, 8), np.uint8)
+    frame = np.zeros((FRAME_CHANNELS, 8, 8), np.uint8)
+    mask = np.ones((2, 8), bool)
+    for _ in range(256):
+        action = rng.integers(0, 8, size=2)
+        replay.add(obs, np.ones(2, np.float32), mask, action, frame, 1.0, float(action[0] == 5), True, 0)
+    gen = torch.Generator().manual_seed(0)
+    first = [update(learner, replay.sample(32, 2, rng), config, gen) for _ in range(5)]
+    for _ in range(300):
+        last = update(learner, replay.sample(32, 2, rng), config, gen)
+    assert last[0] < np.mean([c for c, _ in first])  # the critic fits the payoff
+    with torch.no_grad():
+        logits = learner.actor(torch.zeros(1, ACTOR_CHANNELS, 8, 8), torch.ones(1, 1), torch.ones(1, 8, dtype=bool))
+        q = [float(learner.critic(torch.zeros(1, 2, FRAME_CHANNELS, 8, 8), torch.ones(1, 2, 1),
+                                  torch.nn.functional.one_hot(torch.tensor([[k, 0]]), 8).float())) for k in range(8)]
+    assert int(np.argmax(q)) == 5 and q[5] > 0.5 > max(q[:5] + q[6:])
+    assert int(logits.argmax()) == 5
+
+
+def test_a_selector_that_cuts_moves_short_redecides_when_it_revealed_enough():
+    world = build_world(resolve_map("room-32-32-4"), 2, seed=0)
+
+    def triggers_of(limit):
+        selector = make_selector("nearest")
+        selector.redecide_after_new_m2 = limit
+        exp = Exploration(world, selector, ExploreConfig(backend="event", time_limit_s=120.0), seed=0)
+        seen = []
+        while not exp.done and len(seen) < 15:
+            exp.decide()
+            seen += exp.run_until_decision().triggers
+        return seen
+
+    assert not any("revealed" in t for t in triggers_of(np.inf))
+    assert any(t.endswith(":revealed") for t in triggers_of(5.0))
+
+
+def test_training_config_checks_and_the_team_size_set_by_the_run(tmp_path):
+    config = read_config(SMOKE)
+    assert config.network.n_robots == config.robots == 2
+    assert DmeDrlTrainConfig(robots=4).network.n_robots == 4
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("robots: 2\nnetwork: {channels: []}\n")
+    with pytest.raises(MjexploreError, match=r"bad.yaml:2: .*network"):
+        read_config(bad)
+    with pytest.raises(MjexploreError, match="no shipped dmedrl checkpoint for 7 robots"):
+        make_selector("dmedrl").reset(7, np.random.default_rng(0))
+
+
+def test_a_smoke_run_trains_resumes_exactly_and_explores(tmp_path, capsys, one_torch_thread):
+    from mjexplore.app.cli import main
+
+    config = read_config(SMOKE)
+    whole = train(config, tmp_path / "whole")
+    assert whole.episodes == 3 and whole.updates > 0 and (tmp_path / "whole" / "best.pt").exists()
+    train(config, tmp_path / "split", max_episodes_here=1)
+    with pytest.raises(MjexploreError, match="config differs .*batch_size"):
+        train(DmeDrlTrainConfig(**{**config.__dict__, "batch_size": 8}), tmp_path / "split", resume=True)
+    assert main(["train", "dmedrl", "--config", str(SMOKE), "--out", str(tmp_path / "split"), "--resume"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["episodes"] == 3 and out["updates"] == whole.updates
+    a, b = (torch.load(tmp_path / d / "checkpoint.pt", weights_only=True) for d in ("whole", "split"))
+    assert all(torch.equal(a["learner"]["critic"][k], b["learner"]["critic"][k]) for k in a["learner"]["critic"])
+    rows = [[r.split(",")[:10] for r in (tmp_path / d / "dmedrl_log.csv").read_text().splitlines()]
+            for d in ("whole", "split")]
+    assert rows[0] == rows[1] and len(rows[0]) == 4
+    with pytest.raises(MjexploreError, match="holds a run"):
+        train(config, tmp_path / "whole")
+    actor = load_actor(tmp_path / "whole" / "best.pt", n_robots=2)
+    assert isinstance(actor.config, DmeDrlConfig) and actor.config.redecide_after_new_m2 == 10.0
+    assert main(["explore", "tiny/four_rooms", "--robots", "2", "--planner", "dmedrl", "--checkpoint",
+                 str(tmp_path / "whole" / "best.pt"), "--explore-backend", "event", "--out", str(tmp_path / "ex")]) == 0
+    metrics = json.loads((tmp_path / "ex" / "metrics.json").read_text())
+    assert metrics["decisions"] > 0 and metrics["termination_reason"] in ("coverage", "time_limit", "no_frontiers",
+                                                                          "frontiers_given_up")
