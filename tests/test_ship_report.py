@@ -76,8 +76,8 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
 
 
 def test_labels_name_the_variants():
-    assert label("student") == "student-v6"
-    assert label("student=checkpoints/student-v1-{n}robots.pt") == "student-v1"
+    assert label("student") == "student-v1"
+    assert label("student=checkpoints/student-v6-{n}robots.pt") == "student-v6"
     assert label("mrsac") == "mrsac (full comm)" and label("nearest") == "nearest"
 
 

@@ -50,8 +50,8 @@ class ReportConfig:
     seeds: int = 10
     time_limit_s: float = 1200.0
     classic: tuple[str, ...] = ("nearest", "infogain", "minpos")
-    students: tuple[str, ...] = ("student", "student=mjexplore/checkpoints/student-v1-{n}robots.pt")
-    """Student planners (``{n}``: the team size); "student" is the shipped variant 6."""
+    students: tuple[str, ...] = ("student", "student=mjexplore/checkpoints/student-v6-{n}robots.pt")
+    """Student planners (``{n}``: the team size); "student" is the shipped variant 1."""
     teacher: str = "mrsac"
     noise_map: str = "orz201d"
     noise_robots: int = 3
@@ -67,9 +67,9 @@ class ReportConfig:
 
 
 def label(planner: str) -> str:
-    """Short method name for tables: ``student`` is variant 6, ``student=.../student-v1-...`` variant 1."""
+    """Short method name for tables: ``student`` is the shipped variant 1, ``student=.../student-v6-...`` variant 6."""
     if planner == "student":
-        return "student-v6"
+        return "student-v1"
     m = re.search(r"student-v(\d+)", planner)
     if planner.startswith("student=") and m:
         return f"student-v{m.group(1)}"

@@ -29,7 +29,12 @@ from mjexplore.planning.reach import nearest_index, within_radius
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 
 
-def default_checkpoint(kind: str, n_robots: int, variant: int = 6) -> Path:
+DEFAULT_STUDENT_VARIANT = 1
+"""The shipped students ``student`` loads: Table 1's variant 1 with the frontier feature layers, trained by DAgger,
+which beat variant 6 for 3, 4 and 5 robots on the unseen maps (docs/imitation.md)."""
+
+
+def default_checkpoint(kind: str, n_robots: int, variant: int = DEFAULT_STUDENT_VARIANT) -> Path:
     name = f"student-v{variant}-{n_robots}robots.pt" if kind == "student" else f"{kind}-{n_robots}robots.pt"
     path = CHECKPOINT_DIR / name
     if not path.exists():
@@ -38,7 +43,7 @@ def default_checkpoint(kind: str, n_robots: int, variant: int = 6) -> Path:
     return path
 
 
-def checkpoint_for(path: str | Path | None, kind: str, n_robots: int, variant: int = 6) -> Path:
+def checkpoint_for(path: str | Path | None, kind: str, n_robots: int, variant: int = DEFAULT_STUDENT_VARIANT) -> Path:
     """The checkpoint a learned planner loads for a team of ``n_robots``: the shipped one when ``path`` is None;
     ``{n}`` in ``path`` stands for the team size (``student=runs/s1-{n}robots/best.pt`` in a sweep over sizes)."""
     if path is None:
@@ -142,7 +147,8 @@ class StudentPlanner(GoalSelector):
 
     name = "student"
 
-    def __init__(self, checkpoint: str | Path | None = None, variant: int = 6, deterministic: bool = True,
+    def __init__(self, checkpoint: str | Path | None = None, variant: int = DEFAULT_STUDENT_VARIANT,
+                 deterministic: bool = True,
                  commit: bool | None = None, students: Sequence | None = None):
         """``students``: networks to act with (one per robot) instead of a checkpoint's (training uses it)."""
         self._path = checkpoint

@@ -7,7 +7,7 @@ comm_success: [0.8, 0.6]
 seeds: 10
 time_limit_s: 1200
 classic: [nearest, infogain, minpos]
-students: ["student", "student=mjexplore/checkpoints/student-v1-{n}robots.pt"]
+students: ["student", "student=mjexplore/checkpoints/student-v6-{n}robots.pt"]
 teacher: mrsac
 noise_map: orz201d
 noise_robots: 3
