@@ -212,7 +212,7 @@ def model_card(cards: list[dict]) -> str:
     lines = ["# Shipped checkpoints", "",
              "Written by `python -m mjexplore.learning.ship` (see its docstring for the stages); each `.pt` has a `.json` card",
              "with the full configs and validation curves. `--planner mrsac` / `--planner student` pick",
-             "`mrsac-{n}robots.pt` / `student-v6-{n}robots.pt` for a team of n. Validation: deterministic episodes",
+             "`mrsac-{n}robots.pt` / `student-v1-{n}robots.pt` for a team of n. Validation: deterministic episodes",
              "on the validation map; \"unfinished\" (or the time limit, for students) marks an episode that hit its",
              "time or decision limit. `docs/results.md` compares them with the classic planners.", ""]
     for c in cards:
