@@ -29,6 +29,24 @@ def test_gumbel_samples_are_one_hot_on_allowed_sectors_and_reproducible():
     assert counts[1] > counts[3] > counts[0]  # softmax order: 2 > 1 > 0
 
 
+def test_the_replay_ring_never_mixes_in_newer_frames_and_never_samples_a_truncated_end():
+    """A 14-decision episode in a ring of 10: each sampled entry's history is its own episode's earlier frames,
+    oldest first, never frames written after it; the time-limit step is kept as history but never sampled."""
+    config = DmeDrlConfig(n_robots=1, obs_size=4, channels=(1,), hidden=4, history=4)
+    replay = SectorReplay(10, 1, config)
+    obs, frame = np.zeros((1, ACTOR_CHANNELS, 4, 4), np.uint8), np.zeros((FRAME_CHANNELS, 4, 4), np.uint8)
+    for step in range(14):
+        replay.add(obs, np.ones(1, np.float32), np.ones((1, 8), bool), np.zeros(1, np.int64), frame, float(step + 1),
+                   0.0, step == 13, step, truncated=step == 13)
+    batch = replay.sample(200, 4, np.random.default_rng(0))
+    steps = batch["frame_scales"][..., 0].numpy()  # the frame scale holds step + 1
+    assert (np.diff(steps, axis=1) >= 0).all() and (steps[:, -1] <= 13).all()
+    assert (steps[:, 0] >= 5).all()  # frames 1-4 left the ring
+    assert not (steps[:, -1] == 14).any() and (batch["done"] == 0).all()  # the truncated end is never sampled
+    nxt = batch["next_frame_scales"][..., 0].numpy()
+    assert (nxt[:, -1] == steps[:, -1] + 1).all()  # next is the following decision of the same episode
+
+
 def test_maddpg_learns_the_rewarded_sector_of_a_one_step_game(one_torch_thread):
     """Every decision is terminal and pays 1 when robot 0 picks sector 5 (any allowed): the critic learns the
     payoff and the shared actor moves its mass to sector 5."""

@@ -49,6 +49,7 @@ from mjexplore.world.builder import build_world
 CHECKPOINT = "checkpoint.pt"
 BEST = "best.pt"
 REPLAY = "replay.npz"
+"""The replay of checkpoints that do not name theirs."""
 LOG = "dmedrl_log.csv"
 LOG_FIELDS = ["episode", "map", "decisions", "updates", "completion_s", "episode_return", "critic_loss",
               "actor_loss", "val_completion_s", "best_episode", "wall_time_s"]
@@ -147,15 +148,18 @@ class SectorReplay:
         return min(self.added, self.capacity)
 
     def add(self, obs: np.ndarray, scale: np.ndarray, mask: np.ndarray, action: np.ndarray, frame: np.ndarray,
-            frame_scale: float, reward: float, done: bool, step: int) -> None:
+            frame_scale: float, reward: float, done: bool, step: int, truncated: bool = False) -> None:
+        """Decision ``step`` of the current episode; ``done``: the mission ended after it, ``truncated``: at its
+        time limit, which is no terminal state (the transition is kept as history, never sampled: nothing to
+        bootstrap from)."""
         a, t = self.arrays, self.added % self.capacity
         a["obs"][t] = np.packbits(obs.reshape(self.n, -1), axis=1)
         a["scale"][t], a["mask"][t], a["action"][t] = scale, mask, action
         a["frame"][t], a["frame_scale"][t] = np.packbits(frame.reshape(-1)), frame_scale
-        a["reward"][t], a["done"][t], a["has_next"][t], a["step"][t] = reward, done, done, step
+        terminal = done and not truncated
+        a["reward"][t], a["done"][t], a["has_next"][t], a["step"][t] = reward, terminal, terminal, step
         if step > 0 and self.added > 0:
             a["has_next"][(t - 1) % self.capacity] = True
-        a["has_next"][(t + 1) % self.capacity] = False  # the entry after it is overwritten next: no longer t's next
         self.added += 1
 
     def mark_last_done(self) -> None:
@@ -181,7 +185,9 @@ class SectorReplay:
 
     def _history(self, idx: np.ndarray, history: int) -> tuple[torch.Tensor, torch.Tensor]:
         """(B, T, 5, S, S) frames t - T + 1 .. t of each entry's episode (its first frame repeated before it)."""
-        back = np.minimum(np.arange(history - 1, -1, -1)[None, :], self.arrays["step"][idx][:, None])
+        # Never further back than the episode's start, nor than the oldest entry still in the ring.
+        age = idx if self.added <= self.capacity else (idx - self.added) % self.capacity
+        back = np.minimum(np.arange(history - 1, -1, -1)[None, :], np.minimum(self.arrays["step"][idx], age)[:, None])
         at = (idx[:, None] - back) % self.capacity
         frames = self._unpack(self.arrays["frame"][at.reshape(-1)], FRAME_CHANNELS, at.shape)
         return torch.from_numpy(frames), torch.from_numpy(self.arrays["frame_scale"][at][..., None])
@@ -339,7 +345,8 @@ class DmeDrlResult:
     decisions: int
     updates: int
     best_episode: int
-    best_completion_s: float
+    best_completion_s: float | None
+    """None until a validation ran."""
     wall_time_s: float
 
 
@@ -358,7 +365,6 @@ def validate(actor: SectorActor, config: DmeDrlTrainConfig) -> float:
 def train(config: DmeDrlTrainConfig, out_dir: str | Path, resume: bool = False,
           max_episodes_here: int | None = None) -> DmeDrlResult:
     """Run (or resume) a DME-DRL training run in ``out_dir``; ``max_episodes_here`` stops early (tests)."""
-    t0 = time.perf_counter()
     out = Path(out_dir)
     if not resume:
         refuse_nonempty_run_folder(out, CHECKPOINT)
@@ -386,7 +392,8 @@ def train(config: DmeDrlTrainConfig, out_dir: str | Path, resume: bool = False,
         rng.bit_generator.state = state["numpy_rng"]
         generator.set_state(state["torch_rng"])
         counters = dict(state["counters"])
-        with np.load(out / REPLAY) as z:
+        replay_path = out / state.get("replay", REPLAY)
+        with np.load(replay_path) as z:
             replay.load({k: z[k] for k in z.files})
     trim_rows(out / LOG, lambda rows: [r for r in rows if int(r["episode"]) <= counters["episodes"]])
     atomic_write_json(out / "config.json", config.to_dict())
@@ -410,12 +417,13 @@ def train(config: DmeDrlTrainConfig, out_dir: str | Path, resume: bool = False,
             report = exp.run_until_decision()
             reward = config.area_reward_per_m2 * report.new_free_m2 - config.time_penalty_per_s * report.duration_s
             replay.add(pending["obs"], pending["scale"], pending["mask"], pending["action"], frame, frame_scale,
-                       reward, exp.done, step)
+                       reward, exp.done, step, truncated=exp.termination_reason == "time_limit")
             ret += reward
             step += 1
             counters["decisions"] += 1
             if counters["decisions"] >= config.learning_starts and len(replay) > 1:
-                owed = int(counters["decisions"] * config.updates_per_decision) - counters["updates"]
+                owed = (int((counters["decisions"] - config.learning_starts + 1) * config.updates_per_decision)
+                        - counters["updates"])
                 for _ in range(max(owed, 0)):
                     losses.append(update(learner, replay.sample(config.batch_size, config.network.history, rng),
                                          config, generator))
@@ -444,9 +452,9 @@ def train(config: DmeDrlTrainConfig, out_dir: str | Path, resume: bool = False,
         _save(out, config, learner, replay, rng, generator, counters)
     if not (out / BEST).exists():
         save_actor(out / BEST, learner.actor, {"validation": None})
+    best = counters["best_score"] if math.isfinite(counters["best_score"]) else None  # no validation yet
     result = DmeDrlResult(out, out / CHECKPOINT, out / BEST, counters["episodes"], counters["decisions"],
-                          counters["updates"], counters["best_episode"], counters["best_score"],
-                          round(counters["wall_time_s"], 2))
+                          counters["updates"], counters["best_episode"], best, round(counters["wall_time_s"], 2))
     atomic_write_json(out / "summary.json", {k: str(v) if isinstance(v, Path) else v
                                              for k, v in dataclasses.asdict(result).items()})
     return result
@@ -454,13 +462,18 @@ def train(config: DmeDrlTrainConfig, out_dir: str | Path, resume: bool = False,
 
 def _save(out: Path, config: DmeDrlTrainConfig, learner: Learner, replay: SectorReplay, rng: np.random.Generator,
           generator: torch.Generator, counters: dict) -> None:
-    """The replay first, then the checkpoint that names its state: a torn write leaves the previous pair."""
+    """The replay under a name of its own episode count, then the checkpoint that names it, then older replays
+    removed: a save interrupted anywhere leaves a checkpoint and the replay it was written with."""
     import io
 
+    name = f"replay-{counters['episodes']:06d}.npz"
     buf = io.BytesIO()
     np.savez_compressed(buf, **replay.state())
-    atomic_write_bytes(out / REPLAY, buf.getvalue())
+    atomic_write_bytes(out / name, buf.getvalue())
     save_checkpoint(out / CHECKPOINT, {"format": DMEDRL_FORMAT, "config": config.network.to_dict(),
                                        "actor": learner.actor.state_dict(), "learner": learner.state_dict(),
                                        "train_config": config.to_dict(), "numpy_rng": rng.bit_generator.state,
-                                       "torch_rng": generator.get_state(), "counters": counters})
+                                       "torch_rng": generator.get_state(), "counters": counters, "replay": name})
+    for old in out.glob("replay-*.npz"):
+        if old.name != name:
+            old.unlink()
