@@ -42,7 +42,8 @@ from mjexplore.mission.metrics import completion_or_limit_s
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.policies.checkpoint import load_checkpoint, save_checkpoint
 from mjexplore.policies.dmedrl import (ACTOR_CHANNELS, DMEDRL_FORMAT, FRAME_CHANNELS, DmeDrlConfig, DmeDrlPlanner,
-                                       SectorActor, SectorCritic, actor_input, save_actor, team_frame)
+                                       SectorActor, SectorCritic, actor_input, save_actor, sector_logits,
+                                       team_frame)
 from mjexplore.decision.sectors import sector_choices
 from mjexplore.world.builder import build_world
 
@@ -318,21 +319,14 @@ class ExploringActors(GoalSelector):
                 if self.mix.random() < self.epsilon:
                     a = int(self.mix.choice(np.flatnonzero(choices.mask)))
                 else:
-                    with torch.no_grad():
-                        logits = self.actor(torch.from_numpy(obs)[None].float(),
-                                            torch.tensor([[scale]], dtype=torch.float32),
-                                            torch.from_numpy(choices.mask)[None])
-                    a = int(torch.multinomial(torch.softmax(logits[0], 0), 1, generator=self.generator))
+                    logits = sector_logits(self.actor, obs, scale, choices.mask)
+                    a = int(torch.multinomial(torch.softmax(logits, 0), 1, generator=self.generator))
             layers.append(obs), scales.append(scale), masks.append(choices.mask), actions.append(a)
             goals.append(choices.goal(a) if a >= 0 else None)
             centres.append(v.centres_xy)
         self.pending = {"obs": np.stack(layers), "scale": np.array(scales, np.float32), "mask": np.stack(masks),
                         "action": np.array(actions), "centres": np.concatenate(centres)}
         return goals
-
-
-def _team_frame(exp: Exploration, centres: np.ndarray, size: int) -> tuple[np.ndarray, float]:
-    return team_frame(exp.team_map().classes(), exp.frame, centres, exp.sim.true_poses()[:, :2], size)
 
 
 # -------------------------------------------------------------------------------------------------------- run
@@ -413,7 +407,8 @@ def train(config: DmeDrlTrainConfig, out_dir: str | Path, resume: bool = False,
                 replay.mark_last_done()
                 break
             pending = actors.pending
-            frame, frame_scale = _team_frame(exp, pending["centres"], config.network.obs_size)
+            frame, frame_scale = team_frame(exp.team_map().classes(), exp.frame, pending["centres"],
+                                            exp.sim.true_poses()[:, :2], config.network.obs_size)
             report = exp.run_until_decision()
             reward = config.area_reward_per_m2 * report.new_free_m2 - config.time_penalty_per_s * report.duration_s
             replay.add(pending["obs"], pending["scale"], pending["mask"], pending["action"], frame, frame_scale,

@@ -9,7 +9,6 @@ network is shared by the team's robots (each acts on its own view), which MADDPG
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -131,16 +130,20 @@ def team_frame(classes: np.ndarray, frame, centres_xy: np.ndarray, robot_xy: np.
     return robot_layers(obs.layers, None), obs.scale_m_per_px
 
 
-def act(actor: SectorActor, view: RobotView) -> tuple[int | None, SectorChoices, np.ndarray, float]:
-    """The actor's greedy sector for ``view`` (None when every sector is masked), its choices and its input."""
+@torch.no_grad()
+def sector_logits(actor: SectorActor, layers: np.ndarray, scale: float, mask: np.ndarray) -> torch.Tensor:
+    """(K,) masked logits of one robot's input (`actor_input`) and sector mask."""
+    return actor(torch.from_numpy(layers)[None].float(), torch.tensor([[scale]], dtype=torch.float32),
+                 torch.from_numpy(mask)[None])[0]
+
+
+def act(actor: SectorActor, view: RobotView) -> tuple[int | None, SectorChoices]:
+    """The actor's greedy sector for ``view`` (None when every sector is masked) and its choices."""
     choices = sector_choices(view, actor.config.n_sectors)
-    layers, scale = actor_input(view, actor.config.obs_size)
     if not choices.mask.any():
-        return None, choices, layers, scale
-    with torch.no_grad():
-        logits = actor(torch.from_numpy(layers)[None].float(), torch.tensor([[scale]], dtype=torch.float32),
-                       torch.from_numpy(choices.mask)[None])
-    return int(logits.argmax(dim=1)), choices, layers, scale
+        return None, choices
+    layers, scale = actor_input(view, actor.config.obs_size)
+    return int(sector_logits(actor, layers, scale, choices.mask).argmax()), choices
 
 
 def save_actor(path: str | Path, actor: SectorActor, extra: dict | None = None) -> Path:
@@ -185,12 +188,9 @@ class DmeDrlPlanner(GoalSelector):
         self.redecide_after_new_m2 = self.actor.config.redecide_after_new_m2
 
     def choose(self, view: RobotView) -> Goal | None:
-        sector, choices, _, _ = act(self.actor, view)
+        sector, choices = act(self.actor, view)
         return None if sector is None else choices.goal(sector)
 
-    def choose_team(self, views: Sequence[RobotView]) -> list[Goal | None]:
-        return [self.choose(v) for v in views]
 
-
-__all__ = ["DMEDRL_FORMAT", "DmeDrlConfig", "DmeDrlPlanner", "SectorActor", "SectorCritic", "act", "actor_input",
+__all__ = ["DMEDRL_FORMAT", "DmeDrlConfig", "DmeDrlPlanner", "SectorActor", "SectorCritic", "act", "actor_input", "sector_logits",
            "load_actor", "save_actor", "team_frame"]
