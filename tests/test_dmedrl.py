@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from mjexplore.decision.sectors import SECTOR_FEATURES
 from mjexplore.errors import MjexploreError
 from mjexplore.learning.maddpg import (DmeDrlTrainConfig, Learner, SectorReplay, gumbel_softmax_hard, read_config,
                                        train, update)
@@ -36,8 +37,8 @@ def test_the_replay_ring_never_mixes_in_newer_frames_and_never_samples_a_truncat
     replay = SectorReplay(10, 1, config)
     obs, frame = np.zeros((1, ACTOR_CHANNELS, 4, 4), np.uint8), np.zeros((FRAME_CHANNELS, 4, 4), np.uint8)
     for step in range(14):
-        replay.add(obs, np.ones(1, np.float32), np.ones((1, 8), bool), np.zeros(1, np.int64), frame, float(step + 1),
-                   0.0, step == 13, step, truncated=step == 13)
+        replay.add(obs, np.ones(1, np.float32), np.zeros((1, 8, SECTOR_FEATURES), np.float32), np.ones((1, 8), bool),
+                   np.zeros(1, np.int64), frame, float(step + 1), 0.0, step == 13, step, truncated=step == 13)
     batch = replay.sample(200, 4, np.random.default_rng(0))
     steps = batch["frame_scales"][..., 0].numpy()  # the frame scale holds step + 1
     assert (np.diff(steps, axis=1) >= 0).all() and (steps[:, -1] <= 13).all()
@@ -59,17 +60,20 @@ def test_maddpg_learns_the_rewarded_sector_of_a_one_step_game(one_torch_thread):
     obs = np.zeros((2, ACTOR_CHANNELS, 8, 8), np.uint8)
     frame = np.zeros((FRAME_CHANNELS, 8, 8), np.uint8)
     mask = np.ones((2, 8), bool)
+    feat = np.zeros((2, 8, SECTOR_FEATURES), np.float32)
     for _ in range(256):
         action = rng.integers(0, 8, size=2)
-        replay.add(obs, np.ones(2, np.float32), mask, action, frame, 1.0, float(action[0] == 5), True, 0)
+        replay.add(obs, np.ones(2, np.float32), feat, mask, action, frame, 1.0, float(action[0] == 5), True, 0)
     gen = torch.Generator().manual_seed(0)
     first = [update(learner, replay.sample(32, 2, rng), config, gen) for _ in range(5)]
     for _ in range(300):
         last = update(learner, replay.sample(32, 2, rng), config, gen)
     assert last[0] < np.mean([c for c, _ in first])  # the critic fits the payoff
     with torch.no_grad():
-        logits = learner.actor(torch.zeros(1, ACTOR_CHANNELS, 8, 8), torch.ones(1, 1), torch.ones(1, 8, dtype=bool))
+        logits = learner.actor(torch.zeros(1, ACTOR_CHANNELS, 8, 8), torch.ones(1, 1), torch.from_numpy(feat[:1]),
+                               torch.ones(1, 8, dtype=bool))
         q = [float(learner.critic(torch.zeros(1, 2, FRAME_CHANNELS, 8, 8), torch.ones(1, 2, 1),
+                                  torch.from_numpy(feat)[None],
                                   torch.nn.functional.one_hot(torch.tensor([[k, 0]]), 8).float())) for k in range(8)]
     assert int(np.argmax(q)) == 5 and q[5] > 0.5 > max(q[:5] + q[6:])
     assert int(logits.argmax()) == 5

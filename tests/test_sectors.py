@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mjexplore.decision.sectors import N_SECTORS, sector_choices, sector_of
+from mjexplore.decision.sectors import FEATURE_DISTANCE_M, N_SECTORS, SECTOR_FEATURES, sector_choices, sector_of
 from mjexplore.decision.selectors.base import RobotView
 from mjexplore.mapping.cells import FREE, OCCUPIED, UNKNOWN
 from mjexplore.mapping.frontiers import find_frontiers
@@ -56,6 +56,23 @@ def test_each_open_sector_goes_to_its_nearest_frontier_cell_and_walled_ones_are_
         assert any(np.allclose(v.frame.cell_to_world(r, c), (gx, gy)) for r, c in cells)
     for s in np.flatnonzero(~ch.mask):
         assert ch.goal(s) is None and ch.frontier[s] == -1 and np.isnan(ch.goal_xy[s]).all()
+
+
+def test_sector_features_are_the_counts_and_distances_of_each_sectors_frontier_cells(walled_east_and_north):
+    v = view_of(walled_east_and_north, (5.25, 5.25, 0.3))
+    ch = sector_choices(v)
+    rc = np.concatenate([f.cells for f in v.frontiers])
+    x, y = v.frame.cell_to_world(rc[:, 0], rc[:, 1])
+    sector = sector_of(x - 5.25, y - 5.25)
+    feat = ch.features()
+    assert feat.shape == (N_SECTORS, SECTOR_FEATURES) and feat.dtype == np.float32
+    assert (feat[~ch.mask] == 0).all() and (feat[ch.mask, 0] == 1).all()
+    for s in np.flatnonzero(ch.mask):
+        here = sector == s
+        assert ch.cells[s] == here.sum()
+        assert ch.centroid_distance_m[s] == pytest.approx(np.hypot(x[here].mean() - 5.25, y[here].mean() - 5.25))
+        assert feat[s, 1] == pytest.approx(ch.distance_m[s] / FEATURE_DISTANCE_M)
+        assert feat[s, 3] == pytest.approx(np.log1p(here.sum()) / 5.0)
 
 
 def test_a_fully_known_map_masks_every_sector():

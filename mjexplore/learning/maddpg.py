@@ -44,7 +44,7 @@ from mjexplore.policies.checkpoint import load_checkpoint, save_checkpoint
 from mjexplore.policies.dmedrl import (ACTOR_CHANNELS, DMEDRL_FORMAT, FRAME_CHANNELS, DmeDrlConfig, DmeDrlPlanner,
                                        SectorActor, SectorCritic, actor_input, save_actor, sector_logits,
                                        team_frame)
-from mjexplore.decision.sectors import sector_choices
+from mjexplore.decision.sectors import SECTOR_FEATURES, sector_choices
 from mjexplore.world.builder import build_world
 
 CHECKPOINT = "checkpoint.pt"
@@ -135,6 +135,7 @@ class SectorReplay:
             "obs": np.zeros((capacity, n_robots, (ACTOR_CHANNELS * s * s + 7) // 8), np.uint8),
             "scale": np.zeros((capacity, n_robots), np.float32),
             "mask": np.zeros((capacity, n_robots, k), bool),
+            "feat": np.zeros((capacity, n_robots, k, SECTOR_FEATURES), np.float32),
             "action": np.full((capacity, n_robots), -1, np.int64),
             "frame": np.zeros((capacity, (FRAME_CHANNELS * s * s + 7) // 8), np.uint8),
             "frame_scale": np.zeros(capacity, np.float32),
@@ -148,14 +149,15 @@ class SectorReplay:
     def __len__(self) -> int:
         return min(self.added, self.capacity)
 
-    def add(self, obs: np.ndarray, scale: np.ndarray, mask: np.ndarray, action: np.ndarray, frame: np.ndarray,
-            frame_scale: float, reward: float, done: bool, step: int, truncated: bool = False) -> None:
+    def add(self, obs: np.ndarray, scale: np.ndarray, feat: np.ndarray, mask: np.ndarray, action: np.ndarray,
+            frame: np.ndarray, frame_scale: float, reward: float, done: bool, step: int, truncated: bool = False
+            ) -> None:
         """Decision ``step`` of the current episode; ``done``: the mission ended after it, ``truncated``: at its
         time limit, which is no terminal state (the transition is kept as history, never sampled: nothing to
         bootstrap from)."""
         a, t = self.arrays, self.added % self.capacity
         a["obs"][t] = np.packbits(obs.reshape(self.n, -1), axis=1)
-        a["scale"][t], a["mask"][t], a["action"][t] = scale, mask, action
+        a["scale"][t], a["feat"][t], a["mask"][t], a["action"][t] = scale, feat, mask, action
         a["frame"][t], a["frame_scale"][t] = np.packbits(frame.reshape(-1)), frame_scale
         terminal = done and not truncated
         a["reward"][t], a["done"][t], a["has_next"][t], a["step"][t] = reward, terminal, terminal, step
@@ -178,6 +180,7 @@ class SectorReplay:
         for name, at in (("", idx), ("next_", nxt)):
             out[name + "obs"] = torch.from_numpy(self._unpack(a["obs"][at], ACTOR_CHANNELS, (len(at), self.n)))
             out[name + "scale"] = torch.from_numpy(a["scale"][at])
+            out[name + "feat"] = torch.from_numpy(a["feat"][at])
             out[name + "mask"] = torch.from_numpy(a["mask"][at])
             frames, scales = self._history(at, history)
             out[name + "frames"], out[name + "frame_scales"] = frames, scales
@@ -243,10 +246,12 @@ def one_hot(action: torch.Tensor, k: int) -> torch.Tensor:
     return F.one_hot(action.clamp_min(0), k).float() * (action >= 0).unsqueeze(-1).float()
 
 
-def team_logits(actor: SectorActor, obs: torch.Tensor, scale: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """(B, n, 6, S, S), (B, n), (B, n, K) -> (B, n, K) masked logits of every robot (the shared actor)."""
+def team_logits(actor: SectorActor, obs: torch.Tensor, scale: torch.Tensor, feat: torch.Tensor, mask: torch.Tensor
+                ) -> torch.Tensor:
+    """(B, n, 6, S, S), (B, n), (B, n, K, F), (B, n, K) -> (B, n, K) masked logits of every robot (the shared
+    actor)."""
     b, n = obs.shape[:2]
-    return actor(obs.flatten(0, 1), scale.reshape(-1, 1), mask.flatten(0, 1)).view(b, n, -1)
+    return actor(obs.flatten(0, 1), scale.reshape(-1, 1), feat.flatten(0, 1), mask.flatten(0, 1)).view(b, n, -1)
 
 
 def gumbel_softmax_hard(logits: torch.Tensor, temperature: float, generator: torch.Generator) -> torch.Tensor:
@@ -263,24 +268,26 @@ def update(learner: Learner, batch: dict[str, torch.Tensor], config: DmeDrlTrain
     """One MADDPG update of the critic and the shared actor; returns (critic loss, actor loss)."""
     k = config.network.n_sectors
     with torch.no_grad():
-        nxt_logits = team_logits(learner.target_actor, batch["next_obs"], batch["next_scale"], batch["next_mask"])
+        nxt_logits = team_logits(learner.target_actor, batch["next_obs"], batch["next_scale"], batch["next_feat"],
+                                 batch["next_mask"])
         has = batch["next_mask"].any(dim=-1, keepdim=True).float()
         nxt_action = F.one_hot(nxt_logits.argmax(dim=-1), k).float() * has
-        q_next = learner.target_critic(batch["next_frames"], batch["next_frame_scales"], nxt_action)
+        q_next = learner.target_critic(batch["next_frames"], batch["next_frame_scales"], batch["next_feat"], nxt_action)
         target = batch["reward"] + config.gamma * (1.0 - batch["done"]) * q_next
-    q = learner.critic(batch["frames"], batch["frame_scales"], one_hot(batch["action"], k))
+    q = learner.critic(batch["frames"], batch["frame_scales"], batch["feat"], one_hot(batch["action"], k))
     critic_loss = F.mse_loss(q, target)
     learner.critic_opt.zero_grad(set_to_none=True)
     critic_loss.backward()
     torch.nn.utils.clip_grad_norm_(learner.critic.parameters(), 10.0)
     learner.critic_opt.step()
 
-    logits = team_logits(learner.actor, batch["obs"], batch["scale"], batch["mask"])
+    logits = team_logits(learner.actor, batch["obs"], batch["scale"], batch["feat"], batch["mask"])
     has = batch["mask"].any(dim=-1, keepdim=True).float()
     policy_action = gumbel_softmax_hard(logits, config.gumbel_temperature, generator) * has
     allowed = batch["mask"]
     regulariser = (logits[allowed] ** 2).mean() if allowed.any() else logits.sum() * 0
-    actor_loss = -learner.critic(batch["frames"], batch["frame_scales"], policy_action).mean() + 1e-3 * regulariser
+    actor_loss = (-learner.critic(batch["frames"], batch["frame_scales"], batch["feat"], policy_action).mean()
+                  + 1e-3 * regulariser)
     learner.actor_opt.zero_grad(set_to_none=True)
     actor_loss.backward()
     torch.nn.utils.clip_grad_norm_(learner.actor.parameters(), 10.0)
@@ -310,7 +317,7 @@ class ExploringActors(GoalSelector):
 
     def choose_team(self, views: list[RobotView]) -> list[Goal | None]:
         cfg = self.actor.config
-        layers, scales, masks, actions, goals, centres = [], [], [], [], [], []
+        layers, scales, feats, masks, actions, goals, centres = [], [], [], [], [], [], []
         for v in views:
             choices = sector_choices(v, cfg.n_sectors)
             obs, scale = actor_input(v, cfg.obs_size)
@@ -319,12 +326,14 @@ class ExploringActors(GoalSelector):
                 if self.mix.random() < self.epsilon:
                     a = int(self.mix.choice(np.flatnonzero(choices.mask)))
                 else:
-                    logits = sector_logits(self.actor, obs, scale, choices.mask)
+                    logits = sector_logits(self.actor, obs, scale, choices)
                     a = int(torch.multinomial(torch.softmax(logits, 0), 1, generator=self.generator))
-            layers.append(obs), scales.append(scale), masks.append(choices.mask), actions.append(a)
+            layers.append(obs), scales.append(scale), feats.append(choices.features()), masks.append(choices.mask)
+            actions.append(a)
             goals.append(choices.goal(a) if a >= 0 else None)
             centres.append(v.centres_xy)
-        self.pending = {"obs": np.stack(layers), "scale": np.array(scales, np.float32), "mask": np.stack(masks),
+        self.pending = {"obs": np.stack(layers), "scale": np.array(scales, np.float32), "feat": np.stack(feats),
+                        "mask": np.stack(masks),
                         "action": np.array(actions), "centres": np.concatenate(centres)}
         return goals
 
@@ -411,8 +420,8 @@ def train(config: DmeDrlTrainConfig, out_dir: str | Path, resume: bool = False,
                                             exp.sim.true_poses()[:, :2], config.network.obs_size)
             report = exp.run_until_decision()
             reward = config.area_reward_per_m2 * report.new_free_m2 - config.time_penalty_per_s * report.duration_s
-            replay.add(pending["obs"], pending["scale"], pending["mask"], pending["action"], frame, frame_scale,
-                       reward, exp.done, step, truncated=exp.termination_reason == "time_limit")
+            replay.add(pending["obs"], pending["scale"], pending["feat"], pending["mask"], pending["action"], frame,
+                       frame_scale, reward, exp.done, step, truncated=exp.termination_reason == "time_limit")
             ret += reward
             step += 1
             counters["decisions"] += 1

@@ -17,7 +17,7 @@ import torch
 from torch import nn
 
 from mjexplore.decision.observation import build_observation
-from mjexplore.decision.sectors import N_SECTORS, SectorChoices, sector_choices
+from mjexplore.decision.sectors import N_SECTORS, SECTOR_FEATURES, SectorChoices, sector_choices
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.errors import MjexploreError
 from mjexplore.policies.networks import SerializableConfig, log_scale, masked_policy
@@ -26,7 +26,7 @@ ACTOR_CHANNELS = 6
 """The actor's layers: unknown, free, obstacle, frontier centres, itself, its teammates where last heard."""
 FRAME_CHANNELS = 5
 """A critic frame's layers: the team's unknown, free, obstacle, frontier centres, and every robot."""
-DMEDRL_FORMAT = "mjexplore-dmedrl-1"
+DMEDRL_FORMAT = "mjexplore-dmedrl-2"
 
 
 @dataclass(frozen=True)
@@ -69,22 +69,31 @@ def _encoder(in_channels: int, config: DmeDrlConfig) -> tuple[nn.Module, int]:
 
 
 class SectorActor(nn.Module):
-    """A robot's local map -> masked logits over its sectors."""
+    """A robot's local map and its sectors' features (`SectorChoices.features`) -> masked logits over its sectors.
+
+    The map is the DME-DRL paper's input; the per-sector frontier distances are its public code's (an MLP over
+    them alone). Both together let the actor see which sector holds what without learning the sectors' geometry
+    from pixels."""
 
     def __init__(self, config: DmeDrlConfig):
         super().__init__()
         self.config = config
         self.encoder, flat = _encoder(ACTOR_CHANNELS, config)
-        self.head = nn.Sequential(nn.Linear(flat + 1, config.hidden), nn.ReLU(), nn.Linear(config.hidden, config.n_sectors))
+        self.head = nn.Sequential(nn.Linear(flat + 1 + config.n_sectors * SECTOR_FEATURES, config.hidden), nn.ReLU(),
+                                  nn.Linear(config.hidden, config.hidden), nn.ReLU(),
+                                  nn.Linear(config.hidden, config.n_sectors))
 
-    def forward(self, obs: torch.Tensor, scale: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """obs (B, 6, S, S), scale (B, 1) metres per pixel, mask (B, K) bool -> (B, K) masked logits."""
-        z = torch.cat([self.encoder(obs), log_scale(scale)], dim=1)
+    def forward(self, obs: torch.Tensor, scale: torch.Tensor, feat: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """obs (B, 6, S, S), scale (B, 1) metres per pixel, feat (B, K, F), mask (B, K) bool -> (B, K) masked
+        logits."""
+        z = torch.cat([self.encoder(obs), log_scale(scale), feat.flatten(1)], dim=1)
         return masked_policy(self.head(z), mask)[0]
 
 
 class SectorCritic(nn.Module):
-    """The team's last ``history`` map frames and every robot's action (distribution) -> Q."""
+    """The team's last ``history`` map frames, every robot's sector features now and its action (distribution) ->
+    Q. The features tell the critic which robot faces what; the merged frames alone do not say which robot is
+    where."""
 
     def __init__(self, config: DmeDrlConfig):
         super().__init__()
@@ -92,15 +101,19 @@ class SectorCritic(nn.Module):
         self.encoder, flat = _encoder(FRAME_CHANNELS, config)
         self.frame_fc = nn.Sequential(nn.Linear(flat + 1, config.hidden), nn.ReLU())
         self.lstm = nn.LSTM(config.hidden, config.hidden, batch_first=True)
-        self.head = nn.Sequential(nn.Linear(config.hidden + config.n_robots * config.n_sectors, config.hidden),
-                                  nn.ReLU(), nn.Linear(config.hidden, 1))
+        per_robot = config.n_robots * config.n_sectors * (1 + SECTOR_FEATURES)
+        self.head = nn.Sequential(nn.Linear(config.hidden + per_robot, config.hidden), nn.ReLU(),
+                                  nn.Linear(config.hidden, config.hidden), nn.ReLU(), nn.Linear(config.hidden, 1))
 
-    def forward(self, frames: torch.Tensor, scales: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """frames (B, T, 5, S, S), scales (B, T, 1), actions (B, n, K) one-hot or probabilities -> (B,) Q."""
+    def forward(self, frames: torch.Tensor, scales: torch.Tensor, feat: torch.Tensor, actions: torch.Tensor
+                ) -> torch.Tensor:
+        """frames (B, T, 5, S, S), scales (B, T, 1), feat (B, n, K, F), actions (B, n, K) one-hot or probabilities
+        -> (B,) Q."""
         b, t = frames.shape[:2]
         z = self.frame_fc(torch.cat([self.encoder(frames.flatten(0, 1)), log_scale(scales.flatten(0, 1))], dim=1))
         h, _ = self.lstm(z.view(b, t, -1))
-        return self.head(torch.cat([h[:, -1], actions.flatten(1)], dim=1)).squeeze(1)
+        return self.head(torch.cat([h[:, -1], torch.cat([feat, actions.unsqueeze(-1)], dim=-1).flatten(1)], dim=1)
+                         ).squeeze(1)
 
 
 def robot_layers(layers: np.ndarray, own: int | None) -> np.ndarray:
@@ -131,10 +144,10 @@ def team_frame(classes: np.ndarray, frame, centres_xy: np.ndarray, robot_xy: np.
 
 
 @torch.no_grad()
-def sector_logits(actor: SectorActor, layers: np.ndarray, scale: float, mask: np.ndarray) -> torch.Tensor:
-    """(K,) masked logits of one robot's input (`actor_input`) and sector mask."""
+def sector_logits(actor: SectorActor, layers: np.ndarray, scale: float, choices: SectorChoices) -> torch.Tensor:
+    """(K,) masked logits of one robot's input (`actor_input`) and sector choices."""
     return actor(torch.from_numpy(layers)[None].float(), torch.tensor([[scale]], dtype=torch.float32),
-                 torch.from_numpy(mask)[None])[0]
+                 torch.from_numpy(choices.features())[None], torch.from_numpy(choices.mask)[None])[0]
 
 
 def act(actor: SectorActor, view: RobotView) -> tuple[int | None, SectorChoices]:
@@ -143,7 +156,7 @@ def act(actor: SectorActor, view: RobotView) -> tuple[int | None, SectorChoices]
     if not choices.mask.any():
         return None, choices
     layers, scale = actor_input(view, actor.config.obs_size)
-    return int(sector_logits(actor, layers, scale, choices.mask).argmax()), choices
+    return int(sector_logits(actor, layers, scale, choices).argmax()), choices
 
 
 def save_actor(path: str | Path, actor: SectorActor, extra: dict | None = None) -> Path:
