@@ -7,6 +7,7 @@ Run: ``python benchmarks/bench_training.py [--decisions N] [--updates K]``. Prin
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import platform
 import sys
@@ -17,7 +18,7 @@ import numpy as np
 import torch
 
 import mjexplore  # noqa: F401
-from mjexplore.envs import EnvConfig, TeamExploreEnv
+from mjexplore.envs import TEAM_EXPLORE, EnvConfig, TeamExploreEnv
 from mjexplore.fileio import atomic_write_json
 from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.learning.config import SacConfig, load_config
@@ -32,8 +33,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def decisions_per_s(backend: str, map_spec: str, robots: int, n: int, seed: int = 0) -> dict:
     """``backend``: "physics", "kinematic" (LiDAR at 10 Hz) or "kinematic-distance" (scanning by distance)."""
     kinematic = KinematicConfig(scan_mode="distance") if backend == "kinematic-distance" else KinematicConfig()
-    env = TeamExploreEnv(EnvConfig(maps=(map_spec,), robots=robots, backend=backend.split("-")[0],
-                                   kinematic=kinematic))
+    explore = dataclasses.replace(TEAM_EXPLORE, backend=backend.split("-")[0], kinematic=kinematic)
+    env = TeamExploreEnv(EnvConfig(maps=(map_spec,), robots=robots, explore=explore))
     rng = np.random.default_rng(seed)
     obs, info = env.reset(seed=seed)
     t0, done_steps, sim_s = time.perf_counter(), 0, 0.0
@@ -77,7 +78,7 @@ def training_episode(config: SacConfig, map_spec: str) -> dict:
     rollout = time.perf_counter() - t0
     n_updates = int(len(episode) * config.updates_per_step)
     per_update = updates_per_s(config, 2)["s_per_update"]
-    return {"bench": "training_episode", "map": map_spec, "robots": config.robots, "backend": config.env.backend,
+    return {"bench": "training_episode", "map": map_spec, "robots": config.robots, "backend": config.env.explore.backend,
             "decisions": len(episode), "rollout_wall_s": round(rollout, 2), "updates": n_updates,
             "estimated_update_wall_s": round(n_updates * per_update, 2),
             "episode_wall_s": round(rollout + n_updates * per_update, 2), "sim_time_s": metrics["sim_time_s"]}

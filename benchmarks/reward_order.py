@@ -11,6 +11,7 @@ episode and the concordance per reward (the fraction of planner pairs ordered al
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import json
 import sys
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from mjexplore.app.bench import one_core
-from mjexplore.envs import EnvConfig, TeamExploreEnv
+from mjexplore.envs import TEAM_EXPLORE, EnvConfig, TeamExploreEnv
 from mjexplore.envs.team import REWARDS
 from mjexplore.fileio import atomic_write_json
 from mjexplore.policies.expert import expert_action
@@ -76,8 +77,9 @@ def main(argv: list[str] | None = None) -> int:
         for seed in range(args.seeds):
             for planner in args.planners:
                 for reward in REWARDS:
-                    config = EnvConfig(maps=(map_spec,), robots=args.robots, backend=args.backend, reward=reward,
-                                       time_limit_s=args.time_limit, max_decisions=100_000)
+                    explore = dataclasses.replace(TEAM_EXPLORE, backend=args.backend, time_limit_s=args.time_limit)
+                    config = EnvConfig(maps=(map_spec,), robots=args.robots, explore=explore, reward=reward,
+                                       max_decisions=100_000)
                     row = {"map": map_spec, "seed": seed, "planner": planner, "reward": reward,
                            **episode(config, planner, seed)}
                     rows.append(row)

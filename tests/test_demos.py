@@ -16,7 +16,7 @@ from mjexplore.learning.train_sac import train
 from test_train_sac import tiny
 
 DEMO = dict(demo_planner="minpos", demo_episodes=2, bc_updates=6, bc_weight=0.5,
-            env={"kinematic": {"scan_mode": "distance", "scan_distance_m": 0.25}})
+            env={"explore": {"kinematic": {"scan_mode": "distance", "scan_distance_m": 0.25}}})
 
 
 def test_expert_actions_are_allowed_and_follow_the_planner():

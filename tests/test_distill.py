@@ -40,7 +40,7 @@ def teacher_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("mrsac")
     # The event backend: the records distillation reads are those of the training world.
     train(SacConfig(maps=("tiny/four_rooms",), validation_map="tiny/two_rooms", robots=2,
-                    env={"backend": "event", "time_limit_s": 120.0, "max_decisions": 12}, total_env_steps=14, learning_starts=4, updates_per_step=0.25,
+                    env={"explore": {"backend": "event", "time_limit_s": 120.0}, "max_decisions": 12}, total_env_steps=14, learning_starts=4, updates_per_step=0.25,
                     batch_size=2, seq_len=2, checkpoint_every=1, eval_every=0, encoder_channels=(4, 4, 4),
                     feature_dim=16, lstm_hidden=16, head_tconv_channels=(4, 4, 4), head_conv_channels=(4,), seed=3),
           out, progress=False)
@@ -445,11 +445,21 @@ def test_students_are_evaluated_in_the_world_their_teacher_trained_in(teacher_ru
     stored = load_checkpoint(teacher_run / "checkpoint.pt")["sac_config"]
     cfg = DistillConfig(backend="kinematic")
     plain = evaluation_env_config(cfg, "tiny/two_rooms", 2)
-    assert plain.kinematic == KinematicConfig()
+    assert plain.explore.kinematic == KinematicConfig()
     kinematic = {"scan_mode": "distance", "scan_distance_m": 0.25}
     taught = evaluation_env_config(cfg, "tiny/two_rooms", 2, stored | {"env": stored["env"] | {"kinematic": kinematic}})
-    assert taught.kinematic == KinematicConfig(scan_mode="distance", scan_distance_m=0.25)
+    assert taught.explore.kinematic == KinematicConfig(scan_mode="distance", scan_distance_m=0.25)
     ev = stored | {"env": stored["env"] | {"event": {"scan_distance_m": 0.5}}}
-    assert evaluation_env_config(cfg, "tiny/two_rooms", 2, ev).event == EventConfig(scan_distance_m=0.5)
+    assert evaluation_env_config(cfg, "tiny/two_rooms", 2, ev).explore.event == EventConfig(scan_distance_m=0.5)
     older = {k: v for k, v in stored.items() if k != "env"} | {"kinematic": kinematic}  # stored before env nested
-    assert evaluation_env_config(cfg, "tiny/two_rooms", 2, older).kinematic == taught.kinematic
+    assert evaluation_env_config(cfg, "tiny/two_rooms", 2, older).explore.kinematic == taught.explore.kinematic
+
+
+def test_every_link_setting_of_the_students_reaches_their_evaluation_world():
+    """Range, outage and period as well as the success rate (the env once took the rate alone)."""
+    from mjexplore.mission.comm import CommConfig
+
+    cfg = DistillConfig(comm=CommConfig(range_m=12.0, success_prob=0.6, outage_s=3.0, period_s=2.0))
+    env = evaluation_env_config(cfg, "tiny/two_rooms", 2)
+    assert env.explore.comm == CommConfig(range_m=12.0, success_prob=0.6, outage_s=3.0, period_s=2.0, full=False)
+    assert env.explore.backend == cfg.backend and env.explore.time_limit_s == cfg.time_limit_s

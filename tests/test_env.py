@@ -236,8 +236,7 @@ def test_learned_planners_keep_a_goal_only_while_it_is_a_frontier_they_may_go_to
 
 
 @pytest.mark.parametrize("field, value", [("robots", True), ("robots", 0), ("robots", 2.0), ("max_decisions", 0),
-                                          ("comm_success", 7), ("comm_success", float("nan")),
-                                          ("time_limit_s", float("inf")), ("time_limit_s", -1.0),
+                                          ("explore", {"backend": "event"}), ("backend", "warp"),
                                           ("overlap_weight", float("nan")), ("obs_size", 4)])
 def test_env_config_refuses_bad_values_naming_the_field(field, value):
     with pytest.raises(ValueError, match=f"EnvConfig.{field}"):

@@ -209,21 +209,22 @@ def test_event_config_checks_its_fields():
         EventConfig(scan_distance_m=-1.0)
     with pytest.raises(ValueError, match="backend must be"):
         ExploreConfig(backend="events")
-    assert EnvConfig(backend="event").event == EventConfig()
+    assert EnvConfig(backend="event").explore.event == EventConfig()
 
 
 def test_training_configs_nest_the_event_options_and_pass_them_to_the_env(tmp_path):
     from mjexplore.errors import MjexploreError
     from mjexplore.learning.config import SacConfig, load_config
 
-    cfg = SacConfig(env={"backend": "event", "event": {"scan_distance_m": 0.5}})
-    assert cfg.episode_env().event == EventConfig(scan_distance_m=0.5) and cfg.episode_env().backend == "event"
+    cfg = SacConfig(env={"explore": {"backend": "event", "event": {"scan_distance_m": 0.5}}})
+    explore = cfg.episode_env().explore
+    assert explore.event == EventConfig(scan_distance_m=0.5) and explore.backend == "event"
     bad = tmp_path / "bad.yaml"
-    bad.write_text("env:\n  backend: event\n  event:\n    scan_distance_m: 0\n")
-    with pytest.raises(MjexploreError, match=r"bad.yaml:4: .*env.event.scan_distance_m"):
+    bad.write_text("env:\n  explore:\n    backend: event\n    event:\n      scan_distance_m: 0\n")
+    with pytest.raises(MjexploreError, match=r"bad.yaml:5: .*env.explore.event.scan_distance_m"):
         load_config(bad)
     shipped = load_config("mjexplore/learning/configs/teacher_cpu.yaml")
-    assert shipped.env.backend == "event" and shipped.env.event == EventConfig()
+    assert shipped.env.explore.backend == "event" and shipped.env.explore.event == EventConfig()
 
 
 def test_a_wall_seen_on_the_way_makes_the_goal_unreachable_in_the_event_loop():

@@ -94,7 +94,7 @@ def test_the_cpu_teacher_config_ships_and_is_sized_for_one_core():
 
     config = load_config(files("mjexplore.learning") / "configs" / "teacher_cpu.yaml")
     teacher = load_config(files("mjexplore.learning") / "configs" / "teacher.yaml")
-    assert config.env.backend == "event" and config.device == "auto" and config.torch_threads == 1
+    assert config.env.explore.backend == "event" and config.device == "auto" and config.torch_threads == 1
     assert config.batch_size * config.seq_len >= 32
     assert (config.maps, config.robots, config.encoder_channels) == (teacher.maps, teacher.robots,
                                                                      teacher.encoder_channels)

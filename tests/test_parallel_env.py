@@ -1,15 +1,23 @@
 """The PettingZoo view: per-robot local observations under the comm model, masks, shared reward, API checker."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from mjexplore.envs import EnvConfig, ParallelTeamExploreEnv, TeamExploreEnv
+from mjexplore.envs.parallel import LOCAL_EXPLORE
 from mjexplore.envs.team import InvalidActionError
 from mjexplore.mapping import UNKNOWN
 from mjexplore.decision.observation import FRONTIER_LAYER, N_MAP_LAYERS, build_observation
 
 MAP = ("tiny/four_rooms",)
+
+
+def links(**comm):
+    """The env's default missions (limited links) with these comm fields changed."""
+    return dataclasses.replace(LOCAL_EXPLORE, comm=dataclasses.replace(LOCAL_EXPLORE.comm, **comm))
 
 
 def first_allowed(infos: dict, agents: list[str], k: int = 0) -> dict[str, int]:
@@ -51,7 +59,7 @@ def test_masks_are_int8_and_each_agents_space_samples_with_its_own():
 
 def test_defaults_are_limited_communication_and_spaces_per_agent():
     env = ParallelTeamExploreEnv(maps=MAP, robots=3)
-    assert env.config.full_comm is False and env.config.comm_success == 0.8
+    assert env.config.explore.comm.full is False and env.config.explore.comm.success_prob == 0.8
     assert env.possible_agents == ["robot_0", "robot_1", "robot_2"]
     assert env.observation_space("robot_1")["map"].shape == (7, 100, 100)
     assert env.action_space("robot_2").n == 100 * 100
@@ -63,7 +71,7 @@ def test_defaults_are_limited_communication_and_spaces_per_agent():
 
 
 def test_without_communication_each_robot_sees_only_its_own_map():
-    env = ParallelTeamExploreEnv(maps=MAP, robots=2, comm_success=0.0)
+    env = ParallelTeamExploreEnv(maps=MAP, robots=2, explore=links(success_prob=0.0))
     obs, infos = env.reset(seed=4)
     for step in range(3):
         exp = env.exp
@@ -89,7 +97,7 @@ def test_without_communication_each_robot_sees_only_its_own_map():
 
 
 def test_with_full_communication_every_teammate_is_marked():
-    env = ParallelTeamExploreEnv(maps=MAP, robots=3, full_comm=True)
+    env = ParallelTeamExploreEnv(maps=MAP, robots=3, explore=links(full=True))
     obs, infos = env.reset(seed=2)
     for step in range(2):
         for agent in env.agents:
@@ -102,7 +110,7 @@ def test_with_full_communication_every_teammate_is_marked():
 
 
 def test_masks_allow_only_frontier_centres_of_the_robots_own_view():
-    env = ParallelTeamExploreEnv(maps=MAP, robots=3, comm_success=0.5)
+    env = ParallelTeamExploreEnv(maps=MAP, robots=3, explore=links(success_prob=0.5))
     obs, infos = env.reset(seed=7)
     for step in range(3):
         for i, agent in enumerate(env.agents):
@@ -138,7 +146,7 @@ def test_off_mask_action_raises_and_nearest_snaps():
 
 
 def test_same_frontier_is_kept_by_both_robots_and_the_reward_is_shared():
-    env = ParallelTeamExploreEnv(maps=MAP, robots=2, full_comm=True)
+    env = ParallelTeamExploreEnv(maps=MAP, robots=2, explore=links(full=True))
     _, infos = env.reset(seed=1)
     common = np.flatnonzero(infos["robot_0"]["action_mask"] & infos["robot_1"]["action_mask"])
     assert common.size
@@ -196,7 +204,7 @@ def test_parallel_env_is_deterministic_for_a_seed():
 
 
 def test_state_is_the_team_view():
-    config = EnvConfig(maps=MAP, robots=3, full_comm=False)
+    config = EnvConfig(maps=MAP, robots=3, explore=links())
     env = ParallelTeamExploreEnv(config)
     env.reset(seed=6)
     state = env.state()

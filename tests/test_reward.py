@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from mjexplore.envs import EnvConfig, TeamExploreEnv
+from mjexplore.envs import TEAM_EXPLORE, EnvConfig, TeamExploreEnv
 from mjexplore.policies.expert import expert_action
 from mjexplore.policies.registry import make_selector
 
 
 def _episode(reward: str, seed: int = 1):
     env = TeamExploreEnv(EnvConfig(maps=("tiny/four_rooms",), robots=2, backend="event", reward=reward,
-                                   time_limit_s=300.0, max_decisions=200))
+                                   explore=dataclasses.replace(TEAM_EXPLORE, time_limit_s=300.0), max_decisions=200))
     selector = make_selector("nearest")
     selector.reset(2, np.random.default_rng(seed))
     env.reset(seed=seed)
@@ -65,7 +67,7 @@ def test_a_mission_that_stops_short_of_the_goal_is_charged_the_rest_of_the_time_
     from mjexplore.mission.runner import StepReport
 
     env = TeamExploreEnv(EnvConfig(maps=("tiny/four_rooms",), robots=2, backend="event", reward="completion",
-                                   time_limit_s=300.0))
+                                   explore=dataclasses.replace(TEAM_EXPLORE, time_limit_s=300.0)))
     env.reset(seed=0)
     exp = env.exp
     exp.finish("frontiers_given_up")  # as the env ends a mission whose robots gave up every frontier left

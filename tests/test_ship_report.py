@@ -15,7 +15,7 @@ from test_train_sac import TINY
 
 TEACHER = {k: list(v) if isinstance(v, tuple) else v for k, v in TINY.items()} | dict(
     total_env_steps=8, demo_planner="nearest", demo_episodes=1, bc_updates=2, eval_every=2, eval_episodes=1,
-    env=TINY["env"] | {"kinematic": {"scan_mode": "distance", "scan_distance_m": 0.25}})
+    env=TINY["env"] | {"explore": TINY["env"]["explore"] | {"kinematic": {"scan_mode": "distance", "scan_distance_m": 0.25}}})
 STUDENT = dict(views_per_record=1, batch_size=4, seq_len=2, max_epochs=1, patience=1, eval_episodes=1,
                time_limit_s=120, max_decisions=12, student_conv_channels=[4, 4, 4, 4], student_fc_dim=16,
                student_rnn_hidden=8, student_tconv_channels=[4, 4, 4, 4], student_conv_width=4)
@@ -94,14 +94,15 @@ def test_a_finished_stage_stored_with_the_flat_kinematic_keys_is_reused(tmp_path
     from mjexplore.learning.config import SacConfig
     from mjexplore.learning.ship import _done
 
-    config = SacConfig(env={"kinematic": {"scan_mode": "distance", "scan_distance_m": 0.25}}).to_dict()
-    env = {k: v for k, v in config["env"].items() if k != "kinematic"}  # as stored before the env options nested
-    flat = {k: v for k, v in config.items() if k != "env"} | {k: env[k] for k in (
-        "backend", "event", "comm_success", "time_limit_s", "max_decisions", "reward", "explore_bonus_s")} | {
-        "kinematic_scan_mode": "distance", "kinematic_scan_distance_m": 0.25}
+    config = SacConfig(env={"explore": {"kinematic": {"scan_mode": "distance", "scan_distance_m": 0.25}}}).to_dict()
+    env, explore = config["env"], config["env"]["explore"]  # as stored before the env options nested
+    flat = {k: v for k, v in config.items() if k != "env"} | {k: explore[k] for k in (
+        "backend", "event", "time_limit_s")} | {k: env[k] for k in ("max_decisions", "reward", "explore_bonus_s")} | {
+        "comm_success": explore["comm"]["success_prob"], "kinematic_scan_mode": "distance",
+        "kinematic_scan_distance_m": 0.25}
     (tmp_path / "summary.json").write_text("{}")
     (tmp_path / "config.json").write_text(json.dumps(flat))
     assert _done(tmp_path, config)
     (tmp_path / "config.json").write_text(json.dumps(flat | {"kinematic_scan_distance_m": 1.0}))
-    with pytest.raises(MjexploreError, match=r"finished with another config \(env.kinematic.scan_distance_m\)"):
+    with pytest.raises(MjexploreError, match=r"finished with another config \(env.explore.kinematic.scan_distance_m\)"):
         _done(tmp_path, config)

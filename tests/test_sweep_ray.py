@@ -122,7 +122,7 @@ def test_mrsac_rollouts_on_ray_feed_the_same_learner(tmp_path):
     from mjexplore.learning.train_sac import train
 
     base = dict(maps=("tiny/four_rooms",), validation_map="tiny/two_rooms", robots=2,
-                env={"backend": "event", "time_limit_s": 120.0, "max_decisions": 12}, total_env_steps=8, learning_starts=3, updates_per_step=0.25,
+                env={"explore": {"backend": "event", "time_limit_s": 120.0}, "max_decisions": 12}, total_env_steps=8, learning_starts=3, updates_per_step=0.25,
                 batch_size=2, seq_len=2, checkpoint_every=1, eval_every=0, encoder_channels=(4, 4, 4),
                 feature_dim=16, lstm_hidden=16, head_tconv_channels=(4, 4, 4), head_conv_channels=(4,), seed=3,
                 episodes_per_round=2)

@@ -18,14 +18,17 @@ from mjexplore.learning.train_sac import train
 from mjexplore.sim.kinematic import KinematicConfig
 
 TINY = dict(maps=("tiny/four_rooms",), validation_map="tiny/two_rooms", robots=2,
-            env=dict(backend="kinematic", time_limit_s=120.0, max_decisions=12), total_env_steps=14, learning_starts=4,
+            env=dict(explore=dict(backend="kinematic", time_limit_s=120.0), max_decisions=12), total_env_steps=14,
+            learning_starts=4,
             updates_per_step=0.25, batch_size=2, seq_len=2, checkpoint_every=1, eval_every=3, encoder_channels=(4, 4, 4),
             feature_dim=16, lstm_hidden=16, head_tconv_channels=(4, 4, 4), head_conv_channels=(4,), seed=3)
 
 
 def tiny(env: dict | None = None, **kw) -> SacConfig:
     """The tiny run, ``env`` merged into its env options."""
-    return SacConfig(**(TINY | kw | {"env": TINY["env"] | (env or {})}))
+    env = env or {}
+    merged = TINY["env"] | env | {"explore": TINY["env"]["explore"] | env.get("explore", {})}
+    return SacConfig(**(TINY | kw | {"env": merged}))
 
 
 def _batch(n=2, b=2, t=2, allowed=None, seed=0):
@@ -114,8 +117,10 @@ def test_config_file_errors_name_the_key(tmp_path):
 
 
 @pytest.mark.parametrize("line, message", [
-    ("env: {comm_success: 7}", "key 'env.comm_success' must be a number in [0, 1], got 7"),
-    ("env: {backend: warp}", "key 'env.backend' must be 'physics', 'kinematic' or 'event', got 'warp'"),
+    ("env: {explore: {comm: {success_prob: 7}}}", "key 'env.explore.comm.success_prob' must be a number in [0, 1]"),
+    ("env: {explore: {backend: warp}}", "key 'env.explore.backend' must be 'physics', 'kinematic' or 'event', got 'warp'"),
+    ("env: {backend: event}", "key 'env.backend' is now 'backend' under 'env.explore' "
+     "(write `env: {explore: {backend: event}}`)"),
     ("env: {max_decisions: 0}", "key 'env.max_decisions' must be an integer >= 1, got 0"),
     ("env: {maps: [a]}", "key 'env.maps' is the run's (its top-level 'maps' and 'robots', maps in turn), got ('a',)"),
     ("env: {obs_size: 64}", "key 'env.obs_size' is the networks' input, 100 px, got 64"),
@@ -136,16 +141,20 @@ def test_config_file_errors_name_the_key(tmp_path):
     ("maps: tiny/four_rooms", "key 'maps' must be a list of strings, got 'tiny/four_rooms'"),
     ("demo_planner: best\ndemo_episodes: 2", "key 'demo_planner' names no planner (unknown planner 'best'"),
     ("seed: 1\nseed: 2", "key 'seed' given twice (first on line 2)"),
-    ("env: {kinematic: {scan_mode: sometimes}}",
-     "key 'env.kinematic.scan_mode' must be one of ('rate', 'distance'), got 'sometimes'"),
-    ("env:\n  kinematic:\n    scan_distance_m: -1",
-     "key 'env.kinematic.scan_distance_m' must be a number > 0 (inf allowed), got -1"),
-    ("env: {kinematic: {scan_every: 2}}", "key 'env.kinematic.scan_every' is unknown; valid keys: contact_bisections"),
-    ("env: {kinematic: {contact_bisections: 1.5}}", "key 'env.kinematic.contact_bisections' must be an integer, got 1.5"),
-    ("env: {kinematic: distance}", "key 'env.kinematic' must be a mapping of KinematicConfig fields, got 'distance'"),
-    ("kinematic_scan_mode: distance", "key 'kinematic_scan_mode' is now 'scan_mode' under 'env.kinematic' "
-     "(write `env: {kinematic: {scan_mode: distance}}`)"),
-    ("time_limit_s: 900", "key 'time_limit_s' is now 'time_limit_s' under 'env' (write `env: {time_limit_s: 900}`)"),
+    ("env: {explore: {kinematic: {scan_mode: sometimes}}}",
+     "key 'env.explore.kinematic.scan_mode' must be one of ('rate', 'distance'), got 'sometimes'"),
+    ("env:\n  explore:\n    kinematic:\n      scan_distance_m: -1",
+     "key 'env.explore.kinematic.scan_distance_m' must be a number > 0 (inf allowed), got -1"),
+    ("env: {explore: {kinematic: {scan_every: 2}}}",
+     "key 'env.explore.kinematic.scan_every' is unknown; valid keys: contact_bisections"),
+    ("env: {explore: {kinematic: {contact_bisections: 1.5}}}",
+     "key 'env.explore.kinematic.contact_bisections' must be an integer, got 1.5"),
+    ("env: {explore: {kinematic: distance}}",
+     "key 'env.explore.kinematic' must be a mapping of KinematicConfig fields, got 'distance'"),
+    ("kinematic_scan_mode: distance", "key 'kinematic_scan_mode' is now 'scan_mode' under 'env.explore.kinematic' "
+     "(write `env: {explore: {kinematic: {scan_mode: distance}}}`)"),
+    ("time_limit_s: 900", "key 'time_limit_s' is now 'time_limit_s' under 'env.explore' "
+     "(write `env: {explore: {time_limit_s: 900}}`)"),
 ])
 def test_every_config_value_is_checked_at_load_in_one_line(tmp_path, capsys, line, message):
     """Through the CLI: one line naming the file, the line and the key with its value, exit 2, before any training."""
@@ -238,10 +247,10 @@ def test_train_cli(tmp_path, capsys):
 @pytest.mark.parametrize("backend", ["kinematic", "event"])
 def test_rollout_workers_feed_the_same_learner(tmp_path, backend):
     """Episodes collected in worker processes are the ones the learner's process would have collected."""
-    local = train(tiny(total_env_steps=8, learning_starts=3, episodes_per_round=2, env={"backend": backend}),
+    local = train(tiny(total_env_steps=8, learning_starts=3, episodes_per_round=2, env={"explore": {"backend": backend}}),
                   tmp_path / "local", progress=False)
     remote = train(tiny(total_env_steps=8, learning_starts=3, episodes_per_round=2, rollout_workers=2,
-                        env={"backend": backend}), tmp_path / "remote", progress=False)
+                        env={"explore": {"backend": backend}}), tmp_path / "remote", progress=False)
     assert (local.env_steps, local.updates) == (remote.env_steps, remote.updates)
     a, b = _weights(local.checkpoint), _weights(remote.checkpoint)
     assert all(torch.equal(a[k], b[k]) for k in a)
@@ -305,18 +314,19 @@ def test_mrsac_planner_builds_its_candidates_by_the_missions_rules(tmp_path, mon
 
 
 def test_env_options_nest_with_the_training_defaults_and_reach_the_env():
-    assert SacConfig().env.kinematic == KinematicConfig(scan_mode="rate", scan_distance_m=0.25)  # as shipped, not 1 m
-    assert (SacConfig().env.time_limit_s, SacConfig().env.max_decisions) == (300.0, 80)
+    # as shipped, not 1 m
+    assert SacConfig().env.explore.kinematic == KinematicConfig(scan_mode="rate", scan_distance_m=0.25)
+    assert (SacConfig().env.explore.time_limit_s, SacConfig().env.max_decisions) == (300.0, 80)
     teacher = load_config("mjexplore/learning/configs/teacher.yaml")
-    assert teacher.env.kinematic == KinematicConfig(scan_mode="distance", scan_distance_m=0.25)
+    assert teacher.env.explore.kinematic == KinematicConfig(scan_mode="distance", scan_distance_m=0.25)
     env = teacher.episode_env()
-    assert env.kinematic is teacher.env.kinematic and (env.maps, env.robots) == (teacher.training_maps(), 3)
+    assert env.explore is teacher.env.explore and (env.maps, env.robots) == (teacher.training_maps(), 3)
     assert dataclasses.replace(env, maps=teacher.env.maps, robots=teacher.env.robots) == teacher.env
     assert teacher.episode_env("rooms:7").maps == ("rooms:7",)
-    made = tiny(env={"kinematic": {"scan_mode": "distance", "max_accel_mps2": float("inf")}})
+    made = tiny(env={"explore": {"kinematic": {"scan_mode": "distance", "max_accel_mps2": float("inf")}}})
     # A mapping sets fields of the training default (0.25 m), not of KinematicConfig's own (1 m).
-    assert made.env.kinematic == KinematicConfig(scan_mode="distance", scan_distance_m=0.25)
-    assert made.env.time_limit_s == 120.0  # and keeps the env's other options
+    assert made.env.explore.kinematic == KinematicConfig(scan_mode="distance", scan_distance_m=0.25)
+    assert made.env.explore.time_limit_s == 120.0  # and keeps the env's other options
     assert SacConfig.stored_dict(made.to_dict()) == made.to_dict()
     assert "maps" not in made.to_dict()["env"]  # the run's own
     with pytest.raises(ValueError, match=r"env.robots.* is the run's"):
@@ -324,20 +334,27 @@ def test_env_options_nest_with_the_training_defaults_and_reach_the_env():
 
 
 def test_configs_stored_flat_read_as_nested_and_old_yaml_keys_say_where_they_went(tmp_path):
-    """Runs made before the env options nested store ``backend``, ``time_limit_s``, ... at the top level."""
-    made = tiny(env={"backend": "event", "comm_success": 0.6, "reward": "completion"})
+    """Runs made before the env options nested store ``backend``, ``time_limit_s``, ... at the top level; runs made
+    before the env nested its missions store them in ``env`` itself."""
+    made = tiny(env={"explore": {"backend": "event", "comm": {"success_prob": 0.6}}, "reward": "completion"})
     nested = made.to_dict()
+    explore = nested["env"]["explore"]
     flat = {k: v for k, v in nested.items() if k != "env"} | {
-        k: nested["env"][k] for k in ("backend", "kinematic", "event", "comm_success", "time_limit_s",
-                                      "max_decisions", "reward", "explore_bonus_s")}
+        k: explore[k] for k in ("backend", "kinematic", "event", "time_limit_s")} | {
+        "comm_success": 0.6} | {k: nested["env"][k] for k in ("max_decisions", "reward", "explore_bonus_s")}
     assert SacConfig.stored_dict(flat) == nested
+    env_flat = {k: v for k, v in nested["env"].items() if k != "explore"} | {
+        k: explore[k] for k in ("backend", "kinematic", "event", "time_limit_s")} | {
+        "comm_success": 0.6, "full_comm": True, "lidar_noise": explore["sim"]["lidar_noise"]}
+    assert SacConfig.stored_dict(nested | {"env": env_flat}) == nested
     old = tmp_path / "old.yaml"
     old.write_text("robots: 2\nbackend: event\n")
-    with pytest.raises(MjexploreError, match=r"old.yaml:2: key 'backend' is now 'backend' under 'env' "
-                                             r"\(write `env: \{backend: event\}`\)"):
+    with pytest.raises(MjexploreError, match=r"old.yaml:2: key 'backend' is now 'backend' under 'env.explore' "
+                                             r"\(write `env: \{explore: \{backend: event\}\}`\)"):
         load_config(old)
     old.write_text("robots: 2\nkinematic_scan_mode: distance\n")
-    with pytest.raises(MjexploreError, match=r"under 'env.kinematic' \(write `env: \{kinematic: \{scan_mode: distance\}\}`"):
+    with pytest.raises(MjexploreError, match=r"under 'env.explore.kinematic' "
+                                             r"\(write `env: \{explore: \{kinematic: \{scan_mode: distance\}\}\}`"):
         load_config(old)
 
 
@@ -345,25 +362,27 @@ def test_a_checkpoint_stored_with_the_flat_kinematic_keys_resumes(tmp_path):
     """Runs made before the kinematic options nested store ``kinematic_scan_mode``/``_distance_m`` flat."""
     from mjexplore.policies.checkpoint import load_checkpoint, save_checkpoint
 
-    config = tiny(total_env_steps=6, learning_starts=2, env={"kinematic": {"scan_mode": "distance", "scan_distance_m": 0.25}})
+    config = tiny(total_env_steps=6, learning_starts=2,
+                  env={"explore": {"kinematic": {"scan_mode": "distance", "scan_distance_m": 0.25}}})
     train(config, tmp_path, progress=False)
     state = load_checkpoint(tmp_path / "checkpoint.pt")
     stored = state["sac_config"]
-    env = {k: v for k, v in stored["env"].items() if k != "kinematic"}  # as stored before the env options nested
-    flat = {k: v for k, v in stored.items() if k != "env"} | {k: env[k] for k in (
-        "backend", "event", "comm_success", "time_limit_s", "max_decisions", "reward", "explore_bonus_s")}
-    state["sac_config"] = flat | {"kinematic_scan_mode": "distance", "kinematic_scan_distance_m": 0.25}
+    env, explore = stored["env"], stored["env"]["explore"]  # as stored before the env options nested
+    flat = {k: v for k, v in stored.items() if k != "env"} | {k: explore[k] for k in (
+        "backend", "event", "time_limit_s")} | {k: env[k] for k in ("max_decisions", "reward", "explore_bonus_s")}
+    state["sac_config"] = flat | {"comm_success": explore["comm"]["success_prob"], "kinematic_scan_mode": "distance",
+                                  "kinematic_scan_distance_m": 0.25}
     save_checkpoint(tmp_path / "checkpoint.pt", state)
-    moved = dataclasses.replace(config, env=dataclasses.replace(
-        config.env, kinematic=KinematicConfig(scan_mode="distance", scan_distance_m=0.5)))
-    with pytest.raises(MjexploreError, match=r"config differs from the run's \(env.kinematic.scan_distance_m\)"):
+    moved = dataclasses.replace(config, env=dataclasses.replace(config.env, explore=dataclasses.replace(
+        config.env.explore, kinematic=KinematicConfig(scan_mode="distance", scan_distance_m=0.5))))
+    with pytest.raises(MjexploreError, match=r"config differs from the run's \(env.explore.kinematic.scan_distance_m\)"):
         train(moved, tmp_path, resume=True, progress=False)
     assert train(dataclasses.replace(config, total_env_steps=8), tmp_path, resume=True, progress=False).env_steps >= 8
 
 
 def test_overlapped_rollouts_are_the_same_run_with_workers_or_without_and_resume_exactly(tmp_path):
     """``overlap_rollouts``: round r + 1 acts with the weights from before round r's updates, wherever it runs."""
-    kw = dict(total_env_steps=10, learning_starts=3, episodes_per_round=1, overlap_rollouts=True, env={"backend": "event"})
+    kw = dict(total_env_steps=10, learning_starts=3, episodes_per_round=1, overlap_rollouts=True, env={"explore": {"backend": "event"}})
     local = train(tiny(**kw), tmp_path / "local", progress=False)
     remote = train(tiny(**kw, rollout_workers=1), tmp_path / "remote", progress=False)
     assert (local.env_steps, local.updates) == (remote.env_steps, remote.updates)

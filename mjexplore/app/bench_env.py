@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjexplore.envs import EnvConfig, TeamExploreEnv
+from mjexplore.envs import TEAM_EXPLORE, EnvConfig, TeamExploreEnv
 from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_json
 from mjexplore.sim import BACKENDS
@@ -90,9 +90,9 @@ def bench_env(map_spec: str, robots: int, backends: list[str], planner: str, epi
     base = env if env is not None else EnvConfig()
     base = dataclasses.replace(base, maps=(map_spec,), robots=robots)
     out: dict = {"map": map_spec, "robots": robots, "planner": planner, "episodes": episodes, "seed": seed,
-                 "kinematic_scan_mode": base.kinematic.scan_mode,
-                 "kinematic_scan_distance_m": base.kinematic.scan_distance_m,
-                 "event_scan_distance_m": base.event.scan_distance_m, "backends": {}}
+                 "kinematic_scan_mode": base.explore.kinematic.scan_mode,
+                 "kinematic_scan_distance_m": base.explore.kinematic.scan_distance_m,
+                 "event_scan_distance_m": base.explore.event.scan_distance_m, "backends": {}}
     for b in backends:
         out["backends"][b] = run_backend(dataclasses.replace(base, backend=b), planner, episodes, seed).to_dict()
     figs = out["backends"]
@@ -138,8 +138,9 @@ def cmd_bench_env(ns: argparse.Namespace) -> int:
         kinematic = KinematicConfig(scan_mode=ns.kinematic_scan_mode, scan_distance_m=ns.kinematic_scan_distance_m)
     except ValueError as exc:
         raise MjexploreError(f"--kinematic-scan-distance-m: {exc}") from None
-    env = EnvConfig(maps=(ns.map,), robots=ns.robots, time_limit_s=ns.time_limit, max_decisions=1_000_000,
-                    full_comm=ns.full_comm, kinematic=kinematic)
+    explore = dataclasses.replace(TEAM_EXPLORE, time_limit_s=ns.time_limit, kinematic=kinematic,
+                                  comm=dataclasses.replace(TEAM_EXPLORE.comm, full=ns.full_comm))
+    env = EnvConfig(maps=(ns.map,), robots=ns.robots, explore=explore, max_decisions=1_000_000)
     with one_core():
         result = bench_env(ns.map, ns.robots, list(dict.fromkeys(ns.backends)), ns.planner, ns.episodes, ns.seed, env)
     print(json.dumps(result))

@@ -24,23 +24,27 @@ Rewards: the team reward of the step (paper 3.3.3, see `mjexplore.envs.team`) is
 shared (cooperative) reward; ``infos[agent]["reward_terms"]`` holds its terms. All agents end together; after
 the end ``agents`` is empty.
 
-Defaults differ from `TeamExploreEnv` in one place: communication is limited (``full_comm=False``,
-``comm_success=0.8``) unless the config says otherwise.
+Defaults differ from `TeamExploreEnv` in one place: communication is limited (`LOCAL_EXPLORE`: ``comm.full``
+False, links at 80 %) unless the config says otherwise.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import gymnasium as gym
 import numpy as np
 from pettingzoo import ParallelEnv
 
 from mjexplore.decision.candidates import LocalCandidates, candidates_from_view, local_goals
-from mjexplore.envs.team import MAX_SCALE_M_PER_PX, EnvConfig, InvalidActionError, TeamExploreEnv, handed_out_mask
+from mjexplore.envs.team import (MAX_SCALE_M_PER_PX, TEAM_EXPLORE, EnvConfig, InvalidActionError, TeamExploreEnv,
+                                  handed_out_mask)
 from mjexplore.mission.runner import Exploration
 from mjexplore.decision.observation import N_MAP_LAYERS
 
-LOCAL_DEFAULTS = {"full_comm": False, "comm_success": 0.8}
-"""Config values this env uses where the caller does not set them (limited communication)."""
+LOCAL_EXPLORE = dataclasses.replace(TEAM_EXPLORE, comm=dataclasses.replace(TEAM_EXPLORE.comm, full=False,
+                                                                           success_prob=0.8))
+"""The missions of this env where the caller does not give ``explore``: `TEAM_EXPLORE` with limited communication."""
 
 
 def local_candidates(exp: Exploration, i: int, size: int) -> LocalCandidates:
@@ -55,7 +59,7 @@ class ParallelTeamExploreEnv(ParallelEnv):
 
     def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None, **overrides):
         if config is None:
-            config = EnvConfig(**{**LOCAL_DEFAULTS, **overrides})
+            config = EnvConfig(**{"explore": LOCAL_EXPLORE, **overrides})
         elif overrides:
             raise TypeError("pass either an EnvConfig or keyword overrides, not both")
         self.config = config

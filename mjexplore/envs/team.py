@@ -46,8 +46,10 @@ cannot say so, so the first step then only reports the end: terminated, zero rew
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from typing import ClassVar
+from dataclasses import InitVar, dataclass, field
 
 import gymnasium as gym
 import numpy as np
@@ -65,31 +67,30 @@ from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.mission.comm import CommConfig
 from mjexplore.mission.runner import Exploration, ExploreConfig, pair_overlaps
 from mjexplore.sim import check_backend
-from mjexplore.sim.event import EventConfig
-from mjexplore.sim.kinematic import KinematicConfig
-from mjexplore.sim.lidar import LidarNoise
-from mjexplore.sim.physics import SimConfig
 
 REWARDS = ("paper", "completion")
 MAX_SCALE_M_PER_PX = 1000.0
 """Metres per pixel at most: a 100 km map on 100 pixels."""
 
 
+TEAM_EXPLORE = ExploreConfig(time_limit_s=900.0, comm=CommConfig(full=True))
+"""`EnvConfig.explore`'s default: 900 s episodes, and the team's maps shared (the teacher decides for the team,
+the centralized case); everything else as `ExploreConfig`'s defaults."""
+
+
 @dataclass(frozen=True)
 class EnvConfig:
-    """Options of the team environment."""
+    """Options of the team environment: its maps and team, the missions it runs (``explore``), the decision cap,
+    the observation size and the reward."""
 
     maps: tuple[str, ...] = ("tiny/four_rooms",)
     """Map specs (bundled names, files, maze:SEED, rooms:SEED, hall:SEED); episodes cycle through them."""
     map_order: str = "cycle"
     """"cycle" through ``maps`` in order, or "random"."""
     robots: int = 3
-    backend: str = "physics"
-    """"physics" (the reference), "kinematic" or "event" (fast, for training; see `ExploreConfig.backend`)."""
-    full_comm: bool = True
-    """The teacher decides for the team with every map shared (the centralized case)."""
-    comm_success: float = 0.8
-    time_limit_s: float = 900.0
+    explore: ExploreConfig = field(default_factory=lambda: TEAM_EXPLORE)
+    """The missions: the backend and its options, comm, the time limit, LiDAR noise (``explore.sim.lidar_noise``),
+    navigation and mapping (YAML: a mapping of the fields to change)."""
     max_decisions: int = 400
     """Episodes are truncated after this many decisions."""
     obs_size: int = OBS_SIZE
@@ -106,24 +107,29 @@ class EnvConfig:
     invalid_action: str = "nearest"
     """What an action off the mask does: "nearest" snaps it to the nearest allowed pixel (any action of the
     space is valid, as Gymnasium expects); "raise" raises `InvalidActionError` (catches masking bugs)."""
-    lidar_noise: LidarNoise = field(default_factory=LidarNoise)
-    kinematic: KinematicConfig = field(default_factory=KinematicConfig)
-    """Kinematic backend options (scan mode); unused by the others."""
-    event: EventConfig = field(default_factory=EventConfig)
-    """Event backend options (scan spacing, periodic replans, motion model); unused by the others."""
+    MOVED: ClassVar[dict[str, str]] = {
+        **{k: f"explore.{k}" for k in ("backend", "kinematic", "event", "time_limit_s")},
+        "comm_success": "explore.comm.success_prob", "full_comm": "explore.comm.full",
+        "lidar_noise": "explore.sim.lidar_noise"}
+    """Fields of older versions (stored configs hold them) and the nested field each became."""
+    backend: InitVar[str | None] = None
+    """Shorthand for ``explore.backend`` ("physics", the reference; "kinematic" or "event", fast, for training):
+    ``EnvConfig(backend="event")``. Read it back as ``config.explore.backend``."""
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, backend: str | None) -> None:
         if not self.maps:
             raise ValueError("EnvConfig.maps needs at least one map")
         if self.map_order not in ("cycle", "random") or self.invalid_action not in ("raise", "nearest"):
             raise ValueError(f"invalid EnvConfig {self}")
-        check_backend("EnvConfig.backend", self.backend)
-        from mjexplore.validation import require_int, require_nonnegative, require_positive, require_prob
+        if not isinstance(self.explore, ExploreConfig):
+            raise ValueError(f"EnvConfig.explore must be an ExploreConfig, got {self.explore!r}")
+        if backend is not None:
+            check_backend("EnvConfig.backend", backend)
+            object.__setattr__(self, "explore", dataclasses.replace(self.explore, backend=backend))
+        from mjexplore.validation import require_int, require_nonnegative
 
         require_int(self, "robots", "max_decisions", minimum=1)
         require_int(self, "obs_size", minimum=8)
-        require_prob(self, "comm_success")
-        require_positive(self, "time_limit_s")
         require_nonnegative(self, "overlap_weight", "decision_penalty", "explore_bonus_s", "new_overlap_weight")
         if self.reward not in REWARDS:
             raise ValueError(f"EnvConfig.reward must be one of {REWARDS}, got {self.reward!r}")
@@ -178,12 +184,6 @@ class TeamExploreEnv(gym.Env):
         """Whether a step has returned the episode's end (stepping on is then an error)."""
 
     # ------------------------------------------------------------------------------------------ reset
-    def _explore_config(self) -> ExploreConfig:
-        c = self.config
-        return ExploreConfig(time_limit_s=c.time_limit_s, backend=c.backend, kinematic=c.kinematic, event=c.event,
-                             comm=CommConfig(success_prob=c.comm_success, full=c.full_comm),
-                             sim=SimConfig(lidar_noise=c.lidar_noise))
-
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         from mjexplore.maps.catalog import resolve_map
@@ -202,7 +202,7 @@ class TeamExploreEnv(gym.Env):
         self._episode += 1
         episode_seed = int(self.np_random.integers(2**31 - 1))
         world = build_world(resolve_map(spec), c.robots, seed=episode_seed)
-        self.exp = Exploration(world, _ExternalGoals(), self._explore_config(), seed=episode_seed)
+        self.exp = Exploration(world, _ExternalGoals(), c.explore, seed=episode_seed)
         self.map_spec = spec
         self._cand = self._candidates()
         self._end_reported = False

@@ -21,7 +21,7 @@ import yaml
 
 from mjexplore.errors import MjexploreError
 from mjexplore.decision.observation import OBS_SIZE
-from mjexplore.envs.team import EnvConfig
+from mjexplore.envs.team import TEAM_EXPLORE, EnvConfig
 from mjexplore.policies.networks import CRITIC_HEADS, NORMS
 from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.world.builder import MAX_ROBOTS
@@ -126,6 +126,11 @@ def nested_config(key: str, cls: type, value: Any, base: Any = None) -> Any:
     hints = typing.get_type_hints(cls)
     fields = [f.name for f in dataclasses.fields(cls) if f.init]
     for k in value:
+        if k in getattr(cls, "MOVED", {}):
+            *path, name = f"{key}.{cls.MOVED[k]}".split(".")
+            written = yaml.safe_dump(_nest(path, {name: value[k]}), default_flow_style=True).strip()
+            raise ConfigError(f"{key}.{k}", f"is now {name!r} under {'.'.join(path)!r} (write `{written[1:-1]}`)",
+                              value[k])
         if k not in fields:
             raise ConfigError(f"{key}.{k}", f"is unknown; valid keys: {', '.join(sorted(fields))}", value[k])
     kwargs = {}
@@ -202,8 +207,8 @@ class SacConfig:
     """Map of the periodic evaluation (completion time)."""
     robots: int = 3
     env: EnvConfig = field(default_factory=lambda: TRAINING_ENV)
-    """Every episode's team env (YAML: a mapping, e.g. ``env: {backend: event, time_limit_s: 900}``): the backend
-    and its options, comm, the time limit, the decision cap, the reward. Its maps and robots are the run's
+    """Every episode's team env (YAML: a mapping, e.g. ``env: {explore: {backend: event, time_limit_s: 900}}``): its
+    missions (``explore``: the backend and its options, comm, the time limit), the decision cap, the reward. Its maps and robots are the run's
     (``maps``, ``robots``). See `TRAINING_ENV` for where its defaults differ from `EnvConfig`'s."""
     total_env_steps: int = 300
     """Decisions to collect in all."""
@@ -302,10 +307,12 @@ class SacConfig:
     RUN_OWNED: ClassVar[tuple[str, ...]] = ("maps", "robots", "map_order")
     """``env`` fields the run sets (its own ``maps`` in turn, its ``robots``): not given, not stored."""
     RENAMED: ClassVar[dict[str, str]] = {
-        **{k: f"env.{k}" for k in ("backend", "kinematic", "event", "comm_success", "time_limit_s", "max_decisions",
-                                   "reward", "explore_bonus_s")},
-        "kinematic_scan_mode": "env.kinematic.scan_mode", "kinematic_scan_distance_m": "env.kinematic.scan_distance_m"}
+        **{k: f"env.explore.{k}" for k in ("backend", "kinematic", "event", "time_limit_s")},
+        "comm_success": "env.explore.comm.success_prob", "max_decisions": "env.max_decisions", "reward": "env.reward",
+        "explore_bonus_s": "env.explore_bonus_s", "kinematic_scan_mode": "env.explore.kinematic.scan_mode",
+        "kinematic_scan_distance_m": "env.explore.kinematic.scan_distance_m"}
     """Keys of older configs (checkpoints store theirs) and the nested field each became."""
+
 
     def __post_init__(self) -> None:
         for key, cls in self.NESTED.items():
@@ -350,18 +357,15 @@ class SacConfig:
         """A config dict stored by any version (a checkpoint's ``sac_config``, a run's config.json) in today's
         shape: older keys moved to their nested field, keys added since read as defaults."""
         stored = dict(stored)
+        if isinstance(stored.get("env"), dict):
+            stored["env"] = _renamed(dict(stored["env"]), EnvConfig.MOVED)
         out = cls().to_dict()
-        for old, new in cls.RENAMED.items():
-            if old in stored:
-                *path, name = new.split(".")
-                _merge(out, _nest(path, {name: stored.pop(old)}))
-        for key in cls.NESTED:
-            if isinstance(stored.get(key), dict):
-                _merge(out[key], stored.pop(key))
-        return out | stored
+        _merge(out, _renamed(stored, cls.RENAMED))
+        return out
 
 
-TRAINING_ENV = EnvConfig(backend="kinematic", kinematic=KinematicConfig(scan_distance_m=0.25), time_limit_s=300.0,
+TRAINING_ENV = EnvConfig(explore=dataclasses.replace(TEAM_EXPLORE, backend="kinematic", time_limit_s=300.0,
+                                                     kinematic=KinematicConfig(scan_distance_m=0.25)),
                          max_decisions=80, invalid_action="raise")
 """`SacConfig.env`'s defaults: the kinematic backend (scanning every 0.25 m in "distance" mode, as the shipped
 checkpoints were trained; `KinematicConfig`'s own default is 1 m), 300 s and 80 decisions an episode, and an
@@ -385,6 +389,15 @@ def _lists(value: Any) -> Any:
     if isinstance(value, dict):
         return {k: _lists(v) for k, v in value.items()}
     return [_lists(v) for v in value] if isinstance(value, (tuple, list)) else value
+
+
+def _renamed(stored: dict, renamed: dict[str, str]) -> dict:
+    """``stored`` with each old key of ``renamed`` moved to its nested place (``a.b.c``), merged with what is there."""
+    out = {k: v for k, v in stored.items() if k not in renamed}
+    for key in sorted(stored.keys() & renamed.keys()):
+        *path, name = renamed[key].split(".")
+        _merge(out, _nest(path, {name: stored[key]}))
+    return out
 
 
 def _nest(path: list[str], value: dict) -> dict:

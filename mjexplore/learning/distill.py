@@ -37,7 +37,7 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 import torch
 
-from mjexplore.envs import EnvConfig
+from mjexplore.envs import TEAM_EXPLORE, EnvConfig
 from mjexplore.envs.parallel import ParallelTeamExploreEnv
 from mjexplore.errors import MjexploreError
 from mjexplore.mission.comm import CommConfig
@@ -279,11 +279,12 @@ def evaluation_env_config(config: DistillConfig, map_spec: str, n_robots: int,
     kinematic and event options, so that the students are scored in the world their teacher trained in."""
     world = {}
     if teacher_config is not None:
-        stored = SacConfig.stored_dict(teacher_config)["env"]
+        stored = SacConfig.stored_dict(teacher_config)["env"]["explore"]
         world = {"kinematic": KinematicConfig(**stored["kinematic"]), "event": EventConfig(**stored["event"])}
-    return EnvConfig(maps=(map_spec,), robots=n_robots, backend=config.backend, full_comm=False,
-                     comm_success=config.comm.success_prob, time_limit_s=config.time_limit_s,
-                     max_decisions=config.max_decisions or 10**9, invalid_action="raise", **world)
+    explore = dataclasses.replace(TEAM_EXPLORE, backend=config.backend, time_limit_s=config.time_limit_s,
+                                  comm=dataclasses.replace(config.comm, full=False), **world)
+    return EnvConfig(maps=(map_spec,), robots=n_robots, explore=explore,
+                     max_decisions=config.max_decisions or 10**9, invalid_action="raise")
 
 
 @torch.no_grad()

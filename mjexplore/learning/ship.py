@@ -125,7 +125,7 @@ def _teacher_card(n: int, shipped: Path, stages: list[Path]) -> dict:
         cfg = json.loads((run / "config.json").read_text())
         stored = SacConfig.stored_dict(cfg)
         card["stages"].append({
-            "folder": run.name, "backend": stored["env"]["backend"], "config": cfg,
+            "folder": run.name, "backend": stored["env"]["explore"]["backend"], "config": cfg,
             "maps": list(SacConfig(**stored).training_maps()),
             "episodes": summary["episodes"], "env_steps": summary["env_steps"], "updates": summary["updates"],
             "wall_time_s": summary["wall_time_s"], "seed": cfg["seed"],

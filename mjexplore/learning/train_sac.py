@@ -31,6 +31,7 @@ from mjexplore.decision.observation import N_MAP_LAYERS
 from mjexplore.policies.networks import Actor, ActorConfig, CriticConfig
 from mjexplore.policies.checkpoint import FORMAT, load_checkpoint, save_checkpoint
 from mjexplore.learning.config import SacConfig, changed_keys, check_references
+from mjexplore.mission.metrics import completion_or_limit_s
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.demos import demo_episode
 from mjexplore.learning.replay import TERM_NAMES, EpisodeBuffer, ReplayError
@@ -283,7 +284,7 @@ def _evaluate(run: _Run) -> None:
     for e in range(config.eval_episodes):
         _, _, m = run_episode(run.sac.actor, validation, config.validation_map, episode_seed(config.seed + 7919, e),
                               deterministic=True)
-        times.append(float(m["sim_time_s"]) if m["completed"] else config.env.time_limit_s)
+        times.append(completion_or_limit_s(m))
         run.logs.evaluation({"round": run.rounds, "env_steps": run.env_steps, "updates": run.updates, "episode": e,
                              "completion_time_s": _completion_time(m), "coverage": m["coverage"],
                              "sim_time_s": m["sim_time_s"], "completed": m["completed"]})

@@ -4,7 +4,7 @@ maps: [room-32-32-4, maze-32-32-2, arena, AR0402SR]
 procedural_maps: 8
 validation_map: orz201d
 robots: 3
-env: {backend: kinematic, time_limit_s: 900, max_decisions: 200}
+env: {explore: {backend: kinematic, time_limit_s: 900}, max_decisions: 200}
 total_env_steps: 200000
 buffer_episodes: 400
 batch_size: 16

@@ -3,7 +3,7 @@
 maps: [tiny/four_rooms]
 validation_map: tiny/two_rooms
 robots: 3
-env: {backend: kinematic, time_limit_s: 200, max_decisions: 30}
+env: {explore: {backend: kinematic, time_limit_s: 200}, max_decisions: 30}
 total_env_steps: 48
 learning_starts: 12
 updates_per_step: 0.25

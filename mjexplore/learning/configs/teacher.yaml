@@ -7,9 +7,7 @@ procedural_maps: 5
 validation_map: rooms:1999
 robots: 3
 env:
-  backend: kinematic
-  kinematic: {scan_mode: distance, scan_distance_m: 0.25}
-  time_limit_s: 900
+  explore: {backend: kinematic, kinematic: {scan_mode: distance, scan_distance_m: 0.25}, time_limit_s: 900}
   max_decisions: 150
 total_env_steps: 600
 buffer_episodes: 200
