@@ -79,6 +79,31 @@ def test_maddpg_learns_the_rewarded_sector_of_a_one_step_game(one_torch_thread):
     assert int(logits.argmax()) == 5
 
 
+def test_the_entropy_term_keeps_the_actor_spread_where_no_sector_pays_more(one_torch_thread):
+    """All sectors pay the same: with ``entropy_weight`` the shared actor stays near uniform over its sectors."""
+    net = dict(obs_size=8, channels=(4,), hidden=16, history=2)
+    replay = SectorReplay(64, 2, DmeDrlConfig(n_robots=2, **net))
+    rng = np.random.default_rng(0)
+    obs, frame = np.zeros((2, ACTOR_CHANNELS, 8, 8), np.uint8), np.zeros((FRAME_CHANNELS, 8, 8), np.uint8)
+    feat = rng.random((2, 8, SECTOR_FEATURES)).astype(np.float32)
+    for _ in range(64):
+        replay.add(obs, np.ones(2, np.float32), feat, np.ones((2, 8), bool), rng.integers(0, 8, size=2), frame, 1.0,
+                   1.0, True, 0)
+
+    def entropy_after(weight):
+        config = DmeDrlTrainConfig(maps=("tiny/four_rooms",), robots=2, network=net, lr_actor=1e-2,
+                                   entropy_weight=weight, seed=1)
+        learner, gen = Learner.fresh(config), torch.Generator().manual_seed(0)
+        for _ in range(150):
+            update(learner, replay.sample(32, 2, rng), config, gen)
+        with torch.no_grad():
+            p = torch.softmax(learner.actor(torch.zeros(1, ACTOR_CHANNELS, 8, 8), torch.ones(1, 1),
+                                            torch.from_numpy(feat[:1]), torch.ones(1, 8, dtype=bool)), -1)
+        return float(-(p * p.log()).sum())
+
+    assert entropy_after(1.0) > 0.95 * np.log(8)
+
+
 def test_a_selector_that_cuts_moves_short_redecides_when_it_revealed_enough():
     world = build_world(resolve_map("room-32-32-4"), 2, seed=0)
 

@@ -83,6 +83,9 @@ class DmeDrlTrainConfig:
     lr_critic: float = 1e-3
     gumbel_temperature: float = 1.0
     explore_epsilon: float = 0.1
+    entropy_weight: float = 0.0
+    """Weight of the policy's entropy in the actor loss (0: MADDPG's loss; more keeps the shared actor from
+    settling on one sector before the critic can tell them apart)."""
     area_reward_per_m2: float = 0.1
     """w1: reward per m² of newly seen reachable free area."""
     time_penalty_per_s: float = 0.05
@@ -100,7 +103,7 @@ class DmeDrlTrainConfig:
                                     "validation_episodes")},
         "procedural_maps": at_least(0), "learning_starts": at_least(0), "updates_per_decision": at_least(0),
         "gamma": between(0, 1), "tau": ((lambda v: 0 < v <= 1), "must be in (0, 1]"), "lr_actor": positive(),
-        "lr_critic": positive(), "gumbel_temperature": positive(), "explore_epsilon": between(0, 1),
+        "lr_critic": positive(), "gumbel_temperature": positive(), "explore_epsilon": between(0, 1), "entropy_weight": at_least(0),
         "area_reward_per_m2": at_least(0), "time_penalty_per_s": at_least(0), "seed": SEED_RULE,
         "device": one_of("cpu", "cuda", "auto"), "maps": names(allow_empty=True), "validation_maps": names(),
     }
@@ -288,6 +291,10 @@ def update(learner: Learner, batch: dict[str, torch.Tensor], config: DmeDrlTrain
     regulariser = (logits[allowed] ** 2).mean() if allowed.any() else logits.sum() * 0
     actor_loss = (-learner.critic(batch["frames"], batch["frame_scales"], batch["feat"], policy_action).mean()
                   + 1e-3 * regulariser)
+    if config.entropy_weight > 0:
+        log_p = torch.log_softmax(logits, dim=-1)
+        entropy = -(torch.softmax(logits, dim=-1) * torch.where(allowed, log_p, torch.zeros_like(log_p))).sum(-1)
+        actor_loss = actor_loss - config.entropy_weight * (entropy * has.squeeze(-1)).mean()
     learner.actor_opt.zero_grad(set_to_none=True)
     actor_loss.backward()
     torch.nn.utils.clip_grad_norm_(learner.actor.parameters(), 10.0)
@@ -385,7 +392,8 @@ def train(config: DmeDrlTrainConfig, out_dir: str | Path, resume: bool = False,
         if not (out / CHECKPOINT).exists():
             raise MjexploreError(f"{out}: nothing to resume (no {CHECKPOINT}); run without --resume to start")
         state = load_checkpoint(out / CHECKPOINT, DMEDRL_FORMAT)
-        saved = {k: v for k, v in state["train_config"].items() if k not in _RESUMABLE_CHANGES}
+        added = DmeDrlTrainConfig().to_dict()  # keys added since the run started read as their defaults
+        saved = {k: v for k, v in (added | state["train_config"]).items() if k not in _RESUMABLE_CHANGES}
         now = {k: v for k, v in config.to_dict().items() if k not in _RESUMABLE_CHANGES}
         if saved != now:
             changed = sorted(k for k in now if saved.get(k) != now[k])
