@@ -29,6 +29,15 @@ class ConfigError(MjexploreError, ValueError):
     """A config field or option value out of its range, e.g. ``LidarNoise.range_sigma_m must be ..., got nan``."""
 
 
+class ConfigKeyError(ConfigError):
+    """A config value that cannot be used, with the ``key`` that holds it, so that a YAML loader can add file and
+    line."""
+
+    def __init__(self, key: str, problem: str, value: object):
+        super().__init__(f"key {key!r} {problem}, got {value!r}")
+        self.key, self.problem, self.value = key, problem, value
+
+
 class WorldError(MjexploreError, ValueError):
     """A world that cannot be built as asked (e.g. more robots than fit)."""
 

@@ -12,7 +12,7 @@ import torch
 
 from mjexplore.decision.observation import N_MAP_LAYERS, OBS_SIZE
 from mjexplore.errors import MjexploreError
-from mjexplore.learning.config import ConfigError, SacConfig, load_config
+from mjexplore.learning.config import ConfigKeyError, SacConfig, load_config
 from mjexplore.learning.replay import Batch
 from mjexplore.learning.sac import MrSac, build_networks, resolve_device
 from mjexplore.policies.networks import conv_layout
@@ -77,7 +77,7 @@ def test_cuda_without_a_gpu_is_one_line_that_says_what_to_use():
     ("channels_last", "yes", "must be true or false"),
 ])
 def test_bad_execution_options_are_one_line_errors(key, value, message):
-    with pytest.raises(ConfigError, match=message) as err:
+    with pytest.raises(ConfigKeyError, match=message) as err:
         SacConfig(**{key: value})
     assert key in str(err.value) and "\n" not in str(err.value)
 

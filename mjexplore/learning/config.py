@@ -19,7 +19,7 @@ from typing import Any, ClassVar
 
 import yaml
 
-from mjexplore.errors import MjexploreError
+from mjexplore.errors import ConfigKeyError, MjexploreError
 from mjexplore.decision.observation import OBS_SIZE
 from mjexplore.envs.team import TEAM_EXPLORE, EnvConfig
 from mjexplore.policies.networks import CRITIC_HEADS, NORMS
@@ -27,14 +27,6 @@ from mjexplore.sim.kinematic import KinematicConfig
 from mjexplore.world.builder import MAX_ROBOTS
 
 MAX_SEED = 2**63 - 1
-
-
-class ConfigError(MjexploreError, ValueError):
-    """A config value that cannot be used; ``key`` names its field, so that the YAML loader can add file and line."""
-
-    def __init__(self, key: str, problem: str, value: Any):
-        super().__init__(f"key {key!r} {problem}, got {value!r}")
-        self.key, self.problem, self.value = key, problem, value
 
 
 Rule = tuple[Callable[[Any], bool], str]
@@ -74,7 +66,7 @@ _PLURALS = {bool: "true/false values", int: "integers", float: "finite numbers",
 
 
 def _scalar(key: str, tp: type, value: Any, shown: Any) -> Any:
-    """``value`` as exactly ``tp`` (an int is a float; a bool is neither an int nor a float), or ConfigError."""
+    """``value`` as exactly ``tp`` (an int is a float; a bool is neither an int nor a float), or ConfigKeyError."""
     if tp is bool:
         ok = isinstance(value, bool)
     elif tp is int:
@@ -88,7 +80,7 @@ def _scalar(key: str, tp: type, value: Any, shown: Any) -> Any:
     else:
         return value
     if not ok:
-        raise ConfigError(key, f"must be {_KINDS[tp]}", shown)
+        raise ConfigKeyError(key, f"must be {_KINDS[tp]}", shown)
     return value
 
 
@@ -97,7 +89,7 @@ def typed_value(key: str, tp: Any, value: Any) -> Any:
     if typing.get_origin(tp) is tuple:
         inner = typing.get_args(tp)[0]
         if not isinstance(value, (list, tuple)):
-            raise ConfigError(key, f"must be a list of {_PLURALS.get(inner, inner)}", value)
+            raise ConfigKeyError(key, f"must be a list of {_PLURALS.get(inner, inner)}", value)
         return tuple(_scalar(key, inner, v, value) for v in value)
     return _scalar(key, tp, value, value)
 
@@ -112,7 +104,7 @@ def check_fields(config: Any, rules: dict[str, Rule]) -> None:
         object.__setattr__(config, f.name, value)
         rule = rules.get(f.name)
         if rule is not None and not rule[0](value):
-            raise ConfigError(f.name, rule[1], given)
+            raise ConfigKeyError(f.name, rule[1], given)
 
 
 def nested_config(key: str, cls: type, value: Any, base: Any = None) -> Any:
@@ -122,17 +114,17 @@ def nested_config(key: str, cls: type, value: Any, base: Any = None) -> Any:
     if isinstance(value, cls):
         return value
     if not isinstance(value, dict):
-        raise ConfigError(key, f"must be a mapping of {cls.__name__} fields", value)
+        raise ConfigKeyError(key, f"must be a mapping of {cls.__name__} fields", value)
     hints = typing.get_type_hints(cls)
     fields = [f.name for f in dataclasses.fields(cls) if f.init]
     for k in value:
         if k in getattr(cls, "MOVED", {}):
             *path, name = f"{key}.{cls.MOVED[k]}".split(".")
             written = yaml.safe_dump(_nest(path, {name: value[k]}), default_flow_style=True).strip()
-            raise ConfigError(f"{key}.{k}", f"is now {name!r} under {'.'.join(path)!r} (write `{written[1:-1]}`)",
+            raise ConfigKeyError(f"{key}.{k}", f"is now {name!r} under {'.'.join(path)!r} (write `{written[1:-1]}`)",
                               value[k])
         if k not in fields:
-            raise ConfigError(f"{key}.{k}", f"is unknown; valid keys: {', '.join(sorted(fields))}", value[k])
+            raise ConfigKeyError(f"{key}.{k}", f"is unknown; valid keys: {', '.join(sorted(fields))}", value[k])
     kwargs = {}
     for k, v in value.items():  # inf is a value some component fields allow (a disabled limit): cls decides
         if dataclasses.is_dataclass(hints[k]):  # a component's own component, e.g. explore.comm
@@ -146,9 +138,9 @@ def nested_config(key: str, cls: type, value: Any, base: Any = None) -> Any:
         message = str(exc)
         name = next((f for f in fields if message.startswith(f"{cls.__name__}.{f} ")), None)
         if name is None:
-            raise ConfigError(key, f"is not valid ({message})", value) from None
+            raise ConfigKeyError(key, f"is not valid ({message})", value) from None
         problem = message.removeprefix(f"{cls.__name__}.{name} ").rsplit(", got ", 1)[0]
-        raise ConfigError(f"{key}.{name}", problem, value.get(name, getattr(cls(), name))) from None
+        raise ConfigKeyError(f"{key}.{name}", problem, value.get(name, getattr(cls(), name))) from None
 
 
 def nest_components(config: Any) -> None:
@@ -169,7 +161,7 @@ def check_references(config: Any) -> None:
     """Resolve the maps (``MAP_KEYS``) and planners (``PLANNER_KEYS``) a config names: a typo fails now.
 
     Raises:
-        ConfigError: naming the key and the value that does not resolve.
+        ConfigKeyError: naming the key and the value that does not resolve.
     """
     from mjexplore.maps.catalog import resolve_map
 
@@ -180,7 +172,7 @@ def check_references(config: Any) -> None:
                 try:
                     resolve_map(name)
                 except (MjexploreError, ValueError, OSError) as exc:
-                    raise ConfigError(key, f"names a map that cannot be loaded ({exc})", name) from None
+                    raise ConfigKeyError(key, f"names a map that cannot be loaded ({exc})", name) from None
     for key in getattr(config, "PLANNER_KEYS", ()):
         name = getattr(config, key)
         if name:
@@ -189,7 +181,7 @@ def check_references(config: Any) -> None:
             try:
                 make_selector(name)
             except (MjexploreError, ValueError) as exc:
-                raise ConfigError(key, f"names no planner ({exc})", name) from None
+                raise ConfigKeyError(key, f"names no planner ({exc})", name) from None
 
 
 @dataclass(frozen=True)
@@ -319,24 +311,24 @@ class SacConfig:
             object.__setattr__(self, key, nested_config(key, cls, getattr(self, key), TRAINING_ENV))
         for name in self.RUN_OWNED:
             if getattr(self.env, name) != getattr(TRAINING_ENV, name):
-                raise ConfigError(f"env.{name}", "is the run's (its top-level 'maps' and 'robots', maps in turn)",
+                raise ConfigKeyError(f"env.{name}", "is the run's (its top-level 'maps' and 'robots', maps in turn)",
                                   getattr(self.env, name))
         if self.env.obs_size != OBS_SIZE:
-            raise ConfigError("env.obs_size", f"is the networks' input, {OBS_SIZE} px", self.env.obs_size)
+            raise ConfigKeyError("env.obs_size", f"is the networks' input, {OBS_SIZE} px", self.env.obs_size)
         check_fields(self, self.RULES)
         if not self.training_maps():
-            raise ConfigError("maps", "must name at least one map (or set procedural_maps)", self.maps)
+            raise ConfigKeyError("maps", "must name at least one map (or set procedural_maps)", self.maps)
         if (self.demo_episodes > 0) != bool(self.demo_planner):
-            raise ConfigError("demo_planner", "and demo_episodes go together (both set, or neither)",
+            raise ConfigKeyError("demo_planner", "and demo_episodes go together (both set, or neither)",
                               self.demo_planner)
         if (self.bc_updates or self.bc_weight) and not self.demo_episodes:
-            raise ConfigError("bc_updates" if self.bc_updates else "bc_weight",
+            raise ConfigKeyError("bc_updates" if self.bc_updates else "bc_weight",
                               "imitates demonstrations: set demo_episodes too", self.bc_updates or self.bc_weight)
         if OBS_SIZE >> len(self.encoder_channels) < 1:
-            raise ConfigError("encoder_channels", f"has too many blocks to halve a {OBS_SIZE} px map",
+            raise ConfigKeyError("encoder_channels", f"has too many blocks to halve a {OBS_SIZE} px map",
                               self.encoder_channels)
         if len(self.head_tconv_channels) < len(self.encoder_channels):
-            raise ConfigError("head_tconv_channels", f"needs at least one width per encoder block "
+            raise ConfigKeyError("head_tconv_channels", f"needs at least one width per encoder block "
                               f"({len(self.encoder_channels)})", self.head_tconv_channels)
 
     def training_maps(self) -> tuple[str, ...]:
@@ -442,7 +434,7 @@ def load_config(path: str | Path, cls: type[T] = SacConfig) -> T:
     config = config_from_mapping(raw, cls, source=str(path), lines=lines)
     try:
         check_references(config)
-    except ConfigError as exc:
+    except ConfigKeyError as exc:
         raise _located(exc, str(path), lines) from None
     return config
 
@@ -460,7 +452,7 @@ def _key_lines(node: Any, path: Path, prefix: str = "") -> dict[str, int]:
     return lines
 
 
-def _located(exc: ConfigError, source: str, lines: dict[str, int]) -> MjexploreError:
+def _located(exc: ConfigKeyError, source: str, lines: dict[str, int]) -> MjexploreError:
     parts = exc.key.split(".")
     # A nested key's own line, else that of the nearest mapping holding it.
     line = next((lines[k] for k in (".".join(parts[:j]) for j in range(len(parts), 0, -1)) if k in lines), None)
@@ -488,7 +480,7 @@ def config_from_mapping(raw: dict, cls: type[T], source: str = "config", lines: 
         if hasattr(cls, "RULES"):  # it checks (and normalises) its own fields: keep the values as written for errors
             kwargs = dict(raw)
         return cls(**kwargs)
-    except ConfigError as exc:
+    except ConfigKeyError as exc:
         raise _located(exc, source, lines) from None
     except ValueError as exc:
         raise MjexploreError(f"{source}: {exc}") from None

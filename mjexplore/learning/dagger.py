@@ -40,7 +40,7 @@ from mjexplore.decision.observation import N_MAP_LAYERS
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
-from mjexplore.learning.config import (SEED_RULE, ConfigError, Rule, at_least, between, check_fields, load_config,
+from mjexplore.learning.config import (SEED_RULE, ConfigKeyError, Rule, at_least, between, check_fields, load_config,
                                        names, nest_components, one_of, positive, procedural_maps_list)
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.distill import plan_windows, window_loss
@@ -131,13 +131,13 @@ class DaggerConfig:
         nest_components(self)
         check_fields(self, self.RULES)
         if not self.training_maps():
-            raise ConfigError("maps", "must name at least one map (or set procedural_maps)", self.maps)
+            raise ConfigKeyError("maps", "must name at least one map (or set procedural_maps)", self.maps)
         try:
             joint = make_selector(self.expert).joint
         except MjexploreError as exc:
-            raise ConfigError("expert", f"names no planner ({exc})", self.expert) from None
+            raise ConfigKeyError("expert", f"names no planner ({exc})", self.expert) from None
         if joint:
-            raise ConfigError("expert", "decides for the whole team; imitation needs a per-robot planner", self.expert)
+            raise ConfigKeyError("expert", "decides for the whole team; imitation needs a per-robot planner", self.expert)
 
     def to_dict(self) -> dict:
         """Plain JSON values (tuples as lists, at every depth), as a checkpoint stores them."""

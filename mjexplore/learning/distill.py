@@ -49,11 +49,12 @@ from mjexplore.policies.checkpoint import load_checkpoint, save_checkpoint
 from mjexplore.policies.networks import Hidden
 from mjexplore.policies.student import Student, StudentConfig
 from mjexplore.policies.checkpoint import STUDENT_FORMAT
-from mjexplore.learning.config import (SEED_RULE, ConfigError, Rule, SacConfig, at_least, check_fields, load_config,
+from mjexplore.learning.config import (SEED_RULE, ConfigKeyError, Rule, SacConfig, at_least, check_fields, load_config,
                                        nested_config, one_of, positive, widths)
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.distill_data import DatasetInfo, DistillDataset, build_dataset
 from mjexplore.learning.rollout import episode_seed
+from mjexplore.learning.sac import resolve_device
 
 CHECKPOINT = "checkpoint.pt"
 BEST = "best.pt"
@@ -132,7 +133,7 @@ class DistillConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "comm", nested_config("comm", CommConfig, self.comm, CommConfig()))
         if self.comm.full:
-            raise ConfigError("comm.full", "must be false: the students learn under limited links", True)
+            raise ConfigKeyError("comm.full", "must be false: the students learn under limited links", True)
         check_fields(self, self.RULES)
 
     def to_dict(self) -> dict:
@@ -150,9 +151,7 @@ class DistillConfig:
         return cls().to_dict() | stored | {"comm": comm}
 
     def torch_device(self) -> torch.device:
-        if self.device == "auto":
-            return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-        return torch.device(self.device)
+        return resolve_device(self.device)
 
     def student_config(self, variant: int, n_robots: int, map_size: int) -> StudentConfig:
         """Table 1's ``variant`` for a team of ``n_robots`` (4 + n observation layers), with this run's sizes."""

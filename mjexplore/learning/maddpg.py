@@ -32,7 +32,7 @@ import torch.nn.functional as F
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_bytes, atomic_write_json, refuse_nonempty_run_folder
-from mjexplore.learning.config import (SEED_RULE, ConfigError, Rule, at_least, between, check_fields, load_config,
+from mjexplore.learning.config import (SEED_RULE, ConfigKeyError, Rule, at_least, between, check_fields, load_config,
                                        names, nest_components, one_of, positive, procedural_maps_list)
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.rollout import episode_seed
@@ -113,7 +113,7 @@ class DmeDrlTrainConfig:
         check_fields(self, self.RULES)
         object.__setattr__(self, "network", dataclasses.replace(self.network, n_robots=self.robots))
         if not self.training_maps():
-            raise ConfigError("maps", "must name at least one map (or set procedural_maps)", self.maps)
+            raise ConfigKeyError("maps", "must name at least one map (or set procedural_maps)", self.maps)
 
     def to_dict(self) -> dict:
         return json.loads(json.dumps(dataclasses.asdict(self)))
