@@ -7,13 +7,12 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+import ray  # a test dependency (the "all" extra): a broken install fails here, it is not skipped
 
 import mjexplore.experiments.ray_backend
 from mjexplore.errors import MjexploreError
 from mjexplore.experiments.sweep import RESULTS_CSV, RunSpec, SweepConfig, expand, main, run_sweep
 from test_sweep import fake_runner, raw_rows, without_wall_clock
-
-ray = pytest.importorskip("ray")
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::FutureWarning")
 
