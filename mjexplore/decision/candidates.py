@@ -17,9 +17,9 @@ from mjexplore.decision.features import feature_layers
 from mjexplore.decision.observation import N_MAP_LAYERS, Observation, build_observation
 from mjexplore.decision.selectors.base import Goal, RobotView
 from mjexplore.errors import MjexploreError
-from mjexplore.mapping.frontiers import find_frontiers
+from mjexplore.mapping.frontiers import ROUGH_GAIN_RAYS, find_frontiers
 from mjexplore.planning import build_costmap
-from mjexplore.planning.reach import reachable_from, snap_to_traversable, within_radius
+from mjexplore.planning.reach import reachable_from_any, within_radius
 
 
 class InvalidActionError(MjexploreError, ValueError):
@@ -91,12 +91,9 @@ def candidates_from_classes(
     Shared by the environment (on the team map) and the ``mrsac`` planner (on the robots' merged views).
     """
     costmap = build_costmap(classes, frame, costmap_config)
-    reachable = np.zeros(classes.shape, dtype=bool)
-    for xy in np.asarray(robot_xy, dtype=np.float64).reshape(-1, 2):
-        rc = snap_to_traversable(costmap, xy, snap_radius_m)
-        if rc is not None:
-            reachable |= reachable_from(costmap, rc)
-    frontiers = find_frontiers(classes, frame, min_size_cells, reachable=reachable, max_range_m=max_range_m, n_rays=8)
+    reachable = reachable_from_any(costmap, robot_xy, snap_radius_m)
+    frontiers = find_frontiers(classes, frame, min_size_cells, reachable=reachable, max_range_m=max_range_m,
+                               n_rays=ROUGH_GAIN_RAYS)
     frontiers = drop_blacklisted(frontiers, blacklist, blacklist_radius_m)
     fxy = np.array([f.centre_xy for f in frontiers], dtype=np.float64).reshape(-1, 2)
     obs = build_observation(classes, frame, fxy, robot_xy, obs_size)

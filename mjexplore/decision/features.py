@@ -52,12 +52,8 @@ def frontier_values(view: RobotView, claim_radius_m: float) -> np.ndarray:
         out[:, 1] = 1.0
     gain = np.nan_to_num(np.array([f.info_gain_m2 for f in view.frontiers], dtype=np.float64), nan=0.0)
     out[:, 2] = gain / max(float(gain.max()), 1e-9)
-    anchors = view.teammate_anchors()
-    if len(anchors):
-        sep = np.linalg.norm(view.centres_xy[:, None, :] - anchors[None, :, :], axis=-1).min(axis=1)
-        out[:, 3] = np.minimum(sep / view.max_range_m, 1.0)
-    else:
-        out[:, 3] = 1.0
+    sep = view.teammate_separation(view.centres_xy)
+    out[:, 3] = 1.0 if sep is None else sep
     out[:, 4] = view.claimed(claim_radius_m)
     # At float16 precision, as imitation data stores them: acting sees exactly what training saw.
     return out.astype(np.float16).astype(np.float32)

@@ -48,7 +48,7 @@ from mjexplore.mission.comm import CommConfig, CommModel
 from mjexplore.decision.candidates import LocalCandidates, candidates_from_view
 from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_bytes, atomic_write_json
-from mjexplore.mapping.frontiers import Frontier, find_frontiers
+from mjexplore.mapping.frontiers import ROUGH_GAIN_RAYS, Frontier, find_frontiers
 from mjexplore.world.lidar import LidarConfig
 from mjexplore.mapping.cells import FREE, OCCUPIED, UNKNOWN
 from mjexplore.mapping.occupancy import OccupancyConfig, OccupancyMap, fine_factor
@@ -68,8 +68,6 @@ RECORDS = "replay.npz"
 
 FRONTIER_MIN_SIZE_CELLS = 4
 """As `ExploreConfig.frontier_min_size_cells`: the clusters the robots consider online."""
-_FRONTIER_RAYS = 8
-"""Rays of `find_frontiers`' information gain, which the dataset does not use (kept cheap, as the team env does)."""
 _TEACHER_CHUNK = 32
 """Decisions per teacher forward pass (the LSTM state is carried between passes)."""
 
@@ -109,7 +107,7 @@ def recorded_map(spec: str, shape: tuple[int, int]) -> RecordedMap:
 def frontiers_of(classes: np.ndarray, frame: GridMap) -> list[Frontier]:
     """The frontiers of ``classes`` as the robots find them online, but with ``reachable=None`` (largest first)."""
     return find_frontiers(classes, frame, FRONTIER_MIN_SIZE_CELLS, reachable=None,
-                          max_range_m=LidarConfig().max_range_m, n_rays=_FRONTIER_RAYS)
+                          max_range_m=LidarConfig().max_range_m, n_rays=ROUGH_GAIN_RAYS)
 
 
 def frontier_centres(classes: np.ndarray, frame: GridMap) -> np.ndarray:

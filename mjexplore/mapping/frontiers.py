@@ -13,6 +13,9 @@ from mjexplore.maps.grid import GridMap
 
 GAIN_RAYS = 180
 """Rays cast from each frontier centre for its information gain (selectors with ``uses_info_gain``)."""
+ROUGH_GAIN_RAYS = 8
+"""Rays for callers that do not score frontiers by their gain (the team env, the video, distillation records): a
+cheap, rough ``info_gain_m2``."""
 
 _EIGHT = np.ones((3, 3), dtype=np.uint8)
 

@@ -46,7 +46,7 @@ from mjexplore.mission.stopwatch import Stopwatch
 from mjexplore.navigation.navigator import Navigator, NavigatorConfig, NavStatus
 from mjexplore.navigation.traffic import TrafficConfig, blockers, right_of_way
 from mjexplore.planning import CostmapConfig, build_costmap, coarsen, costmap_of, first_unbeaten, path_costs_to
-from mjexplore.planning.reach import reachable_from, snap_to_traversable
+from mjexplore.planning.reach import reachable_from, reachable_from_any, snap_to_traversable
 from mjexplore.sim import check_backend
 from mjexplore.sim.event import EventConfig, EventSimulation
 from mjexplore.sim.kinematic import KinematicConfig, KinematicSimulation
@@ -640,11 +640,7 @@ def within_drive(reachable: np.ndarray, frame, starts_xy: np.ndarray, costmap_co
     """
     classes = np.where(reachable, np.uint8(FREE), np.uint8(OCCUPIED))
     costmap = build_costmap(classes, frame, costmap_config)
-    drive = np.zeros(reachable.shape, dtype=bool)
-    for xy in np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2):
-        rc = snap_to_traversable(costmap, xy, snap_radius_m)
-        if rc is not None and not drive[rc]:
-            drive |= reachable_from(costmap, rc)
+    drive = reachable_from_any(costmap, starts_xy, snap_radius_m)
     if not drive.any():
         return reachable
     reach = costmap_config.lethal_radius_m / frame.cell_size_m + 1.0  # cell centre to cell centre

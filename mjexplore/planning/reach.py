@@ -48,6 +48,17 @@ def reachable_from(costmap: Costmap, start_rc: tuple[int, int] | None) -> np.nda
     return image == 2
 
 
+def reachable_from_any(costmap: Costmap, starts_xy: np.ndarray, snap_radius_m: float) -> np.ndarray:
+    """(H, W) bool: the cells `reachable_from` some start ((N, 2) world positions, each snapped to a traversable
+    cell within ``snap_radius_m``; one that does not snap reaches nothing)."""
+    out = np.zeros(costmap.shape, dtype=bool)
+    for xy in np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2):
+        rc = snap_to_traversable(costmap, xy, snap_radius_m)
+        if rc is not None and not out[rc]:  # a start inside a region already filled adds nothing
+            out |= reachable_from(costmap, rc)
+    return out
+
+
 def nearest_index(points: np.ndarray, xy) -> int | None:
     """The row of ``points`` ((K, 2) world) nearest the point ``xy`` (the first on a tie), None when K is 0."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)

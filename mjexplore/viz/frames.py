@@ -131,9 +131,9 @@ class FrameComposer:
                 for i, p in enumerate(np.asarray(state.poses))]
 
     def _frontiers(self) -> np.ndarray:
-        from mjexplore.mapping.frontiers import find_frontiers
+        from mjexplore.mapping.frontiers import ROUGH_GAIN_RAYS, find_frontiers
 
-        fs = find_frontiers(self.classes, self.setup.frame, self.setup.frontier_min_size_cells, n_rays=8)
+        fs = find_frontiers(self.classes, self.setup.frame, self.setup.frontier_min_size_cells, n_rays=ROUGH_GAIN_RAYS)
         return np.array([f.centre_xy for f in fs]).reshape(-1, 2)
 
     def summary(self, end: MissionEnd) -> np.ndarray:

@@ -95,6 +95,15 @@ class RobotView:
         anchors = np.where(np.isfinite(goals).all(axis=1, keepdims=True), goals, pos)
         return anchors[np.isfinite(anchors).all(axis=1)]
 
+    def teammate_separation(self, xy: np.ndarray) -> np.ndarray | None:
+        """(K,) distance from each of ``xy`` ((K, 2) world) to the nearest `teammate_anchors`, in LiDAR ranges and
+        at most 1; None when no teammate is placed."""
+        anchors = self.teammate_anchors()
+        if not len(anchors):
+            return None
+        sep = np.linalg.norm(np.asarray(xy)[:, None, :] - anchors[None, :, :], axis=-1).min(axis=1)
+        return np.minimum(sep / self.max_range_m, 1.0)
+
     def claimed(self, radius_m: float) -> np.ndarray:
         """(F,) bool: frontiers within ``radius_m`` of a goal that a teammate is known to pursue."""
         goals = self.teammate_goal_xy[self.others()]

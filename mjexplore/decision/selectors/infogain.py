@@ -44,11 +44,9 @@ class InformationGain(GoalSelector):
         gain = self.gains_m2(view, open_)
         dist = view.path_cost_m[open_]
         utility = w.gain * gain / max(gain.max(), 1e-9) - w.distance * dist / max(dist.max(), 1e-9)
-        anchors = view.teammate_anchors()
-        if len(anchors):
-            centres = view.centres_xy[open_]
-            sep = np.linalg.norm(centres[:, None, :] - anchors[None, :, :], axis=-1).min(axis=1)
-            utility = utility + w.coordination * np.minimum(sep / view.max_range_m, 1.0)
+        sep = view.teammate_separation(view.centres_xy[open_])
+        if sep is not None:
+            utility = utility + w.coordination * sep
         return goal_at(view, int(open_[np.argmax(utility)]))
 
     def gains_m2(self, view: RobotView, frontiers: np.ndarray) -> np.ndarray:
