@@ -432,10 +432,10 @@ def _dijkstra(framed, offsets, height, width, dearest, starts, max_g, targets, r
 
     The queue is a bucket per unit of cost (Dial's algorithm) rather than a heap: every step costs at least 1
     (its length times 1 + a non-negative extra), so no cell can lower another of its own bucket, the cells of a
-    bucket are final in any order, and the costs come out as a heap's to the last bit, about 3x sooner. Queued
+    bucket are final in any order, and the costs come out as a heap's to the last bit, sooner. Queued
     costs span less than the dearest step, so a ring of that many buckets holds them all. It searches the
     `Costmap.framed` grid (``framed``, ``offsets``) of a ``height`` x ``width`` costmap: a neighbour is a fixed
-    flat offset (integer division per neighbour and bounds tests had taken 60 % of the search). ``dearest``:
+    flat offset, with no integer division or bounds test per neighbour. ``dearest``:
     `Costmap.dearest_extra`, which also checks the costs the queue relies on.
 
     When bucket b comes up, every cell cheaper than b is final and every other costs at least b: the ranked

@@ -88,7 +88,7 @@ class Costmap:
         """(framed, offsets): the extra costs as a flat float32 grid framed by a row and a column of lethal
         cells on every side, and the flat offsets of the 8 neighbours there. Kept with the costmap (a value: the
         arrays it was built from must not change), so its searches (replans, a decision's rankings) step by
-        fixed offsets, with no bounds test or division (those had taken 60 % of a search).
+        fixed offsets, with no bounds test or division.
 
         Neighbour k = ``node + offsets[0, k]``: 0-3 straight (up, down, left, right), 4-7 diagonal (up-left,
         up-right, down-left, down-right); a diagonal's cells beside it are ``node + offsets[1, k]`` and

@@ -38,7 +38,7 @@ def reachable_from(costmap: Costmap, start_rc: tuple[int, int] | None) -> np.nda
     that is not traversable).
 
     4-connectivity never joins cells that only A*'s forbidden corner cuts would connect. A flood fill from the
-    start touches its region alone (labelling every component of the map took 1.7x as long).
+    start touches its region alone, which is cheaper than labelling every component of the map.
     """
     if start_rc is None or not costmap.traversable[start_rc]:
         return np.zeros(costmap.shape, dtype=bool)

@@ -9,7 +9,7 @@ from mjexplore.errors import MjexploreError
 
 
 def _learned(class_name: str, module: str = "planners") -> Callable[..., GoalSelector]:
-    """A factory that imports the learned planners (and torch, 1.5-2 s) only when one is made."""
+    """A factory that imports the learned planners (and torch, slow to import) only when one is made."""
 
     def make(**kwargs) -> GoalSelector:
         import importlib

@@ -42,8 +42,7 @@ class KinematicConfig:
     """Straight-line displacement since a robot's last scan that makes it scan again ("distance" mode).
     ``python benchmarks/bench_backends.py`` measures the completion-time gap to physics for a setting
     (``benchmarks/results/backends.json``). Every robot also scans before each decision (`refresh_scans`),
-    which is what keeps a metre between scans close to physics: over 60 seeds of 4 map-planner pairs the
-    completion gap was -2 % to +6 % at 1 m and -1 % to +3 % at 0.5 m, where robots scan a third more often."""
+    which is what keeps a metre between scans close to physics (docs/performance.md)."""
     scan_turn_rad: float = 0.5
     """Heading change since the last scan that makes a robot scan again (inf: never for turning; a full
     360-degree ring sees little new when it turns in place)."""
@@ -562,10 +561,8 @@ class KinematicSimulation:
         period old at most); ``[]`` when none did, and always in "rate" mode. The runner asks for it before
         every decision.
 
-        Measured (``benchmarks/bench_backends.py``): without it a robot that arrived at a frontier up to
-        ``scan_distance_m`` after its last scan had not seen that frontier's last corner, so the team gave up
-        frontiers it had in fact reached, and on room-32-32-4 took 80 s where physics takes 45 s from 95 % to
-        99 % coverage.
+        Without it a robot that arrived at a frontier up to ``scan_distance_m`` after its last scan has not seen
+        that frontier's last corner, and the team gives up frontiers it has in fact reached.
         """
         if self.kinematic.scan_mode == "rate":
             return []

@@ -119,10 +119,8 @@ class World:
         """Robot ``i`` alone (named as in ``model``) with its ring of rangefinders, the floor and ``wall_slots``
         empty wall boxes, for the LiDAR rig to fill with the walls a sweep can hit.
 
-        MuJoCo's rangefinders test every geom the model has (a hidden one costs about 1 ns a ray): a model
-        holding one robot and only the walls its beams can end on (11 of 111 on room-64-64-8, 40 of 1100 on
-        Berlin_1_256) makes its rangefinders 1.6x (room) to 4x (Berlin) cheaper than among every wall, the
-        others hidden. The slots are boxes ``wall_slot_k`` of the static body ``names.WALLS_BODY``, at the origin
+        MuJoCo's rangefinders test every geom the model has, hidden ones too: a model holding one robot and only
+        the walls its beams can end on makes its rangefinders cheaper than among every wall, the others hidden. The slots are boxes ``wall_slot_k`` of the static body ``names.WALLS_BODY``, at the origin
         and invisible until filled (see `mjexplore.sim.rig`); the robot's own geoms are invisible to rays.
         Compiled on first use and kept for the process (`_RING_MODELS`).
         """
