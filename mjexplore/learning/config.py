@@ -193,8 +193,9 @@ class SacConfig:
 
     maps: tuple[str, ...] = ("tiny/four_rooms",)
     """Training maps (bundled names or files); episodes cycle through them."""
-    procedural_maps: int = 0
-    """Also cycle through this many procedural layouts (rooms:1000, rooms:1001, ...)."""
+    procedural_rooms: int = 0
+    """Also cycle through this many procedural room layouts, rooms:1000, rooms:1001, ... (the shipped teachers'
+    maps; not `procedural_maps_list`, which the imitation and DME-DRL runs use)."""
     validation_map: str = "tiny/two_rooms"
     """Map of the periodic evaluation (completion time)."""
     robots: int = 3
@@ -279,7 +280,7 @@ class SacConfig:
     """Conv stacks in the channels-last layout (oneDNN's fast one on CPU); the same values up to float rounding."""
 
     RULES: ClassVar[dict[str, Rule]] = {
-        "maps": names(allow_empty=True), "procedural_maps": at_least(0), "validation_map": ((lambda v: v != ""), "must name a map"),
+        "maps": names(allow_empty=True), "procedural_rooms": at_least(0), "validation_map": ((lambda v: v != ""), "must name a map"),
         "robots": between(1, MAX_ROBOTS),
         "total_env_steps": at_least(1), "buffer_episodes": at_least(1), "batch_size": at_least(1),
         "seq_len": at_least(1), "learning_starts": at_least(0), "updates_per_step": positive(), "gamma": between(0, 1),
@@ -301,7 +302,8 @@ class SacConfig:
     RENAMED: ClassVar[dict[str, str]] = {
         **{k: f"env.explore.{k}" for k in ("backend", "kinematic", "event", "time_limit_s")},
         "comm_success": "env.explore.comm.success_prob", "max_decisions": "env.max_decisions", "reward": "env.reward",
-        "explore_bonus_s": "env.explore_bonus_s", "kinematic_scan_mode": "env.explore.kinematic.scan_mode",
+        "explore_bonus_s": "env.explore_bonus_s", "procedural_maps": "procedural_rooms",
+        "kinematic_scan_mode": "env.explore.kinematic.scan_mode",
         "kinematic_scan_distance_m": "env.explore.kinematic.scan_distance_m"}
     """Keys of older configs (checkpoints store theirs) and the nested field each became."""
 
@@ -317,7 +319,7 @@ class SacConfig:
             raise ConfigKeyError("env.obs_size", f"is the networks' input, {OBS_SIZE} px", self.env.obs_size)
         check_fields(self, self.RULES)
         if not self.training_maps():
-            raise ConfigKeyError("maps", "must name at least one map (or set procedural_maps)", self.maps)
+            raise ConfigKeyError("maps", "must name at least one map (or set procedural_rooms)", self.maps)
         if (self.demo_episodes > 0) != bool(self.demo_planner):
             raise ConfigKeyError("demo_planner", "and demo_episodes go together (both set, or neither)",
                               self.demo_planner)
@@ -332,7 +334,7 @@ class SacConfig:
                               f"({len(self.encoder_channels)})", self.head_tconv_channels)
 
     def training_maps(self) -> tuple[str, ...]:
-        return tuple(self.maps) + tuple(f"rooms:{1000 + k}" for k in range(self.procedural_maps))
+        return tuple(self.maps) + tuple(f"rooms:{1000 + k}" for k in range(self.procedural_rooms))
 
     def to_dict(self) -> dict:
         out = _lists(dataclasses.asdict(self))
@@ -471,8 +473,9 @@ def config_from_mapping(raw: dict, cls: type[T], source: str = "config", lines: 
         if renamed:
             *path, name = renamed.split(".")
             written = yaml.safe_dump(_nest(path, {name: raw[unknown[0]]}), default_flow_style=True).strip()
-            raise MjexploreError(f"{source}{'' if line is None else f':{line}'}: key {unknown[0]!r} is now {name!r} "
-                                 f"under {'.'.join(path)!r} (write `{written[1:-1]}`)")
+            under = f" under {'.'.join(path)!r}" if path else ""
+            raise MjexploreError(f"{source}{'' if line is None else f':{line}'}: key {unknown[0]!r} is now {name!r}"
+                                 f"{under} (write `{written[1:-1]}`)")
         raise MjexploreError(f"{source}{'' if line is None else f':{line}'}: unknown key {unknown[0]!r}; valid keys: "
                              f"{', '.join(sorted(fields))}")
     try:

@@ -35,7 +35,7 @@ import torch
 
 from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_bytes, atomic_write_json, atomic_write_text
-from mjexplore.learning.config import SacConfig, changed_keys, load_config
+from mjexplore.learning.config import SacConfig, changed_keys, load_config, procedural_maps_list
 from mjexplore.learning.distill import DistillConfig, distill, read_config
 from mjexplore.learning.csvlog import read_rows
 from mjexplore.policies.checkpoint import save_checkpoint
@@ -162,7 +162,7 @@ def dagger_card(run: Path, shipped: Path) -> dict:
     iterations = int(rows[-1]["iteration"]) if rows else 0
     samples = sum(int(r["samples"]) for r in rows[-1:])  # the last row counts every label so far
     expert = json.loads((run / "expert_validation.json").read_text())
-    procedural = [f"{'rooms' if k % 2 == 0 else 'maze'}:{10000 + k}" for k in range(dc.get("procedural_maps", 0))]
+    procedural = procedural_maps_list(dc.get("procedural_maps", 0))
     return {"kind": "student", "trainer": "dagger", "robots": dc["robots"], "variant": dc["variant"],
             "file": shipped.name, "expert": dc["expert"], "hardware": _hardware(), "dagger_config": dc,
             "student_config": cfg["student_config"], "maps": list(dc["maps"]) + procedural,

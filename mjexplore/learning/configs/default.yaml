@@ -1,7 +1,7 @@
 # MR-SAC for a team of 3 on the bundled training maps plus procedural layouts (the paper trains on 3 maps).
 # Kinematic backend for speed; the network sizes are the library defaults (see mjexplore/policies/networks.py).
 maps: [room-32-32-4, maze-32-32-2, arena, AR0402SR]
-procedural_maps: 8
+procedural_rooms: 8
 validation_map: orz201d
 robots: 3
 env: {explore: {backend: kinematic, time_limit_s: 900}, max_decisions: 200}

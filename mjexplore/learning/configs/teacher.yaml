@@ -3,7 +3,7 @@
 # (mjexplore/learning/demos.py), then MR-SAC with a small imitation term. Kinematic backend, distance-triggered LiDAR.
 # Training maps never appear in the report (docs/results.md); validation on a procedural layout.
 maps: [room-32-32-4, maze-32-32-2, random-32-32-10]
-procedural_maps: 5
+procedural_rooms: 5
 validation_map: rooms:1999
 robots: 3
 env:

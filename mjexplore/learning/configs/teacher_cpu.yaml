@@ -10,7 +10,7 @@
 #   critics (critic_head: pixel), so that Q of the policy's distributions is exactly their expectation;
 # - training windows start the actor's LSTM from the state it acted in (stored_hidden), not from zeros.
 maps: [room-32-32-4, maze-32-32-2, random-32-32-10]
-procedural_maps: 5
+procedural_rooms: 5
 validation_map: rooms:1999
 robots: 3
 env:
