@@ -159,3 +159,27 @@ def test_a_smoke_run_trains_resumes_exactly_and_explores(tmp_path, capsys, one_t
     metrics = json.loads((tmp_path / "ex" / "metrics.json").read_text())
     assert metrics["decisions"] > 0 and metrics["termination_reason"] in ("coverage", "time_limit", "no_frontiers",
                                                                           "frontiers_given_up")
+
+
+def test_the_planner_draws_sectors_from_its_policy_repeatably_for_a_seed(one_torch_thread):
+    """As DME-DRL's evaluation, the actors sample their sectors; the mission's seed makes it repeatable."""
+    from mjexplore.decision.sectors import sector_choices
+    from mjexplore.policies.dmedrl import DmeDrlPlanner, SectorActor, act
+
+    torch.manual_seed(0)
+    actor = SectorActor(DmeDrlConfig(n_robots=2, obs_size=16, channels=(4,), hidden=8)).eval()
+    world = build_world(resolve_map("tiny/four_rooms"), 2, seed=0)
+
+    def run(greedy):
+        exp = Exploration(world, DmeDrlPlanner(actor=actor, greedy=greedy),
+                          ExploreConfig(backend="event", time_limit_s=60.0), seed=3)
+        exp.decide()
+        return exp, [tuple(g.xy) if g else None for g in exp.goals]
+
+    (exp, first), (_, again) = run(False), run(False)
+    assert first == again
+    view = exp.view(0)
+    greedy_sector, choices = act(actor, view)
+    assert choices.mask.any() and choices.mask[greedy_sector]
+    draws = {act(actor, view, np.random.default_rng(k))[0] for k in range(40)}
+    assert draws <= set(np.flatnonzero(sector_choices(view).mask)) and len(draws) > 1

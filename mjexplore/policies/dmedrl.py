@@ -150,13 +150,19 @@ def sector_logits(actor: SectorActor, layers: np.ndarray, scale: float, choices:
                  torch.from_numpy(choices.features())[None], torch.from_numpy(choices.mask)[None])[0]
 
 
-def act(actor: SectorActor, view: RobotView) -> tuple[int | None, SectorChoices]:
-    """The actor's greedy sector for ``view`` (None when every sector is masked) and its choices."""
+def act(actor: SectorActor, view: RobotView, rng: np.random.Generator | None = None
+        ) -> tuple[int | None, SectorChoices]:
+    """The actor's sector for ``view`` (None when every sector is masked) and its choices: drawn from its policy
+    with ``rng``, else the greedy one."""
     choices = sector_choices(view, actor.config.n_sectors)
     if not choices.mask.any():
         return None, choices
     layers, scale = actor_input(view, actor.config.obs_size)
-    return int(sector_logits(actor, layers, scale, choices).argmax()), choices
+    logits = sector_logits(actor, layers, scale, choices)
+    if rng is None:
+        return int(logits.argmax()), choices
+    p = torch.softmax(logits.double(), 0).numpy()
+    return int(rng.choice(len(p), p=p / p.sum())), choices
 
 
 def save_actor(path: str | Path, actor: SectorActor, extra: dict | None = None) -> Path:
@@ -180,15 +186,18 @@ def load_actor(path: str | Path, n_robots: int | None = None) -> SectorActor:
 
 
 class DmeDrlPlanner(GoalSelector):
-    """DME-DRL's actors: every robot picks a sector from its own map, under the comm model like every planner."""
+    """DME-DRL's actors: every robot draws a sector from its policy on its own map (as DME-DRL's evaluation,
+    ``eval_drl.py``, samples its actors; the mission's seed makes the draws repeatable), under the comm model
+    like every planner. ``greedy`` takes the most probable sector instead."""
 
     name = "dmedrl"
 
     def __init__(self, checkpoint: str | Path | None = None, n_robots: int | None = None,
-                 actor: SectorActor | None = None):
+                 actor: SectorActor | None = None, greedy: bool = False):
         """``checkpoint`` (default: the shipped one for the team size), or a live ``actor`` (validation)."""
         self._path = checkpoint
         self.actor = actor
+        self.greedy = greedy
         self.redecide_after_new_m2 = (actor.config if actor is not None else DmeDrlConfig(n_robots=1)
                                       ).redecide_after_new_m2
 
@@ -201,7 +210,7 @@ class DmeDrlPlanner(GoalSelector):
         self.redecide_after_new_m2 = self.actor.config.redecide_after_new_m2
 
     def choose(self, view: RobotView) -> Goal | None:
-        sector, choices = act(self.actor, view)
+        sector, choices = act(self.actor, view, None if self.greedy else self.rng)
         return None if sector is None else choices.goal(sector)
 
 
