@@ -159,6 +159,13 @@ def test_a_smoke_run_trains_resumes_exactly_and_explores(tmp_path, capsys, one_t
     metrics = json.loads((tmp_path / "ex" / "metrics.json").read_text())
     assert metrics["decisions"] > 0 and metrics["termination_reason"] in ("coverage", "time_limit", "no_frontiers",
                                                                           "frontiers_given_up")
+    from mjexplore.learning.ship import ship_dmedrl
+
+    (card,) = ship_dmedrl([tmp_path / "whole"], tmp_path / "shipped")
+    assert card["kind"] == "dmedrl" and card["episodes"] == 3 and card["updates"] == whole.updates
+    assert load_actor(tmp_path / "shipped" / "dmedrl-2robots.pt", n_robots=2).config == actor.config
+    assert json.loads((tmp_path / "shipped" / "dmedrl-2robots.json").read_text()) == card
+    assert "dmedrl-2robots.pt — DME-DRL" in (tmp_path / "shipped" / "MODEL_CARD.md").read_text()
 
 
 def test_the_planner_draws_sectors_from_its_policy_repeatably_for_a_seed(one_torch_thread):

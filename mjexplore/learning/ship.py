@@ -198,6 +198,42 @@ def ship_dagger(runs: list[Path], out: Path) -> list[dict]:
     return cards
 
 
+def dmedrl_card(run: Path, shipped: Path) -> dict:
+    """The card of the DME-DRL run in ``run`` (finished or stopped: its log and ``best.pt`` say how far it got),
+    shipped as ``shipped``."""
+    cfg = json.loads((run / "config.json").read_text())
+    rows = read_rows(run / "dmedrl_log.csv")
+    best = torch.load(run / "best.pt", map_location="cpu", weights_only=True)
+    validation = best.get("validation") or {}
+    return {"kind": "dmedrl", "robots": cfg["robots"], "file": shipped.name, "hardware": _hardware(),
+            "train_config": cfg, "maps": list(cfg["maps"]) + procedural_maps_list(cfg.get("procedural_maps", 0)),
+            "episodes": int(rows[-1]["episode"]) if rows else 0,
+            "decisions": sum(int(r["decisions"]) for r in rows), "updates": int(rows[-1]["updates"]) if rows else 0,
+            "wall_time_s": float(rows[-1]["wall_time_s"]) if rows else 0.0,
+            "best_episode": validation.get("episode"),
+            "best_validation_completion_time_s": validation.get("mean_completion_time_s"), "seed": cfg["seed"],
+            "validation_curve": [{"episode": r["episode"], "updates": r["updates"],
+                                  "val_completion_time_s": r["val_completion_s"]}
+                                 for r in rows if r["val_completion_s"] != ""]}
+
+
+def ship_dmedrl(runs: list[Path], out: Path) -> list[dict]:
+    """Ship each DME-DRL run's ``best.pt`` (the actor) as ``dmedrl-{n}robots.pt`` with its card."""
+    cards = []
+    for run in runs:
+        if not (run / "best.pt").exists() or not (run / "dmedrl_log.csv").exists():
+            raise MjexploreError(f"{run}: not a DME-DRL run with a finished episode (no best.pt or dmedrl_log.csv)")
+        robots = json.loads((run / "config.json").read_text())["robots"]
+        name = f"dmedrl-{robots}robots"
+        save_checkpoint(out / f"{name}.pt", torch.load(run / "best.pt", map_location="cpu", weights_only=True))
+        card = dmedrl_card(run, out / f"{name}.pt")
+        atomic_write_json(out / f"{name}.json", card)
+        cards.append(card)
+    every = [json.loads(p.read_text()) for p in sorted(out.glob("*.json"))]
+    atomic_write_text(out / "MODEL_CARD.md", model_card([c for c in every if c.get("kind")]))
+    return cards
+
+
 def _time(value) -> str:
     """A validation completion time for the card: "unfinished" for an episode that hit a limit."""
     try:
@@ -228,6 +264,15 @@ def model_card(cards: list[dict]) -> str:
                           f"{s['episodes']} episodes, {s['env_steps']} decisions, {s['imitation_updates']} imitation + "
                           f"{s['updates']} MR-SAC updates, {s['wall_time_s']:.0f} s wall, seed {s['seed']}; "
                           f"validation completion times (s): {curve or 'none'}"]
+        elif c["kind"] == "dmedrl":
+            curve = ", ".join(f"{r['episode']}: {_time(r['val_completion_time_s'])}" for r in c["validation_curve"])
+            lines += [f"## {c['file']} — DME-DRL (the paper's learned baseline), {c['robots']} robots", "",
+                      f"- MADDPG on the event world (docs/dmedrl.md): {c['episodes']} episodes, {c['decisions']} "
+                      f"decisions, {c['updates']} updates, {c['wall_time_s']:.0f} s wall on {c['hardware']}, "
+                      f"seed {c['seed']}; best.pt from episode {c['best_episode']}",
+                      f"- maps: {', '.join(c['maps'])}",
+                      f"- validation ({', '.join(c['train_config']['validation_maps'])}) mean completion time by "
+                      f"episode (s): {curve or 'none'}"]
         elif c.get("trainer") == "dagger":
             curve = ", ".join(_time(r["val_completion_time_s"]) for r in c["validation_curve"])
             lines += [f"## {c['file']} — student variant {c['variant']} with feature layers, {c['robots']} robots",
