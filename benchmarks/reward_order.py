@@ -22,6 +22,7 @@ import numpy as np
 from mjexplore.app.bench import one_core
 from mjexplore.envs import TEAM_EXPLORE, EnvConfig, TeamExploreEnv
 from mjexplore.envs.team import REWARDS
+from mjexplore.mission.metrics import completion_or_limit_s
 from mjexplore.fileio import atomic_write_json
 from mjexplore.policies.expert import expert_action
 from mjexplore.policies.registry import make_selector
@@ -40,7 +41,7 @@ def episode(config: EnvConfig, planner: str, seed: int) -> dict:
             terms[k] = terms.get(k, 0.0) + v
         done = terminated or truncated
     m = env.metrics()
-    time_s = m["sim_time_s"] if m["completed"] else config.time_limit_s
+    time_s = completion_or_limit_s(m)
     return {"return": round(ret, 3), "completion_time_s": round(time_s, 2), "completed": m["completed"],
             "decisions": m["decisions"], "terms": {k: round(v, 2) for k, v in terms.items()}}
 

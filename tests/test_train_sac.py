@@ -122,6 +122,8 @@ def test_config_file_errors_name_the_key(tmp_path):
     ("env: {backend: event}", "key 'env.backend' is now 'backend' under 'env.explore' "
      "(write `env: {explore: {backend: event}}`)"),
     ("env: {max_decisions: 0}", "key 'env.max_decisions' must be an integer >= 1, got 0"),
+    ("env: {explore: {time_limit_s: fast}}", "key 'env.explore.time_limit_s' must be a finite number, got 'fast'"),
+    ("env: {explore: {time_limit_s: true}}", "key 'env.explore.time_limit_s' must be a finite number, got True"),
     ("env: {maps: [a]}", "key 'env.maps' is the run's (its top-level 'maps' and 'robots', maps in turn), got ('a',)"),
     ("env: {obs_size: 64}", "key 'env.obs_size' is the networks' input, 100 px, got 64"),
     ("env: distance", "key 'env' must be a mapping of EnvConfig fields, got 'distance'"),

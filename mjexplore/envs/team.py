@@ -114,7 +114,8 @@ class EnvConfig:
     """Fields of older versions (stored configs hold them) and the nested field each became."""
     backend: InitVar[str | None] = None
     """Shorthand for ``explore.backend`` ("physics", the reference; "kinematic" or "event", fast, for training):
-    ``EnvConfig(backend="event")``. Read it back as ``config.explore.backend``."""
+    ``EnvConfig(backend="event")``. Write-only: ``config.backend`` reads None on every instance; read
+    ``config.explore.backend``."""
 
     def __post_init__(self, backend: str | None) -> None:
         if not self.maps:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import types
 import typing
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -85,7 +86,11 @@ def _scalar(key: str, tp: type, value: Any, shown: Any) -> Any:
 
 
 def typed_value(key: str, tp: Any, value: Any) -> Any:
-    """``value`` checked (and normalised: lists to tuples, ints to floats) against the annotation ``tp``."""
+    """``value`` checked (and normalised: lists to tuples, ints to floats) against the annotation ``tp``; an
+    optional one (``float | None``) takes None or its type."""
+    args = typing.get_args(tp)
+    if typing.get_origin(tp) in (typing.Union, types.UnionType) and len(args) == 2 and type(None) in args:
+        return None if value is None else typed_value(key, next(a for a in args if a is not type(None)), value)
     if typing.get_origin(tp) is tuple:
         inner = typing.get_args(tp)[0]
         if not isinstance(value, (list, tuple)):
@@ -354,7 +359,7 @@ class SacConfig:
         if isinstance(stored.get("env"), dict):
             stored["env"] = _renamed(dict(stored["env"]), EnvConfig.MOVED)
         out = cls().to_dict()
-        _merge(out, _renamed(stored, cls.RENAMED))
+        merge_into(out, _renamed(stored, cls.RENAMED))
         return out
 
 
@@ -390,7 +395,7 @@ def _renamed(stored: dict, renamed: dict[str, str]) -> dict:
     out = {k: v for k, v in stored.items() if k not in renamed}
     for key in sorted(stored.keys() & renamed.keys()):
         *path, name = renamed[key].split(".")
-        _merge(out, _nest(path, {name: stored[key]}))
+        merge_into(out, _nest(path, {name: stored[key]}))
     return out
 
 
@@ -400,11 +405,11 @@ def _nest(path: list[str], value: dict) -> dict:
     return value
 
 
-def _merge(base: dict, update: dict) -> None:
+def merge_into(base: dict, update: dict) -> None:
     """``update`` into ``base`` in place, mappings merged key by key at any depth."""
     for k, v in update.items():
         if isinstance(v, dict) and isinstance(base.get(k), dict):
-            _merge(base[k], v)
+            merge_into(base[k], v)
         else:
             base[k] = v
 

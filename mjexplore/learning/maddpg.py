@@ -32,8 +32,9 @@ import torch.nn.functional as F
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_bytes, atomic_write_json, refuse_nonempty_run_folder
-from mjexplore.learning.config import (SEED_RULE, ConfigKeyError, Rule, at_least, between, check_fields, load_config,
-                                       names, nest_components, one_of, positive, procedural_maps_list)
+from mjexplore.learning.config import (SEED_RULE, ConfigKeyError, Rule, at_least, between, changed_keys, check_fields,
+                                       load_config, merge_into, names, nest_components, one_of, positive,
+                                       procedural_maps_list)
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.rollout import episode_seed
 from mjexplore.learning.sac import resolve_device
@@ -92,7 +93,8 @@ class DmeDrlTrainConfig:
     """w2: penalty per simulated second of the step."""
     validation_maps: tuple[str, ...] = ("rooms:1999",)
     validation_every: int = 10
-    """Episodes between validations (greedy actors, no exploration); best.pt is the best."""
+    """Episodes between validations (the actors as the planner acts: sectors drawn from the policy with the
+    mission's seed, no epsilon); best.pt is the best."""
     validation_episodes: int = 1
     seed: int = 0
     device: str = "cpu"
@@ -361,7 +363,8 @@ class DmeDrlResult:
 
 
 def validate(actor: SectorActor, config: DmeDrlTrainConfig) -> float:
-    """Mean completion time (unfinished: the time limit) of the greedy actors on the validation maps."""
+    """Mean completion time (unfinished: the time limit) of the actors on the validation maps, acting as the
+    ``dmedrl`` planner does (sampled sectors, seeded by the mission)."""
     times = []
     for m in config.validation_maps:
         for e in range(config.validation_episodes):
@@ -392,11 +395,12 @@ def train(config: DmeDrlTrainConfig, out_dir: str | Path, resume: bool = False,
         if not (out / CHECKPOINT).exists():
             raise MjexploreError(f"{out}: nothing to resume (no {CHECKPOINT}); run without --resume to start")
         state = load_checkpoint(out / CHECKPOINT, DMEDRL_FORMAT)
-        added = DmeDrlTrainConfig().to_dict()  # keys added since the run started read as their defaults
-        saved = {k: v for k, v in (added | state["train_config"]).items() if k not in _RESUMABLE_CHANGES}
+        saved = DmeDrlTrainConfig().to_dict()  # keys added since the run started read as their defaults
+        merge_into(saved, state["train_config"])
+        saved = {k: v for k, v in saved.items() if k not in _RESUMABLE_CHANGES}
         now = {k: v for k, v in config.to_dict().items() if k not in _RESUMABLE_CHANGES}
         if saved != now:
-            changed = sorted(k for k in now if saved.get(k) != now[k])
+            changed = changed_keys(saved, now)
             raise MjexploreError(f"{out / CHECKPOINT}: config differs from the run's ({', '.join(changed)}); "
                                  "resume with the same config")
         learner.load_state_dict(state["learner"])

@@ -2,9 +2,11 @@
 
     python -m mjexplore.learning.ship --work runs/ship [--teams 3 4 5] [--variants 6 1]
     python -m mjexplore.learning.ship --dagger-runs runs/dagger-3robots runs/dagger-4robots
+    python -m mjexplore.learning.ship --dmedrl-runs runs/dmedrl-3 runs/dmedrl-4 runs/dmedrl-5
 
 The second form ships students trained by imitation (`mjexplore train dagger`, docs/imitation.md) in place of
-the distilled ones of the same variant and team size.
+the distilled ones of the same variant and team size; the third, DME-DRL actors (`mjexplore train dmedrl`,
+docs/dmedrl.md) as ``dmedrl-{n}robots.pt``.
 
 Per team size n, each stage in its own folder under ``--work``, each resumable (run the same command again
 after an interruption: finished stages are skipped, an interrupted one resumes from its last checkpoint):
@@ -219,11 +221,14 @@ def dmedrl_card(run: Path, shipped: Path) -> dict:
 
 def ship_dmedrl(runs: list[Path], out: Path) -> list[dict]:
     """Ship each DME-DRL run's ``best.pt`` (the actor) as ``dmedrl-{n}robots.pt`` with its card."""
-    cards = []
+    cards, teams = [], {}
     for run in runs:
         if not (run / "best.pt").exists() or not (run / "dmedrl_log.csv").exists():
             raise MjexploreError(f"{run}: not a DME-DRL run with a finished episode (no best.pt or dmedrl_log.csv)")
         robots = json.loads((run / "config.json").read_text())["robots"]
+        if robots in teams:
+            raise MjexploreError(f"{run}: a second run for {robots} robots (after {teams[robots]}); ship one per team")
+        teams[robots] = run
         name = f"dmedrl-{robots}robots"
         save_checkpoint(out / f"{name}.pt", torch.load(run / "best.pt", map_location="cpu", weights_only=True))
         card = dmedrl_card(run, out / f"{name}.pt")
@@ -247,10 +252,12 @@ def model_card(cards: list[dict]) -> str:
     """``MODEL_CARD.md``: one section per shipped checkpoint, from the JSON cards."""
     lines = ["# Shipped checkpoints", "",
              "Written by `python -m mjexplore.learning.ship` (see its docstring for the stages); each `.pt` has a `.json` card",
-             "with the full configs and validation curves. `--planner mrsac` / `--planner student` pick",
-             "`mrsac-{n}robots.pt` / `student-v1-{n}robots.pt` for a team of n. Validation: deterministic episodes",
-             "on the validation map; \"unfinished\" (or the time limit, for students) marks an episode that hit its",
-             "time or decision limit. `docs/results.md` compares them with the classic planners.", ""]
+             "with the full configs and validation curves. `--planner mrsac` / `--planner student` / `--planner dmedrl`",
+             "pick `mrsac-{n}robots.pt` / `student-v1-{n}robots.pt` / `dmedrl-{n}robots.pt` for a team of n.",
+             "Validation: seeded episodes on the validation maps (DME-DRL's actors draw their sectors, as its planner",
+             "does); \"unfinished\" (or the time limit, for students) marks an episode that hit its time or decision",
+             "limit. The hardware is the shipping machine's. `docs/results.md` compares them with the classic planners.",
+             ""]
     for c in cards:
         if c["kind"] == "mrsac":
             lines += [f"## {c['file']} — MR-SAC teacher, {c['robots']} robots", "",
@@ -269,7 +276,8 @@ def model_card(cards: list[dict]) -> str:
             lines += [f"## {c['file']} — DME-DRL (the paper's learned baseline), {c['robots']} robots", "",
                       f"- MADDPG on the event world (docs/dmedrl.md): {c['episodes']} episodes, {c['decisions']} "
                       f"decisions, {c['updates']} updates, {c['wall_time_s']:.0f} s wall on {c['hardware']}, "
-                      f"seed {c['seed']}; best.pt from episode {c['best_episode']}",
+                      f"seed {c['seed']}; best.pt from "
+                      f"{'episode ' + str(c['best_episode']) if c['best_episode'] else 'the last episode (no validation)'}",
                       f"- maps: {', '.join(c['maps'])}",
                       f"- validation ({', '.join(c['train_config']['validation_maps'])}) mean completion time by "
                       f"episode (s): {curve or 'none'}"]
@@ -323,6 +331,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--work", type=Path, default=None, help="folder of the training runs (resumed if present)")
     ap.add_argument("--dagger-runs", type=Path, nargs="+", default=None, metavar="DIR",
                     help="instead: ship the students of these finished `mjexplore train dagger` runs")
+    ap.add_argument("--dmedrl-runs", type=Path, nargs="+", default=None, metavar="DIR",
+                    help="instead: ship the actors of these `mjexplore train dmedrl` runs (one per team size)")
     ap.add_argument("--out", type=Path, default=ShipPlan.out, help="where the checkpoints go (default: mjexplore/checkpoints)")
     ap.add_argument("--teams", type=int, nargs="+", default=list(ShipPlan.teams))
     ap.add_argument("--variants", type=int, nargs="+", default=list(ShipPlan.variants))
@@ -330,16 +340,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--physics-steps", type=int, default=ShipPlan.physics_steps)
     ap.add_argument("--student-config", type=Path, default=ShipPlan.student_config)
     ns = ap.parse_args(argv)
-    if ns.dagger_runs:
+    if ns.dagger_runs or ns.dmedrl_runs:
         try:
-            cards = ship_dagger(ns.dagger_runs, ns.out)
+            cards = ship_dagger(ns.dagger_runs, ns.out) if ns.dagger_runs else ship_dmedrl(ns.dmedrl_runs, ns.out)
         except MjexploreError as exc:
             print(f"mjexplore.learning.ship: error: {error_line(exc)}", file=sys.stderr)
             return 2
         print(json.dumps([{k: c[k] for k in ("file", "robots", "kind")} for c in cards]))
         return 0
     if ns.work is None:
-        ap.error("--work is required (or --dagger-runs)")
+        ap.error("--work is required (or --dagger-runs, --dmedrl-runs)")
     plan = ShipPlan(work=ns.work, out=ns.out, teams=tuple(ns.teams), variants=tuple(ns.variants),
                     teacher_config=ns.teacher_config, physics_steps=ns.physics_steps, student_config=ns.student_config)
     try:
