@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from mjexplore.decision.sectors import SECTOR_FEATURES
 from mjexplore.errors import MjexploreError
@@ -48,9 +49,10 @@ def test_the_replay_ring_never_mixes_in_newer_frames_and_never_samples_a_truncat
     assert (nxt[:, -1] == steps[:, -1] + 1).all()  # next is the following decision of the same episode
 
 
-def test_maddpg_learns_the_rewarded_sector_of_a_one_step_game(one_torch_thread):
-    """Every decision is terminal and pays 1 when robot 0 picks sector 5 (any allowed): the critic learns the
-    payoff and the shared actor moves its mass to sector 5."""
+def test_maddpg_gives_each_robot_the_sector_it_is_paid_for_in_a_one_step_game(one_torch_thread):
+    """Every decision is terminal; robot 0 earns 1 for sector 5 and robot 1 for sector 2, whatever the other does.
+    Each robot's Q learns its own payoff, and the shared actor, told the robots apart by their sector features,
+    moves each robot's mass to its own sector."""
     net = dict(obs_size=8, channels=(4,), hidden=16, history=2)
     config = DmeDrlTrainConfig(maps=("tiny/four_rooms",), robots=2, network=net, batch_size=32, lr_actor=3e-3,
                                lr_critic=3e-3, tau=0.1, seed=1)
@@ -61,22 +63,27 @@ def test_maddpg_learns_the_rewarded_sector_of_a_one_step_game(one_torch_thread):
     frame = np.zeros((FRAME_CHANNELS, 8, 8), np.uint8)
     mask = np.ones((2, 8), bool)
     feat = np.zeros((2, 8, SECTOR_FEATURES), np.float32)
+    feat[1, :, 3] = 1.0  # robot 1 looks different to the actor
     for _ in range(256):
         action = rng.integers(0, 8, size=2)
-        replay.add(obs, np.ones(2, np.float32), feat, mask, action, frame, 1.0, float(action[0] == 5), True, 0)
+        reward = np.array([action[0] == 5, action[1] == 2], np.float32)
+        replay.add(obs, np.ones(2, np.float32), feat, mask, action, frame, 1.0, reward, True, 0)
     gen = torch.Generator().manual_seed(0)
     first = [update(learner, replay.sample(32, 2, rng), config, gen) for _ in range(5)]
-    for _ in range(300):
+    for _ in range(400):
         last = update(learner, replay.sample(32, 2, rng), config, gen)
-    assert last[0] < np.mean([c for c, _ in first])  # the critic fits the payoff
+    assert last[0] < np.mean([c for c, _ in first])  # the critic fits the payoffs
     with torch.no_grad():
-        logits = learner.actor(torch.zeros(1, ACTOR_CHANNELS, 8, 8), torch.ones(1, 1), torch.from_numpy(feat[:1]),
-                               torch.ones(1, 8, dtype=bool))
-        q = [float(learner.critic(torch.zeros(1, 2, FRAME_CHANNELS, 8, 8), torch.ones(1, 2, 1),
-                                  torch.from_numpy(feat)[None],
-                                  torch.nn.functional.one_hot(torch.tensor([[k, 0]]), 8).float())) for k in range(8)]
-    assert int(np.argmax(q)) == 5 and q[5] > 0.5 > max(q[:5] + q[6:])
-    assert int(logits.argmax()) == 5
+        logits = learner.actor(torch.zeros(2, ACTOR_CHANNELS, 8, 8), torch.ones(2, 1), torch.from_numpy(feat),
+                               torch.ones(2, 8, dtype=bool))
+        frames, scales, feats = torch.zeros(1, 2, FRAME_CHANNELS, 8, 8), torch.ones(1, 2, 1), torch.from_numpy(feat)[None]
+        q0 = [float(learner.critic(frames, scales, feats, F.one_hot(torch.tensor([[k, 0]]), 8).float())[0, 0])
+              for k in range(8)]
+        q1 = [float(learner.critic(frames, scales, feats, F.one_hot(torch.tensor([[0, k]]), 8).float())[0, 1])
+              for k in range(8)]
+    assert int(np.argmax(q0)) == 5 and q0[5] > 0.5 > max(q0[:5] + q0[6:])
+    assert int(np.argmax(q1)) == 2 and q1[2] > 0.5 > max(q1[:2] + q1[3:])
+    assert logits.argmax(dim=1).tolist() == [5, 2]
 
 
 def test_the_entropy_term_keeps_the_actor_spread_where_no_sector_pays_more(one_torch_thread):
@@ -190,3 +197,16 @@ def test_the_planner_draws_sectors_from_its_policy_repeatably_for_a_seed(one_tor
     assert choices.mask.any() and choices.mask[greedy_sector]
     draws = {act(actor, view, np.random.default_rng(k))[0] for k in range(40)}
     assert draws <= set(np.flatnonzero(sector_choices(view).mask)) and len(draws) > 1
+
+
+def test_each_robots_share_of_the_new_free_area_sums_to_the_teams():
+    world = build_world(resolve_map("room-32-32-4"), 3, seed=0)
+    exp = Exploration(world, make_selector("nearest"), ExploreConfig(backend="event", time_limit_s=120.0), seed=0)
+    for _ in range(6):
+        exp.decide()
+        report = exp.run_until_decision()
+        share = report.new_free_m2_by_robot
+        assert share.shape == (3,) and (share >= 0).all()
+        assert share.sum() == pytest.approx(report.new_free_m2, abs=1e-9)
+        if exp.done:
+            break

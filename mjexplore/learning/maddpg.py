@@ -2,13 +2,16 @@
 
 Each decision of the exploration runner is one MADDPG step: every robot's actor picks a sector from its own,
 communication-limited map (`mjexplore.policies.dmedrl`), the team drives until the runner's next decision, and
-the reward is DME-DRL's ``w1 * new area - w2 * time``: ``area_reward_per_m2`` per m² of newly seen reachable free
-area less ``time_penalty_per_s`` per simulated second (DME-DRL counts steps; our steps last as long as the
-robots drive). The critic reads the last ``history`` frames of the team's merged map and every robot's action.
+each robot earns DME-DRL's ``w1 * new area - w2 * time``: ``area_reward_per_m2`` per m² of its share of the newly
+seen reachable free area (a cell seen by k robots counts 1/k to each) less ``time_penalty_per_s`` per simulated
+second (DME-DRL counts steps; our steps last as long as the robots drive). The critic reads the last ``history``
+frames of the team's merged map, every robot's sector features and action, and gives each robot's Q (MADDPG's
+critic per agent, one network with a head per robot).
 
 Discrete actions go through the critic as straight-through Gumbel-softmax samples (as MADDPG does for discrete
-actions). The actor is shared by the robots, so the actor loss replaces every robot's action by the policy's at
-once. Acting explores: with ``explore_epsilon`` a random allowed sector, else a sample of the policy.
+actions). The actor is shared by the robots; its loss scores each robot's sector from the policy against that
+robot's Q with the others' sectors as executed (MADDPG's). Acting explores: with ``explore_epsilon`` a random
+allowed sector, else a sample of the policy.
 
 Training runs on the event world by default (physics for evaluation); ``--resume`` continues after the last
 checkpoint (weights, targets, optimisers, replay, RNG states, counters), which is written after every episode,
@@ -144,7 +147,7 @@ class SectorReplay:
             "action": np.full((capacity, n_robots), -1, np.int64),
             "frame": np.zeros((capacity, (FRAME_CHANNELS * s * s + 7) // 8), np.uint8),
             "frame_scale": np.zeros(capacity, np.float32),
-            "reward": np.zeros(capacity, np.float32),
+            "reward": np.zeros((capacity, n_robots), np.float32),
             "done": np.zeros(capacity, bool),
             "has_next": np.zeros(capacity, bool),
             "step": np.zeros(capacity, np.int64),
@@ -155,7 +158,7 @@ class SectorReplay:
         return min(self.added, self.capacity)
 
     def add(self, obs: np.ndarray, scale: np.ndarray, feat: np.ndarray, mask: np.ndarray, action: np.ndarray,
-            frame: np.ndarray, frame_scale: float, reward: float, done: bool, step: int, truncated: bool = False
+            frame: np.ndarray, frame_scale: float, reward, done: bool, step: int, truncated: bool = False
             ) -> None:
         """Decision ``step`` of the current episode; ``done``: the mission ended after it, ``truncated``: at its
         time limit, which is no terminal state (the transition is kept as history, never sampled: nothing to
@@ -270,17 +273,19 @@ def gumbel_softmax_hard(logits: torch.Tensor, temperature: float, generator: tor
 
 def update(learner: Learner, batch: dict[str, torch.Tensor], config: DmeDrlTrainConfig,
            generator: torch.Generator) -> tuple[float, float]:
-    """One MADDPG update of the critic and the shared actor; returns (critic loss, actor loss)."""
-    k = config.network.n_sectors
+    """One MADDPG update of the critic (every robot's Q on its own reward) and the shared actor (each robot's
+    sector against its own Q, the others' sectors as executed); returns (critic loss, actor loss)."""
+    k, n = config.network.n_sectors, config.robots
     with torch.no_grad():
         nxt_logits = team_logits(learner.target_actor, batch["next_obs"], batch["next_scale"], batch["next_feat"],
                                  batch["next_mask"])
         has = batch["next_mask"].any(dim=-1, keepdim=True).float()
         nxt_action = F.one_hot(nxt_logits.argmax(dim=-1), k).float() * has
         q_next = learner.target_critic(batch["next_frames"], batch["next_frame_scales"], batch["next_feat"], nxt_action)
-        target = batch["reward"] + config.gamma * (1.0 - batch["done"]) * q_next
-    q = learner.critic(batch["frames"], batch["frame_scales"], batch["feat"], one_hot(batch["action"], k))
-    critic_loss = F.mse_loss(q, target)
+        target = batch["reward"] + config.gamma * (1.0 - batch["done"][:, None]) * q_next
+    h = learner.critic.encode(batch["frames"], batch["frame_scales"])
+    executed = one_hot(batch["action"], k)
+    critic_loss = F.mse_loss(learner.critic.q(h, batch["feat"], executed), target)
     learner.critic_opt.zero_grad(set_to_none=True)
     critic_loss.backward()
     torch.nn.utils.clip_grad_norm_(learner.critic.parameters(), 10.0)
@@ -291,8 +296,15 @@ def update(learner: Learner, batch: dict[str, torch.Tensor], config: DmeDrlTrain
     policy_action = gumbel_softmax_hard(logits, config.gumbel_temperature, generator) * has
     allowed = batch["mask"]
     regulariser = (logits[allowed] ** 2).mean() if allowed.any() else logits.sum() * 0
-    actor_loss = (-learner.critic(batch["frames"], batch["frame_scales"], batch["feat"], policy_action).mean()
-                  + 1e-3 * regulariser)
+    # Copy i of the batch has robot i's sector from the policy and the others' as executed (MADDPG's actor loss);
+    # the history's encoding is shared by the copies.
+    b = executed.shape[0]
+    own = torch.eye(n, dtype=torch.bool).view(1, n, n, 1)
+    actions = torch.where(own, policy_action[:, None], executed[:, None])  # (B, copy i, robot, K)
+    q_all = learner.critic.q(h.detach().repeat_interleave(n, 0), batch["feat"].repeat_interleave(n, 0),
+                             actions.flatten(0, 1)).view(b, n, n)
+    q_own = q_all.diagonal(dim1=1, dim2=2)  # (B, n): robot i's Q in copy i
+    actor_loss = -(q_own * has.squeeze(-1)).sum() / has.sum().clamp_min(1.0) + 1e-3 * regulariser
     if config.entropy_weight > 0:
         log_p = torch.log_softmax(logits, dim=-1)
         entropy = -(torch.softmax(logits, dim=-1) * torch.where(allowed, log_p, torch.zeros_like(log_p))).sum(-1)
@@ -431,10 +443,12 @@ def train(config: DmeDrlTrainConfig, out_dir: str | Path, resume: bool = False,
             frame, frame_scale = team_frame(exp.team_map().classes(), exp.frame, pending["centres"],
                                             exp.sim.true_poses()[:, :2], config.network.obs_size)
             report = exp.run_until_decision()
-            reward = config.area_reward_per_m2 * report.new_free_m2 - config.time_penalty_per_s * report.duration_s
+            # Each robot's own reward, as DME-DRL's: its share of the newly seen free area, less the step's time.
+            reward = (config.area_reward_per_m2 * report.new_free_m2_by_robot
+                      - config.time_penalty_per_s * report.duration_s).astype(np.float32)
             replay.add(pending["obs"], pending["scale"], pending["feat"], pending["mask"], pending["action"], frame,
                        frame_scale, reward, exp.done, step, truncated=exp.termination_reason == "time_limit")
-            ret += reward
+            ret += float(reward.sum())
             step += 1
             counters["decisions"] += 1
             if counters["decisions"] >= config.learning_starts and len(replay) > 1:

@@ -131,6 +131,8 @@ class StepReport:
         new_free_m2: the part of ``new_area_m2`` that the team's merged map holds free after the step, within
             the free area reachable from the start (what coverage counts).
         new_overlap_m2: sum over robot pairs of that new free area that both scanned (seen twice for nothing).
+        new_free_m2_by_robot: (N,) each robot's share of ``new_free_m2``: a cell scanned by k robots counts 1/k
+            to each (the shares sum to ``new_free_m2``).
     """
 
     duration_s: float
@@ -140,6 +142,7 @@ class StepReport:
     triggers: list[str]
     new_free_m2: float = 0.0
     new_overlap_m2: float = 0.0
+    new_free_m2_by_robot: np.ndarray | None = None
 
 
 class Exploration:
@@ -423,9 +426,11 @@ class Exploration:
         new = scanned.any(axis=0) & self._team_unknown_at_decision
         new_free = new & self.team_map().free & self.reachable
         a = self.cell_area_m2
+        seen = scanned[:, new_free]  # (N, cells)
+        share = (seen / np.maximum(seen.sum(axis=0), 1)).sum(axis=1) * a
         return StepReport(self.sim.time_s - t_start, self.sim.distance_m - dist_start, float(np.count_nonzero(new)) * a,
                           scanned, triggers, new_free_m2=float(new_free.sum()) * a,
-                          new_overlap_m2=pair_overlaps(scanned[:, new_free]) * a)
+                          new_overlap_m2=pair_overlaps(seen) * a, new_free_m2_by_robot=share)
 
     def _run_ticks(self) -> list[str]:
         """The stepped backends' loop: control, step, map, every control period until a trigger."""

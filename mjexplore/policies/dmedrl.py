@@ -26,7 +26,7 @@ ACTOR_CHANNELS = 6
 """The actor's layers: unknown, free, obstacle, frontier centres, itself, its teammates where last heard."""
 FRAME_CHANNELS = 5
 """A critic frame's layers: the team's unknown, free, obstacle, frontier centres, and every robot."""
-DMEDRL_FORMAT = "mjexplore-dmedrl-2"
+DMEDRL_FORMAT = "mjexplore-dmedrl-3"
 
 
 @dataclass(frozen=True)
@@ -92,8 +92,9 @@ class SectorActor(nn.Module):
 
 class SectorCritic(nn.Module):
     """The team's last ``history`` map frames, every robot's sector features now and its action (distribution) ->
-    Q. The features tell the critic which robot faces what; the merged frames alone do not say which robot is
-    where."""
+    each robot's Q (MADDPG's critic per agent, here one network with a head per robot, as each robot earns its own
+    reward). The features tell the critic which robot faces what; the merged frames alone do not say which robot
+    is where."""
 
     def __init__(self, config: DmeDrlConfig):
         super().__init__()
@@ -103,17 +104,24 @@ class SectorCritic(nn.Module):
         self.lstm = nn.LSTM(config.hidden, config.hidden, batch_first=True)
         per_robot = config.n_robots * config.n_sectors * (1 + SECTOR_FEATURES)
         self.head = nn.Sequential(nn.Linear(config.hidden + per_robot, config.hidden), nn.ReLU(),
-                                  nn.Linear(config.hidden, config.hidden), nn.ReLU(), nn.Linear(config.hidden, 1))
+                                  nn.Linear(config.hidden, config.hidden), nn.ReLU(),
+                                  nn.Linear(config.hidden, config.n_robots))
 
-    def forward(self, frames: torch.Tensor, scales: torch.Tensor, feat: torch.Tensor, actions: torch.Tensor
-                ) -> torch.Tensor:
-        """frames (B, T, 5, S, S), scales (B, T, 1), feat (B, n, K, F), actions (B, n, K) one-hot or probabilities
-        -> (B,) Q."""
+    def encode(self, frames: torch.Tensor, scales: torch.Tensor) -> torch.Tensor:
+        """frames (B, T, 5, S, S), scales (B, T, 1) -> (B, hidden): the history's summary (the costly part)."""
         b, t = frames.shape[:2]
         z = self.frame_fc(torch.cat([self.encoder(frames.flatten(0, 1)), log_scale(scales.flatten(0, 1))], dim=1))
         h, _ = self.lstm(z.view(b, t, -1))
-        return self.head(torch.cat([h[:, -1], torch.cat([feat, actions.unsqueeze(-1)], dim=-1).flatten(1)], dim=1)
-                         ).squeeze(1)
+        return h[:, -1]
+
+    def q(self, h: torch.Tensor, feat: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """h (B, hidden) from `encode`, feat (B, n, K, F), actions (B, n, K) one-hot or probabilities -> (B, n)."""
+        return self.head(torch.cat([h, torch.cat([feat, actions.unsqueeze(-1)], dim=-1).flatten(1)], dim=1))
+
+    def forward(self, frames: torch.Tensor, scales: torch.Tensor, feat: torch.Tensor, actions: torch.Tensor
+                ) -> torch.Tensor:
+        """(B, n) each robot's Q; see `encode` and `q`."""
+        return self.q(self.encode(frames, scales), feat, actions)
 
 
 def robot_layers(layers: np.ndarray, own: int | None) -> np.ndarray:

@@ -12,15 +12,16 @@ episodes: 300
 buffer_decisions: 20000
 batch_size: 32
 learning_starts: 256
-updates_per_decision: 0.5
+updates_per_decision: 1.0
 gamma: 0.95
 tau: 0.01
-lr_actor: 0.0001
+lr_actor: 0.0003
 lr_critic: 0.001
 explore_epsilon: 0.1
+entropy_weight: 0.1
 area_reward_per_m2: 0.1
 time_penalty_per_s: 0.05
 validation_maps: ["rooms:1999", "maze:1998"]
 validation_every: 10
-validation_episodes: 1
+validation_episodes: 3
 seed: 0
