@@ -51,7 +51,7 @@ from mjexplore.fileio import atomic_write_bytes, atomic_write_json
 from mjexplore.mapping.frontiers import ROUGH_GAIN_RAYS, Frontier, find_frontiers
 from mjexplore.world.lidar import LidarConfig
 from mjexplore.mapping.cells import FREE, OCCUPIED, UNKNOWN
-from mjexplore.mapping.occupancy import OccupancyConfig, OccupancyMap, fine_factor
+from mjexplore.mapping.occupancy import OccupancyConfig, OccupancyMap
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.maps.grid import GridMap
 from mjexplore.planning.reach import nearest_index
@@ -92,16 +92,17 @@ class RecordedMap:
 
 @functools.lru_cache(maxsize=8)
 def recorded_map(spec: str, shape: tuple[int, int]) -> RecordedMap:
-    """The truth of map ``spec`` upsampled to the occupancy grid; ``shape`` is the record's grid shape (checked)."""
+    """The truth of map ``spec`` upsampled to the occupancy grid of the records, whose shape ``shape`` gives their
+    resolution (a whole number of grid cells per map cell, the same on both axes: checked)."""
     grid = resolve_map(spec)
-    resolution = OccupancyConfig().resolution_m
-    factor = fine_factor(grid.cell_size_m, resolution)
+    factor = shape[0] // grid.occupied.shape[0]
+    if factor < 1 or tuple(shape) != (grid.occupied.shape[0] * factor, grid.occupied.shape[1] * factor):
+        raise MjexploreError(f"map {spec!r} ({grid.occupied.shape} cells) cannot give the records' {tuple(shape)} "
+                             "occupancy grid; was the map file changed since the records were made?")
     occupied = np.repeat(np.repeat(grid.occupied, factor, axis=0), factor, axis=1)
-    if occupied.shape != tuple(shape):
-        raise MjexploreError(f"map {spec!r} gives a {occupied.shape} occupancy grid at {resolution} m, the records "
-                             f"say {tuple(shape)}; was the map file changed since the records were made?")
     truth = np.where(occupied, np.int8(OCCUPIED), np.int8(FREE)).astype(np.int8)
-    return RecordedMap(OccupancyMap.for_grid(grid).frame, truth)
+    frame = OccupancyMap.for_grid(grid, OccupancyConfig(resolution_m=grid.cell_size_m / factor)).frame
+    return RecordedMap(frame, truth)
 
 
 def frontiers_of(classes: np.ndarray, frame: GridMap) -> list[Frontier]:
