@@ -9,7 +9,7 @@ import yaml
 from mjexplore.errors import MjexploreError
 from mjexplore.policies.checkpoint import load_actor, load_students
 from mjexplore.experiments.sweep import load_results
-from mjexplore.experiments.results import ReportConfig, check_unseen, label, run_all, write_results
+from mjexplore.experiments.results import ReportConfig, check_unseen, label, run_all, sweeps, write_results
 from mjexplore.learning.ship import ShipPlan, ship
 from test_train_sac import TINY
 
@@ -55,11 +55,12 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
     ck = plan.out
     config = ReportConfig(
         maps=("tiny/offices",), robots=(2,), comm_success=(0.8,), seeds=1, time_limit_s=120.0,
-        classic=("nearest", "infogain"),
+        classic=("nearest", "infogain"), learned_baselines=(),
         students=(f"student={ck}/student-v1-{{n}}robots.pt",), teacher=f"mrsac={ck}/mrsac-{{n}}robots.pt",
         noise_map="tiny/offices", noise_robots=2, noise_seeds=1, range_noise_m=(0.05,), dropout=(0.2,), jobs=1,
         work=str(tmp_path / "work"), docs=str(tmp_path / "docs"), checkpoints=str(ck))
     check_unseen(config)
+    assert "dmedrl" in sweeps(ReportConfig())["main"][0].planners  # the paper's learned baseline, by default
     with pytest.raises(MjexploreError, match="used to train"):
         check_unseen(dataclasses.replace(config, maps=("tiny/four_rooms",)))
     run_all(config, progress=False)

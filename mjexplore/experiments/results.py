@@ -4,7 +4,7 @@
 
 Runs (physics backend, resumable: each part is a benchmark sweep folder under ``--work``, rerun to continue):
 
-- ``main/``: the classic planners and the students for every map x team size x comm success x seed;
+- ``main/``: the classic planners, DME-DRL and the students for every map x team size x comm success x seed;
 - ``teacher/``: the MR-SAC teacher with full communication (comm success does not apply; its rows are shown
   in every comm column, labelled "full comm");
 - ``noise-r{sigma}-d{dropout}/``: every method on the noise map under LiDAR range noise / beam dropout
@@ -50,6 +50,8 @@ class ReportConfig:
     seeds: int = 10
     time_limit_s: float = 1200.0
     classic: tuple[str, ...] = ("nearest", "infogain", "minpos")
+    learned_baselines: tuple[str, ...] = ("dmedrl",)
+    """The paper's learned baseline (DME-DRL, its shipped checkpoint for each team size), on the same missions."""
     students: tuple[str, ...] = ("student", "student=mjexplore/checkpoints/student-v6-{n}robots.pt")
     """Student planners (``{n}``: the team size); "student" is the shipped variant 1."""
     teacher: str = "mrsac"
@@ -97,7 +99,8 @@ def sweeps(config: ReportConfig) -> dict[str, tuple[SweepConfig, object]]:
     work = Path(config.work)
     common = dict(time_limit_s=config.time_limit_s, jobs=config.jobs)
     out: dict[str, tuple[SweepConfig, object]] = {
-        "main": (SweepConfig(maps=config.maps, planners=config.classic + config.students, robots=config.robots,
+        "main": (SweepConfig(maps=config.maps, planners=config.classic + config.learned_baselines + config.students,
+                             robots=config.robots,
                              comm_success=config.comm_success, seeds=config.seeds, out_dir=work / "main", **common),
                  None),
         "teacher": (SweepConfig(maps=config.maps, planners=(config.teacher,), robots=config.robots,
@@ -305,7 +308,7 @@ def write_results(config: ReportConfig) -> Path:
     if not rows:
         raise MjexploreError(f"{work}: no results yet; run the sweeps first (without --report-only)")
     metrics = load_metrics(work / "main", main_rows) | load_metrics(work / "teacher", teacher_rows)
-    methods = [label(p) for p in config.classic + (config.teacher,) + config.students]
+    methods = [label(p) for p in config.classic + config.learned_baselines + (config.teacher,) + config.students]
     maps = [m for m in config.maps if any(r["map"] == m for r in rows)]
     cells = cells_of(rows)
     fig9 = write_figures(rows, metrics, figures / "fig8_completion_time.png", figures / "fig9_explored_area.png",
