@@ -6,7 +6,7 @@ settings, ``--episodes`` seeds each), it runs two policies over `sector_choices`
 allowed sector (the floor a learned policy must clear) and the nearest sector's goal (nearest frontier cell by
 straight line), then each checkpoint given as the ``dmedrl`` planner acts. Prints one JSON line per mission and
 writes the completion times (the time limit for an unfinished mission) and their means to
-``benchmarks/results/dmedrl/sector_references.json``.
+``benchmarks/results/dmedrl/sector_references_{n}robots.json``.
 """
 
 from __future__ import annotations
@@ -55,8 +55,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robots", type=int, default=3)
     ap.add_argument("--episodes", type=int, default=3, help="seeds per validation map")
     ap.add_argument("--checkpoint", type=Path, nargs="*", default=[], help="DME-DRL checkpoints to score too")
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/dmedrl/sector_references.json")
+    ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
+    if args.out is None:
+        args.out = ROOT / f"benchmarks/results/dmedrl/sector_references_{args.robots}robots.json"
     config = read_config(args.config)
     revealed = config.network.redecide_after_new_m2
     policies = {"sector-random": lambda: SectorReference("random", revealed),
