@@ -24,6 +24,8 @@ MISSIONS = [
     *[("room-32-32-4", 3, "mrsac", b, ["--full-comm", "--comm-success", "0.8"]) for b in ("physics", "kinematic", "event")],
     ("maze-32-32-2", 4, "minpos", "physics", ["--comm-success", "0.6"]),
     ("maze-32-32-2", 4, "infogain:1,2,2", "event", ["--comm-success", "0.6"]),
+    ("maze-32-32-2", 4, "oracle:1,2,2", "event", ["--comm-success", "0.6"]),
+    *[("room-32-32-4", 3, "dmedrl", b, []) for b in ("physics", "event")],
 ]
 WALL_CLOCK = ("wall_time_s", "real_time_factor", "time_split_s")
 
