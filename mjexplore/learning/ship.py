@@ -191,12 +191,8 @@ def ship_dagger(runs: list[Path], out: Path) -> list[dict]:
         if dc.get("shared", True) and not payload.get("shared") and len(payload["students"]) > 1:
             # Runs of before "shared" stored the one network once per robot: ship it once.
             payload = payload | {"students": payload["students"][:1], "shared": True}
-        save_checkpoint(out / f"{name}.pt", payload)
-        card = dagger_card(run, out / f"{name}.pt")
-        atomic_write_json(out / f"{name}.json", card)
-        cards.append(card)
-    every = [json.loads(p.read_text()) for p in sorted(out.glob("*.json"))]
-    atomic_write_text(out / "MODEL_CARD.md", model_card([c for c in every if c.get("kind")]))
+        cards.append(_ship_with_card(out, name, payload, lambda shipped, run=run: dagger_card(run, shipped)))
+    write_model_card(out)
     return cards
 
 
@@ -229,14 +225,25 @@ def ship_dmedrl(runs: list[Path], out: Path) -> list[dict]:
         if robots in teams:
             raise MjexploreError(f"{run}: a second run for {robots} robots (after {teams[robots]}); ship one per team")
         teams[robots] = run
-        name = f"dmedrl-{robots}robots"
-        save_checkpoint(out / f"{name}.pt", torch.load(run / "best.pt", map_location="cpu", weights_only=True))
-        card = dmedrl_card(run, out / f"{name}.pt")
-        atomic_write_json(out / f"{name}.json", card)
-        cards.append(card)
+        payload = torch.load(run / "best.pt", map_location="cpu", weights_only=True)
+        cards.append(_ship_with_card(out, f"dmedrl-{robots}robots", payload,
+                                     lambda shipped, run=run: dmedrl_card(run, shipped)))
+    write_model_card(out)
+    return cards
+
+
+def _ship_with_card(out: Path, name: str, payload: dict, card_of) -> dict:
+    """``payload`` saved as ``out/name.pt`` and its card (``card_of(that path)``) as ``out/name.json``."""
+    save_checkpoint(out / f"{name}.pt", payload)
+    card = card_of(out / f"{name}.pt")
+    atomic_write_json(out / f"{name}.json", card)
+    return card
+
+
+def write_model_card(out: Path) -> None:
+    """``MODEL_CARD.md`` from every card in ``out``, so that shipping some checkpoints keeps the others' sections."""
     every = [json.loads(p.read_text()) for p in sorted(out.glob("*.json"))]
     atomic_write_text(out / "MODEL_CARD.md", model_card([c for c in every if c.get("kind")]))
-    return cards
 
 
 def _time(value) -> str:
@@ -320,9 +327,7 @@ def ship(plan: ShipPlan) -> list[dict]:
             scard = _student_card(n, v, plan.out / sname, path.parent, name)
             atomic_write_json(plan.out / f"student-v{v}-{n}robots.json", scard)
             cards.append(scard)
-        # Every card in the folder, so shipping one team size keeps the others' sections.
-        every = [json.loads(p.read_text()) for p in sorted(plan.out.glob("*.json"))]
-        atomic_write_text(plan.out / "MODEL_CARD.md", model_card([c for c in every if c.get("kind")]))
+        write_model_card(plan.out)
     return cards
 
 
