@@ -12,6 +12,7 @@ writes the completion times (the time limit for an unfinished mission) and their
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -21,13 +22,8 @@ import numpy as np
 from mjexplore.decision.sectors import sector_choices
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.fileio import atomic_write_json
-from mjexplore.learning.maddpg import read_config
-from mjexplore.learning.rollout import episode_seed
-from mjexplore.maps.catalog import resolve_map
-from mjexplore.mission.metrics import completion_or_limit_s
-from mjexplore.mission.runner import Exploration, explore
+from mjexplore.learning.maddpg import read_config, validation_missions
 from mjexplore.policies.dmedrl import DmeDrlPlanner, load_actor
-from mjexplore.world.builder import build_world
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -59,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.out is None:
         args.out = ROOT / f"benchmarks/results/dmedrl/sector_references_{args.robots}robots.json"
-    config = read_config(args.config)
+    config = dataclasses.replace(read_config(args.config), robots=args.robots, validation_episodes=args.episodes)
     revealed = config.network.redecide_after_new_m2
     policies = {"sector-random": lambda: SectorReference("random", revealed),
                 "sector-nearest": lambda: SectorReference("nearest", revealed)}
@@ -68,14 +64,8 @@ def main(argv: list[str] | None = None) -> int:
         policies[f"dmedrl={ckpt}"] = lambda actor=actor: DmeDrlPlanner(actor=actor)
     results = {}
     for name, make in policies.items():
-        times = []
-        for map_spec in config.validation_maps:
-            for e in range(args.episodes):
-                seed = episode_seed(config.seed + 7919, e)  # the seeds `mjexplore train dmedrl` validates on
-                world = build_world(resolve_map(map_spec), args.robots, seed=seed)
-                t = completion_or_limit_s(explore(Exploration(world, make(), config.explore, seed=seed)))
-                times.append(t)
-                print(json.dumps({"policy": name, "map": map_spec, "seed": seed, "completion_s": t}), flush=True)
+        times = validation_missions(config, make, lambda m, seed, t, name=name: print(json.dumps(
+            {"policy": name, "map": m, "seed": seed, "completion_s": t}), flush=True))
         results[name] = {"completion_s": times, "mean_completion_s": float(np.mean(times))}
     summary = {k: round(v["mean_completion_s"], 1) for k, v in results.items()}
     print(json.dumps({"mean_completion_s": summary}))

@@ -108,8 +108,9 @@ class DmeDrlTrainConfig:
                                     "validation_episodes")},
         "procedural_maps": at_least(0), "learning_starts": at_least(0), "updates_per_decision": at_least(0),
         "gamma": between(0, 1), "tau": ((lambda v: 0 < v <= 1), "must be in (0, 1]"), "lr_actor": positive(),
-        "lr_critic": positive(), "gumbel_temperature": positive(), "explore_epsilon": between(0, 1), "entropy_weight": at_least(0),
-        "area_reward_per_m2": at_least(0), "time_penalty_per_s": at_least(0), "seed": SEED_RULE,
+        "lr_critic": positive(), "gumbel_temperature": positive(), "explore_epsilon": between(0, 1),
+        "entropy_weight": at_least(0), "area_reward_per_m2": at_least(0), "time_penalty_per_s": at_least(0),
+        "seed": SEED_RULE,
         "device": one_of("cpu", "cuda", "auto"), "maps": names(allow_empty=True), "validation_maps": names(),
     }
 
@@ -374,17 +375,24 @@ class DmeDrlResult:
     wall_time_s: float
 
 
-def validate(actor: SectorActor, config: DmeDrlTrainConfig) -> float:
-    """Mean completion time (unfinished: the time limit) of the actors on the validation maps, acting as the
-    ``dmedrl`` planner does (sampled sectors, seeded by the mission)."""
+def validation_missions(config: DmeDrlTrainConfig, make_selector, on_mission=None) -> list[float]:
+    """Completion times (unfinished: the time limit) of ``make_selector()`` on each validation mission (every
+    validation map x ``validation_episodes`` seeds); ``on_mission(map, seed, time)`` hears each."""
     times = []
     for m in config.validation_maps:
         for e in range(config.validation_episodes):
             seed = episode_seed(config.seed + 7919, e)
             world = build_world(resolve_map(m), config.robots, seed=seed)
-            times.append(completion_or_limit_s(explore(Exploration(world, DmeDrlPlanner(actor=actor),
-                                                                   config.explore, seed=seed))))
-    return float(np.mean(times))
+            times.append(completion_or_limit_s(explore(Exploration(world, make_selector(), config.explore, seed=seed))))
+            if on_mission is not None:
+                on_mission(m, seed, times[-1])
+    return times
+
+
+def validate(actor: SectorActor, config: DmeDrlTrainConfig) -> float:
+    """Mean completion time of the actors on the validation missions, acting as the ``dmedrl`` planner does
+    (sampled sectors, seeded by the mission)."""
+    return float(np.mean(validation_missions(config, lambda: DmeDrlPlanner(actor=actor))))
 
 
 def train(config: DmeDrlTrainConfig, out_dir: str | Path, resume: bool = False,
