@@ -76,3 +76,17 @@ def test_committed_csvs_compare_without_their_run_folders(tmp_path, capsys):
     assert main(["--csv", str(tmp_path / "nope.csv"), "--method", "s"]) == 2
     err = capsys.readouterr().err
     assert "nope.csv" in err and len(err.strip().splitlines()) == 1
+
+
+def test_pooled_ratio_is_the_geometric_mean_of_the_cells_with_an_interval():
+    from mjexplore.experiments.paired import pooled_ratio
+
+    rows = [_row("s", k, 50.0 + k, map_name="a") for k in range(5)] + [_row("b", k, 100.0, map_name="a") for k in range(5)]
+    rows += [_row("s", k, 200.0 + 10 * k, map_name="c") for k in range(5)]
+    rows += [_row("b", k, 100.0, map_name="c") for k in range(5)]
+    gm, (lo, hi), cells = pooled_ratio(rows, "s", "b")
+    ra, rc = 52.0 / 100.0, 220.0 / 100.0
+    assert cells == 2 and gm == pytest.approx((ra * rc) ** 0.5)
+    assert lo < gm < hi and hi / lo < 1.2  # narrow: the seeds barely differ
+    assert pooled_ratio(rows, "s", "nobody") is None
+    assert summarise(rows, "s", ["b"])["baselines"]["b"]["geometric_mean_ci95"] == [round(lo, 3), round(hi, 3)]

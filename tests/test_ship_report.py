@@ -57,7 +57,7 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
         maps=("tiny/offices",), robots=(2,), comm_success=(0.8,), seeds=1, time_limit_s=120.0,
         classic=("nearest", "infogain"), learned_baselines=(),
         students=(f"student={ck}/student-v1-{{n}}robots.pt",), teacher=f"mrsac={ck}/mrsac-{{n}}robots.pt",
-        noise_map="tiny/offices", noise_robots=2, noise_seeds=1, range_noise_m=(0.05,), dropout=(0.2,), jobs=1,
+        teacher_baselines=("nearest",), noise_map="tiny/offices", noise_robots=2, noise_seeds=1, range_noise_m=(0.05,), dropout=(0.2,), jobs=1,
         work=str(tmp_path / "work"), docs=str(tmp_path / "docs"), checkpoints=str(ck))
     check_unseen(config)
     assert "dmedrl" in sweeps(ReportConfig())["main"][0].planners  # the paper's learned baseline, by default
@@ -65,8 +65,15 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
         check_unseen(dataclasses.replace(config, maps=("tiny/four_rooms",)))
     run_all(config, progress=False)
     text = write_results(config).read_text()
-    for needle in ("| tiny/offices | 2 | 0.8 |", "student-v1", "mrsac (full comm)", "beats both in ", "σ = 0.05 m", "dropout 20%", "## Learning curves"):
+    for needle in ("| tiny/offices | 2 | 0.8 |", "student-v1", "mrsac (full comm)", "beats both in ", "σ = 0.05 m",
+                   "dropout 20%", "## Learning curves", "## The MR-SAC teacher, with full communication",
+                   "| student-v1 | 2 | ", "| mrsac (full comm) | all | ", "cells meeting every target"):
         assert needle in text, needle
+    # The teacher has its own table (beside nearest with full comm), never the comm columns.
+    assert "| tiny/offices | 2 | 0.8 | " not in text.split("## The MR-SAC teacher")[1]
+    full_comm, _ = load_results(tmp_path / "work" / "teacher")
+    assert {r["planner"] for r in full_comm} == {config.teacher, "nearest"} and {r["comm_success"] for r in full_comm} == {1.0}
+    assert (tmp_path / "docs" / "data" / "main.csv").read_text() == (tmp_path / "work" / "main" / "results.csv").read_text()
     rows, _ = load_results(tmp_path / "work" / "main")
     assert len(rows) == 3 and all(r["completed"] and r["sim_time_s"] > 5 for r in rows)  # the robots had to drive
     # Rewritten from the runs with a config that asks for more seeds: the text counts the runs made.

@@ -49,8 +49,8 @@ class CellComparison:
     """ratio <= target and no more failures than the baseline."""
 
 
-def compare(rows: list[dict], method: str, baseline: str, target: float, rng_seed: int = 0) -> list[CellComparison]:
-    """One comparison per (map, robots, comm) cell where both planners ran on the same seeds."""
+def _paired_times(rows: list[dict], method: str, baseline: str) -> dict[tuple, tuple[np.ndarray, np.ndarray, int, int]]:
+    """Per (map, robots, comm) cell with common seeds: both planners' times (failures at the limit), their failures."""
     runs: dict[tuple, dict[str, dict[int, dict]]] = {}
     for r in rows:
         cell = (r["map"], int(r["robots"]), float(r["comm_success"]))
@@ -59,25 +59,50 @@ def compare(rows: list[dict], method: str, baseline: str, target: float, rng_see
             raise MjexploreError(f"{r['planner']} on {r['map']}, {r['robots']} robots, comm {r['comm_success']}, seed "
                                  f"{r['seed']} is in the results twice (pooled folders overlap); pool disjoint sweeps")
         seeds[int(r["seed"])] = r
-    out = []
-    rng = np.random.default_rng(rng_seed)
-    for (map_name, robots, comm), by_planner in sorted(runs.items(), key=lambda kv: (kv[0][1], kv[0][2], kv[0][0])):
+    out = {}
+    for cell, by_planner in sorted(runs.items(), key=lambda kv: (kv[0][1], kv[0][2], kv[0][0])):
         a, b = by_planner.get(method, {}), by_planner.get(baseline, {})
         seeds = sorted(set(a) & set(b))
-        if not seeds:
-            continue
-        ta = np.array([completion_or_limit_s(a[s]) for s in seeds])
-        tb = np.array([completion_or_limit_s(b[s]) for s in seeds])
-        idx = rng.integers(0, len(seeds), size=(RESAMPLES, len(seeds)))
+        if seeds:
+            out[cell] = (np.array([completion_or_limit_s(a[s]) for s in seeds]),
+                         np.array([completion_or_limit_s(b[s]) for s in seeds]),
+                         sum(not a[s]["completed"] for s in seeds), sum(not b[s]["completed"] for s in seeds))
+    return out
+
+
+def compare(rows: list[dict], method: str, baseline: str, target: float, rng_seed: int = 0) -> list[CellComparison]:
+    """One comparison per (map, robots, comm) cell where both planners ran on the same seeds."""
+    out = []
+    rng = np.random.default_rng(rng_seed)
+    for (map_name, robots, comm), (ta, tb, fa, fb) in _paired_times(rows, method, baseline).items():
+        idx = rng.integers(0, len(ta), size=(RESAMPLES, len(ta)))
         boot = ta[idx].mean(axis=1) / np.maximum(tb[idx].mean(axis=1), 1e-9)
         ratio = float(ta.mean() / max(tb.mean(), 1e-9))
-        fa = sum(not a[s]["completed"] for s in seeds)
-        fb = sum(not b[s]["completed"] for s in seeds)
-        out.append(CellComparison(map_name, robots, comm, baseline, len(seeds), round(float(ta.mean()), 1),
+        out.append(CellComparison(map_name, robots, comm, baseline, len(ta), round(float(ta.mean()), 1),
                                   round(float(tb.mean()), 1), round(ratio, 3),
                                   tuple(round(float(v), 3) for v in np.percentile(boot, [2.5, 97.5])),
                                   fa, fb, bool(ratio <= target and fa <= fb)))
     return out
+
+
+def pooled_ratio(rows: list[dict], method: str, baseline: str,
+                 rng_seed: int = 0) -> tuple[float, tuple[float, float], int] | None:
+    """The geometric mean over cells of the per-cell ratios, its 95 % interval and the number of cells.
+
+    The interval resamples the seeds of every cell at once, so it says how sure the overall figure is, which
+    the per-cell intervals cannot. None when no cell is paired."""
+    pairs = _paired_times(rows, method, baseline)
+    if not pairs:
+        return None
+    rng = np.random.default_rng(rng_seed)
+    point, boot = 0.0, np.zeros(RESAMPLES)
+    for ta, tb, _, _ in pairs.values():
+        idx = rng.integers(0, len(ta), size=(RESAMPLES, len(ta)))
+        boot += np.log(ta[idx].mean(axis=1) / np.maximum(tb[idx].mean(axis=1), 1e-9))
+        point += math.log(ta.mean() / max(tb.mean(), 1e-9))
+    k = len(pairs)
+    lo, hi = np.exp(np.percentile(boot / k, [2.5, 97.5]))
+    return math.exp(point / k), (float(lo), float(hi)), k
 
 
 def summarise(rows: list[dict], method: str, baselines: list[str]) -> dict:
@@ -89,10 +114,11 @@ def summarise(rows: list[dict], method: str, baselines: list[str]) -> dict:
         cells = compare(rows, method, base, target)
         for c in cells:
             met.setdefault((c.map, c.robots, c.comm_success), []).append(c.meets_target)
-        logs = [math.log(c.ratio) for c in cells if c.ratio > 0]
+        pooled = pooled_ratio(rows, method, base)
         result["baselines"][base] = {
             "target_ratio": target, "cells": len(cells), "cells_meeting_target": sum(c.meets_target for c in cells),
-            "geometric_mean_ratio": round(math.exp(float(np.mean(logs))), 3) if logs else None,
+            "geometric_mean_ratio": round(pooled[0], 3) if pooled else None,
+            "geometric_mean_ci95": [round(v, 3) for v in pooled[1]] if pooled else None,
             "method_failures": sum(c.method_failures for c in cells),
             "baseline_failures": sum(c.baseline_failures for c in cells),
             "per_cell": [asdict(c) for c in cells],
@@ -117,9 +143,10 @@ def markdown(result: dict) -> str:
                          f"| {c['method_mean_s']:.0f} "
                          f"| {c['baseline_mean_s']:.0f} | {c['ratio']:.2f} [{c['ratio_ci95'][0]:.2f}, "
                          f"{c['ratio_ci95'][1]:.2f}]{mark} | {c['method_failures']} / {c['baseline_failures']} |")
-        gm = s["geometric_mean_ratio"]
+        gm, ci = s["geometric_mean_ratio"], s.get("geometric_mean_ci95")
+        pooled = "—" if gm is None else f"{gm:.2f}" + (f" [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else "")
         lines += ["", f"Target met in {s['cells_meeting_target']} of {s['cells']} cells; geometric mean ratio "
-                  f"{'—' if gm is None else f'{gm:.2f}'}.", ""]
+                  f"{pooled}.", ""]
     lines.append(f"Every target met in {result['cells_meeting_every_target']} of {result['cells_compared']} cells.")
     return "\n".join(lines)
 

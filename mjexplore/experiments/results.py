@@ -5,15 +5,16 @@
 Runs (physics backend, resumable: each part is a benchmark sweep folder under ``--work``, rerun to continue):
 
 - ``main/``: the classic planners, DME-DRL and the students for every map x team size x comm success x seed;
-- ``teacher/``: the MR-SAC teacher with full communication (comm success does not apply; its rows are shown
-  in every comm column, labelled "full comm");
+- ``teacher/``: the MR-SAC teacher with full communication, beside nearest frontier and information gain with
+  full communication too, so that its comparison is like for like (it has its own table, never the comm columns);
 - ``noise-r{sigma}-d{dropout}/``: every method on the noise map under LiDAR range noise / beam dropout
   (the noise-free condition is the main sweep's runs on that map).
 
-Then writes ``docs/results.md`` with tables (completion time, distance, overlap, wins of the students over
-nearest frontier and information gain, the student-size table, noise robustness), Figures 8 and 9 and the
-learning curves read from the checkpoints' cards (``checkpoints/*.json``), all as PNG under ``docs/figures/``.
-Every number in the report comes from these runs; nothing is typed in.
+Then writes ``docs/results.md`` with tables (completion time, paired ratios against the classic planners with
+bootstrap intervals and the goal's cell counts, the teacher's table, distance, overlap, the student-size table,
+noise robustness), Figures 8 and 9 and the learning curves read from the checkpoints' cards
+(``checkpoints/*.json``), all as PNG under ``docs/figures/``, and copies every sweep's ``results.csv`` to
+``docs/data/``. Every number in the report comes from these runs; nothing is typed in.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_text
 from mjexplore.paths import CONFIGS_DIR
 from mjexplore.experiments.sweep import NoisyRunner, SweepConfig, load_results, run_sweep
+from mjexplore.experiments.paired import TARGETS, pooled_ratio, summarise
 from mjexplore.experiments.report import Stat, cells_of, load_metrics, write_figures
 from mjexplore.learning.config import load_config
 
@@ -55,6 +57,8 @@ class ReportConfig:
     students: tuple[str, ...] = ("student", "student=mjexplore/checkpoints/student-v6-{n}robots.pt")
     """Student planners (``{n}``: the team size); "student" is the shipped variant 1."""
     teacher: str = "mrsac"
+    teacher_baselines: tuple[str, ...] = ("nearest", "infogain")
+    """Run with full communication beside the teacher: its paired comparison is then like for like."""
     noise_map: str = "orz201d"
     noise_robots: int = 3
     noise_comm_success: float = 0.8
@@ -103,13 +107,15 @@ def sweeps(config: ReportConfig) -> dict[str, tuple[SweepConfig, object]]:
                              robots=config.robots,
                              comm_success=config.comm_success, seeds=config.seeds, out_dir=work / "main", **common),
                  None),
-        "teacher": (SweepConfig(maps=config.maps, planners=(config.teacher,), robots=config.robots,
+        "teacher": (SweepConfig(maps=config.maps, planners=(config.teacher,) + config.teacher_baselines,
+                                robots=config.robots,
                                 comm_success=(1.0,), seeds=config.seeds, out_dir=work / "teacher", **common), None),
     }
     conditions = [(r, 0.0) for r in config.range_noise_m] + [(0.0, d) for d in config.dropout]
     for r, d in conditions:
         name = f"noise-r{r:g}-d{d:g}"
-        for group, planners, comm in (("", config.classic + config.students, config.noise_comm_success),
+        for group, planners, comm in (("", config.classic + config.learned_baselines + config.students,
+                                       config.noise_comm_success),
                                       ("-teacher", (config.teacher,), 1.0)):
             out[name + group] = (SweepConfig(maps=(config.noise_map,), planners=planners,
                                              robots=(config.noise_robots,), comm_success=(comm,),
@@ -128,16 +134,14 @@ def run_all(config: ReportConfig, progress: bool = True) -> None:
 
 
 # ----------------------------------------------------------------------------------------------- tables
-def _relabel(rows: list[dict], comms: tuple[float, ...] | None = None) -> list[dict]:
-    """Rows with method labels; teacher rows (comm 1.0) repeated under each of ``comms``."""
-    out = []
-    for r in rows:
-        r = dict(r, planner=label(r["planner"]))
-        if comms is not None and r["planner"] == TEACHER_LABEL:
-            out += [dict(r, comm_success=c) for c in comms]
-        else:
-            out.append(r)
-    return out
+def _relabel(rows: list[dict]) -> list[dict]:
+    """Rows with method labels."""
+    return [dict(r, planner=label(r["planner"])) for r in rows]
+
+
+def _teacher_only(rows: list[dict]) -> list[dict]:
+    """The teacher's rows of a teacher sweep (which also holds the classic planners with full comm)."""
+    return [r for r in rows if label(r["planner"]) == TEACHER_LABEL]
 
 
 def _fmt_cell(c) -> str:
@@ -193,7 +197,7 @@ def _per_team_table(cells, methods: list[str], config: ReportConfig, attr: str, 
 
 def _noise_table(config: ReportConfig, methods: list[str]) -> list[str]:
     work = Path(config.work)
-    base = [r for r in _relabel(load_results(work / "main")[0] + load_results(work / "teacher")[0])
+    base = [r for r in _relabel(load_results(work / "main")[0] + _teacher_only(load_results(work / "teacher")[0]))
             if r["map"] == config.noise_map and r["robots"] == config.noise_robots
             and r["comm_success"] in (config.noise_comm_success, 1.0)]
     conditions = [("none", base)]
@@ -218,6 +222,66 @@ def _noise_table(config: ReportConfig, methods: list[str]) -> list[str]:
             texts.append(f"{t.text(0, std=False)} ({fail:.0%})")
         lines.append(f"| {name} | " + " | ".join(texts) + " |")
     return lines
+
+
+def _pooled_text(rows: list[dict], method: str, baseline: str) -> str:
+    pooled = pooled_ratio(rows, method, baseline)
+    if pooled is None:
+        return "—"
+    gm, (lo, hi), _ = pooled
+    return f"{gm:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def _goal_table(rows: list[dict], methods: list[str], baselines: tuple[str, ...], robots: tuple[int, ...]) -> list[str]:
+    """Per method and team size: the geometric mean of the paired per-cell ratios against each baseline with a
+    95 % interval, the cells that meet the baseline's target, the cells that meet every target, failures."""
+    head = ["method", "robots"] + [f"vs {b} [95 %]" for b in baselines] + [
+        f"cells ≤ {TARGETS.get(b, 1.0):.2f}x {b}" for b in baselines] + ["cells meeting every target",
+                                                                         "failures (method / " + " / ".join(baselines) + ")"]
+    lines = ["| " + " | ".join(head) + " |", "|---|---:|" + "---:|" * (len(head) - 2)]
+    for m in methods:
+        for n in (*robots, None):
+            sub = [r for r in rows if n is None or r["robots"] == n]
+            result = summarise(sub, m, list(baselines))
+            if not result["cells_compared"]:
+                continue
+            per = result["baselines"]
+            texts = [_pooled_text(sub, m, b) for b in baselines]
+            texts += [f"{per[b]['cells_meeting_target']} of {per[b]['cells']}" for b in baselines]
+            texts.append(f"**{result['cells_meeting_every_target']} of {result['cells_compared']}**")
+            fails = [sum(not r["completed"] for r in sub if r["planner"] == p) for p in (m, *baselines)]
+            texts.append(" / ".join(map(str, fails)))
+            lines.append(f"| {m} | {'all' if n is None else n} | " + " | ".join(texts) + " |")
+    return lines
+
+
+def _teacher_table(rows: list[dict], config: ReportConfig, maps: list[str]) -> list[str]:
+    """The teacher beside the classic planners, all with full communication: cells, then paired ratios."""
+    cells = {(c.map, c.planner, c.robots): c for c in cells_of(rows)}
+    methods = [label(p) for p in config.teacher_baselines + (config.teacher,)]
+    lines = ["| map | robots | " + " | ".join(methods) + " |", "|---|---:|" + "---:|" * len(methods)]
+    for m in maps:
+        for n in config.robots:
+            row = [cells.get((m, p, n)) for p in methods]
+            if all(c is None for c in row):
+                continue
+            ranked = [c for c in row if c is not None and c.completion_time.n]
+            best = min(ranked, key=lambda c: c.rank) if ranked else None
+            lines.append(f"| {m} | {n} | " + " | ".join(
+                "—" if c is None else (f"**{_fmt_cell(c)}**" if c is best else _fmt_cell(c)) for c in row) + " |")
+    lines += ["", "Paired (same seeds, failures at the time limit), the teacher against each:", "",
+              *_goal_table(rows, [TEACHER_LABEL], tuple(label(p) for p in config.teacher_baselines), config.robots)]
+    return lines
+
+
+def _copy_data(config: ReportConfig) -> None:
+    """Every sweep's results.csv under docs/data/, so that the report's numbers can be checked from the repo."""
+    data = Path(config.docs) / "data"
+    data.mkdir(parents=True, exist_ok=True)
+    for name in sweeps(config):
+        src = Path(config.work) / name / "results.csv"
+        if src.exists():
+            atomic_write_text(data / f"{name}.csv", src.read_text(encoding="utf-8"))
 
 
 # ---------------------------------------------------------------------------------------------- learning
@@ -303,16 +367,21 @@ def write_results(config: ReportConfig) -> Path:
     figures = docs / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     main_rows, _ = load_results(work / "main")
-    teacher_rows, _ = load_results(work / "teacher")
-    rows = _relabel(main_rows) + _relabel(teacher_rows, config.comm_success)
+    full_comm_rows, _ = load_results(work / "teacher")
+    rows = _relabel(main_rows)
     if not rows:
         raise MjexploreError(f"{work}: no results yet; run the sweeps first (without --report-only)")
-    metrics = load_metrics(work / "main", main_rows) | load_metrics(work / "teacher", teacher_rows)
-    methods = [label(p) for p in config.classic + config.learned_baselines + (config.teacher,) + config.students]
+    full_comm = _relabel(full_comm_rows)
+    teacher_rows = [r for r in full_comm if r["planner"] == TEACHER_LABEL]
+    metrics = load_metrics(work / "main", main_rows)
+    methods = [label(p) for p in config.classic + config.learned_baselines + config.students]
+    learned = [label(p) for p in config.learned_baselines + config.students]
     maps = [m for m in config.maps if any(r["map"] == m for r in rows)]
     cells = cells_of(rows)
+    team_cells = cells + cells_of(teacher_rows)  # per-team tables: the teacher's own (full-comm) cells beside
     fig9 = write_figures(rows, metrics, figures / "fig8_completion_time.png", figures / "fig9_explored_area.png",
                          methods)
+    _copy_data(config)
     cards = [json.loads(p.read_text()) for p in sorted(Path(config.checkpoints).glob("*.json"))]
     has_learning = _learning_figure(cards, figures / "learning_curves.png")
     seeds = sorted({r["seed"] for r in rows})
@@ -326,8 +395,10 @@ def write_results(config: ReportConfig) -> Path:
         f"- maps: {', '.join(maps)}; teams: {', '.join(map(str, config.robots))}; comm success: "
         f"{', '.join(f'{c:g}' for c in config.comm_success)}; seeds per cell: {len(seeds)}; time limit "
         f"{config.time_limit_s:g} s simulated",
-        f"- methods: {', '.join(methods)} (the teacher always has full communication)",
-        f"- runs: {len(main_rows)} + {len(teacher_rows)} (teacher)",
+        f"- methods: {', '.join(methods)}; the teacher ({TEACHER_LABEL}) has its own table, beside "
+        f"{', '.join(map(label, config.teacher_baselines))} with full communication",
+        f"- runs: {len(main_rows)} + {len(full_comm_rows)} with full communication; every run's row is in "
+        "`docs/data/`",
         "",
         "## Completion time (s), mean ± std over seeds (Figure 8)",
         "",
@@ -339,25 +410,38 @@ def write_results(config: ReportConfig) -> Path:
         "![Figure 8](figures/fig8_completion_time.png)",
         "",
     ]
-    lines += ["## Do the students beat nearest frontier and information gain?", ""]
-    for s in [label(p) for p in config.students]:
+    lines += ["## Do the learned planners beat the classic ones? (paired, the goal's test)", "",
+              "The runs pair by seed (the same start poses and link draws). Per (map, team, comm) cell the ratio is "
+              "the method's mean completion time over the baseline's, a run that did not complete counting at the "
+              "time limit; the table gives the geometric mean of these ratios over the cells with a 95 % interval "
+              "(a bootstrap over seeds in every cell at once), and the cells at or under the goal's ratio (0.90x "
+              "nearest, 0.95x information gain, 1x MinPos) with no more failures. The goal: every target in at "
+              "least 80 % of the cells.", "",
+              *_goal_table(rows, learned, config.classic, config.robots), "",
+              "Fastest of the row (fewest failures, then the lowest mean), against both nearest and information "
+              "gain:", ""]
+    for s in learned:
         wins, total, losses = _wins(cells, s, ("nearest", "infogain"), config, maps)
         lines.append(f"- **{s}** beats both in **{wins} of {total}** (map, team, comm) cells.")
         if losses:
             worst = sorted(losses, key=lambda x: -(x[4] - x[5]) if math.isfinite(x[4]) else -math.inf)[:5]
             lines.append("  Largest losses: " + "; ".join(
                 f"{m} {n} robots comm {c:g}: {t:.0f} s vs {b} {bt:.0f} s" for m, n, c, b, t, bt in worst) + ".")
+    if full_comm:
+        lines += ["", "## The MR-SAC teacher, with full communication", "",
+                  "Completion time (s), mean ± std over seeds; every planner here has full communication.", "",
+                  *_teacher_table(full_comm, config, maps)]
     lines += ["", f"## Explored area over time (Figure 9: {fig9[0]}, {fig9[1]} robots, comm {fig9[2]:g})"
               if fig9 else "## Explored area over time", "", "![Figure 9](figures/fig9_explored_area.png)", "",
               "## Distance and overlap", "", "Team distance (m), mean over maps, comm rates and seeds:", "",
-              *_per_team_table(cells, methods, config, "distance", 0), "",
+              *_per_team_table(team_cells, methods + [TEACHER_LABEL], config, "distance", 0), "",
               "Overlap (sum of the robots' explored fractions minus one; 0 = no area seen twice):", "",
-              *_per_team_table(cells, methods, config, "overlap", 2), "",
+              *_per_team_table(team_cells, methods + [TEACHER_LABEL], config, "overlap", 2), "",
               "## Student size (Table 1 style)", "",
               "Mean completion time (s) over the test maps and both comm rates, per shipped student variant "
               "(`python -m mjexplore.learning.table1` distils and scores all 12 variants).", "",
               *_per_team_table(cells, [label(p) for p in config.students], config, "completion_time", 0), "",
-              "## Sensor-noise robustness", "", *_noise_table(config, methods), ""]
+              "## Sensor-noise robustness", "", *_noise_table(config, methods + [TEACHER_LABEL]), ""]
     if has_learning:
         lines += ["## Learning curves", "", "![learning curves](figures/learning_curves.png)", ""]
     for c in (c for c in cards if c.get("kind") == "mrsac"):

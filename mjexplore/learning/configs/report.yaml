@@ -7,8 +7,10 @@ comm_success: [0.8, 0.6]
 seeds: 10
 time_limit_s: 1200
 classic: [nearest, infogain, minpos]
+learned_baselines: [dmedrl]
 students: ["student", "student=mjexplore/checkpoints/student-v6-{n}robots.pt"]
 teacher: mrsac
+teacher_baselines: [nearest, infogain]  # with full comm, beside the teacher
 noise_map: orz201d
 noise_robots: 3
 noise_comm_success: 0.8
