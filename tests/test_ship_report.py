@@ -73,6 +73,7 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
     assert "| tiny/offices | 2 | 0.8 | " not in text.split("## The MR-SAC teacher")[1]
     full_comm, _ = load_results(tmp_path / "work" / "teacher")
     assert {r["planner"] for r in full_comm} == {config.teacher, "nearest"} and {r["comm_success"] for r in full_comm} == {1.0}
+    assert "| tiny/offices | 2 | 0.8 | 1 |" in (tmp_path / "docs" / "data" / "paired-student-v1.md").read_text()
     assert (tmp_path / "docs" / "data" / "main.csv").read_text() == (tmp_path / "work" / "main" / "results.csv").read_text()
     rows, _ = load_results(tmp_path / "work" / "main")
     assert len(rows) == 3 and all(r["completed"] and r["sim_time_s"] > 5 for r in rows)  # the robots had to drive

@@ -35,6 +35,7 @@ from mjexplore.fileio import atomic_write_text
 from mjexplore.paths import CONFIGS_DIR
 from mjexplore.experiments.sweep import NoisyRunner, SweepConfig, load_results, run_sweep
 from mjexplore.experiments.paired import TARGETS, pooled_ratio, summarise
+from mjexplore.experiments.paired import markdown as paired_markdown
 from mjexplore.experiments.report import Stat, cells_of, load_metrics, write_figures
 from mjexplore.learning.config import load_config
 
@@ -259,6 +260,7 @@ def _teacher_table(rows: list[dict], config: ReportConfig, maps: list[str]) -> l
     """The teacher beside the classic planners, all with full communication: cells, then paired ratios."""
     cells = {(c.map, c.planner, c.robots): c for c in cells_of(rows)}
     methods = [label(p) for p in config.teacher_baselines + (config.teacher,)]
+    baselines = tuple(label(p) for p in config.teacher_baselines)
     lines = ["| map | robots | " + " | ".join(methods) + " |", "|---|---:|" + "---:|" * len(methods)]
     for m in maps:
         for n in config.robots:
@@ -270,8 +272,18 @@ def _teacher_table(rows: list[dict], config: ReportConfig, maps: list[str]) -> l
             lines.append(f"| {m} | {n} | " + " | ".join(
                 "—" if c is None else (f"**{_fmt_cell(c)}**" if c is best else _fmt_cell(c)) for c in row) + " |")
     lines += ["", "Paired (same seeds, failures at the time limit), the teacher against each:", "",
-              *_goal_table(rows, [TEACHER_LABEL], tuple(label(p) for p in config.teacher_baselines), config.robots)]
+              *_goal_table(rows, [TEACHER_LABEL], baselines, config.robots), "",
+              f"Every cell with its interval: [{TEACHER_LABEL}](data/"
+              f"{_paired_file(config, TEACHER_LABEL, rows, baselines).name})."]
     return lines
+
+
+def _paired_file(config: ReportConfig, method: str, rows: list[dict], baselines: tuple[str, ...]) -> Path:
+    """``docs/data/paired-METHOD.md``: the method's every cell against each baseline, with its interval."""
+    path = Path(config.docs) / "data" / f"paired-{re.sub(r'[^A-Za-z0-9._-]+', '_', method)}.md"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return atomic_write_text(path, f"# {method}: paired comparisons (docs/results.md)\n\n"
+                             + paired_markdown(summarise(rows, method, list(baselines))) + "\n")
 
 
 def _copy_data(config: ReportConfig) -> None:
@@ -418,6 +430,8 @@ def write_results(config: ReportConfig) -> Path:
               "nearest, 0.95x information gain, 1x MinPos) with no more failures. The goal: every target in at "
               "least 80 % of the cells.", "",
               *_goal_table(rows, learned, config.classic, config.robots), "",
+              "Every cell with its interval: " + ", ".join(
+                  f"[{m}](data/{_paired_file(config, m, rows, config.classic).name})" for m in learned) + ".", "",
               "Fastest of the row (fewest failures, then the lowest mean), against both nearest and information "
               "gain:", ""]
     for s in learned:
