@@ -70,7 +70,11 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
                    "| student-v1 | 2 | ", "| mrsac (full comm) | all | ", "cells meeting every target"):
         assert needle in text, needle
     # The teacher has its own table (beside nearest with full comm), never the comm columns.
+    completion_header = next(line for line in text.splitlines() if line.startswith("| map | robots | comm |"))
+    assert "mrsac" not in completion_header
     assert "| tiny/offices | 2 | 0.8 | " not in text.split("## The MR-SAC teacher")[1]
+    assert json.loads((tmp_path / "work" / "teacher" / "conditions.json").read_text()) == {"full_comm": True}
+    assert (tmp_path / "docs" / "data" / "teacher.conditions.json").exists()
     full_comm, _ = load_results(tmp_path / "work" / "teacher")
     assert {r["planner"] for r in full_comm} == {config.teacher, "nearest"} and {r["comm_success"] for r in full_comm} == {1.0}
     assert "| tiny/offices | 2 | 0.8 | 1 |" in (tmp_path / "docs" / "data" / "paired-student-v1.md").read_text()

@@ -294,6 +294,24 @@ def test_a_noisy_sweep_records_its_noise_and_refuses_another(tmp_path):
     assert NoisyRunner().conditions() == {}  # no noise: interchangeable with a plain sweep
 
 
+def test_a_full_comm_sweep_links_every_planner_and_records_it(tmp_path):
+    from mjexplore.experiments.runs import CONDITIONS_JSON, NoisyRunner
+
+    cfg = SweepConfig(maps=("tiny/room5",), planners=("nearest",), robots=(2,), comm_success=(1.0,), seeds=1,
+                      time_limit_s=60.0, out_dir=tmp_path / "full")
+    assert run_sweep(cfg, NoisyRunner(full_comm=True), progress=False).failed == 0
+    assert json.loads((cfg.out_dir / CONDITIONS_JSON).read_text()) == {"full_comm": True}
+    run = json.loads(next((cfg.out_dir / RUNS_DIR).glob("*.json")).read_text())
+    assert run["config"]["comm"]["full"] is True  # nearest frontier, not only the teacher, had full comm
+    with pytest.raises(MjexploreError, match="made under"):
+        run_sweep(cfg, progress=False)  # range-limited runs do not join it
+    from mjexplore.experiments.sweep import main
+
+    out = tmp_path / "cli"
+    assert main(sweep_flags(out, 1) + ["--full-comm"]) == 0
+    assert json.loads((out / CONDITIONS_JSON).read_text()) == {"full_comm": True}
+
+
 def test_noisy_runs_do_not_join_a_plain_sweep_folder(tmp_path):
     from mjexplore.experiments.runs import NoisyRunner
 

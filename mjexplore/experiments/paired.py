@@ -49,8 +49,10 @@ class CellComparison:
     """ratio <= target and no more failures than the baseline."""
 
 
-def _paired_times(rows: list[dict], method: str, baseline: str) -> dict[tuple, tuple[np.ndarray, np.ndarray, int, int]]:
-    """Per (map, robots, comm) cell with common seeds: both planners' times (failures at the limit), their failures."""
+def _paired_times(rows: list[dict], method: str, baseline: str
+                  ) -> dict[tuple, tuple[tuple[int, ...], np.ndarray, np.ndarray, int, int]]:
+    """Per (map, robots, comm) cell with common seeds: the seeds, both planners' times (failures at the limit),
+    their failures."""
     runs: dict[tuple, dict[str, dict[int, dict]]] = {}
     for r in rows:
         cell = (r["map"], int(r["robots"]), float(r["comm_success"]))
@@ -64,7 +66,7 @@ def _paired_times(rows: list[dict], method: str, baseline: str) -> dict[tuple, t
         a, b = by_planner.get(method, {}), by_planner.get(baseline, {})
         seeds = sorted(set(a) & set(b))
         if seeds:
-            out[cell] = (np.array([completion_or_limit_s(a[s]) for s in seeds]),
+            out[cell] = (tuple(seeds), np.array([completion_or_limit_s(a[s]) for s in seeds]),
                          np.array([completion_or_limit_s(b[s]) for s in seeds]),
                          sum(not a[s]["completed"] for s in seeds), sum(not b[s]["completed"] for s in seeds))
     return out
@@ -74,7 +76,7 @@ def compare(rows: list[dict], method: str, baseline: str, target: float, rng_see
     """One comparison per (map, robots, comm) cell where both planners ran on the same seeds."""
     out = []
     rng = np.random.default_rng(rng_seed)
-    for (map_name, robots, comm), (ta, tb, fa, fb) in _paired_times(rows, method, baseline).items():
+    for (map_name, robots, comm), (_, ta, tb, fa, fb) in _paired_times(rows, method, baseline).items():
         idx = rng.integers(0, len(ta), size=(RESAMPLES, len(ta)))
         boot = ta[idx].mean(axis=1) / np.maximum(tb[idx].mean(axis=1), 1e-9)
         ratio = float(ta.mean() / max(tb.mean(), 1e-9))
@@ -89,17 +91,21 @@ def pooled_ratio(rows: list[dict], method: str, baseline: str,
                  rng_seed: int = 0) -> tuple[float, tuple[float, float], int] | None:
     """The geometric mean over cells of the per-cell ratios, its 95 % interval and the number of cells.
 
-    The interval resamples the seeds of every cell at once, so it says how sure the overall figure is, which
-    the per-cell intervals cannot. None when no cell is paired."""
+    The interval resamples seeds, one draw per replicate for every cell with the same seeds: a seed fixes the
+    start poses of a (map, team), so the cells of its comm rates are correlated and must move together. None
+    when no cell is paired."""
     pairs = _paired_times(rows, method, baseline)
     if not pairs:
         return None
     rng = np.random.default_rng(rng_seed)
+    draws: dict[tuple, np.ndarray] = {}  # one per seed set (a single one in a full protocol)
     point, boot = 0.0, np.zeros(RESAMPLES)
-    for ta, tb, _, _ in pairs.values():
-        idx = rng.integers(0, len(ta), size=(RESAMPLES, len(ta)))
-        boot += np.log(ta[idx].mean(axis=1) / np.maximum(tb[idx].mean(axis=1), 1e-9))
-        point += math.log(ta.mean() / max(tb.mean(), 1e-9))
+    for seeds, ta, tb, _, _ in pairs.values():
+        if seeds not in draws:
+            draws[seeds] = rng.integers(0, len(seeds), size=(RESAMPLES, len(seeds)))
+        idx = draws[seeds]
+        boot += np.log(np.maximum(ta[idx].mean(axis=1), 1e-9) / np.maximum(tb[idx].mean(axis=1), 1e-9))
+        point += math.log(max(ta.mean(), 1e-9) / max(tb.mean(), 1e-9))
     k = len(pairs)
     lo, hi = np.exp(np.percentile(boot / k, [2.5, 97.5]))
     return math.exp(point / k), (float(lo), float(hi)), k

@@ -33,7 +33,8 @@ import numpy as np
 from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_text
 from mjexplore.paths import CONFIGS_DIR
-from mjexplore.experiments.sweep import NoisyRunner, SweepConfig, load_results, run_sweep
+from mjexplore.experiments.runs import CONDITIONS_JSON, write_results_csv
+from mjexplore.experiments.sweep import NoisyRunner, SweepConfig, SweepTerminated, load_results, run_sweep
 from mjexplore.experiments.paired import TARGETS, pooled_ratio, summarise
 from mjexplore.experiments.paired import markdown as paired_markdown
 from mjexplore.experiments.report import Stat, cells_of, load_metrics, write_figures
@@ -110,7 +111,8 @@ def sweeps(config: ReportConfig) -> dict[str, tuple[SweepConfig, object]]:
                  None),
         "teacher": (SweepConfig(maps=config.maps, planners=(config.teacher,) + config.teacher_baselines,
                                 robots=config.robots,
-                                comm_success=(1.0,), seeds=config.seeds, out_dir=work / "teacher", **common), None),
+                                comm_success=(1.0,), seeds=config.seeds, out_dir=work / "teacher", **common),
+                    NoisyRunner(full_comm=True)),
     }
     conditions = [(r, 0.0) for r in config.range_noise_m] + [(0.0, d) for d in config.dropout]
     for r, d in conditions:
@@ -238,7 +240,8 @@ def _goal_table(rows: list[dict], methods: list[str], baselines: tuple[str, ...]
     95 % interval, the cells that meet the baseline's target, the cells that meet every target, failures."""
     head = ["method", "robots"] + [f"vs {b} [95 %]" for b in baselines] + [
         f"cells ≤ {TARGETS.get(b, 1.0):.2f}x {b}" for b in baselines] + ["cells meeting every target",
-                                                                         "failures (method / " + " / ".join(baselines) + ")"]
+                                                                         "failures in the paired runs (method / "
+                                                                         + " / ".join(baselines) + ")"]
     lines = ["| " + " | ".join(head) + " |", "|---|---:|" + "---:|" * (len(head) - 2)]
     for m in methods:
         for n in (*robots, None):
@@ -250,7 +253,7 @@ def _goal_table(rows: list[dict], methods: list[str], baselines: tuple[str, ...]
             texts = [_pooled_text(sub, m, b) for b in baselines]
             texts += [f"{per[b]['cells_meeting_target']} of {per[b]['cells']}" for b in baselines]
             texts.append(f"**{result['cells_meeting_every_target']} of {result['cells_compared']}**")
-            fails = [sum(not r["completed"] for r in sub if r["planner"] == p) for p in (m, *baselines)]
+            fails = [per[baselines[0]]["method_failures"]] + [per[b]["baseline_failures"] for b in baselines]
             texts.append(" / ".join(map(str, fails)))
             lines.append(f"| {m} | {'all' if n is None else n} | " + " | ".join(texts) + " |")
     return lines
@@ -280,20 +283,27 @@ def _teacher_table(rows: list[dict], config: ReportConfig, maps: list[str]) -> l
 
 def _paired_file(config: ReportConfig, method: str, rows: list[dict], baselines: tuple[str, ...]) -> Path:
     """``docs/data/paired-METHOD.md``: the method's every cell against each baseline, with its interval."""
-    path = Path(config.docs) / "data" / f"paired-{re.sub(r'[^A-Za-z0-9._-]+', '_', method)}.md"
+    path = Path(config.docs) / "data" / f"paired-{re.sub(r'[^A-Za-z0-9._-]+', '_', method).strip('_')}.md"
     path.parent.mkdir(parents=True, exist_ok=True)
     return atomic_write_text(path, f"# {method}: paired comparisons (docs/results.md)\n\n"
                              + paired_markdown(summarise(rows, method, list(baselines))) + "\n")
 
 
 def _copy_data(config: ReportConfig) -> None:
-    """Every sweep's results.csv under docs/data/, so that the report's numbers can be checked from the repo."""
+    """Every sweep's rows, as the report read them, and its conditions under docs/data/, so that the report's
+    numbers can be checked from the repository."""
     data = Path(config.docs) / "data"
     data.mkdir(parents=True, exist_ok=True)
     for name in sweeps(config):
-        src = Path(config.work) / name / "results.csv"
-        if src.exists():
-            atomic_write_text(data / f"{name}.csv", src.read_text(encoding="utf-8"))
+        rows, _ = load_results(Path(config.work) / name)
+        if rows:
+            write_results_csv(data / f"{name}.csv", rows)
+        conditions = Path(config.work) / name / CONDITIONS_JSON
+        target = data / f"{name}.{CONDITIONS_JSON}"
+        if conditions.exists():
+            atomic_write_text(target, conditions.read_text(encoding="utf-8"))
+        elif rows:
+            target.unlink(missing_ok=True)  # a stale copy from an earlier report
 
 
 # ---------------------------------------------------------------------------------------------- learning
@@ -388,6 +398,7 @@ def write_results(config: ReportConfig) -> Path:
     metrics = load_metrics(work / "main", main_rows)
     methods = [label(p) for p in config.classic + config.learned_baselines + config.students]
     learned = [label(p) for p in config.learned_baselines + config.students]
+    classic = tuple(label(p) for p in config.classic)
     maps = [m for m in config.maps if any(r["map"] == m for r in rows)]
     cells = cells_of(rows)
     team_cells = cells + cells_of(teacher_rows)  # per-team tables: the teacher's own (full-comm) cells beside
@@ -426,12 +437,13 @@ def write_results(config: ReportConfig) -> Path:
               "The runs pair by seed (the same start poses and link draws). Per (map, team, comm) cell the ratio is "
               "the method's mean completion time over the baseline's, a run that did not complete counting at the "
               "time limit; the table gives the geometric mean of these ratios over the cells with a 95 % interval "
-              "(a bootstrap over seeds in every cell at once), and the cells at or under the goal's ratio (0.90x "
-              "nearest, 0.95x information gain, 1x MinPos) with no more failures. The goal: every target in at "
-              "least 80 % of the cells.", "",
-              *_goal_table(rows, learned, config.classic, config.robots), "",
+              "(a bootstrap over seeds, one draw for every cell: a seed fixes a mission's start poses), and the "
+              "cells at or under the goal's ratio (" + ", ".join(f"{TARGETS.get(b, 1.0):.2f}x {b}" for b in classic)
+              + ") with no more failures. The goal: 0.90x nearest and 0.95x information gain in at least 80 % of "
+              "the cells.", "",
+              *_goal_table(rows, learned, classic, config.robots), "",
               "Every cell with its interval: " + ", ".join(
-                  f"[{m}](data/{_paired_file(config, m, rows, config.classic).name})" for m in learned) + ".", "",
+                  f"[{m}](data/{_paired_file(config, m, rows, classic).name})" for m in learned) + ".", "",
               "Fastest of the row (fewest failures, then the lowest mean), against both nearest and information "
               "gain:", ""]
     for s in learned:
@@ -447,7 +459,8 @@ def write_results(config: ReportConfig) -> Path:
                   *_teacher_table(full_comm, config, maps)]
     lines += ["", f"## Explored area over time (Figure 9: {fig9[0]}, {fig9[1]} robots, comm {fig9[2]:g})"
               if fig9 else "## Explored area over time", "", "![Figure 9](figures/fig9_explored_area.png)", "",
-              "## Distance and overlap", "", "Team distance (m), mean over maps, comm rates and seeds:", "",
+              "## Distance and overlap", "", "Team distance (m), mean over maps, comm rates and seeds (the teacher: "
+              "full comm):", "",
               *_per_team_table(team_cells, methods + [TEACHER_LABEL], config, "distance", 0), "",
               "Overlap (sum of the robots' explored fractions minus one; 0 = no area seen twice):", "",
               *_per_team_table(team_cells, methods + [TEACHER_LABEL], config, "overlap", 2), "",
@@ -490,6 +503,11 @@ def main(argv: list[str] | None = None) -> int:
     except MjexploreError as exc:
         print(f"mjexplore.experiments.results: error: {error_line(exc)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (SweepTerminated): finished runs are kept
+        how = "terminated (SIGTERM)" if isinstance(exc, SweepTerminated) else "interrupted"
+        print(f"mjexplore.experiments.results: {how}; finished runs are kept, run the same command again to "
+              "resume", file=sys.stderr)
+        return 143 if isinstance(exc, SweepTerminated) else 130
     print(path)
     return 0
 

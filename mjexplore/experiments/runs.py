@@ -183,21 +183,25 @@ def default_runner(spec: RunSpec) -> dict:
 
 
 CONDITIONS_JSON = "conditions.json"
-"""What every run of a sweep folder shares beyond its `RunSpec` (sensor noise); a resume must match it."""
+"""What every run of a sweep folder shares beyond its `RunSpec` (sensor noise, backend, full communication); a
+resume must match it."""
 
 
 @dataclass(frozen=True)
 class NoisyRunner:
-    """``run_episode`` with LiDAR noise on every robot, or on a training backend (picklable, so it runs in worker
-    processes and on Ray).
+    """``run_episode`` with LiDAR noise on every robot, on a training backend, or with full communication for
+    every planner (picklable, so it runs in worker processes and on Ray).
 
-    The noise and the backend are properties of the whole sweep folder (``conditions.json``), not columns: one
-    folder per condition keeps ``results.csv`` and its keys the same as a plain (noise-free, physics) sweep's.
+    These are properties of the whole sweep folder (``conditions.json``), not columns: one folder per condition
+    keeps ``results.csv`` and its keys the same as a plain (noise-free, physics, range-limited links) sweep's.
     """
 
     range_sigma_m: float = 0.0
     dropout_prob: float = 0.0
     sim_backend: str = "physics"
+    full_comm: bool = False
+    """Every pair linked every round, for every planner (the MR-SAC teacher always is): a like-for-like
+    comparison with the teacher."""
 
     def __post_init__(self) -> None:
         from mjexplore.sim import check_backend
@@ -214,15 +218,18 @@ class NoisyRunner:
         from mjexplore.sim.lidar import LidarNoise
 
         return run_episode(spec, LidarNoise(range_sigma_m=self.range_sigma_m, dropout_prob=self.dropout_prob),
-                           sim_backend=self.sim_backend)
+                           sim_backend=self.sim_backend, full_comm=self.full_comm)
 
     def conditions(self) -> dict:
-        """{} without noise on physics: such a folder is interchangeable with a plain sweep's."""
+        """{} without noise on physics with range-limited links: such a folder is interchangeable with a plain
+        sweep's."""
         out = {}
         if self.range_sigma_m or self.dropout_prob:
             out["lidar_noise"] = {"range_sigma_m": self.range_sigma_m, "dropout_prob": self.dropout_prob}
         if self.sim_backend != "physics":
             out["sim_backend"] = self.sim_backend
+        if self.full_comm:
+            out["full_comm"] = True
         return out
 
 
@@ -346,7 +353,8 @@ def _csv_line(values: Sequence) -> str:
     return buf.getvalue()
 
 
-def _write_results(path: Path, rows: list[dict]) -> None:
+def write_results_csv(path: Path, rows: list[dict]) -> None:
+    """``rows`` as a results.csv file, written atomically."""
     atomic_write_text(path, _csv_line(COLUMNS) + "".join(_csv_line([r[c] for c in COLUMNS]) for r in rows))
 
 
@@ -445,10 +453,10 @@ def _watch_parent(parent_pid: int) -> None:
     os._exit(1)
 
 
-def run_episode(spec: "RunSpec", lidar_noise=None, sim_backend: str = "physics") -> dict:
+def run_episode(spec: "RunSpec", lidar_noise=None, sim_backend: str = "physics", full_comm: bool = False) -> dict:
     """One sweep run: ``spec`` has ``map, planner, robots, comm_success, seed, time_limit_s`` (a `RunSpec`);
     ``lidar_noise`` perturbs every robot's LiDAR (robustness studies); ``sim_backend`` as `ExploreConfig.backend`
-    (physics for every reported figure)."""
+    (physics for every reported figure); ``full_comm`` links every pair every round, whatever the planner."""
     from mjexplore.maps.catalog import resolve_map
     from mjexplore.mission.comm import CommConfig
     from mjexplore.mission.runner import Exploration, ExploreConfig, explore
@@ -460,7 +468,7 @@ def run_episode(spec: "RunSpec", lidar_noise=None, sim_backend: str = "physics")
     world = build_world(resolve_map(spec.map), spec.robots, seed=spec.seed)
     selector = make_selector(spec.planner)
     # The MR-SAC teacher is the centralized reference (paper section 5): it always has full communication.
-    comm = CommConfig(success_prob=spec.comm_success, full=selector.name == "mrsac")
+    comm = CommConfig(success_prob=spec.comm_success, full=full_comm or selector.name == "mrsac")
     config = ExploreConfig(time_limit_s=spec.time_limit_s, comm=comm, backend=sim_backend,
                            sim=SimConfig(lidar_noise=lidar_noise or LidarNoise()))
     exp = Exploration(world, selector, config, seed=spec.seed)

@@ -44,7 +44,7 @@ from mjexplore.fileio import atomic_write_json
 from mjexplore.sim import BACKENDS as SIM_BACKENDS
 from mjexplore.experiments.runs import (BACKENDS, RESULTS_CSV, RUNS_DIR, LOCK_FILE, COLUMNS, RunSpec, SweepConfig,
                                         SweepOutcome, expand, default_runner, NoisyRunner, _check_conditions,
-                                        load_results, _csv_line, _write_results, _limit_text, row_from_metrics,
+                                        load_results, _csv_line, write_results_csv, _limit_text, row_from_metrics,
                                         _error_row, one_line, call_runner, init_worker)
 
 try:
@@ -165,7 +165,7 @@ def _resume(config: SweepConfig, retry_errors: bool) -> tuple[list[RunSpec], int
         kept = [r for r in rows if not r["termination_reason"].startswith("error: ")]
         dropped, rows = dropped + len(rows) - len(kept), kept
     if dropped or not path.exists():
-        _write_results(path, rows)
+        write_results_csv(path, rows)
     done = {r["key"]: r for r in rows}
     todo, skipped = [], 0
     for spec in expand(config):
@@ -339,6 +339,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sim-backend", choices=SIM_BACKENDS, default="physics",
                         help="simulation backend of every run: physics (default; every reported figure) or the "
                              "training backends kinematic and event (kept in DIR/conditions.json)")
+    parser.add_argument("--full-comm", action="store_true",
+                        help="every pair of robots linked every round, for every planner, as the MR-SAC teacher "
+                             "always is (kept in DIR/conditions.json)")
     parser.add_argument("--retry-errors", action="store_true", help="run again the runs recorded as errors")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.epilog = ("exit status: 0 when the sweep finished, also when some runs failed (a warning says how many); "
@@ -355,8 +358,9 @@ def config_from_args(ns: argparse.Namespace) -> SweepConfig:
 def cmd_benchmark(ns: argparse.Namespace) -> int:
     """Run the sweep from parsed flags and print its outcome as one JSON line (exit status: module docstring)."""
     runner = default_runner
-    if ns.range_noise or ns.dropout or ns.sim_backend != "physics":
-        runner = NoisyRunner(range_sigma_m=ns.range_noise, dropout_prob=ns.dropout, sim_backend=ns.sim_backend)
+    if ns.range_noise or ns.dropout or ns.sim_backend != "physics" or ns.full_comm:
+        runner = NoisyRunner(range_sigma_m=ns.range_noise, dropout_prob=ns.dropout, sim_backend=ns.sim_backend,
+                             full_comm=ns.full_comm)
     config = config_from_args(ns)
     try:
         outcome = run_sweep(config, runner, progress=not ns.no_progress, retry_errors=ns.retry_errors)
