@@ -191,6 +191,9 @@ class DaggerSelector(GoalSelector):
     def bind_truth(self, free: np.ndarray) -> None:
         self.expert.bind_truth(free)
 
+    def bind_exploration(self, exp) -> None:
+        self.expert.bind_exploration(exp)
+
     def choose(self, view: RobotView) -> Goal | None:
         cand = self.students.candidates(view)
         mine = self.students.goal_from(view, cand)

@@ -183,6 +183,7 @@ class Exploration:
         free = free_truth(w.grid, self.frame)
         if self.selector.privileged:
             self.selector.bind_truth(free)
+            self.selector.bind_exploration(self)
         free_cells = int(free.sum())
         self.unreachable_free_m2 = (free_cells - self.reachable_cells) * self.cell_area_m2
         self.time_limit_s = (cfg.time_limit_s if cfg.time_limit_s is not None
@@ -341,7 +342,7 @@ class Exploration:
                     goals = self.selector.choose_team(views)
                 any_frontier = any(v.frontiers for v in views)
                 for i, g in enumerate(goals):
-                    self._set_goal(i, g)
+                    self.set_goal(i, g)
             else:
                 goals, any_frontier = [], False
                 for i in range(n):
@@ -349,11 +350,11 @@ class Exploration:
                     any_frontier |= bool(v.frontiers)
                     with self.watch("planning"):
                         goals.append(self.selector.choose(v))
-                    self._set_goal(i, goals[-1])
+                    self.set_goal(i, goals[-1])
             # Everyone idle with frontiers left means stale claims (teammates' goals heard long ago): retry.
             if any(g is not None for g in goals) or not any_frontier:
                 break
-        self._after_decision()
+        self.end_decision()
         if all(g is None for g in goals) and not any_frontier and not self.done:
             # Frontiers that every robot gave up on (unreachable, hopeless, or reached without clearing them)
             # are not "no frontier": the mission ends, but not as a completed exploration.
@@ -376,10 +377,12 @@ class Exploration:
         if len(goals) != self.world.n_robots:
             raise ValueError(f"{len(goals)} goals for {self.world.n_robots} robots")
         for i, g in enumerate(goals):
-            self._set_goal(i, g)
-        self._after_decision()
+            self.set_goal(i, g)
+        self.end_decision()
 
-    def _set_goal(self, i: int, goal: Goal | None) -> None:
+    def set_goal(self, i: int, goal: Goal | None) -> None:
+        """Give robot i ``goal`` (None: stay) and announce it; an unreachable goal is blacklisted. Call
+        `end_decision` once every robot has its goal."""
         nav = self.navigators[i]
         current = self.goals[i]
         if (goal is not None and current is not None and nav.status is NavStatus.DRIVING
@@ -400,7 +403,8 @@ class Exploration:
                 self._idle_since[i] = self.sim.time_s
         self._announce(i)
 
-    def _after_decision(self) -> None:
+    def end_decision(self) -> None:
+        """The decision is made: count it, and start the next step's bookkeeping."""
         self.decisions += 1
         self.needs_decision = False
         self.step_scanned[:] = False

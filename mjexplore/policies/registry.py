@@ -55,6 +55,8 @@ def make_selector(name: str, **kwargs) -> GoalSelector:
     """
     if name.startswith(("infogain:", "oracle:")):
         return _weighted_infogain(name)
+    if name.startswith("rollout:"):
+        return _rollout(name)
     name, sep, checkpoint = name.partition("=")
     if sep:
         if name not in LEARNED:
@@ -65,6 +67,23 @@ def make_selector(name: str, **kwargs) -> GoalSelector:
     except KeyError:
         raise MjexploreError(f"unknown planner {name!r}; valid planners: {', '.join(planner_names())}") from None
     return factory(**kwargs)
+
+
+def _rollout(spec: str) -> GoalSelector:
+    """``rollout:K,H`` or ``rollout:K,H,G,D,C``: `RolloutExpert` scoring the K best frontiers of information gain
+    (weights G, D, C; default 1, 1, 0.5) by H simulated seconds of the mission ahead."""
+    from mjexplore.decision.selectors.infogain import InfoGainWeights
+    from mjexplore.decision.selectors.rollout import RolloutExpert
+
+    try:
+        values = [float(v) for v in spec.partition(":")[2].split(",")]
+        if len(values) not in (2, 5) or values[0] != int(values[0]):
+            raise ValueError
+        weights = InfoGainWeights(*values[2:]) if len(values) == 5 else InfoGainWeights()
+        return RolloutExpert(int(values[0]), values[1], weights)
+    except ValueError:
+        raise MjexploreError(f"planner {spec!r}: rollout takes K,H (candidates, horizon in seconds) or K,H,G,D,C "
+                             "(and information gain's weights), e.g. rollout:3,60") from None
 
 
 def _weighted_infogain(spec: str) -> GoalSelector:

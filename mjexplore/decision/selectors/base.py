@@ -141,6 +141,10 @@ class GoalSelector(ABC):
         """The true free cells of the episode's map ((H, W) bool on the robots' map frame), given at its start to a
         ``privileged`` selector."""
 
+    def bind_exploration(self, exp) -> None:
+        """The mission itself (`Exploration`), given at its start to a ``privileged`` selector that simulates it
+        ahead (`RolloutExpert`)."""
+
     def choose_team(self, views: Sequence[RobotView]) -> list[Goal | None]:
         return [self.choose(v) for v in views]
 

@@ -37,9 +37,16 @@ class InformationGain(GoalSelector):
         self.weights = weights
 
     def choose(self, view: RobotView) -> Goal | None:
-        open_ = self.open_frontiers(view)
+        open_, utility = self.utilities(view)
         if open_.size == 0:
             return None
+        return goal_at(view, int(open_[np.argmax(utility)]))
+
+    def utilities(self, view: RobotView) -> tuple[np.ndarray, np.ndarray]:
+        """The open frontiers (indices into the view's) and their utility U_i."""
+        open_ = self.open_frontiers(view)
+        if open_.size == 0:
+            return open_, np.zeros(0)
         w = self.weights
         gain = self.gains_m2(view, open_)
         dist = view.path_cost_m[open_]
@@ -47,7 +54,7 @@ class InformationGain(GoalSelector):
         sep = view.teammate_separation(view.centres_xy[open_])
         if sep is not None:
             utility = utility + w.coordination * sep
-        return goal_at(view, int(open_[np.argmax(utility)]))
+        return open_, utility
 
     def gains_m2(self, view: RobotView, frontiers: np.ndarray) -> np.ndarray:
         """(K,) the information gain of each of ``frontiers`` (indices into the view's)."""

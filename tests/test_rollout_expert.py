@@ -1,0 +1,71 @@
+"""The rollout expert: it simulates the mission ahead in a copy, never touches the mission itself, reduces to
+information gain with one candidate, and is a demonstrator only (it needs the runner to bind the mission)."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from mjexplore.decision.selectors.infogain import InformationGain
+from mjexplore.decision.selectors.rollout import RolloutExpert
+from mjexplore.errors import MjexploreError
+from mjexplore.maps.catalog import resolve_map
+from mjexplore.mission.runner import Exploration, ExploreConfig, explore
+from mjexplore.policies.registry import make_selector
+from mjexplore.world.builder import build_world
+
+CONFIG = ExploreConfig(backend="event", time_limit_s=200.0)
+
+
+def _mission(selector, seed=1, robots=2):
+    return Exploration(build_world(resolve_map("tiny/offices"), robots, seed=seed), selector, CONFIG, seed=seed)
+
+
+def test_one_candidate_is_information_gain_and_a_rollout_leaves_the_mission_alone():
+    a = explore(_mission(InformationGain()))
+    expert = make_selector("rollout:1,30")
+    b = explore(_mission(expert))
+    assert expert.rollouts == 0 and a["sim_time_s"] == b["sim_time_s"] and a["decisions"] == b["decisions"]
+    # Mid-mission, scoring candidates copies the mission: its time, poses, maps and link draws stay as they were.
+    expert = RolloutExpert(candidates=3, horizon_s=20.0)
+    exp = _mission(expert)
+    exp.decide()
+    exp.run_until_decision()
+    before = (exp.sim.time_s, exp.sim.estimated_poses().copy(), [m.classes().copy() for m in exp.maps],
+              copy.deepcopy(exp.comm.rng.bit_generator.state))
+    goal = expert.choose(exp.view(0))
+    assert goal is not None and expert.rollouts >= 2
+    assert exp.sim.time_s == before[0] and np.array_equal(exp.sim.estimated_poses(), before[1])
+    assert all(np.array_equal(m.classes(), c) for m, c in zip(exp.maps, before[2]))
+    assert exp.comm.rng.bit_generator.state == before[3]
+
+
+def test_a_rollout_expert_explores_deterministically():
+    runs = [explore(_mission(make_selector("rollout:2,20"), seed=3)) for _ in range(2)]
+    assert runs[0]["completed"] and runs[0]["sim_time_s"] == runs[1]["sim_time_s"]
+
+
+def test_it_needs_the_mission_and_bad_specs_are_one_line():
+    expert = RolloutExpert()
+    assert expert.privileged and not InformationGain.privileged
+    exp = _mission(InformationGain())
+    with pytest.raises(RuntimeError, match="bind_exploration"):
+        expert.choose(exp.view(0))
+    for bad in ("rollout:3", "rollout:0,60", "rollout:2.5,60", "rollout:3,-1", "rollout:3,60,1"):
+        with pytest.raises(MjexploreError, match="rollout takes K,H"):
+            make_selector(bad)
+    assert make_selector("rollout:4,90,1,2,2").base.weights.distance == 2.0
+
+
+def test_dagger_hands_the_mission_to_its_expert():
+    from types import SimpleNamespace
+
+    from mjexplore.learning.dagger import DaggerSelector
+
+    expert = RolloutExpert(candidates=2, horizon_s=10.0)
+    sel = DaggerSelector(expert, SimpleNamespace(claim_radius_m=2.0), beta=1.0, rng=np.random.default_rng(0),
+                         episode=0)
+    assert sel.privileged
+    exp = object()
+    sel.bind_exploration(exp)
+    assert expert._exp is exp
