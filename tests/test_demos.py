@@ -19,6 +19,16 @@ DEMO = dict(demo_planner="minpos", demo_episodes=2, bc_updates=6, bc_weight=0.5,
             env={"explore": {"kinematic": {"scan_mode": "distance", "scan_distance_m": 0.25}}})
 
 
+def test_an_expert_that_simulates_the_mission_is_refused_in_the_team_env():
+    from mjexplore.errors import MjexploreError
+
+    cfg = tiny()
+    env = TeamExploreEnv(cfg.episode_env())
+    env.reset(seed=1, options={"map": "tiny/four_rooms"})
+    with pytest.raises(MjexploreError, match="labels DAgger"):
+        expert_action(env, make_selector("rollout:2,30"))
+
+
 def test_expert_actions_are_allowed_and_follow_the_planner():
     cfg = tiny()
     env = TeamExploreEnv(cfg.episode_env())

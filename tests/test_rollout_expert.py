@@ -51,7 +51,8 @@ def test_it_needs_the_mission_and_bad_specs_are_one_line():
     exp = _mission(InformationGain())
     with pytest.raises(RuntimeError, match="bind_exploration"):
         expert.choose(exp.view(0))
-    for bad in ("rollout:3", "rollout:0,60", "rollout:2.5,60", "rollout:3,-1", "rollout:3,60,1"):
+    for bad in ("rollout:3", "rollout:0,60", "rollout:2.5,60", "rollout:3,-1", "rollout:3,60,1", "rollout:inf,60",
+                "rollout:3,inf"):
         with pytest.raises(MjexploreError, match="rollout takes K,H"):
             make_selector(bad)
     assert make_selector("rollout:4,90,1,2,2").base.weights.distance == 2.0

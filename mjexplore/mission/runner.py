@@ -205,7 +205,7 @@ class Exploration:
         """Wall seconds per stage: physics (or the kinematic backend's motion), LiDAR (posing the rings, culling,
         MuJoCo's rangefinders, scans), mapping, comm, frontiers, planning (views and selectors, first plans),
         control (navigators, replans, right of way)."""
-        self._sim_watch = self.watch.split("physics", "lidar", lambda: self.sim.lidar_wall_s)
+        self._sim_watch = self.watch.split("physics", "lidar", self._lidar_wall_s)  # a bound method: a copy's own
         self._next_goal_check = 0.0
         self._next_curve = 0.0
         self._next_trail = 0.0
@@ -222,6 +222,9 @@ class Exploration:
         self._sample_curve(force=True)
         self.needs_decision = True
         self._triggers: list[str] = ["start"]
+
+    def _lidar_wall_s(self) -> float:
+        return self.sim.lidar_wall_s
 
     # ------------------------------------------------------------------------------------- knowledge
     def team_map(self) -> OccupancyMap:
@@ -552,6 +555,10 @@ class Exploration:
             if not frontier_near(self.maps[i].logodds, row, col, r, c.free_below, c.occupied_above):
                 out.append(f"r{i}:explored")
         return out
+
+    def explored_fraction(self) -> float:
+        """The reachable fraction the team has ever known free: the measure that ends the mission."""
+        return self._team_coverage()[0]
 
     def _team_coverage(self) -> tuple[float, float]:
         """(coverage, explored free m²) of what the team has ever known free.

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjexplore.decision.selectors.base import GoalSelector
+from mjexplore.errors import MjexploreError
 from mjexplore.mapping.occupancy import free_truth
 from mjexplore.planning.reach import nearest_index
 from mjexplore.envs import TeamExploreEnv
@@ -21,6 +22,9 @@ def expert_action(env: TeamExploreEnv, selector: GoalSelector) -> np.ndarray:
     """(n,) pixel actions, all allowed by the current action mask, for the goals ``selector`` picks now."""
     exp = env.exp
     n = exp.world.n_robots
+    if selector.needs_mission:
+        raise MjexploreError(f"planner {selector.name!r} simulates the mission ahead: it labels DAgger's missions "
+                             "(mjexplore train dagger), not the team environment's demonstrations")
     if selector.privileged:  # the team env's mission decides through the env, so it binds no selector's truth
         selector.bind_truth(free_truth(exp.world.grid, exp.frame))
     cand = env.candidates

@@ -81,7 +81,7 @@ def _rollout(spec: str) -> GoalSelector:
             raise ValueError
         weights = InfoGainWeights(*values[2:]) if len(values) == 5 else InfoGainWeights()
         return RolloutExpert(int(values[0]), values[1], weights)
-    except ValueError:
+    except (ValueError, OverflowError):
         raise MjexploreError(f"planner {spec!r}: rollout takes K,H (candidates, horizon in seconds) or K,H,G,D,C "
                              "(and information gain's weights), e.g. rollout:3,60") from None
 

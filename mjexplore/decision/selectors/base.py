@@ -126,6 +126,8 @@ class GoalSelector(ABC):
     """Whether `choose` reads ``Frontier.info_gain_m2``; the runner casts the gain rays only for those that do."""
     privileged: bool = False
     """Whether it sees the true map (`bind_truth`): a demonstrator to imitate, never a planner to compare."""
+    needs_mission: bool = False
+    """Whether it simulates the mission ahead (`bind_exploration`): a runner's mission must drive it."""
     redecide_after_new_m2: float = math.inf
     """A robot whose scans since the last decision revealed this much area the team did not know then decides
     again, its goal not yet reached (DME-DRL cuts its moves short so)."""

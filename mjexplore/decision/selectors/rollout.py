@@ -6,7 +6,9 @@ What completion time rewards is what the team will have explored soon after: a p
 worth more than a hall behind it. So for robot i this expert copies the mission at the decision, gives robot
 i the candidate, lets information gain decide for everyone else from there on, runs the copy for
 ``horizon_s`` of simulated time (to its next decision after that), and keeps the candidate whose copy explored
-fastest (reachable coverage gained per second; a copy that finished counts its completion). The copy shares
+fastest (reachable coverage gained per second; a copy that completed counts the time it took, one that ended
+otherwise the whole horizon). The rest of the decision in the copy skips the runner's second pass that ignores
+stale claims. The copy shares
 the mission's future link draws and sensor noise: it is privileged, an expert to imitate, never a planner to
 compare. On the event backend a copy costs a few milliseconds; each rollout costs what ``horizon_s`` of the
 mission does.
@@ -30,9 +32,11 @@ class RolloutExpert(GoalSelector):
     name = "rollout"
     uses_info_gain = True
     privileged = True
+    needs_mission = True
+    """It decides on the mission itself, so only a runner's mission can drive it (not the team env's actions)."""
 
     def __init__(self, candidates: int = 3, horizon_s: float = 60.0, weights: InfoGainWeights = InfoGainWeights()):
-        if candidates < 1 or not horizon_s > 0:
+        if candidates < 1 or not 0 < horizon_s < float("inf"):
             raise ValueError(f"rollout: candidates >= 1 and horizon_s > 0, got {candidates}, {horizon_s}")
         self.candidates, self.horizon_s = int(candidates), float(horizon_s)
         self.base = InformationGain(weights)
@@ -65,7 +69,7 @@ class RolloutExpert(GoalSelector):
         memo = {id(exp.world): exp.world, id(exp.selector): self.base, id(exp.tick_hooks): []}
         sim = copy.deepcopy(exp, memo)
         self.rollouts += 1
-        start_s, start_cov = sim.sim.time_s, sim.coverage()
+        start_s, start_cov = sim.sim.time_s, sim.explored_fraction()
         sim.set_goal(i, goal)
         for j in range(i + 1, exp.world.n_robots):  # the rest of this decision, as the runner would make it
             sim.set_goal(j, self.base.choose(sim.view(j)))
@@ -76,6 +80,7 @@ class RolloutExpert(GoalSelector):
             if sim.done or sim.sim.time_s >= end_s:
                 break
             sim.decide()
-        elapsed = max(sim.sim.time_s - start_s, 1e-6)
-        gained = (1.0 if sim.termination_reason == "coverage" else sim.coverage()) - start_cov
-        return gained / elapsed
+        elapsed = sim.sim.time_s - start_s
+        if sim.termination_reason != "coverage":  # an early end (given up, time limit) is no quicker exploration
+            elapsed = max(elapsed, self.horizon_s)
+        return (sim.explored_fraction() - start_cov) / max(elapsed, 1e-6)
