@@ -23,7 +23,7 @@ from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.policies.checkpoint import load_students
 from mjexplore.policies.planners import StudentPlanner
 from mjexplore.policies.registry import make_selector
-from mjexplore.policies.student import Student
+from mjexplore.policies.student import Student, StudentConfig
 from mjexplore.world.builder import build_world
 
 SMOKE = load_config("mjexplore/learning/configs/dagger_smoke.yaml", DaggerConfig)
@@ -260,3 +260,26 @@ def test_explore_mapping_changes_only_what_it_names_and_joint_experts_are_refuse
     cfg.write_text("expert: mrsac\n")
     with pytest.raises(MjexploreError, match="c.yaml:1: .*expert.*whole team"):
         load_config(cfg, DaggerConfig)
+
+
+def test_table1_trains_its_variants_by_dagger_and_resumes(tmp_path, capsys):
+    import yaml
+
+    from mjexplore.learning.table1 import main as table1
+
+    cfg = yaml.safe_load(Path("mjexplore/learning/configs/dagger_smoke.yaml").read_text()) | {
+        "iterations": 1, "episodes_per_iteration": 1}
+    (tmp_path / "d.yaml").write_text(yaml.safe_dump(cfg))
+    args = ["--dagger", str(tmp_path / "d.yaml"), "--robots", "2", "--map", "tiny/four_rooms", "--runs", "1",
+            "--variants", "1", "2", "--time-limit", "120", "--out", str(tmp_path / "t")]
+    assert table1(args) == 0
+    text = (tmp_path / "t" / "table1.md").read_text()
+    assert "| 1 | 2 | GRU | 3 | 2 |" in text and "| 2 |" in text
+    (student,) = set(load_students(tmp_path / "t" / "2robots" / "variant2" / "best.pt", n_robots=2))
+    v2 = StudentConfig.table1(2)
+    assert (student.config.c1, student.config.rnn, student.config.tc, student.config.c2) == (v2.c1, v2.rnn, v2.tc, v2.c2)
+    before = (tmp_path / "t" / "table1.csv").read_text()
+    assert table1(args) == 0 and (tmp_path / "t" / "table1.csv").read_text() == before  # all done: nothing rerun
+    capsys.readouterr()
+    assert table1(["--teacher", "x", "--map", "tiny/four_rooms", "--out", str(tmp_path / "u")]) == 2
+    assert "expected N=CHECKPOINT" in capsys.readouterr().err

@@ -1,21 +1,27 @@
-"""Table 1 of the paper: every student variant distilled from one teacher per team size, then evaluated.
+"""Table 1 of the paper: every student variant trained for each team size, then evaluated.
 
 Run::
 
     python -m mjexplore.learning.table1 --teacher 3=RUN3/checkpoint.pt --teacher 4=RUN4/checkpoint.pt \\
-        --map orz201d --runs 100 --out out/table1 [--variants 1 2 ... 12] [--config distill.yaml]
+        --map rooms:1999 --runs 20 --out out/table1 [--variants 1 2 ... 12] [--config distill.yaml]
+    python -m mjexplore.learning.table1 --dagger mjexplore/learning/configs/dagger_v1.yaml --robots 3 4 5 \\
+        --map rooms:1999 --runs 20 --out out/table1-dagger [--variants ...]
 
-Each ``--teacher N=CKPT`` names an MR-SAC checkpoint for a team of N (its run folder holds the records).
-For each team size and variant the students are distilled (resumable: an existing ``best.pt`` is reused)
-and run ``--runs`` times on ``--map`` (communication success from the config, physics backend), and
-``table1.md`` lists the mean completion time (s) per variant and team size, like the paper's Table 1.
+Each ``--teacher N=CKPT`` names an MR-SAC checkpoint for a team of N (its run folder holds the records); the
+students are distilled from it, as the paper does. ``--dagger CONFIG`` trains them instead as the shipped
+students are trained: DAgger with CONFIG's expert and schedule, its ``variant`` and ``robots`` set per cell.
+Either way each (team size, variant) trains in its own folder (resumable: an existing ``best.pt`` is reused,
+a run cut short resumes), then runs ``--runs`` times on ``--map`` (physics backend, the config's link success),
+and ``table1.md`` lists the mean completion time (s) per variant and team size, like the paper's Table 1.
 Results stream into ``table1.csv`` as they come, so an interrupted run keeps what it had.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +34,7 @@ from mjexplore.policies.student import StudentConfig
 from mjexplore.policies.planners import StudentPlanner
 from mjexplore.world.builder import build_world
 from mjexplore.learning.csvlog import append_rows, read_rows
+from mjexplore.errors import MjexploreError, error_line
 from mjexplore.learning.distill import DistillConfig, distill, read_config
 
 FIELDS = ["robots", "variant", "run", "completed", "sim_time_s", "coverage"]
@@ -62,38 +69,77 @@ def write_table(rows: list[dict], out: Path) -> Path:
     return atomic_write_text(out / "table1.md", text)
 
 
+def _distillers(teachers: list[str], config_path: Path | None
+                ) -> tuple[dict[int, Callable[[int, Path], None]], CommConfig]:
+    """Per team size: ``train(variant, run_dir)`` distilling from its teacher; the evaluation's links."""
+    config = read_config(config_path) if config_path else DistillConfig()
+    out = {}
+    for spec in teachers:
+        n_text, _, ckpt_text = spec.partition("=")
+        if not n_text.isdigit() or not ckpt_text:
+            raise MjexploreError(f"--teacher {spec!r}: expected N=CHECKPOINT, e.g. 3=runs/teacher-3/checkpoint.pt")
+        ckpt = Path(ckpt_text)
+
+        def train(variant: int, run_dir: Path, ckpt: Path = ckpt) -> None:
+            distill(ckpt, ckpt.parent, variant, run_dir, config, resume=(run_dir / "checkpoint.pt").exists())
+
+        out[int(n_text)] = train
+    return out, config.comm
+
+
+def _daggers(config_path: Path, robots: list[int]) -> tuple[dict[int, Callable[[int, Path], None]], CommConfig]:
+    """Per team size: ``train(variant, run_dir)`` by DAgger with the config's expert and schedule."""
+    from mjexplore.learning.dagger import dagger
+    from mjexplore.learning.dagger import read_config as read_dagger_config
+
+    base = read_dagger_config(config_path)
+    out = {}
+    for n in robots:
+        def train(variant: int, run_dir: Path, n: int = n) -> None:
+            dagger(dataclasses.replace(base, robots=n, variant=variant), run_dir,
+                   resume=(run_dir / "checkpoint.pt").exists())
+
+        out[n] = train
+    return out, base.explore.comm
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--teacher", action="append", required=True, metavar="N=CKPT")
+    ap = argparse.ArgumentParser(prog="python -m mjexplore.learning.table1", description=__doc__.splitlines()[0])
+    how = ap.add_mutually_exclusive_group(required=True)
+    how.add_argument("--teacher", action="append", metavar="N=CKPT", help="distil from this MR-SAC teacher")
+    how.add_argument("--dagger", type=Path, metavar="CONFIG", help="train by DAgger with this config")
+    ap.add_argument("--robots", type=int, nargs="+", default=[3], help="team sizes, with --dagger (default: 3)")
     ap.add_argument("--map", required=True)
     ap.add_argument("--runs", type=int, default=100)
     ap.add_argument("--variants", type=int, nargs="+", default=list(range(1, 13)))
-    ap.add_argument("--config", type=Path, default=None)
+    ap.add_argument("--config", type=Path, default=None, help="the distillation config, with --teacher")
     ap.add_argument("--time-limit", type=float, default=900.0)
     ap.add_argument("--out", type=Path, required=True)
     ns = ap.parse_args(argv)
-    config = read_config(ns.config) if ns.config else DistillConfig()
-    ns.out.mkdir(parents=True, exist_ok=True)
-    path = ns.out / "table1.csv"
-    done = set()
-    rows: list[dict] = []
-    if path.exists():
-        rows = read_rows(path)
-        done = {(int(r["robots"]), int(r["variant"])) for r in rows}
-    for spec in ns.teacher:
-        n_text, _, ckpt = spec.partition("=")
-        robots, ckpt = int(n_text), Path(ckpt)
-        for variant in ns.variants:
-            if (robots, variant) in done:
-                continue
-            run_dir = ns.out / f"{robots}robots" / f"variant{variant}"
-            best = run_dir / "best.pt"
-            if not best.exists():
-                distill(ckpt, ckpt.parent, variant, run_dir, config, resume=(run_dir / "checkpoint.pt").exists())
-            new = [{"robots": robots, "variant": variant} | r
-                   for r in evaluate(best, robots, ns.map, ns.runs, config.comm, ns.time_limit)]
-            append_rows(path, new, FIELDS)
-            rows += new
+    try:
+        trainers, comm = _daggers(ns.dagger, ns.robots) if ns.dagger else _distillers(ns.teacher, ns.config)
+        ns.out.mkdir(parents=True, exist_ok=True)
+        path = ns.out / "table1.csv"
+        done = set()
+        rows: list[dict] = []
+        if path.exists():
+            rows = read_rows(path)
+            done = {(int(r["robots"]), int(r["variant"])) for r in rows}
+        for robots, train in trainers.items():
+            for variant in ns.variants:
+                if (robots, variant) in done:
+                    continue
+                run_dir = ns.out / f"{robots}robots" / f"variant{variant}"
+                best = run_dir / "best.pt"
+                if not best.exists():
+                    train(variant, run_dir)
+                new = [{"robots": robots, "variant": variant} | r
+                       for r in evaluate(best, robots, ns.map, ns.runs, comm, ns.time_limit)]
+                append_rows(path, new, FIELDS)
+                rows += new
+    except MjexploreError as exc:
+        print(f"table1: error: {error_line(exc)}", file=sys.stderr)
+        return 2
     print(write_table(rows, ns.out))
     return 0
 
