@@ -327,9 +327,11 @@ def _learning_figure(cards: list[dict], path: Path) -> bool:
 
     from mjexplore.experiments.report import save_figure
 
-    fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.0), layout="constrained")
+    dmedrl = [c for c in cards if c.get("kind") == "dmedrl" and c.get("validation_curve")]
+    panels = 4 if dmedrl else 3
+    fig, axes = plt.subplots(1, panels, figsize=(4.5 * panels, 4.0), layout="constrained")
     top = axes[1].get_xaxis_transform()
-    failed_any = [False, False, False]
+    failed_any = [False] * panels
     for c in teachers:
         offset = 0
         for s in c["stages"]:
@@ -367,6 +369,12 @@ def _learning_figure(cards: list[dict], path: Path) -> bool:
         if at_limit:
             failed_any[2] = True
             axes[2].plot(*zip(*at_limit), "x", color="k", markersize=7)
+    for c in dmedrl:
+        pts = [(int(r["episode"]), float(r["val_completion_time_s"])) for r in c["validation_curve"]]
+        axes[3].plot(*zip(*pts), marker="o", markersize=4, label=f"{c['robots']} robots")
+    if dmedrl:
+        axes[3].set(title="DME-DRL validation completion time", xlabel="training episode",
+                    ylabel="completion time (s)")
     axes[0].set(title="MR-SAC episode reward (running mean)", xlabel="decisions collected", ylabel="reward")
     axes[1].set(title="teacher validation completion time", xlabel="decisions collected", ylabel="completion time (s)")
     axes[2].set(title="student validation completion time", xlabel="epoch (distilled) or DAgger iteration",
@@ -476,6 +484,10 @@ def write_results(config: ReportConfig) -> Path:
             lines.append(f"- {c['file']} stage {s['folder']} ({s['backend']}): {s['episodes']} episodes, "
                          f"{s['env_steps']} decisions, {s['imitation_updates']} imitation + {s['updates']} MR-SAC "
                          f"updates, {s['wall_time_s'] / 60:.0f} min on {c['hardware']}")
+    for c in (c for c in cards if c.get("kind") == "dmedrl"):
+        lines.append(f"- {c['file']} (DME-DRL, MADDPG): {c['episodes']} episodes, {c['decisions']} decisions, "
+                     f"{c['updates']} updates, {c['wall_time_s'] / 60:.0f} min on {c['hardware']}; best validation "
+                     f"at episode {c['best_episode']}")
     discussion = docs / "discussion.md"
     if discussion.exists():  # written by hand about a given run of this report: the only text not computed here
         lines += ["", discussion.read_text().strip(), ""]
