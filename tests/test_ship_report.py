@@ -119,3 +119,18 @@ def test_a_finished_stage_stored_with_the_flat_kinematic_keys_is_reused(tmp_path
     (tmp_path / "config.json").write_text(json.dumps(flat | {"kinematic_scan_distance_m": 1.0}))
     with pytest.raises(MjexploreError, match=r"finished with another config \(env.explore.kinematic.scan_distance_m\)"):
         _done(tmp_path, config)
+
+
+def test_the_learning_figure_draws_dme_drl_beside_the_teacher(tmp_path):
+    from mjexplore.experiments.results import _learning_figure
+
+    teacher = {"kind": "mrsac", "robots": 3, "stages": [
+        {"backend": "event", "training_curve": [{"env_steps": "10", "episode_reward": "-5"}],
+         "validation_curve": [{"env_steps": "10", "completion_time_s": "300"}]}]}
+    dmedrl = {"kind": "dmedrl", "robots": 3, "validation_curve": [
+        {"episode": "10", "updates": "5", "val_completion_time_s": "700"},
+        {"episode": "20", "updates": "9", "val_completion_time_s": "650"}]}
+    assert _learning_figure([teacher, dmedrl], tmp_path / "a.png") and _learning_figure([teacher], tmp_path / "b.png")
+    from PIL import Image
+
+    assert Image.open(tmp_path / "a.png").width > Image.open(tmp_path / "b.png").width  # a fourth panel
