@@ -131,6 +131,6 @@ def test_the_learning_figure_draws_dme_drl_beside_the_teacher(tmp_path):
         {"episode": "10", "updates": "5", "val_completion_time_s": "700"},
         {"episode": "20", "updates": "9", "val_completion_time_s": "650"}]}
     assert _learning_figure([teacher, dmedrl], tmp_path / "a.png") and _learning_figure([teacher], tmp_path / "b.png")
-    from PIL import Image
+    import cv2
 
-    assert Image.open(tmp_path / "a.png").width > Image.open(tmp_path / "b.png").width  # a fourth panel
+    assert cv2.imread(str(tmp_path / "a.png")).shape[1] > cv2.imread(str(tmp_path / "b.png")).shape[1]  # 4th panel
