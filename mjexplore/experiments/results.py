@@ -474,7 +474,7 @@ def write_results(config: ReportConfig) -> Path:
               *_per_team_table(team_cells, methods + [TEACHER_LABEL], config, "overlap", 2), "",
               "## Student size (Table 1 style)", "",
               "Mean completion time (s) over the test maps and both comm rates, per shipped student variant "
-              "(`python -m mjexplore.learning.table1` distils and scores all 12 variants).", "",
+              "(`python -m mjexplore.learning.table1 --dagger CONFIG` trains and scores all 12 variants).", "",
               *_per_team_table(cells, [label(p) for p in config.students], config, "completion_time", 0), "",
               "## Sensor-noise robustness", "", *_noise_table(config, methods + [TEACHER_LABEL]), ""]
     if has_learning:
