@@ -17,15 +17,11 @@ mission does.
 from __future__ import annotations
 
 import copy
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView, goal_at
 from mjexplore.decision.selectors.infogain import InfoGainWeights, InformationGain
-
-if TYPE_CHECKING:
-    from mjexplore.mission.runner import Exploration
 
 
 class RolloutExpert(GoalSelector):
@@ -40,14 +36,14 @@ class RolloutExpert(GoalSelector):
             raise ValueError(f"rollout: candidates >= 1 and horizon_s > 0, got {candidates}, {horizon_s}")
         self.candidates, self.horizon_s = int(candidates), float(horizon_s)
         self.base = InformationGain(weights)
-        self._exp: Exploration | None = None
+        self._exp = None  # the mission (`mjexplore.mission.runner.Exploration`, a later stage: not imported)
         self.rollouts = 0
 
     def reset(self, n_robots: int, rng: np.random.Generator) -> None:
         super().reset(n_robots, rng)
         self.base.reset(n_robots, rng)
 
-    def bind_exploration(self, exp: Exploration) -> None:
+    def bind_exploration(self, exp) -> None:
         self._exp = exp
 
     def choose(self, view: RobotView) -> Goal | None:
