@@ -152,6 +152,13 @@ def _fmt_cell(c) -> str:
     return text + (f" ({c.failures}/{c.runs} failed)" if c.failures else "")
 
 
+def _row_texts(row: list) -> list[str]:
+    """A table row's cells as text, the best (fewest failures, then fastest) in bold, "—" where none ran."""
+    ranked = [c for c in row if c is not None and c.completion_time.n]
+    best = min(ranked, key=lambda c: c.rank) if ranked else None
+    return ["—" if c is None else (f"**{_fmt_cell(c)}**" if c is best else _fmt_cell(c)) for c in row]
+
+
 def _completion_table(cells, methods: list[str], maps: list[str], config: ReportConfig) -> list[str]:
     by = {(c.map, c.planner, c.robots, c.comm_success): c for c in cells}
     lines = ["| map | robots | comm | " + " | ".join(methods) + " |", "|---|---:|---:|" + "---:|" * len(methods)]
@@ -159,10 +166,7 @@ def _completion_table(cells, methods: list[str], maps: list[str], config: Report
         for n in config.robots:
             for comm in config.comm_success:
                 row = [by.get((m, p, n, comm)) for p in methods]
-                ranked = [c for c in row if c is not None and c.completion_time.n]
-                best = min(ranked, key=lambda c: c.rank) if ranked else None
-                texts = ["—" if c is None else (f"**{_fmt_cell(c)}**" if c is best else _fmt_cell(c)) for c in row]
-                lines.append(f"| {m} | {n} | {comm:g} | " + " | ".join(texts) + " |")
+                lines.append(f"| {m} | {n} | {comm:g} | " + " | ".join(_row_texts(row)) + " |")
     return lines
 
 
@@ -228,6 +232,7 @@ def _noise_table(config: ReportConfig, methods: list[str]) -> list[str]:
 
 
 def _pooled_text(rows: list[dict], method: str, baseline: str) -> str:
+    """The unrounded pooled ratio and interval (``summarise`` rounds them to 3 decimals), as a cell."""
     pooled = pooled_ratio(rows, method, baseline)
     if pooled is None:
         return "—"
@@ -268,12 +273,8 @@ def _teacher_table(rows: list[dict], config: ReportConfig, maps: list[str]) -> l
     for m in maps:
         for n in config.robots:
             row = [cells.get((m, p, n)) for p in methods]
-            if all(c is None for c in row):
-                continue
-            ranked = [c for c in row if c is not None and c.completion_time.n]
-            best = min(ranked, key=lambda c: c.rank) if ranked else None
-            lines.append(f"| {m} | {n} | " + " | ".join(
-                "—" if c is None else (f"**{_fmt_cell(c)}**" if c is best else _fmt_cell(c)) for c in row) + " |")
+            if any(c is not None for c in row):
+                lines.append(f"| {m} | {n} | " + " | ".join(_row_texts(row)) + " |")
     lines += ["", "Paired (same seeds, failures at the time limit), the teacher against each:", "",
               *_goal_table(rows, [TEACHER_LABEL], baselines, config.robots), "",
               f"Every cell with its interval: [{TEACHER_LABEL}](data/"
@@ -402,7 +403,7 @@ def write_results(config: ReportConfig) -> Path:
     if not rows:
         raise MjexploreError(f"{work}: no results yet; run the sweeps first (without --report-only)")
     full_comm = _relabel(full_comm_rows)
-    teacher_rows = [r for r in full_comm if r["planner"] == TEACHER_LABEL]
+    teacher_rows = _teacher_only(full_comm)
     metrics = load_metrics(work / "main", main_rows)
     methods = [label(p) for p in config.classic + config.learned_baselines + config.students]
     learned = [label(p) for p in config.learned_baselines + config.students]
