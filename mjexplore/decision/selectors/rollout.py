@@ -8,10 +8,9 @@ i the candidate, lets information gain decide for everyone else from there on, r
 ``horizon_s`` of simulated time (to its next decision after that), and keeps the candidate whose copy explored
 fastest (reachable coverage gained per second; a copy that completed counts the time it took, one that ended
 otherwise the whole horizon). The rest of the decision in the copy skips the runner's second pass that ignores
-stale claims. The copy shares
-the mission's future link draws and sensor noise: it is privileged, an expert to imitate, never a planner to
-compare. On the event backend a copy costs a few milliseconds; each rollout costs what ``horizon_s`` of the
-mission does.
+stale claims. The copy shares the mission's future link draws and sensor noise: it is privileged, an expert to
+imitate, never a planner to compare. On the event backend a copy costs a few milliseconds; each rollout costs
+what ``horizon_s`` of the mission does.
 """
 
 from __future__ import annotations
