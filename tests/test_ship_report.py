@@ -58,14 +58,22 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
         classic=("nearest", "infogain"), learned_baselines=(),
         students=(f"student={ck}/student-v1-{{n}}robots.pt",), teacher=f"mrsac={ck}/mrsac-{{n}}robots.pt",
         teacher_baselines=("nearest",), noise_map="tiny/offices", noise_robots=2, noise_seeds=1, range_noise_m=(0.05,), dropout=(0.2,), jobs=1,
-        work=str(tmp_path / "work"), docs=str(tmp_path / "docs"), checkpoints=str(ck))
+        work=str(tmp_path / "work"), docs=str(tmp_path / "docs"), checkpoints=str(ck),
+        table1={"robots": [2], "variants": [1], "map": "tiny/four_rooms", "runs": 2})
+    # Table 1's cell trained and run already (tests/test_dagger.py trains them): the report reads it.
+    (tmp_path / "work" / "table1").mkdir(parents=True)
+    (tmp_path / "work" / "table1" / "table1.csv").write_text(
+        "robots,variant,run,completed,sim_time_s,coverage\n2,1,0,True,50.0,0.99\n2,1,1,False,120.0,0.8\n")
     check_unseen(config)
+    with pytest.raises(MjexploreError, match="Table 1's map 'tiny/offices' is a test map"):
+        check_unseen(dataclasses.replace(config, table1=dataclasses.replace(config.table1, map="tiny/offices")))
     assert "dmedrl" in sweeps(ReportConfig())["main"][0].planners  # the paper's learned baseline, by default
     with pytest.raises(MjexploreError, match="used to train"):
         check_unseen(dataclasses.replace(config, maps=("tiny/four_rooms",)))
     run_all(config, progress=False)
     text = write_results(config).read_text()
-    for needle in ("| tiny/offices | 2 | 0.8 |", "student-v1", "mrsac (full comm)", "beats both in ", "σ = 0.05 m",
+    for needle in ("| 1 | 2 | GRU | 3 | 2 | 50.0 (1/2) |", "1 of 1 (team size, variant) cells are done",
+                   "| tiny/offices | 2 | 0.8 |", "student-v1", "mrsac (full comm)", "beats both in ", "σ = 0.05 m",
                    "dropout 20%", "## Learning curves", "## The MR-SAC teacher, with full communication",
                    "| student-v1 | 2 | ", "| mrsac (full comm) | all | ", "cells meeting every target"):
         assert needle in text, needle
@@ -84,6 +92,9 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
     # Rewritten from the runs with a config that asks for more seeds: the text counts the runs made.
     text = write_results(dataclasses.replace(config, seeds=10, noise_seeds=10)).read_text()
     assert "(teacher: full comm), 1 seeds." in text and "seeds per cell: 1;" in text
+    more = dataclasses.replace(config, table1=dataclasses.replace(config.table1, variants=(1, 4)))
+    assert "1 of 2 (team size, variant) cells are done" in write_results(more).read_text()  # the missing counted
+    assert (tmp_path / "docs" / "data" / "table1.csv").read_text() == (tmp_path / "work" / "table1" / "table1.csv").read_text()
     for fig in ("fig8_completion_time.png", "fig9_explored_area.png", "learning_curves.png"):
         assert (tmp_path / "docs" / "figures" / fig).stat().st_size > 1000
 

@@ -8,10 +8,12 @@ Runs (physics backend, resumable: each part is a benchmark sweep folder under ``
 - ``teacher/``: the MR-SAC teacher with full communication, beside nearest frontier and information gain with
   full communication too, so that its comparison is like for like (it has its own table, never the comm columns);
 - ``noise-r{sigma}-d{dropout}/``: every method on the noise map under LiDAR range noise / beam dropout
-  (the noise-free condition is the main sweep's runs on that map).
+  (the noise-free condition is the main sweep's runs on that map);
+- ``table1/``: the paper's Table 1, every student variant trained by DAgger and scored on one validation map
+  (`mjexplore.learning.table1`; the longest part, so it runs last).
 
 Then writes ``docs/results.md`` with tables (completion time, paired ratios against the classic planners with
-bootstrap intervals and the goal's cell counts, the teacher's table, distance, overlap, the student-size table,
+bootstrap intervals and the goal's cell counts, the teacher's table, distance, overlap, the student-size tables,
 noise robustness), Figures 8 and 9 and the learning curves read from the checkpoints' cards
 (``checkpoints/*.json``), all as PNG under ``docs/figures/``, and copies every sweep's ``results.csv`` to
 ``docs/data/``. Every number in the report comes from these runs; nothing is typed in.
@@ -25,8 +27,9 @@ import json
 import math
 import re
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -38,9 +41,26 @@ from mjexplore.experiments.sweep import NoisyRunner, SweepConfig, SweepTerminate
 from mjexplore.experiments.paired import TARGETS, pooled_ratio, summarise
 from mjexplore.experiments.paired import markdown as paired_markdown
 from mjexplore.experiments.report import Stat, cells_of, load_metrics, write_figures
-from mjexplore.learning.config import load_config
+from mjexplore.learning.config import load_config, nest_components
+from mjexplore.learning.csvlog import read_rows
+from mjexplore.learning.table1 import dagger_trainers, run_table1, table_lines
 
 TEACHER_LABEL = "mrsac (full comm)"
+
+
+@dataclass(frozen=True)
+class Table1Spec:
+    """The paper's Table 1: each variant trained by DAgger with ``dagger_config`` for each team size, then run
+    ``runs`` times on ``map`` (physics, the config's link success)."""
+
+    dagger_config: str = "mjexplore/learning/configs/table1_dagger.yaml"
+    robots: tuple[int, ...] = (3,)
+    variants: tuple[int, ...] = tuple(range(1, 13))
+    """Empty: no Table 1."""
+    map: str = "rooms:1999"
+    """A validation map of the shipped students, never a test map."""
+    runs: int = 20
+    time_limit_s: float = 900.0
 
 
 @dataclass(frozen=True)
@@ -72,6 +92,12 @@ class ReportConfig:
     """Where the sweeps run (resumable)."""
     docs: str = "docs"
     checkpoints: str = "mjexplore/checkpoints"
+    table1: Table1Spec = field(default_factory=Table1Spec)
+
+    NESTED: ClassVar[dict[str, type]] = {"table1": Table1Spec}
+
+    def __post_init__(self) -> None:
+        nest_components(self)
 
 
 def label(planner: str) -> str:
@@ -98,6 +124,8 @@ def check_unseen(config: ReportConfig) -> None:
     clash = [m for m in config.maps + (config.noise_map,) if m in seen]
     if clash:
         raise MjexploreError(f"test map {clash[0]!r} was used to train {seen[clash[0]]}; pick maps never trained on")
+    if config.table1.variants and config.table1.map in config.maps + (config.noise_map,):
+        raise MjexploreError(f"Table 1's map {config.table1.map!r} is a test map; it must be a validation map")
 
 
 def sweeps(config: ReportConfig) -> dict[str, tuple[SweepConfig, object]]:
@@ -134,6 +162,12 @@ def run_all(config: ReportConfig, progress: bool = True) -> None:
             run_sweep(sweep, progress=progress)
         else:
             run_sweep(sweep, runner, progress=progress)
+    spec = config.table1
+    if spec.variants:
+        print(f"report: table 1 ({Path(config.work) / 'table1'})", file=sys.stderr)
+        trainers, comm = dagger_trainers(Path(spec.dagger_config), list(spec.robots))
+        run_table1(trainers, comm, list(spec.variants), spec.map, spec.runs, spec.time_limit_s,
+                   Path(config.work) / "table1")
 
 
 # ----------------------------------------------------------------------------------------------- tables
@@ -307,6 +341,24 @@ def _copy_data(config: ReportConfig) -> None:
             target.unlink(missing_ok=True)  # a stale copy from an earlier report
 
 
+def _table1_section(config: ReportConfig) -> list[str]:
+    """Table 1 from the ``table1/`` runs made so far (copied to ``docs/data/table1.csv``), or nothing."""
+    spec, path = config.table1, Path(config.work) / "table1" / "table1.csv"
+    if not spec.variants or not path.exists():
+        return []
+    rows = read_rows(path)
+    target = Path(config.docs) / "data" / "table1.csv"
+    atomic_write_text(target, path.read_text(encoding="utf-8"))
+    trained = sorted({(int(r["robots"]), int(r["variant"])) for r in rows})
+    wanted = len(spec.robots) * len(spec.variants)
+    return [f"## Student depths (paper Table 1, {spec.map})", "",
+            f"Each of the paper's student variants trained by DAgger (`{spec.dagger_config}`, its team size and "
+            f"variant set per cell), then run {spec.runs} times on the validation map {spec.map} (physics, "
+            f"time limit {spec.time_limit_s:g} s). Cells: mean completion time (s) of completed runs ± the "
+            f"half-width of its 95 % interval, completed/runs in brackets. {len(trained)} of {wanted} "
+            "(team size, variant) cells are done.", "", *table_lines(rows), ""]
+
+
 # ---------------------------------------------------------------------------------------------- learning
 def _student_limit_s(card: dict) -> float:
     """The validation time limit of a student's card, inf when it was automatic (per map) or not recorded."""
@@ -473,10 +525,10 @@ def write_results(config: ReportConfig) -> Path:
               *_per_team_table(team_cells, methods + [TEACHER_LABEL], config, "distance", 0), "",
               "Overlap (sum of the robots' explored fractions minus one; 0 = no area seen twice):", "",
               *_per_team_table(team_cells, methods + [TEACHER_LABEL], config, "overlap", 2), "",
-              "## Student size (Table 1 style)", "",
-              "Mean completion time (s) over the test maps and both comm rates, per shipped student variant "
-              "(`python -m mjexplore.learning.table1 --dagger CONFIG` trains and scores all 12 variants).", "",
+              "## The shipped students on the test maps", "",
+              "Mean completion time (s) over the test maps and both comm rates, per shipped student variant.", "",
               *_per_team_table(cells, [label(p) for p in config.students], config, "completion_time", 0), "",
+              *_table1_section(config),
               "## Sensor-noise robustness", "", *_noise_table(config, methods + [TEACHER_LABEL]), ""]
     if has_learning:
         lines += ["## Learning curves", "", "![learning curves](figures/learning_curves.png)", ""]

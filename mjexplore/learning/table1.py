@@ -51,7 +51,9 @@ def evaluate(checkpoint: Path, robots: int, map_spec: str, runs: int, comm: Comm
     return rows
 
 
-def write_table(rows: list[dict], out: Path) -> Path:
+def table_lines(rows: list[dict]) -> list[str]:
+    """The Markdown table: per variant its layers and, per team size, the mean completion time of completed runs
+    with a 95 % interval (completed/runs in brackets)."""
     sizes = sorted({int(r["robots"]) for r in rows})
     lines = ["| Index | C1 | RNN | TC | C2 | " + " | ".join(f"{n} robots: time (s)" for n in sizes) + " |",
              "|---|---|---|---|---|" + "---|" * len(sizes)]
@@ -59,13 +61,20 @@ def write_table(rows: list[dict], out: Path) -> Path:
         cfg = StudentConfig.table1(variant)
         cells = []
         for n in sizes:
-            times = [float(r["sim_time_s"]) for r in rows if int(r["robots"]) == n and int(r["variant"]) == variant
-                     and str(r["completed"]) == "True"]
             runs = [r for r in rows if int(r["robots"]) == n and int(r["variant"]) == variant]
-            cells.append(f"{np.mean(times):.1f} ({len(times)}/{len(runs)})" if times else f"— (0/{len(runs)})")
+            times = [float(r["sim_time_s"]) for r in runs if str(r["completed"]) == "True"]
+            if len(times) > 1:
+                half = 1.96 * float(np.std(times, ddof=1)) / np.sqrt(len(times))
+                cells.append(f"{np.mean(times):.1f} ± {half:.1f} ({len(times)}/{len(runs)})")
+            else:
+                cells.append(f"{times[0]:.1f} ({len(times)}/{len(runs)})" if times else f"— (0/{len(runs)})")
         lines.append(f"| {variant} | {cfg.c1} | {cfg.rnn.upper()} | {cfg.tc} | {cfg.c2} | " + " | ".join(cells) + " |")
-    text = ("# Student network depths (paper Table 1)\n\nMean completion time of completed runs "
-            "(completed/runs in brackets).\n\n" + "\n".join(lines) + "\n")
+    return lines
+
+
+def write_table(rows: list[dict], out: Path) -> Path:
+    text = ("# Student network depths (paper Table 1)\n\nMean completion time of completed runs, ± the half-width "
+            "of its 95 % interval (completed/runs in brackets).\n\n" + "\n".join(table_lines(rows)) + "\n")
     return atomic_write_text(out / "table1.md", text)
 
 
@@ -87,7 +96,29 @@ def _distillers(teachers: list[str], config_path: Path | None
     return out, config.comm
 
 
-def _daggers(config_path: Path, robots: list[int]) -> tuple[dict[int, Callable[[int, Path], None]], CommConfig]:
+def run_table1(trainers: dict[int, Callable[[int, Path], None]], comm: CommConfig, variants: list[int],
+               map_spec: str, runs: int, time_limit_s: float, out: Path) -> list[dict]:
+    """Train (or reuse) and score every (team size, variant) not yet in ``out/table1.csv``; every row so far."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "table1.csv"
+    rows = read_rows(path) if path.exists() else []
+    done = {(int(r["robots"]), int(r["variant"])) for r in rows}
+    for robots, train in trainers.items():
+        for variant in variants:
+            if (robots, variant) in done:
+                continue
+            run_dir = out / f"{robots}robots" / f"variant{variant}"
+            best = run_dir / "best.pt"
+            if not best.exists():
+                train(variant, run_dir)
+            new = [{"robots": robots, "variant": variant} | r
+                   for r in evaluate(best, robots, map_spec, runs, comm, time_limit_s)]
+            append_rows(path, new, FIELDS)
+            rows += new
+    return rows
+
+
+def dagger_trainers(config_path: Path, robots: list[int]) -> tuple[dict[int, Callable[[int, Path], None]], CommConfig]:
     """Per team size: ``train(variant, run_dir)`` by DAgger with the config's expert and schedule."""
     from mjexplore.learning.dagger import dagger
     from mjexplore.learning.dagger import read_config as read_dagger_config
@@ -117,26 +148,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, required=True)
     ns = ap.parse_args(argv)
     try:
-        trainers, comm = _daggers(ns.dagger, ns.robots) if ns.dagger else _distillers(ns.teacher, ns.config)
-        ns.out.mkdir(parents=True, exist_ok=True)
-        path = ns.out / "table1.csv"
-        done = set()
-        rows: list[dict] = []
-        if path.exists():
-            rows = read_rows(path)
-            done = {(int(r["robots"]), int(r["variant"])) for r in rows}
-        for robots, train in trainers.items():
-            for variant in ns.variants:
-                if (robots, variant) in done:
-                    continue
-                run_dir = ns.out / f"{robots}robots" / f"variant{variant}"
-                best = run_dir / "best.pt"
-                if not best.exists():
-                    train(variant, run_dir)
-                new = [{"robots": robots, "variant": variant} | r
-                       for r in evaluate(best, robots, ns.map, ns.runs, comm, ns.time_limit)]
-                append_rows(path, new, FIELDS)
-                rows += new
+        trainers, comm = dagger_trainers(ns.dagger, ns.robots) if ns.dagger else _distillers(ns.teacher, ns.config)
+        rows = run_table1(trainers, comm, ns.variants, ns.map, ns.runs, ns.time_limit, ns.out)
     except MjexploreError as exc:
         print(f"table1: error: {error_line(exc)}", file=sys.stderr)
         return 2

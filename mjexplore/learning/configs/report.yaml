@@ -21,3 +21,10 @@ jobs: 2
 work: out/report
 docs: docs
 checkpoints: mjexplore/checkpoints
+table1:  # the paper's Table 1: 12 student variants trained by DAgger, each run 20 times on a validation map
+  dagger_config: mjexplore/learning/configs/table1_dagger.yaml
+  robots: [3]
+  variants: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]
+  map: rooms:1999
+  runs: 20
+  time_limit_s: 900
