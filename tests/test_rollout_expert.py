@@ -52,10 +52,11 @@ def test_it_needs_the_mission_and_bad_specs_are_one_line():
     with pytest.raises(RuntimeError, match="bind_exploration"):
         expert.choose(exp.view(0))
     for bad in ("rollout:3", "rollout:0,60", "rollout:2.5,60", "rollout:3,-1", "rollout:3,60,1", "rollout:inf,60",
-                "rollout:3,inf"):
+                "rollout:3,inf", "rollout:3,nan", "rollout:end,60", "rollout:3,60,1,end,2"):
         with pytest.raises(MjexploreError, match="rollout takes K,H"):
             make_selector(bad)
     assert make_selector("rollout:4,90,1,2,2").base.weights.distance == 2.0
+    assert make_selector("rollout:3,end,1,2,2").horizon_s == float("inf")
 
 
 def test_dagger_hands_the_mission_to_its_expert():
@@ -70,3 +71,28 @@ def test_dagger_hands_the_mission_to_its_expert():
     exp = object()
     sel.bind_exploration(exp)
     assert expert._exp is exp
+
+
+@pytest.mark.parametrize("map_name,robots,seeds", [("tiny/offices", 2, (1, 2, 3)), ("tiny/four_rooms", 3, (1, 2))])
+def test_rolled_out_to_the_end_it_is_never_slower_than_its_base(map_name, robots, seeds):
+    """Bertsekas's cost improvement: each choice is the candidate whose exact continuation by the base completes
+    first, and the base's own choice is a candidate."""
+    config = ExploreConfig(backend="event", time_limit_s=300.0)
+    times = []
+    for seed in seeds:
+        pair = [explore(Exploration(build_world(resolve_map(map_name), robots, seed=seed), make_selector(spec), config,
+                                    seed=seed)) for spec in ("infogain:1,2,2", "rollout:3,end,1,2,2")]
+        assert all(m["termination_reason"] == "coverage" for m in pair)
+        times.append([m["sim_time_s"] for m in pair])
+    assert all(expert <= base for base, expert in times), times
+    assert any(expert < base for base, expert in times), times  # and it does look ahead
+
+
+def test_a_robot_that_keeps_its_course_costs_no_rollouts():
+    """Where information gain would keep a robot on its goal, the expert follows it without scoring candidates."""
+    counts = {}
+    for keep in (0.0, 1.0):
+        expert = RolloutExpert(candidates=3, horizon_s=20.0, keep_course_m=keep)
+        m = explore(Exploration(build_world(resolve_map("tiny/four_rooms"), 3, seed=3), expert, CONFIG, seed=3))
+        counts[keep] = (expert.rollouts, m["completed"])
+    assert counts[1.0][1] and counts[0.0][1] and counts[1.0][0] < counts[0.0][0], counts

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Callable
 
 from mjexplore.decision.selectors import CLASSIC, GoalSelector
@@ -71,19 +73,21 @@ def make_selector(name: str, **kwargs) -> GoalSelector:
 
 def _rollout(spec: str) -> GoalSelector:
     """``rollout:K,H`` or ``rollout:K,H,G,D,C``: `RolloutExpert` scoring the K best frontiers of information gain
-    (weights G, D, C; default 1, 1, 0.5) by H simulated seconds of the mission ahead."""
+    (weights G, D, C; default 1, 1, 0.5) by H simulated seconds of the mission ahead (``end``: to its end)."""
     from mjexplore.decision.selectors.infogain import InfoGainWeights
     from mjexplore.decision.selectors.rollout import RolloutExpert
 
     try:
-        values = [float(v) for v in spec.partition(":")[2].split(",")]
-        if len(values) not in (2, 5) or values[0] != int(values[0]):
+        texts = spec.partition(":")[2].split(",")
+        values = [float("inf") if k == 1 and v == "end" else float(v) for k, v in enumerate(texts)]
+        if len(values) not in (2, 5) or values[0] != int(values[0]) or not all(map(math.isfinite, values[2:])) \
+                or (texts[1] != "end" and not math.isfinite(values[1])):
             raise ValueError
         weights = InfoGainWeights(*values[2:]) if len(values) == 5 else InfoGainWeights()
         return RolloutExpert(int(values[0]), values[1], weights)
     except (ValueError, OverflowError):
-        raise MjexploreError(f"planner {spec!r}: rollout takes K,H (candidates, horizon in seconds) or K,H,G,D,C "
-                             "(and information gain's weights), e.g. rollout:3,60") from None
+        raise MjexploreError(f"planner {spec!r}: rollout takes K,H (candidates, horizon in seconds or 'end') or "
+                             "K,H,G,D,C (and information gain's weights), e.g. rollout:3,60") from None
 
 
 def _weighted_infogain(spec: str) -> GoalSelector:

@@ -11,6 +11,14 @@ otherwise the whole horizon). The rest of the decision in the copy skips the run
 stale claims. The copy shares the mission's future link draws and sensor noise: it is privileged, an expert to
 imitate, never a planner to compare. On the event backend a copy costs a few milliseconds; each rollout costs
 what ``horizon_s`` of the mission does.
+
+With an infinite horizon (``rollout:K,end``) the copies run to the mission's end and the score is the
+completion time that information gain would reach from there: this is Bertsekas's rollout algorithm, which is
+never slower than its base planner while the copies replay the mission exactly (the base's own choice is
+always a candidate). A short horizon is cheaper but myopic: it favours open space now over the pockets that
+completion waits for. A robot whose information-gain choice is the goal it already drives to (within
+``keep_course_m``) keeps it without rollouts: most decisions are another robot's, and following the base there
+keeps the guarantee.
 """
 
 from __future__ import annotations
@@ -30,13 +38,15 @@ class RolloutExpert(GoalSelector):
     needs_mission = True
     """It decides on the mission itself, so only a runner's mission can drive it (not the team env's actions)."""
 
-    def __init__(self, candidates: int = 3, horizon_s: float = 60.0, weights: InfoGainWeights = InfoGainWeights()):
-        if candidates < 1 or not 0 < horizon_s < float("inf"):
+    def __init__(self, candidates: int = 3, horizon_s: float = 60.0, weights: InfoGainWeights = InfoGainWeights(),
+                 keep_course_m: float = 1.0):
+        if candidates < 1 or not horizon_s > 0:
             raise ValueError(f"rollout: candidates >= 1 and horizon_s > 0, got {candidates}, {horizon_s}")
         self.candidates, self.horizon_s = int(candidates), float(horizon_s)
         self.base = InformationGain(weights)
         self._exp = None  # the mission (`mjexplore.mission.runner.Exploration`, a later stage: not imported)
         self.rollouts = 0
+        self.keep_course_m = float(keep_course_m)
 
     def reset(self, n_robots: int, rng: np.random.Generator) -> None:
         super().reset(n_robots, rng)
@@ -52,13 +62,21 @@ class RolloutExpert(GoalSelector):
         if open_.size == 0:
             return None
         ranked = open_[np.argsort(-utility, kind="stable")[: self.candidates]]
-        if ranked.size == 1:
+        if ranked.size == 1 or self._keeps_course(view.index, goal_at(view, int(ranked[0]))):
             return goal_at(view, int(ranked[0]))
         scores = [self._rollout(view.index, goal_at(view, int(k))) for k in ranked]
         return goal_at(view, int(ranked[int(np.argmax(scores))]))
 
+    def _keeps_course(self, i: int, best: Goal) -> bool:
+        """Whether information gain would keep robot i on the goal it drives to (the same frontier, its centre
+        moved less than ``keep_course_m`` as the map grew): then its choice stands without rollouts."""
+        current = self._exp.goals[i]
+        return (self.keep_course_m > 0 and current is not None
+                and np.hypot(best.xy[0] - current.xy[0], best.xy[1] - current.xy[1]) < self.keep_course_m)
+
     def _rollout(self, i: int, goal: Goal) -> float:
-        """Reachable coverage gained per simulated second when robot i takes ``goal`` now."""
+        """Reachable coverage gained per simulated second when robot i takes ``goal`` now (with the horizon to the
+        end: minus the time to completion)."""
         exp = self._exp
         # The world is read-only; the copy decides with information gain, records nothing and films nothing.
         memo = {id(exp.world): exp.world, id(exp.selector): self.base, id(exp.tick_hooks): []}
@@ -76,6 +94,9 @@ class RolloutExpert(GoalSelector):
                 break
             sim.decide()
         elapsed = sim.sim.time_s - start_s
-        if sim.termination_reason != "coverage":  # an early end (given up, time limit) is no quicker exploration
+        completed = sim.termination_reason == "coverage"
+        if self.horizon_s == float("inf"):  # to the end: the completion time, exactly (a copy that failed: worst)
+            return -elapsed if completed else -float("inf")
+        if not completed:  # an early end (given up, time limit) is no quicker exploration
             elapsed = max(elapsed, self.horizon_s)
         return (sim.explored_fraction() - start_cov) / max(elapsed, 1e-6)
