@@ -285,6 +285,7 @@ def test_table1_trains_its_variants_by_dagger_and_resumes(tmp_path, capsys):
     assert "expected N=CHECKPOINT" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("name", ["dagger.yaml", "dagger_v1.yaml", "dagger_v1_long.yaml", "table1_dagger.yaml"])
+@pytest.mark.parametrize("name", ["dagger.yaml", "dagger_v1.yaml", "dagger_v1_long.yaml", "table1_dagger.yaml",
+                                  "dagger_rollout.yaml"])
 def test_shipped_dagger_configs_load(name):
     assert load_config(f"mjexplore/learning/configs/{name}", DaggerConfig).iterations >= 1
