@@ -151,6 +151,19 @@ def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
     assert len(load_students(tmp_path / "ck" / "student-v1-2robots.pt", n_robots=2)) == 2
 
 
+def test_a_run_can_start_from_trained_students_and_refuses_other_networks(tmp_path):
+    first = dagger(SMOKE, tmp_path / "first", max_iterations_here=1)
+    start = torch.load(first.checkpoint, weights_only=True)["students"][0]
+    # No iteration made: the run's students are the ones it started from, not the seed's random ones.
+    dagger(dataclasses.replace(SMOKE, init_students=str(first.checkpoint)), tmp_path / "tuned", max_iterations_here=0)
+    tuned = torch.load(tmp_path / "tuned" / "checkpoint.pt", weights_only=True)
+    assert tuned["iteration"] == 0 and tuned["dagger_config"]["init_students"] == str(first.checkpoint)
+    for key in start:
+        torch.testing.assert_close(tuned["students"][0][key], start[key], rtol=0, atol=0)
+    with pytest.raises(MjexploreError, match="init_students holds other students"):
+        dagger(dataclasses.replace(SMOKE, init_students=str(first.checkpoint), variant=2), tmp_path / "other")
+
+
 def test_resume_refuses_a_changed_config_and_a_fresh_run_refuses_a_used_folder(tmp_path):
     dagger(SMOKE, tmp_path / "run", max_iterations_here=1)
     with pytest.raises(MjexploreError, match="config differs"):

@@ -116,6 +116,9 @@ class DaggerConfig:
     """Seeds the students' weights, the episodes, the expert/student mixing and the training order."""
     device: str = "cpu"
     """Where the students train and act: "cpu", "cuda" or "auto"."""
+    init_students: str | None = None
+    """A student checkpoint (the same variant, sizes, team size and sharing) whose weights the run starts from
+    instead of random ones: DAgger with another expert then fine-tunes them on their own states."""
 
     NESTED: ClassVar[dict[str, type]] = {"explore": ExploreConfig, "student": StudentConfig}
     RULES: ClassVar[dict[str, Rule]] = {
@@ -350,6 +353,8 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
     optimizer = torch.optim.Adam([p for s in students for p in s.parameters()], lr=config.lr)
     rng = np.random.default_rng(config.seed)
     progress = Progress()
+    if state is None and config.init_students is not None:
+        _start_from(students, config, student_cfg)
     if state is not None:
         for s, sd in zip(students, state["students"]):
             s.load_state_dict(sd)
@@ -406,6 +411,19 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
     atomic_write_json(out / "summary.json", {k: str(v) if isinstance(v, Path) else v
                                              for k, v in dataclasses.asdict(result).items()})
     return result
+
+
+def _start_from(students: list[Student], config: DaggerConfig, student_cfg: StudentConfig) -> None:
+    """Load ``config.init_students``'s weights into ``students``; refuse a checkpoint of other networks."""
+    path = Path(config.init_students)
+    payload = load_checkpoint(path, STUDENT_FORMAT)
+    theirs = (StudentConfig.from_dict(payload["student_config"]), payload["n_robots"], bool(payload.get("shared")))
+    if theirs != (student_cfg, config.robots, config.shared):
+        raise MjexploreError(f"{path}: init_students holds other students (variant, sizes, {theirs[1]} robots, "
+                             f"shared {theirs[2]}) than this run's (variant {config.variant}, {config.robots} "
+                             f"robots, shared {config.shared})")
+    for s, sd in zip(students, payload["students"]):
+        s.load_state_dict(sd)
 
 
 def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, team: list[Student]) -> dict:
