@@ -299,6 +299,6 @@ def test_table1_trains_its_variants_by_dagger_and_resumes(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("name", ["dagger.yaml", "dagger_v1.yaml", "dagger_v1_long.yaml", "table1_dagger.yaml",
-                                  "dagger_rollout.yaml"])
+                                  "dagger_rollout.yaml", "dagger_v1_finetune.yaml"])
 def test_shipped_dagger_configs_load(name):
     assert load_config(f"mjexplore/learning/configs/{name}", DaggerConfig).iterations >= 1

@@ -1,0 +1,21 @@
+maps: [maze-32-32-2, "hall:11", room-32-32-4, "maze:10001", den312d, random-32-32-10]
+robots: 3
+expert: "rollout:3,end,1,2,2"
+explore:
+  backend: event
+  comm: {success_prob: 0.8}
+iterations: 3
+episodes_per_iteration: 6
+beta0: 0.0
+beta_decay: 0.6
+epochs_per_iteration: 2
+batch_size: 16
+seq_len: 16
+lr: 0.0003
+variant: 1
+shared: true
+validation_maps: ["maze:1998"]
+validation_episodes: 3
+seed: 0
+device: cpu
+init_students: mjexplore/checkpoints/student-v1-3robots.pt
