@@ -94,6 +94,13 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
     assert "(teacher: full comm), 1 seeds." in text and "seeds per cell: 1;" in text
     more = dataclasses.replace(config, table1=dataclasses.replace(config.table1, variants=(1, 4)))
     assert "1 of 2 (team size, variant) cells are done" in write_results(more).read_text()  # the missing counted
+    # Table 1's runs remember what they were made with; a report with another protocol, or one that cannot run,
+    # is refused before any sweep.
+    for change, match in (({"map": "tiny/two_rooms"}, "another map"), ({"runs": 3}, "another runs"),
+                          ({"dagger_config": str(tmp_path / "none.yaml")}, "cannot read config"),
+                          ({"variants": (13,)}, "variants are 1-12")):
+        with pytest.raises(MjexploreError, match=match):
+            check_unseen(dataclasses.replace(config, table1=dataclasses.replace(config.table1, **change)))
     assert (tmp_path / "docs" / "data" / "table1.csv").read_text() == (tmp_path / "work" / "table1" / "table1.csv").read_text()
     for fig in ("fig8_completion_time.png", "fig9_explored_area.png", "learning_curves.png"):
         assert (tmp_path / "docs" / "figures" / fig).stat().st_size > 1000

@@ -34,7 +34,8 @@ from typing import ClassVar
 import numpy as np
 
 from mjexplore.errors import MjexploreError, error_line
-from mjexplore.fileio import atomic_write_text
+from mjexplore.fileio import atomic_write_json, atomic_write_text
+from mjexplore.maps.catalog import resolve_map
 from mjexplore.paths import CONFIGS_DIR
 from mjexplore.experiments.runs import CONDITIONS_JSON, write_results_csv
 from mjexplore.experiments.sweep import NoisyRunner, SweepConfig, SweepTerminated, load_results, run_sweep
@@ -46,6 +47,7 @@ from mjexplore.learning.csvlog import read_rows
 from mjexplore.learning.table1 import dagger_trainers, run_table1, table_lines
 
 TEACHER_LABEL = "mrsac (full comm)"
+TABLE1_SPEC = "table1_spec.json"
 
 
 @dataclass(frozen=True)
@@ -124,8 +126,36 @@ def check_unseen(config: ReportConfig) -> None:
     clash = [m for m in config.maps + (config.noise_map,) if m in seen]
     if clash:
         raise MjexploreError(f"test map {clash[0]!r} was used to train {seen[clash[0]]}; pick maps never trained on")
-    if config.table1.variants and config.table1.map in config.maps + (config.noise_map,):
-        raise MjexploreError(f"Table 1's map {config.table1.map!r} is a test map; it must be a validation map")
+    check_table1(config)
+
+
+def check_table1(config: ReportConfig) -> None:
+    """Refuse, before hours of sweeps, a Table 1 that cannot run: a test map, a map or DAgger config that does
+    not load, a variant outside 1-12, or folder runs made with another spec."""
+    spec = config.table1
+    if not spec.variants:
+        return
+    if spec.map in config.maps + (config.noise_map,):
+        raise MjexploreError(f"Table 1's map {spec.map!r} is a test map; it must be a validation map")
+    bad = [v for v in spec.variants if not 1 <= v <= 12] + [n for n in spec.robots if n < 1]
+    if bad or spec.runs < 1:
+        raise MjexploreError(f"table1: variants are 1-12, robots and runs at least 1 (got {bad or spec.runs})")
+    resolve_map(spec.map)
+    dagger_trainers(Path(spec.dagger_config), list(spec.robots))
+    stored = Path(config.work) / "table1" / TABLE1_SPEC
+    if stored.exists():
+        then = json.loads(stored.read_text())
+        now = _table1_conditions(spec)
+        changed = sorted(k for k in now if now[k] != then.get(k))
+        if changed:
+            raise MjexploreError(f"{stored}: Table 1 was run with another {', '.join(changed)}; give the report "
+                                 "another work folder or remove its table1/")
+
+
+def _table1_conditions(spec: Table1Spec) -> dict:
+    """What Table 1's runs depend on (the variants and team sizes may grow: each cell is its own)."""
+    return {"dagger_config": Path(spec.dagger_config).read_text(), "map": spec.map, "runs": spec.runs,
+            "time_limit_s": spec.time_limit_s}
 
 
 def sweeps(config: ReportConfig) -> dict[str, tuple[SweepConfig, object]]:
@@ -166,8 +196,10 @@ def run_all(config: ReportConfig, progress: bool = True) -> None:
     if spec.variants:
         print(f"report: table 1 ({Path(config.work) / 'table1'})", file=sys.stderr)
         trainers, comm = dagger_trainers(Path(spec.dagger_config), list(spec.robots))
-        run_table1(trainers, comm, list(spec.variants), spec.map, spec.runs, spec.time_limit_s,
-                   Path(config.work) / "table1")
+        folder = Path(config.work) / "table1"
+        folder.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(folder / TABLE1_SPEC, _table1_conditions(spec))
+        run_table1(trainers, comm, list(spec.variants), spec.map, spec.runs, spec.time_limit_s, folder)
 
 
 # ----------------------------------------------------------------------------------------------- tables
@@ -344,17 +376,20 @@ def _copy_data(config: ReportConfig) -> None:
 def _table1_section(config: ReportConfig) -> list[str]:
     """Table 1 from the ``table1/`` runs made so far (copied to ``docs/data/table1.csv``), or nothing."""
     spec, path = config.table1, Path(config.work) / "table1" / "table1.csv"
-    if not spec.variants or not path.exists():
-        return []
-    rows = read_rows(path)
     target = Path(config.docs) / "data" / "table1.csv"
+    rows = [r for r in (read_rows(path) if spec.variants and path.exists() else [])
+            if int(r["robots"]) in spec.robots and int(r["variant"]) in spec.variants]
+    if not rows:
+        target.unlink(missing_ok=True)  # a stale copy from an earlier report
+        return []
     atomic_write_text(target, path.read_text(encoding="utf-8"))
     trained = sorted({(int(r["robots"]), int(r["variant"])) for r in rows})
     wanted = len(spec.robots) * len(spec.variants)
     return [f"## Student depths (paper Table 1, {spec.map})", "",
             f"Each of the paper's student variants trained by DAgger (`{spec.dagger_config}`, its team size and "
             f"variant set per cell), then run {spec.runs} times on the validation map {spec.map} (physics, "
-            f"time limit {spec.time_limit_s:g} s). Cells: mean completion time (s) of completed runs ± the "
+            f"time limit {spec.time_limit_s:g} s; if it is one of the DAgger config's validation maps, each "
+            "variant's `best.pt` was chosen on it, so the cells flatter every variant alike). Cells: mean completion time (s) of completed runs ± the "
             f"half-width of its 95 % interval, completed/runs in brackets. {len(trained)} of {wanted} "
             "(team size, variant) cells are done.", "", *table_lines(rows), ""]
 

@@ -417,7 +417,10 @@ def _start_from(students: list[Student], config: DaggerConfig, student_cfg: Stud
     """Load ``config.init_students``'s weights into ``students``; refuse a checkpoint of other networks."""
     path = Path(config.init_students)
     payload = load_checkpoint(path, STUDENT_FORMAT)
-    theirs = (StudentConfig.from_dict(payload["student_config"]), payload["n_robots"], bool(payload.get("shared")))
+    try:
+        theirs = (StudentConfig.from_dict(payload["student_config"]), payload["n_robots"], bool(payload.get("shared")))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise MjexploreError(f"{path}: init_students is not a student checkpoint this version reads ({exc})") from None
     if theirs != (student_cfg, config.robots, config.shared):
         raise MjexploreError(f"{path}: init_students holds other students (variant, sizes, {theirs[1]} robots, "
                              f"shared {theirs[2]}) than this run's (variant {config.variant}, {config.robots} "
