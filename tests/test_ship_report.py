@@ -101,7 +101,8 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
                           ({"variants": (13,)}, "variants are 1-12")):
         with pytest.raises(MjexploreError, match=match):
             check_unseen(dataclasses.replace(config, table1=dataclasses.replace(config.table1, **change)))
-    assert (tmp_path / "docs" / "data" / "table1.csv").read_text() == (tmp_path / "work" / "table1" / "table1.csv").read_text()
+    table1_csv = (tmp_path / "work" / "table1" / "table1.csv").read_text()
+    assert (tmp_path / "docs" / "data" / "table1.csv").read_text() == table1_csv
     for fig in ("fig8_completion_time.png", "fig9_explored_area.png", "learning_curves.png"):
         assert (tmp_path / "docs" / "figures" / fig).stat().st_size > 1000
 

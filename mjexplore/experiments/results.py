@@ -389,8 +389,9 @@ def _table1_section(config: ReportConfig) -> list[str]:
             f"Each of the paper's student variants trained by DAgger (`{spec.dagger_config}`, its team size and "
             f"variant set per cell), then run {spec.runs} times on the validation map {spec.map} (physics, "
             f"time limit {spec.time_limit_s:g} s; if it is one of the DAgger config's validation maps, each "
-            "variant's `best.pt` was chosen on it, so the cells flatter every variant alike). Cells: mean completion time (s) of completed runs ± the "
-            f"half-width of its 95 % interval, completed/runs in brackets. {len(trained)} of {wanted} "
+            "variant's `best.pt` was chosen on it, so the cells flatter every variant alike). Cells: mean "
+            "completion time (s) of completed runs ± the half-width of its 95 % interval, completed/runs in "
+            f"brackets. {len(trained)} of {wanted} "
             "(team size, variant) cells are done.", "", *table_lines(rows), ""]
 
 
