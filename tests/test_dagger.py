@@ -164,6 +164,81 @@ def test_a_run_can_start_from_trained_students_and_refuses_other_networks(tmp_pa
         dagger(dataclasses.replace(SMOKE, init_students=str(first.checkpoint), variant=2), tmp_path / "other")
 
 
+class _Counting(InformationGain):
+    """Information gain that counts its calls."""
+
+    calls = 0
+
+    def choose(self, view):
+        self.calls += 1
+        return super().choose(view)
+
+
+def _dagger_episode(label_fraction: float, seed: int = 3) -> tuple[DaggerSelector, _Counting]:
+    from mjexplore.learning.dagger import run_episode
+
+    expert = _Counting()
+    students = StudentPlanner(students=[Student(SMOKE.student_config())] * 2, commit=False)
+    sel = DaggerSelector(expert, students, 0.0, np.random.default_rng(seed), 0, label_fraction,
+                         np.random.default_rng([seed, 1]))
+    run_episode(sel, "tiny/four_rooms", SMOKE, seed)
+    return sel, expert
+
+
+def test_a_label_fraction_asks_the_expert_less_and_leaves_the_students_states_as_they_were():
+    torch.manual_seed(0)
+    full, full_expert = _dagger_episode(1.0)
+    torch.manual_seed(0)
+    part, part_expert = _dagger_episode(0.4)
+    # The students drove both episodes alike: the same decisions, in the same states.
+    assert len(part.decisions) == len(full.decisions) >= 10
+    for a, b in zip(full.decisions, part.decisions):
+        np.testing.assert_array_equal(a.obs, b.obs)
+        assert (a.robot, a.step) == (b.robot, b.step)
+    labelled = [b.weight > 0 for b in part.decisions]
+    assert 0 < sum(labelled) < len(labelled)
+    # A labelled decision carries the label the expert gave with every decision labelled; the rest none.
+    assert all(a.label == b.label for a, b, on in zip(full.decisions, part.decisions, labelled) if on)
+    assert all(b.label == 0 for b, on in zip(part.decisions, labelled) if not on)
+    # The expert was asked only for the labelled decisions (and for the decisions that record none).
+    assert part_expert.calls < full_expert.calls and part_expert.calls >= sum(labelled)
+
+
+def test_a_run_without_the_experts_validation_logs_none_and_bad_fractions_are_refused(tmp_path):
+    run = dagger(dataclasses.replace(SMOKE, iterations=1, beta0=0.0, label_fraction=0.5, validate_expert=False),
+                 tmp_path / "r")
+    assert run.expert_completion_s is None and not (tmp_path / "r" / "expert_validation.json").exists()
+    meta = json.loads((tmp_path / "r" / "data" / "iter_000.json").read_text())
+    assert 0 < meta["labels"] < meta["samples"]
+    assert (tmp_path / "r" / "dagger_log.csv").read_text().splitlines()[1].split(",")[10] == ""
+    from mjexplore.learning.ship import ship_dagger
+
+    (card,) = ship_dagger([tmp_path / "r"], tmp_path / "ck")
+    assert card["expert_validation_completion_time_s"] is None
+    assert "the expert's: not scored" in (tmp_path / "ck" / "MODEL_CARD.md").read_text()
+    bad = tmp_path / "bad.yaml"
+    for value in ("0", "1.5", ".nan"):
+        bad.write_text(f"label_fraction: {value}\n")
+        with pytest.raises(MjexploreError, match=r"bad.yaml:1: .*label_fraction"):
+            load_config(bad, DaggerConfig)
+
+
+def test_a_run_from_before_the_newer_fields_resumes_with_their_defaults(tmp_path):
+    dagger(SMOKE, tmp_path / "run", max_iterations_here=1)
+    ckpt = tmp_path / "run" / "checkpoint.pt"
+    state = torch.load(ckpt, weights_only=True)
+    for key in ("label_fraction", "validate_expert"):
+        del state["dagger_config"][key]
+    torch.save(state, ckpt)
+    meta_path = tmp_path / "run" / "data" / "iter_000.json"
+    meta = json.loads(meta_path.read_text())
+    del meta["config"]["label_fraction"]
+    meta_path.write_text(json.dumps(meta))
+    assert dagger(SMOKE, tmp_path / "run", resume=True).iterations == 2
+    with pytest.raises(MjexploreError, match="config differs.*label_fraction"):
+        dagger(dataclasses.replace(SMOKE, label_fraction=0.5, iterations=3), tmp_path / "run", resume=True)
+
+
 def test_resume_refuses_a_changed_config_and_a_fresh_run_refuses_a_used_folder(tmp_path):
     dagger(SMOKE, tmp_path / "run", max_iterations_here=1)
     with pytest.raises(MjexploreError, match="config differs"):
@@ -299,6 +374,7 @@ def test_table1_trains_its_variants_by_dagger_and_resumes(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("name", ["dagger.yaml", "dagger_v1.yaml", "dagger_v1_long.yaml", "table1_dagger.yaml",
-                                  "dagger_rollout.yaml", "dagger_v1_finetune.yaml"])
+                                  "dagger_rollout.yaml", "dagger_v1_finetune.yaml",
+                                  "dagger_v1_rollout_finetune.yaml"])
 def test_shipped_dagger_configs_load(name):
     assert load_config(f"mjexplore/learning/configs/{name}", DaggerConfig).iterations >= 1

@@ -64,8 +64,10 @@ DATA = "data"
 LOG_FIELDS = ["iteration", "beta", "samples", "episodes", "collect_completion_s", "train_loss", "train_accuracy",
               "updates", "val_completion_s", "val_completed", "expert_val_completion_s", "best_iteration",
               "collect_s", "train_s", "validate_s", "wall_time_s"]
-_RESUMABLE_CHANGES = ("iterations", "device")
+_RESUMABLE_CHANGES = ("iterations", "device", "validate_expert")
 """Config keys a resumed run may change."""
+_LABEL_STREAM = 1
+"""Seeds which decisions are labelled (with the episode's seed), apart from the expert/student mixing."""
 _RUN_FILES = (DATA, "config.json", "expert_validation.json")
 """What a run writes before its first checkpoint: a fresh start in a folder holding only these continues it."""
 
@@ -119,6 +121,13 @@ class DaggerConfig:
     init_students: str | None = None
     """A student checkpoint (the same variant, sizes, team size and sharing) whose weights the run starts from
     instead of random ones: DAgger with another expert then fine-tunes them on their own states."""
+    label_fraction: float = 1.0
+    """Share of the students' decisions the expert labels (each drawn at random; the expert's own executed
+    decisions are always labelled). An expensive expert's budget then buys more episodes, hence more varied
+    states; unlabelled decisions still step the recurrent state."""
+    validate_expert: bool = True
+    """Score the expert on the validation runs too, once per run, as the log's reference (off for an expert
+    whose missions cost many student missions: the log's column is then empty)."""
 
     NESTED: ClassVar[dict[str, type]] = {"explore": ExploreConfig, "student": StudentConfig}
     RULES: ClassVar[dict[str, Rule]] = {
@@ -126,6 +135,7 @@ class DaggerConfig:
                                     "batch_size", "seq_len", "validation_episodes")},
         "procedural_maps": at_least(0),
         "beta0": between(0, 1), "beta_decay": between(0, 1), "lr": positive(), "variant": between(1, 12),
+        "label_fraction": ((lambda v: 0 < v <= 1), "must be in (0, 1]"),
         "device": one_of("cpu", "cuda", "auto"), "seed": SEED_RULE,
         "maps": names(allow_empty=True), "validation_maps": names(),
     }
@@ -178,8 +188,10 @@ class DaggerSelector(GoalSelector):
     uses_info_gain = True
 
     def __init__(self, expert: GoalSelector, students: StudentPlanner, beta: float, rng: np.random.Generator,
-                 episode: int):
+                 episode: int, label_fraction: float = 1.0, label_rng: np.random.Generator | None = None):
         self.expert, self.students, self.beta, self.mix, self.episode = expert, students, beta, rng, episode
+        self.label_fraction = label_fraction
+        self.label_draws = label_rng if label_rng is not None else np.random.default_rng(episode)
         self.privileged = expert.privileged  # the expert may see the true map; the students never do
         self.claim_radius_m = students.claim_radius_m = expert.claim_radius_m
         self.decisions: list[Decision] = []
@@ -200,12 +212,14 @@ class DaggerSelector(GoalSelector):
     def choose(self, view: RobotView) -> Goal | None:
         cand = self.students.candidates(view)
         mine = self.students.goal_from(view, cand)
-        theirs = self.expert.choose(view)
+        expert_drives = self.mix.random() < self.beta
+        labelled = expert_drives or self.label_fraction >= 1 or self.label_draws.random() < self.label_fraction
+        theirs = self.expert.choose(view) if labelled else None
         if cand.pixel_to_frontier:  # the students acted (and stepped their state): a sample, weighted 0 without a label
-            self.decisions.append(Decision.of(cand, expert_pixel(cand, theirs), view.index, self.episode,
-                                              self._steps[view.index]))
+            self.decisions.append(Decision.of(cand, expert_pixel(cand, theirs) if labelled else None, view.index,
+                                              self.episode, self._steps[view.index]))
             self._steps[view.index] += 1
-        return theirs if self.mix.random() < self.beta else mine
+        return theirs if expert_drives else mine
 
 
 def expert_pixel(cand: LocalCandidates, goal: Goal | None) -> int | None:
@@ -233,7 +247,8 @@ def collect(config: DaggerConfig, iteration: int, team: list[Student]) -> tuple[
         gid = iteration * config.episodes_per_iteration + e
         seed = episode_seed(config.seed, gid)
         sel = DaggerSelector(make_selector(config.expert), StudentPlanner(students=team, commit=False), beta,
-                             np.random.default_rng(seed), gid)
+                             np.random.default_rng(seed), gid, config.label_fraction,
+                             np.random.default_rng([seed, _LABEL_STREAM]))
         times.append(completion_or_limit_s(run_episode(sel, maps[gid % len(maps)], config, seed)))
         decisions += sel.decisions
     return decisions, times
@@ -320,7 +335,7 @@ def _check_resumable(config: DaggerConfig, saved: dict, path: Path) -> None:
             out |= flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v}
         return out
 
-    now, then = flat(config.to_dict()), flat(saved)
+    now, then = flat(config.to_dict()), flat(_with_defaults(saved))
     changed = sorted(k for k in now.keys() | then.keys()
                      if now.get(k) != then.get(k) and k.split(".")[0] not in _RESUMABLE_CHANGES)
     if changed:
@@ -397,7 +412,7 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
             "episodes": meta["episodes"], "collect_completion_s": round(float(np.mean(meta["completion_s"])), 1),
             "train_loss": round(losses[-1][0], 5), "train_accuracy": round(losses[-1][1], 4),
             "updates": sum(x[2] for x in losses), "val_completion_s": round(ev["completion_s"], 1),
-            "val_completed": ev["completed"], "expert_val_completion_s": round(expert_val["completion_s"], 1),
+            "val_completed": ev["completed"], "expert_val_completion_s": _round(expert_val["completion_s"]),
             "best_iteration": progress.best_iteration, "collect_s": round(t_train - t_collect, 1),
             "train_s": round(t_validate - t_train, 1), "validate_s": round(t_end - t_validate, 1),
             "wall_time_s": round(t_end - t0, 1)}], LOG_FIELDS)
@@ -411,6 +426,17 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
     atomic_write_json(out / "summary.json", {k: str(v) if isinstance(v, Path) else v
                                              for k, v in dataclasses.asdict(result).items()})
     return result
+
+
+def _round(value: float | None) -> float | str:
+    return "" if value is None else round(value, 1)
+
+
+def _with_defaults(saved: dict) -> dict:
+    """A stored config with the fields added since it was written at their defaults (which keep the old
+    behaviour), so that older runs resume and their chunks stay valid."""
+    return {k: v for k, v in DaggerConfig().to_dict().items() if k not in saved and k not in _RESUMABLE_CHANGES
+            } | saved
 
 
 def _start_from(students: list[Student], config: DaggerConfig, student_cfg: StudentConfig) -> None:
@@ -436,7 +462,7 @@ def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, team: list[Stud
     meta_path = chunk_path.with_suffix(".json")
     if chunk_path.exists() and meta_path.exists():
         meta = json.loads(meta_path.read_text())
-        if meta.get("config") != config.collection_key():
+        if _with_defaults(meta.get("config") or {}) != config.collection_key():
             raise MjexploreError(f"{meta_path}: collected with another config; use another --out folder")
         return meta
     decisions, times = collect(config, iteration, team)
@@ -444,7 +470,8 @@ def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, team: list[Stud
         raise MjexploreError("an iteration collected no decisions (no robot ever had a frontier on the maps?)")
     save_chunk(chunk_path, chunk_arrays(decisions))
     meta = {"episodes": config.episodes_per_iteration, "beta": config.beta0 * config.beta_decay ** iteration,
-            "completion_s": times, "samples": len(decisions), "config": config.collection_key()}
+            "completion_s": times, "samples": len(decisions), "labels": sum(d.weight > 0 for d in decisions),
+            "config": config.collection_key()}
     atomic_write_json(meta_path, meta)
     return meta
 
@@ -452,6 +479,8 @@ def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, team: list[Stud
 def _expert_validation(config: DaggerConfig, out: Path) -> dict:
     """The expert's own score on the validation runs (computed once per run folder)."""
     path = out / "expert_validation.json"
+    if not config.validate_expert:
+        return {"completion_s": None, "completed": None}
     if path.exists():
         return json.loads(path.read_text())
     ev = validate(lambda: make_selector(config.expert), config)

@@ -163,7 +163,8 @@ def dagger_card(run: Path, shipped: Path) -> dict:
     best = torch.load(run / "best.pt", map_location="cpu", weights_only=True)
     iterations = int(rows[-1]["iteration"]) if rows else 0
     samples = sum(int(r["samples"]) for r in rows[-1:])  # the last row counts every label so far
-    expert = json.loads((run / "expert_validation.json").read_text())
+    expert_path = run / "expert_validation.json"  # absent where the run did not score its expert
+    expert = json.loads(expert_path.read_text()) if expert_path.exists() else {"completion_s": None}
     procedural = procedural_maps_list(dc.get("procedural_maps", 0))
     return {"kind": "student", "trainer": "dagger", "robots": dc["robots"], "variant": dc["variant"],
             "file": shipped.name, "expert": dc["expert"], "hardware": _hardware(), "dagger_config": dc,
@@ -173,7 +174,7 @@ def dagger_card(run: Path, shipped: Path) -> dict:
             "updates": sum(int(r["updates"]) for r in rows),
             "wall_time_s": float(rows[-1]["wall_time_s"]) if rows else 0.0,
             "best_validation_completion_time_s": float(best["best"]["score"]),
-            "expert_validation_completion_time_s": float(expert["completion_s"]), "seed": dc["seed"],
+            "expert_validation_completion_time_s": expert["completion_s"], "seed": dc["seed"],
             "validation_curve": [{"epoch": r["iteration"], "train_loss": r["train_loss"],
                                   "train_accuracy": r["train_accuracy"], "val_completion_time_s": r["val_completion_s"]}
                                  for r in rows]}
@@ -290,6 +291,7 @@ def model_card(cards: list[dict]) -> str:
                       f"episode (s): {curve or 'none'}"]
         elif c.get("trainer") == "dagger":
             curve = ", ".join(_time(r["val_completion_time_s"]) for r in c["validation_curve"])
+            expert_s = c["expert_validation_completion_time_s"]
             lines += [f"## {c['file']} — student variant {c['variant']} with feature layers, {c['robots']} robots",
                       "",
                       f"- imitates `{c['expert']}` by DAgger (docs/imitation.md): {c['iterations']} iterations "
@@ -298,7 +300,7 @@ def model_card(cards: list[dict]) -> str:
                       f"seed {c['seed']}",
                       f"- maps: {', '.join(c['maps'])}",
                       f"- validation completion time per iteration (s): {curve}; the expert's: "
-                      f"{_time(c['expert_validation_completion_time_s'])}"]
+                      f"{'not scored' if expert_s is None else _time(expert_s)}"]
         else:
             curve = ", ".join(_time(r["val_completion_time_s"]) for r in c["validation_curve"])
             lines += [f"## {c['file']} — student variant {c['variant']}, {c['robots']} robots", "",
