@@ -373,6 +373,21 @@ def test_table1_trains_its_variants_by_dagger_and_resumes(tmp_path, capsys):
     assert "expected N=CHECKPOINT" in capsys.readouterr().err
 
 
+def test_table1_finishes_a_variant_whose_training_was_interrupted(tmp_path):
+    import yaml
+
+    from mjexplore.learning.table1 import dagger_trainers, run_table1
+
+    cfg = yaml.safe_load(Path("mjexplore/learning/configs/dagger_smoke.yaml").read_text()) | {"episodes_per_iteration": 1}
+    (tmp_path / "d.yaml").write_text(yaml.safe_dump(cfg))
+    run_dir = tmp_path / "t" / "2robots" / "variant1"
+    dagger(load_config(tmp_path / "d.yaml", DaggerConfig), run_dir, max_iterations_here=1)  # stopped: best.pt exists
+    trainers, comm = dagger_trainers(tmp_path / "d.yaml", [2])
+    rows = run_table1(trainers, comm, [1], "tiny/four_rooms", 1, 60.0, tmp_path / "t")
+    assert len(rows) == 1
+    assert torch.load(run_dir / "checkpoint.pt", weights_only=True)["iteration"] == 2  # trained to the end first
+
+
 @pytest.mark.parametrize("name", ["dagger.yaml", "dagger_v1.yaml", "dagger_v1_long.yaml", "table1_dagger.yaml",
                                   "dagger_rollout.yaml", "dagger_v1_finetune.yaml",
                                   "dagger_v1_rollout_finetune.yaml"])

@@ -108,11 +108,9 @@ def run_table1(trainers: dict[int, Callable[[int, Path], None]], comm: CommConfi
             if (robots, variant) in done:
                 continue
             run_dir = out / f"{robots}robots" / f"variant{variant}"
-            best = run_dir / "best.pt"
-            if not best.exists():
-                train(variant, run_dir)
+            train(variant, run_dir)  # resumes an interrupted run (best.pt exists from its first iteration on)
             new = [{"robots": robots, "variant": variant} | r
-                   for r in evaluate(best, robots, map_spec, runs, comm, time_limit_s)]
+                   for r in evaluate(run_dir / "best.pt", robots, map_spec, runs, comm, time_limit_s)]
             append_rows(path, new, FIELDS)
             rows += new
     return rows
