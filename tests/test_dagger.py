@@ -146,7 +146,7 @@ def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
 
     (card,) = ship_dagger([tmp_path / "whole"], tmp_path / "ck")
     assert card["trainer"] == "dagger" and card["file"] == "student-v1-2robots.pt" and card["iterations"] == 2
-    assert card["decisions_labelled"] == whole.samples and len(card["validation_curve"]) == 2
+    assert 0 < card["decisions_labelled"] <= whole.samples and len(card["validation_curve"]) == 2
     assert "imitates `infogain` by DAgger" in (tmp_path / "ck" / "MODEL_CARD.md").read_text()
     assert len(load_students(tmp_path / "ck" / "student-v1-2robots.pt", n_robots=2)) == 2
 
@@ -174,21 +174,19 @@ class _Counting(InformationGain):
         return super().choose(view)
 
 
-def _dagger_episode(label_fraction: float, seed: int = 3) -> tuple[DaggerSelector, _Counting]:
+def _dagger_episode(label_fraction: float, beta: float = 0.0, seed: int = 3) -> tuple[DaggerSelector, _Counting]:
     from mjexplore.learning.dagger import run_episode
 
+    torch.manual_seed(0)
     expert = _Counting()
     students = StudentPlanner(students=[Student(SMOKE.student_config())] * 2, commit=False)
-    sel = DaggerSelector(expert, students, 0.0, np.random.default_rng(seed), 0, label_fraction,
-                         np.random.default_rng([seed, 1]))
+    sel = DaggerSelector(expert, students, beta, np.random.default_rng(seed), 0, label_fraction, seed)
     run_episode(sel, "tiny/four_rooms", SMOKE, seed)
     return sel, expert
 
 
 def test_a_label_fraction_asks_the_expert_less_and_leaves_the_students_states_as_they_were():
-    torch.manual_seed(0)
     full, full_expert = _dagger_episode(1.0)
-    torch.manual_seed(0)
     part, part_expert = _dagger_episode(0.4)
     # The students drove both episodes alike: the same decisions, in the same states.
     assert len(part.decisions) == len(full.decisions) >= 10
@@ -202,28 +200,41 @@ def test_a_label_fraction_asks_the_expert_less_and_leaves_the_students_states_as
     assert all(b.label == 0 for b, on in zip(part.decisions, labelled) if not on)
     # The expert was asked only for the labelled decisions (and for the decisions that record none).
     assert part_expert.calls < full_expert.calls and part_expert.calls >= sum(labelled)
+    # The decisions the expert executes are all labelled, whatever the fraction.
+    driven, _ = _dagger_episode(1.0, beta=1.0)
+    driven_part, _ = _dagger_episode(0.1, beta=1.0)
+    assert [(d.label, d.weight) for d in driven.decisions] == [(d.label, d.weight) for d in driven_part.decisions]
 
 
 def test_a_run_without_the_experts_validation_logs_none_and_bad_fractions_are_refused(tmp_path):
-    run = dagger(dataclasses.replace(SMOKE, iterations=1, beta0=0.0, label_fraction=0.5, validate_expert=False),
-                 tmp_path / "r")
+    from mjexplore.learning.csvlog import read_rows
+    from mjexplore.learning.ship import ship_dagger
+
+    cheap = dataclasses.replace(SMOKE, iterations=1, beta0=0.0, label_fraction=0.5, validate_expert=False)
+    run = dagger(cheap, tmp_path / "r")
     assert run.expert_completion_s is None and not (tmp_path / "r" / "expert_validation.json").exists()
     meta = json.loads((tmp_path / "r" / "data" / "iter_000.json").read_text())
     assert 0 < meta["labels"] < meta["samples"]
-    assert (tmp_path / "r" / "dagger_log.csv").read_text().splitlines()[1].split(",")[10] == ""
-    from mjexplore.learning.ship import ship_dagger
-
+    assert read_rows(tmp_path / "r" / "dagger_log.csv")[0]["expert_val_completion_s"] == ""
     (card,) = ship_dagger([tmp_path / "r"], tmp_path / "ck")
-    assert card["expert_validation_completion_time_s"] is None
+    assert card["expert_validation_completion_time_s"] is None and card["decisions_labelled"] == meta["labels"]
     assert "the expert's: not scored" in (tmp_path / "ck" / "MODEL_CARD.md").read_text()
+    # A score stored by the run is kept when a resumed run stops scoring the expert.
+    dagger(dataclasses.replace(cheap, validate_expert=True), tmp_path / "s")
+    dagger(dataclasses.replace(cheap, iterations=2), tmp_path / "s", resume=True)
+    assert all(r["expert_val_completion_s"] != "" for r in read_rows(tmp_path / "s" / "dagger_log.csv"))
     bad = tmp_path / "bad.yaml"
     for value in ("0", "1.5", ".nan"):
         bad.write_text(f"label_fraction: {value}\n")
         with pytest.raises(MjexploreError, match=r"bad.yaml:1: .*label_fraction"):
             load_config(bad, DaggerConfig)
+    bad.write_text("expert: random\nlabel_fraction: 0.5\n")  # its labels would shift with the calls it missed
+    with pytest.raises(MjexploreError, match=r"label_fraction.*must be 1 for expert 'random'"):
+        load_config(bad, DaggerConfig)
 
 
 def test_a_run_from_before_the_newer_fields_resumes_with_their_defaults(tmp_path):
+    whole = dagger(SMOKE, tmp_path / "whole")
     dagger(SMOKE, tmp_path / "run", max_iterations_here=1)
     ckpt = tmp_path / "run" / "checkpoint.pt"
     state = torch.load(ckpt, weights_only=True)
@@ -232,11 +243,25 @@ def test_a_run_from_before_the_newer_fields_resumes_with_their_defaults(tmp_path
     torch.save(state, ckpt)
     meta_path = tmp_path / "run" / "data" / "iter_000.json"
     meta = json.loads(meta_path.read_text())
-    del meta["config"]["label_fraction"]
+    del meta["config"]["label_fraction"], meta["labels"]
     meta_path.write_text(json.dumps(meta))
-    assert dagger(SMOKE, tmp_path / "run", resume=True).iterations == 2
     with pytest.raises(MjexploreError, match="config differs.*label_fraction"):
         dagger(dataclasses.replace(SMOKE, label_fraction=0.5, iterations=3), tmp_path / "run", resume=True)
+    assert dagger(SMOKE, tmp_path / "run", resume=True).samples == whole.samples
+    a = torch.load(tmp_path / "whole" / "checkpoint.pt", weights_only=True)["students"][0]
+    b = torch.load(ckpt, weights_only=True)["students"][0]
+    for key in a:
+        torch.testing.assert_close(a[key], b[key], rtol=0, atol=0)
+    from mjexplore.learning.dagger import labels_collected
+
+    assert labels_collected(tmp_path / "run", 2) == labels_collected(tmp_path / "whole", 2)  # counted in the chunk
+    # A chunk whose record says nothing of its config is another run's.
+    (tmp_path / "fresh").mkdir()
+    (tmp_path / "run" / "data").rename(tmp_path / "fresh" / "data")
+    del meta["config"]
+    (tmp_path / "fresh" / "data" / "iter_000.json").write_text(json.dumps(meta))
+    with pytest.raises(MjexploreError, match="another config"):
+        dagger(SMOKE, tmp_path / "fresh")
 
 
 def test_resume_refuses_a_changed_config_and_a_fresh_run_refuses_a_used_folder(tmp_path):

@@ -68,8 +68,11 @@ _RESUMABLE_CHANGES = ("iterations", "device", "validate_expert")
 """Config keys a resumed run may change."""
 _LABEL_STREAM = 1
 """Seeds which decisions are labelled (with the episode's seed), apart from the expert/student mixing."""
-_RUN_FILES = (DATA, "config.json", "expert_validation.json")
-"""What a run writes before its first checkpoint: a fresh start in a folder holding only these continues it."""
+_RUN_FILES = (DATA, "config.json", "expert_validation.json", BEST, LOG)
+"""What a run writes before its first checkpoint (best.pt and the log row of its first iteration come just before
+it): a fresh start in a folder holding only these continues it."""
+_ADDED_FIELDS = {"label_fraction": 1.0}
+"""Config fields added after runs were stored, at the values that keep those runs' behaviour."""
 
 
 @dataclass(frozen=True)
@@ -124,7 +127,8 @@ class DaggerConfig:
     label_fraction: float = 1.0
     """Share of the students' decisions the expert labels (each drawn at random; the expert's own executed
     decisions are always labelled). An expensive expert's budget then buys more episodes, hence more varied
-    states; unlabelled decisions still step the recurrent state."""
+    states; unlabelled decisions still step the recurrent state. Below 1 only for an expert whose choices do
+    not depend on the calls it missed (`GoalSelector.stateless`)."""
     validate_expert: bool = True
     """Score the expert on the validation runs too, once per run, as the log's reference (off for an expert
     whose missions cost many student missions: the log's column is then empty)."""
@@ -150,7 +154,11 @@ class DaggerConfig:
         except MjexploreError as exc:
             raise ConfigKeyError("expert", f"names no planner ({exc})", self.expert) from None
         if joint:
-            raise ConfigKeyError("expert", "decides for the whole team; imitation needs a per-robot planner", self.expert)
+            raise ConfigKeyError("expert", "decides for the whole team; imitation needs a per-robot planner",
+                                 self.expert)
+        if self.label_fraction < 1 and not make_selector(self.expert).stateless:
+            raise ConfigKeyError("label_fraction", f"must be 1 for expert {self.expert!r}: its choices depend on "
+                                 "every call (a random stream or a recurrent state)", self.label_fraction)
 
     def to_dict(self) -> dict:
         """Plain JSON values (tuples as lists, at every depth), as a checkpoint stores them."""
@@ -188,10 +196,10 @@ class DaggerSelector(GoalSelector):
     uses_info_gain = True
 
     def __init__(self, expert: GoalSelector, students: StudentPlanner, beta: float, rng: np.random.Generator,
-                 episode: int, label_fraction: float = 1.0, label_rng: np.random.Generator | None = None):
+                 episode: int, label_fraction: float = 1.0, seed: int = 0):
         self.expert, self.students, self.beta, self.mix, self.episode = expert, students, beta, rng, episode
         self.label_fraction = label_fraction
-        self.label_draws = label_rng if label_rng is not None else np.random.default_rng(episode)
+        self.label_draws = np.random.default_rng([seed, _LABEL_STREAM])  # apart from the mixing draws
         self.privileged = expert.privileged  # the expert may see the true map; the students never do
         self.claim_radius_m = students.claim_radius_m = expert.claim_radius_m
         self.decisions: list[Decision] = []
@@ -247,8 +255,7 @@ def collect(config: DaggerConfig, iteration: int, team: list[Student]) -> tuple[
         gid = iteration * config.episodes_per_iteration + e
         seed = episode_seed(config.seed, gid)
         sel = DaggerSelector(make_selector(config.expert), StudentPlanner(students=team, commit=False), beta,
-                             np.random.default_rng(seed), gid, config.label_fraction,
-                             np.random.default_rng([seed, _LABEL_STREAM]))
+                             np.random.default_rng(seed), gid, config.label_fraction, seed)
         times.append(completion_or_limit_s(run_episode(sel, maps[gid % len(maps)], config, seed)))
         decisions += sel.decisions
     return decisions, times
@@ -313,7 +320,8 @@ class DaggerResult:
     samples: int
     best_iteration: int
     best_completion_s: float
-    expert_completion_s: float
+    expert_completion_s: float | None
+    """None where the run does not score its expert (``validate_expert: false``)."""
     wall_time_s: float
 
 
@@ -433,10 +441,10 @@ def _round(value: float | None) -> float | str:
 
 
 def _with_defaults(saved: dict) -> dict:
-    """A stored config with the fields added since it was written at their defaults (which keep the old
-    behaviour), so that older runs resume and their chunks stay valid."""
-    return {k: v for k, v in DaggerConfig().to_dict().items() if k not in saved and k not in _RESUMABLE_CHANGES
-            } | saved
+    """A stored config with `_ADDED_FIELDS` it lacks at their old behaviour's values, so that older runs resume and
+    their chunks stay valid; a missing record stays empty (and differs from any config)."""
+    added = {k: v for k, v in _ADDED_FIELDS.items() if k not in saved and k not in _RESUMABLE_CHANGES}
+    return added | saved if saved else {}
 
 
 def _start_from(students: list[Student], config: DaggerConfig, student_cfg: StudentConfig) -> None:
@@ -476,13 +484,24 @@ def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, team: list[Stud
     return meta
 
 
+def labels_collected(out: Path, iterations: int) -> int:
+    """Labelled decisions in a run's first ``iterations`` chunks (counted in the chunk where its record, written
+    before ``label_fraction`` existed, does not say)."""
+    total = 0
+    for j in range(iterations):
+        meta = json.loads((out / DATA / f"iter_{j:03d}.json").read_text())
+        total += meta["labels"] if "labels" in meta else int((load_chunk(out / DATA / f"iter_{j:03d}.npz")["weight"]
+                                                                > 0).sum())
+    return total
+
+
 def _expert_validation(config: DaggerConfig, out: Path) -> dict:
     """The expert's own score on the validation runs (computed once per run folder)."""
     path = out / "expert_validation.json"
-    if not config.validate_expert:
-        return {"completion_s": None, "completed": None}
     if path.exists():
         return json.loads(path.read_text())
+    if not config.validate_expert:
+        return {"completion_s": None, "completed": None}
     ev = validate(lambda: make_selector(config.expert), config)
     atomic_write_json(path, ev)
     return ev

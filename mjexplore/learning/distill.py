@@ -370,7 +370,8 @@ def distill(teacher_ckpt: str | Path, records_dir: str | Path, variant: int, out
     t_start = time.perf_counter()
     out = Path(out_dir)
     if not resume:
-        refuse_nonempty_run_folder(out, CHECKPOINT, reusable=(DATASET,))  # a dataset build resumes
+        # A dataset build resumes; the files of a first epoch cut short before its checkpoint are rewritten.
+        refuse_nonempty_run_folder(out, CHECKPOINT, reusable=(DATASET, "config.json", BEST, LOG))
     out.mkdir(parents=True, exist_ok=True)
     ckpt_path, best_path = out / CHECKPOINT, out / BEST
     state = None

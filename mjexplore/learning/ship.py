@@ -40,6 +40,7 @@ from mjexplore.fileio import atomic_write_bytes, atomic_write_json, atomic_write
 from mjexplore.learning.config import SacConfig, changed_keys, load_config, procedural_maps_list
 from mjexplore.learning.distill import DistillConfig, distill, read_config
 from mjexplore.learning.csvlog import read_rows
+from mjexplore.learning.dagger import labels_collected
 from mjexplore.policies.checkpoint import save_checkpoint
 from mjexplore.learning.train_sac import BEST, CHECKPOINT, EXECUTION_KEYS, train
 
@@ -162,7 +163,6 @@ def dagger_card(run: Path, shipped: Path) -> dict:
     rows = read_rows(run / "dagger_log.csv")
     best = torch.load(run / "best.pt", map_location="cpu", weights_only=True)
     iterations = int(rows[-1]["iteration"]) if rows else 0
-    samples = sum(int(r["samples"]) for r in rows[-1:])  # the last row counts every label so far
     expert_path = run / "expert_validation.json"  # absent where the run did not score its expert
     expert = json.loads(expert_path.read_text()) if expert_path.exists() else {"completion_s": None}
     procedural = procedural_maps_list(dc.get("procedural_maps", 0))
@@ -170,7 +170,8 @@ def dagger_card(run: Path, shipped: Path) -> dict:
             "file": shipped.name, "expert": dc["expert"], "hardware": _hardware(), "dagger_config": dc,
             "student_config": cfg["student_config"], "maps": list(dc["maps"]) + procedural,
             "iterations": iterations, "best_iteration": int(best["best"]["iteration"]),
-            "decisions_labelled": samples, "episodes": iterations * dc["episodes_per_iteration"],
+            "decisions_labelled": labels_collected(run, iterations),
+            "episodes": iterations * dc["episodes_per_iteration"],
             "updates": sum(int(r["updates"]) for r in rows),
             "wall_time_s": float(rows[-1]["wall_time_s"]) if rows else 0.0,
             "best_validation_completion_time_s": float(best["best"]["score"]),

@@ -10,9 +10,9 @@ Run::
 Each ``--teacher N=CKPT`` names an MR-SAC checkpoint for a team of N (its run folder holds the records); the
 students are distilled from it, as the paper does. ``--dagger CONFIG`` trains them instead as the shipped
 students are trained: DAgger with CONFIG's expert and schedule, its ``variant`` and ``robots`` set per cell.
-Either way each (team size, variant) trains in its own folder (resumable: an existing ``best.pt`` is reused,
-a run cut short resumes), then runs ``--runs`` times on ``--map`` (physics backend, the config's link success),
-and ``table1.md`` lists the mean completion time (s) per variant and team size, like the paper's Table 1.
+Either way each (team size, variant) trains in its own folder (resumable: a run cut short resumes and trains to
+its end before it is scored), then runs ``--runs`` times on ``--map`` (physics backend, the config's link
+success), and ``table1.md`` lists the mean completion time (s) per variant and team size, like the paper's Table 1.
 Results stream into ``table1.csv`` as they come, so an interrupted run keeps what it had.
 """
 
@@ -98,7 +98,8 @@ def _distillers(teachers: list[str], config_path: Path | None
 
 def run_table1(trainers: dict[int, Callable[[int, Path], None]], comm: CommConfig, variants: list[int],
                map_spec: str, runs: int, time_limit_s: float, out: Path) -> list[dict]:
-    """Train (or reuse) and score every (team size, variant) not yet in ``out/table1.csv``; every row so far."""
+    """Train (or finish training) and score every (team size, variant) not yet in ``out/table1.csv``; every row so
+    far."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / "table1.csv"
     rows = read_rows(path) if path.exists() else []

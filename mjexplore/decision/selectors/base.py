@@ -128,6 +128,9 @@ class GoalSelector(ABC):
     """Whether it sees the true map (`bind_truth`): a demonstrator to imitate, never a planner to compare."""
     needs_mission: bool = False
     """Whether it simulates the mission ahead (`bind_exploration`): a runner's mission must drive it."""
+    stateless: bool = False
+    """Whether a choice depends only on the view (and the bound truth or mission), not on earlier calls: such an
+    expert may label a share of the decisions only (DAgger's ``label_fraction``)."""
     redecide_after_new_m2: float = math.inf
     """A robot whose scans since the last decision revealed this much area the team did not know then decides
     again, its goal not yet reached (DME-DRL cuts its moves short so)."""

@@ -31,6 +31,7 @@ class InfoGainWeights:
 
 class InformationGain(GoalSelector):
     name = "infogain"
+    stateless = True
     uses_info_gain = True
 
     def __init__(self, weights: InfoGainWeights = InfoGainWeights()):

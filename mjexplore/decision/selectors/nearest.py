@@ -9,6 +9,7 @@ from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView, goa
 
 class NearestFrontier(GoalSelector):
     name = "nearest"
+    stateless = True
 
     def choose(self, view: RobotView) -> Goal | None:
         open_ = self.open_frontiers(view)

@@ -33,6 +33,7 @@ from mjexplore.decision.selectors.infogain import InfoGainWeights, InformationGa
 
 class RolloutExpert(GoalSelector):
     name = "rollout"
+    stateless = True
     uses_info_gain = True
     privileged = True
     needs_mission = True
