@@ -264,6 +264,60 @@ def test_a_run_from_before_the_newer_fields_resumes_with_their_defaults(tmp_path
         dagger(SMOKE, tmp_path / "fresh")
 
 
+def test_soft_labels_spread_over_the_scored_candidates_by_their_completion_times():
+    from mjexplore.learning.imitation_data import SOFT_WIDTH, soft_label
+
+    px, p = soft_label([5, 9, 7], [-100.0, -102.0, -float("inf")], tau=2.0)
+    assert px.tolist() == [5, 9] and p.sum() == pytest.approx(1.0)
+    assert p[0] / p[1] == pytest.approx(np.e)  # 2 s worse at tau 2 s: e times less likely
+    assert soft_label([5, 9], [-100.0, -float("inf")], 2.0) is None  # nothing to compare
+    many = soft_label(list(range(12)), [-float(k) for k in range(12)], 1.0)
+    assert many[0].tolist() == list(range(SOFT_WIDTH))  # the best ones kept
+
+
+def test_a_dagger_run_with_rollout_soft_labels_trains_and_an_old_chunk_reads_as_hard(tmp_path):
+    from mjexplore.learning.distill import plan_windows, window_loss
+    from mjexplore.learning.imitation_data import SOFT_FIELDS
+
+    cfg = dataclasses.replace(SMOKE, expert="rollout:2,end", soft_label_tau_s=5.0, iterations=1,
+                              episodes_per_iteration=1, beta0=0.0, validate_expert=False)
+    run = dagger(cfg, tmp_path / "r")
+    chunk = load_chunk(tmp_path / "r" / "data" / "iter_000.npz")
+    soft = chunk["soft_p"].sum(axis=1) > 0
+    assert soft.any() and run.samples == len(soft)
+    np.testing.assert_allclose(chunk["soft_p"][soft].sum(axis=1), 1.0, rtol=1e-5)
+    # The hard label is the soft label's most likely pixel.
+    best = chunk["soft_px"][soft, chunk["soft_p"][soft].argmax(axis=1)]
+    assert (best == chunk["label"][soft]).all() and (chunk["weight"][soft] == 1).all()
+    # Soft labels all on the hard label give the hard labels' loss and gradients exactly.
+    data = ImitationData.concat([chunk], 2)
+    student = Student(SMOKE.student_config())
+    window = plan_windows(data.sequences([0, 1]), 4, 4, np.random.default_rng(0))[0]
+    losses = []
+    for arrays in (dict(chunk, soft_p=np.zeros_like(chunk["soft_p"])), chunk):
+        student.zero_grad()
+        loss, *_ = window_loss(student, ImitationData.concat([arrays], 2), window, None)
+        loss.backward()
+        losses.append((loss.item(), [q.grad.clone() for q in student.parameters() if q.grad is not None]))
+    assert np.isfinite(losses[1][0]) and losses[1][0] != losses[0][0]
+    hard_as_soft = dict(chunk, soft_px=np.zeros_like(chunk["soft_px"]), soft_p=np.zeros_like(chunk["soft_p"]))
+    hard_as_soft["soft_px"][:, 0], hard_as_soft["soft_p"][:, 0] = chunk["label"], 1.0
+    hard_as_soft["soft_px"][:, 1], hard_as_soft["soft_p"][:, 1] = chunk["label"], 0.0
+    student.zero_grad()
+    loss, *_ = window_loss(student, ImitationData.concat([hard_as_soft], 2), window, None)
+    assert loss.item() == losses[0][0]
+    # A chunk stored before soft labels reads as hard labels.
+    old = tmp_path / "old.npz"
+    save_chunk(old, {k: v for k, v in chunk.items() if k not in SOFT_FIELDS})
+    assert not load_chunk(old)["soft_p"].any() and load_chunk(old)["soft_px"].shape == chunk["soft_px"].shape
+    bad = tmp_path / "bad.yaml"
+    for text, match in (("soft_label_tau_s: 5\n", r"bad.yaml:1: .*soft_label_tau_s.*scores its candidates"),
+                        ("expert: rollout:2,end\nsoft_label_tau_s: -1\n", r"bad.yaml:2: .*soft_label_tau_s")):
+        bad.write_text(text)
+        with pytest.raises(MjexploreError, match=match):
+            load_config(bad, DaggerConfig)
+
+
 def test_resume_refuses_a_changed_config_and_a_fresh_run_refuses_a_used_folder(tmp_path):
     dagger(SMOKE, tmp_path / "run", max_iterations_here=1)
     with pytest.raises(MjexploreError, match="config differs"):
@@ -415,6 +469,6 @@ def test_table1_finishes_a_variant_whose_training_was_interrupted(tmp_path):
 
 @pytest.mark.parametrize("name", ["dagger.yaml", "dagger_v1.yaml", "dagger_v1_long.yaml", "table1_dagger.yaml",
                                   "dagger_rollout.yaml", "dagger_v1_finetune.yaml",
-                                  "dagger_v1_rollout_finetune.yaml"])
+                                  "dagger_v1_rollout_finetune.yaml", "dagger_v1_rollout_soft.yaml"])
 def test_shipped_dagger_configs_load(name):
     assert load_config(f"mjexplore/learning/configs/{name}", DaggerConfig).iterations >= 1

@@ -96,3 +96,21 @@ def test_a_robot_that_keeps_its_course_costs_no_rollouts():
         m = explore(Exploration(build_world(resolve_map("tiny/four_rooms"), 3, seed=3), expert, CONFIG, seed=3))
         counts[keep] = (expert.rollouts, m["completed"])
     assert counts[1.0][1] and counts[0.0][1] and counts[1.0][0] < counts[0.0][0], counts
+
+
+def test_scored_choice_rolls_out_an_extra_goal_and_keeps_the_best():
+    from mjexplore.decision.selectors.base import goal_at
+
+    expert = RolloutExpert(candidates=2, horizon_s=float("inf"), keep_course_m=0.0)
+    exp = Exploration(build_world(resolve_map("tiny/four_rooms"), 2, seed=1), expert, CONFIG, seed=1)
+    view = exp.view(0)  # the first decision: five open frontiers
+    open_, utility = expert.base.utilities(view)
+    assert open_.size >= 3
+    worst = goal_at(view, int(open_[np.argmin(utility)]))  # outside the base's top 2
+    choice, scored = expert.scored_choice(view, also=worst)
+    assert [g.frontier for g, _ in scored][-1] == worst.frontier and len(scored) == 3
+    best = max(scored, key=lambda gs: gs[1])
+    assert choice == best[0] and best[1] >= scored[0][1]  # never worse than the base's own choice
+    assert expert.choose(view) == expert.scored_choice(view)[0]  # `choose` is the choice without extras
+    # An extra that is already a candidate, or no frontier, adds nothing.
+    assert len(expert.scored_choice(view, also=scored[0][0])[1]) == 2

@@ -45,7 +45,7 @@ from mjexplore.learning.config import (SEED_RULE, ConfigKeyError, Rule, at_least
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.distill import plan_windows, window_loss
 from mjexplore.learning.imitation_data import (N_FEATURES, Decision, ImitationData, chunk_arrays, load_chunk,
-                                               save_chunk)
+                                               save_chunk, soft_label)
 from mjexplore.learning.rollout import episode_seed
 from mjexplore.learning.sac import resolve_device
 from mjexplore.maps.catalog import resolve_map
@@ -71,7 +71,7 @@ _LABEL_STREAM = 1
 _RUN_FILES = (DATA, "config.json", "expert_validation.json", BEST, LOG)
 """What a run writes before its first checkpoint (best.pt and the log row of its first iteration come just before
 it): a fresh start in a folder holding only these continues it."""
-_ADDED_FIELDS = {"label_fraction": 1.0}
+_ADDED_FIELDS = {"label_fraction": 1.0, "soft_label_tau_s": 0.0}
 """Config fields added after runs were stored, at the values that keep those runs' behaviour."""
 
 
@@ -129,6 +129,10 @@ class DaggerConfig:
     decisions are always labelled). An expensive expert's budget then buys more episodes, hence more varied
     states; unlabelled decisions still step the recurrent state. Below 1 only for an expert whose choices do
     not depend on the calls it missed (`GoalSelector.stateless`)."""
+    soft_label_tau_s: float = 0.0
+    """With an expert that scores its candidates by completion time (``rollout:K,end``): each label also spreads
+    over the candidates rolled out, the student's own choice among them, as a softmax of minus their completion
+    times at this temperature (s), so that a near-tie teaches little and a costly choice much. 0: hard labels."""
     validate_expert: bool = True
     """Score the expert on the validation runs too, once per run, as the log's reference (off for an expert
     whose missions cost many student missions: the log's column is then empty)."""
@@ -140,6 +144,7 @@ class DaggerConfig:
         "procedural_maps": at_least(0),
         "beta0": between(0, 1), "beta_decay": between(0, 1), "lr": positive(), "variant": between(1, 12),
         "label_fraction": ((lambda v: 0 < v <= 1), "must be in (0, 1]"),
+        "soft_label_tau_s": ((lambda v: 0 <= v < math.inf), "must be a finite number >= 0"),
         "device": one_of("cpu", "cuda", "auto"), "seed": SEED_RULE,
         "maps": names(allow_empty=True), "validation_maps": names(),
     }
@@ -156,6 +161,9 @@ class DaggerConfig:
         if joint:
             raise ConfigKeyError("expert", "decides for the whole team; imitation needs a per-robot planner",
                                  self.expert)
+        if self.soft_label_tau_s > 0 and not hasattr(make_selector(self.expert), "scored_choice"):
+            raise ConfigKeyError("soft_label_tau_s", f"needs an expert that scores its candidates (rollout:K,end), "
+                                 f"not {self.expert!r}", self.soft_label_tau_s)
         if self.label_fraction < 1 and not make_selector(self.expert).stateless:
             raise ConfigKeyError("label_fraction", f"must be 1 for expert {self.expert!r}: its choices depend on "
                                  "every call (a random stream or a recurrent state)", self.label_fraction)
@@ -196,9 +204,9 @@ class DaggerSelector(GoalSelector):
     uses_info_gain = True
 
     def __init__(self, expert: GoalSelector, students: StudentPlanner, beta: float, rng: np.random.Generator,
-                 episode: int, label_fraction: float = 1.0, seed: int = 0):
+                 episode: int, label_fraction: float = 1.0, seed: int = 0, soft_label_tau_s: float = 0.0):
         self.expert, self.students, self.beta, self.mix, self.episode = expert, students, beta, rng, episode
-        self.label_fraction = label_fraction
+        self.label_fraction, self.soft_label_tau_s = label_fraction, soft_label_tau_s
         self.label_draws = np.random.default_rng([seed, _LABEL_STREAM])  # apart from the mixing draws
         self.privileged = expert.privileged  # the expert may see the true map; the students never do
         self.claim_radius_m = students.claim_radius_m = expert.claim_radius_m
@@ -222,10 +230,17 @@ class DaggerSelector(GoalSelector):
         mine = self.students.goal_from(view, cand)
         expert_drives = self.mix.random() < self.beta
         labelled = expert_drives or self.label_fraction >= 1 or self.label_draws.random() < self.label_fraction
-        theirs = self.expert.choose(view) if labelled else None
+        soft = None
+        if labelled and self.soft_label_tau_s > 0:
+            theirs, scored = self.expert.scored_choice(view, mine)
+            pixels = [expert_pixel(cand, g) for g, _ in scored]
+            soft = soft_label([p for p in pixels if p is not None],
+                              [s for p, (_, s) in zip(pixels, scored) if p is not None], self.soft_label_tau_s)
+        else:
+            theirs = self.expert.choose(view) if labelled else None
         if cand.pixel_to_frontier:  # the students acted (and stepped their state): a sample, weighted 0 without a label
             self.decisions.append(Decision.of(cand, expert_pixel(cand, theirs) if labelled else None, view.index,
-                                              self.episode, self._steps[view.index]))
+                                              self.episode, self._steps[view.index], soft))
             self._steps[view.index] += 1
         return theirs if expert_drives else mine
 
@@ -255,7 +270,7 @@ def collect(config: DaggerConfig, iteration: int, team: list[Student]) -> tuple[
         gid = iteration * config.episodes_per_iteration + e
         seed = episode_seed(config.seed, gid)
         sel = DaggerSelector(make_selector(config.expert), StudentPlanner(students=team, commit=False), beta,
-                             np.random.default_rng(seed), gid, config.label_fraction, seed)
+                             np.random.default_rng(seed), gid, config.label_fraction, seed, config.soft_label_tau_s)
         times.append(completion_or_limit_s(run_episode(sel, maps[gid % len(maps)], config, seed)))
         decisions += sel.decisions
     return decisions, times

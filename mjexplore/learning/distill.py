@@ -248,6 +248,7 @@ def _store_hidden(hidden: Hidden, lanes: torch.Tensor, new: Hidden) -> Hidden:
 def window_loss(student: Student, data: DistillDataset, window: Window, hidden: Hidden | None
                 ) -> tuple[torch.Tensor, int, int, Hidden]:
     """Mean NLL of the labels over a window's valid samples; returns (loss, correct, count, state of all lanes).
+    Where the data holds soft labels (``soft_targets``, DAgger's rollout scores), the cross-entropy with them.
 
     ``hidden`` holds every lane's RNN state ((layers, lanes, H), or a pair for an LSTM); None starts all at zero.
     """
@@ -264,7 +265,14 @@ def window_loss(student: Student, data: DistillDataset, window: Window, hidden: 
         hidden = student.initial_hidden(int(window.lanes.max()) + 1)
     h0 = _select_hidden(hidden, lanes, torch.from_numpy(window.reset).to(dev))
     log_probs, h1 = student(obs, scale, mask, h0)
-    nll = -log_probs.gather(-1, label[..., None]).squeeze(-1)
+    soft = data.soft_targets(flat) if hasattr(data, "soft_targets") else None
+    if soft is not None and (soft[1][:, 1:] > 0).any():
+        px = torch.from_numpy(soft[0].astype(np.int64)).to(dev).view(rows, t, -1)
+        p = torch.from_numpy(soft[1]).to(dev).view(rows, t, -1)
+        picked = torch.where(p > 0, log_probs.gather(-1, px), torch.zeros((), device=dev))
+        nll = -(p * picked).sum(-1)
+    else:  # hard labels only
+        nll = -log_probs.gather(-1, label[..., None]).squeeze(-1)
     count = int(valid.sum())
     loss = (nll * valid).sum() / max(count, 1)
     correct = int(((log_probs.argmax(-1) == label) & valid).sum())

@@ -3,7 +3,9 @@
 Stored compactly because DAgger keeps every decision of every iteration: observation layers and action masks
 bit-packed, feature values only at the pixels that have any (frontier centres). A sample whose expert gave no
 pixel the student may choose keeps its place in the student's decision sequence (its recurrent state stepped)
-with weight 0, so that training steps the network exactly as acting did.
+with weight 0, so that training steps the network exactly as acting did. An expert that scores its candidates
+(the rollout expert) may add a soft label: a distribution over up to `SOFT_WIDTH` pixels, which tells the student
+how much each choice costs instead of only which is best.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_bytes
 
 N_FEATURES = len(FEATURE_LAYERS)
+SOFT_WIDTH = 8
+"""Pixels a soft label may spread over (padded with probability 0)."""
 
 
 class Decision(NamedTuple):
@@ -41,17 +45,39 @@ class Decision(NamedTuple):
     """(K,) flat pixels where some feature layer is non-zero (or a frontier centre is drawn)."""
     feat_val: np.ndarray
     """(K, 5) the feature values there."""
+    soft_px: np.ndarray
+    """(SOFT_WIDTH,) int32 flat pixels of the soft label (see ``soft_p``)."""
+    soft_p: np.ndarray
+    """(SOFT_WIDTH,) float32 their target probabilities; all 0 for a hard label (``label`` only)."""
 
     @classmethod
-    def of(cls, cand: LocalCandidates, label: int | None, robot: int, episode: int, step: int) -> Decision:
+    def of(cls, cand: LocalCandidates, label: int | None, robot: int, episode: int, step: int,
+           soft: tuple[np.ndarray, np.ndarray] | None = None) -> Decision:
         flat = cand.features.reshape(N_FEATURES, -1)
         px = np.flatnonzero(flat.any(axis=0) | cand.obs.layers[3].reshape(-1).astype(bool))
+        soft_px, soft_p = np.zeros(SOFT_WIDTH, np.int32), np.zeros(SOFT_WIDTH, np.float32)
+        if soft is not None and label is not None:
+            soft_px[: len(soft[0])], soft_p[: len(soft[1])] = soft
         return cls(np.packbits(cand.obs.layers), np.packbits(cand.mask), cand.obs.scale_m_per_px,
                    0 if label is None else label, 0.0 if label is None else 1.0, robot, episode, step, px,
-                   flat[:, px].T)
+                   flat[:, px].T, soft_px, soft_p)
 
 
-FIELDS = ("obs", "mask", "scale", "label", "weight", "robot", "episode", "step", "feat_start", "feat_px", "feat_val")
+FIELDS = ("obs", "mask", "scale", "label", "weight", "robot", "episode", "step", "feat_start", "feat_px", "feat_val",
+          "soft_px", "soft_p")
+SOFT_FIELDS = ("soft_px", "soft_p")
+"""Absent from chunks stored before soft labels: read as hard labels."""
+
+
+def soft_label(pixels: list[int], scores: list[float], tau: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Target probabilities over ``pixels`` from their scores (higher is better, e.g. minus the completion time
+    in seconds): a softmax at temperature ``tau`` over the `SOFT_WIDTH` best; None without two finite scores."""
+    keep = sorted(((p, s) for p, s in zip(pixels, scores) if np.isfinite(s)), key=lambda ps: -ps[1])[:SOFT_WIDTH]
+    if len(keep) < 2:
+        return None
+    px, s = np.array([p for p, _ in keep], np.int32), np.array([s for _, s in keep], np.float64)
+    w = np.exp((s - s.max()) / tau)
+    return px, (w / w.sum()).astype(np.float32)
 
 
 def chunk_arrays(decisions: list[Decision]) -> dict[str, np.ndarray]:
@@ -65,6 +91,7 @@ def chunk_arrays(decisions: list[Decision]) -> dict[str, np.ndarray]:
         "feat_start": np.concatenate([[0], np.cumsum([len(p) for p in px])]).astype(np.int64),
         "feat_px": np.concatenate(px).astype(np.int32),
         "feat_val": np.concatenate([d.feat_val for d in decisions]).astype(np.float16),
+        "soft_px": np.stack([d.soft_px for d in decisions]), "soft_p": np.stack([d.soft_p for d in decisions]),
     }
 
 
@@ -76,7 +103,11 @@ def save_chunk(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 def load_chunk(path: Path) -> dict[str, np.ndarray]:
     with np.load(path, allow_pickle=False) as z:
-        return {k: z[k] for k in FIELDS}
+        arrays = {k: z[k] for k in FIELDS if k in z.files or k not in SOFT_FIELDS}
+    n = arrays["label"].shape[0]
+    arrays.setdefault("soft_px", np.zeros((n, SOFT_WIDTH), np.int32))
+    arrays.setdefault("soft_p", np.zeros((n, SOFT_WIDTH), np.float32))
+    return arrays
 
 
 class ImitationData:
@@ -136,3 +167,12 @@ class ImitationData:
 
     def masks(self, idx: np.ndarray) -> np.ndarray:
         return np.unpackbits(self.arrays["mask"][np.asarray(idx)], axis=1, count=self.size**2).astype(bool)
+
+    def soft_targets(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(K, SOFT_WIDTH) pixels and probabilities of samples ``idx``'s soft labels, the probability 1 on the
+        hard label where a sample has none."""
+        idx = np.asarray(idx)
+        px, p = self.arrays["soft_px"][idx].copy(), self.arrays["soft_p"][idx].copy()
+        hard = p.sum(axis=1) == 0
+        px[hard, 0], p[hard, 0] = self.arrays["label"][idx][hard], 1.0
+        return px, p

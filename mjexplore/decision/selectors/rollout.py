@@ -57,16 +57,24 @@ class RolloutExpert(GoalSelector):
         self._exp = exp
 
     def choose(self, view: RobotView) -> Goal | None:
+        return self.scored_choice(view)[0]
+
+    def scored_choice(self, view: RobotView, also: Goal | None = None) -> tuple[Goal | None, list[tuple[Goal, float]]]:
+        """The choice and the (goal, score) of every candidate rolled out (none where the base's choice stands
+        without rollouts). ``also`` (e.g. a student's goal) joins the candidates where it is another frontier:
+        its score tells a student how much its own choice costs, and the choice stays at least the base's."""
         if self._exp is None:
             raise RuntimeError("RolloutExpert simulates the mission ahead: the runner binds it (bind_exploration)")
         open_, utility = self.base.utilities(view)
         if open_.size == 0:
-            return None
-        ranked = open_[np.argsort(-utility, kind="stable")[: self.candidates]]
-        if ranked.size == 1 or self._keeps_course(view.index, goal_at(view, int(ranked[0]))):
-            return goal_at(view, int(ranked[0]))
-        scores = [self._rollout(view.index, goal_at(view, int(k))) for k in ranked]
-        return goal_at(view, int(ranked[int(np.argmax(scores))]))
+            return None, []
+        ranked = [int(k) for k in open_[np.argsort(-utility, kind="stable")[: self.candidates]]]
+        if also is not None and also.frontier is not None and also.frontier not in ranked:
+            ranked.append(int(also.frontier))
+        if len(ranked) == 1 or self._keeps_course(view.index, goal_at(view, ranked[0])):
+            return goal_at(view, ranked[0]), []
+        scored = [(goal_at(view, k), self._rollout(view.index, goal_at(view, k))) for k in ranked]
+        return scored[int(np.argmax([s for _, s in scored]))][0], scored
 
     def _keeps_course(self, i: int, best: Goal) -> bool:
         """Whether information gain would keep robot i on the goal it drives to (the same frontier, its centre
