@@ -267,12 +267,15 @@ def test_a_run_from_before_the_newer_fields_resumes_with_their_defaults(tmp_path
 def test_soft_labels_spread_over_the_scored_candidates_by_their_completion_times():
     from mjexplore.learning.imitation_data import SOFT_WIDTH, soft_label
 
-    px, p = soft_label([5, 9, 7], [-100.0, -102.0, -float("inf")], tau=2.0)
-    assert px.tolist() == [5, 9] and p.sum() == pytest.approx(1.0)
+    px, p = soft_label([(9, -102.0), (5, -100.0), (7, -float("inf")), (None, -90.0)], tau=2.0)
+    assert px.tolist() == [5, 9] and p.sum() == pytest.approx(1.0)  # the best first; no pixel, no probability
     assert p[0] / p[1] == pytest.approx(np.e)  # 2 s worse at tau 2 s: e times less likely
-    assert soft_label([5, 9], [-100.0, -float("inf")], 2.0) is None  # nothing to compare
-    many = soft_label(list(range(12)), [-float(k) for k in range(12)], 1.0)
+    assert soft_label([(5, -100.0), (9, -float("inf"))], 2.0) is None  # nothing to compare
+    many = soft_label([(k, -float(k)) for k in range(12)], 1.0)
     assert many[0].tolist() == list(range(SOFT_WIDTH))  # the best ones kept
+    # Two frontiers in one pixel: the pixel counts once, at its better score.
+    px, p = soft_label([(3, -50.0), (4, -49.0), (3, -48.0)], tau=1.0)
+    assert px.tolist() == [3, 4] and p[0] / p[1] == pytest.approx(np.e)
 
 
 def test_a_dagger_run_with_rollout_soft_labels_trains_and_an_old_chunk_reads_as_hard(tmp_path):
@@ -289,29 +292,31 @@ def test_a_dagger_run_with_rollout_soft_labels_trains_and_an_old_chunk_reads_as_
     # The hard label is the soft label's most likely pixel.
     best = chunk["soft_px"][soft, chunk["soft_p"][soft].argmax(axis=1)]
     assert (best == chunk["label"][soft]).all() and (chunk["weight"][soft] == 1).all()
-    # Soft labels all on the hard label give the hard labels' loss and gradients exactly.
+    # Soft labels whose mass is all on the hard label give the hard labels' loss and gradients exactly.
     data = ImitationData.concat([chunk], 2)
     student = Student(SMOKE.student_config())
-    window = plan_windows(data.sequences([0, 1]), 4, 4, np.random.default_rng(0))[0]
-    losses = []
-    for arrays in (dict(chunk, soft_p=np.zeros_like(chunk["soft_p"])), chunk):
+    window = next(w for w in plan_windows(data.sequences([0, 1]), 4, 4, np.random.default_rng(0))
+                  if soft[w.index[w.valid]].any())
+
+    def loss_and_grads(arrays):
         student.zero_grad()
         loss, *_ = window_loss(student, ImitationData.concat([arrays], 2), window, None)
         loss.backward()
-        losses.append((loss.item(), [q.grad.clone() for q in student.parameters() if q.grad is not None]))
-    assert np.isfinite(losses[1][0]) and losses[1][0] != losses[0][0]
-    hard_as_soft = dict(chunk, soft_px=np.zeros_like(chunk["soft_px"]), soft_p=np.zeros_like(chunk["soft_p"]))
-    hard_as_soft["soft_px"][:, 0], hard_as_soft["soft_p"][:, 0] = chunk["label"], 1.0
-    hard_as_soft["soft_px"][:, 1], hard_as_soft["soft_p"][:, 1] = chunk["label"], 0.0
-    student.zero_grad()
-    loss, *_ = window_loss(student, ImitationData.concat([hard_as_soft], 2), window, None)
-    assert loss.item() == losses[0][0]
+        return loss.item(), [q.grad.clone() for q in student.parameters() if q.grad is not None]
+
+    hard = loss_and_grads(dict(chunk, soft_p=np.zeros_like(chunk["soft_p"])))
+    assert np.isfinite(loss_and_grads(chunk)[0]) and loss_and_grads(chunk)[0] != hard[0]
+    halves = dict(chunk, soft_px=np.zeros_like(chunk["soft_px"]), soft_p=np.zeros_like(chunk["soft_p"]))
+    halves["soft_px"][:, :2], halves["soft_p"][:, :2] = chunk["label"][:, None], 0.5  # the soft branch, same target
+    same = loss_and_grads(halves)
+    assert same[0] == hard[0] and all(torch.equal(a, b) for a, b in zip(same[1], hard[1]))
     # A chunk stored before soft labels reads as hard labels.
     old = tmp_path / "old.npz"
     save_chunk(old, {k: v for k, v in chunk.items() if k not in SOFT_FIELDS})
     assert not load_chunk(old)["soft_p"].any() and load_chunk(old)["soft_px"].shape == chunk["soft_px"].shape
     bad = tmp_path / "bad.yaml"
     for text, match in (("soft_label_tau_s: 5\n", r"bad.yaml:1: .*soft_label_tau_s.*scores its candidates"),
+                        ("expert: rollout:3,60\nsoft_label_tau_s: 5\n", r"bad.yaml:2: .*soft_label_tau_s.*rollout"),
                         ("expert: rollout:2,end\nsoft_label_tau_s: -1\n", r"bad.yaml:2: .*soft_label_tau_s")):
         bad.write_text(text)
         with pytest.raises(MjexploreError, match=match):

@@ -99,7 +99,7 @@ def test_a_robot_that_keeps_its_course_costs_no_rollouts():
 
 
 def test_scored_choice_rolls_out_an_extra_goal_and_keeps_the_best():
-    from mjexplore.decision.selectors.base import goal_at
+    from mjexplore.decision.selectors.base import Goal, goal_at
 
     expert = RolloutExpert(candidates=2, horizon_s=float("inf"), keep_course_m=0.0)
     exp = Exploration(build_world(resolve_map("tiny/four_rooms"), 2, seed=1), expert, CONFIG, seed=1)
@@ -108,9 +108,12 @@ def test_scored_choice_rolls_out_an_extra_goal_and_keeps_the_best():
     assert open_.size >= 3
     worst = goal_at(view, int(open_[np.argmin(utility)]))  # outside the base's top 2
     choice, scored = expert.scored_choice(view, also=worst)
-    assert [g.frontier for g, _ in scored][-1] == worst.frontier and len(scored) == 3
-    best = max(scored, key=lambda gs: gs[1])
-    assert choice == best[0] and best[1] >= scored[0][1]  # never worse than the base's own choice
-    assert expert.choose(view) == expert.scored_choice(view)[0]  # `choose` is the choice without extras
+    assert [g.frontier for g, _ in scored][-1] == worst.frontier and len(scored) == 3 and expert.rollouts == 3
+    assert choice == max(scored, key=lambda gs: gs[1])[0]
+    # `choose` rolls out the base's top 2 only, and picks among them as the scores say.
+    before = expert.rollouts
+    two = dict((g.frontier, s) for g, s in scored[:2])
+    assert expert.choose(view).frontier == max(two, key=two.get) and expert.rollouts == before + 2
     # An extra that is already a candidate, or no frontier, adds nothing.
     assert len(expert.scored_choice(view, also=scored[0][0])[1]) == 2
+    assert len(expert.scored_choice(view, also=Goal(worst.xy, None))[1]) == 2

@@ -132,7 +132,9 @@ class DaggerConfig:
     soft_label_tau_s: float = 0.0
     """With an expert that scores its candidates by completion time (``rollout:K,end``): each label also spreads
     over the candidates rolled out, the student's own choice among them, as a softmax of minus their completion
-    times at this temperature (s), so that a near-tie teaches little and a costly choice much. 0: hard labels."""
+    times at this temperature (s), so that a near-tie teaches little and a costly choice much. 0: hard labels.
+    The student's choice being a candidate, the hard label (and the expert's goal where it drives) may be it; it
+    costs one more rollout where it is not among the base's top K."""
     validate_expert: bool = True
     """Score the expert on the validation runs too, once per run, as the log's reference (off for an expert
     whose missions cost many student missions: the log's column is then empty)."""
@@ -155,16 +157,16 @@ class DaggerConfig:
         if not self.training_maps():
             raise ConfigKeyError("maps", "must name at least one map (or set procedural_maps)", self.maps)
         try:
-            joint = make_selector(self.expert).joint
+            expert = make_selector(self.expert)
         except MjexploreError as exc:
             raise ConfigKeyError("expert", f"names no planner ({exc})", self.expert) from None
-        if joint:
+        if expert.joint:
             raise ConfigKeyError("expert", "decides for the whole team; imitation needs a per-robot planner",
                                  self.expert)
-        if self.soft_label_tau_s > 0 and not hasattr(make_selector(self.expert), "scored_choice"):
-            raise ConfigKeyError("soft_label_tau_s", f"needs an expert that scores its candidates (rollout:K,end), "
-                                 f"not {self.expert!r}", self.soft_label_tau_s)
-        if self.label_fraction < 1 and not make_selector(self.expert).stateless:
+        if self.soft_label_tau_s > 0 and getattr(expert, "horizon_s", None) != math.inf:
+            raise ConfigKeyError("soft_label_tau_s", "needs an expert that scores its candidates in seconds "
+                                 f"(rollout:K,end), not {self.expert!r}", self.soft_label_tau_s)
+        if self.label_fraction < 1 and not expert.stateless:
             raise ConfigKeyError("label_fraction", f"must be 1 for expert {self.expert!r}: its choices depend on "
                                  "every call (a random stream or a recurrent state)", self.label_fraction)
 
@@ -233,9 +235,7 @@ class DaggerSelector(GoalSelector):
         soft = None
         if labelled and self.soft_label_tau_s > 0:
             theirs, scored = self.expert.scored_choice(view, mine)
-            pixels = [expert_pixel(cand, g) for g, _ in scored]
-            soft = soft_label([p for p in pixels if p is not None],
-                              [s for p, (_, s) in zip(pixels, scored) if p is not None], self.soft_label_tau_s)
+            soft = soft_label([(expert_pixel(cand, g), s) for g, s in scored], self.soft_label_tau_s)
         else:
             theirs = self.expert.choose(view) if labelled else None
         if cand.pixel_to_frontier:  # the students acted (and stepped their state): a sample, weighted 0 without a label

@@ -69,10 +69,16 @@ SOFT_FIELDS = ("soft_px", "soft_p")
 """Absent from chunks stored before soft labels: read as hard labels."""
 
 
-def soft_label(pixels: list[int], scores: list[float], tau: float) -> tuple[np.ndarray, np.ndarray] | None:
-    """Target probabilities over ``pixels`` from their scores (higher is better, e.g. minus the completion time
-    in seconds): a softmax at temperature ``tau`` over the `SOFT_WIDTH` best; None without two finite scores."""
-    keep = sorted(((p, s) for p, s in zip(pixels, scores) if np.isfinite(s)), key=lambda ps: -ps[1])[:SOFT_WIDTH]
+def soft_label(scored: list[tuple[int | None, float]], tau: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Target probabilities over the pixels of ``scored`` (pixel, score) pairs, the score higher for better (e.g.
+    minus the completion time in seconds): a softmax at temperature ``tau`` over the `SOFT_WIDTH` best pixels, each
+    at its best score (so the most likely is the best), the best first; None without two finite scores. A pixel
+    of None (a choice the student may not make) is left out."""
+    best: dict[int, float] = {}
+    for p, s in scored:
+        if p is not None and np.isfinite(s) and s > best.get(p, -np.inf):
+            best[p] = float(s)
+    keep = sorted(best.items(), key=lambda ps: -ps[1])[:SOFT_WIDTH]
     if len(keep) < 2:
         return None
     px, s = np.array([p for p, _ in keep], np.int32), np.array([s for _, s in keep], np.float64)
