@@ -73,6 +73,7 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
     run_all(config, progress=False)
     text = write_results(config).read_text()
     for needle in ("| 1 | 2 | GRU | 3 | 2 | 50.0 (1/2) |", "1 of 1 (team size, variant) cells are done",
+                   "Each cell is one training run (seed 0) of 4 iterations of 8 episodes",
                    "| tiny/offices | 2 | 0.8 |", "student-v1", "mrsac (full comm)", "beats both in ", "σ = 0.05 m",
                    "dropout 20%", "## Learning curves", "## The MR-SAC teacher, with full communication",
                    "| student-v1 | 2 | ", "| mrsac (full comm) | all | ", "cells meeting every target"):

@@ -44,6 +44,7 @@ from mjexplore.experiments.paired import markdown as paired_markdown
 from mjexplore.experiments.report import Stat, cells_of, load_metrics, write_figures
 from mjexplore.learning.config import load_config, nest_components
 from mjexplore.learning.csvlog import read_rows
+from mjexplore.learning.dagger import read_config as read_dagger_config
 from mjexplore.learning.table1 import dagger_trainers, run_table1, table_lines
 
 TEACHER_LABEL = "mrsac (full comm)"
@@ -385,6 +386,7 @@ def _table1_section(config: ReportConfig) -> list[str]:
     atomic_write_text(target, path.read_text(encoding="utf-8"))
     trained = sorted({(int(r["robots"]), int(r["variant"])) for r in rows})
     wanted = len(spec.robots) * len(spec.variants)
+    dagger = read_dagger_config(spec.dagger_config)
     return [f"## Student depths (paper Table 1, {spec.map})", "",
             f"Each of the paper's student variants trained by DAgger (`{spec.dagger_config}`, its team size and "
             f"variant set per cell), then run {spec.runs} times on the validation map {spec.map} (physics, "
@@ -392,7 +394,11 @@ def _table1_section(config: ReportConfig) -> list[str]:
             "variant's `best.pt` was chosen on it, so the cells flatter every variant alike). Cells: mean "
             "completion time (s) of completed runs ± the half-width of its 95 % interval, completed/runs in "
             f"brackets. {len(trained)} of {wanted} "
-            "(team size, variant) cells are done.", "", *table_lines(rows), ""]
+            "(team size, variant) cells are done.", "",
+            f"Each cell is one training run (seed {dagger.seed}) of {dagger.iterations} iterations of "
+            f"{dagger.episodes_per_iteration} episodes, its `best.pt` chosen on "
+            f"{len(dagger.validation_maps) * dagger.validation_episodes} validation missions; the interval covers "
+            f"the {spec.runs} runs of that student, not the spread between training runs.", "", *table_lines(rows), ""]
 
 
 # ---------------------------------------------------------------------------------------------- learning
