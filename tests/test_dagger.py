@@ -323,6 +323,23 @@ def test_a_dagger_run_with_rollout_soft_labels_trains_and_an_old_chunk_reads_as_
             load_config(bad, DaggerConfig)
 
 
+def test_a_run_rehearses_another_runs_labels_beside_its_own(tmp_path):
+    from mjexplore.learning.csvlog import read_rows
+
+    first = dagger(dataclasses.replace(SMOKE, iterations=1), tmp_path / "first")
+    cfg = dataclasses.replace(SMOKE, iterations=1, expert="nearest", rehearse=str(tmp_path / "first"))
+    second = dagger(cfg, tmp_path / "second")
+    own = json.loads((tmp_path / "second" / "data" / "iter_000.json").read_text())["samples"]
+    assert second.samples == own  # the run's own labels...
+    assert int(read_rows(tmp_path / "second" / "dagger_log.csv")[0]["samples"]) == first.samples + own  # ...trained
+    resumed = dagger(dataclasses.replace(cfg, iterations=2), tmp_path / "second", resume=True)
+    assert int(read_rows(tmp_path / "second" / "dagger_log.csv")[1]["samples"]) == first.samples + resumed.samples
+    with pytest.raises(MjexploreError, match="rehearse needs a DAgger run of 3 robots"):
+        dagger(dataclasses.replace(cfg, robots=3), tmp_path / "third")
+    with pytest.raises(MjexploreError, match="rehearse names no DAgger run folder"):
+        dagger(dataclasses.replace(cfg, rehearse=str(tmp_path / "none")), tmp_path / "fourth")
+
+
 def test_resume_refuses_a_changed_config_and_a_fresh_run_refuses_a_used_folder(tmp_path):
     dagger(SMOKE, tmp_path / "run", max_iterations_here=1)
     with pytest.raises(MjexploreError, match="config differs"):
@@ -474,6 +491,7 @@ def test_table1_finishes_a_variant_whose_training_was_interrupted(tmp_path):
 
 @pytest.mark.parametrize("name", ["dagger.yaml", "dagger_v1.yaml", "dagger_v1_long.yaml", "table1_dagger.yaml",
                                   "dagger_rollout.yaml", "dagger_v1_finetune.yaml",
-                                  "dagger_v1_rollout_finetune.yaml", "dagger_v1_rollout_soft.yaml"])
+                                  "dagger_v1_rollout_finetune.yaml", "dagger_v1_rollout_soft.yaml",
+                                  "dagger_v1_rollout_rehearse.yaml"])
 def test_shipped_dagger_configs_load(name):
     assert load_config(f"mjexplore/learning/configs/{name}", DaggerConfig).iterations >= 1

@@ -71,7 +71,7 @@ _LABEL_STREAM = 1
 _RUN_FILES = (DATA, "config.json", "expert_validation.json", BEST, LOG)
 """What a run writes before its first checkpoint (best.pt and the log row of its first iteration come just before
 it): a fresh start in a folder holding only these continues it."""
-_ADDED_FIELDS = {"label_fraction": 1.0, "soft_label_tau_s": 0.0}
+_ADDED_FIELDS = {"label_fraction": 1.0, "soft_label_tau_s": 0.0, "rehearse": None}
 """Config fields added after runs were stored, at the values that keep those runs' behaviour."""
 
 
@@ -135,6 +135,9 @@ class DaggerConfig:
     times at this temperature (s), so that a near-tie teaches little and a costly choice much. 0: hard labels.
     The student's choice being a candidate, the hard label (and the expert's goal where it drives) may be it; it
     costs one more rollout where it is not among the base's top K."""
+    rehearse: str | None = None
+    """A DAgger run folder (the same team size) whose labelled decisions join every iteration's training set, so
+    that a fine-tune by another expert keeps what the students learned from their first one."""
     validate_expert: bool = True
     """Score the expert on the validation runs too, once per run, as the log's reference (off for an expert
     whose missions cost many student missions: the log's column is then empty)."""
@@ -382,6 +385,7 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
         state = load_checkpoint(ckpt_path, STUDENT_FORMAT)
         _check_resumable(config, state.get("dagger_config", {}), ckpt_path)
     student_cfg = config.student_config()
+    rehearsed = _rehearsal_chunks(config)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed)
         n_nets = 1 if config.shared else config.robots
@@ -412,13 +416,14 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
         save_checkpoint(path, body)
 
     here = 0
-    chunks: list[dict[str, np.ndarray]] = []
+    chunks = rehearsed
+    first = len(chunks)  # this run's chunks follow the rehearsed ones
     while progress.iteration < config.iterations and (max_iterations_here is None or here < max_iterations_here):
         k = progress.iteration
         t_collect = time.perf_counter()
         meta = _chunk(config, out / DATA, k, team)
-        while len(chunks) <= k:  # each chunk read once per call, not once per iteration
-            chunks.append(load_chunk(out / DATA / f"iter_{len(chunks):03d}.npz"))
+        while len(chunks) - first <= k:  # each chunk read once per call, not once per iteration
+            chunks.append(load_chunk(out / DATA / f"iter_{len(chunks) - first:03d}.npz"))
         data = ImitationData.concat(chunks, config.robots)
         t_train = time.perf_counter()
         losses = [train_epoch(students, data, config, optimizer, rng) for _ in range(config.epochs_per_iteration)]
@@ -497,6 +502,22 @@ def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, team: list[Stud
             "config": config.collection_key()}
     atomic_write_json(meta_path, meta)
     return meta
+
+
+def _rehearsal_chunks(config: DaggerConfig) -> list[dict[str, np.ndarray]]:
+    """The chunks of ``config.rehearse``'s run, their episodes numbered below 0 (apart from this run's)."""
+    if config.rehearse is None:
+        return []
+    run = Path(config.rehearse)
+    try:
+        robots = json.loads((run / "config.json").read_text())["dagger_config"]["robots"]
+        paths = sorted((run / DATA).glob("iter_*.npz"))
+    except (OSError, ValueError, KeyError) as exc:
+        raise MjexploreError(f"{run}: rehearse names no DAgger run folder ({exc})") from None
+    if robots != config.robots or not paths:
+        raise MjexploreError(f"{run}: rehearse needs a DAgger run of {config.robots} robots with collected data "
+                             f"(it has {robots} robots, {len(paths)} chunks)")
+    return [c | {"episode": -1 - c["episode"]} for c in map(load_chunk, paths)]
 
 
 def labels_collected(out: Path, iterations: int) -> int:
