@@ -525,9 +525,9 @@ def labels_collected(out: Path, iterations: int) -> int:
     before ``label_fraction`` existed, does not say)."""
     total = 0
     for j in range(iterations):
-        meta = json.loads((out / DATA / f"iter_{j:03d}.json").read_text())
-        total += meta["labels"] if "labels" in meta else int((load_chunk(out / DATA / f"iter_{j:03d}.npz")["weight"]
-                                                                > 0).sum())
+        chunk = out / DATA / f"iter_{j:03d}.npz"
+        meta = json.loads(chunk.with_suffix(".json").read_text())
+        total += meta["labels"] if "labels" in meta else int((load_chunk(chunk)["weight"] > 0).sum())
     return total
 
 
