@@ -9,7 +9,7 @@ training maps only (none of the report's unseen maps). Each finished mission is 
 at once, so a run that dies keeps its missions and a rerun skips them. The summary per variant: completed
 missions, mean completion time (unfinished missions counted at their time limit) and the geometric mean,
 with a 95 % interval, of its completion time over the reference variant's (the first listed) on the same
-missions. Benchmarks are not tests: this prints figures and writes them.
+missions; the same per map family (`family`). Benchmarks are not tests: this prints figures and writes them.
 """
 
 from __future__ import annotations
@@ -43,6 +43,12 @@ def run_one(spec: str, map_name: str, robots: int, seed: int, backend: str) -> d
             "completed": m["completed"], "termination_reason": m["termination_reason"],
             "completion_s": completion_or_limit_s(m),
             "sim_time_s": m["sim_time_s"], "wall_time_s": m["wall_time_s"]}
+
+
+def family(map_name: str) -> str:
+    """"rooms/maze" for rooms and mazes (procedural and MAPF), else "open/game" (halls, cluttered and game maps):
+    the two kinds on which the classic planners rank differently."""
+    return "rooms/maze" if map_name.startswith(("rooms:", "maze:", "room-", "maze-")) else "open/game"
 
 
 def summarise(rows: list[dict], reference: str) -> dict:
@@ -89,7 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     mine = [r for r in rows if r["robots"] == args.robots and r["backend"] == args.backend
             and r["map"] in args.maps and r["variant"] in args.variants and r["seed"] < args.seeds]
     summary = {"robots": args.robots, "backend": args.backend, "maps": args.maps, "seeds": args.seeds,
-               "reference": args.variants[0], "variants": summarise(mine, args.variants[0])}
+               "reference": args.variants[0], "variants": summarise(mine, args.variants[0]),
+               "by_family": {fam: summarise([r for r in mine if family(r["map"]) == fam], args.variants[0])
+                             for fam in dict.fromkeys(family(m) for m in args.maps)}}
     atomic_write_json(args.out, summary)
     print(json.dumps(summary, indent=1))
     return 0

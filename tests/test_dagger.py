@@ -370,9 +370,13 @@ def test_cli_trains_and_bad_configs_are_one_line(tmp_path, capsys):
 
 def test_weighted_infogain_by_name():
     sel = make_selector("infogain:1,2,0.5")
-    assert (sel.weights.gain, sel.weights.distance, sel.weights.coordination) == (1.0, 2.0, 0.5)
-    with pytest.raises(MjexploreError, match="three numbers"):
-        make_selector("infogain:1,2")
+    assert (sel.weights.gain, sel.weights.distance, sel.weights.coordination, sel.weights.teammate) == \
+        (1.0, 2.0, 0.5, 0.0)
+    assert make_selector("infogain:1,2,0.5,4").weights.teammate == 4.0
+    assert make_selector("rollout:3,end,1,2,2,4").base.weights.teammate == 4.0
+    for bad in ("infogain:1,2", "infogain:1,2,3,4,5", "infogain:1,2,inf"):
+        with pytest.raises(MjexploreError, match="three or four numbers"):
+            make_selector(bad)
 
 
 def test_explore_config_nests_with_lines_named(tmp_path):

@@ -82,6 +82,24 @@ def test_infogain_trades_gain_against_distance_and_spreads_from_teammates():
     assert selector(InformationGain).choose(v).xy == (0.0, -5.0)
 
 
+def test_infogain_teammate_lead_leaves_what_a_teammate_is_nearer_to_by_path():
+    from mjexplore.decision.selectors.infogain import InfoGainWeights
+
+    # Equal gains; (2, 0) is 1 m nearer to me than (-3, 0), but the teammate at (3, 0) is 1 m from it.
+    v = view([(2, 0), (-3, 0)], gains=[10.0, 10.0], teammates=[(3, 0)])
+    plain = InformationGain(InfoGainWeights(coordination=0.0))
+    lead = InformationGain(InfoGainWeights(coordination=0.0, teammate=4.0))
+    assert plain.choose(v).xy == (2.0, 0.0)
+    assert lead.choose(v).xy == (-3.0, 0.0)
+    _, u_plain = plain.utilities(v)
+    _, u_lead = lead.utilities(v)
+    # The lead is (2 - 1) / 3 m on (2, 0), nothing on (-3, 0) (no teammate is nearer to it).
+    np.testing.assert_allclose(u_plain - u_lead, [4.0 / 3.0, 0.0])
+    # Without a teammate heard from, the term is silent.
+    alone = view([(2, 0), (-3, 0)], gains=[10.0, 10.0], teammates=[NAN2])
+    np.testing.assert_array_equal(plain.utilities(alone)[1], lead.utilities(alone)[1])
+
+
 @pytest.mark.parametrize("cls", [NearestFrontier, MinPos, InformationGain, RandomFrontier])
 def test_every_classic_selector_picks_an_open_frontier_of_the_view(cls):
     v = view([(1, 2), (-4, 1), (3, -3)], gains=[5.0, 7.0, 3.0], teammates=[(9, 9)], goals=[(1, 2.5)])
@@ -133,3 +151,49 @@ def test_the_runner_binds_the_truth_of_a_privileged_selector():
     world = build_world(resolve_map("tiny/four_rooms"), 2, seed=0)
     m = explore(Exploration(world, make_selector("oracle:1,2,2"), ExploreConfig(backend="event"), seed=0))
     assert m["completed"] and m["decisions"] > 0
+
+
+def _with_map(v: RobotView, classes: np.ndarray) -> RobotView:
+    import dataclasses
+
+    return dataclasses.replace(v, classes=classes, frame=GridMap(np.zeros(classes.shape, dtype=bool), 1.0))
+
+
+def test_wall_clearance_is_the_mean_distance_of_known_free_cells_to_known_walls():
+    from mjexplore.decision.selectors.adaptive import wall_clearance_m
+    from mjexplore.mapping.cells import FREE, OCCUPIED, UNKNOWN
+
+    corridor = np.full((5, 9), OCCUPIED, dtype=np.int8)
+    corridor[1:4, :] = FREE  # three free rows between two walls: 1, 2, 1 cells from a wall
+    corridor[:, 8] = UNKNOWN
+    v = _with_map(view([(1, 1)]), corridor)
+    assert wall_clearance_m(v) == pytest.approx(4.0 / 3.0, rel=1e-3)
+    hall = np.full((40, 40), FREE, dtype=np.int8)
+    hall[0, :] = OCCUPIED
+    assert wall_clearance_m(_with_map(v, hall)) > 10.0
+    assert wall_clearance_m(_with_map(v, np.full((4, 4), UNKNOWN, dtype=np.int8))) == 0.0
+
+
+def test_adaptive_is_minpos_in_narrow_space_and_information_gain_in_open_space():
+    from mjexplore.decision.selectors.adaptive import AdaptivePlanner
+    from mjexplore.decision.selectors.infogain import InfoGainWeights
+    from mjexplore.mapping.cells import FREE, OCCUPIED
+    from mjexplore.policies.registry import make_selector
+
+    # MinPos leaves (2, 0) to the teammate beside it; information gain takes it for its gain.
+    v = view([(2, 0), (-5, 0)], gains=[50.0, 10.0], teammates=[(3, 0)])
+    narrow = np.full((5, 9), OCCUPIED, dtype=np.int8)
+    narrow[1:4, :] = FREE
+    open_ = np.full((40, 40), FREE, dtype=np.int8)
+    adaptive = make_selector("adaptive:1.5")
+    adaptive.reset(2, np.random.default_rng(0))
+    assert adaptive.choose(_with_map(v, narrow)).xy == selector(MinPos).choose(v).xy == (-5.0, 0.0)
+    tuned = InformationGain(InfoGainWeights(1.0, 2.0, 2.0))
+    assert adaptive.choose(_with_map(v, open_)).xy == tuned.choose(v).xy == (2.0, 0.0)
+    assert isinstance(adaptive, AdaptivePlanner) and adaptive.stateless and adaptive.uses_info_gain
+    assert make_selector("adaptive:1,1,1,0.5").open.weights == InfoGainWeights(1.0, 1.0, 0.5)
+    from mjexplore.errors import MjexploreError
+
+    for bad in ("adaptive:", "adaptive:x", "adaptive:-1", "adaptive:1,2"):
+        with pytest.raises(MjexploreError, match="adaptive takes M"):
+            make_selector(bad)

@@ -59,6 +59,8 @@ def make_selector(name: str, **kwargs) -> GoalSelector:
         return _weighted_infogain(name)
     if name.startswith("rollout:"):
         return _rollout(name)
+    if name.startswith("adaptive:"):
+        return _adaptive(name)
     name, sep, checkpoint = name.partition("=")
     if sep:
         if name not in LEARNED:
@@ -72,36 +74,56 @@ def make_selector(name: str, **kwargs) -> GoalSelector:
 
 
 def _rollout(spec: str) -> GoalSelector:
-    """``rollout:K,H`` or ``rollout:K,H,G,D,C``: `RolloutExpert` scoring the K best frontiers of information gain
-    (weights G, D, C; default 1, 1, 0.5) by H simulated seconds of the mission ahead (``end``: to its end)."""
+    """``rollout:K,H`` or ``rollout:K,H,G,D,C[,T]``: `RolloutExpert` scoring the K best frontiers of information gain
+    (weights G, D, C, T; default 1, 1, 0.5, 0) by H simulated seconds of the mission ahead (``end``: to its end)."""
     from mjexplore.decision.selectors.infogain import InfoGainWeights
     from mjexplore.decision.selectors.rollout import RolloutExpert
 
     try:
         texts = spec.partition(":")[2].split(",")
         values = [float("inf") if k == 1 and v == "end" else float(v) for k, v in enumerate(texts)]
-        if len(values) not in (2, 5) or values[0] != int(values[0]) or not all(map(math.isfinite, values[2:])) \
+        if len(values) not in (2, 5, 6) or values[0] != int(values[0]) or not all(map(math.isfinite, values[2:])) \
                 or (texts[1] != "end" and not math.isfinite(values[1])):
             raise ValueError
-        weights = InfoGainWeights(*values[2:]) if len(values) == 5 else InfoGainWeights()
+        weights = InfoGainWeights(*values[2:]) if len(values) > 2 else InfoGainWeights()
         return RolloutExpert(int(values[0]), values[1], weights)
     except (ValueError, OverflowError):
         raise MjexploreError(f"planner {spec!r}: rollout takes K,H (candidates, horizon in seconds or 'end') or "
-                             "K,H,G,D,C (and information gain's weights), e.g. rollout:3,60") from None
+                             "K,H,G,D,C[,T] (and information gain's weights), e.g. rollout:3,60") from None
+
+
+def _adaptive(spec: str) -> GoalSelector:
+    """``adaptive:M`` or ``adaptive:M,G,D,C[,T]``: `AdaptivePlanner`, MinPos below M metres of wall clearance, else
+    information gain with weights G, D, C, T (default 1, 2, 2)."""
+    from mjexplore.decision.selectors.adaptive import AdaptivePlanner
+    from mjexplore.decision.selectors.infogain import InfoGainWeights
+
+    try:
+        values = [float(v) for v in spec.partition(":")[2].split(",")]
+        if len(values) not in (1, 4, 5) or not all(map(math.isfinite, values)):
+            raise ValueError
+        return AdaptivePlanner(values[0], InfoGainWeights(*values[1:]) if len(values) > 1 else
+                               InfoGainWeights(1.0, 2.0, 2.0))
+    except ValueError:
+        raise MjexploreError(f"planner {spec!r}: adaptive takes M (wall clearance in metres, >= 0) and optionally "
+                             "information gain's weights, e.g. adaptive:1.5 or adaptive:1.5,1,2,2") from None
 
 
 def _weighted_infogain(spec: str) -> GoalSelector:
-    """``infogain:G,D,C``, or ``oracle:G,D,C`` (its privileged twin, gains on the true map)."""
+    """``infogain:G,D,C[,T]``, or ``oracle:G,D,C[,T]`` (its privileged twin, gains on the true map); T weighs the
+    teammate-lead term (`InfoGainWeights.teammate`, default 0)."""
     from mjexplore.decision.selectors.infogain import InfoGainWeights, InformationGain, OracleInformationGain
 
     kind, _, weights = spec.partition(":")
     try:
-        g, d, c = (float(v) for v in weights.split(","))
+        values = [float(v) for v in weights.split(",")]
+        if len(values) not in (3, 4) or not all(map(math.isfinite, values)):
+            raise ValueError
         cls = OracleInformationGain if kind == "oracle" else InformationGain
-        return cls(InfoGainWeights(gain=g, distance=d, coordination=c))
+        return cls(InfoGainWeights(*values))
     except ValueError:
-        raise MjexploreError(f"planner {spec!r}: {kind} weights are three numbers, gain,distance,coordination "
-                             f"(e.g. {kind}:1,2,1)") from None
+        raise MjexploreError(f"planner {spec!r}: {kind} weights are three or four numbers, "
+                             f"gain,distance,coordination[,teammate] (e.g. {kind}:1,2,1)") from None
 
 
 __all__ = ["LEARNED", "make_selector", "planner_names", "register"]

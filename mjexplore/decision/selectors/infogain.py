@@ -4,11 +4,15 @@ As the paper's section 5 describes it: each frontier's expected information gain
 from its centre) is traded against the path length to it, and a coordination factor pushes robots
 apart. Here, for robot i and frontier f (all terms normalised to [0, 1] over the candidates)::
 
-    U_i(f) = w_gain * IG(f) / max IG  -  w_dist * D_i(f) / max D  +  w_coord * C_i(f)
+    U_i(f) = w_gain * IG(f) / max IG  -  w_dist * D_i(f) / max D  +  w_coord * C_i(f)  -  w_mate * L_i(f)
     C_i(f) = min(1, min_j |f - p_j| / R)
+    L_i(f) = min(1, max(0, D_i(f) - min_j D_j(f)) / max D)
 
 where p_j is teammate j's known goal (or its last known position when no goal is known) and R the
-LiDAR range: a frontier a teammate will see anyway is worth less.
+LiDAR range: a frontier a teammate will see anyway is worth less. L is MinPos's idea made a cost: how much
+nearer, by path, the nearest known teammate (from its last known position) is to the frontier. Its weight is 0
+by default (the paper's planner); the coordination term only sees straight-line distances to where teammates
+head, which walls make a poor guide in mazes and rooms, where MinPos beats information gain.
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ class InfoGainWeights:
     gain: float = 1.0
     distance: float = 1.0
     coordination: float = 0.5
+    teammate: float = 0.0
+    """Weight of the teammate-lead term L (0: the paper's planner, no extra search)."""
 
 
 class InformationGain(GoalSelector):
@@ -55,6 +61,12 @@ class InformationGain(GoalSelector):
         sep = view.teammate_separation(view.centres_xy[open_])
         if sep is not None:
             utility = utility + w.coordination * sep
+        if w.teammate:
+            known = [j for j in view.others() if np.isfinite(view.teammate_xy[j]).all()]
+            if known:
+                mate = view.costs_from(view.teammate_xy[known], float(dist.max()))[open_]
+                lead = np.where(np.isfinite(mate), np.maximum(dist - mate, 0.0), 0.0) / max(dist.max(), 1e-9)
+                utility = utility - w.teammate * np.minimum(lead, 1.0)
         return open_, utility
 
     def gains_m2(self, view: RobotView, frontiers: np.ndarray) -> np.ndarray:
