@@ -46,8 +46,8 @@ def run_one(spec: str, map_name: str, robots: int, seed: int, backend: str) -> d
 
 
 def family(map_name: str) -> str:
-    """"rooms/maze" for rooms and mazes (procedural and MAPF), else "open/game" (halls, cluttered and game maps):
-    the two kinds on which the classic planners rank differently."""
+    """The map's kind: rooms and mazes (procedural and MAPF), or open (halls, cluttered and game maps), the two
+    kinds on which the classic planners rank differently."""
     return "rooms/maze" if map_name.startswith(("rooms:", "maze:", "room-", "maze-")) else "open/game"
 
 

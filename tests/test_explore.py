@@ -24,7 +24,7 @@ def run(planner, robots=3, seed=1, comm=CommConfig(), map_name="tiny/four_rooms"
     return exp, explore(exp)
 
 
-@pytest.mark.parametrize("planner", ["nearest", "infogain", "minpos", "random"])
+@pytest.mark.parametrize("planner", ["nearest", "infogain", "minpos", "random", "infogain:1,2,2,2", "adaptive:1.0"])
 @pytest.mark.parametrize("robots", [2, 3])
 def test_every_selector_explores_a_tiny_map(planner, robots):
     exp, m = run(planner, robots=robots, seed=2)

@@ -2,6 +2,7 @@
 information gain with one candidate, and is a demonstrator only (it needs the runner to bind the mission)."""
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -45,6 +46,72 @@ def test_a_rollout_expert_explores_deterministically():
     assert runs[0]["completed"] and runs[0]["sim_time_s"] == runs[1]["sim_time_s"]
 
 
+def _copies_seen(monkeypatch) -> list:
+    """Every mission copy the rollout expert makes, kept (its generators then tell which seeds it drew from)."""
+    from mjexplore.decision.selectors import rollout
+
+    made = []
+
+    class Copier:
+        @staticmethod
+        def deepcopy(obj, memo):
+            made.append(copy.deepcopy(obj, memo))
+            return made[-1]
+
+    monkeypatch.setattr(rollout, "copy", Copier)
+    return made
+
+
+def _seed_of(gen: np.random.Generator) -> tuple:
+    seq = gen.bit_generator.seed_seq
+    return seq.entropy, seq.spawn_key
+
+
+def test_fresh_draws_roll_every_candidate_out_in_the_same_fresh_futures(monkeypatch):
+    from mjexplore.mission.comm import CommConfig
+
+    config = dataclasses.replace(CONFIG, comm=CommConfig(success_prob=0.3))
+
+    def one_choice(fresh: int):
+        expert = RolloutExpert(candidates=3, horizon_s=float("inf"), fresh_draws=fresh)
+        exp = Exploration(build_world(resolve_map("tiny/offices"), 2, seed=1), expert, config, seed=1)
+        exp.decide()
+        exp.run_until_decision()
+        return expert, exp
+
+    expert, exp = one_choice(2)
+    before = [copy.deepcopy(g.bit_generator.state) for g in (exp.comm.rng, exp.sim.rng, exp.rng)]
+    made = _copies_seen(monkeypatch)
+    view = exp.view(0)
+    _, scored = expert.scored_choice(view)
+    # The mission's own generators are untouched.
+    assert [g.bit_generator.state for g in (exp.comm.rng, exp.sim.rng, exp.rng)] == before
+    # Candidate c's k-th copy draws its links and noise from future k's seeds, whatever the candidate.
+    futures = expert._futures(view)
+    assert len(scored) >= 2 and len(made) == 2 * len(scored)
+    for c in range(len(scored)):
+        for k, (links, noise) in enumerate(futures):
+            sim = made[2 * c + k]
+            assert _seed_of(sim.comm.rng) == (links.entropy, links.spawn_key)
+            assert _seed_of(sim.sim.rng) == (noise.entropy, noise.spawn_key)
+    assert futures[0][0].spawn_key != futures[1][0].spawn_key
+    assert expert._futures(exp.view(1))[0][0].entropy != futures[0][0].entropy  # another robot: other futures
+    # Without fresh draws the copies replay the mission's own generators' states.
+    expert, exp = one_choice(0)
+    made.clear()
+    state = copy.deepcopy(exp.comm.rng.bit_generator.state)
+    expert.scored_choice(exp.view(0))
+    assert made and all(_seed_of(sim.comm.rng) == _seed_of(exp.comm.rng) for sim in made)
+    assert exp.comm.rng.bit_generator.state == state
+    # Deterministic: the same mission, the same scores.
+    monkeypatch.undo()
+    scores = [[s for _, s in one_choice(1)[0].scored_choice(one_choice(1)[1].view(0))[1]] for _ in range(2)]
+    assert scores[0] == scores[1]
+    for bad in (-1, 1.5):
+        with pytest.raises(ValueError, match="fresh_draws"):
+            RolloutExpert(fresh_draws=bad)
+
+
 def test_it_needs_the_mission_and_bad_specs_are_one_line():
     expert = RolloutExpert()
     assert expert.privileged and not InformationGain.privileged
@@ -52,11 +119,16 @@ def test_it_needs_the_mission_and_bad_specs_are_one_line():
     with pytest.raises(RuntimeError, match="bind_exploration"):
         expert.choose(exp.view(0))
     for bad in ("rollout:3", "rollout:0,60", "rollout:2.5,60", "rollout:3,-1", "rollout:3,60,1", "rollout:inf,60",
-                "rollout:3,inf", "rollout:3,nan", "rollout:end,60", "rollout:3,60,1,end,2"):
+                "rollout:3,inf", "rollout:3,nan", "rollout:end,60", "rollout:3,60,1,end,2", "rollout:3,end,futures=0",
+                "rollout:3,end,futures=x", "rollout:futures=2", "rollout:3,futures=2,end"):
         with pytest.raises(MjexploreError, match="rollout takes K,H"):
             make_selector(bad)
     assert make_selector("rollout:4,90,1,2,2").base.weights.distance == 2.0
     assert make_selector("rollout:3,end,1,2,2").horizon_s == float("inf")
+    assert make_selector("rollout:3,end,1,2,2").fresh_draws == 0
+    fresh = make_selector("rollout:3,end,1,2,2,futures=3")
+    assert fresh.fresh_draws == 3 and fresh.base.weights.distance == 2.0
+    assert make_selector("rollout:2,60,futures=1").fresh_draws == 1
 
 
 def test_dagger_hands_the_mission_to_its_expert():

@@ -28,7 +28,8 @@ def view(centres, me=(0.0, 0.0), teammates=(), goals=(), gains=None, index=0) ->
     goal_xy = np.array(goal_rows, dtype=np.float64).reshape(-1, 2)
 
     def costs_from(p, max_cost_m=np.inf):
-        return np.linalg.norm(centres - np.asarray(p, dtype=np.float64).reshape(-1, 2)[:, None, :], axis=-1).min(0)
+        costs = np.linalg.norm(centres - np.asarray(p, dtype=np.float64).reshape(-1, 2)[:, None, :], axis=-1).min(0)
+        return np.where(costs <= max_cost_m, costs, np.inf)  # the search stops at the cap, as the runner's does
 
     def first_unbeaten(ps, order, own):
         theirs = costs_from(ps)[np.asarray(order)]
@@ -95,6 +96,9 @@ def test_infogain_teammate_lead_leaves_what_a_teammate_is_nearer_to_by_path():
     _, u_lead = lead.utilities(v)
     # The lead is (2 - 1) / 3 m on (2, 0), nothing on (-3, 0) (no teammate is nearer to it).
     np.testing.assert_allclose(u_plain - u_lead, [4.0 / 3.0, 0.0])
+    # A teammate farther than my farthest frontier is nearer to none of them: the capped search sees no lead.
+    far = view([(2, 0), (-3, 0)], gains=[10.0, 10.0], teammates=[(40, 0)])
+    np.testing.assert_array_equal(plain.utilities(far)[1], lead.utilities(far)[1])
     # Without a teammate heard from, the term is silent.
     alone = view([(2, 0), (-3, 0)], gains=[10.0, 10.0], teammates=[NAN2])
     np.testing.assert_array_equal(plain.utilities(alone)[1], lead.utilities(alone)[1])
@@ -177,6 +181,7 @@ def test_wall_clearance_is_the_mean_distance_of_known_free_cells_to_known_walls(
 def test_adaptive_is_minpos_in_narrow_space_and_information_gain_in_open_space():
     from mjexplore.decision.selectors.adaptive import AdaptivePlanner
     from mjexplore.decision.selectors.infogain import InfoGainWeights
+    from mjexplore.errors import MjexploreError
     from mjexplore.mapping.cells import FREE, OCCUPIED
     from mjexplore.policies.registry import make_selector
 
@@ -192,8 +197,10 @@ def test_adaptive_is_minpos_in_narrow_space_and_information_gain_in_open_space()
     assert adaptive.choose(_with_map(v, open_)).xy == tuned.choose(v).xy == (2.0, 0.0)
     assert isinstance(adaptive, AdaptivePlanner) and adaptive.stateless and adaptive.uses_info_gain
     assert make_selector("adaptive:1,1,1,0.5").open.weights == InfoGainWeights(1.0, 1.0, 0.5)
-    from mjexplore.errors import MjexploreError
-
+    # The corridor's clearance is 4/3 m: under 1.5 m it is narrow, over 1.3 m it is not.
+    edge = make_selector("adaptive:1.3")
+    edge.reset(2, np.random.default_rng(0))
+    assert edge.choose(_with_map(v, narrow)).xy == (2.0, 0.0)
     for bad in ("adaptive:", "adaptive:x", "adaptive:-1", "adaptive:1,2"):
         with pytest.raises(MjexploreError, match="adaptive takes M"):
             make_selector(bad)

@@ -48,9 +48,10 @@ def planner_names() -> list[str]:
 
 def make_selector(name: str, **kwargs) -> GoalSelector:
     """The selector called ``name``; ``"student=PATH"`` / ``"mrsac=PATH"`` name a learned planner's checkpoint
-    (how sweeps pass checkpoints: ``--planners nearest student=runs/s6/best.pt``); ``"infogain:G,D,C"`` is
-    information gain with weights gain G, distance D and coordination C (`InfoGainWeights`); ``"oracle:G,D,C"`` its
-    privileged twin (`OracleInformationGain`: gains on the true map, a demonstrator only).
+    (how sweeps pass checkpoints: ``--planners nearest student=runs/s6/best.pt``); ``"infogain:G,D,C[,T]"`` is
+    information gain with weights gain G, distance D, coordination C and teammate lead T (`InfoGainWeights`);
+    ``"oracle:G,D,C[,T]"`` its privileged twin (`OracleInformationGain`: gains on the true map, a demonstrator only);
+    ``"adaptive:M[,G,D,C[,T]]"`` `AdaptivePlanner`; ``"rollout:K,H[,G,D,C[,T]][,futures=F]"`` `RolloutExpert`.
 
     Raises:
         MjexploreError: unknown name, listing the valid ones.
@@ -69,27 +70,35 @@ def make_selector(name: str, **kwargs) -> GoalSelector:
     try:
         factory = _REGISTRY[name]
     except KeyError:
-        raise MjexploreError(f"unknown planner {name!r}; valid planners: {', '.join(planner_names())}") from None
+        raise MjexploreError(f"unknown planner {name!r}; valid planners: {', '.join(planner_names())}, and "
+                             "infogain:G,D,C[,T], adaptive:M, rollout:K,H (parameterised)") from None
     return factory(**kwargs)
 
 
 def _rollout(spec: str) -> GoalSelector:
-    """``rollout:K,H`` or ``rollout:K,H,G,D,C[,T]``: `RolloutExpert` scoring the K best frontiers of information gain
-    (weights G, D, C, T; default 1, 1, 0.5, 0) by H simulated seconds of the mission ahead (``end``: to its end)."""
+    """``rollout:K,H`` or ``rollout:K,H,G,D,C[,T]``, optionally ending in ``,futures=F``: `RolloutExpert` scoring the
+    K best frontiers of information gain (weights G, D, C, T; default 1, 1, 0.5, 0) by H simulated seconds of the
+    mission ahead (``end``: to its end), in the mission's own future or, with F, in F fresh ones (``fresh_draws``)."""
     from mjexplore.decision.selectors.infogain import InfoGainWeights
     from mjexplore.decision.selectors.rollout import RolloutExpert
 
     try:
         texts = spec.partition(":")[2].split(",")
+        futures = 0
+        if texts[-1].startswith("futures="):
+            futures = int(texts.pop().partition("=")[2])
+            if futures < 1:
+                raise ValueError
         values = [float("inf") if k == 1 and v == "end" else float(v) for k, v in enumerate(texts)]
         if len(values) not in (2, 5, 6) or values[0] != int(values[0]) or not all(map(math.isfinite, values[2:])) \
                 or (texts[1] != "end" and not math.isfinite(values[1])):
             raise ValueError
         weights = InfoGainWeights(*values[2:]) if len(values) > 2 else InfoGainWeights()
-        return RolloutExpert(int(values[0]), values[1], weights)
+        return RolloutExpert(int(values[0]), values[1], weights, fresh_draws=futures)
     except (ValueError, OverflowError):
         raise MjexploreError(f"planner {spec!r}: rollout takes K,H (candidates, horizon in seconds or 'end') or "
-                             "K,H,G,D,C[,T] (and information gain's weights), e.g. rollout:3,60") from None
+                             "K,H,G,D,C[,T] (and information gain's weights), then optionally futures=F (F >= 1 fresh "
+                             "futures), e.g. rollout:3,60 or rollout:3,end,1,2,2,futures=3") from None
 
 
 def _adaptive(spec: str) -> GoalSelector:

@@ -4,7 +4,7 @@ Why: on training maps (event world, 3 robots) the best classic planner depends o
 and mazes MinPos beats the tuned information gain; in open halls and game maps information gain beats MinPos by
 more (docs/imitation.md, "Which planner for which map"). A robot can tell the two kinds from what it has mapped:
 the mean distance from its known free cells to the nearest wall it has seen (about 1 m in corridors and small
-rooms, 2 m and more in halls), so the switch needs nothing a student does not see.
+rooms, 2 m and more in halls), so the switch needs nothing privileged.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ apart. Here, for robot i and frontier f (all terms normalised to [0, 1] over the
 
     U_i(f) = w_gain * IG(f) / max IG  -  w_dist * D_i(f) / max D  +  w_coord * C_i(f)  -  w_mate * L_i(f)
     C_i(f) = min(1, min_j |f - p_j| / R)
-    L_i(f) = min(1, max(0, D_i(f) - min_j D_j(f)) / max D)
+    L_i(f) = max(0, D_i(f) - min_j D_j(f)) / max D
 
 where p_j is teammate j's known goal (or its last known position when no goal is known) and R the
 LiDAR range: a frontier a teammate will see anyway is worth less. L is MinPos's idea made a cost: how much
@@ -64,9 +64,9 @@ class InformationGain(GoalSelector):
         if w.teammate:
             known = [j for j in view.others() if np.isfinite(view.teammate_xy[j]).all()]
             if known:
+                # Beyond my largest cost no teammate is nearer than I am: the search stops there (inf: no lead).
                 mate = view.costs_from(view.teammate_xy[known], float(dist.max()))[open_]
-                lead = np.where(np.isfinite(mate), np.maximum(dist - mate, 0.0), 0.0) / max(dist.max(), 1e-9)
-                utility = utility - w.teammate * np.minimum(lead, 1.0)
+                utility = utility - w.teammate * np.maximum(dist - mate, 0.0) / max(dist.max(), 1e-9)
         return open_, utility
 
     def gains_m2(self, view: RobotView, frontiers: np.ndarray) -> np.ndarray:

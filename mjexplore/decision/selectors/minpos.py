@@ -14,6 +14,7 @@ from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView, goa
 
 class MinPos(GoalSelector):
     name = "minpos"
+    stateless = True
 
     def choose(self, view: RobotView) -> Goal | None:
         open_ = self.open_frontiers(view)

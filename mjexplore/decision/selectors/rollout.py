@@ -8,9 +8,9 @@ i the candidate, lets information gain decide for everyone else from there on, r
 ``horizon_s`` of simulated time (to its next decision after that), and keeps the candidate whose copy explored
 fastest (reachable coverage gained per second; a copy that completed counts the time it took, one that ended
 otherwise the whole horizon). The rest of the decision in the copy skips the runner's second pass that ignores
-stale claims. The copy shares the mission's future link draws and sensor noise: it is privileged, an expert to
-imitate, never a planner to compare. On the event backend a copy costs a few milliseconds; each rollout costs
-what ``horizon_s`` of the mission does.
+stale claims. The copy shares the mission's future link draws and sensor noise (unless ``fresh_draws``, below):
+it is privileged, an expert to imitate, never a planner to compare. On the event backend a copy costs a few
+milliseconds; each rollout costs what ``horizon_s`` of the mission does.
 
 With an infinite horizon (``rollout:K,end``) the copies run to the mission's end and the score is the
 completion time that information gain would reach from there: this is Bertsekas's rollout algorithm, which is
@@ -19,6 +19,15 @@ always a candidate). A short horizon is cheaper but myopic: it favours open spac
 completion waits for. A robot whose information-gain choice is the goal it already drives to (within
 ``keep_course_m``) keeps it without rollouts: most decisions are another robot's, and following the base there
 keeps the guarantee.
+
+With ``fresh_draws = M`` each candidate is rolled out in M copies that draw their own future links, sensor
+noise and odometry noise instead of replaying the mission's, and scores the mean. Every candidate of one choice
+sees the same M futures (common random numbers, seeded by the mission's seed, the time and the robot), so their
+scores differ by the choice, not by the draw. A candidate whose copy fails in any future scores minus infinity:
+failing is worse than any delay. What is left of the expert's lead then comes from what the copy knows of the
+present (the true map, every teammate's map, pose and goal) and the look ahead, not from knowing which messages
+will fail, which no student can learn. The guarantee is lost. docs/imitation.md, "Where the rollout's lead
+comes from".
 """
 
 from __future__ import annotations
@@ -40,7 +49,7 @@ class RolloutExpert(GoalSelector):
     """It decides on the mission itself, so only a runner's mission can drive it (not the team env's actions)."""
 
     def __init__(self, candidates: int = 3, horizon_s: float = 60.0, weights: InfoGainWeights = InfoGainWeights(),
-                 keep_course_m: float = 1.0):
+                 keep_course_m: float = 1.0, fresh_draws: int = 0):
         if candidates < 1 or not horizon_s > 0:
             raise ValueError(f"rollout: candidates >= 1 and horizon_s > 0, got {candidates}, {horizon_s}")
         self.candidates, self.horizon_s = int(candidates), float(horizon_s)
@@ -48,6 +57,9 @@ class RolloutExpert(GoalSelector):
         self._exp = None  # the mission (`mjexplore.mission.runner.Exploration`, a later stage: not imported)
         self.rollouts = 0
         self.keep_course_m = float(keep_course_m)
+        if fresh_draws != int(fresh_draws) or fresh_draws < 0:
+            raise ValueError(f"rollout: fresh_draws is a whole number >= 0, got {fresh_draws}")
+        self.fresh_draws = int(fresh_draws)
 
     def reset(self, n_robots: int, rng: np.random.Generator) -> None:
         super().reset(n_robots, rng)
@@ -73,8 +85,20 @@ class RolloutExpert(GoalSelector):
             ranked.append(int(also.frontier))
         if len(ranked) == 1 or self._keeps_course(view.index, goal_at(view, ranked[0])):
             return goal_at(view, ranked[0]), []
-        scored = [(goal_at(view, k), self._rollout(view.index, goal_at(view, k))) for k in ranked]
+        futures = self._futures(view)
+        scored = [(goal_at(view, k), float(np.mean([self._rollout(view.index, goal_at(view, k), f) for f in futures])))
+                  for k in ranked]
         return scored[int(np.argmax([s for _, s in scored]))][0], scored
+
+    def _futures(self, view: RobotView) -> list[tuple[np.random.SeedSequence, ...] | None]:
+        """The futures every candidate of this choice is rolled out in: the mission's own (None), or the seeds of
+        ``fresh_draws`` futures' (links, noise) draws, fixed here so that every candidate replays them. They are
+        seeded by the mission's seed, the decision's time and the robot, so the choice still depends on the view
+        and the bound mission alone (``stateless``)."""
+        if not self.fresh_draws:
+            return [None]
+        root = np.random.SeedSequence([int(self._exp.seed), round(view.time_s * 1000), view.index])
+        return [tuple(f.spawn(2)) for f in root.spawn(self.fresh_draws)]
 
     def _keeps_course(self, i: int, best: Goal) -> bool:
         """Whether information gain would keep robot i on the goal it drives to (the same frontier, its centre
@@ -83,14 +107,16 @@ class RolloutExpert(GoalSelector):
         return (self.keep_course_m > 0 and current is not None
                 and np.hypot(best.xy[0] - current.xy[0], best.xy[1] - current.xy[1]) < self.keep_course_m)
 
-    def _rollout(self, i: int, goal: Goal) -> float:
+    def _rollout(self, i: int, goal: Goal, future: tuple[np.random.SeedSequence, ...] | None = None) -> float:
         """Reachable coverage gained per simulated second when robot i takes ``goal`` now (with the horizon to the
-        end: minus the time to completion)."""
+        end: minus the time to completion); with ``future``, in a copy whose random draws are seeded by it."""
         exp = self._exp
         # The world is read-only; the copy decides with information gain, records nothing and films nothing.
         memo = {id(exp.world): exp.world, id(exp.selector): self.base, id(exp.tick_hooks): []}
         sim = copy.deepcopy(exp, memo)
         self.rollouts += 1
+        if future is not None:
+            sim.comm.rng, sim.sim.rng = (np.random.default_rng(seq) for seq in future)
         start_s, start_cov = sim.sim.time_s, sim.explored_fraction()
         sim.set_goal(i, goal)
         for j in range(i + 1, exp.world.n_robots):  # the rest of this decision, as the runner would make it
