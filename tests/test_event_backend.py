@@ -200,8 +200,19 @@ def test_bench_env_prints_figures_per_backend_and_the_event_ratios(tmp_path, cap
         assert fig["decisions"] >= 1 and fig["decisions_per_s"] > 0 and 0 < fig["sim_time_s"] <= 120.0
     assert printed["event_vs_kinematic_decisions_ratio"] > 0
     assert "event_vs_physics_decisions_ratio" not in printed  # physics did not run
-    assert main(["bench", "env", "tiny/four_rooms", "--planner", "mrsac", "--episodes", "1"]) == 2
-    assert "classic planner" in capsys.readouterr().err
+    for learned in ("mrsac", "student=x.pt", "rollout:2,end"):
+        assert main(["bench", "env", "tiny/four_rooms", "--planner", learned, "--episodes", "1"]) == 2
+        assert "classic planner" in capsys.readouterr().err
+    assert main(["bench", "env", "tiny/four_rooms", "--planner", "infogain:1,x", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "--planner" in err and len(err.strip().splitlines()) == 1
+
+
+def test_bench_env_takes_parameterised_classic_planners(capsys):
+    assert main(["bench", "env", "tiny/four_rooms", "--robots", "2", "--backends", "event", "--planner",
+                 "infogain:1,2,2", "--episodes", "1", "--time-limit", "60"]) == 0, capsys.readouterr().err
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["planner"] == "infogain:1,2,2" and printed["backends"]["event"]["decisions"] >= 1
 
 
 def test_event_config_checks_its_fields():

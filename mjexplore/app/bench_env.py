@@ -126,12 +126,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def cmd_bench_env(ns: argparse.Namespace) -> int:
     from mjexplore.app.bench import one_core
-    from mjexplore.policies.registry import LEARNED, planner_names
+    from mjexplore.policies.registry import LEARNED, make_selector
 
     if ns.robots < 1 or ns.episodes < 1:
         raise MjexploreError(f"--robots and --episodes must be at least 1, got {ns.robots}, {ns.episodes}")
-    if ns.planner not in planner_names() or ns.planner in LEARNED:
+    if ns.planner.split("=", 1)[0] in LEARNED:
         raise MjexploreError(f"--planner must be a classic planner, got {ns.planner!r}")
+    try:
+        selector = make_selector(ns.planner)  # parameterised forms too (infogain:1,2,2, adaptive:1.0)
+    except MjexploreError as exc:
+        raise MjexploreError(f"--planner: {exc}") from None
+    if selector.needs_mission:
+        raise MjexploreError(f"--planner must be a classic planner, got {ns.planner!r} (it simulates the mission "
+                             "ahead: a DAgger expert)")
     if not (math.isfinite(ns.time_limit) and ns.time_limit > 0):
         raise MjexploreError(f"--time-limit must be a positive number of seconds, got {ns.time_limit}")
     try:
