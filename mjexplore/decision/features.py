@@ -23,6 +23,8 @@ factor (a candidate for the next feature version; checkpoints trained on these l
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from mjexplore.decision.observation import Observation
@@ -70,3 +72,14 @@ def feature_layers(view: RobotView, obs: Observation, claim_radius_m: float) -> 
     for k in range(len(px) - 1, -1, -1):
         layers[:, px[k, 0], px[k, 1]] = values[k]
     return layers
+
+
+def team_feature_layers(views, obs: Observation, claim_radius_m: float) -> np.ndarray:
+    """(n, 5, S, S) float32: each robot's layers from its own view, drawn on the team's observation ``obs``
+    (the centralised actor's input: head i reads robot i's costs, gains and claims on the merged map)."""
+    out = np.zeros((len(views), len(FEATURE_LAYERS), obs.size, obs.size), dtype=np.float32)
+    for i, view in enumerate(views):
+        if view.frontiers:
+            drawn = dataclasses.replace(obs, frontier_px=obs.pixel_of(view.centres_xy))
+            out[i] = feature_layers(view, drawn, claim_radius_m)
+    return out

@@ -41,37 +41,67 @@ from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
 from mjexplore.learning.config import (SEED_RULE, ConfigKeyError, Rule, at_least, between, check_fields, load_config,
-                                       names, nest_components, one_of, positive, procedural_maps_list)
+                                       names, nest_components, one_of, positive, procedural_maps_list, widths)
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.distill import plan_windows, window_loss
-from mjexplore.learning.imitation_data import (N_FEATURES, Decision, ImitationData, chunk_arrays, load_chunk,
-                                               save_chunk, soft_label)
+from mjexplore.learning.imitation_data import (LABEL_STREAM, N_FEATURES, Decision, ImitationData, chunk_arrays,
+                                               load_chunk, save_chunk, soft_label)
 from mjexplore.learning.rollout import episode_seed
 from mjexplore.learning.sac import resolve_device
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.metrics import completion_or_limit_s
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
-from mjexplore.policies.checkpoint import STUDENT_FORMAT, load_checkpoint, save_checkpoint
+from mjexplore.policies.checkpoint import FORMAT, STUDENT_FORMAT, load_checkpoint, save_checkpoint
+from mjexplore.policies.networks import NORMS, ActorConfig
 from mjexplore.policies.planners import StudentPlanner
 from mjexplore.policies.registry import make_selector
 from mjexplore.policies.student import Student, StudentConfig
 from mjexplore.world.builder import build_world
 
+
+@dataclass(frozen=True)
+class TeacherNet:
+    """The actor's widths (`ActorConfig`; the team size and the feature layers come from the run)."""
+
+    encoder_channels: tuple[int, ...] = (8, 16, 16)
+    feature_dim: int = 64
+    lstm_hidden: int = 64
+    head_tconv_channels: tuple[int, ...] = (8, 8, 4)
+    head_conv_channels: tuple[int, ...] = ()
+    distance_features: bool = True
+    norm: str = "layer"
+
+    RULES: ClassVar[dict[str, Rule]] = {
+        "encoder_channels": widths(), "feature_dim": at_least(1), "lstm_hidden": at_least(1),
+        "head_tconv_channels": widths(), "head_conv_channels": widths(allow_empty=True), "norm": one_of(*NORMS),
+    }
+
+    def __post_init__(self) -> None:
+        check_fields(self, self.RULES)
+
+    def actor_config(self, n_robots: int) -> ActorConfig:
+        return ActorConfig(n_robots=n_robots, encoder_channels=tuple(self.encoder_channels),
+                           feature_dim=self.feature_dim, lstm_hidden=self.lstm_hidden,
+                           head_tconv_channels=tuple(self.head_tconv_channels),
+                           head_conv_channels=tuple(self.head_conv_channels),
+                           distance_features=self.distance_features, norm=self.norm, n_feature_layers=N_FEATURES)
+
+
 CHECKPOINT = "checkpoint.pt"
 BEST = "best.pt"
 LOG = "dagger_log.csv"
+NETWORKS = ("students", "teacher")
 DATA = "data"
 LOG_FIELDS = ["iteration", "beta", "samples", "episodes", "collect_completion_s", "train_loss", "train_accuracy",
               "updates", "val_completion_s", "val_completed", "expert_val_completion_s", "best_iteration",
               "collect_s", "train_s", "validate_s", "wall_time_s"]
 _RESUMABLE_CHANGES = ("iterations", "device", "validate_expert")
 """Config keys a resumed run may change."""
-_LABEL_STREAM = 1
-"""Seeds which decisions are labelled (with the episode's seed), apart from the expert/student mixing."""
 _RUN_FILES = (DATA, "config.json", "expert_validation.json", BEST, LOG)
 """What a run writes before its first checkpoint (best.pt and the log row of its first iteration come just before
 it): a fresh start in a folder holding only these continues it."""
-_ADDED_FIELDS = {"label_fraction": 1.0, "soft_label_tau_s": 0.0, "rehearse": None}
+_ADDED_FIELDS = {"label_fraction": 1.0, "soft_label_tau_s": 0.0, "rehearse": None, "network": "students",
+                 "teacher": json.loads(json.dumps(dataclasses.asdict(TeacherNet())))}
 """Config fields added after runs were stored, at the values that keep those runs' behaviour."""
 
 
@@ -141,8 +171,14 @@ class DaggerConfig:
     validate_expert: bool = True
     """Score the expert on the validation runs too, once per run, as the log's reference (off for an expert
     whose missions cost many student missions: the log's column is then empty)."""
+    network: str = "students"
+    """What learns: "students" (Table 1's networks, one robot each) or "teacher" (the MR-SAC actor deciding for
+    the whole team from the merged map, `mjexplore.learning.teacher_dagger`; meant for ``explore: {comm: {full:
+    true}}``, as the teacher runs)."""
+    teacher: TeacherNet = field(default_factory=TeacherNet)
+    """The teacher's widths (YAML: a mapping, e.g. ``teacher: {lstm_hidden: 128}``)."""
 
-    NESTED: ClassVar[dict[str, type]] = {"explore": ExploreConfig, "student": StudentConfig}
+    NESTED: ClassVar[dict[str, type]] = {"explore": ExploreConfig, "student": StudentConfig, "teacher": TeacherNet}
     RULES: ClassVar[dict[str, Rule]] = {
         **{k: at_least(1) for k in ("robots", "iterations", "episodes_per_iteration", "epochs_per_iteration",
                                     "batch_size", "seq_len", "validation_episodes")},
@@ -150,7 +186,7 @@ class DaggerConfig:
         "beta0": between(0, 1), "beta_decay": between(0, 1), "lr": positive(), "variant": between(1, 12),
         "label_fraction": ((lambda v: 0 < v <= 1), "must be in (0, 1]"),
         "soft_label_tau_s": ((lambda v: 0 <= v < math.inf), "must be a finite number >= 0"),
-        "device": one_of("cpu", "cuda", "auto"), "seed": SEED_RULE,
+        "device": one_of("cpu", "cuda", "auto"), "seed": SEED_RULE, "network": one_of(*NETWORKS),
         "maps": names(allow_empty=True), "validation_maps": names(),
     }
 
@@ -169,6 +205,13 @@ class DaggerConfig:
         if self.soft_label_tau_s > 0 and getattr(expert, "horizon_s", None) != math.inf:
             raise ConfigKeyError("soft_label_tau_s", "needs an expert that scores its candidates in seconds "
                                  f"(rollout:K,end), not {self.expert!r}", self.soft_label_tau_s)
+        if self.network == "teacher":
+            for key, unchanged in (("soft_label_tau_s", 0.0), ("rehearse", None), ("init_students", None)):
+                if getattr(self, key) != unchanged:
+                    raise ConfigKeyError(key, "is for students: a teacher run takes hard labels from its expert "
+                                         "alone", getattr(self, key))
+            if self.robots < 2:
+                raise ConfigKeyError("robots", "must be at least 2 for a teacher (it decides for a team)", self.robots)
         if self.label_fraction < 1 and not expert.stateless:
             raise ConfigKeyError("label_fraction", f"must be 1 for expert {self.expert!r}: its choices depend on "
                                  "every call (a random stream or a recurrent state)", self.label_fraction)
@@ -212,7 +255,7 @@ class DaggerSelector(GoalSelector):
                  episode: int, label_fraction: float = 1.0, seed: int = 0, soft_label_tau_s: float = 0.0):
         self.expert, self.students, self.beta, self.mix, self.episode = expert, students, beta, rng, episode
         self.label_fraction, self.soft_label_tau_s = label_fraction, soft_label_tau_s
-        self.label_draws = np.random.default_rng([seed, _LABEL_STREAM])  # apart from the mixing draws
+        self.label_draws = np.random.default_rng([seed, LABEL_STREAM])  # apart from the mixing draws
         self.privileged = expert.privileged  # the expert may see the true map; the students never do
         self.claim_radius_m = students.claim_radius_m = expert.claim_radius_m
         self.decisions: list[Decision] = []
@@ -264,7 +307,7 @@ def run_episode(selector: GoalSelector, map_spec: str, config: DaggerConfig, see
     return explore(Exploration(world, selector, config.explore, seed=seed))
 
 
-def collect(config: DaggerConfig, iteration: int, team: list[Student]) -> tuple[list[Decision], list[float]]:
+def collect(config: DaggerConfig, iteration: int, nets: StudentNets) -> tuple[list[Decision], list[float]]:
     """Iteration ``iteration``'s episodes: their decisions and completion times."""
     beta = config.beta0 * config.beta_decay ** iteration
     maps = config.training_maps()
@@ -272,8 +315,7 @@ def collect(config: DaggerConfig, iteration: int, team: list[Student]) -> tuple[
     for e in range(config.episodes_per_iteration):
         gid = iteration * config.episodes_per_iteration + e
         seed = episode_seed(config.seed, gid)
-        sel = DaggerSelector(make_selector(config.expert), StudentPlanner(students=team, commit=False), beta,
-                             np.random.default_rng(seed), gid, config.label_fraction, seed, config.soft_label_tau_s)
+        sel = nets.collector(make_selector(config.expert), beta, np.random.default_rng(seed), gid, seed)
         times.append(completion_or_limit_s(run_episode(sel, maps[gid % len(maps)], config, seed)))
         decisions += sel.decisions
     return decisions, times
@@ -319,6 +361,61 @@ def train_epoch(students: list[Student], data: ImitationData, config: DaggerConf
     return loss_sum / max(count, 1), correct / max(count, 1), updates
 
 
+class StudentNets:
+    """The students as DAgger trains them: one shared network, or one per robot."""
+
+    format = STUDENT_FORMAT
+
+    def __init__(self, config: DaggerConfig, device: torch.device):
+        self.config = config
+        self.student_config = config.student_config()
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(config.seed)
+            n_nets = 1 if config.shared else config.robots
+            self.students = [Student(self.student_config).to(device) for _ in range(n_nets)]
+        for s in self.students:
+            s.eval()
+        self.modules = self.students
+        self.team = self.students * config.robots if config.shared else self.students
+
+    def acting(self) -> StudentPlanner:
+        return StudentPlanner(students=self.team, commit=False)
+
+    def collector(self, expert: GoalSelector, beta: float, rng: np.random.Generator, episode: int,
+                  seed: int) -> DaggerSelector:
+        c = self.config
+        return DaggerSelector(expert, self.acting(), beta, rng, episode, c.label_fraction, seed, c.soft_label_tau_s)
+
+    def train_epoch(self, data: ImitationData, optimizer, rng: np.random.Generator) -> tuple[float, float, int]:
+        return train_epoch(self.students, data, self.config, optimizer, rng)
+
+    def payload(self) -> dict:
+        """What loads as any student checkpoint (`mjexplore.policies.checkpoint.load_students`)."""
+        c = self.config
+        states = [{k: v.detach().cpu().clone() for k, v in s.state_dict().items()} for s in self.students]
+        return {"format": STUDENT_FORMAT, "variant": c.variant, "n_robots": c.robots, "trainer": "dagger",
+                "student_config": self.student_config.to_dict(), "students": states, "shared": c.shared,
+                "commit": False, "expert": c.expert}
+
+    def load(self, state: dict) -> None:
+        for s, sd in zip(self.students, state["students"]):
+            s.load_state_dict(sd)
+
+    def start(self) -> None:
+        """Load ``init_students``'s weights, if the config names them."""
+        if self.config.init_students is not None:
+            _start_from(self.students, self.config, self.student_config)
+
+
+def make_networks(config: DaggerConfig):
+    """The networks a run trains (``config.network``), on its device, with the run's initial weights."""
+    if config.network == "teacher":
+        from mjexplore.learning.teacher_dagger import TeacherNets
+
+        return TeacherNets(config, config.torch_device())
+    return StudentNets(config, config.torch_device())
+
+
 @dataclass
 class Progress:
     """What a checkpoint restores besides weights and optimiser."""
@@ -341,17 +438,6 @@ class DaggerResult:
     expert_completion_s: float | None
     """None where the run does not score its expert (``validate_expert: false``)."""
     wall_time_s: float
-
-
-def _student_payload(config: DaggerConfig, student_cfg: StudentConfig, students: list[Student], progress: Progress
-                     ) -> dict:
-    """What loads as any student checkpoint (`mjexplore.policies.checkpoint.load_students`)."""
-    states = [{k: v.detach().cpu().clone() for k, v in s.state_dict().items()} for s in students]
-    return {"format": STUDENT_FORMAT, "variant": config.variant, "n_robots": config.robots, "trainer": "dagger",
-            "student_config": student_cfg.to_dict(), "students": states, "shared": config.shared, "commit": False,
-            "expert": config.expert, "iteration": progress.iteration,
-            "best": {"score": progress.best_score, "iteration": progress.best_iteration},
-            "validation_maps": list(config.validation_maps)}
 
 
 def _check_resumable(config: DaggerConfig, saved: dict, path: Path) -> None:
@@ -382,34 +468,27 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
     if resume:
         if not ckpt_path.exists():
             raise MjexploreError(f"{out}: nothing to resume (no {CHECKPOINT}); run without --resume to start")
-        state = load_checkpoint(ckpt_path, STUDENT_FORMAT)
+        state = load_checkpoint(ckpt_path, STUDENT_FORMAT if config.network == "students" else FORMAT)
         _check_resumable(config, state.get("dagger_config", {}), ckpt_path)
-    student_cfg = config.student_config()
     rehearsed = _rehearsal_chunks(config)
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(config.seed)
-        n_nets = 1 if config.shared else config.robots
-        students = [Student(student_cfg).to(config.torch_device()) for _ in range(n_nets)]
-    for s in students:
-        s.eval()
-    optimizer = torch.optim.Adam([p for s in students for p in s.parameters()], lr=config.lr)
+    nets = make_networks(config)
+    optimizer = torch.optim.Adam([p for m in nets.modules for p in m.parameters()], lr=config.lr)
     rng = np.random.default_rng(config.seed)
     progress = Progress()
     if state is None and config.init_students is not None:
-        _start_from(students, config, student_cfg)
+        nets.start()
     if state is not None:
-        for s, sd in zip(students, state["students"]):
-            s.load_state_dict(sd)
+        nets.load(state)
         optimizer.load_state_dict(state["optimizer"])
         rng.bit_generator.state = state["numpy_rng"]
         progress = Progress(int(state["iteration"]), float(state["best"]["score"]), int(state["best"]["iteration"]))
     trim_rows(log_path, lambda rows: [r for r in rows if int(r["iteration"]) <= progress.iteration])
-    atomic_write_json(out / "config.json", {"dagger_config": config.to_dict(), "student_config": student_cfg.to_dict()})
+    atomic_write_json(out / "config.json", {"dagger_config": config.to_dict(), **_network_record(nets)})
     expert_val = _expert_validation(config, out)
-    team = students * config.robots if config.shared else students
 
     def save(path: Path, with_training_state: bool) -> None:
-        body = _student_payload(config, student_cfg, students, progress)
+        body = nets.payload() | {"iteration": progress.iteration, "validation_maps": list(config.validation_maps),
+                                 "best": {"score": progress.best_score, "iteration": progress.best_iteration}}
         if with_training_state:
             body |= {"dagger_config": config.to_dict(), "optimizer": optimizer.state_dict(),
                      "numpy_rng": rng.bit_generator.state}
@@ -421,14 +500,14 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
     while progress.iteration < config.iterations and (max_iterations_here is None or here < max_iterations_here):
         k = progress.iteration
         t_collect = time.perf_counter()
-        meta = _chunk(config, out / DATA, k, team)
+        meta = _chunk(config, out / DATA, k, nets)
         while len(chunks) - first <= k:  # each chunk read once per call, not once per iteration
             chunks.append(load_chunk(out / DATA / f"iter_{len(chunks) - first:03d}.npz"))
         data = ImitationData.concat(chunks, config.robots)
         t_train = time.perf_counter()
-        losses = [train_epoch(students, data, config, optimizer, rng) for _ in range(config.epochs_per_iteration)]
+        losses = [nets.train_epoch(data, optimizer, rng) for _ in range(config.epochs_per_iteration)]
         t_validate = time.perf_counter()
-        ev = validate(lambda: StudentPlanner(students=team, commit=False), config)
+        ev = validate(nets.acting, config)
         t_end = time.perf_counter()
         progress.iteration += 1
         here += 1
@@ -454,6 +533,13 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
     atomic_write_json(out / "summary.json", {k: str(v) if isinstance(v, Path) else v
                                              for k, v in dataclasses.asdict(result).items()})
     return result
+
+
+def _network_record(nets) -> dict:
+    """config.json's record of the networks' configs."""
+    if isinstance(nets, StudentNets):
+        return {"student_config": nets.student_config.to_dict()}
+    return {"actor_config": nets.actor_config.to_dict()}
 
 
 def _round(value: float | None) -> float | str:
@@ -483,7 +569,7 @@ def _start_from(students: list[Student], config: DaggerConfig, student_cfg: Stud
         s.load_state_dict(sd)
 
 
-def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, team: list[Student]) -> dict:
+def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, nets: StudentNets) -> dict:
     """Iteration ``iteration``'s collected decisions on disk (collected now unless an interrupted call of the same
     run left them); returns its record (episodes, beta, completion times, samples)."""
     chunk_path = data_dir / f"iter_{iteration:03d}.npz"
@@ -493,7 +579,7 @@ def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, team: list[Stud
         if _with_defaults(meta.get("config") or {}) != config.collection_key():
             raise MjexploreError(f"{meta_path}: collected with another config; use another --out folder")
         return meta
-    decisions, times = collect(config, iteration, team)
+    decisions, times = collect(config, iteration, nets)
     if not decisions:
         raise MjexploreError("an iteration collected no decisions (no robot ever had a frontier on the maps?)")
     save_chunk(chunk_path, chunk_arrays(decisions))

@@ -227,14 +227,14 @@ def plan_windows(sequences: list[np.ndarray], lanes: int, seq_len: int, rng: np.
     return out
 
 
-def _select_hidden(hidden: Hidden, lanes: torch.Tensor, reset: torch.Tensor) -> Hidden:
+def select_hidden(hidden: Hidden, lanes: torch.Tensor, reset: torch.Tensor) -> Hidden:
     def pick(h: torch.Tensor) -> torch.Tensor:
         return h[:, lanes].masked_fill(reset[None, :, None], 0.0)
 
     return tuple(pick(h) for h in hidden) if isinstance(hidden, tuple) else pick(hidden)
 
 
-def _store_hidden(hidden: Hidden, lanes: torch.Tensor, new: Hidden) -> Hidden:
+def store_hidden(hidden: Hidden, lanes: torch.Tensor, new: Hidden) -> Hidden:
     def put(h: torch.Tensor, n: torch.Tensor) -> torch.Tensor:
         h = h.clone()
         h[:, lanes] = n.detach()
@@ -263,7 +263,7 @@ def window_loss(student: Student, data: DistillDataset, window: Window, hidden: 
     lanes = torch.from_numpy(window.lanes).to(dev)
     if hidden is None:
         hidden = student.initial_hidden(int(window.lanes.max()) + 1)
-    h0 = _select_hidden(hidden, lanes, torch.from_numpy(window.reset).to(dev))
+    h0 = select_hidden(hidden, lanes, torch.from_numpy(window.reset).to(dev))
     log_probs, h1 = student(obs, scale, mask, h0)
     soft = data.soft_targets(flat) if hasattr(data, "soft_targets") else None
     if soft is not None and (soft[1][:, 1:] > 0).any():
@@ -276,7 +276,7 @@ def window_loss(student: Student, data: DistillDataset, window: Window, hidden: 
     count = int(valid.sum())
     loss = (nll * valid).sum() / max(count, 1)
     correct = int(((log_probs.argmax(-1) == label) & valid).sum())
-    return loss, correct, count, _store_hidden(hidden, lanes, h1)
+    return loss, correct, count, store_hidden(hidden, lanes, h1)
 
 
 # ------------------------------------------------------------------------------------------------ evaluation

@@ -23,6 +23,8 @@ from mjexplore.errors import MjexploreError
 from mjexplore.fileio import atomic_write_bytes
 
 N_FEATURES = len(FEATURE_LAYERS)
+LABEL_STREAM = 1
+"""Seeds which decisions are labelled (with the episode's seed), apart from the expert/network mixing."""
 SOFT_WIDTH = 8
 """Pixels a soft label may spread over (padded with probability 0)."""
 
@@ -157,17 +159,30 @@ class ImitationData:
 
     def observations(self, idx: np.ndarray) -> np.ndarray:
         """(K, C, S, S) float32 inputs of samples ``idx``: the layers, then the feature layers."""
+        c_obs = N_MAP_LAYERS + self.n_robots
+        out = np.zeros((len(np.asarray(idx)), *self.obs_shape), dtype=np.float32)
+        out[:, :c_obs] = self.layers(idx)
+        self.features(idx, out=out[:, c_obs:])
+        return out
+
+    def layers(self, idx: np.ndarray) -> np.ndarray:
+        """(K, 4 + n, S, S) uint8 observation layers of samples ``idx``."""
         idx = np.asarray(idx)
         c_obs, s = N_MAP_LAYERS + self.n_robots, self.size
-        out = np.zeros((len(idx), *self.obs_shape), dtype=np.float32)
-        layers = np.unpackbits(self.arrays["obs"][idx], axis=1, count=c_obs * s * s)
-        out[:, :c_obs] = layers.reshape(len(idx), c_obs, s, s)
+        return np.unpackbits(self.arrays["obs"][idx], axis=1, count=c_obs * s * s).reshape(len(idx), c_obs, s, s)
+
+    def features(self, idx: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """(K, 5, S, S) float32 feature layers of samples ``idx`` (written into ``out`` when given)."""
+        idx = np.asarray(idx)
+        s = self.size
+        if out is None:
+            out = np.zeros((len(idx), N_FEATURES, s, s), dtype=np.float32)
         # Every sample's sparse entries at once: (row, entry) pairs from the offsets, no loop over samples.
         starts, ends = self.arrays["feat_start"][idx], self.arrays["feat_start"][idx + 1]
         counts = ends - starts
         rows = np.repeat(np.arange(len(idx)), counts)
         entries = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
-        feats = out[:, c_obs:].reshape(len(idx), N_FEATURES, s * s)
+        feats = out.reshape(len(idx), N_FEATURES, s * s)
         feats[rows, :, self.arrays["feat_px"][entries]] = self.arrays["feat_val"][entries]
         return out
 

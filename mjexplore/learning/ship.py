@@ -166,9 +166,11 @@ def dagger_card(run: Path, shipped: Path) -> dict:
     expert_path = run / "expert_validation.json"  # absent where the run did not score its expert
     expert = json.loads(expert_path.read_text()) if expert_path.exists() else {"completion_s": None}
     procedural = procedural_maps_list(dc.get("procedural_maps", 0))
-    return {"kind": "student", "trainer": "dagger", "robots": dc["robots"], "variant": dc["variant"],
+    network = ({"kind": "mrsac", "actor_config": cfg["actor_config"]} if dc.get("network") == "teacher" else
+               {"kind": "student", "variant": dc["variant"], "student_config": cfg["student_config"]})
+    return {**network, "trainer": "dagger", "robots": dc["robots"],
             "file": shipped.name, "expert": dc["expert"], "hardware": _hardware(), "dagger_config": dc,
-            "student_config": cfg["student_config"], "maps": list(dc["maps"]) + procedural,
+            "maps": list(dc["maps"]) + procedural,
             "iterations": iterations, "best_iteration": int(best["best"]["iteration"]),
             "decisions_labelled": labels_collected(run, iterations),
             "episodes": iterations * dc["episodes_per_iteration"],
@@ -182,15 +184,17 @@ def dagger_card(run: Path, shipped: Path) -> dict:
 
 
 def ship_dagger(runs: list[Path], out: Path) -> list[dict]:
-    """Ship each DAgger run's ``best.pt`` as ``student-v{variant}-{n}robots.pt`` with its card."""
+    """Ship each DAgger run's ``best.pt`` as ``student-v{variant}-{n}robots.pt`` (a teacher run's as
+    ``mrsac-{n}robots.pt``) with its card."""
     cards = []
     for run in runs:
         if not (run / "best.pt").exists() or not (run / "dagger_log.csv").exists():
             raise MjexploreError(f"{run}: not a DAgger run with a finished iteration (no best.pt or dagger_log.csv)")
         dc = json.loads((run / "config.json").read_text())["dagger_config"]
-        name = f"student-v{dc['variant']}-{dc['robots']}robots"
+        teacher = dc.get("network") == "teacher"
+        name = f"mrsac-{dc['robots']}robots" if teacher else f"student-v{dc['variant']}-{dc['robots']}robots"
         payload = torch.load(run / "best.pt", map_location="cpu", weights_only=True)
-        if dc.get("shared", True) and not payload.get("shared") and len(payload["students"]) > 1:
+        if not teacher and dc.get("shared", True) and not payload.get("shared") and len(payload["students"]) > 1:
             # Runs of before "shared" stored the one network once per robot: ship it once.
             payload = payload | {"students": payload["students"][:1], "shared": True}
         cards.append(_ship_with_card(out, name, payload, lambda shipped, run=run: dagger_card(run, shipped)))
@@ -268,7 +272,21 @@ def model_card(cards: list[dict]) -> str:
              "limit. The hardware is the shipping machine's. `docs/results.md` compares them with the classic planners.",
              ""]
     for c in cards:
-        if c["kind"] == "mrsac":
+        if c.get("trainer") == "dagger":
+            curve = ", ".join(_time(r["val_completion_time_s"]) for r in c["validation_curve"])
+            expert_s = c["expert_validation_completion_time_s"]
+            what = ("MR-SAC teacher (the centralised actor) with feature layers" if c["kind"] == "mrsac"
+                    else f"student variant {c['variant']} with feature layers")
+            lines += [f"## {c['file']} — {what}, {c['robots']} robots",
+                      "",
+                      f"- imitates `{c['expert']}` by DAgger (docs/imitation.md): {c['iterations']} iterations "
+                      f"(best {c['best_iteration']}), {c['episodes']} episodes, {c['decisions_labelled']} decisions "
+                      f"labelled, {c['updates']} updates, {c['wall_time_s']:.0f} s wall on {c['hardware']}, "
+                      f"seed {c['seed']}",
+                      f"- maps: {', '.join(c['maps'])}",
+                      f"- validation completion time per iteration (s): {curve}; the expert's: "
+                      f"{'not scored' if expert_s is None else _time(expert_s)}"]
+        elif c["kind"] == "mrsac":
             lines += [f"## {c['file']} — MR-SAC teacher, {c['robots']} robots", "",
                       f"- hardware: {c['hardware']}",
                       f"- validation: {c['validation']}"]
@@ -290,18 +308,6 @@ def model_card(cards: list[dict]) -> str:
                       f"- maps: {', '.join(c['maps'])}",
                       f"- validation ({', '.join(c['train_config']['validation_maps'])}) mean completion time by "
                       f"episode (s): {curve or 'none'}"]
-        elif c.get("trainer") == "dagger":
-            curve = ", ".join(_time(r["val_completion_time_s"]) for r in c["validation_curve"])
-            expert_s = c["expert_validation_completion_time_s"]
-            lines += [f"## {c['file']} — student variant {c['variant']} with feature layers, {c['robots']} robots",
-                      "",
-                      f"- imitates `{c['expert']}` by DAgger (docs/imitation.md): {c['iterations']} iterations "
-                      f"(best {c['best_iteration']}), {c['episodes']} episodes, {c['decisions_labelled']} decisions "
-                      f"labelled, {c['updates']} updates, {c['wall_time_s']:.0f} s wall on {c['hardware']}, "
-                      f"seed {c['seed']}",
-                      f"- maps: {', '.join(c['maps'])}",
-                      f"- validation completion time per iteration (s): {curve}; the expert's: "
-                      f"{'not scored' if expert_s is None else _time(expert_s)}"]
         else:
             curve = ", ".join(_time(r["val_completion_time_s"]) for r in c["validation_curve"])
             lines += [f"## {c['file']} — student variant {c['variant']}, {c['robots']} robots", "",

@@ -37,15 +37,24 @@ def expert_action(env: TeamExploreEnv, selector: GoalSelector) -> np.ndarray:
             g = selector.choose(exp.view(i, selector=selector))
             goals.append(g)
             exp.tell_everyone(i, g)  # the next robots hear it (or that there is none), as in Exploration.decide
+    action = goal_pixels(goals, cand, mask)
+    for i in np.flatnonzero(action < 0):  # no goal, or none it may take: stay where allowed
+        own = int(cand.robot_pixel[i])
+        action[i] = own if mask[i, own] else int(np.flatnonzero(mask[i])[0])
+    return action
+
+
+def goal_pixels(goals, cand, mask: np.ndarray) -> np.ndarray:
+    """(n,) int64 pixel of each robot's goal on the team's candidates ``cand``: the pixel allowed by ``mask[i]``
+    (and not taken by an earlier robot) whose frontier centre lies nearest the goal; -1 for a robot with no goal
+    or no such pixel."""
     pixels = np.array(list(cand.pixel_to_frontier), dtype=np.int64)
     centres = cand.frontier_xy[[cand.pixel_to_frontier[p] for p in pixels]] if pixels.size else np.zeros((0, 2))
-    action = np.empty(n, dtype=np.int64)
+    action = np.full(len(goals), -1, dtype=np.int64)
     taken: set[int] = set()
     for i, g in enumerate(goals):
         ok = mask[i, pixels] & ~np.isin(pixels, list(taken)) if pixels.size else np.zeros(0, dtype=bool)
         if g is None or not ok.any():
-            own = int(cand.robot_pixel[i])
-            action[i] = own if mask[i, own] else int(np.flatnonzero(mask[i])[0])
             continue
         action[i] = int(pixels[ok][nearest_index(centres[ok], g.xy)])  # distinct pixels: executed as given
         taken.add(int(action[i]))

@@ -354,6 +354,10 @@ class ActorConfig(SerializableConfig):
     pixels; "near me, far from the others" is then one weight away instead of a receptive field away."""
     norm: str = "batch"
     """The encoder's normalisation (`NORMS`)."""
+    n_feature_layers: int = 0
+    """Per robot: that robot's frontier feature layers (`mjexplore.decision.features`: its path costs, its
+    teammates', information gain, separation, claims) join its head's skip, so that each head can read the
+    utility a classic planner would give it (an actor trained by imitation, `mjexplore.learning.teacher_dagger`)."""
 
     def __post_init__(self) -> None:
         check_norm("ActorConfig", self.norm)
@@ -362,6 +366,8 @@ class ActorConfig(SerializableConfig):
         for name in positive:
             if getattr(self, name) < 1:
                 raise ValueError(f"ActorConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.n_feature_layers < 0:
+            raise ValueError(f"ActorConfig.n_feature_layers must be >= 0, got {self.n_feature_layers}")
         if len(self.head_tconv_channels) < len(self.encoder_channels):
             raise ValueError("ActorConfig.head_tconv_channels needs at least one transposed conv per encoder block "
                              f"({len(self.encoder_channels)}), got {self.head_tconv_channels}")
@@ -411,7 +417,8 @@ class _TiledHead(nn.Module):
 def _actor_head(config: ActorConfig, grid_channels: int, grid: int) -> _TiledHead:
     return _TiledHead(config.lstm_hidden, config.head_vector_channels, grid_channels, grid, config.map_size,
                       config.head_tconv_channels, config.head_conv_channels,
-                      config.obs_channels + (2 if config.distance_features else 0), config.kernel_size)
+                      config.obs_channels + (2 if config.distance_features else 0) + config.n_feature_layers,
+                      config.kernel_size)
 
 
 class Actor(nn.Module):
@@ -442,6 +449,7 @@ class Actor(nn.Module):
         scale: torch.Tensor,
         mask: torch.Tensor,
         hidden: tuple[torch.Tensor, torch.Tensor] | None = None,
+        features: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
         """Run a batch of decision sequences.
 
@@ -450,6 +458,8 @@ class Actor(nn.Module):
             scale: (B, T, 1) float metres per pixel.
             mask: (B, T, n, S * S) bool, True where robot i may choose the pixel.
             hidden: LSTM state from the previous step, or None for zeros.
+            features: (B, T, n, F, S, S) float, robot i's feature layers for head i; required when the config
+                has ``n_feature_layers`` F > 0, else None.
 
         Returns:
             ``(masked_logits, log_probs, probs, new_hidden)``; the first three (B, T, n, S * S) float32 as in
@@ -460,6 +470,13 @@ class Actor(nn.Module):
         b, t = obs.shape[:2]
         check_shape("Actor scale", scale, (b, t, 1))
         check_shape("Actor mask", mask, (b, t, cfg.n_robots, cfg.n_actions))
+        if (features is None) != (cfg.n_feature_layers == 0):
+            raise ValueError(f"this actor takes {cfg.n_feature_layers} feature layers per robot; "
+                             f"features {'missing' if features is None else 'given'}")
+        if features is not None:
+            check_shape("Actor features", features, (b, t, cfg.n_robots, cfg.n_feature_layers, cfg.map_size,
+                                                     cfg.map_size))
+            features = features.flatten(0, 1)
         # The observation is laid out once for the encoder and all heads, and never concatenated with a head's layers.
         flat_obs = obs.flatten(0, 1).contiguous(memory_format=self.encoder.memory_format)
         spatial, feature = self.encoder(flat_obs, scale.flatten(0, 1))
@@ -472,6 +489,8 @@ class Actor(nn.Module):
             skips = [(flat_obs, torch.cat([dist[:, i:i + 1], others[i]], 1)) for i in range(cfg.n_robots)]
         else:
             skips = [(flat_obs,)] * cfg.n_robots
+        if features is not None:
+            skips = [(*skip, features[:, i]) for i, skip in enumerate(skips)]
         logits = torch.stack([head(spatial, vector, skip) for head, skip in zip(self.heads, skips)], dim=1)
         masked, log_probs, probs = masked_policy(logits.view(b, t, cfg.n_robots, cfg.n_actions), mask)
         return masked, log_probs, probs, new_hidden
@@ -485,8 +504,9 @@ class Actor(nn.Module):
         hidden: tuple[torch.Tensor, torch.Tensor] | None = None,
         deterministic: bool = False,
         generator: torch.Generator | None = None,
+        features: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
-        """One decision step for every robot.
+        """One decision step for every robot (``features``: (B, n, F, S, S), as `forward` takes them).
 
         Args:
             obs: (B, 4 + n, S, S) float (a (B, 1, ...) step axis is also accepted, likewise for scale and mask).
@@ -502,7 +522,10 @@ class Actor(nn.Module):
         """
         obs, scale, mask = as_single_step(obs, scale, mask)
         device = self.lstm.weight_hh_l0.device  # a learner on CUDA acting on the env's CPU tensors
-        masked, _, _, new_hidden = self(obs.to(device), scale.to(device), mask.to(device), hidden)
+        if features is not None and features.dim() == 5:
+            features = features[:, None]
+        masked, _, _, new_hidden = self(obs.to(device), scale.to(device), mask.to(device), hidden,
+                                        None if features is None else features.to(device))
         # Sampled where the inputs (and the generator) are: the same actions whatever device the network is on.
         return sample_masked(masked[:, 0].to(obs.device), mask[:, 0], deterministic, generator), new_hidden
 

@@ -72,27 +72,46 @@ def _tensor(obs, features: np.ndarray | None = None) -> tuple[torch.Tensor, torc
 
 
 class MrSacPlanner(GoalSelector):
-    """The MR-SAC actor choosing every robot's frontier from the merged team view."""
+    """The MR-SAC actor choosing every robot's frontier from the merged team view.
+
+    An actor with frontier feature layers (``n_feature_layers > 0``, trained by
+    `mjexplore.learning.teacher_dagger`) gets each robot's layers, built from its own view on the team's
+    observation. ``commit=None`` takes the checkpoint's rule (``"commit"`` in it; True for checkpoints without
+    one, and for a given ``actor``).
+    """
 
     name = "mrsac"
     joint = True
 
     def __init__(self, checkpoint: str | Path | None = None, n_robots: int | None = None, deterministic: bool = True,
-                 commit: bool = True):
+                 commit: bool | None = None, actor=None):
         """The candidates are made from the team's merged map by the mission's rules (`RobotView.rules`), as the
-        training env makes them."""
+        training env makes them. ``actor``: a network to act with instead of a checkpoint's (training uses it)."""
         self._path = checkpoint
         self._n = n_robots
         self.deterministic = deterministic
-        self.commit = commit
-        self.actor = None
+        self._commit_arg = commit
+        self.commit = True if commit is None else commit
+        self.actor = actor
+        self._given = actor is not None
+        self._set_features()
+
+    def _set_features(self) -> None:
+        self.features = self.actor is not None and self.actor.config.n_feature_layers > 0
+        self.uses_info_gain = self.features  # the gain layer needs the frontiers' information gains
 
     def reset(self, n_robots: int, rng: np.random.Generator) -> None:
-        from mjexplore.policies.checkpoint import load_actor
+        from mjexplore.policies.checkpoint import load_actor, load_checkpoint
 
         super().reset(n_robots, rng)
+        if self._given and self.actor.config.n_robots != n_robots:
+            raise MjexploreError(f"an actor for {self.actor.config.n_robots} robots in a team of {n_robots}")
         if self.actor is None or self.actor.config.n_robots != n_robots:
-            self.actor = load_actor(checkpoint_for(self._path, "mrsac", n_robots), n_robots=n_robots)
+            path = checkpoint_for(self._path, "mrsac", n_robots)
+            self.actor = load_actor(path, n_robots=n_robots)
+            if self._commit_arg is None:
+                self.commit = bool(load_checkpoint(path).get("commit", True))
+            self._set_features()
         self.hidden = None
         self.generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
         self._goals: list[tuple[float, float] | None] = [None] * n_robots
@@ -101,7 +120,13 @@ class MrSacPlanner(GoalSelector):
         raise RuntimeError("mrsac decides for the team: use choose_team")
 
     def choose_team(self, views: Sequence[RobotView]) -> list[Goal | None]:
-        from mjexplore.decision.candidates import assign_goals, candidates_from_classes
+        return self.goals_from(*self.team_candidates(views))
+
+    def team_candidates(self, views: Sequence[RobotView]):
+        """The team's candidates on the robots' merged maps, the action mask after goal commitment, and each
+        robot's (5, S, S) feature layers ((n, 5, S, S); None when the actor takes none)."""
+        from mjexplore.decision.candidates import candidates_from_classes
+        from mjexplore.decision.features import team_feature_layers
 
         classes = np.maximum.reduce([v.classes for v in views])  # occupied > free > unknown
         robot_xy = np.array([v.pose[:2] for v in views])
@@ -129,9 +154,18 @@ class MrSacPlanner(GoalSelector):
                     mask[i, list(kept.values())] = False
                     if not mask[i].any():
                         mask[i, cand.robot_pixel[i]] = True
+        features = team_feature_layers(views, cand.obs, self.claim_radius_m) if self.features else None
+        return cand, mask, features
+
+    def goals_from(self, cand, mask: np.ndarray, features: np.ndarray | None) -> list[Goal | None]:
+        """The actor's goals on the team's candidates (its recurrent state steps once)."""
+        from mjexplore.decision.candidates import assign_goals
+
         obs, scale = _tensor(cand.obs)
+        feats = None if features is None else torch.from_numpy(features)[None]
         actions, self.hidden = self.actor.act(obs, scale, torch.from_numpy(mask)[None], self.hidden,
-                                              deterministic=self.deterministic, generator=self.generator)
+                                              deterministic=self.deterministic, generator=self.generator,
+                                              features=feats)
         goals, _ = assign_goals(actions[0].numpy(), dataclasses.replace(cand, mask=mask), OBS_SIZE)  # the env's rule
         self._goals = [None if g is None else g.xy for g in goals]
         return [None if g is None else Goal(g.xy, None) for g in goals]

@@ -1,0 +1,25 @@
+# The MR-SAC teacher (the centralised actor, per-robot heads with the frontier feature layers) imitating the
+# students' expert by DAgger on its own states, with full communication, as the teacher runs: the students'
+# maps, schedule and validation (dagger_v1.yaml); the actor's widths are teacher_cpu.yaml's. A team decision is one
+# sequence step for all robots, so the teacher has a third of the students' sequences: 8 epochs of 8-step windows
+# give it about as many updates.
+maps: [room-32-32-4, maze-32-32-2, random-32-32-10, room-64-64-8, empty-32-32, random-64-64-10, warehouse-10-20-10-2-1]
+procedural_maps: 16
+robots: 3
+expert: "infogain:1,2,2"
+network: teacher
+explore:
+  backend: event
+  comm: {full: true}
+iterations: 8
+episodes_per_iteration: 12
+beta0: 1.0
+beta_decay: 0.6
+epochs_per_iteration: 8
+batch_size: 16
+seq_len: 8
+lr: 0.001
+validation_maps: ["rooms:1999", "maze:1998"]
+validation_episodes: 2
+seed: 0
+device: cpu

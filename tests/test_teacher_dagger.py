@@ -1,0 +1,167 @@
+"""The MR-SAC teacher by DAgger: each head reads its robot's feature layers, a team decision is stored as one row
+per robot and trained as one joint step, the expert labels the robots one after another, a run resumes exactly
+and its actor explores through ``--planner mrsac=PATH``."""
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from mjexplore.decision.features import frontier_values, team_feature_layers
+from mjexplore.errors import MjexploreError
+from mjexplore.learning.config import load_config
+from mjexplore.learning.dagger import DaggerConfig, dagger
+from mjexplore.learning.imitation_data import ImitationData, load_chunk
+from mjexplore.learning.teacher_dagger import TeacherDaggerSelector, team_rows
+from mjexplore.maps.catalog import resolve_map
+from mjexplore.mission.runner import Exploration, ExploreConfig, explore
+from mjexplore.mission.comm import CommConfig
+from mjexplore.policies.checkpoint import load_actor
+from mjexplore.policies.networks import Actor, ActorConfig
+from mjexplore.policies.planners import MrSacPlanner
+from mjexplore.policies.registry import make_selector
+from mjexplore.world.builder import build_world
+
+SMOKE = load_config("mjexplore/learning/configs/dagger_teacher_smoke.yaml", DaggerConfig)
+FULL = ExploreConfig(backend="event", time_limit_s=120.0, comm=CommConfig(full=True))
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+def test_each_head_reads_its_own_robots_feature_layers_and_they_are_required():
+    cfg = ActorConfig(n_robots=2, map_size=16, encoder_channels=(4, 4), feature_dim=8, lstm_hidden=8,
+                      head_tconv_channels=(4, 4), head_conv_channels=(), n_feature_layers=5, norm="layer")
+    torch.manual_seed(0)
+    actor = Actor(cfg).eval()
+    obs = (torch.rand(1, 1, cfg.obs_channels, 16, 16) > 0.5).float()
+    scale, mask = torch.ones(1, 1, 1), torch.ones(1, 1, 2, 256, dtype=torch.bool)
+    feats = torch.rand(1, 1, 2, 5, 16, 16)
+    with torch.no_grad():
+        a = actor(obs, scale, mask, None, feats)[0]
+        other = feats.clone()
+        other[:, :, 1] = torch.rand(1, 1, 5, 16, 16)
+        b = actor(obs, scale, mask, None, other)[0]
+    torch.testing.assert_close(a[:, :, 0], b[:, :, 0], rtol=0, atol=0)  # robot 0's head never sees robot 1's layers
+    assert not torch.equal(a[:, :, 1], b[:, :, 1])
+    with pytest.raises(ValueError, match="feature layers"):
+        actor(obs, scale, mask)
+    with pytest.raises(ValueError, match="n_feature_layers"):
+        ActorConfig(n_robots=2, n_feature_layers=-1)
+
+
+def _team_views(robots: int = 3):
+    """Views mid-mission on a map with more frontiers than robots (no robot finds every frontier claimed)."""
+    world = build_world(resolve_map("room-32-32-4"), robots, seed=1)
+    exp = Exploration(world, make_selector("infogain"), FULL, seed=1)
+    exp.decide()
+    exp.run_until_decision()
+    return exp, [exp.view(i) for i in range(robots)]
+
+
+def test_team_feature_layers_draw_each_robots_values_on_the_team_observation():
+    exp, views = _team_views()
+    planner = MrSacPlanner(actor=Actor(ActorConfig(n_robots=3, n_feature_layers=5)), commit=False)
+    planner.reset(3, np.random.default_rng(0))
+    cand, mask, feats = planner.team_candidates(views)
+    assert feats.shape == (3, 5, cand.obs.size, cand.obs.size)
+    for i, view in enumerate(views):
+        px = cand.obs.pixel_of(view.centres_xy)
+        values = frontier_values(view, planner.claim_radius_m)
+        # The first (largest) frontier of a pixel wins, as the action mask takes it.
+        first = {}
+        for k, (r, c) in enumerate(px):
+            first.setdefault((int(r), int(c)), k)
+        for (r, c), k in first.items():
+            np.testing.assert_array_equal(feats[i, :, r, c], values[k])
+    assert not np.array_equal(feats[0, 0], feats[1, 0])  # path costs from each robot's own position
+    direct = team_feature_layers(views, cand.obs, planner.claim_radius_m)
+    np.testing.assert_array_equal(direct, feats)
+
+
+def test_the_expert_labels_robot_by_robot_each_hearing_the_goals_before_it():
+    exp, views = _team_views()
+    teacher = MrSacPlanner(actor=Actor(ActorConfig(n_robots=3, n_feature_layers=5)), commit=False)
+    sel = TeacherDaggerSelector(make_selector("infogain"), teacher, beta=1.0, rng=np.random.default_rng(0),
+                                episode=0)
+    sel.reset(3, np.random.default_rng(0))
+    heard = []
+
+    class Recording:
+        claim_radius_m = sel.expert.claim_radius_m
+
+        def choose(self, view):
+            heard.append(view.teammate_goal_xy.copy())
+            return sel_expert.choose(view)
+
+    sel_expert, sel.expert = sel.expert, Recording()
+    goals = sel.choose_team(views)
+    assert len(heard) == 3 and all(g is not None for g in goals)
+    np.testing.assert_array_equal(heard[1][0], goals[0].xy)
+    np.testing.assert_array_equal(heard[2][:2], np.array([goals[0].xy, goals[1].xy]))
+    # One row per robot, robot 0 first, all at step 0; labels on the team's frontier pixels.
+    assert [d.robot for d in sel.decisions] == [0, 1, 2] and {d.step for d in sel.decisions} == {0}
+    assert all(d.weight == 1.0 for d in sel.decisions)
+    assert len({d.label for d in sel.decisions}) == 3  # distinct frontiers, as the expert spread them
+
+
+def test_a_teacher_run_resumes_exactly_and_its_actor_explores(tmp_path):
+    whole = dagger(SMOKE, tmp_path / "whole")
+    assert whole.iterations == 2 and whole.samples > 0
+    dagger(SMOKE, tmp_path / "part", max_iterations_here=1)
+    resumed = dagger(SMOKE, tmp_path / "part", resume=True)
+    assert resumed.samples == whole.samples
+    a = torch.load(tmp_path / "whole" / "checkpoint.pt", weights_only=True)
+    b = torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=True)
+    for key in a["actor"]:
+        torch.testing.assert_close(a["actor"][key], b["actor"][key], rtol=0, atol=0)
+    chunk = load_chunk(tmp_path / "whole" / "data" / "iter_000.npz")
+    data = ImitationData.concat([chunk], 2)
+    team_rows(data, 2)  # whole team decisions, robot 0 first
+    assert (data.arrays["weight"] > 0).mean() > 0.5
+    actor = load_actor(tmp_path / "whole" / "best.pt", n_robots=2)
+    assert actor.config.n_feature_layers == 5
+    planner = make_selector(f"mrsac={tmp_path / 'whole' / 'best.pt'}")
+    world = build_world(resolve_map("tiny/offices"), 2, seed=0)
+    m = explore(Exploration(world, planner, FULL, seed=0))
+    assert planner.commit is False and planner.uses_info_gain
+    assert m["decisions"] > 0 and m["coverage"] > 0.5
+    # Shipped as the team's MR-SAC checkpoint, never under a student's name.
+    from mjexplore.learning.ship import ship_dagger
+
+    (card,) = ship_dagger([tmp_path / "whole"], tmp_path / "ck")
+    assert card["kind"] == "mrsac" and card["trainer"] == "dagger" and card["file"] == "mrsac-2robots.pt"
+    assert card["actor_config"]["n_feature_layers"] == 5 and "variant" not in card
+    assert "MR-SAC teacher (the centralised actor)" in (tmp_path / "ck" / "MODEL_CARD.md").read_text()
+    assert load_actor(tmp_path / "ck" / "mrsac-2robots.pt", n_robots=2).config == actor.config
+    assert not list((tmp_path / "ck").glob("student-*"))
+
+
+def test_teacher_data_out_of_team_order_is_refused():
+    arrays = {"robot": np.array([0, 1, 1, 0]), "episode": np.zeros(4, np.int64), "step": np.array([0, 0, 1, 1]),
+              "label": np.zeros(4, np.int64)}
+    with pytest.raises(MjexploreError, match="grouped by team decision"):
+        team_rows(ImitationData(arrays, 2), 2)
+    with pytest.raises(MjexploreError, match="whole decisions"):
+        team_rows(ImitationData({k: v[:3] for k, v in arrays.items()}, 2), 2)
+
+
+@pytest.mark.parametrize("change, key", [({"soft_label_tau_s": 5.0}, "soft_label_tau_s"),
+                                         ({"rehearse": "runs/x"}, "rehearse"), ({"robots": 1}, "robots"),
+                                         ({"network": "critic"}, "network")])
+def test_a_teacher_config_refuses_what_only_students_take(tmp_path, change, key):
+    import yaml
+
+    cfg = yaml.safe_load(Path("mjexplore/learning/configs/dagger_teacher_smoke.yaml").read_text()) | change
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    with pytest.raises(MjexploreError, match=key):
+        load_config(path, DaggerConfig)
+
+
+def test_shipped_teacher_config_loads():
+    cfg = load_config("mjexplore/learning/configs/dagger_teacher.yaml", DaggerConfig)
+    assert cfg.network == "teacher" and cfg.explore.comm.full
+    assert cfg.teacher.actor_config(cfg.robots).n_feature_layers == 5
+    assert dataclasses.replace(cfg, network="students").student_config().n_feature_layers == 5
