@@ -165,3 +165,5 @@ def test_shipped_teacher_config_loads():
     assert cfg.network == "teacher" and cfg.explore.comm.full
     assert cfg.teacher.actor_config(cfg.robots).n_feature_layers == 5
     assert dataclasses.replace(cfg, network="students").student_config().n_feature_layers == 5
+    cloned = load_config("mjexplore/learning/configs/teacher_infogain.yaml")  # the cloning it is compared with
+    assert cloned.demo_planner == "infogain:1,2,2" and cloned.bc_updates == 3000
