@@ -19,7 +19,7 @@ from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.mission.comm import CommConfig
 from mjexplore.policies.checkpoint import load_actor
-from mjexplore.policies.networks import Actor, ActorConfig
+from mjexplore.policies.networks import Actor, ActorConfig, claimed_in_turn
 from mjexplore.policies.planners import MrSacPlanner
 from mjexplore.policies.registry import make_selector
 from mjexplore.world.builder import build_world
@@ -49,6 +49,40 @@ def test_each_head_reads_its_own_robots_feature_layers_and_they_are_required():
         actor(obs, scale, mask)
     with pytest.raises(ValueError, match="n_feature_layers"):
         ActorConfig(n_robots=2, n_feature_layers=-1)
+
+
+def test_robots_acting_in_turn_never_take_an_earlier_robots_pixel():
+    cfg = ActorConfig(n_robots=3, map_size=8, encoder_channels=(4,), feature_dim=8, lstm_hidden=8,
+                      head_tconv_channels=(4,), head_conv_channels=(), norm="layer")
+    torch.manual_seed(1)
+    actor = Actor(cfg).eval()
+    obs = (torch.rand(4, cfg.obs_channels, 8, 8) > 0.5).float()
+    scale = torch.ones(4, 1)
+    mask = torch.zeros(4, 3, 64, dtype=torch.bool)
+    mask[:, :, [3, 9, 20, 41]] = True
+    mask[3, :, :] = False
+    mask[3, :, [3, 9]] = True  # fewer pixels than robots: the last falls back to its own mask
+    with torch.no_grad():
+        logits = actor(obs[:, None], scale[:, None], mask[:, None])[0][:, 0]
+    together, _ = actor.act(obs, scale, mask, deterministic=True)
+    in_turn, _ = actor.act(obs, scale, mask, deterministic=True, in_turn=True)
+    for b in range(4):
+        taken = set()
+        for i in range(3):
+            free = [p for p in torch.nonzero(mask[b, i]).flatten().tolist() if p not in taken] or \
+                torch.nonzero(mask[b, i]).flatten().tolist()
+            best = max(free, key=lambda p: logits[b, i, p].item())
+            assert in_turn[b, i].item() == best
+            taken.add(best)
+    assert (in_turn[:, 0] == together[:, 0]).all()  # the first robot chooses as before
+    assert all(len(set(in_turn[b].tolist())) == 3 for b in range(3))
+    # Training masks: the labels of the robots before take their pixels, an unlabelled robot takes none.
+    m = torch.ones(1, 3, 10, dtype=torch.bool)
+    out = claimed_in_turn(m, torch.tensor([[2, 7, 4]]), torch.tensor([[True, True, True]]))
+    assert out[0, 0].all() and not out[0, 1, 2] and out[0, 1].sum() == 9
+    assert not out[0, 2, 2] and not out[0, 2, 7] and out[0, 2, 4] and out[0, 2].sum() == 8
+    out = claimed_in_turn(m, torch.tensor([[2, 7, 4]]), torch.tensor([[False, True, True]]))
+    assert out[0, 1].all() and not out[0, 2, 7] and out[0, 2, 2]
 
 
 def _team_views(robots: int = 3):
@@ -125,8 +159,11 @@ def test_a_teacher_run_resumes_exactly_and_its_actor_explores(tmp_path):
     planner = make_selector(f"mrsac={tmp_path / 'whole' / 'best.pt'}")
     world = build_world(resolve_map("tiny/offices"), 2, seed=0)
     m = explore(Exploration(world, planner, FULL, seed=0))
-    assert planner.commit is False and planner.uses_info_gain
+    assert planner.commit is False and planner.in_turn is True and planner.uses_info_gain
     assert m["decisions"] > 0 and m["coverage"] > 0.5
+    shipped = make_selector("mrsac")
+    shipped.reset(3, np.random.default_rng(0))
+    assert shipped.in_turn is False and shipped.commit is True  # the shipped teachers act as they were trained
     # Shipped as the team's MR-SAC checkpoint, never under a student's name.
     from mjexplore.learning.ship import ship_dagger
 

@@ -449,7 +449,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rollout workers as local processes or Ray actors (default: the config's rollout_backend)")
     p.add_argument("--address", default=None, metavar="ADDR", help="Ray cluster address (with --backend ray)")
     p.set_defaults(func=cmd_train_sac)
-    p = tsub.add_parser("dagger", help="students that imitate an expert planner on their own states (DAgger)")
+    p = tsub.add_parser("dagger", help="students (or the teacher: network: teacher) that imitate an expert planner "
+                                       "on their own states (DAgger)")
     p.add_argument("--config", required=True, metavar="F", help="YAML config (e.g. mjexplore/learning/configs/dagger_smoke.yaml)")
     p.add_argument("--out", required=True, metavar="DIR", help="run folder: data, checkpoints, log")
     p.add_argument("--resume", action="store_true", help="continue the run in DIR after its last checkpoint")

@@ -9,7 +9,9 @@ A team decision is stored as n per-robot `Decision` rows, robot 0 first, that sh
 each holds its robot's feature layers, action mask and the expert's pixel. Training rebuilds the joint samples
 from them: the actor's LSTM steps once per team decision, as it did acting. The expert labels the robots one
 after another, each hearing the goals the expert gave the robots before it (as `Exploration.decide` runs a
-per-robot planner).
+per-robot planner). The actor acts in turn as well (``in_turn``): robot i chooses among the frontiers robots
+0..i-1 left, and trains on the masks the expert's earlier labels leave. Heads that choose at once pick the same
+best frontier, and the team's rule then sends the later robots to the frontiers nearest it.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from mjexplore.learning.imitation_data import LABEL_STREAM, N_FEATURES, Decision
 from mjexplore.mission.runner import all_reachable_claimed
 from mjexplore.policies.checkpoint import FORMAT
 from mjexplore.policies.expert import goal_pixels
-from mjexplore.policies.networks import Actor
+from mjexplore.policies.networks import Actor, claimed_in_turn
 from mjexplore.policies.planners import MrSacPlanner
 
 
@@ -125,6 +127,7 @@ def team_window_loss(actor: Actor, data: ImitationData, window: Window, hidden
     mask = torch.from_numpy(data.masks(every)).to(dev).view(rows, t, n, -1)
     label = torch.from_numpy(data.arrays["label"][every]).to(dev).view(rows, t, n)
     weight = torch.from_numpy(data.arrays["weight"][every] > 0).to(dev).view(rows, t, n)
+    mask = claimed_in_turn(mask, label, weight)  # the masks the actor chooses from, acting in turn
     counted = weight & torch.from_numpy(window.valid).to(dev)[..., None]
     lanes = torch.from_numpy(window.lanes).to(dev)
     if hidden is None:
@@ -155,7 +158,7 @@ class TeacherNets:
         self.modules = [self.actor]
 
     def acting(self) -> MrSacPlanner:
-        return MrSacPlanner(actor=self.actor, commit=False)
+        return MrSacPlanner(actor=self.actor, commit=False, in_turn=True)
 
     def collector(self, expert: GoalSelector, beta: float, rng: np.random.Generator, episode: int,
                   seed: int) -> TeacherDaggerSelector:
@@ -183,7 +186,7 @@ class TeacherNets:
         return {"format": FORMAT, "n_robots": self.config.robots, "trainer": "dagger",
                 "actor_config": self.actor_config.to_dict(),
                 "actor": {k: v.detach().cpu().clone() for k, v in self.actor.state_dict().items()},
-                "commit": False, "expert": self.config.expert}
+                "commit": False, "in_turn": True, "expert": self.config.expert}
 
     def load(self, state: dict) -> None:
         self.actor.load_state_dict(state["actor"])

@@ -505,8 +505,12 @@ class Actor(nn.Module):
         deterministic: bool = False,
         generator: torch.Generator | None = None,
         features: torch.Tensor | None = None,
+        in_turn: bool = False,
     ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
         """One decision step for every robot (``features``: (B, n, F, S, S), as `forward` takes them).
+
+        ``in_turn``: the robots choose in index order, each among the pixels the robots before it did not take
+        (where that leaves it any), as an actor trained on such masks (`claimed_in_turn`) expects.
 
         Args:
             obs: (B, 4 + n, S, S) float (a (B, 1, ...) step axis is also accepted, likewise for scale and mask).
@@ -527,7 +531,27 @@ class Actor(nn.Module):
         masked, _, _, new_hidden = self(obs.to(device), scale.to(device), mask.to(device), hidden,
                                         None if features is None else features.to(device))
         # Sampled where the inputs (and the generator) are: the same actions whatever device the network is on.
-        return sample_masked(masked[:, 0].to(obs.device), mask[:, 0], deterministic, generator), new_hidden
+        logits, allowed = masked[:, 0].to(obs.device), as_bool_mask(mask[:, 0])
+        if not in_turn:
+            return sample_masked(logits, allowed, deterministic, generator), new_hidden
+        taken = torch.zeros_like(allowed[:, 0])
+        actions = []
+        for i in range(allowed.shape[1]):
+            free = allowed[:, i] & ~taken
+            free = torch.where(free.any(-1, keepdim=True), free, allowed[:, i])
+            a = sample_masked(logits[:, i].masked_fill(~free, MASKED_LOGIT), free, deterministic, generator)
+            taken = taken.scatter(-1, a[:, None], True)
+            actions.append(a)
+        return torch.stack(actions, 1), new_hidden
+
+
+def claimed_in_turn(mask: torch.Tensor, label: torch.Tensor, labelled: torch.Tensor) -> torch.Tensor:
+    """(..., n, A) masks with each robot's pixels taken by the labels of the robots before it removed (its own
+    label kept): the masks an actor acting ``in_turn`` chooses from, with the expert's earlier choices standing in
+    for its own (teacher forcing). ``label`` (..., n) int64, ``labelled`` (..., n) bool."""
+    onehot = F.one_hot(label, mask.shape[-1]).bool() & labelled[..., None]
+    before = (onehot.cumsum(-2) - onehot.long()) > 0
+    return (mask & ~before) | onehot
 
 
 def as_single_step(obs: torch.Tensor, scale: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, ...]:

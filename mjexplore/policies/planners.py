@@ -77,21 +77,23 @@ class MrSacPlanner(GoalSelector):
     An actor with frontier feature layers (``n_feature_layers > 0``, trained by
     `mjexplore.learning.teacher_dagger`) gets each robot's layers, built from its own view on the team's
     observation. ``commit=None`` takes the checkpoint's rule (``"commit"`` in it; True for checkpoints without
-    one, and for a given ``actor``).
+    one, and for a given ``actor``). ``in_turn=None`` likewise (``"in_turn"``; False without): the robots choose
+    in index order, each among the frontiers the robots before it left (`Actor.act`).
     """
 
     name = "mrsac"
     joint = True
 
     def __init__(self, checkpoint: str | Path | None = None, n_robots: int | None = None, deterministic: bool = True,
-                 commit: bool | None = None, actor=None):
+                 commit: bool | None = None, actor=None, in_turn: bool | None = None):
         """The candidates are made from the team's merged map by the mission's rules (`RobotView.rules`), as the
         training env makes them. ``actor``: a network to act with instead of a checkpoint's (training uses it)."""
         self._path = checkpoint
         self._n = n_robots
         self.deterministic = deterministic
-        self._commit_arg = commit
+        self._commit_arg, self._in_turn_arg = commit, in_turn
         self.commit = True if commit is None else commit
+        self.in_turn = bool(in_turn)
         self.actor = actor
         self._given = actor is not None
         self._set_features()
@@ -109,8 +111,10 @@ class MrSacPlanner(GoalSelector):
         if self.actor is None or self.actor.config.n_robots != n_robots:
             path = checkpoint_for(self._path, "mrsac", n_robots)
             self.actor = load_actor(path, n_robots=n_robots)
-            if self._commit_arg is None:
-                self.commit = bool(load_checkpoint(path).get("commit", True))
+            if self._commit_arg is None or self._in_turn_arg is None:
+                payload = load_checkpoint(path)
+                self.commit = bool(payload.get("commit", True)) if self._commit_arg is None else self._commit_arg
+                self.in_turn = bool(payload.get("in_turn", False)) if self._in_turn_arg is None else self._in_turn_arg
             self._set_features()
         self.hidden = None
         self.generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
@@ -165,7 +169,7 @@ class MrSacPlanner(GoalSelector):
         feats = None if features is None else torch.from_numpy(features)[None]
         actions, self.hidden = self.actor.act(obs, scale, torch.from_numpy(mask)[None], self.hidden,
                                               deterministic=self.deterministic, generator=self.generator,
-                                              features=feats)
+                                              features=feats, in_turn=self.in_turn)
         goals, _ = assign_goals(actions[0].numpy(), dataclasses.replace(cand, mask=mask), OBS_SIZE)  # the env's rule
         self._goals = [None if g is None else g.xy for g in goals]
         return [None if g is None else Goal(g.xy, None) for g in goals]
