@@ -30,7 +30,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 import torch
@@ -51,12 +51,17 @@ from mjexplore.learning.sac import resolve_device
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.metrics import completion_or_limit_s
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
-from mjexplore.policies.checkpoint import FORMAT, STUDENT_FORMAT, load_checkpoint, save_checkpoint
+from mjexplore.policies.checkpoint import STUDENT_FORMAT, load_checkpoint, save_checkpoint
 from mjexplore.policies.networks import NORMS, ActorConfig
 from mjexplore.policies.planners import StudentPlanner
 from mjexplore.policies.registry import make_selector
 from mjexplore.policies.student import Student, StudentConfig
 from mjexplore.world.builder import build_world
+
+if TYPE_CHECKING:
+    from mjexplore.learning.teacher_dagger import TeacherNets
+
+    Networks = StudentNets | TeacherNets
 
 
 @dataclass(frozen=True)
@@ -307,7 +312,7 @@ def run_episode(selector: GoalSelector, map_spec: str, config: DaggerConfig, see
     return explore(Exploration(world, selector, config.explore, seed=seed))
 
 
-def collect(config: DaggerConfig, iteration: int, nets: StudentNets) -> tuple[list[Decision], list[float]]:
+def collect(config: DaggerConfig, iteration: int, nets: Networks) -> tuple[list[Decision], list[float]]:
     """Iteration ``iteration``'s episodes: their decisions and completion times."""
     beta = config.beta0 * config.beta_decay ** iteration
     maps = config.training_maps()
@@ -402,12 +407,11 @@ class StudentNets:
             s.load_state_dict(sd)
 
     def start(self) -> None:
-        """Load ``init_students``'s weights, if the config names them."""
-        if self.config.init_students is not None:
-            _start_from(self.students, self.config, self.student_config)
+        """Load ``init_students``'s weights (the config names them)."""
+        _start_from(self.students, self.config, self.student_config)
 
 
-def make_networks(config: DaggerConfig):
+def make_networks(config: DaggerConfig) -> Networks:
     """The networks a run trains (``config.network``), on its device, with the run's initial weights."""
     if config.network == "teacher":
         from mjexplore.learning.teacher_dagger import TeacherNets
@@ -464,14 +468,14 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
         refuse_nonempty_run_folder(out, CHECKPOINT, reusable=_RUN_FILES)
     (out / DATA).mkdir(parents=True, exist_ok=True)
     ckpt_path, best_path, log_path = out / CHECKPOINT, out / BEST, out / LOG
+    nets = make_networks(config)
     state = None
     if resume:
         if not ckpt_path.exists():
             raise MjexploreError(f"{out}: nothing to resume (no {CHECKPOINT}); run without --resume to start")
-        state = load_checkpoint(ckpt_path, STUDENT_FORMAT if config.network == "students" else FORMAT)
+        state = load_checkpoint(ckpt_path, nets.format)
         _check_resumable(config, state.get("dagger_config", {}), ckpt_path)
     rehearsed = _rehearsal_chunks(config)
-    nets = make_networks(config)
     optimizer = torch.optim.Adam([p for m in nets.modules for p in m.parameters()], lr=config.lr)
     rng = np.random.default_rng(config.seed)
     progress = Progress()
@@ -535,7 +539,7 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
     return result
 
 
-def _network_record(nets) -> dict:
+def _network_record(nets: Networks) -> dict:
     """config.json's record of the networks' configs."""
     if isinstance(nets, StudentNets):
         return {"student_config": nets.student_config.to_dict()}
@@ -569,7 +573,7 @@ def _start_from(students: list[Student], config: DaggerConfig, student_cfg: Stud
         s.load_state_dict(sd)
 
 
-def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, nets: StudentNets) -> dict:
+def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, nets: Networks) -> dict:
     """Iteration ``iteration``'s collected decisions on disk (collected now unless an interrupted call of the same
     run left them); returns its record (episodes, beta, completion times, samples)."""
     chunk_path = data_dir / f"iter_{iteration:03d}.npz"
