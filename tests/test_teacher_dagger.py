@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from mjexplore.decision.features import frontier_values, team_feature_layers
+from mjexplore.decision.features import feature_layers_on, frontier_values
 from mjexplore.errors import MjexploreError
 from mjexplore.learning.config import load_config
 from mjexplore.learning.dagger import DaggerConfig, dagger
@@ -65,7 +65,8 @@ def test_robots_acting_in_turn_never_take_an_earlier_robots_pixel():
     with torch.no_grad():
         logits = actor(obs[:, None], scale[:, None], mask[:, None])[0][:, 0]
     together, _ = actor.act(obs, scale, mask, deterministic=True)
-    in_turn, _ = actor.act(obs, scale, mask, deterministic=True, in_turn=True)
+    in_turn = torch.cat([actor.act_in_turn(obs[b:b + 1], scale[b:b + 1], mask[b:b + 1], deterministic=True)[0]
+                         for b in range(4)])
     for b in range(4):
         taken = set()
         for i in range(3):
@@ -94,11 +95,12 @@ def _team_views(robots: int = 3):
     return exp, [exp.view(i) for i in range(robots)]
 
 
-def test_team_feature_layers_draw_each_robots_values_on_the_team_observation():
+def test_feature_layers_draw_each_robots_values_on_the_team_observation_and_hear_earlier_goals():
     exp, views = _team_views()
     planner = MrSacPlanner(actor=Actor(ActorConfig(n_robots=3, n_feature_layers=5)), commit=False)
     planner.reset(3, np.random.default_rng(0))
-    cand, mask, feats = planner.team_candidates(views)
+    cand, mask = planner.team_candidates(views)
+    feats = np.stack([planner.features_for(views, cand, i, []) for i in range(3)])
     assert feats.shape == (3, 5, cand.obs.size, cand.obs.size)
     for i, view in enumerate(views):
         px = cand.obs.pixel_of(view.centres_xy)
@@ -110,8 +112,16 @@ def test_team_feature_layers_draw_each_robots_values_on_the_team_observation():
         for (r, c), k in first.items():
             np.testing.assert_array_equal(feats[i, :, r, c], values[k])
     assert not np.array_equal(feats[0, 0], feats[1, 0])  # path costs from each robot's own position
-    direct = team_feature_layers(views, cand.obs, planner.claim_radius_m)
-    np.testing.assert_array_equal(direct, feats)
+    np.testing.assert_array_equal(feature_layers_on(views[2], cand.obs, planner.claim_radius_m), feats[2])
+    # Robot 2 hears robots 0 and 1 take two frontiers: those (and the frontiers near them) become claimed.
+    px = cand.obs.pixel_of(cand.frontier_xy)
+    free = [k for k, (r, c) in enumerate(px) if feats[2, 3, r, c] > 0 and feats[2, 4, r, c] == 0]
+    goals = [tuple(cand.frontier_xy[free[0]]), None]  # robot 0 takes an unclaimed frontier, robot 1 stays
+    heard = planner.features_for(views, cand, 2, goals)
+    r, c = px[free[0]]
+    assert heard[4, r, c] == 1.0 and feats[2, 4, r, c] == 0.0
+    assert heard[3, r, c] == 0.0  # no separation from a teammate's goal on it
+    np.testing.assert_array_equal(heard[:3], feats[2, :3])  # costs and gains do not depend on the goals
 
 
 def test_the_expert_labels_robot_by_robot_each_hearing_the_goals_before_it():

@@ -74,12 +74,9 @@ def feature_layers(view: RobotView, obs: Observation, claim_radius_m: float) -> 
     return layers
 
 
-def team_feature_layers(views, obs: Observation, claim_radius_m: float) -> np.ndarray:
-    """(n, 5, S, S) float32: each robot's layers from its own view, drawn on the team's observation ``obs``
-    (the centralised actor's input: head i reads robot i's costs, gains and claims on the merged map)."""
-    out = np.zeros((len(views), len(FEATURE_LAYERS), obs.size, obs.size), dtype=np.float32)
-    for i, view in enumerate(views):
-        if view.frontiers:
-            drawn = dataclasses.replace(obs, frontier_px=obs.pixel_of(view.centres_xy))
-            out[i] = feature_layers(view, drawn, claim_radius_m)
-    return out
+def feature_layers_on(view: RobotView, obs: Observation, claim_radius_m: float) -> np.ndarray:
+    """(5, S, S) float32 layers of ``view``'s frontiers drawn on another observation of the same map (the
+    team's: the centralised actor's head for this robot reads them on the merged map)."""
+    if not view.frontiers:
+        return np.zeros((len(FEATURE_LAYERS), obs.size, obs.size), dtype=np.float32)
+    return feature_layers(view, dataclasses.replace(obs, frontier_px=obs.pixel_of(view.centres_xy)), claim_radius_m)

@@ -10,13 +10,12 @@ each holds its robot's feature layers, action mask and the expert's pixel. Train
 from them: the actor's LSTM steps once per team decision, as it did acting. The expert labels the robots one
 after another, each hearing the goals the expert gave the robots before it (as `Exploration.decide` runs a
 per-robot planner). The actor acts in turn as well (``in_turn``): robot i chooses among the frontiers robots
-0..i-1 left, and trains on the masks the expert's earlier labels leave. Heads that choose at once pick the same
-best frontier, and the team's rule then sends the later robots to the frontiers nearest it.
+0..i-1 left, its feature layers counting their new goals as claims; it trains on the masks and layers the
+expert's earlier labels give (teacher forcing). Heads that choose at once pick the same best frontier, and the
+team's rule then sends the later robots to the frontiers nearest it.
 """
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 import torch
@@ -26,11 +25,10 @@ from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.errors import MjexploreError
 from mjexplore.learning.distill import Window, plan_windows, select_hidden, store_hidden
 from mjexplore.learning.imitation_data import LABEL_STREAM, N_FEATURES, Decision, ImitationData
-from mjexplore.mission.runner import all_reachable_claimed
 from mjexplore.policies.checkpoint import FORMAT
 from mjexplore.policies.expert import goal_pixels
 from mjexplore.policies.networks import Actor, claimed_in_turn
-from mjexplore.policies.planners import MrSacPlanner
+from mjexplore.policies.planners import MrSacPlanner, hearing
 
 
 class TeacherDaggerSelector(GoalSelector):
@@ -67,8 +65,8 @@ class TeacherDaggerSelector(GoalSelector):
         raise RuntimeError("the teacher decides for the team: use choose_team")
 
     def choose_team(self, views: list[RobotView]) -> list[Goal | None]:
-        cand, mask, features = self.teacher.team_candidates(views)
-        mine = self.teacher.goals_from(cand, mask, features)
+        cand, mask = self.teacher.team_candidates(views)
+        mine = self.teacher.goals_from(views, cand, mask)
         expert_drives = self.mix.random() < self.beta
         labelled = expert_drives or self.label_fraction >= 1 or self.label_draws.random() < self.label_fraction
         theirs = self.expert_goals(views) if labelled else None
@@ -77,7 +75,10 @@ class TeacherDaggerSelector(GoalSelector):
             own = int(cand.robot_pixel[i])
             label = int(labels[i]) if labels[i] >= 0 else (own if labelled and theirs[i] is None and mask[i, own]
                                                            else None)
-            local = LocalCandidates(cand.obs, cand.frontier_xy, mask[i], cand.pixel_to_frontier, own, features[i])
+            # Robot i's layers as the expert saw them: hearing the expert's goals for robots 0..i-1 (teacher forcing).
+            before = [] if theirs is None else [None if g is None else g.xy for g in theirs[:i]]
+            local = LocalCandidates(cand.obs, cand.frontier_xy, mask[i], cand.pixel_to_frontier, own,
+                                    self.teacher.features_for(views, cand, i, before))
             self.decisions.append(Decision.of(local, label, i, self.episode, self._step))
         self._step += 1
         return theirs if expert_drives else mine
@@ -85,14 +86,9 @@ class TeacherDaggerSelector(GoalSelector):
     def expert_goals(self, views: list[RobotView]) -> list[Goal | None]:
         """The expert's goals robot by robot, each robot hearing the goals given before it."""
         goals: list[Goal | None] = []
-        for i, view in enumerate(views):
-            heard = view.teammate_goal_xy.copy()
-            for j, g in enumerate(goals):
-                heard[j] = np.nan if g is None else g.xy
-            view = dataclasses.replace(view, teammate_goal_xy=heard)
-            if all_reachable_claimed(view, self.expert.claim_radius_m):
-                view = dataclasses.replace(view, teammate_goal_xy=np.full_like(heard, np.nan))  # as the runner does
-            goals.append(self.expert.choose(view))
+        for view in views:
+            goals.append(self.expert.choose(hearing(view, [None if g is None else g.xy for g in goals],
+                                                    self.expert.claim_radius_m)))
         return goals
 
 

@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 import torch
 import torch.nn.functional as F
@@ -421,6 +421,14 @@ def _actor_head(config: ActorConfig, grid_channels: int, grid: int) -> _TiledHea
                       config.kernel_size)
 
 
+class _Trunk(NamedTuple):
+    flat_obs: torch.Tensor
+    spatial: torch.Tensor
+    vector: torch.Tensor
+    dist: torch.Tensor | None
+    """(B * T, n, S, S) each pixel's distance to each robot (``distance_features``), else None."""
+
+
 class Actor(nn.Module):
     """Centralised MR-SAC actor: one action distribution over the map's pixels per robot.
 
@@ -477,23 +485,33 @@ class Actor(nn.Module):
             check_shape("Actor features", features, (b, t, cfg.n_robots, cfg.n_feature_layers, cfg.map_size,
                                                      cfg.map_size))
             features = features.flatten(0, 1)
+        trunk, new_hidden = self.trunk(obs, scale, hidden)
+        logits = torch.stack([self.head_logits(i, trunk, None if features is None else features[:, i])
+                              for i in range(cfg.n_robots)], dim=1)
+        masked, log_probs, probs = masked_policy(logits.view(b, t, cfg.n_robots, cfg.n_actions), mask)
+        return masked, log_probs, probs, new_hidden
+
+    def trunk(self, obs: torch.Tensor, scale: torch.Tensor, hidden=None) -> tuple[_Trunk, tuple]:
+        """What every head reads: the encoder's grid and the LSTM's vector, (B, T, ...) flattened to B * T."""
+        b, t = obs.shape[:2]
         # The observation is laid out once for the encoder and all heads, and never concatenated with a head's layers.
         flat_obs = obs.flatten(0, 1).contiguous(memory_format=self.encoder.memory_format)
         spatial, feature = self.encoder(flat_obs, scale.flatten(0, 1))
         seq, new_hidden = self.lstm(feature.view(b, t, -1), hidden)
-        vector = seq.reshape(b * t, -1)
-        if cfg.distance_features:
-            dist = robot_distances(flat_obs[:, 4:])
-            others = [torch.cat([dist[:, :i], dist[:, i + 1:]], 1).amin(1, keepdim=True) if cfg.n_robots > 1
-                      else torch.ones_like(dist[:, :1]) for i in range(cfg.n_robots)]
-            skips = [(flat_obs, torch.cat([dist[:, i:i + 1], others[i]], 1)) for i in range(cfg.n_robots)]
-        else:
-            skips = [(flat_obs,)] * cfg.n_robots
+        dist = robot_distances(flat_obs[:, 4:]) if self.config.distance_features else None
+        return _Trunk(flat_obs, spatial, seq.reshape(b * t, -1), dist), new_hidden
+
+    def head_logits(self, i: int, trunk: _Trunk, features: torch.Tensor | None) -> torch.Tensor:
+        """Robot i's (B * T, S * S) logits; ``features`` its (B * T, F, S, S) feature layers (or None)."""
+        skip: tuple = (trunk.flat_obs,)
+        if trunk.dist is not None:
+            d = trunk.dist
+            other = (torch.cat([d[:, :i], d[:, i + 1:]], 1).amin(1, keepdim=True) if d.shape[1] > 1
+                     else torch.ones_like(d[:, :1]))
+            skip += (torch.cat([d[:, i:i + 1], other], 1),)
         if features is not None:
-            skips = [(*skip, features[:, i]) for i, skip in enumerate(skips)]
-        logits = torch.stack([head(spatial, vector, skip) for head, skip in zip(self.heads, skips)], dim=1)
-        masked, log_probs, probs = masked_policy(logits.view(b, t, cfg.n_robots, cfg.n_actions), mask)
-        return masked, log_probs, probs, new_hidden
+            skip += (features,)
+        return self.heads[i](trunk.spatial, trunk.vector, skip)
 
     @torch.no_grad()
     def act(
@@ -505,12 +523,8 @@ class Actor(nn.Module):
         deterministic: bool = False,
         generator: torch.Generator | None = None,
         features: torch.Tensor | None = None,
-        in_turn: bool = False,
     ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
         """One decision step for every robot (``features``: (B, n, F, S, S), as `forward` takes them).
-
-        ``in_turn``: the robots choose in index order, each among the pixels the robots before it did not take
-        (where that leaves it any), as an actor trained on such masks (`claimed_in_turn`) expects.
 
         Args:
             obs: (B, 4 + n, S, S) float (a (B, 1, ...) step axis is also accepted, likewise for scale and mask).
@@ -531,18 +545,31 @@ class Actor(nn.Module):
         masked, _, _, new_hidden = self(obs.to(device), scale.to(device), mask.to(device), hidden,
                                         None if features is None else features.to(device))
         # Sampled where the inputs (and the generator) are: the same actions whatever device the network is on.
-        logits, allowed = masked[:, 0].to(obs.device), as_bool_mask(mask[:, 0])
-        if not in_turn:
-            return sample_masked(logits, allowed, deterministic, generator), new_hidden
-        taken = torch.zeros_like(allowed[:, 0])
-        actions = []
-        for i in range(allowed.shape[1]):
-            free = allowed[:, i] & ~taken
-            free = torch.where(free.any(-1, keepdim=True), free, allowed[:, i])
-            a = sample_masked(logits[:, i].masked_fill(~free, MASKED_LOGIT), free, deterministic, generator)
-            taken = taken.scatter(-1, a[:, None], True)
-            actions.append(a)
-        return torch.stack(actions, 1), new_hidden
+        return sample_masked(masked[:, 0].to(obs.device), mask[:, 0], deterministic, generator), new_hidden
+
+    @torch.no_grad()
+    def act_in_turn(self, obs: torch.Tensor, scale: torch.Tensor, mask: torch.Tensor, hidden=None,
+                    deterministic: bool = False, generator: torch.Generator | None = None,
+                    features_of: Callable[[int, list[int]], torch.Tensor | None] | None = None
+                    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """One decision step, the robots choosing in index order: robot i among the pixels robots 0..i-1 did not
+        take (where that leaves it any), its feature layers ``features_of(i, earlier robots' actions)`` ((1, F, S,
+        S); built after their choices, so its claims can include them). One observation (B = 1); inputs as `act`'s.
+        """
+        obs, scale, mask = as_single_step(obs, scale, mask)
+        device = self.lstm.weight_hh_l0.device
+        trunk, new_hidden = self.trunk(obs.to(device), scale.to(device), hidden)
+        allowed = as_bool_mask(mask[:, 0])
+        actions: list[int] = []
+        for i in range(self.config.n_robots):
+            feats = None if features_of is None else features_of(i, list(actions))
+            logits = self.head_logits(i, trunk, None if feats is None else feats.to(device)).float().to(obs.device)
+            free = allowed[:, i].clone()
+            free[:, actions] = False
+            free = free if bool(free.any()) else allowed[:, i]
+            actions.append(int(sample_masked(logits.masked_fill(~free, MASKED_LOGIT), free, deterministic,
+                                             generator)[0]))
+        return torch.tensor([actions], dtype=torch.int64), new_hidden
 
 
 def claimed_in_turn(mask: torch.Tensor, label: torch.Tensor, labelled: torch.Tensor) -> torch.Tensor:

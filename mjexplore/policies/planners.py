@@ -124,13 +124,12 @@ class MrSacPlanner(GoalSelector):
         raise RuntimeError("mrsac decides for the team: use choose_team")
 
     def choose_team(self, views: Sequence[RobotView]) -> list[Goal | None]:
-        return self.goals_from(*self.team_candidates(views))
+        cand, mask = self.team_candidates(views)
+        return self.goals_from(views, cand, mask)
 
     def team_candidates(self, views: Sequence[RobotView]):
-        """The team's candidates on the robots' merged maps, the action mask after goal commitment, and each
-        robot's (5, S, S) feature layers ((n, 5, S, S); None when the actor takes none)."""
+        """The team's candidates on the robots' merged maps and the action mask after goal commitment."""
         from mjexplore.decision.candidates import candidates_from_classes
-        from mjexplore.decision.features import team_feature_layers
 
         classes = np.maximum.reduce([v.classes for v in views])  # occupied > free > unknown
         robot_xy = np.array([v.pose[:2] for v in views])
@@ -158,21 +157,62 @@ class MrSacPlanner(GoalSelector):
                     mask[i, list(kept.values())] = False
                     if not mask[i].any():
                         mask[i, cand.robot_pixel[i]] = True
-        features = team_feature_layers(views, cand.obs, self.claim_radius_m) if self.features else None
-        return cand, mask, features
+        return cand, mask
 
-    def goals_from(self, cand, mask: np.ndarray, features: np.ndarray | None) -> list[Goal | None]:
-        """The actor's goals on the team's candidates (its recurrent state steps once)."""
+    def features_for(self, views: Sequence[RobotView], cand, i: int, goals_before: Sequence) -> np.ndarray:
+        """Robot i's (5, S, S) feature layers on the team's observation, once it has heard ``goals_before``
+        (robots 0..i-1's new goals as (x, y), None for none; empty: the goals known before the decision)."""
+        from mjexplore.decision.features import feature_layers_on
+
+        return feature_layers_on(hearing(views[i], goals_before, self.claim_radius_m), cand.obs, self.claim_radius_m)
+
+    def goals_from(self, views: Sequence[RobotView], cand, mask: np.ndarray) -> list[Goal | None]:
+        """The actor's goals on the team's candidates (its recurrent state steps once). Acting ``in_turn``, robot
+        i's feature layers count the goals robots 0..i-1 just chose as theirs."""
         from mjexplore.decision.candidates import assign_goals
 
         obs, scale = _tensor(cand.obs)
-        feats = None if features is None else torch.from_numpy(features)[None]
-        actions, self.hidden = self.actor.act(obs, scale, torch.from_numpy(mask)[None], self.hidden,
-                                              deterministic=self.deterministic, generator=self.generator,
-                                              features=feats, in_turn=self.in_turn)
+        mask_t = torch.from_numpy(mask)[None]
+        if self.in_turn:
+            def features_of(i: int, earlier: list[int]):
+                if not self.features:
+                    return None
+                before = [_pixel_goal(cand, a) for a in earlier]
+                return torch.from_numpy(self.features_for(views, cand, i, before))[None]
+
+            actions, self.hidden = self.actor.act_in_turn(obs, scale, mask_t, self.hidden, self.deterministic,
+                                                          self.generator, features_of)
+        else:
+            feats = (torch.from_numpy(np.stack([self.features_for(views, cand, i, []) for i in range(len(views))]))[None]
+                     if self.features else None)
+            actions, self.hidden = self.actor.act(obs, scale, mask_t, self.hidden, deterministic=self.deterministic,
+                                                  generator=self.generator, features=feats)
         goals, _ = assign_goals(actions[0].numpy(), dataclasses.replace(cand, mask=mask), OBS_SIZE)  # the env's rule
         self._goals = [None if g is None else g.xy for g in goals]
         return [None if g is None else Goal(g.xy, None) for g in goals]
+
+
+def _pixel_goal(cand, pixel: int) -> tuple[float, float] | None:
+    """The frontier centre a chosen pixel stands for (None: the robot stays)."""
+    k = cand.pixel_to_frontier.get(int(pixel))
+    return None if k is None else tuple(map(float, cand.frontier_xy[k]))
+
+
+def hearing(view: RobotView, goals_before: Sequence, claim_radius_m: float) -> RobotView:
+    """``view`` once its robot has heard the goals just given to robots 0.. (``goals_before[j]``: robot j's goal
+    (x, y), or None for none), with the runner's rule that a robot finding every frontier it can reach claimed is
+    shown no claims (`mjexplore.mission.runner.all_reachable_claimed`)."""
+    from mjexplore.mission.runner import all_reachable_claimed
+
+    if not len(goals_before):
+        return view
+    heard = view.teammate_goal_xy.copy()
+    for j, g in enumerate(goals_before):
+        heard[j] = np.nan if g is None else g
+    view = dataclasses.replace(view, teammate_goal_xy=heard)
+    if all_reachable_claimed(view, claim_radius_m):
+        view = dataclasses.replace(view, teammate_goal_xy=np.full_like(heard, np.nan))
+    return view
 
 
 class StudentPlanner(GoalSelector):
