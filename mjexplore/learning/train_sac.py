@@ -44,6 +44,8 @@ EXECUTION_KEYS = ("rollout_backend", "ray_address", "rollout_workers", "device",
 """Config keys that change where rollouts and updates run, not what is learned: a run may resume with others."""
 BUDGET_KEYS = ("total_env_steps", "bc_updates")
 """How long the run goes on: a run may resume with a larger or smaller budget (stop earlier, train longer)."""
+VALIDATION_SEED_OFFSET = 7919
+"""Validation episodes' seeds: ``episode_seed(seed + this, e)``, apart from the training episodes'."""
 BUFFER = "replay.npz"
 DEMOS = "demos.npz"
 BEST = "best.pt"
@@ -282,7 +284,8 @@ def _evaluate(run: _Run) -> None:
     # No decision cap: a validation episode ends at the coverage goal or the time limit, never cut short.
     validation = dataclasses.replace(config.episode_env(config.validation_map), max_decisions=UNCAPPED_DECISIONS)
     for e in range(config.eval_episodes):
-        _, _, m = run_episode(run.sac.actor, validation, config.validation_map, episode_seed(config.seed + 7919, e),
+        seed = episode_seed(config.seed + VALIDATION_SEED_OFFSET, e)
+        _, _, m = run_episode(run.sac.actor, validation, config.validation_map, seed,
                               deterministic=True)
         times.append(completion_or_limit_s(m))
         run.logs.evaluation({"round": run.rounds, "env_steps": run.env_steps, "updates": run.updates, "episode": e,
