@@ -122,6 +122,10 @@ def test_feature_layers_draw_each_robots_values_on_the_team_observation_and_hear
     assert heard[4, r, c] == 1.0 and feats[2, 4, r, c] == 0.0
     assert heard[3, r, c] == 0.0  # no separation from a teammate's goal on it
     np.testing.assert_array_equal(heard[:3], feats[2, :3])  # costs and gains do not depend on the goals
+    for in_turn in (False, True):  # both acting rules give every robot a distinct frontier here
+        planner.in_turn = in_turn
+        goals = planner.choose_team(views)
+        assert len({g.xy for g in goals if g is not None}) == 3
 
 
 def test_the_expert_labels_robot_by_robot_each_hearing_the_goals_before_it():

@@ -78,7 +78,7 @@ class MrSacPlanner(GoalSelector):
     `mjexplore.learning.teacher_dagger`) gets each robot's layers, built from its own view on the team's
     observation. ``commit=None`` takes the checkpoint's rule (``"commit"`` in it; True for checkpoints without
     one, and for a given ``actor``). ``in_turn=None`` likewise (``"in_turn"``; False without): the robots choose
-    in index order, each among the frontiers the robots before it left (`Actor.act`).
+    in index order, each among the frontiers the robots before it left (`Actor.act_in_turn`).
     """
 
     name = "mrsac"
@@ -183,8 +183,10 @@ class MrSacPlanner(GoalSelector):
             actions, self.hidden = self.actor.act_in_turn(obs, scale, mask_t, self.hidden, self.deterministic,
                                                           self.generator, features_of)
         else:
-            feats = (torch.from_numpy(np.stack([self.features_for(views, cand, i, []) for i in range(len(views))]))[None]
-                     if self.features else None)
+            feats = None
+            if self.features:
+                feats = torch.from_numpy(np.stack([self.features_for(views, cand, i, []) for i in range(len(views))]))
+                feats = feats[None]
             actions, self.hidden = self.actor.act(obs, scale, mask_t, self.hidden, deterministic=self.deterministic,
                                                   generator=self.generator, features=feats)
         goals, _ = assign_goals(actions[0].numpy(), dataclasses.replace(cand, mask=mask), OBS_SIZE)  # the env's rule
