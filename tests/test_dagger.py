@@ -238,12 +238,12 @@ def test_a_run_from_before_the_newer_fields_resumes_with_their_defaults(tmp_path
     dagger(SMOKE, tmp_path / "run", max_iterations_here=1)
     ckpt = tmp_path / "run" / "checkpoint.pt"
     state = torch.load(ckpt, weights_only=True)
-    for key in ("label_fraction", "validate_expert"):
+    for key in ("label_fraction", "validate_expert", "network", "teacher"):
         del state["dagger_config"][key]
     torch.save(state, ckpt)
     meta_path = tmp_path / "run" / "data" / "iter_000.json"
     meta = json.loads(meta_path.read_text())
-    del meta["config"]["label_fraction"], meta["labels"]
+    del meta["config"]["label_fraction"], meta["config"]["network"], meta["config"]["teacher"], meta["labels"]
     meta_path.write_text(json.dumps(meta))
     with pytest.raises(MjexploreError, match="config differs.*label_fraction"):
         dagger(dataclasses.replace(SMOKE, label_fraction=0.5, iterations=3), tmp_path / "run", resume=True)

@@ -14,7 +14,7 @@ from mjexplore.errors import MjexploreError
 from mjexplore.learning.config import load_config
 from mjexplore.learning.dagger import DaggerConfig, dagger
 from mjexplore.learning.imitation_data import ImitationData, load_chunk
-from mjexplore.learning.teacher_dagger import TeacherDaggerSelector, team_rows
+from mjexplore.learning.teacher_dagger import TeacherDaggerSelector, check_team_rows
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.mission.comm import CommConfig
@@ -152,6 +152,16 @@ def test_the_expert_labels_robot_by_robot_each_hearing_the_goals_before_it():
     assert [d.robot for d in sel.decisions] == [0, 1, 2] and {d.step for d in sel.decisions} == {0}
     assert all(d.weight == 1.0 for d in sel.decisions)
     assert len({d.label for d in sel.decisions}) == 3  # distinct frontiers, as the expert spread them
+    # Teacher forcing: each row's layers are what acting builds had the earlier robots taken the labelled pixels.
+    from mjexplore.learning.imitation_data import chunk_arrays
+    from mjexplore.policies.planners import pixel_goal
+
+    stored = ImitationData(chunk_arrays(sel.decisions), 3).features(np.arange(3))
+    cand, _ = teacher.team_candidates(views)
+    labels = [d.label for d in sel.decisions]
+    for i in range(3):
+        acting = teacher.features_for(views, cand, i, [pixel_goal(cand, a) for a in labels[:i]])
+        np.testing.assert_array_equal(stored[i], acting)
 
 
 def test_a_teacher_run_resumes_exactly_and_its_actor_explores(tmp_path):
@@ -166,7 +176,7 @@ def test_a_teacher_run_resumes_exactly_and_its_actor_explores(tmp_path):
         torch.testing.assert_close(a["actor"][key], b["actor"][key], rtol=0, atol=0)
     chunk = load_chunk(tmp_path / "whole" / "data" / "iter_000.npz")
     data = ImitationData.concat([chunk], 2)
-    team_rows(data, 2)  # whole team decisions, robot 0 first
+    check_team_rows(data, 2)  # whole team decisions, robot 0 first
     assert (data.arrays["weight"] > 0).mean() > 0.5
     actor = load_actor(tmp_path / "whole" / "best.pt", n_robots=2)
     assert actor.config.n_feature_layers == 5
@@ -193,13 +203,14 @@ def test_teacher_data_out_of_team_order_is_refused():
     arrays = {"robot": np.array([0, 1, 1, 0]), "episode": np.zeros(4, np.int64), "step": np.array([0, 0, 1, 1]),
               "label": np.zeros(4, np.int64)}
     with pytest.raises(MjexploreError, match="grouped by team decision"):
-        team_rows(ImitationData(arrays, 2), 2)
+        check_team_rows(ImitationData(arrays, 2), 2)
     with pytest.raises(MjexploreError, match="whole decisions"):
-        team_rows(ImitationData({k: v[:3] for k, v in arrays.items()}, 2), 2)
+        check_team_rows(ImitationData({k: v[:3] for k, v in arrays.items()}, 2), 2)
 
 
 @pytest.mark.parametrize("change, key", [({"soft_label_tau_s": 5.0}, "soft_label_tau_s"),
                                          ({"rehearse": "runs/x"}, "rehearse"), ({"robots": 1}, "robots"),
+                                         ({"expert": "rollout:2,end"}, "expert"),
                                          ({"network": "critic"}, "network")])
 def test_a_teacher_config_refuses_what_only_students_take(tmp_path, change, key):
     import yaml

@@ -360,6 +360,9 @@ def build_dataset(teacher_ckpt: str | Path, records_dir: str | Path, out_dir: st
     buffer = EpisodeBuffer.load(rec_path)
     teacher_path = Path(teacher_ckpt)
     actor = load_actor(teacher_path, n_robots=buffer.n)
+    if actor.config.n_feature_layers:
+        raise MjexploreError(f"{teacher_path}: a teacher with frontier feature layers (trained by DAgger) labels "
+                             "no distillation records, which hold no feature layers")
     if comm.full:
         raise MjexploreError("the distillation dataset replays limited links: comm.full must be false")
     params = {

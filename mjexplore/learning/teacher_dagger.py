@@ -28,7 +28,7 @@ from mjexplore.learning.imitation_data import LABEL_STREAM, N_FEATURES, Decision
 from mjexplore.policies.checkpoint import FORMAT
 from mjexplore.policies.expert import goal_pixels
 from mjexplore.policies.networks import Actor, claimed_in_turn
-from mjexplore.policies.planners import MrSacPlanner, hearing
+from mjexplore.policies.planners import MrSacPlanner, hearing, pixel_goal
 
 
 class TeacherDaggerSelector(GoalSelector):
@@ -75,8 +75,8 @@ class TeacherDaggerSelector(GoalSelector):
             own = int(cand.robot_pixel[i])
             label = int(labels[i]) if labels[i] >= 0 else (own if labelled and theirs[i] is None and mask[i, own]
                                                            else None)
-            # Robot i's layers as the expert saw them: hearing the expert's goals for robots 0..i-1 (teacher forcing).
-            before = [] if theirs is None else [None if g is None else g.xy for g in theirs[:i]]
+            # Robot i's layers as acting builds them had robots 0..i-1 taken the expert's pixels (teacher forcing).
+            before = [] if theirs is None else [None if a < 0 else pixel_goal(cand, a) for a in labels[:i]]
             local = LocalCandidates(cand.obs, cand.frontier_xy, mask[i], cand.pixel_to_frontier, own,
                                     self.teacher.features_for(views, cand, i, before))
             self.decisions.append(Decision.of(local, label, i, self.episode, self._step))
@@ -92,7 +92,7 @@ class TeacherDaggerSelector(GoalSelector):
         return goals
 
 
-def team_rows(data: ImitationData, n_robots: int) -> None:
+def check_team_rows(data: ImitationData, n_robots: int) -> None:
     """Check that the data holds whole team decisions: robot i's row ``i`` after robot 0's, at its step."""
     a = data.arrays
     first = np.flatnonzero(a["robot"] == 0)
@@ -143,8 +143,8 @@ class TeacherNets:
     format = FORMAT
 
     def __init__(self, config, device: torch.device):
-        if config.robots < 2:
-            raise MjexploreError("a teacher run needs at least 2 robots (the team decides jointly)")
+        """``config``: the run's `mjexplore.learning.dagger.DaggerConfig` (``network: teacher``; not imported: that
+        module builds this class)."""
         self.config = config
         self.actor_config = config.teacher.actor_config(config.robots)
         with torch.random.fork_rng(devices=[]):
@@ -162,7 +162,7 @@ class TeacherNets:
 
     def train_epoch(self, data: ImitationData, optimizer, rng: np.random.Generator) -> tuple[float, float, int]:
         """One pass over every team decision sequence; returns (mean loss, accuracy, updates)."""
-        team_rows(data, self.config.robots)
+        check_team_rows(data, self.config.robots)
         plan = plan_windows(data.sequences([0]), self.config.batch_size, self.config.seq_len, rng)
         hidden, loss_sum, correct, count = None, 0.0, 0, 0
         self.actor.train()

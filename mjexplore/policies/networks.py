@@ -557,6 +557,8 @@ class Actor(nn.Module):
         S); built after their choices, so its claims can include them). One observation (B = 1); inputs as `act`'s.
         """
         obs, scale, mask = as_single_step(obs, scale, mask)
+        if obs.shape[0] != 1:
+            raise ValueError(f"act_in_turn takes one observation, got a batch of {obs.shape[0]}")
         device = self.lstm.weight_hh_l0.device
         trunk, new_hidden = self.trunk(obs.to(device), scale.to(device), hidden)
         allowed = as_bool_mask(mask[:, 0])

@@ -177,7 +177,7 @@ class MrSacPlanner(GoalSelector):
             def features_of(i: int, earlier: list[int]):
                 if not self.features:
                     return None
-                before = [_pixel_goal(cand, a) for a in earlier]
+                before = [pixel_goal(cand, a) for a in earlier]
                 return torch.from_numpy(self.features_for(views, cand, i, before))[None]
 
             actions, self.hidden = self.actor.act_in_turn(obs, scale, mask_t, self.hidden, self.deterministic,
@@ -194,7 +194,7 @@ class MrSacPlanner(GoalSelector):
         return [None if g is None else Goal(g.xy, None) for g in goals]
 
 
-def _pixel_goal(cand, pixel: int) -> tuple[float, float] | None:
+def pixel_goal(cand, pixel: int) -> tuple[float, float] | None:
     """The frontier centre a chosen pixel stands for (None: the robot stays)."""
     k = cand.pixel_to_frontier.get(int(pixel))
     return None if k is None else tuple(map(float, cand.frontier_xy[k]))
@@ -203,7 +203,9 @@ def _pixel_goal(cand, pixel: int) -> tuple[float, float] | None:
 def hearing(view: RobotView, goals_before: Sequence, claim_radius_m: float) -> RobotView:
     """``view`` once its robot has heard the goals just given to robots 0.. (``goals_before[j]``: robot j's goal
     (x, y), or None for none), with the runner's rule that a robot finding every frontier it can reach claimed is
-    shown no claims (`mjexplore.mission.runner.all_reachable_claimed`)."""
+    shown no claims (`mjexplore.mission.runner.all_reachable_claimed`). Close to, not exactly, the view the
+    runner builds after telling everyone: where that rule already cleared the view's claims before the decision,
+    the later robots' old goals stay cleared."""
     from mjexplore.mission.runner import all_reachable_claimed
 
     if not len(goals_before):
