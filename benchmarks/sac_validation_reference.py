@@ -18,8 +18,8 @@ import numpy as np
 from mjexplore.fileio import atomic_write_json
 from mjexplore.learning.config import load_config
 from mjexplore.learning.demos import demo_episode
-from mjexplore.learning.rollout import episode_seed
-from mjexplore.learning.train_sac import UNCAPPED_DECISIONS, VALIDATION_SEED_OFFSET
+from mjexplore.learning.rollout import VALIDATION_SEED_OFFSET, episode_seed
+from mjexplore.learning.train_sac import UNCAPPED_DECISIONS
 from mjexplore.mission.metrics import completion_or_limit_s
 
 

@@ -46,7 +46,7 @@ from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.distill import plan_windows, window_loss
 from mjexplore.learning.imitation_data import (LABEL_STREAM, N_FEATURES, Decision, ImitationData, chunk_arrays,
                                                load_chunk, save_chunk, soft_label)
-from mjexplore.learning.rollout import episode_seed
+from mjexplore.learning.rollout import VALIDATION_SEED_OFFSET, episode_seed
 from mjexplore.learning.sac import resolve_device
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.metrics import completion_or_limit_s
@@ -332,7 +332,7 @@ def collect(config: DaggerConfig, iteration: int, nets: Networks) -> tuple[list[
 
 def validate(make: Callable[[], GoalSelector], config: DaggerConfig) -> dict:
     """Mean completion time (unfinished: the time limit) and completed fraction over the validation runs."""
-    runs = [run_episode(make(), m, config, episode_seed(config.seed + 7919, e))
+    runs = [run_episode(make(), m, config, episode_seed(config.seed + VALIDATION_SEED_OFFSET, e))
             for m in config.validation_maps for e in range(config.validation_episodes)]
     return {"completion_s": float(np.mean([completion_or_limit_s(r) for r in runs])),
             "completed": float(np.mean([r["completed"] for r in runs]))}

@@ -53,7 +53,7 @@ from mjexplore.learning.config import (SEED_RULE, ConfigKeyError, Rule, SacConfi
                                        nested_config, one_of, positive, widths)
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.distill_data import DatasetInfo, DistillDataset, build_dataset
-from mjexplore.learning.rollout import episode_seed
+from mjexplore.learning.rollout import VALIDATION_SEED_OFFSET, episode_seed
 from mjexplore.learning.sac import resolve_device
 
 CHECKPOINT = "checkpoint.pt"
@@ -332,7 +332,7 @@ def run_students(students: list[Student], env_config: EnvConfig, map_spec: str, 
 def evaluate(students: list[Student], config: DistillConfig, map_spec: str, teacher_config: dict | None = None) -> dict:
     """Mean completion time (unfinished episodes count as the time limit), completed fraction, mean coverage."""
     env_cfg = evaluation_env_config(config, map_spec, len(students), teacher_config)
-    runs = [run_students(students, env_cfg, map_spec, episode_seed(config.seed + 7919, e))
+    runs = [run_students(students, env_cfg, map_spec, episode_seed(config.seed + VALIDATION_SEED_OFFSET, e))
             for e in range(config.eval_episodes)]
     times = [float(m["sim_time_s"]) if m["completed"] else config.time_limit_s for m in runs]
     return {"completion_time_s": float(np.mean(times)), "completed": float(np.mean([m["completed"] for m in runs])),

@@ -39,7 +39,7 @@ from mjexplore.learning.config import (SEED_RULE, ConfigKeyError, Rule, at_least
                                        load_config, merge_into, names, nest_components, one_of, positive,
                                        procedural_maps_list)
 from mjexplore.learning.csvlog import append_rows, trim_rows
-from mjexplore.learning.rollout import episode_seed
+from mjexplore.learning.rollout import VALIDATION_SEED_OFFSET, episode_seed
 from mjexplore.learning.sac import resolve_device
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.metrics import completion_or_limit_s
@@ -381,7 +381,7 @@ def validation_missions(config: DmeDrlTrainConfig, make_selector, on_mission=Non
     times = []
     for m in config.validation_maps:
         for e in range(config.validation_episodes):
-            seed = episode_seed(config.seed + 7919, e)
+            seed = episode_seed(config.seed + VALIDATION_SEED_OFFSET, e)
             world = build_world(resolve_map(m), config.robots, seed=seed)
             times.append(completion_or_limit_s(explore(Exploration(world, make_selector(), config.explore, seed=seed))))
             if on_mission is not None:

@@ -10,6 +10,10 @@ from mjexplore.policies.networks import Actor
 from mjexplore.learning.replay import Episode
 
 
+VALIDATION_SEED_OFFSET = 7919
+"""Validation episode e of a run seeded s has seed ``episode_seed(s + this, e)``: apart from its training episodes'."""
+
+
 def episode_seed(base_seed: int, index: int) -> int:
     """The env seed of episode ``index``: fixed by the index, so workers and resumes agree."""
     return int(np.random.SeedSequence([base_seed, index]).generate_state(1)[0] % (2**31 - 1))

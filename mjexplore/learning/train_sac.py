@@ -35,7 +35,7 @@ from mjexplore.mission.metrics import completion_or_limit_s
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.demos import demo_episode
 from mjexplore.learning.replay import TERM_NAMES, EpisodeBuffer, ReplayError
-from mjexplore.learning.rollout import episode_seed, run_episode
+from mjexplore.learning.rollout import VALIDATION_SEED_OFFSET, episode_seed, run_episode
 from mjexplore.learning.workers import ray_workers, worker_demo, worker_episode
 from mjexplore.learning.sac import MrSac, UpdateStats, build_networks
 
@@ -44,8 +44,6 @@ EXECUTION_KEYS = ("rollout_backend", "ray_address", "rollout_workers", "device",
 """Config keys that change where rollouts and updates run, not what is learned: a run may resume with others."""
 BUDGET_KEYS = ("total_env_steps", "bc_updates")
 """How long the run goes on: a run may resume with a larger or smaller budget (stop earlier, train longer)."""
-VALIDATION_SEED_OFFSET = 7919
-"""Validation episodes' seeds: ``episode_seed(seed + this, e)``, apart from the training episodes'."""
 BUFFER = "replay.npz"
 DEMOS = "demos.npz"
 BEST = "best.pt"
