@@ -189,3 +189,30 @@ def test_scored_choice_rolls_out_an_extra_goal_and_keeps_the_best():
     # An extra that is already a candidate, or no frontier, adds nothing.
     assert len(expert.scored_choice(view, also=scored[0][0])[1]) == 2
     assert len(expert.scored_choice(view, also=Goal(worst.xy, None))[1]) == 2
+
+
+def test_a_robot_labelled_after_others_rolls_out_from_their_new_goals():
+    """`choose_after` scores robot 1's candidates as a mission in which robot 0 had just taken ``g0`` would."""
+    from mjexplore.decision.selectors.base import goal_at
+    from mjexplore.mission.comm import CommConfig
+    from mjexplore.policies.planners import hearing
+
+    full = dataclasses.replace(CONFIG, comm=CommConfig(full=True))
+    expert = RolloutExpert(candidates=3, horizon_s=30.0)
+    exp = Exploration(build_world(resolve_map("room-32-32-4"), 3, seed=1), expert, full, seed=1)
+    exp.decide()
+    exp.run_until_decision()
+    view0, view1 = exp.view(0), exp.view(1)
+    g0 = goal_at(view0, int(np.argmax([f.centre_xy[0] for f in view0.frontiers])))  # the easternmost frontier
+    after = expert.scored_choice(hearing(view1, [g0.xy], expert.claim_radius_m), before=[g0])
+    twin_expert = RolloutExpert(candidates=3, horizon_s=30.0)
+    twin = copy.deepcopy(exp, {id(exp.world): exp.world, id(exp.selector): twin_expert})
+    twin_expert.bind_exploration(twin)
+    twin.set_goal(0, g0)
+    reference = twin_expert.scored_choice(twin.view(1))
+    assert after[1] and [s for _, s in after[1]] == [s for _, s in reference[1]]
+    assert after[0].xy == reference[0].xy
+    assert [s for _, s in expert.scored_choice(view1)[1]] != [s for _, s in after[1]]  # robot 0's goal matters
+    assert expert.choose_after(hearing(view1, [g0.xy], expert.claim_radius_m), [g0]).xy == after[0].xy
+    with pytest.raises(ValueError, match="goals before robot 1"):
+        expert.scored_choice(view1, before=[g0, g0])

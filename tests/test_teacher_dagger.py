@@ -19,6 +19,7 @@ from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.mission.comm import CommConfig
 from mjexplore.policies.checkpoint import load_actor
+from mjexplore.policies.expert import goal_pixels
 from mjexplore.policies.networks import Actor, ActorConfig, claimed_in_turn
 from mjexplore.policies.planners import MrSacPlanner
 from mjexplore.policies.registry import make_selector
@@ -139,9 +140,9 @@ def test_the_expert_labels_robot_by_robot_each_hearing_the_goals_before_it():
     class Recording:
         claim_radius_m = sel.expert.claim_radius_m
 
-        def choose(self, view):
+        def choose_after(self, view, goals_before):
             heard.append(view.teammate_goal_xy.copy())
-            return sel_expert.choose(view)
+            return sel_expert.choose_after(view, goals_before)
 
     sel_expert, sel.expert = sel.expert, Recording()
     goals = sel.choose_team(views)
@@ -162,6 +163,27 @@ def test_the_expert_labels_robot_by_robot_each_hearing_the_goals_before_it():
     for i in range(3):
         acting = teacher.features_for(views, cand, i, [pixel_goal(cand, a) for a in labels[:i]])
         np.testing.assert_array_equal(stored[i], acting)
+
+
+def test_a_rollout_expert_labels_each_robot_from_the_goals_given_before_it():
+    from mjexplore.decision.selectors.rollout import RolloutExpert
+
+    exp, views = _team_views()
+    seen = []
+
+    class Recording(RolloutExpert):
+        def choose_after(self, view, goals_before):
+            seen.append(list(goals_before))
+            return super().choose_after(view, goals_before)
+
+    expert = Recording(candidates=2, horizon_s=20.0)
+    teacher = MrSacPlanner(actor=Actor(ActorConfig(n_robots=3, n_feature_layers=5)), commit=False)
+    sel = TeacherDaggerSelector(expert, teacher, beta=1.0, rng=np.random.default_rng(0), episode=0)
+    sel.reset(3, np.random.default_rng(0))
+    sel.bind_exploration(exp)
+    goals = sel.choose_team(views)
+    assert seen == [[], goals[:1], goals[:2]] and expert.rollouts > 0
+    assert [d.label for d in sel.decisions] == list(goal_pixels(goals, *teacher.team_candidates(views)))
 
 
 def test_a_teacher_run_resumes_exactly_and_its_actor_explores(tmp_path):
@@ -210,7 +232,6 @@ def test_teacher_data_out_of_team_order_is_refused():
 
 @pytest.mark.parametrize("change, key", [({"soft_label_tau_s": 5.0}, "soft_label_tau_s"),
                                          ({"rehearse": "runs/x"}, "rehearse"), ({"robots": 1}, "robots"),
-                                         ({"expert": "rollout:2,end"}, "expert"),
                                          ({"network": "critic"}, "network")])
 def test_a_teacher_config_refuses_what_only_students_take(tmp_path, change, key):
     import yaml

@@ -217,10 +217,6 @@ class DaggerConfig:
                                          "alone", getattr(self, key))
             if self.robots < 2:
                 raise ConfigKeyError("robots", "must be at least 2 for a teacher (it decides for a team)", self.robots)
-            if expert.needs_mission:
-                raise ConfigKeyError("expert", "simulates the mission ahead, which does not hear the goals the "
-                                     "teacher's earlier robots were just labelled with; use a classic planner",
-                                     self.expert)
         if self.label_fraction < 1 and not expert.stateless:
             raise ConfigKeyError("label_fraction", f"must be 1 for expert {self.expert!r}: its choices depend on "
                                  "every call (a random stream or a recurrent state)", self.label_fraction)

@@ -84,11 +84,12 @@ class TeacherDaggerSelector(GoalSelector):
         return theirs if expert_drives else mine
 
     def expert_goals(self, views: list[RobotView]) -> list[Goal | None]:
-        """The expert's goals robot by robot, each robot hearing the goals given before it."""
+        """The expert's goals robot by robot, each robot hearing the goals given before it (an expert that
+        simulates the mission ahead starts its copies from them: `GoalSelector.choose_after`)."""
         goals: list[Goal | None] = []
         for view in views:
-            goals.append(self.expert.choose(hearing(view, [None if g is None else g.xy for g in goals],
-                                                    self.expert.claim_radius_m)))
+            heard = hearing(view, [None if g is None else g.xy for g in goals], self.expert.claim_radius_m)
+            goals.append(self.expert.choose_after(heard, goals))
         return goals
 
 

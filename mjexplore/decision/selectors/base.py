@@ -142,6 +142,12 @@ class GoalSelector(ABC):
     def choose(self, view: RobotView) -> Goal | None:
         """The goal of ``view.index``, or None to stay."""
 
+    def choose_after(self, view: RobotView, goals_before: Sequence[Goal | None]) -> Goal | None:
+        """The goal of ``view.index`` once robots 0.. have just been given ``goals_before`` (a team labelled robot
+        by robot) and ``view`` hears them. A selector that reads only the view chooses as `choose`; one that
+        simulates the mission ahead starts from those goals."""
+        return self.choose(view)
+
     def bind_truth(self, free: np.ndarray) -> None:
         """The true free cells of the episode's map ((H, W) bool on the robots' map frame), given at its start to a
         ``privileged`` selector."""

@@ -33,6 +33,7 @@ comes from".
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -71,10 +72,19 @@ class RolloutExpert(GoalSelector):
     def choose(self, view: RobotView) -> Goal | None:
         return self.scored_choice(view)[0]
 
-    def scored_choice(self, view: RobotView, also: Goal | None = None) -> tuple[Goal | None, list[tuple[Goal, float]]]:
+    def choose_after(self, view: RobotView, goals_before: Sequence[Goal | None]) -> Goal | None:
+        """Its copies start from ``goals_before``, not the mission's goals: labelling a team so is Bertsekas's
+        one-robot-at-a-time multiagent rollout."""
+        return self.scored_choice(view, before=goals_before)[0]
+
+    def scored_choice(self, view: RobotView, also: Goal | None = None, before: Sequence[Goal | None] = ()
+                      ) -> tuple[Goal | None, list[tuple[Goal, float]]]:
         """The choice and the (goal, score) of every candidate rolled out (none where the base's choice stands
         without rollouts). ``also`` (e.g. a student's goal) joins the candidates where it is another frontier:
-        its score tells a student how much its own choice costs, and the choice stays at least the base's."""
+        its score tells a student how much its own choice costs, and the choice stays at least the base's.
+        ``before``: goals robots 0.. take in each copy first (`choose_after`)."""
+        if len(before) > view.index:
+            raise ValueError(f"rollout: {len(before)} goals before robot {view.index}")
         if self._exp is None:
             raise RuntimeError("RolloutExpert simulates the mission ahead: the runner binds it (bind_exploration)")
         open_, utility = self.base.utilities(view)
@@ -86,7 +96,8 @@ class RolloutExpert(GoalSelector):
         if len(ranked) == 1 or self._keeps_course(view.index, goal_at(view, ranked[0])):
             return goal_at(view, ranked[0]), []
         futures = self._futures(view)
-        scored = [(goal_at(view, k), float(np.mean([self._rollout(view.index, goal_at(view, k), f) for f in futures])))
+        scored = [(goal_at(view, k),
+                   float(np.mean([self._rollout(view.index, goal_at(view, k), f, before) for f in futures])))
                   for k in ranked]
         return scored[int(np.argmax([s for _, s in scored]))][0], scored
 
@@ -107,9 +118,11 @@ class RolloutExpert(GoalSelector):
         return (self.keep_course_m > 0 and current is not None
                 and np.hypot(best.xy[0] - current.xy[0], best.xy[1] - current.xy[1]) < self.keep_course_m)
 
-    def _rollout(self, i: int, goal: Goal, future: tuple[np.random.SeedSequence, ...] | None = None) -> float:
+    def _rollout(self, i: int, goal: Goal, future: tuple[np.random.SeedSequence, ...] | None = None,
+                 before: Sequence[Goal | None] = ()) -> float:
         """Reachable coverage gained per simulated second when robot i takes ``goal`` now (with the horizon to the
-        end: minus the time to completion); with ``future``, in a copy whose random draws are seeded by it."""
+        end: minus the time to completion); with ``future``, in a copy whose random draws are seeded by it; with
+        ``before``, robots 0.. take those goals first."""
         exp = self._exp
         # The world is read-only; the copy decides with information gain, records nothing and films nothing.
         memo = {id(exp.world): exp.world, id(exp.selector): self.base, id(exp.tick_hooks): []}
@@ -118,6 +131,8 @@ class RolloutExpert(GoalSelector):
         if future is not None:
             sim.comm.rng, sim.sim.rng = (np.random.default_rng(seq) for seq in future)
         start_s, start_cov = sim.sim.time_s, sim.explored_fraction()
+        for k, g in enumerate(before):
+            sim.set_goal(k, g)
         sim.set_goal(i, goal)
         for j in range(i + 1, exp.world.n_robots):  # the rest of this decision, as the runner would make it
             sim.set_goal(j, self.base.choose(sim.view(j)))
