@@ -219,6 +219,17 @@ def test_a_teacher_run_resumes_exactly_and_its_actor_explores(tmp_path):
     assert "MR-SAC teacher (the centralised actor)" in (tmp_path / "ck" / "MODEL_CARD.md").read_text()
     assert load_actor(tmp_path / "ck" / "mrsac-2robots.pt", n_robots=2).config == actor.config
     assert not list((tmp_path / "ck").glob("student-*"))
+    # A costlier expert's run may start from it: its first iteration acts with these weights.
+    from mjexplore.learning.dagger import make_networks
+
+    nets = make_networks(dataclasses.replace(SMOKE, init_teacher=str(tmp_path / "whole" / "best.pt")))
+    nets.start()
+    for key, value in actor.state_dict().items():
+        torch.testing.assert_close(nets.actor.state_dict()[key], value, rtol=0, atol=0)
+    wider = dataclasses.replace(SMOKE, teacher=dataclasses.replace(SMOKE.teacher, lstm_hidden=8),
+                                init_teacher=str(tmp_path / "whole" / "best.pt"))
+    with pytest.raises(MjexploreError, match="differs from the requested"):
+        make_networks(wider).start()
 
 
 def test_teacher_data_out_of_team_order_is_refused():
@@ -232,7 +243,8 @@ def test_teacher_data_out_of_team_order_is_refused():
 
 @pytest.mark.parametrize("change, key", [({"soft_label_tau_s": 5.0}, "soft_label_tau_s"),
                                          ({"rehearse": "runs/x"}, "rehearse"), ({"robots": 1}, "robots"),
-                                         ({"network": "critic"}, "network")])
+                                         ({"network": "critic"}, "network"),
+                                         ({"network": "students", "init_teacher": "x.pt"}, "init_teacher")])
 def test_a_teacher_config_refuses_what_only_students_take(tmp_path, change, key):
     import yaml
 

@@ -105,7 +105,7 @@ _RESUMABLE_CHANGES = ("iterations", "device", "validate_expert")
 _RUN_FILES = (DATA, "config.json", "expert_validation.json", BEST, LOG)
 """What a run writes before its first checkpoint (best.pt and the log row of its first iteration come just before
 it): a fresh start in a folder holding only these continues it."""
-_ADDED_FIELDS = {"label_fraction": 1.0, "soft_label_tau_s": 0.0, "rehearse": None, "network": "students",
+_ADDED_FIELDS = {"init_teacher": None, "label_fraction": 1.0, "soft_label_tau_s": 0.0, "rehearse": None, "network": "students",
                  "teacher": json.loads(json.dumps(dataclasses.asdict(TeacherNet())))}
 """Config fields added after runs were stored, at the values that keep those runs' behaviour."""
 
@@ -159,6 +159,9 @@ class DaggerConfig:
     init_students: str | None = None
     """A student checkpoint (the same variant, sizes, team size and sharing) whose weights the run starts from
     instead of random ones: DAgger with another expert then fine-tunes them on their own states."""
+    init_teacher: str | None = None
+    """For ``network: teacher``: an MR-SAC checkpoint of this run's actor config (a teacher DAgger run's
+    ``best.pt``) whose weights the run starts from, so that a costlier expert fine-tunes it on its own states."""
     label_fraction: float = 1.0
     """Share of the students' decisions the expert labels (each drawn at random; the expert's own executed
     decisions are always labelled). An expensive expert's budget then buys more episodes, hence more varied
@@ -217,6 +220,9 @@ class DaggerConfig:
                                          "alone", getattr(self, key))
             if self.robots < 2:
                 raise ConfigKeyError("robots", "must be at least 2 for a teacher (it decides for a team)", self.robots)
+        elif self.init_teacher is not None:
+            raise ConfigKeyError("init_teacher", "is for a teacher run (network: teacher); students start from "
+                                 "init_students", self.init_teacher)
         if self.label_fraction < 1 and not expert.stateless:
             raise ConfigKeyError("label_fraction", f"must be 1 for expert {self.expert!r}: its choices depend on "
                                  "every call (a random stream or a recurrent state)", self.label_fraction)
@@ -407,8 +413,9 @@ class StudentNets:
             s.load_state_dict(sd)
 
     def start(self) -> None:
-        """Load ``init_students``'s weights (the config names them)."""
-        _start_from(self.students, self.config, self.student_config)
+        """Load ``init_students``'s weights where the config names them."""
+        if self.config.init_students is not None:
+            _start_from(self.students, self.config, self.student_config)
 
 
 def make_networks(config: DaggerConfig) -> Networks:
@@ -479,7 +486,7 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
     optimizer = torch.optim.Adam([p for m in nets.modules for p in m.parameters()], lr=config.lr)
     rng = np.random.default_rng(config.seed)
     progress = Progress()
-    if state is None and config.init_students is not None:
+    if state is None:
         nets.start()
     if state is not None:
         nets.load(state)

@@ -25,7 +25,7 @@ from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.errors import MjexploreError
 from mjexplore.learning.distill import Window, plan_windows, select_hidden, store_hidden
 from mjexplore.learning.imitation_data import LABEL_STREAM, N_FEATURES, Decision, ImitationData
-from mjexplore.policies.checkpoint import FORMAT
+from mjexplore.policies.checkpoint import FORMAT, load_actor
 from mjexplore.policies.expert import goal_pixels
 from mjexplore.policies.networks import Actor, claimed_in_turn
 from mjexplore.policies.planners import MrSacPlanner, hearing, pixel_goal
@@ -153,6 +153,12 @@ class TeacherNets:
             self.actor = Actor(self.actor_config).to(device)
         self.actor.eval()
         self.modules = [self.actor]
+
+    def start(self) -> None:
+        """Load ``init_teacher``'s weights where the config names them (its actor config must be this run's)."""
+        if self.config.init_teacher is not None:
+            self.actor.load_state_dict(load_actor(self.config.init_teacher, self.config.robots,
+                                                  self.actor_config).state_dict())
 
     def acting(self) -> MrSacPlanner:
         return MrSacPlanner(actor=self.actor, commit=False, in_turn=True)
