@@ -498,6 +498,6 @@ def test_table1_finishes_a_variant_whose_training_was_interrupted(tmp_path):
                                   "dagger_v1_rollout_finetune.yaml", "dagger_v1_rollout_soft.yaml",
                                   "dagger_v1_rollout_rehearse.yaml", "dagger_v1_rollout_futures.yaml",
                                   "dagger_teacher.yaml", "dagger_teacher_smoke.yaml", "dagger_teacher_conv.yaml",
-                                  "dagger_teacher_rollout.yaml"])
+                                  "dagger_teacher_rollout.yaml", "dagger_teacher_rollout_finetune.yaml"])
 def test_shipped_dagger_configs_load(name):
     assert load_config(f"mjexplore/learning/configs/{name}", DaggerConfig).iterations >= 1
