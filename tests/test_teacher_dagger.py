@@ -207,9 +207,14 @@ def test_a_teacher_run_resumes_exactly_and_its_actor_explores(tmp_path):
     m = explore(Exploration(world, planner, FULL, seed=0))
     assert planner.commit is False and planner.in_turn is True and planner.uses_info_gain
     assert m["decisions"] > 0 and m["coverage"] > 0.5
-    shipped = make_selector("mrsac")
-    shipped.reset(3, np.random.default_rng(0))
-    assert shipped.in_turn is False and shipped.commit is True  # the shipped teachers act as they were trained
+    from mjexplore.paths import CHECKPOINT_DIR
+
+    for n in (3, 4, 5):  # the shipped teachers act as they were trained (SAC: committing, heads at once)
+        shipped = make_selector("mrsac")
+        shipped.reset(n, np.random.default_rng(0))
+        payload = torch.load(CHECKPOINT_DIR / f"mrsac-{n}robots.pt", weights_only=True)
+        assert (shipped.in_turn, shipped.commit) == (payload.get("in_turn", False), payload.get("commit", True))
+        assert shipped.actor.config.n_feature_layers == (5 if payload.get("trainer") == "dagger" else 0)
     # Shipped as the team's MR-SAC checkpoint, never under a student's name.
     from mjexplore.learning.ship import ship_dagger
 
