@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+from pathlib import Path
 
 import pytest
 import yaml
@@ -154,3 +155,14 @@ def test_the_learning_figure_draws_dme_drl_beside_the_teacher(tmp_path):
     import cv2
 
     assert cv2.imread(str(tmp_path / "a.png")).shape[1] > cv2.imread(str(tmp_path / "b.png")).shape[1]  # 4th panel
+
+
+def test_a_teacher_trained_by_dagger_draws_with_the_imitation_runs(tmp_path):
+    from mjexplore.experiments.results import _learning_figure
+
+    card = json.loads(Path("mjexplore/checkpoints/mrsac-3robots.json").read_text())
+    dagger_teacher = {"kind": "mrsac", "trainer": "dagger", "robots": 4, "dagger_config": {},
+                      "validation_curve": [{"epoch": "1", "val_completion_time_s": "600"},
+                                           {"epoch": "2", "val_completion_time_s": "450"}]}
+    assert _learning_figure([dagger_teacher], tmp_path / "a.png")
+    assert _learning_figure([card, dagger_teacher], tmp_path / "b.png")

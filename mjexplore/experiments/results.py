@@ -429,7 +429,7 @@ def _learning_figure(cards: list[dict], path: Path) -> bool:
     failed_any = [False] * panels
     for c in teachers:
         offset = 0
-        for s in c["stages"]:
+        for s in c.get("stages", []):  # a teacher trained by DAgger has none: its iterations go with the students'
             name = f"{c['robots']} robots, {s['backend']}"
             curve = s.get("training_curve", [])
             steps = np.array([float(r["env_steps"]) for r in curve]) + offset
@@ -452,13 +452,14 @@ def _learning_figure(cards: list[dict], path: Path) -> bool:
                 axes[1].plot(failed, [0.97] * len(failed), "x", color=color or "k", transform=top,
                              label=None if done else f"{name} (all at the limit)")
             offset = steps[-1] if steps.size else offset
-    for c in (c for c in cards if c.get("kind") == "student"):
+    for c in (c for c in cards if c.get("kind") == "student" or c.get("trainer") == "dagger"):
         pts = [(int(r["epoch"]), float(r["val_completion_time_s"])) for r in c["validation_curve"]]
         if not pts:
             continue
         limit = _student_limit_s(c)
         trainer = "DAgger" if c.get("trainer") == "dagger" or "dagger_config" in c else "distilled"
-        name = f"v{c['variant']}, {c['robots']} robots, {trainer}"
+        who = "teacher" if c["kind"] == "mrsac" else f"v{c['variant']}"
+        name = f"{who}, {c['robots']} robots, {trainer}"
         (line,) = axes[2].plot(*zip(*pts), marker="o", markersize=4, label=name)
         at_limit = [(x, y) for x, y in pts if y >= limit - 1e-6]
         if at_limit:
@@ -472,7 +473,7 @@ def _learning_figure(cards: list[dict], path: Path) -> bool:
                     ylabel="completion time (s)")
     axes[0].set(title="MR-SAC episode reward (running mean)", xlabel="decisions collected", ylabel="reward")
     axes[1].set(title="teacher validation completion time", xlabel="decisions collected", ylabel="completion time (s)")
-    axes[2].set(title="student validation completion time", xlabel="epoch (distilled) or DAgger iteration",
+    axes[2].set(title="imitation validation completion time", xlabel="epoch (distilled) or DAgger iteration",
                 ylabel="completion time (s)")
     for i, ax in enumerate(axes):
         handles, labels = ax.get_legend_handles_labels()
@@ -575,7 +576,11 @@ def write_results(config: ReportConfig) -> Path:
     if has_learning:
         lines += ["## Learning curves", "", "![learning curves](figures/learning_curves.png)", ""]
     for c in (c for c in cards if c.get("kind") == "mrsac"):
-        for s in c["stages"]:
+        if c.get("trainer") == "dagger":
+            lines.append(f"- {c['file']} (DAgger, imitating `{c['expert']}`): {c['iterations']} iterations, "
+                         f"{c['episodes']} episodes, {c['decisions_labelled']} decisions labelled, {c['updates']} "
+                         f"updates, {c['wall_time_s'] / 60:.0f} min on {c['hardware']}")
+        for s in c.get("stages", []):
             lines.append(f"- {c['file']} stage {s['folder']} ({s['backend']}): {s['episodes']} episodes, "
                          f"{s['env_steps']} decisions, {s['imitation_updates']} imitation + {s['updates']} MR-SAC "
                          f"updates, {s['wall_time_s'] / 60:.0f} min on {c['hardware']}")
