@@ -216,3 +216,5 @@ def test_a_robot_labelled_after_others_rolls_out_from_their_new_goals():
     assert expert.choose_after(hearing(view1, [g0.xy], expert.claim_radius_m), [g0]).xy == after[0].xy
     with pytest.raises(ValueError, match="goals before robot 1"):
         expert.scored_choice(view1, before=[g0, g0])
+    with pytest.raises(ValueError, match="goals before robot 2"):
+        expert.scored_choice(exp.view(2), before=[g0])

@@ -2,7 +2,6 @@
 
 import dataclasses
 import json
-from pathlib import Path
 
 import pytest
 import yaml
@@ -157,12 +156,24 @@ def test_the_learning_figure_draws_dme_drl_beside_the_teacher(tmp_path):
     assert cv2.imread(str(tmp_path / "a.png")).shape[1] > cv2.imread(str(tmp_path / "b.png")).shape[1]  # 4th panel
 
 
-def test_a_teacher_trained_by_dagger_draws_with_the_imitation_runs(tmp_path):
+def test_a_teacher_trained_by_dagger_draws_with_the_imitation_runs(tmp_path, monkeypatch):
     from mjexplore.experiments.results import _learning_figure
 
-    card = json.loads(Path("mjexplore/checkpoints/mrsac-3robots.json").read_text())
+    import matplotlib.pyplot as plt
+
+    sac_teacher = {"kind": "mrsac", "robots": 3, "stages": [
+        {"backend": "event", "training_curve": [{"env_steps": "10", "episode_reward": "-5"}],
+         "validation_curve": [{"env_steps": "10", "completion_time_s": "300"}]}]}
     dagger_teacher = {"kind": "mrsac", "trainer": "dagger", "robots": 4, "dagger_config": {},
                       "validation_curve": [{"epoch": "1", "val_completion_time_s": "600"},
                                            {"epoch": "2", "val_completion_time_s": "450"}]}
-    assert _learning_figure([dagger_teacher], tmp_path / "a.png")
-    assert _learning_figure([card, dagger_teacher], tmp_path / "b.png")
+    legends, close = [], plt.close
+
+    def recording_close(fig):  # the legend of every panel, read as the figure is closed
+        legends.append([[t.get_text() for t in ax.get_legend().get_texts()] if ax.get_legend() else []
+                        for ax in fig.axes])
+        close(fig)
+
+    monkeypatch.setattr(plt, "close", recording_close)
+    assert _learning_figure([sac_teacher, dagger_teacher], tmp_path / "a.png")
+    assert legends[0][1] == ["3 robots, event"] and legends[0][2] == ["teacher, 4 robots, DAgger"]

@@ -233,7 +233,7 @@ def test_a_teacher_run_resumes_exactly_and_its_actor_explores(tmp_path):
         torch.testing.assert_close(nets.actor.state_dict()[key], value, rtol=0, atol=0)
     wider = dataclasses.replace(SMOKE, teacher=dataclasses.replace(SMOKE.teacher, lstm_hidden=8),
                                 init_teacher=str(tmp_path / "whole" / "best.pt"))
-    with pytest.raises(MjexploreError, match="differs from the requested"):
+    with pytest.raises(MjexploreError, match="init_teacher: .*differs from the requested"):
         make_networks(wider).start()
 
 
@@ -249,7 +249,8 @@ def test_teacher_data_out_of_team_order_is_refused():
 @pytest.mark.parametrize("change, key", [({"soft_label_tau_s": 5.0}, "soft_label_tau_s"),
                                          ({"rehearse": "runs/x"}, "rehearse"), ({"robots": 1}, "robots"),
                                          ({"network": "critic"}, "network"),
-                                         ({"network": "students", "init_teacher": "x.pt"}, "init_teacher")])
+                                         ({"network": "students", "init_teacher": "x.pt"}, "init_teacher"),
+                                         ({"expert": "rollout:2,end", "explore": {"backend": "event"}}, "expert")])
 def test_a_teacher_config_refuses_what_only_students_take(tmp_path, change, key):
     import yaml
 

@@ -220,6 +220,10 @@ class DaggerConfig:
                                          "alone", getattr(self, key))
             if self.robots < 2:
                 raise ConfigKeyError("robots", "must be at least 2 for a teacher (it decides for a team)", self.robots)
+            if expert.needs_mission and not self.explore.comm.full:
+                raise ConfigKeyError("expert", "simulates the mission ahead, whose copies hear the teacher's earlier "
+                                     "labels only with full communication (explore: {comm: {full: true}})",
+                                     self.expert)
         elif self.init_teacher is not None:
             raise ConfigKeyError("init_teacher", "is for a teacher run (network: teacher); students start from "
                                  "init_students", self.init_teacher)
@@ -488,7 +492,7 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
     progress = Progress()
     if state is None:
         nets.start()
-    if state is not None:
+    else:
         nets.load(state)
         optimizer.load_state_dict(state["optimizer"])
         rng.bit_generator.state = state["numpy_rng"]

@@ -157,8 +157,11 @@ class TeacherNets:
     def start(self) -> None:
         """Load ``init_teacher``'s weights where the config names them (its actor config must be this run's)."""
         if self.config.init_teacher is not None:
-            self.actor.load_state_dict(load_actor(self.config.init_teacher, self.config.robots,
-                                                  self.actor_config).state_dict())
+            try:
+                actor = load_actor(self.config.init_teacher, self.config.robots, self.actor_config)
+            except MjexploreError as exc:
+                raise MjexploreError(f"init_teacher: {exc} (start from a run of the same teacher: config)") from None
+            self.actor.load_state_dict(actor.state_dict())
 
     def acting(self) -> MrSacPlanner:
         return MrSacPlanner(actor=self.actor, commit=False, in_turn=True)

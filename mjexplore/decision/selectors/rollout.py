@@ -83,8 +83,8 @@ class RolloutExpert(GoalSelector):
         without rollouts). ``also`` (e.g. a student's goal) joins the candidates where it is another frontier:
         its score tells a student how much its own choice costs, and the choice stays at least the base's.
         ``before``: goals robots 0.. take in each copy first (`choose_after`)."""
-        if len(before) > view.index:
-            raise ValueError(f"rollout: {len(before)} goals before robot {view.index}")
+        if len(before) not in (0, view.index):
+            raise ValueError(f"rollout: {len(before)} goals before robot {view.index} (none, or one per robot before)")
         if self._exp is None:
             raise RuntimeError("RolloutExpert simulates the mission ahead: the runner binds it (bind_exploration)")
         open_, utility = self.base.utilities(view)

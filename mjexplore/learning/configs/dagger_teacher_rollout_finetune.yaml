@@ -1,8 +1,8 @@
 # The DAgger teacher (dagger_teacher_conv.yaml, shipped as mrsac-3robots.pt) fine-tuned on its own states with
 # rollout labels: it drives (beta 0) and the rollout expert labels half its decisions (each robot's best 3
-# frontiers by information gain 1,2,2, scored by simulating the team to the mission's end, robot by robot). With
-# full communication that expert took 0.71x its base's time on this validation (240.8 s against 337.5 s), so it
-# can carry the teacher past the classic planners where information gain's labels could not.
+# frontiers by information gain 1,2,2, scored by simulating the team to the mission's end, robot by robot): an
+# expert far ahead of its base with full communication (docs/imitation.md). init_teacher names the shipped file,
+# which shipping this run's result overwrites: a later fresh start would then begin from the fine-tuned teacher.
 maps: [room-32-32-4, maze-32-32-2, random-32-32-10, room-64-64-8, empty-32-32, random-64-64-10, warehouse-10-20-10-2-1]
 procedural_maps: 16
 robots: 3
