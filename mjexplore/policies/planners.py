@@ -175,13 +175,11 @@ class MrSacPlanner(GoalSelector):
         mask_t = torch.from_numpy(mask)[None]
         if self.in_turn:
             def features_of(i: int, earlier: list[int]):
-                if not self.features:
-                    return None
                 before = [pixel_goal(cand, a) for a in earlier]
                 return torch.from_numpy(self.features_for(views, cand, i, before))[None]
 
             actions, self.hidden = self.actor.act_in_turn(obs, scale, mask_t, self.hidden, self.deterministic,
-                                                          self.generator, features_of)
+                                                          self.generator, features_of if self.features else None)
         else:
             feats = None
             if self.features:
