@@ -16,6 +16,7 @@ from mjexplore.decision.observation import FRONTIER_LAYER
 from mjexplore.decision.selectors.infogain import InformationGain
 from mjexplore.errors import MjexploreError
 from mjexplore.learning.config import load_config
+from mjexplore.learning.csvlog import read_rows
 from mjexplore.learning.dagger import DaggerConfig, DaggerSelector, dagger, expert_pixel
 from mjexplore.learning.imitation_data import ImitationData, chunk_arrays, load_chunk, save_chunk
 from mjexplore.maps.catalog import resolve_map
@@ -122,7 +123,8 @@ def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
     assert whole.iterations == 2 and whole.samples > 0
     part = dagger(SMOKE, tmp_path / "part", max_iterations_here=1)
     assert part.iterations == 1
-    resumed = dagger(SMOKE, tmp_path / "part", resume=True)
+    # Resumed with its missions on two worker processes: the same data, weights and scores as in one process.
+    resumed = dagger(dataclasses.replace(SMOKE, workers=2), tmp_path / "part", resume=True)
     assert resumed.iterations == 2 and resumed.samples == whole.samples
     a = torch.load(tmp_path / "whole" / "checkpoint.pt", weights_only=True)
     b = torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=True)
@@ -130,6 +132,9 @@ def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
         torch.testing.assert_close(a["students"][0][key], b["students"][0][key], rtol=0, atol=0)
     rows = (tmp_path / "part" / "dagger_log.csv").read_text().splitlines()
     assert [r.split(",")[0] for r in rows[1:]] == ["1", "2"]
+    scores = ["collect_completion_s", "samples", "train_loss", "val_completion_s", "val_completed"]
+    assert ([{k: r[k] for k in scores} for r in read_rows(tmp_path / "part" / "dagger_log.csv")]
+            == [{k: r[k] for k in scores} for r in read_rows(tmp_path / "whole" / "dagger_log.csv")])
     # Shared: one network, stored once, handed to every robot by the student loader.
     students = load_students(tmp_path / "whole" / "best.pt", n_robots=2)
     assert len(students) == 2 and students[0] is students[1]
@@ -175,7 +180,7 @@ class _Counting(InformationGain):
 
 
 def _dagger_episode(label_fraction: float, beta: float = 0.0, seed: int = 3) -> tuple[DaggerSelector, _Counting]:
-    from mjexplore.learning.dagger import run_episode
+    from mjexplore.learning.dagger_missions import run_episode
 
     torch.manual_seed(0)
     expert = _Counting()
@@ -366,6 +371,9 @@ def test_cli_trains_and_bad_configs_are_one_line(tmp_path, capsys):
     assert cli_main(["train", "dagger", "--config", str(bad), "--out", str(tmp_path / "r3")]) != 0
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "beta0" in err and "bad.yaml:1:" in err
+    assert cli_main(["train", "dagger", "--config", str(cfg), "--out", str(tmp_path / "r4"), "--workers", "0"]) != 0
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "workers" in err
 
 
 def test_weighted_infogain_by_name():

@@ -190,7 +190,7 @@ def test_a_teacher_run_resumes_exactly_and_its_actor_explores(tmp_path):
     whole = dagger(SMOKE, tmp_path / "whole")
     assert whole.iterations == 2 and whole.samples > 0
     dagger(SMOKE, tmp_path / "part", max_iterations_here=1)
-    resumed = dagger(SMOKE, tmp_path / "part", resume=True)
+    resumed = dagger(dataclasses.replace(SMOKE, workers=2), tmp_path / "part", resume=True)  # same result on 2
     assert resumed.samples == whole.samples
     a = torch.load(tmp_path / "whole" / "checkpoint.pt", weights_only=True)
     b = torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=True)

@@ -322,6 +322,8 @@ def _train_team_run(ns: argparse.Namespace, read_config, run) -> int:
     config = read_config(ns.config)
     if ns.robots is not None:
         config = dataclasses.replace(config, robots=ns.robots)
+    if getattr(ns, "workers", None) is not None:
+        config = dataclasses.replace(config, workers=ns.workers)
     result = dataclasses.asdict(run(config, ns.out, resume=ns.resume))
     names = {"out_dir": "out", "best_checkpoint": "best"}
     print(json.dumps({names.get(k, k): str(v) if isinstance(v, Path) else v for k, v in result.items()}))
@@ -455,6 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="run folder: data, checkpoints, log")
     p.add_argument("--resume", action="store_true", help="continue the run in DIR after its last checkpoint")
     p.add_argument("--robots", type=int, default=None, metavar="N", help="team size (default: the config's)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="processes that run each iteration's missions side by side (default: the config's; the "
+                        "results do not depend on it, and a resumed run may change it)")
     p.set_defaults(func=cmd_train_dagger)
     p = tsub.add_parser("dmedrl", help="DME-DRL's sector actors by MADDPG (the paper's learned baseline)")
     p.add_argument("--config", required=True, metavar="F", help="YAML config (e.g. mjexplore/learning/configs/dmedrl_smoke.yaml)")

@@ -27,7 +27,6 @@ import dataclasses
 import json
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, ClassVar
@@ -43,20 +42,18 @@ from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
 from mjexplore.learning.config import (SEED_RULE, ConfigKeyError, Rule, at_least, between, check_fields, load_config,
                                        names, nest_components, one_of, positive, procedural_maps_list, widths)
 from mjexplore.learning.csvlog import append_rows, trim_rows
+from mjexplore.learning.dagger_missions import Mission, MissionRunner
 from mjexplore.learning.distill import plan_windows, window_loss
 from mjexplore.learning.imitation_data import (LABEL_STREAM, N_FEATURES, Decision, ImitationData, chunk_arrays,
                                                load_chunk, save_chunk, soft_label)
 from mjexplore.learning.rollout import VALIDATION_SEED_OFFSET, episode_seed
 from mjexplore.learning.sac import resolve_device
-from mjexplore.maps.catalog import resolve_map
-from mjexplore.mission.metrics import completion_or_limit_s
-from mjexplore.mission.runner import Exploration, ExploreConfig, explore
+from mjexplore.mission.runner import ExploreConfig
 from mjexplore.policies.checkpoint import STUDENT_FORMAT, load_checkpoint, save_checkpoint
 from mjexplore.policies.networks import NORMS, ActorConfig
 from mjexplore.policies.planners import StudentPlanner
 from mjexplore.policies.registry import make_selector
 from mjexplore.policies.student import Student, StudentConfig
-from mjexplore.world.builder import build_world
 
 if TYPE_CHECKING:
     from mjexplore.learning.teacher_dagger import TeacherNets
@@ -100,7 +97,7 @@ DATA = "data"
 LOG_FIELDS = ["iteration", "beta", "samples", "episodes", "collect_completion_s", "train_loss", "train_accuracy",
               "updates", "val_completion_s", "val_completed", "expert_val_completion_s", "best_iteration",
               "collect_s", "train_s", "validate_s", "wall_time_s"]
-_RESUMABLE_CHANGES = ("iterations", "device", "validate_expert")
+_RESUMABLE_CHANGES = ("iterations", "device", "validate_expert", "workers")
 """Config keys a resumed run may change."""
 _RUN_FILES = (DATA, "config.json", "expert_validation.json", BEST, LOG)
 """What a run writes before its first checkpoint (best.pt and the log row of its first iteration come just before
@@ -156,6 +153,9 @@ class DaggerConfig:
     """Seeds the students' weights, the episodes, the expert/student mixing and the training order."""
     device: str = "cpu"
     """Where the students train and act: "cpu", "cuda" or "auto"."""
+    workers: int = 1
+    """Processes that run an iteration's missions side by side (`mjexplore.learning.dagger_missions`); the run's
+    results do not depend on it."""
     init_students: str | None = None
     """A student checkpoint (the same variant, sizes, team size and sharing) whose weights the run starts from
     instead of random ones: DAgger with another expert then fine-tunes them on their own states."""
@@ -188,8 +188,8 @@ class DaggerConfig:
 
     NESTED: ClassVar[dict[str, type]] = {"explore": ExploreConfig, "student": StudentConfig, "teacher": TeacherNet}
     RULES: ClassVar[dict[str, Rule]] = {
-        **{k: at_least(1) for k in ("robots", "iterations", "episodes_per_iteration", "epochs_per_iteration",
-                                    "batch_size", "seq_len", "validation_episodes")},
+        **{k: at_least(1) for k in ("robots", "workers", "iterations", "episodes_per_iteration",
+                                    "epochs_per_iteration", "batch_size", "seq_len", "validation_episodes")},
         "procedural_maps": at_least(0),
         "beta0": between(0, 1), "beta_decay": between(0, 1), "lr": positive(), "variant": between(1, 12),
         "label_fraction": ((lambda v: 0 < v <= 1), "must be in (0, 1]"),
@@ -317,31 +317,26 @@ def expert_pixel(cand: LocalCandidates, goal: Goal | None) -> int | None:
     return px if cand.mask[px] else None
 
 
-def run_episode(selector: GoalSelector, map_spec: str, config: DaggerConfig, seed: int) -> dict:
-    world = build_world(resolve_map(map_spec), config.robots, seed=seed)
-    return explore(Exploration(world, selector, config.explore, seed=seed))
-
-
-def collect(config: DaggerConfig, iteration: int, nets: Networks) -> tuple[list[Decision], list[float]]:
+def collect(config: DaggerConfig, iteration: int, nets: Networks,
+            runner: MissionRunner | None = None) -> tuple[list[Decision], list[float]]:
     """Iteration ``iteration``'s episodes: their decisions and completion times."""
     beta = config.beta0 * config.beta_decay ** iteration
     maps = config.training_maps()
-    decisions, times = [], []
-    for e in range(config.episodes_per_iteration):
-        gid = iteration * config.episodes_per_iteration + e
-        seed = episode_seed(config.seed, gid)
-        sel = nets.collector(make_selector(config.expert), beta, np.random.default_rng(seed), gid, seed)
-        times.append(completion_or_limit_s(run_episode(sel, maps[gid % len(maps)], config, seed)))
-        decisions += sel.decisions
-    return decisions, times
+    gids = [iteration * config.episodes_per_iteration + e for e in range(config.episodes_per_iteration)]
+    missions = [Mission("collect", maps[g % len(maps)], episode_seed(config.seed, g), g, beta) for g in gids]
+    outcomes = (runner or MissionRunner(config, 1)).run(nets, missions)
+    return [d for o in outcomes for d in o.decisions], [o.completion_s for o in outcomes]
 
 
-def validate(make: Callable[[], GoalSelector], config: DaggerConfig) -> dict:
-    """Mean completion time (unfinished: the time limit) and completed fraction over the validation runs."""
-    runs = [run_episode(make(), m, config, episode_seed(config.seed + VALIDATION_SEED_OFFSET, e))
-            for m in config.validation_maps for e in range(config.validation_episodes)]
-    return {"completion_s": float(np.mean([completion_or_limit_s(r) for r in runs])),
-            "completed": float(np.mean([r["completed"] for r in runs]))}
+def validate(nets: Networks | None, config: DaggerConfig, runner: MissionRunner | None = None) -> dict:
+    """Mean completion time (unfinished: the time limit) and completed fraction over the validation runs of the
+    networks (None: of the expert)."""
+    kind = "expert" if nets is None else "networks"
+    missions = [Mission(kind, m, episode_seed(config.seed + VALIDATION_SEED_OFFSET, e))
+                for m in config.validation_maps for e in range(config.validation_episodes)]
+    outcomes = (runner or MissionRunner(config, 1)).run(nets, missions)
+    return {"completion_s": float(np.mean([o.completion_s for o in outcomes])),
+            "completed": float(np.mean([o.completed for o in outcomes]))}
 
 
 # -------------------------------------------------------------------------------------------------- training
@@ -499,46 +494,47 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
         progress = Progress(int(state["iteration"]), float(state["best"]["score"]), int(state["best"]["iteration"]))
     trim_rows(log_path, lambda rows: [r for r in rows if int(r["iteration"]) <= progress.iteration])
     atomic_write_json(out / "config.json", {"dagger_config": config.to_dict(), **_network_record(nets)})
-    expert_val = _expert_validation(config, out)
+    with MissionRunner(config, config.workers) as runner:
+        expert_val = _expert_validation(config, out, runner)
 
-    def save(path: Path, with_training_state: bool) -> None:
-        body = nets.payload() | {"iteration": progress.iteration, "validation_maps": list(config.validation_maps),
-                                 "best": {"score": progress.best_score, "iteration": progress.best_iteration}}
-        if with_training_state:
-            body |= {"dagger_config": config.to_dict(), "optimizer": optimizer.state_dict(),
-                     "numpy_rng": rng.bit_generator.state}
-        save_checkpoint(path, body)
+        def save(path: Path, with_training_state: bool) -> None:
+            body = nets.payload() | {"iteration": progress.iteration, "validation_maps": list(config.validation_maps),
+                                     "best": {"score": progress.best_score, "iteration": progress.best_iteration}}
+            if with_training_state:
+                body |= {"dagger_config": config.to_dict(), "optimizer": optimizer.state_dict(),
+                         "numpy_rng": rng.bit_generator.state}
+            save_checkpoint(path, body)
 
-    here = 0
-    chunks = rehearsed
-    first = len(chunks)  # this run's chunks follow the rehearsed ones
-    while progress.iteration < config.iterations and (max_iterations_here is None or here < max_iterations_here):
-        k = progress.iteration
-        t_collect = time.perf_counter()
-        meta = _chunk(config, out / DATA, k, nets)
-        while len(chunks) - first <= k:  # each chunk read once per call, not once per iteration
-            chunks.append(load_chunk(out / DATA / f"iter_{len(chunks) - first:03d}.npz"))
-        data = ImitationData.concat(chunks, config.robots)
-        t_train = time.perf_counter()
-        losses = [nets.train_epoch(data, optimizer, rng) for _ in range(config.epochs_per_iteration)]
-        t_validate = time.perf_counter()
-        ev = validate(nets.acting, config)
-        t_end = time.perf_counter()
-        progress.iteration += 1
-        here += 1
-        if ev["completion_s"] <= progress.best_score:  # a tie keeps the later, longer-trained students
-            progress.best_score, progress.best_iteration = ev["completion_s"], progress.iteration
-            save(best_path, with_training_state=False)
-        append_rows(log_path, [{
-            "iteration": progress.iteration, "beta": round(meta["beta"], 4), "samples": len(data),
-            "episodes": meta["episodes"], "collect_completion_s": round(float(np.mean(meta["completion_s"])), 1),
-            "train_loss": round(losses[-1][0], 5), "train_accuracy": round(losses[-1][1], 4),
-            "updates": sum(x[2] for x in losses), "val_completion_s": round(ev["completion_s"], 1),
-            "val_completed": ev["completed"], "expert_val_completion_s": _round(expert_val["completion_s"]),
-            "best_iteration": progress.best_iteration, "collect_s": round(t_train - t_collect, 1),
-            "train_s": round(t_validate - t_train, 1), "validate_s": round(t_end - t_validate, 1),
-            "wall_time_s": round(t_end - t0, 1)}], LOG_FIELDS)
-        save(ckpt_path, with_training_state=True)
+        here = 0
+        chunks = rehearsed
+        first = len(chunks)  # this run's chunks follow the rehearsed ones
+        while progress.iteration < config.iterations and (max_iterations_here is None or here < max_iterations_here):
+            k = progress.iteration
+            t_collect = time.perf_counter()
+            meta = _chunk(config, out / DATA, k, nets, runner)
+            while len(chunks) - first <= k:  # each chunk read once per call, not once per iteration
+                chunks.append(load_chunk(out / DATA / f"iter_{len(chunks) - first:03d}.npz"))
+            data = ImitationData.concat(chunks, config.robots)
+            t_train = time.perf_counter()
+            losses = [nets.train_epoch(data, optimizer, rng) for _ in range(config.epochs_per_iteration)]
+            t_validate = time.perf_counter()
+            ev = validate(nets, config, runner)
+            t_end = time.perf_counter()
+            progress.iteration += 1
+            here += 1
+            if ev["completion_s"] <= progress.best_score:  # a tie keeps the later, longer-trained students
+                progress.best_score, progress.best_iteration = ev["completion_s"], progress.iteration
+                save(best_path, with_training_state=False)
+            append_rows(log_path, [{
+                "iteration": progress.iteration, "beta": round(meta["beta"], 4), "samples": len(data),
+                "episodes": meta["episodes"], "collect_completion_s": round(float(np.mean(meta["completion_s"])), 1),
+                "train_loss": round(losses[-1][0], 5), "train_accuracy": round(losses[-1][1], 4),
+                "updates": sum(x[2] for x in losses), "val_completion_s": round(ev["completion_s"], 1),
+                "val_completed": ev["completed"], "expert_val_completion_s": _round(expert_val["completion_s"]),
+                "best_iteration": progress.best_iteration, "collect_s": round(t_train - t_collect, 1),
+                "train_s": round(t_validate - t_train, 1), "validate_s": round(t_end - t_validate, 1),
+                "wall_time_s": round(t_end - t0, 1)}], LOG_FIELDS)
+            save(ckpt_path, with_training_state=True)
     if not ckpt_path.exists():
         save(ckpt_path, with_training_state=True)
     samples = sum(json.loads((out / DATA / f"iter_{j:03d}.json").read_text())["samples"]
@@ -584,7 +580,7 @@ def _start_from(students: list[Student], config: DaggerConfig, student_cfg: Stud
         s.load_state_dict(sd)
 
 
-def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, nets: Networks) -> dict:
+def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, nets: Networks, runner: MissionRunner) -> dict:
     """Iteration ``iteration``'s collected decisions on disk (collected now unless an interrupted call of the same
     run left them); returns its record (episodes, beta, completion times, samples)."""
     chunk_path = data_dir / f"iter_{iteration:03d}.npz"
@@ -594,7 +590,7 @@ def _chunk(config: DaggerConfig, data_dir: Path, iteration: int, nets: Networks)
         if _with_defaults(meta.get("config") or {}) != config.collection_key():
             raise MjexploreError(f"{meta_path}: collected with another config; use another --out folder")
         return meta
-    decisions, times = collect(config, iteration, nets)
+    decisions, times = collect(config, iteration, nets, runner)
     if not decisions:
         raise MjexploreError("an iteration collected no decisions (no robot ever had a frontier on the maps?)")
     save_chunk(chunk_path, chunk_arrays(decisions))
@@ -632,13 +628,13 @@ def labels_collected(out: Path, iterations: int) -> int:
     return total
 
 
-def _expert_validation(config: DaggerConfig, out: Path) -> dict:
+def _expert_validation(config: DaggerConfig, out: Path, runner: MissionRunner) -> dict:
     """The expert's own score on the validation runs (computed once per run folder)."""
     path = out / "expert_validation.json"
     if path.exists():
         return json.loads(path.read_text())
     if not config.validate_expert:
         return {"completion_s": None, "completed": None}
-    ev = validate(lambda: make_selector(config.expert), config)
+    ev = validate(None, config, runner)
     atomic_write_json(path, ev)
     return ev

@@ -1,0 +1,118 @@
+"""DAgger's missions (collection, validation, the expert's own score), in this process or on worker processes.
+
+Why: labelling is most of a DAgger run's time (an expert that simulates the mission ahead costs minutes per
+episode), and every mission of an iteration is independent: seeded by its episode alone and acted by the
+iteration's fixed weights. So they run side by side on ``workers`` processes, and a run's chunks, log and
+checkpoints are the same whatever ``workers`` is; only its wall time changes.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from mjexplore.learning.imitation_data import Decision
+from mjexplore.maps.catalog import resolve_map
+from mjexplore.mission.metrics import completion_or_limit_s
+from mjexplore.mission.runner import Exploration, explore
+from mjexplore.policies.registry import make_selector
+from mjexplore.world.builder import build_world
+
+if TYPE_CHECKING:
+    from mjexplore.decision.selectors.base import GoalSelector
+    from mjexplore.learning.dagger import DaggerConfig, Networks
+
+KINDS = ("collect", "networks", "expert")
+
+
+@dataclass(frozen=True)
+class Mission:
+    """One episode: ``collect`` (the expert labels; it drives with probability ``beta``, else the networks do),
+    ``networks`` (the networks alone) or ``expert`` (the expert alone)."""
+
+    kind: str
+    map_spec: str
+    seed: int
+    episode: int = 0
+    beta: float = 0.0
+
+
+@dataclass(frozen=True)
+class Outcome:
+    completion_s: float
+    """Simulated completion time; the time limit where the mission did not complete."""
+    completed: bool
+    decisions: list[Decision] = field(default_factory=list)
+    """The decisions a ``collect`` mission recorded."""
+
+
+def run_episode(selector: GoalSelector, map_spec: str, config: DaggerConfig, seed: int) -> dict:
+    world = build_world(resolve_map(map_spec), config.robots, seed=seed)
+    return explore(Exploration(world, selector, config.explore, seed=seed))
+
+
+def run_mission(config: DaggerConfig, nets: Networks | None, mission: Mission) -> Outcome:
+    if mission.kind == "collect":
+        selector = nets.collector(make_selector(config.expert), mission.beta, np.random.default_rng(mission.seed),
+                                  mission.episode, mission.seed)
+    elif mission.kind == "networks":
+        selector = nets.acting()
+    else:
+        selector = make_selector(config.expert)
+    metrics = run_episode(selector, mission.map_spec, config, mission.seed)
+    return Outcome(completion_or_limit_s(metrics), bool(metrics["completed"]),
+                   list(selector.decisions) if mission.kind == "collect" else [])
+
+
+class MissionRunner:
+    """Runs missions, in order, here (``workers`` 1) or on a pool of spawned worker processes kept for the run."""
+
+    def __init__(self, config: DaggerConfig, workers: int):
+        self.config = config
+        self.pool = None
+        if workers > 1:
+            # Spawned: the parent's threads and torch state stay out of the children; each child takes the parent's
+            # torch thread count, so that its networks compute what the parent's would.
+            self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                            initializer=_init_worker, initargs=(config, torch.get_num_threads()))
+
+    def run(self, nets: Networks | None, missions: list[Mission]) -> list[Outcome]:
+        if self.pool is None or len(missions) < 2:
+            return [run_mission(self.config, nets, m) for m in missions]
+        payload = None if nets is None else nets.payload()
+        return list(self.pool.map(_run_remote, [payload] * len(missions), missions))
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
+            self.pool = None
+
+    def __enter__(self) -> MissionRunner:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+_WORKER_CONFIG: DaggerConfig | None = None
+
+
+def _init_worker(config: DaggerConfig, torch_threads: int) -> None:
+    global _WORKER_CONFIG
+    _WORKER_CONFIG = config
+    torch.set_num_threads(torch_threads)
+
+
+def _run_remote(payload: dict | None, mission: Mission) -> Outcome:
+    from mjexplore.learning.dagger import make_networks  # that module builds the runner: imported at call time
+
+    nets = None
+    if payload is not None:
+        nets = make_networks(_WORKER_CONFIG)
+        nets.load(payload)
+    return run_mission(_WORKER_CONFIG, nets, mission)
