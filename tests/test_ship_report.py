@@ -9,7 +9,9 @@ import yaml
 from mjexplore.errors import MjexploreError
 from mjexplore.policies.checkpoint import load_actor, load_students
 from mjexplore.experiments.sweep import load_results
-from mjexplore.experiments.results import ReportConfig, check_unseen, label, run_all, sweeps, write_results
+from mjexplore.experiments.results import (ReportConfig, check_unseen, label, restore_all, run_all, sweeps,
+                                          write_results)
+from mjexplore.experiments.runs import spec_of
 from mjexplore.learning.ship import ShipPlan, ship
 from test_train_sac import TINY
 
@@ -106,6 +108,31 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
     assert (tmp_path / "docs" / "data" / "table1.csv").read_text() == table1_csv
     for fig in ("fig8_completion_time.png", "fig9_explored_area.png", "learning_curves.png"):
         assert (tmp_path / "docs" / "figures" / fig).stat().st_size > 1000
+    # A fresh clone: its work folders, restored from docs/data, give the same report and run nothing again ...
+    report = write_results(config).read_text()
+    fresh = dataclasses.replace(config, work=str(tmp_path / "fresh"))
+    restore_all(fresh)
+    assert write_results(fresh).read_text() == report
+    assert json.loads((tmp_path / "docs" / "data" / "main.figures.json").read_text())["curves"]  # Figure 9's runs
+    run_all(fresh, progress=False)
+    restored = [json.loads(p.read_text()) for p in (tmp_path / "fresh" / "main" / "runs").glob("*.json")]
+    assert len(restored) == 3 and all("restored_from" in m for m in restored)
+    # ... but the rows of a learned planner whose checkpoint changed since are run again, and only those.
+    record = tmp_path / "fresh" / "main" / "checkpoints.json"
+    hashes = json.loads(record.read_text())
+    assert list(hashes) == [f"{config.students[0]}|2"]
+    record.write_text(json.dumps({k: "0" * 64 for k in hashes}))
+    run_all(fresh, progress=False)
+    rows, _ = load_results(tmp_path / "fresh" / "main")
+    again = {r["planner"]: "restored_from" not in json.loads(p.read_text()) for r in rows
+             for p in [tmp_path / "fresh" / "main" / "runs" / f"{spec_of(r).safe_key}.json"]}
+    assert again == {"nearest": False, "infogain": False, config.students[0]: True}
+    assert json.loads(record.read_text()) == hashes
+    # Committed without Figure 9's curves: the runs of its cell are left to run again, the other sweeps restored.
+    (tmp_path / "docs" / "data" / "main.figures.json").unlink()
+    bare = dataclasses.replace(config, work=str(tmp_path / "bare"))
+    restore_all(bare)
+    assert load_results(tmp_path / "bare" / "main")[0] == [] and load_results(tmp_path / "bare" / "teacher")[0]
 
 
 def test_labels_name_the_variants():

@@ -153,7 +153,7 @@ def write_figures(rows: list[dict], metrics: dict[str, dict], fig8: Path, fig9: 
     palette = matplotlib.colormaps["tab10"]
     colors = {p: palette(i % 10) for i, p in enumerate(planners)}
     save_figure(fig8, _figure8(plt, cells, maps, planners, colors))
-    choice = _figure9_choice(rows, areas)
+    choice = figure9_cell(rows, areas)
     save_figure(fig9, _figure9(plt, rows, metrics, choice, planners, colors))
     plt.close("all")
     return choice
@@ -275,7 +275,7 @@ def _figure8(plt, cells: list[Cell], maps: list[str], planners: list[str], color
     return fig
 
 
-def _figure9_choice(rows: list[dict], areas: dict[str, float]) -> tuple[str, int, float] | None:
+def figure9_cell(rows: list[dict], areas: dict[str, float]) -> tuple[str, int, float] | None:
     """(map with the largest free area, middle team size, highest comm rate) among runs on that map."""
     if not areas:
         return None

@@ -17,6 +17,11 @@ bootstrap intervals and the goal's cell counts, the teacher's table, distance, o
 noise robustness), Figures 8 and 9 and the learning curves read from the checkpoints' cards
 (``checkpoints/*.json``), all as PNG under ``docs/figures/``, and copies every sweep's ``results.csv`` to
 ``docs/data/``. Every number in the report comes from these runs; nothing is typed in.
+
+``--restore`` first seeds the empty sweep folders from ``docs/data/`` (`mjexplore.experiments.report_data`): a
+fresh clone continues the report rather than running it all again. Every run of the sweeps drops, before it
+starts, the rows of a learned planner whose checkpoint has changed since they ran, so that shipping a checkpoint
+and running this command reruns its rows and nothing else.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ from mjexplore.maps.catalog import resolve_map
 from mjexplore.paths import CONFIGS_DIR
 from mjexplore.experiments.runs import CONDITIONS_JSON, write_results_csv
 from mjexplore.experiments.sweep import NoisyRunner, SweepConfig, SweepTerminated, load_results, run_sweep
+from mjexplore.experiments import report_data
 from mjexplore.experiments.paired import TARGETS, pooled_ratio, summarise
 from mjexplore.experiments.paired import markdown as paired_markdown
 from mjexplore.experiments.report import Stat, cells_of, load_metrics, write_figures
@@ -186,9 +192,23 @@ def sweeps(config: ReportConfig) -> dict[str, tuple[SweepConfig, object]]:
     return out
 
 
+def restore_all(config: ReportConfig) -> None:
+    """Seed the empty work folders from the committed rows under ``docs/data`` (`report_data.restore`)."""
+    data = Path(config.docs) / "data"
+    for name, (sweep, _) in sweeps(config).items():
+        report_data.restore(sweep, name, data, figure9=name == "main")
+    table1, committed = Path(config.work) / "table1" / "table1.csv", data / "table1.csv"
+    if config.table1.variants and committed.exists() and not table1.exists():
+        table1.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(table1, committed.read_text(encoding="utf-8"))
+        print(f"report: table1: restored from {committed}", file=sys.stderr)
+
+
 def run_all(config: ReportConfig, progress: bool = True) -> None:
     for name, (sweep, runner) in sweeps(config).items():
         print(f"report: sweep {name} ({sweep.out_dir})", file=sys.stderr)
+        report_data.drop_stale(sweep, name)
+        report_data.stamp(sweep)  # every row left, and every row run now, is of the current checkpoints
         if runner is None:
             run_sweep(sweep, progress=progress)
         else:
@@ -357,15 +377,17 @@ def _paired_file(config: ReportConfig, method: str, rows: list[dict], baselines:
                              + paired_markdown(summarise(rows, method, list(baselines))) + "\n")
 
 
-def _copy_data(config: ReportConfig) -> None:
-    """Every sweep's rows, as the report read them, and its conditions under docs/data/, so that the report's
-    numbers can be checked from the repository."""
+def _copy_data(config: ReportConfig, figure_keys: set[str]) -> None:
+    """Every sweep's rows, as the report read them, its conditions, checkpoint record and figure data (Figure 9's
+    runs: ``figure_keys``) under docs/data/, so that the report's numbers can be checked from the repository and a
+    fresh clone continues it (``--restore``)."""
     data = Path(config.docs) / "data"
     data.mkdir(parents=True, exist_ok=True)
-    for name in sweeps(config):
+    for name, (sweep, _) in sweeps(config).items():
         rows, _ = load_results(Path(config.work) / name)
         if rows:
             write_results_csv(data / f"{name}.csv", rows)
+            report_data.save(sweep, name, data, figure_keys)
         conditions = Path(config.work) / name / CONDITIONS_JSON
         target = data / f"{name}.{CONDITIONS_JSON}"
         if conditions.exists():
@@ -508,7 +530,7 @@ def write_results(config: ReportConfig) -> Path:
     team_cells = cells + cells_of(teacher_rows)  # per-team tables: the teacher's own (full-comm) cells beside
     fig9 = write_figures(rows, metrics, figures / "fig8_completion_time.png", figures / "fig9_explored_area.png",
                          methods)
-    _copy_data(config)
+    _copy_data(config, {r["key"] for r in main_rows if fig9 and (r["map"], r["robots"], r["comm_success"]) == fig9})
     cards = [json.loads(p.read_text()) for p in sorted(Path(config.checkpoints).glob("*.json"))]
     has_learning = _learning_figure(cards, figures / "learning_curves.png")
     seeds = sorted({r["seed"] for r in rows})
@@ -601,6 +623,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--noise-seeds", type=int, help="seeds per noise condition (overrides the config)")
     ap.add_argument("--jobs", type=int, help="parallel runs (overrides the config)")
     ap.add_argument("--report-only", action="store_true", help="write docs/results.md from the runs made so far")
+    ap.add_argument("--restore", action="store_true",
+                    help="first seed the empty work folders from the committed rows in docs/data (a fresh clone "
+                         "continues the report; rows of a learned planner whose checkpoint changed run again)")
     ap.add_argument("--no-progress", action="store_true")
     ns = ap.parse_args(argv)
     try:
@@ -609,6 +634,8 @@ def main(argv: list[str] | None = None) -> int:
                      if v is not None}
         config = dataclasses.replace(config, **overrides)
         check_unseen(config)
+        if ns.restore:
+            restore_all(config)
         if not ns.report_only:
             run_all(config, progress=not ns.no_progress)
         path = write_results(config)
