@@ -3,6 +3,7 @@ frontier on the robot's own candidates, the sparse dataset gives back the inputs
 resumes exactly, refuses a changed config, and its students explore through ``--planner student``."""
 
 import dataclasses
+import hashlib
 import json
 from pathlib import Path
 
@@ -163,6 +164,16 @@ def test_a_run_can_start_from_trained_students_and_refuses_other_networks(tmp_pa
     dagger(dataclasses.replace(SMOKE, init_students=str(first.checkpoint)), tmp_path / "tuned", max_iterations_here=0)
     tuned = torch.load(tmp_path / "tuned" / "checkpoint.pt", weights_only=True)
     assert tuned["iteration"] == 0 and tuned["dagger_config"]["init_students"] == str(first.checkpoint)
+    # Recorded by hash as it was at the start: a resumed run keeps that record though the file has changed since.
+    record = {"path": str(first.checkpoint), "sha256": hashlib.sha256(first.checkpoint.read_bytes()).hexdigest()}
+    assert json.loads((tmp_path / "tuned" / "config.json").read_text())["starts_from"] == record
+    dagger(SMOKE, tmp_path / "first", resume=True)  # its checkpoint.pt changes
+    dagger(dataclasses.replace(SMOKE, init_students=str(first.checkpoint), iterations=1), tmp_path / "tuned",
+           resume=True)
+    assert json.loads((tmp_path / "tuned" / "config.json").read_text())["starts_from"] == record
+    from mjexplore.learning.ship import dagger_card
+
+    assert dagger_card(tmp_path / "tuned", tmp_path / "s.pt")["starts_from"] == record
     for key in start:
         torch.testing.assert_close(tuned["students"][0][key], start[key], rtol=0, atol=0)
     with pytest.raises(MjexploreError, match="init_students holds other students"):

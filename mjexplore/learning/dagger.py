@@ -24,6 +24,7 @@ last checkpoint; a chunk written before an interruption is reused, not collected
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import time
@@ -493,7 +494,8 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
         rng.bit_generator.state = state["numpy_rng"]
         progress = Progress(int(state["iteration"]), float(state["best"]["score"]), int(state["best"]["iteration"]))
     trim_rows(log_path, lambda rows: [r for r in rows if int(r["iteration"]) <= progress.iteration])
-    atomic_write_json(out / "config.json", {"dagger_config": config.to_dict(), **_network_record(nets)})
+    starts_from = _start_record(config, out, resume)
+    atomic_write_json(out / "config.json", {"dagger_config": config.to_dict(), **_network_record(nets), **starts_from})
     with MissionRunner(config, config.workers) as runner:
         expert_val = _expert_validation(config, out, runner)
 
@@ -551,6 +553,20 @@ def _network_record(nets: Networks) -> dict:
     if isinstance(nets, StudentNets):
         return {"student_config": nets.student_config.to_dict()}
     return {"actor_config": nets.actor_config.to_dict()}
+
+
+def _start_record(config: DaggerConfig, out: Path, resume: bool) -> dict:
+    """config.json's record of the checkpoint the run started from, by path and SHA-256, taken when it started:
+    shipping may overwrite that file later (a resumed run keeps the record it has)."""
+    path = config.init_teacher or config.init_students
+    if path is None:
+        return {}
+    stored = out / "config.json"
+    if resume and stored.exists():
+        kept = json.loads(stored.read_text()).get("starts_from")
+        if kept:
+            return {"starts_from": kept}
+    return {"starts_from": {"path": str(path), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}}
 
 
 def _round(value: float | None) -> float | str:

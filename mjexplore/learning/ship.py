@@ -170,6 +170,7 @@ def dagger_card(run: Path, shipped: Path) -> dict:
                {"kind": "student", "variant": dc["variant"], "student_config": cfg["student_config"]})
     return {**network, "trainer": "dagger", "robots": dc["robots"],
             "file": shipped.name, "expert": dc["expert"], "hardware": _hardware(), "dagger_config": dc,
+            **({"starts_from": cfg["starts_from"]} if "starts_from" in cfg else {}),
             "maps": list(dc["maps"]) + procedural,
             "iterations": iterations, "best_iteration": int(best["best"]["iteration"]),
             "decisions_labelled": labels_collected(run, iterations),
