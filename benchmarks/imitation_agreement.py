@@ -12,27 +12,32 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_json
 from mjexplore.learning.dagger import collect, make_networks, read_config
 from mjexplore.learning.distill import plan_windows, window_loss
 from mjexplore.learning.imitation_data import ImitationData, chunk_arrays
 
-FRESH_ITERATION = 1000
-"""Missions are those of this DAgger iteration: seeds no run of up to 1000 iterations collected."""
+FRESH_SEED_OFFSET = 1_000_003
+"""The missions are iteration 0's of the config with its seed moved by this much: seeds no DAgger run of the
+config collected, nor validated on (`VALIDATION_SEED_OFFSET`)."""
 
 
 def agreement(config, checkpoint: Path, episodes: int) -> dict:
     start = {"init_teacher": str(checkpoint)} if config.network == "teacher" else {"init_students": str(checkpoint)}
-    config = dataclasses.replace(config, **start, beta0=0.0, label_fraction=1.0, episodes_per_iteration=episodes)
-    nets = make_networks(config)
+    nets = make_networks(dataclasses.replace(config, **start))
     nets.start()
-    decisions, times = collect(config, FRESH_ITERATION, nets)
+    fresh = dataclasses.replace(config, seed=config.seed + FRESH_SEED_OFFSET, beta0=0.0, label_fraction=1.0,
+                                episodes_per_iteration=episodes)
+    decisions, times = collect(fresh, 0, nets)
     data = ImitationData.concat([chunk_arrays(decisions)], config.robots)
+    weight = data.arrays["weight"] > 0
     rng = np.random.default_rng(config.seed)
     correct = count = 0
     nll = 0.0
@@ -47,7 +52,6 @@ def agreement(config, checkpoint: Path, episodes: int) -> dict:
         for net, loss_of, sequences in runs:
             hidden = None
             for window in plan_windows(sequences, config.batch_size, config.seq_len, rng):
-                weight = data.arrays["weight"] > 0
                 if loss_of is window_loss:
                     window = window._replace(valid=window.valid & weight[window.index])
                 loss, c, k, hidden = loss_of(net, data, window, hidden)
@@ -69,12 +73,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=None)
     ns = p.parse_args(argv)
     torch.set_num_threads(1)
-    config = read_config(ns.config)
-    if ns.robots is not None:
-        config = dataclasses.replace(config, robots=ns.robots)
-    if ns.maps == "validation":
-        config = dataclasses.replace(config, maps=tuple(config.validation_maps), procedural_maps=0)
-    result = {"config": str(ns.config), "maps": ns.maps} | agreement(config, ns.checkpoint, ns.episodes)
+    try:
+        config = read_config(ns.config)
+        if ns.robots is not None:
+            config = dataclasses.replace(config, robots=ns.robots)
+        if ns.maps == "validation":
+            config = dataclasses.replace(config, maps=tuple(config.validation_maps), procedural_maps=0)
+        result = {"config": str(ns.config), "maps": ns.maps} | agreement(config, ns.checkpoint, ns.episodes)
+    except MjexploreError as exc:
+        print(f"imitation_agreement: error: {error_line(exc)}", file=sys.stderr)
+        return 2
     print(json.dumps(result))
     if ns.out:
         atomic_write_json(ns.out, result)

@@ -1,7 +1,8 @@
-"""Atomic file writes: a crash mid-write leaves the old file (or none), never a truncated one."""
+"""Atomic file writes: a crash mid-write leaves the old file (or none), never a truncated one; file hashes."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
@@ -77,3 +78,12 @@ def refuse_nonempty_run_folder(out: Path, checkpoint: str, reusable: tuple[str, 
                              "--out folder (or empty this one) to start afresh")
     raise MjexploreError(f"{out} is not empty ({shown}) and holds no {checkpoint} to resume; choose another --out "
                          "folder or empty this one")
+
+
+def sha256_file(path: str | Path) -> str:
+    """The SHA-256 of a file's bytes, read in blocks (checkpoints are megabytes)."""
+    h = hashlib.sha256()
+    with Path(path).open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

@@ -157,6 +157,21 @@ def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
     assert len(load_students(tmp_path / "ck" / "student-v1-2robots.pt", n_robots=2)) == 2
 
 
+def test_missions_on_two_worker_processes_are_those_of_one():
+    from mjexplore.learning.dagger import make_networks, validate
+    from mjexplore.learning.dagger_missions import Mission, MissionRunner
+
+    config = dataclasses.replace(SMOKE, validation_episodes=2)
+    nets = make_networks(config)
+    with MissionRunner(config, 2, make_networks) as runner:
+        assert runner.pool is not None
+        two = [validate(nets, config, runner), validate(None, config, runner)]
+    assert runner.pool is None
+    assert two == [validate(nets, config), validate(None, config)]
+    with pytest.raises(ValueError, match="mission kind 'students'"):
+        Mission("students", "tiny/offices", 0)
+
+
 def test_a_run_can_start_from_trained_students_and_refuses_other_networks(tmp_path):
     first = dagger(SMOKE, tmp_path / "first", max_iterations_here=1)
     start = torch.load(first.checkpoint, weights_only=True)["students"][0]

@@ -11,7 +11,8 @@ from mjexplore.policies.checkpoint import load_actor, load_students
 from mjexplore.experiments.sweep import load_results
 from mjexplore.experiments.results import (ReportConfig, check_unseen, label, restore_all, run_all, sweeps,
                                           write_results)
-from mjexplore.experiments.runs import spec_of
+from mjexplore.experiments import report_data
+from mjexplore.experiments.runs import read_results_csv, spec_of, write_results_csv
 from mjexplore.learning.ship import ShipPlan, ship
 from test_train_sac import TINY
 
@@ -133,6 +134,21 @@ def test_report_runs_every_part_and_writes_results(shipped, tmp_path):
     bare = dataclasses.replace(config, work=str(tmp_path / "bare"))
     restore_all(bare)
     assert load_results(tmp_path / "bare" / "main")[0] == [] and load_results(tmp_path / "bare" / "teacher")[0]
+    # Of two cells, only Figure 9's (the highest comm rate) is left to run again.
+    two = tmp_path / "two-cells"
+    rows = read_results_csv(tmp_path / "docs" / "data" / "main.csv")
+    more = [dict(r, comm_success=0.6, key=r["key"].replace("|0.8|", "|0.6|")) for r in rows]
+    write_results_csv(two / "main.csv", rows + more)
+    sweep = dataclasses.replace(sweeps(config)["main"][0], out_dir=two / "work")
+    assert report_data.restore(sweep, "main", two, figure9=True) == len(more)
+    assert {r["comm_success"] for r in load_results(two / "work")[0]} == {0.6}
+    assert report_data.restore(sweep, "main", two, figure9=True) == 0  # a folder with rows is never overwritten
+    # A record that does not name a planner's checkpoint (or names another) has its rows run again.
+    (two / "work" / "checkpoints.json").write_text("{}")
+    assert report_data.drop_stale(sweep, "main") == sum(r["planner"] == config.students[0] for r in more)
+    (two / "work" / "checkpoints.json").write_text("[1]")
+    with pytest.raises(MjexploreError, match="not a checkpoint record"):
+        report_data.drop_stale(sweep, "main")
 
 
 def test_labels_name_the_variants():

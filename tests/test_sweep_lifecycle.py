@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from mjexplore.app.cli import main as cli
-from mjexplore.experiments.sweep import LOCK_FILE, RunSpec, _folder_lock, load_results, run_sweep, SweepConfig
+from mjexplore.experiments.sweep import LOCK_FILE, RunSpec, folder_lock, load_results, run_sweep, SweepConfig
 from test_sweep import fake_runner
 
 TESTS_DIR = os.path.dirname(os.path.abspath(__file__))
@@ -120,14 +120,14 @@ def test_a_killed_sweep_leaves_no_worker_running_and_its_folder_free(tmp_path, s
 
 def test_a_folder_in_use_is_refused_in_one_line_and_free_again_after(tmp_path, capsys):
     out = tmp_path / "busy"
-    with _folder_lock(out):
+    with folder_lock(out):
         assert cli(["benchmark", *flags(out, jobs=1)]) == 2
         err = capsys.readouterr().err
         assert err == f"mjexplore: error: {out} is in use by another sweep (pid {os.getpid()}); wait for it to " \
                       "finish, stop it, or use another --out folder\n"
         assert not (out / "results.csv").exists()  # refused before touching anything
     assert (out / LOCK_FILE).read_text() == f"{os.getpid()}\n"
-    with _folder_lock(out):  # released when its holder is done
+    with folder_lock(out):  # released when its holder is done
         pass
 
 

@@ -322,8 +322,6 @@ def _train_team_run(ns: argparse.Namespace, read_config, run) -> int:
     config = read_config(ns.config)
     if ns.robots is not None:
         config = dataclasses.replace(config, robots=ns.robots)
-    if getattr(ns, "workers", None) is not None:
-        config = dataclasses.replace(config, workers=ns.workers)
     result = dataclasses.asdict(run(config, ns.out, resume=ns.resume))
     names = {"out_dir": "out", "best_checkpoint": "best"}
     print(json.dumps({names.get(k, k): str(v) if isinstance(v, Path) else v for k, v in result.items()}))
@@ -339,9 +337,15 @@ def cmd_train_dmedrl(ns: argparse.Namespace) -> int:
 
 def cmd_train_dagger(ns: argparse.Namespace) -> int:
     _require_torch()
+    import dataclasses
+
     from mjexplore.learning.dagger import dagger, read_config
 
-    return _train_team_run(ns, read_config, dagger)
+    def read(path):
+        config = read_config(path)
+        return config if ns.workers is None else dataclasses.replace(config, workers=ns.workers)
+
+    return _train_team_run(ns, read, dagger)
 
 
 def cmd_distill(ns: argparse.Namespace) -> int:

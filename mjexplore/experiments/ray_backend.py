@@ -21,7 +21,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from mjexplore.experiments.runs import RunSpec, SweepConfig, call_runner, init_worker, one_line
+from mjexplore.experiments.runs import RunSpec, SweepConfig, call_runner, one_line
+from mjexplore.procpool import init_worker
 from mjexplore.ray_cluster import connect, require_ray
 
 MAX_RETRIES = 3

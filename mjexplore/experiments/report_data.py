@@ -12,7 +12,6 @@ Per sweep ``NAME`` (`mjexplore.experiments.results.sweeps`) ``docs/data`` holds 
 
 from __future__ import annotations
 
-import hashlib
 import json
 import sys
 from pathlib import Path
@@ -21,7 +20,8 @@ from mjexplore.errors import MjexploreError
 from mjexplore.experiments.report import figure9_cell
 from mjexplore.experiments.runs import (CONDITIONS_JSON, RESULTS_CSV, RUNS_DIR, SweepConfig, load_results,
                                         read_results_csv, spec_of, write_results_csv)
-from mjexplore.fileio import atomic_write_json, atomic_write_text
+from mjexplore.experiments.sweep import folder_lock
+from mjexplore.fileio import atomic_write_json, atomic_write_text, sha256_file
 from mjexplore.policies.planners import checkpoint_for
 from mjexplore.policies.registry import LEARNED
 
@@ -41,72 +41,83 @@ def checkpoint_hashes(sweep: SweepConfig) -> dict[str, str]:
         for n in sweep.robots:
             try:
                 file = checkpoint_for(path if sep else None, name, n)
-                out[f"{planner}|{n}"] = hashlib.sha256(file.read_bytes()).hexdigest()
+                out[f"{planner}|{n}"] = sha256_file(file)
             except (MjexploreError, OSError):
                 continue  # no checkpoint: the sweep's own input check says so
     return out
 
 
 def drop_stale(sweep: SweepConfig, name: str) -> int:
-    """Drop the rows (and run records) of learned planners whose checkpoint differs from the one they ran with;
-    returns how many. A folder without a record (made before records were kept) is taken as current."""
+    """Drop the rows (and run records) of learned planners whose checkpoint differs from the one they ran with,
+    or that the record does not name; returns how many. A folder with rows and no record (made before records
+    were kept) is taken as current, and says so."""
     folder = sweep.out_dir
-    now = checkpoint_hashes(sweep)
-    record = folder / CHECKPOINTS_JSON
-    if not record.exists():
-        return 0
-    then = json.loads(record.read_text(encoding="utf-8"))
-    stale = {k for k, h in now.items() if then.get(k, h) != h}
-    rows, _ = load_results(folder)
-    keep = [r for r in rows if f"{r['planner']}|{r['robots']}" not in stale]
-    if len(keep) == len(rows):
-        return 0
-    for r in rows:
-        if f"{r['planner']}|{r['robots']}" in stale:
+    with folder_lock(folder):
+        rows, _ = load_results(folder)
+        then = _record(folder)
+        if then is None:
+            if rows:
+                print(f"report: {name}: {folder / CHECKPOINTS_JSON} is missing; its rows are taken as made with the "
+                      "current checkpoints", file=sys.stderr)
+            return 0
+        now = checkpoint_hashes(sweep)
+        stale = {k for k, h in now.items() if then.get(k) != h}
+        gone = [r for r in rows if f"{r['planner']}|{r['robots']}" in stale]
+        if not gone:
+            return 0
+        for r in gone:
             (folder / RUNS_DIR / f"{spec_of(r).safe_key}.json").unlink(missing_ok=True)
-    write_results_csv(folder / RESULTS_CSV, keep)
-    print(f"report: {name}: {len(rows) - len(keep)} runs of {', '.join(sorted(stale))} are run again (their "
-          "checkpoint changed)", file=sys.stderr)
-    return len(rows) - len(keep)
+        write_results_csv(folder / RESULTS_CSV, [r for r in rows if r not in gone])
+    print(f"report: {name}: {len(gone)} runs of {', '.join(sorted(stale))} are run again (their checkpoint changed)",
+          file=sys.stderr)
+    return len(gone)
 
 
 def stamp(sweep: SweepConfig) -> None:
-    """Record the checkpoints the sweep's learned planners run with now (once its stale rows are dropped)."""
-    sweep.out_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(sweep.out_dir / CHECKPOINTS_JSON, checkpoint_hashes(sweep))
+    """Record the checkpoints the sweep's learned planners run with now (once its stale rows are dropped); an entry
+    whose checkpoint cannot be read now keeps its hash, so that its rows are judged when it can."""
+    with folder_lock(sweep.out_dir):
+        kept = _record(sweep.out_dir) or {}
+        atomic_write_json(sweep.out_dir / CHECKPOINTS_JSON, kept | checkpoint_hashes(sweep))
 
 
 def restore(sweep: SweepConfig, name: str, data: Path, figure9: bool = False) -> int:
     """Seed an empty sweep folder from ``data/NAME.*``; returns the rows restored (0: the folder had rows, or
     there is no committed copy). ``figure9``: the sweep draws Figure 9, whose runs' curves are not in the rows;
-    those of them without committed curves are left out, so that the sweep runs them again."""
+    those of them without committed curves are left out, so that the sweep runs them again. The rows are written
+    last: a restore cut short leaves a folder without rows, which the next one restores again."""
     folder, rows_file = sweep.out_dir, data / f"{name}.csv"
-    if load_results(folder)[0] or not rows_file.exists():
+    if not rows_file.exists():
         return 0
-    rows = read_results_csv(rows_file)
-    figures = _read_json(data / f"{name}.{FIGURES_JSON}") or {}
-    areas, curves = dict(figures.get("free_area_m2", {})), figures.get("curves", {})
-    for r in rows:  # committed before the figure data was kept: the mission says its free area
-        if r["map"] not in areas:
-            areas[r["map"]] = _free_area_m2(r["map"], r["robots"], r["seed"])
-    cell = figure9_cell(rows, areas) if figure9 else None
-    committed = len(rows)
-    rows = [r for r in rows if (r["map"], r["robots"], r["comm_success"]) != cell or r["key"] in curves]
-    (folder / RUNS_DIR).mkdir(parents=True, exist_ok=True)
-    for r in rows:
-        body = {RESTORED: f"{data.name}/{rows_file.name}", "spec": {"map": r["map"]}}
-        if r["map"] in areas:
-            body["free_area_m2"] = areas[r["map"]]
-        if r["key"] in curves:
-            body["curve"] = curves[r["key"]]
-        atomic_write_json(folder / RUNS_DIR / f"{spec_of(r).safe_key}.json", body)
-    write_results_csv(folder / RESULTS_CSV, rows)
-    for suffix, target in ((CONDITIONS_JSON, CONDITIONS_JSON), (CHECKPOINTS_JSON, CHECKPOINTS_JSON)):
-        source = data / f"{name}.{suffix}"
-        if source.exists():
-            atomic_write_text(folder / target, source.read_text(encoding="utf-8"))
-    if not (folder / CHECKPOINTS_JSON).exists():  # committed before the record was kept: taken as current
-        stamp(sweep)
+    with folder_lock(folder):
+        if load_results(folder)[0]:
+            return 0
+        rows = read_results_csv(rows_file)
+        figures = _read_json(data / f"{name}.{FIGURES_JSON}") or {}
+        areas, curves = dict(figures.get("free_area_m2", {})), figures.get("curves", {})
+        for r in rows:  # committed before the figure data was kept: the mission says its free area
+            if r["map"] not in areas:
+                areas[r["map"]] = _free_area_m2(r["map"], r["robots"], r["seed"])
+        cell = figure9_cell(rows, areas) if figure9 else None
+        committed = len(rows)
+        rows = [r for r in rows if (r["map"], r["robots"], r["comm_success"]) != cell or r["key"] in curves]
+        for suffix in (CONDITIONS_JSON, CHECKPOINTS_JSON):
+            source = data / f"{name}.{suffix}"
+            if source.exists():
+                atomic_write_text(folder / suffix, source.read_text(encoding="utf-8"))
+        if not (data / f"{name}.{CHECKPOINTS_JSON}").exists():  # committed before the record was kept
+            print(f"report: {name}: {data / (name + '.' + CHECKPOINTS_JSON)} is missing; the committed rows are "
+                  "taken as made with the current checkpoints", file=sys.stderr)
+            atomic_write_json(folder / CHECKPOINTS_JSON, checkpoint_hashes(sweep))
+        (folder / RUNS_DIR).mkdir(parents=True, exist_ok=True)
+        for r in rows:
+            body = {RESTORED: f"{data.name}/{rows_file.name}", "spec": {"map": r["map"]}}
+            if r["map"] in areas:
+                body["free_area_m2"] = areas[r["map"]]
+            if r["key"] in curves:
+                body["curve"] = curves[r["key"]]
+            atomic_write_json(folder / RUNS_DIR / f"{spec_of(r).safe_key}.json", body)
+        write_results_csv(folder / RESULTS_CSV, rows)
     left = (f"; {committed - len(rows)} runs of Figure 9's cell {cell} run again (their curves are not committed)"
             if committed > len(rows) else "")
     print(f"report: {name}: {len(rows)} runs restored from {rows_file}{left}", file=sys.stderr)
@@ -126,9 +137,24 @@ def save(sweep: SweepConfig, name: str, data: Path, figure_keys: set[str]) -> No
             areas[r["map"]] = m["free_area_m2"]
         if r["key"] in figure_keys and m.get("curve"):
             curves[r["key"]] = {k: m["curve"][k] for k in ("t_s", "explored_m2") if k in m["curve"]}
+    target = data / f"{name}.{FIGURES_JSON}"
     if areas or curves:
         text = json.dumps({"free_area_m2": areas, "curves": curves}, separators=(",", ":"))
-        atomic_write_text(data / f"{name}.{FIGURES_JSON}", text + "\n")
+        atomic_write_text(target, text + "\n")
+    else:
+        target.unlink(missing_ok=True)  # a stale copy from an earlier report
+
+
+def _record(folder: Path) -> dict[str, str] | None:
+    """The folder's checkpoint record; None where there is none."""
+    path = folder / CHECKPOINTS_JSON
+    if not path.exists():
+        return None
+    record = _read_json(path)
+    if not isinstance(record, dict):
+        raise MjexploreError(f"{path}: not a checkpoint record (JSON of planner|robots -> SHA-256); delete it to "
+                             "take the folder's rows as current, or the folder to run them again")
+    return record
 
 
 def _free_area_m2(map_spec: str, robots: int, seed: int) -> float:

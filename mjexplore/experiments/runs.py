@@ -2,26 +2,20 @@
 
 A `RunSpec` names one episode; `SweepConfig` the grid; `expand` lists its runs; `default_runner` (or
 `NoisyRunner`, LiDAR noise on every robot) runs one with `run_episode`; `call_runner` turns a run's exception into
-an error message; `init_worker` sets up a worker process (and makes a local one die with its sweep). Rows of
-``results.csv`` are built by `row_from_metrics` and read back by `load_results`.
+an error message (workers are set up by `mjexplore.procpool.init_worker`). Rows of ``results.csv`` are built by
+`row_from_metrics` and read back by `load_results`.
 """
 
 from __future__ import annotations
 
 import csv
-import ctypes
 import dataclasses
 import hashlib
 import io
 import itertools
 import json
 import math
-import os
 import re
-import signal
-import sys
-import threading
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -412,45 +406,6 @@ def call_runner(runner: Callable[[RunSpec], dict], spec: RunSpec) -> tuple[dict 
         return runner(spec), None
     except Exception as exc:  # noqa: BLE001  (every failure becomes an error row, none stops the sweep)
         return None, one_line(f"{type(exc).__name__}: {exc}")
-
-
-def init_worker(parent_pid: int | None = None) -> None:
-    """Set up a worker process; with ``parent_pid`` (local workers) it also dies when that sweep dies."""
-    # J workers each spawning one thread per core would oversubscribe the machine.
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    if parent_pid is not None:
-        _die_with_parent(parent_pid)
-
-
-PR_SET_PDEATHSIG = 1
-"""Linux ``prctl`` option: the signal the kernel sends a process when its parent dies."""
-
-
-def _die_with_parent(parent_pid: int) -> None:
-    """Make this worker end when the sweep that started it ends, however it ends.
-
-    A sweep killed with SIGKILL cannot stop its workers, and they would run their episode to the end and then
-    wait for work for ever. On Linux the kernel sends them SIGTERM (``PR_SET_PDEATHSIG``); elsewhere a daemon
-    thread polls the parent pid once a second.
-    """
-    watch = True
-    if sys.platform.startswith("linux"):
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            watch = libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0
-        except (OSError, AttributeError):  # no prctl in this libc: fall back to polling
-            watch = True
-    if os.getppid() != parent_pid:  # the sweep died before the request was made: no one would signal
-        os._exit(1)
-    if watch:
-        threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True, name="parent-watch").start()
-
-
-def _watch_parent(parent_pid: int) -> None:
-    while os.getppid() == parent_pid:
-        time.sleep(1.0)
-    os._exit(1)
 
 
 def run_episode(spec: "RunSpec", lidar_noise=None, sim_backend: str = "physics", full_comm: bool = False) -> dict:

@@ -42,10 +42,11 @@ from pathlib import Path
 from mjexplore.errors import MjexploreError, error_line
 from mjexplore.fileio import atomic_write_json
 from mjexplore.sim import BACKENDS as SIM_BACKENDS
+from mjexplore.procpool import init_worker, terminate_pool
 from mjexplore.experiments.runs import (BACKENDS, RESULTS_CSV, RUNS_DIR, LOCK_FILE, COLUMNS, RunSpec, SweepConfig,
                                         SweepOutcome, expand, default_runner, NoisyRunner, _check_conditions,
                                         load_results, _csv_line, write_results_csv, _limit_text, row_from_metrics,
-                                        _error_row, one_line, call_runner, init_worker)
+                                        _error_row, one_line, call_runner)
 
 try:
     import fcntl
@@ -79,7 +80,7 @@ def _stop_on_sigterm():
 
 
 @contextlib.contextmanager
-def _folder_lock(out_dir: Path):
+def folder_lock(out_dir: Path):
     """Hold ``out_dir/.lock`` for the sweep's life; refuse when another sweep holds it.
 
     Two sweeps in one folder would both run every run (each reads ``results.csv`` before the other writes) and
@@ -141,18 +142,6 @@ class _Recorder:
 
     def close(self) -> None:
         self._file.close()
-
-
-def _terminate(executor: ProcessPoolExecutor) -> None:
-    # Python 3.11 has no public way to stop workers mid-run (3.14 adds terminate_workers()). Take the processes
-    # before shutdown(), which forgets them.
-    processes = list((getattr(executor, "_processes", None) or {}).values())
-    executor.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        if process.is_alive():
-            process.terminate()
-    for process in processes:
-        process.join(timeout=5.0)
 
 
 def _resume(config: SweepConfig, retry_errors: bool) -> tuple[list[RunSpec], int, int]:
@@ -224,7 +213,7 @@ def run_sweep(config: SweepConfig, runner: Callable[[RunSpec], dict] = default_r
             KeyboardInterrupt) when SIGTERM stopped the sweep.
     """
     _check_inputs(config, runner)
-    with _folder_lock(config.out_dir), _stop_on_sigterm():
+    with folder_lock(config.out_dir), _stop_on_sigterm():
         return _locked_sweep(config, runner, progress, retry_errors)
 
 
@@ -291,12 +280,12 @@ def _run_parallel(config: SweepConfig, runner, todo: list[RunSpec], finished) ->
                     result = None, one_line(f"{type(exc).__name__}: {exc}")
                 finished(spec, result)
     except BrokenProcessPool:
-        _terminate(executor)
+        terminate_pool(executor)
         raise MjexploreError(f"a worker process died (crash or out of memory) with {len(pending)} runs unfinished; "
                              f"finished rows are kept in {config.out_dir / RESULTS_CSV}; run again to resume, "
                              f"with --jobs 1 to see which run kills it") from None
     except BaseException:
-        _terminate(executor)
+        terminate_pool(executor)
         raise
     executor.shutdown(wait=True)
 

@@ -24,7 +24,6 @@ last checkpoint; a chunk written before an interruption is reused, not collected
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import math
 import time
@@ -39,7 +38,7 @@ from mjexplore.decision.candidates import LocalCandidates
 from mjexplore.decision.observation import N_MAP_LAYERS
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
 from mjexplore.errors import MjexploreError
-from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder
+from mjexplore.fileio import atomic_write_json, refuse_nonempty_run_folder, sha256_file
 from mjexplore.learning.config import (SEED_RULE, ConfigKeyError, Rule, at_least, between, check_fields, load_config,
                                        names, nest_components, one_of, positive, procedural_maps_list, widths)
 from mjexplore.learning.csvlog import append_rows, trim_rows
@@ -325,7 +324,7 @@ def collect(config: DaggerConfig, iteration: int, nets: Networks,
     maps = config.training_maps()
     gids = [iteration * config.episodes_per_iteration + e for e in range(config.episodes_per_iteration)]
     missions = [Mission("collect", maps[g % len(maps)], episode_seed(config.seed, g), g, beta) for g in gids]
-    outcomes = (runner or MissionRunner(config, 1)).run(nets, missions)
+    outcomes = (runner or MissionRunner(config, 1, make_networks)).run(nets, missions)
     return [d for o in outcomes for d in o.decisions], [o.completion_s for o in outcomes]
 
 
@@ -335,7 +334,7 @@ def validate(nets: Networks | None, config: DaggerConfig, runner: MissionRunner 
     kind = "expert" if nets is None else "networks"
     missions = [Mission(kind, m, episode_seed(config.seed + VALIDATION_SEED_OFFSET, e))
                 for m in config.validation_maps for e in range(config.validation_episodes)]
-    outcomes = (runner or MissionRunner(config, 1)).run(nets, missions)
+    outcomes = (runner or MissionRunner(config, 1, make_networks)).run(nets, missions)
     return {"completion_s": float(np.mean([o.completion_s for o in outcomes])),
             "completed": float(np.mean([o.completed for o in outcomes]))}
 
@@ -496,7 +495,7 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
     trim_rows(log_path, lambda rows: [r for r in rows if int(r["iteration"]) <= progress.iteration])
     starts_from = _start_record(config, out, resume)
     atomic_write_json(out / "config.json", {"dagger_config": config.to_dict(), **_network_record(nets), **starts_from})
-    with MissionRunner(config, config.workers) as runner:
+    with MissionRunner(config, config.workers, make_networks) as runner:
         expert_val = _expert_validation(config, out, runner)
 
         def save(path: Path, with_training_state: bool) -> None:
@@ -561,12 +560,11 @@ def _start_record(config: DaggerConfig, out: Path, resume: bool) -> dict:
     path = config.init_teacher or config.init_students
     if path is None:
         return {}
-    stored = out / "config.json"
-    if resume and stored.exists():
-        kept = json.loads(stored.read_text()).get("starts_from")
-        if kept:
-            return {"starts_from": kept}
-    return {"starts_from": {"path": str(path), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}}
+    if resume:  # a run started before the record was kept cannot know what the file held then: null
+        stored = out / "config.json"
+        kept = json.loads(stored.read_text()).get("starts_from") if stored.exists() else None
+        return {"starts_from": kept or {"path": str(path), "sha256": None}}
+    return {"starts_from": {"path": str(path), "sha256": sha256_file(path)}}
 
 
 def _round(value: float | None) -> float | str:

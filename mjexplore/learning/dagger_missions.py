@@ -9,25 +9,31 @@ checkpoints are the same whatever ``workers`` is; only its wall time changes.
 from __future__ import annotations
 
 import multiprocessing
+import os
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal, get_args
 
 import numpy as np
 import torch
 
+from mjexplore.errors import MjexploreError
 from mjexplore.learning.imitation_data import Decision
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.metrics import completion_or_limit_s
 from mjexplore.mission.runner import Exploration, explore
 from mjexplore.policies.registry import make_selector
+from mjexplore.procpool import init_worker, terminate_pool
 from mjexplore.world.builder import build_world
 
 if TYPE_CHECKING:
     from mjexplore.decision.selectors.base import GoalSelector
     from mjexplore.learning.dagger import DaggerConfig, Networks
 
-KINDS = ("collect", "networks", "expert")
+Kind = Literal["collect", "networks", "expert"]
+KINDS: tuple[str, ...] = get_args(Kind)
 
 
 @dataclass(frozen=True)
@@ -35,11 +41,15 @@ class Mission:
     """One episode: ``collect`` (the expert labels; it drives with probability ``beta``, else the networks do),
     ``networks`` (the networks alone) or ``expert`` (the expert alone)."""
 
-    kind: str
+    kind: Kind
     map_spec: str
     seed: int
     episode: int = 0
     beta: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"mission kind {self.kind!r} is not one of {', '.join(KINDS)}")
 
 
 @dataclass(frozen=True)
@@ -70,26 +80,34 @@ def run_mission(config: DaggerConfig, nets: Networks | None, mission: Mission) -
 
 
 class MissionRunner:
-    """Runs missions, in order, here (``workers`` 1) or on a pool of spawned worker processes kept for the run."""
+    """Runs missions, in order, here (``workers`` 1) or on a pool of spawned worker processes kept for the run;
+    ``make_networks(config)`` builds a worker's networks, into which each call's weights are loaded."""
 
-    def __init__(self, config: DaggerConfig, workers: int):
+    def __init__(self, config: DaggerConfig, workers: int, make_networks: Callable[[DaggerConfig], Networks]):
         self.config = config
         self.pool = None
         if workers > 1:
-            # Spawned: the parent's threads and torch state stay out of the children; each child takes the parent's
-            # torch thread count, so that its networks compute what the parent's would.
+            # Spawned: the parent's threads and torch state stay out of the children. Each child takes the parent's
+            # torch thread count, so that its networks compute exactly what the parent's would.
             self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                            initializer=_init_worker, initargs=(config, torch.get_num_threads()))
+                                            initializer=_init_worker,
+                                            initargs=(config, make_networks, torch.get_num_threads(), os.getpid()))
 
     def run(self, nets: Networks | None, missions: list[Mission]) -> list[Outcome]:
         if self.pool is None or len(missions) < 2:
             return [run_mission(self.config, nets, m) for m in missions]
         payload = None if nets is None else nets.payload()
-        return list(self.pool.map(_run_remote, [payload] * len(missions), missions))
+        try:
+            return list(self.pool.map(_run_remote, [payload] * len(missions), missions))
+        except BrokenProcessPool:
+            self.close()
+            raise MjexploreError("a DAgger worker process died (crash or out of memory); the iteration's missions "
+                                 "are lost, the run's checkpoints kept: resume with --resume, with --workers 1 "
+                                 "to see which mission kills it") from None
 
     def close(self) -> None:
         if self.pool is not None:
-            self.pool.shutdown(cancel_futures=True)
+            terminate_pool(self.pool)  # at once: a mission of a dear expert runs for minutes
             self.pool = None
 
     def __enter__(self) -> MissionRunner:
@@ -99,20 +117,21 @@ class MissionRunner:
         self.close()
 
 
-_WORKER_CONFIG: DaggerConfig | None = None
+_WORKER: tuple | None = None
+"""(config, make_networks) of this worker process."""
 
 
-def _init_worker(config: DaggerConfig, torch_threads: int) -> None:
-    global _WORKER_CONFIG
-    _WORKER_CONFIG = config
+def _init_worker(config: DaggerConfig, make_networks: Callable, torch_threads: int, parent_pid: int) -> None:
+    global _WORKER
+    init_worker(parent_pid)
     torch.set_num_threads(torch_threads)
+    _WORKER = (config, make_networks)
 
 
 def _run_remote(payload: dict | None, mission: Mission) -> Outcome:
-    from mjexplore.learning.dagger import make_networks  # that module builds the runner: imported at call time
-
+    config, make_networks = _WORKER
     nets = None
     if payload is not None:
-        nets = make_networks(_WORKER_CONFIG)
+        nets = make_networks(config)
         nets.load(payload)
-    return run_mission(_WORKER_CONFIG, nets, mission)
+    return run_mission(config, nets, mission)

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import hashlib
 import io
 import json
 from collections.abc import Iterator
@@ -47,7 +46,7 @@ import torch
 from mjexplore.mission.comm import CommConfig, CommModel
 from mjexplore.decision.candidates import LocalCandidates, candidates_from_view
 from mjexplore.errors import MjexploreError
-from mjexplore.fileio import atomic_write_bytes, atomic_write_json
+from mjexplore.fileio import atomic_write_bytes, atomic_write_json, sha256_file
 from mjexplore.mapping.frontiers import ROUGH_GAIN_RAYS, Frontier, find_frontiers
 from mjexplore.world.lidar import LidarConfig
 from mjexplore.mapping.cells import FREE, OCCUPIED, UNKNOWN
@@ -336,14 +335,6 @@ def records_path(records: str | Path) -> Path:
     return path
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def build_dataset(teacher_ckpt: str | Path, records_dir: str | Path, out_dir: str | Path, views_per_record: int = 4,
                   comm: CommConfig = CommConfig(), seed: int = 0, progress: bool = False) -> DatasetInfo:
     """Generate (or finish) the distillation dataset of ``records_dir`` under ``out_dir``, its views replayed under
@@ -368,7 +359,7 @@ def build_dataset(teacher_ckpt: str | Path, records_dir: str | Path, out_dir: st
     params = {
         "views_per_record": views_per_record, "seed": seed, "comm_success": comm.success_prob,
         "comm_range_m": comm.range_m, "outage_s": comm.outage_s, "period_s": comm.period_s,
-        "teacher_sha256": _sha256(teacher_path),
+        "teacher_sha256": sha256_file(teacher_path),
         "records": [[ep.map, ep.seed, len(ep)] for ep in buffer.episodes],
     }
     manifest_path = out / MANIFEST
