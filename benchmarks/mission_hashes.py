@@ -4,6 +4,10 @@ A refactoring that claims "behaviour unchanged" runs this before and after and c
 same missions to the metric (wall-clock figures left out). The CLI is the contract both sides share, so the script
 runs against any checkout (``--root``), whatever its module layout.
 
+The stored file holds one machine's hashes. MuJoCo's physics is bit-identical on one machine, not across CPUs:
+on another VM (AMD EPYC) 3 of the 23 missions, all on physics, hashed differently at the commit whose hashes were
+stored, so compare two checkouts on one machine (``--root OLD`` against this one) rather than against the file.
+
     python benchmarks/mission_hashes.py [--root CHECKOUT] [--out FILE.json] [--check FILE.json]
 """
 
