@@ -8,7 +8,7 @@ from pathlib import Path
 import mjexplore
 
 PACKAGE = Path(mjexplore.__file__).parent
-LEAVES = ("errors", "fileio", "paths", "ray_cluster", "validation")
+LEAVES = ("errors", "fileio", "paths", "procpool", "ray_cluster", "validation")
 """Utilities every stage may use (they import no stage)."""
 STAGES = ("maps", "world", "sim", "mapping", "planning", "navigation", "decision", "mission", "viz", "envs", "policies",
           "learning", "experiments", "app")

@@ -4,6 +4,9 @@ Why: labelling is most of a DAgger run's time (an expert that simulates the miss
 episode), and every mission of an iteration is independent: seeded by its episode alone and acted by the
 iteration's fixed weights. So they run side by side on ``workers`` processes, and a run's chunks, log and
 checkpoints are the same whatever ``workers`` is; only its wall time changes.
+
+``config`` below is the run's `mjexplore.learning.dagger.DaggerConfig` and ``nets`` its networks (not imported:
+that module builds on this one).
 """
 
 from __future__ import annotations
@@ -30,7 +33,6 @@ from mjexplore.world.builder import build_world
 
 if TYPE_CHECKING:
     from mjexplore.decision.selectors.base import GoalSelector
-    from mjexplore.learning.dagger import DaggerConfig, Networks
 
 Kind = Literal["collect", "networks", "expert"]
 KINDS: tuple[str, ...] = get_args(Kind)
@@ -61,12 +63,12 @@ class Outcome:
     """The decisions a ``collect`` mission recorded."""
 
 
-def run_episode(selector: GoalSelector, map_spec: str, config: DaggerConfig, seed: int) -> dict:
+def run_episode(selector: GoalSelector, map_spec: str, config, seed: int) -> dict:
     world = build_world(resolve_map(map_spec), config.robots, seed=seed)
     return explore(Exploration(world, selector, config.explore, seed=seed))
 
 
-def run_mission(config: DaggerConfig, nets: Networks | None, mission: Mission) -> Outcome:
+def run_mission(config, nets, mission: Mission) -> Outcome:
     if mission.kind == "collect":
         selector = nets.collector(make_selector(config.expert), mission.beta, np.random.default_rng(mission.seed),
                                   mission.episode, mission.seed)
@@ -83,7 +85,7 @@ class MissionRunner:
     """Runs missions, in order, here (``workers`` 1) or on a pool of spawned worker processes kept for the run;
     ``make_networks(config)`` builds a worker's networks, into which each call's weights are loaded."""
 
-    def __init__(self, config: DaggerConfig, workers: int, make_networks: Callable[[DaggerConfig], Networks]):
+    def __init__(self, config, workers: int, make_networks: Callable):
         self.config = config
         self.pool = None
         if workers > 1:
@@ -93,7 +95,7 @@ class MissionRunner:
                                             initializer=_init_worker,
                                             initargs=(config, make_networks, torch.get_num_threads(), os.getpid()))
 
-    def run(self, nets: Networks | None, missions: list[Mission]) -> list[Outcome]:
+    def run(self, nets, missions: list[Mission]) -> list[Outcome]:
         if self.pool is None or len(missions) < 2:
             return [run_mission(self.config, nets, m) for m in missions]
         payload = None if nets is None else nets.payload()
@@ -121,7 +123,7 @@ _WORKER: tuple | None = None
 """(config, make_networks) of this worker process."""
 
 
-def _init_worker(config: DaggerConfig, make_networks: Callable, torch_threads: int, parent_pid: int) -> None:
+def _init_worker(config, make_networks: Callable, torch_threads: int, parent_pid: int) -> None:
     global _WORKER
     init_worker(parent_pid)
     torch.set_num_threads(torch_threads)
