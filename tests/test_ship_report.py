@@ -12,7 +12,7 @@ from mjexplore.experiments.sweep import load_results
 from mjexplore.experiments.results import (ReportConfig, check_unseen, label, restore_all, run_all, sweeps,
                                           write_results)
 from mjexplore.experiments import report_data
-from mjexplore.experiments.runs import read_results_csv, spec_of, write_results_csv
+from mjexplore.experiments.runs import SweepConfig, read_results_csv, spec_of, write_results_csv
 from mjexplore.learning.ship import ShipPlan, ship
 from test_train_sac import TINY
 
@@ -220,3 +220,19 @@ def test_a_teacher_trained_by_dagger_draws_with_the_imitation_runs(tmp_path, mon
     monkeypatch.setattr(plt, "close", recording_close)
     assert _learning_figure([sac_teacher, dagger_teacher], tmp_path / "a.png")
     assert legends[0][1] == ["3 robots, event"] and legends[0][2] == ["teacher, 4 robots, DAgger"]
+
+
+def test_a_planners_rules_revision_is_part_of_its_record(monkeypatch, tmp_path):
+    """Rows of a learned planner whose rules around the network changed (its `rules_revision`) run again, as when
+    its checkpoint changes; a revision 0 keeps the bare checkpoint hash (records made before revisions hold)."""
+    from mjexplore.fileio import sha256_file
+    from mjexplore.policies.planners import MrSacPlanner, StudentPlanner, checkpoint_for
+
+    sweep = SweepConfig(maps=("tiny/offices",), planners=("mrsac", "student"), robots=(3,), out_dir=tmp_path)
+    hashes = report_data.checkpoint_hashes(sweep)
+    assert hashes["student|3"] == sha256_file(checkpoint_for(None, "student", 3))
+    assert StudentPlanner.rules_revision == 0
+    assert hashes["mrsac|3"] == f"{sha256_file(checkpoint_for(None, 'mrsac', 3))}+rules={MrSacPlanner.rules_revision}"
+    monkeypatch.setattr(MrSacPlanner, "rules_revision", MrSacPlanner.rules_revision + 1)
+    after = report_data.checkpoint_hashes(sweep)
+    assert after["mrsac|3"] != hashes["mrsac|3"] and after["student|3"] == hashes["student|3"]

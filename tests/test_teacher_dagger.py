@@ -129,6 +129,30 @@ def test_feature_layers_draw_each_robots_values_on_the_team_observation_and_hear
         assert len({g.xy for g in goals if g is not None}) == 3
 
 
+def test_the_team_never_sends_a_robot_to_a_frontier_it_gave_up_on():
+    """As the training env's mask: a robot that gave up a frontier (reached it, and it stayed) is not sent again;
+    a teammate that did not give it up may be (a 5-robot teacher once sent two robots back and forth until the time
+    limit while three idled beside the last frontiers)."""
+    exp, views = _team_views()
+    planner = MrSacPlanner(actor=Actor(ActorConfig(n_robots=3, n_feature_layers=5)), commit=False)
+    planner.reset(3, np.random.default_rng(0))
+    cand, _ = planner.team_candidates(views)
+    gone = cand.frontier_xy[:2]
+    exp.blacklist[0] += list(gone)
+    assert views[0].given_up_xy.shape == (0, 2)
+    views = [exp.view(i) for i in range(3)]
+    np.testing.assert_array_equal(views[0].given_up_xy, gone)
+    after, mask = planner.team_candidates(views)
+    gone_px = [p for p, k in cand.pixel_to_frontier.items() if k < 2]
+    assert gone_px and not mask[0, gone_px].any() and mask[1, gone_px].all() and mask[2, gone_px].all()
+    np.testing.assert_array_equal(after.frontier_xy, cand.frontier_xy)  # the teammates' choices are unchanged
+    exp.blacklist[0] += list(cand.frontier_xy)  # robot 0 gave up on every frontier: it may only stay
+    _, mask = planner.team_candidates([exp.view(i) for i in range(3)])
+    assert mask[0].sum() == 1 and mask[0, cand.robot_pixel[0]]
+    goals = planner.choose_team([exp.view(i) for i in range(3)])
+    assert goals[0] is None and goals[1] is not None and goals[2] is not None
+
+
 def test_the_expert_labels_robot_by_robot_each_hearing_the_goals_before_it():
     exp, views = _team_views()
     teacher = MrSacPlanner(actor=Actor(ActorConfig(n_robots=3, n_feature_layers=5)), commit=False)

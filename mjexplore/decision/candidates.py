@@ -112,7 +112,7 @@ def without_given_up(cand: Candidates, blacklists, radius_m: float) -> Candidate
     (``blacklists[i]``: (K, 2) world points); a robot left with nothing may stay."""
     mask = cand.mask.copy()
     for i, bl in enumerate(blacklists):
-        if not bl or not len(cand.frontier_xy):
+        if len(bl) == 0 or not len(cand.frontier_xy):
             continue
         near = within_radius(cand.frontier_xy, bl, radius_m)
         for px, k in cand.pixel_to_frontier.items():

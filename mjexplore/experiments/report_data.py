@@ -3,7 +3,7 @@
 Why: the report's sweeps are hours of physics runs in an ignored work folder, and a fresh clone has only the
 committed copies. ``--restore`` seeds every empty sweep folder from them, so that the report continues instead of
 starting again; each sweep's record of the checkpoints its learned planners ran (``checkpoints.json``, by SHA-256)
-makes the rows of a planner whose checkpoint has changed since run again, and nothing else.
+makes the rows of a planner whose checkpoint (or rules revision) has changed since run again, and nothing else.
 
 Per sweep ``NAME`` (`mjexplore.experiments.results.sweeps`) ``docs/data`` holds ``NAME.csv`` (its rows),
 ``NAME.conditions.json`` (a noisy sweep's conditions), ``NAME.checkpoints.json`` and ``NAME.figures.json``
@@ -23,7 +23,7 @@ from mjexplore.experiments.runs import (CONDITIONS_JSON, RESULTS_CSV, RUNS_DIR, 
 from mjexplore.experiments.sweep import folder_lock
 from mjexplore.fileio import atomic_write_json, atomic_write_text, sha256_file
 from mjexplore.policies.planners import checkpoint_for
-from mjexplore.policies.registry import LEARNED
+from mjexplore.policies.registry import LEARNED, make_selector
 
 CHECKPOINTS_JSON = "checkpoints.json"
 FIGURES_JSON = "figures.json"
@@ -32,16 +32,18 @@ RESTORED = "restored_from"
 
 
 def checkpoint_hashes(sweep: SweepConfig) -> dict[str, str]:
-    """``"PLANNER|ROBOTS"`` -> the SHA-256 of the checkpoint that learned planner loads, for the sweep's cells."""
+    """``"PLANNER|ROBOTS"`` -> the SHA-256 of the checkpoint that learned planner loads, for the sweep's cells,
+    followed by ``+rules=N`` for a planner whose `GoalSelector.rules_revision` N is not 0."""
     out = {}
     for planner in sweep.planners:
         name, sep, path = planner.partition("=")
         if name not in LEARNED:
             continue
+        revision = make_selector(name).rules_revision
         for n in sweep.robots:
             try:
                 file = checkpoint_for(path if sep else None, name, n)
-                out[f"{planner}|{n}"] = sha256_file(file)
+                out[f"{planner}|{n}"] = sha256_file(file) + (f"+rules={revision}" if revision else "")
             except (MjexploreError, OSError):
                 continue  # no checkpoint: the sweep's own input check says so
     return out
@@ -68,7 +70,8 @@ def drop_stale(sweep: SweepConfig, name: str) -> int:
         for r in gone:
             (folder / RUNS_DIR / f"{spec_of(r).safe_key}.json").unlink(missing_ok=True)
         write_results_csv(folder / RESULTS_CSV, [r for r in rows if r not in gone])
-    print(f"report: {name}: {len(gone)} runs of {', '.join(sorted(stale))} are run again (their checkpoint changed)",
+    print(f"report: {name}: {len(gone)} runs of {', '.join(sorted(stale))} are run again (their checkpoint or rules "
+          "changed)",
           file=sys.stderr)
     return len(gone)
 

@@ -167,7 +167,8 @@ class Exploration:
         self.maps = [OccupancyMap.for_grid(w.grid, cfg.occupancy) for _ in range(n)]
         self.frame = self.maps[0].frame
         self.navigators = [Navigator(w.robot_params, cfg.navigator) for _ in range(n)]
-        self.rules = MapRules(cfg.navigator.costmap, cfg.navigator.snap_radius_m, cfg.frontier_min_size_cells)
+        self.rules = MapRules(cfg.navigator.costmap, cfg.navigator.snap_radius_m, cfg.frontier_min_size_cells,
+                              cfg.blacklist_radius_m)
         """How the views' choices are made, for selectors that make their own."""
         self.goals: list[Goal | None] = [None] * n
         self.blacklist: list[list[np.ndarray]] = [[] for _ in range(n)]
@@ -330,7 +331,8 @@ class Exploration:
             view = RobotView(index=i, time_s=self.sim.time_s, pose=pose, classes=classes, frame=self.frame,
                              frontiers=frontiers, path_cost_m=path_cost, teammate_xy=self.known_xy[i].copy(),
                              teammate_goal_xy=goals, costs_from=costs_from, first_unbeaten=unbeaten,
-                             max_range_m=self.world.lidar.max_range_m, rules=self.rules)
+                             max_range_m=self.world.lidar.max_range_m, rules=self.rules,
+                             given_up_xy=np.array(self.blacklist[i], dtype=np.float64).reshape(-1, 2))
             if not ignore_claims and all_reachable_claimed(view, selector.claim_radius_m):
                 view = replace(view, teammate_goal_xy=np.full_like(goals, np.nan))  # share a frontier, not stand
         return view

@@ -83,6 +83,7 @@ class MrSacPlanner(GoalSelector):
 
     name = "mrsac"
     joint = True
+    rules_revision = 1  # 1: no robot is sent to a frontier it gave up on
 
     def __init__(self, checkpoint: str | Path | None = None, n_robots: int | None = None, deterministic: bool = True,
                  commit: bool | None = None, actor=None, in_turn: bool | None = None):
@@ -129,7 +130,7 @@ class MrSacPlanner(GoalSelector):
 
     def team_candidates(self, views: Sequence[RobotView]):
         """The team's candidates on the robots' merged maps and the action mask after goal commitment."""
-        from mjexplore.decision.candidates import candidates_from_classes
+        from mjexplore.decision.candidates import candidates_from_classes, without_given_up
 
         classes = np.maximum.reduce([v.classes for v in views])  # occupied > free > unknown
         robot_xy = np.array([v.pose[:2] for v in views])
@@ -138,6 +139,8 @@ class MrSacPlanner(GoalSelector):
             raise RuntimeError("mrsac makes its candidates by the mission's rules: views made by a mission carry them")
         cand = candidates_from_classes(classes, views[0].frame, robot_xy, rules.costmap, rules.snap_radius_m,
                                        rules.frontier_min_size_cells, views[0].max_range_m, OBS_SIZE)
+        # As the training env does: no robot is sent to a frontier it gave up on (it would give it up again, idle).
+        cand = without_given_up(cand, [v.given_up_xy for v in views], rules.blacklist_radius_m)
         mask = cand.mask.copy()
         if self.commit:
             pixels = np.array(list(cand.pixel_to_frontier), dtype=np.int64)

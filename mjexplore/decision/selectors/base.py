@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,6 +33,8 @@ class MapRules:
     """How far a robot's position snaps to a traversable cell (`NavigatorConfig.snap_radius_m`)."""
     frontier_min_size_cells: int
     """Smaller frontier clusters are no choices (`ExploreConfig.frontier_min_size_cells`)."""
+    blacklist_radius_m: float = 1.0
+    """A robot's choices leave out frontiers this close to a goal it gave up on (`ExploreConfig.blacklist_radius_m`)."""
 
 
 @dataclass(frozen=True)
@@ -58,6 +60,8 @@ class RobotView:
             own cost, or -1; the same answer as comparing `costs_from`'s, by a search that stops there.
         max_range_m: LiDAR range.
         rules: the mission's `MapRules` (None on views not made by a mission, e.g. replayed ones).
+        given_up_xy: (K, 2) float64 goals this robot gave up on (``frontiers`` already leaves them out; selectors
+            that build their own candidates leave them out with it).
     """
 
     index: int
@@ -73,6 +77,7 @@ class RobotView:
     first_unbeaten: Callable[..., int]
     max_range_m: float
     rules: MapRules | None = None
+    given_up_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
     @property
     def n_robots(self) -> int:
@@ -131,6 +136,9 @@ class GoalSelector(ABC):
     stateless: bool = False
     """Whether a choice depends only on the view (and the bound truth or mission), not on earlier calls: such an
     expert may label a share of the decisions only (DAgger's ``label_fraction``)."""
+    rules_revision: int = 0
+    """Counts changes to a learned planner's rules around its network (which choices it may make): the report runs
+    a planner's rows again when its revision changes, as when its checkpoint does."""
     redecide_after_new_m2: float = math.inf
     """A robot whose scans since the last decision revealed this much area the team did not know then decides
     again, its goal not yet reached (DME-DRL cuts its moves short so)."""
