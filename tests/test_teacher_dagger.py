@@ -153,6 +153,37 @@ def test_the_team_never_sends_a_robot_to_a_frontier_it_gave_up_on():
     assert goals[0] is None and goals[1] is not None and goals[2] is not None
 
 
+def test_robots_left_without_a_frontier_share_the_nearest_one_unless_the_papers_rule_is_asked_for():
+    """With fewer frontiers than robots the team's rule (paper 3.3.3) lets the extra robots stand; ``share`` sends
+    each to the nearest frontier of its own view instead, as the classic planners share claimed frontiers, and
+    leaves every other robot's goal as it was."""
+    from mjexplore.policies.planners import shared_goal
+
+    torch.manual_seed(0)
+    planner = MrSacPlanner(actor=Actor(ActorConfig(n_robots=4, n_feature_layers=5)), in_turn=True)
+    assert planner.share
+    acting, sent = planner.goals_from, []
+
+    def both_rules(views, cand, mask):
+        before = planner.hidden
+        planner.share = False
+        standing = acting(views, cand, mask)
+        planner.hidden, planner.share = before, True
+        goals = acting(views, cand, mask)
+        for g, s, v in zip(goals, standing, views):
+            if s is None and v.frontiers:
+                assert g.xy == shared_goal(v).xy
+                sent.append(g.xy)
+            else:
+                assert (g is None) == (s is None) and (g is None or g.xy == s.xy)
+        return goals
+
+    planner.goals_from = both_rules
+    world = build_world(resolve_map("tiny/offices"), 4, seed=0)
+    explore(Exploration(world, planner, dataclasses.replace(FULL, time_limit_s=60.0), seed=0))
+    assert sent  # the paper's rule would have left robots standing here
+
+
 def test_the_expert_labels_robot_by_robot_each_hearing_the_goals_before_it():
     exp, views = _team_views()
     teacher = MrSacPlanner(actor=Actor(ActorConfig(n_robots=3, n_feature_layers=5)), commit=False)

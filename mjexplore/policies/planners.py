@@ -79,18 +79,24 @@ class MrSacPlanner(GoalSelector):
     observation. ``commit=None`` takes the checkpoint's rule (``"commit"`` in it; True for checkpoints without
     one, and for a given ``actor``). ``in_turn=None`` likewise (``"in_turn"``; False without): the robots choose
     in index order, each among the frontiers the robots before it left (`Actor.act_in_turn`).
+
+    ``share``: a robot the team's rule leaves standing (fewer frontiers than robots: paper 3.3.3, the training
+    env's rule) heads instead for the nearest frontier by path of its own view, shared with a teammate, as the
+    classic planners share when every frontier is claimed. Standing robots cost the teams most of their time
+    on rooms and mazes (docs/imitation.md, "Robots that stand"); ``share=False`` keeps the paper's rule.
     """
 
     name = "mrsac"
     joint = True
-    rules_revision = 1  # 1: no robot is sent to a frontier it gave up on
+    rules_revision = 2  # 1: no robot is sent to a frontier it gave up on; 2: robots left without one share
 
     def __init__(self, checkpoint: str | Path | None = None, n_robots: int | None = None, deterministic: bool = True,
-                 commit: bool | None = None, actor=None, in_turn: bool | None = None):
+                 commit: bool | None = None, actor=None, in_turn: bool | None = None, share: bool = True):
         """The candidates are made from the team's merged map by the mission's rules (`RobotView.rules`), as the
         training env makes them. ``actor``: a network to act with instead of a checkpoint's (training uses it)."""
         self._path = checkpoint
         self._n = n_robots
+        self.share = share
         self.deterministic = deterministic
         self._commit_arg, self._in_turn_arg = commit, in_turn
         self.commit = True if commit is None else commit
@@ -191,8 +197,18 @@ class MrSacPlanner(GoalSelector):
             actions, self.hidden = self.actor.act(obs, scale, mask_t, self.hidden, deterministic=self.deterministic,
                                                   generator=self.generator, features=feats)
         goals, _ = assign_goals(actions[0].numpy(), dataclasses.replace(cand, mask=mask), OBS_SIZE)  # the env's rule
+        if self.share:
+            goals = [shared_goal(views[i]) if g is None else g for i, g in enumerate(goals)]
         self._goals = [None if g is None else g.xy for g in goals]
         return [None if g is None else Goal(g.xy, None) for g in goals]
+
+
+def shared_goal(view: RobotView) -> Goal | None:
+    """The nearest frontier by path of the robot's own view (teammates' goals or not); None without one."""
+    if not view.frontiers or not np.isfinite(view.path_cost_m).any():
+        return None
+    k = int(np.argmin(view.path_cost_m))
+    return Goal(tuple(map(float, view.frontiers[k].centre_xy)), k)
 
 
 def pixel_goal(cand, pixel: int) -> tuple[float, float] | None:
