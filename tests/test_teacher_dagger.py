@@ -184,6 +184,21 @@ def test_robots_left_without_a_frontier_share_the_nearest_one_unless_the_papers_
     assert sent  # the paper's rule would have left robots standing here
 
 
+def test_a_shared_goal_is_the_frontier_nearest_by_path_and_there_is_none_without_a_reachable_one():
+    from mjexplore.policies.planners import shared_goal
+
+    _, views = _team_views()
+    view = views[0]
+    f = len(view.frontiers)
+    assert f >= 3
+    costs = np.full(f, np.inf)
+    costs[[0, 2]] = [9.0, 4.0]  # the nearest by path, not the first nor the nearest in a straight line
+    goal = shared_goal(dataclasses.replace(view, path_cost_m=costs))
+    assert goal.xy == tuple(view.frontiers[2].centre_xy) and goal.frontier == 2
+    assert shared_goal(dataclasses.replace(view, path_cost_m=np.full(f, np.inf))) is None
+    assert shared_goal(dataclasses.replace(view, frontiers=[], path_cost_m=np.zeros(0))) is None
+
+
 def test_the_expert_labels_robot_by_robot_each_hearing_the_goals_before_it():
     exp, views = _team_views()
     teacher = MrSacPlanner(actor=Actor(ActorConfig(n_robots=3, n_feature_layers=5)), commit=False)

@@ -81,8 +81,9 @@ class MrSacPlanner(GoalSelector):
     in index order, each among the frontiers the robots before it left (`Actor.act_in_turn`).
 
     ``share``: a robot the team's rule leaves standing (fewer frontiers than robots: paper 3.3.3, the training
-    env's rule) heads instead for the nearest frontier by path of its own view, shared with a teammate, as the
-    classic planners share when every frontier is claimed. Standing robots cost the teams most of their time
+    env's rule; or none left that it has not given up on) heads instead for the nearest frontier by path of its
+    own view, shared with a teammate, as the classic planners share when every frontier is claimed. A shared goal
+    is not kept by goal commitment: the robot the network sent there keeps it. Standing robots cost the teams most of their time
     on rooms and mazes (docs/imitation.md, "Robots that stand"); ``share=False`` keeps the paper's rule.
     """
 
@@ -156,7 +157,8 @@ class MrSacPlanner(GoalSelector):
                     continue
                 xy = cand.frontier_xy[[cand.pixel_to_frontier[p] for p in pixels]]
                 k = nearest_index(xy, g)
-                if np.linalg.norm(xy[k] - g) <= COMMIT_RADIUS_M and int(pixels[k]) not in kept.values():
+                if (np.linalg.norm(xy[k] - g) <= COMMIT_RADIUS_M and int(pixels[k]) not in kept.values()
+                        and mask[i, pixels[k]]):  # never a frontier this robot gave up on
                     kept[i] = int(pixels[k])
             for i in range(len(views)):
                 if i in kept:
@@ -197,9 +199,9 @@ class MrSacPlanner(GoalSelector):
             actions, self.hidden = self.actor.act(obs, scale, mask_t, self.hidden, deterministic=self.deterministic,
                                                   generator=self.generator, features=feats)
         goals, _ = assign_goals(actions[0].numpy(), dataclasses.replace(cand, mask=mask), OBS_SIZE)  # the env's rule
+        self._goals = [None if g is None else g.xy for g in goals]  # a shared goal is not the robot's to keep
         if self.share:
             goals = [shared_goal(views[i]) if g is None else g for i, g in enumerate(goals)]
-        self._goals = [None if g is None else g.xy for g in goals]
         return [None if g is None else Goal(g.xy, None) for g in goals]
 
 
