@@ -1,6 +1,6 @@
 """Which classic planner makes the strongest demonstrator: information gain's weights searched on training maps.
 
-Run: ``python benchmarks/expert_search.py [--maps ...] [--robots 3] [--seeds 2] [--backend event]
+Run: ``python benchmarks/expert_search.py [--maps ...] [--robots 3] [--seeds 2] [--backend event] [--full-comm]
 [--variants infogain:1,1,0.5 infogain:1,2,0.5 minpos ...] [--out benchmarks/results/expert_search.json]``.
 
 A variant is a planner name as ``--planner`` takes it; ``infogain:G,D,C`` is information gain with weights
@@ -25,6 +25,7 @@ import numpy as np
 from mjexplore.fileio import atomic_write_json
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.metrics import completion_or_limit_s
+from mjexplore.mission.comm import CommConfig
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.policies.registry import make_selector
 from mjexplore.world.builder import build_world
@@ -36,10 +37,12 @@ VARIANTS = ("infogain:1,1,0.5", "infogain:1,0.5,0.5", "infogain:1,2,0.5", "infog
             "minpos", "nearest")
 
 
-def run_one(spec: str, map_name: str, robots: int, seed: int, backend: str) -> dict:
+def run_one(spec: str, map_name: str, robots: int, seed: int, backend: str, full_comm: bool = False) -> dict:
     world = build_world(resolve_map(map_name), robots, seed=seed)
-    m = explore(Exploration(world, make_selector(spec), ExploreConfig(backend=backend), seed=seed))
+    config = ExploreConfig(backend=backend, comm=CommConfig(full=full_comm))
+    m = explore(Exploration(world, make_selector(spec), config, seed=seed))
     return {"variant": spec, "map": map_name, "robots": robots, "seed": seed, "backend": backend,
+            "full_comm": full_comm,
             "completed": m["completed"], "termination_reason": m["termination_reason"],
             "completion_s": completion_or_limit_s(m),
             "sim_time_s": m["sim_time_s"], "wall_time_s": m["wall_time_s"]}
@@ -76,25 +79,28 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robots", type=int, default=3)
     p.add_argument("--seeds", type=int, default=2)
     p.add_argument("--backend", default="event", choices=("physics", "kinematic", "event"))
+    p.add_argument("--full-comm", action="store_true", help="every link succeeds (the teacher's condition)")
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/expert_search.json"))
     args = p.parse_args(argv)
     log = args.out.with_suffix(".jsonl")
     rows = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
-    done = {(r["variant"], r["map"], r["robots"], r["seed"], r["backend"]) for r in rows}
+    rows = [r | {"full_comm": r.get("full_comm", False)} for r in rows]  # rows from before the flag: 80 % links
+    done = {(r["variant"], r["map"], r["robots"], r["seed"], r["backend"], r["full_comm"]) for r in rows}
     log.parent.mkdir(parents=True, exist_ok=True)
     for seed in range(args.seeds):
         for map_name in args.maps:
             for spec in args.variants:
-                if (spec, map_name, args.robots, seed, args.backend) in done:
+                if (spec, map_name, args.robots, seed, args.backend, args.full_comm) in done:
                     continue
-                row = run_one(spec, map_name, args.robots, seed, args.backend)
+                row = run_one(spec, map_name, args.robots, seed, args.backend, args.full_comm)
                 with log.open("a") as f:
                     f.write(json.dumps(row) + "\n")
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     mine = [r for r in rows if r["robots"] == args.robots and r["backend"] == args.backend
-            and r["map"] in args.maps and r["variant"] in args.variants and r["seed"] < args.seeds]
-    summary = {"robots": args.robots, "backend": args.backend, "maps": args.maps, "seeds": args.seeds,
+            and r["full_comm"] == args.full_comm and r["map"] in args.maps and r["variant"] in args.variants and r["seed"] < args.seeds]
+    summary = {"robots": args.robots, "backend": args.backend, "full_comm": args.full_comm, "maps": args.maps,
+               "seeds": args.seeds,
                "reference": args.variants[0], "variants": summarise(mine, args.variants[0]),
                "by_family": {fam: summarise([r for r in mine if family(r["map"]) == fam], args.variants[0])
                              for fam in dict.fromkeys(family(m) for m in args.maps)}}
