@@ -98,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     mine = [r for r in rows if r["robots"] == args.robots and r["backend"] == args.backend
-            and r["full_comm"] == args.full_comm and r["map"] in args.maps and r["variant"] in args.variants and r["seed"] < args.seeds]
+            and r["full_comm"] == args.full_comm and r["map"] in args.maps and r["variant"] in args.variants
+            and r["seed"] < args.seeds]
     summary = {"robots": args.robots, "backend": args.backend, "full_comm": args.full_comm, "maps": args.maps,
                "seeds": args.seeds,
                "reference": args.variants[0], "variants": summarise(mine, args.variants[0]),

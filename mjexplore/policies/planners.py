@@ -83,8 +83,9 @@ class MrSacPlanner(GoalSelector):
     ``share``: a robot the team's rule leaves standing (fewer frontiers than robots: paper 3.3.3, the training
     env's rule; or none left that it has not given up on) heads instead for the nearest frontier by path of its
     own view, shared with a teammate, as the classic planners share when every frontier is claimed. A shared goal
-    is not kept by goal commitment: the robot the network sent there keeps it. Standing robots cost the teams most of their time
-    on rooms and mazes (docs/imitation.md, "Robots that stand"); ``share=False`` keeps the paper's rule.
+    is not kept by goal commitment: the robot the network sent there keeps it. Standing robots cost the teams
+    most of their time on rooms and mazes (docs/imitation.md, "Robots that stand"); ``share=False`` keeps the
+    paper's rule.
     """
 
     name = "mrsac"

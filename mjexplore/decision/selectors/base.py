@@ -34,7 +34,8 @@ class MapRules:
     frontier_min_size_cells: int
     """Smaller frontier clusters are no choices (`ExploreConfig.frontier_min_size_cells`)."""
     blacklist_radius_m: float = 1.0
-    """A robot's choices leave out frontiers this close to a goal it gave up on (`ExploreConfig.blacklist_radius_m`)."""
+    """A robot's choices leave out frontiers this close to a goal it gave up on
+    (`ExploreConfig.blacklist_radius_m`)."""
 
 
 @dataclass(frozen=True)
