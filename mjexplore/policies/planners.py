@@ -27,6 +27,7 @@ from mjexplore.decision.observation import OBS_SIZE
 from mjexplore.paths import CHECKPOINT_DIR
 from mjexplore.planning.reach import nearest_index, within_radius
 from mjexplore.decision.selectors.base import Goal, GoalSelector, RobotView
+from mjexplore.decision.selectors.nearest import NearestFrontier
 
 
 DEFAULT_STUDENT_VARIANT = 1
@@ -207,11 +208,10 @@ class MrSacPlanner(GoalSelector):
 
 
 def shared_goal(view: RobotView) -> Goal | None:
-    """The nearest frontier by path of the robot's own view (teammates' goals or not); None without one."""
-    if not view.frontiers or not np.isfinite(view.path_cost_m).any():
-        return None
-    k = int(np.argmin(view.path_cost_m))
-    return Goal(tuple(map(float, view.frontiers[k].centre_xy)), k)
+    """The nearest frontier by path of the robot's own view, teammates' goals or not (nearest frontier's choice
+    with the claims cleared, as the runner clears them); None without one."""
+    return NearestFrontier().choose(dataclasses.replace(view, teammate_goal_xy=np.full_like(view.teammate_goal_xy,
+                                                                                             np.nan)))
 
 
 def pixel_goal(cand, pixel: int) -> tuple[float, float] | None:
