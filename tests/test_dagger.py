@@ -18,7 +18,7 @@ from mjexplore.decision.selectors.infogain import InformationGain
 from mjexplore.errors import MjexploreError
 from mjexplore.learning.config import load_config
 from mjexplore.learning.csvlog import read_rows
-from mjexplore.learning.dagger import DaggerConfig, DaggerSelector, dagger, expert_pixel
+from mjexplore.learning.dagger import DaggerConfig, DaggerSelector, dagger, expert_pixel, iteration_checkpoint
 from mjexplore.learning.imitation_data import ImitationData, chunk_arrays, load_chunk, save_chunk
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
@@ -136,6 +136,14 @@ def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
     scores = ["collect_completion_s", "samples", "train_loss", "val_completion_s", "val_completed"]
     assert ([{k: r[k] for k in scores} for r in read_rows(tmp_path / "part" / "dagger_log.csv")]
             == [{k: r[k] for k in scores} for r in read_rows(tmp_path / "whole" / "dagger_log.csv")])
+    # Every iteration's weights are kept, the best iteration's equal to best.pt, each loadable as a planner.
+    kept = sorted(p.name for p in (tmp_path / "whole" / "iterations").iterdir())
+    assert kept == ["it_001.pt", "it_002.pt"]
+    best = torch.load(tmp_path / "whole" / "best.pt", weights_only=True)
+    same = torch.load(iteration_checkpoint(tmp_path / "whole", whole.best_iteration), weights_only=True)
+    for key in best["students"][0]:
+        torch.testing.assert_close(best["students"][0][key], same["students"][0][key], rtol=0, atol=0)
+    assert len(load_students(iteration_checkpoint(tmp_path / "whole", 1), n_robots=2)) == 2
     # Shared: one network, stored once, handed to every robot by the student loader.
     students = load_students(tmp_path / "whole" / "best.pt", n_robots=2)
     assert len(students) == 2 and students[0] is students[1]

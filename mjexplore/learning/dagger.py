@@ -17,8 +17,10 @@ Per iteration k: collect ``episodes_per_iteration`` episodes on the training map
 append their labelled decisions to ``data/iter_k.npz`` (atomic), train ``epochs_per_iteration`` passes over the
 whole dataset (truncated backpropagation through time over every robot's decision sequences, as
 `mjexplore.learning.distill` trains), evaluate the students alone on the validation maps, log a row, save
-``checkpoint.pt`` (and ``best.pt`` on the lowest validation completion time). ``--resume`` continues after the
-last checkpoint; a chunk written before an interruption is reused, not collected again.
+``checkpoint.pt`` (and ``best.pt`` on the lowest validation completion time) and the iteration's weights as
+``iterations/it_NNN.pt``, so that a later, larger evaluation can choose among them (a few validation missions do
+not rank iterations). ``--resume`` continues after the last checkpoint; a chunk written before an interruption is
+reused, not collected again.
 """
 
 from __future__ import annotations
@@ -91,6 +93,7 @@ class TeacherNet:
 
 CHECKPOINT = "checkpoint.pt"
 BEST = "best.pt"
+ITERATIONS = "iterations"
 LOG = "dagger_log.csv"
 NETWORKS = ("students", "teacher")
 DATA = "data"
@@ -523,6 +526,7 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
             t_end = time.perf_counter()
             progress.iteration += 1
             here += 1
+            save(iteration_checkpoint(out, progress.iteration), with_training_state=False)
             if ev["completion_s"] <= progress.best_score:  # a tie keeps the later, longer-trained students
                 progress.best_score, progress.best_iteration = ev["completion_s"], progress.iteration
                 save(best_path, with_training_state=False)
@@ -545,6 +549,11 @@ def dagger(config: DaggerConfig, out_dir: str | Path, resume: bool = False,
     atomic_write_json(out / "summary.json", {k: str(v) if isinstance(v, Path) else v
                                              for k, v in dataclasses.asdict(result).items()})
     return result
+
+
+def iteration_checkpoint(out: Path, iteration: int) -> Path:
+    """The weights a run held after ``iteration`` (1-based), in the format of ``best.pt``."""
+    return out / ITERATIONS / f"it_{iteration:03d}.pt"
 
 
 def _network_record(nets: Networks) -> dict:
