@@ -535,11 +535,12 @@ def test_table1_finishes_a_variant_whose_training_was_interrupted(tmp_path):
     assert torch.load(run_dir / "checkpoint.pt", weights_only=True)["iteration"] == 2  # trained to the end first
 
 
-@pytest.mark.parametrize("name", ["dagger.yaml", "dagger_v1.yaml", "dagger_v1_long.yaml", "table1_dagger.yaml",
-                                  "dagger_rollout.yaml", "dagger_v1_finetune.yaml",
-                                  "dagger_v1_rollout_finetune.yaml", "dagger_v1_rollout_soft.yaml",
-                                  "dagger_v1_rollout_rehearse.yaml", "dagger_v1_rollout_futures.yaml",
-                                  "dagger_teacher.yaml", "dagger_teacher_smoke.yaml", "dagger_teacher_conv.yaml",
-                                  "dagger_teacher_rollout.yaml", "dagger_teacher_rollout_finetune.yaml"])
-def test_shipped_dagger_configs_load(name):
-    assert load_config(f"mjexplore/learning/configs/{name}", DaggerConfig).iterations >= 1
+_CONFIGS = Path("mjexplore/learning/configs")
+
+
+@pytest.mark.parametrize("path", sorted([*_CONFIGS.glob("dagger*.yaml"), _CONFIGS / "table1_dagger.yaml"]),
+                         ids=lambda p: p.name)
+def test_every_shipped_dagger_config_loads_with_its_maps_and_expert(path):
+    config = load_config(path, DaggerConfig)
+    assert config.iterations >= 1 and config.training_maps()
+    make_selector(config.expert)

@@ -102,9 +102,9 @@ LOG_FIELDS = ["iteration", "beta", "samples", "episodes", "collect_completion_s"
               "collect_s", "train_s", "validate_s", "wall_time_s"]
 _RESUMABLE_CHANGES = ("iterations", "device", "validate_expert", "workers")
 """Config keys a resumed run may change."""
-_RUN_FILES = (DATA, "config.json", "expert_validation.json", BEST, LOG)
-"""What a run writes before its first checkpoint (best.pt and the log row of its first iteration come just before
-it): a fresh start in a folder holding only these continues it."""
+_RUN_FILES = (DATA, "config.json", "expert_validation.json", ITERATIONS, BEST, LOG)
+"""What a run writes before its first checkpoint (its first iteration's weights, best.pt and log row come just
+before it): a fresh start in a folder holding only these continues it."""
 _ADDED_FIELDS = {"init_teacher": None, "label_fraction": 1.0, "soft_label_tau_s": 0.0, "rehearse": None,
                  "network": "students", "teacher": json.loads(json.dumps(dataclasses.asdict(TeacherNet())))}
 """Config fields added after runs were stored, at the values that keep those runs' behaviour."""

@@ -51,7 +51,7 @@ def make_selector(name: str, **kwargs) -> GoalSelector:
     (how sweeps pass checkpoints: ``--planners nearest student=runs/s6/best.pt``); ``"infogain:G,D,C[,T]"`` is
     information gain with weights gain G, distance D, coordination C and teammate lead T (`InfoGainWeights`);
     ``"oracle:G,D,C[,T]"`` its privileged twin (`OracleInformationGain`: gains on the true map, a demonstrator only);
-    ``"adaptive:M[,G,D,C[,T]]"`` `AdaptivePlanner`; ``"rollout:K,H[,G,D,C[,T]][,futures=F]"`` `RolloutExpert`.
+    ``"adaptive:M[,G,D,C[,T]][,narrow=G,D,C[,T]]"`` `AdaptivePlanner`; ``"rollout:K,H[,G,D,C[,T]][,futures=F]"`` `RolloutExpert`.
 
     Raises:
         MjexploreError: unknown name, listing the valid ones.
@@ -102,20 +102,29 @@ def _rollout(spec: str) -> GoalSelector:
 
 
 def _adaptive(spec: str) -> GoalSelector:
-    """``adaptive:M`` or ``adaptive:M,G,D,C[,T]``: `AdaptivePlanner`, MinPos below M metres of wall clearance, else
-    information gain with weights G, D, C, T (default 1, 2, 2)."""
+    """``adaptive:M``, ``adaptive:M,G,D,C[,T]``, either ending in ``,narrow=G,D,C[,T]``: `AdaptivePlanner`, below M
+    metres of wall clearance MinPos (or, with ``narrow=``, information gain with those weights), else information
+    gain with weights G, D, C, T (default 1, 2, 2)."""
     from mjexplore.decision.selectors.adaptive import AdaptivePlanner
     from mjexplore.decision.selectors.infogain import InfoGainWeights
 
-    try:
-        values = [float(v) for v in spec.partition(":")[2].split(",")]
-        if len(values) not in (1, 4, 5) or not all(map(math.isfinite, values)):
+    def numbers(text: str, counts: tuple[int, ...]) -> list[float]:
+        values = [float(v) for v in text.split(",")]
+        if len(values) not in counts or not all(map(math.isfinite, values)):
             raise ValueError
+        return values
+
+    try:
+        head, sep, narrow = spec.partition(":")[2].partition(",narrow=")
+        values = numbers(head, (1, 4, 5))
         return AdaptivePlanner(values[0], InfoGainWeights(*values[1:]) if len(values) > 1 else
-                               InfoGainWeights(1.0, 2.0, 2.0))
+                               InfoGainWeights(1.0, 2.0, 2.0),
+                               InfoGainWeights(*numbers(narrow, (3, 4))) if sep else None)
     except ValueError:
-        raise MjexploreError(f"planner {spec!r}: adaptive takes M (wall clearance in metres, >= 0) and optionally "
-                             "information gain's weights, e.g. adaptive:1.5 or adaptive:1.5,1,2,2") from None
+        raise MjexploreError(f"planner {spec!r}: adaptive takes M (wall clearance in metres, >= 0), optionally "
+                             "information gain's weights, and optionally narrow=G,D,C[,T] (information gain in "
+                             "narrow space instead of MinPos), e.g. adaptive:1.5, adaptive:1.5,1,2,2 or "
+                             "adaptive:1.2,1,1,1,narrow=1,2,2") from None
 
 
 def _weighted_infogain(spec: str) -> GoalSelector:

@@ -1,8 +1,9 @@
-"""MinPos in narrow space, information gain in open space, told apart by the robot's own map.
+"""One planner in narrow space, another in open space, told apart by the robot's own map.
 
 Why: on training maps (event world, 3 robots) the best classic planner depends on the kind of building. In rooms
-and mazes MinPos beats the tuned information gain; in open halls and game maps information gain beats MinPos by
-more (docs/imitation.md, "Which planner for which map"). A robot can tell the two kinds from what it has mapped:
+and mazes MinPos, or information gain weighting distance and coordination twice, beats the default weights; in
+open halls and game maps information gain with even weights beats both (docs/imitation.md, "Which planner for
+which map"). A robot can tell the two kinds from what it has mapped:
 the mean distance from its known free cells to the nearest wall it has seen (about 1 m in corridors and small
 rooms, 2 m and more in halls), so the switch needs nothing privileged.
 """
@@ -32,17 +33,19 @@ def wall_clearance_m(view: RobotView) -> float:
 
 
 class AdaptivePlanner(GoalSelector):
-    """MinPos where `wall_clearance_m` is below ``threshold_m``, else information gain with ``weights``."""
+    """Where `wall_clearance_m` is below ``threshold_m``: MinPos, or information gain with ``narrow_weights``;
+    else information gain with ``weights``."""
 
     name = "adaptive"
     stateless = True
     uses_info_gain = True
 
-    def __init__(self, threshold_m: float = 1.5, weights: InfoGainWeights = InfoGainWeights(1.0, 2.0, 2.0)):
+    def __init__(self, threshold_m: float = 1.5, weights: InfoGainWeights = InfoGainWeights(1.0, 2.0, 2.0),
+                 narrow_weights: InfoGainWeights | None = None):
         if not threshold_m >= 0:
             raise ValueError(f"threshold_m must be a distance >= 0, got {threshold_m}")
         self.threshold_m = threshold_m
-        self.narrow = MinPos()
+        self.narrow = MinPos() if narrow_weights is None else InformationGain(narrow_weights)
         self.open = InformationGain(weights)
 
     def reset(self, n_robots: int, rng: np.random.Generator) -> None:
