@@ -163,6 +163,17 @@ def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
     assert 0 < card["decisions_labelled"] <= whole.samples and len(card["validation_curve"]) == 2
     assert "imitates `infogain` by DAgger" in (tmp_path / "ck" / "MODEL_CARD.md").read_text()
     assert len(load_students(tmp_path / "ck" / "student-v1-2robots.pt", n_robots=2)) == 2
+    # RUN@N ships the weights the run kept after iteration N, and the card says so.
+    (card,) = ship_dagger([f"{tmp_path / 'whole'}@1"], tmp_path / "ck1")
+    assert card["shipped_iteration"] == 1 and card["best_iteration"] == whole.best_iteration
+    first = torch.load(iteration_checkpoint(tmp_path / "whole", 1), weights_only=True)["students"][0]
+    shipped = torch.load(tmp_path / "ck1" / "student-v1-2robots.pt", weights_only=True)["students"][0]
+    assert all(torch.equal(first[k], shipped[k]) for k in first)
+    assert "shipped: iteration 1, chosen on held-out missions" in (tmp_path / "ck1" / "MODEL_CARD.md").read_text()
+    for bad, match in ((f"{tmp_path / 'whole'}@3", "kept no weights of iteration 3"),
+                       (f"{tmp_path / 'whole'}@x", "RUN@N names iteration N")):
+        with pytest.raises(MjexploreError, match=match):
+            ship_dagger([bad], tmp_path / "ck2")
 
 
 def test_missions_on_two_worker_processes_are_those_of_one():

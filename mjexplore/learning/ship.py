@@ -40,7 +40,7 @@ from mjexplore.fileio import atomic_write_bytes, atomic_write_json, atomic_write
 from mjexplore.learning.config import SacConfig, changed_keys, load_config, procedural_maps_list
 from mjexplore.learning.distill import DistillConfig, distill, read_config
 from mjexplore.learning.csvlog import read_rows
-from mjexplore.learning.dagger import labels_collected
+from mjexplore.learning.dagger import iteration_checkpoint, labels_collected
 from mjexplore.policies.checkpoint import save_checkpoint
 from mjexplore.learning.train_sac import BEST, CHECKPOINT, EXECUTION_KEYS, train
 
@@ -155,9 +155,10 @@ def _student_card(n: int, v: int, shipped: Path, run: Path, teacher_file: str) -
                                  for r in read_rows(run / "distill_log.csv")]}
 
 
-def dagger_card(run: Path, shipped: Path) -> dict:
+def dagger_card(run: Path, shipped: Path, iteration: int | None = None) -> dict:
     """The card of the students of the DAgger run in ``run`` (finished, or stopped after some iterations: its log,
-    data and ``best.pt`` say how far it got), shipped as ``shipped``."""
+    data and ``best.pt`` say how far it got), shipped as ``shipped``; ``iteration``: the weights shipped are that
+    iteration's (chosen on more missions than the run's validation), not ``best.pt``."""
     cfg = json.loads((run / "config.json").read_text())
     dc = cfg["dagger_config"]
     rows = read_rows(run / "dagger_log.csv")
@@ -173,6 +174,7 @@ def dagger_card(run: Path, shipped: Path) -> dict:
             **({"starts_from": cfg["starts_from"]} if "starts_from" in cfg else {}),
             "maps": list(dc["maps"]) + procedural,
             "iterations": iterations, "best_iteration": int(best["best"]["iteration"]),
+            **({"shipped_iteration": iteration} if iteration is not None else {}),
             "decisions_labelled": labels_collected(run, iterations),
             "episodes": iterations * dc["episodes_per_iteration"],
             "updates": sum(int(r["updates"]) for r in rows),
@@ -184,21 +186,37 @@ def dagger_card(run: Path, shipped: Path) -> dict:
                                  for r in rows]}
 
 
-def ship_dagger(runs: list[Path], out: Path) -> list[dict]:
-    """Ship each DAgger run's ``best.pt`` as ``student-v{variant}-{n}robots.pt`` (a teacher run's as
-    ``mrsac-{n}robots.pt``) with its card."""
+def dagger_run_spec(spec: str | Path) -> tuple[Path, int | None]:
+    """``RUN`` (its ``best.pt``) or ``RUN@N`` (the weights it kept after iteration N)."""
+    text = str(spec)
+    folder, sep, n = text.rpartition("@") if "@" in Path(text).name else (text, "", "")
+    if not sep:
+        return Path(text), None
+    if not n.isdigit() or int(n) < 1:
+        raise MjexploreError(f"{text}: RUN@N names iteration N >= 1 of a DAgger run, got {n!r}")
+    return Path(folder), int(n)
+
+
+def ship_dagger(runs: list[Path | str], out: Path) -> list[dict]:
+    """Ship each DAgger run's ``best.pt`` (``RUN@N``: its iteration N's weights) as
+    ``student-v{variant}-{n}robots.pt`` (a teacher run's as ``mrsac-{n}robots.pt``) with its card."""
     cards = []
-    for run in runs:
+    for spec in runs:
+        run, iteration = dagger_run_spec(spec)
         if not (run / "best.pt").exists() or not (run / "dagger_log.csv").exists():
             raise MjexploreError(f"{run}: not a DAgger run with a finished iteration (no best.pt or dagger_log.csv)")
+        weights = run / "best.pt" if iteration is None else iteration_checkpoint(run, iteration)
+        if not weights.exists():
+            raise MjexploreError(f"{weights}: the run kept no weights of iteration {iteration}")
         dc = json.loads((run / "config.json").read_text())["dagger_config"]
         teacher = dc.get("network") == "teacher"
         name = f"mrsac-{dc['robots']}robots" if teacher else f"student-v{dc['variant']}-{dc['robots']}robots"
-        payload = torch.load(run / "best.pt", map_location="cpu", weights_only=True)
+        payload = torch.load(weights, map_location="cpu", weights_only=True)
         if not teacher and dc.get("shared", True) and not payload.get("shared") and len(payload["students"]) > 1:
             # Runs of before "shared" stored the one network once per robot: ship it once.
             payload = payload | {"students": payload["students"][:1], "shared": True}
-        cards.append(_ship_with_card(out, name, payload, lambda shipped, run=run: dagger_card(run, shipped)))
+        cards.append(_ship_with_card(out, name, payload,
+                                     lambda shipped, run=run, it=iteration: dagger_card(run, shipped, it)))
     write_model_card(out)
     return cards
 
@@ -281,7 +299,9 @@ def model_card(cards: list[dict]) -> str:
             lines += [f"## {c['file']} — {what}, {c['robots']} robots",
                       "",
                       f"- imitates `{c['expert']}` by DAgger (docs/imitation.md): {c['iterations']} iterations "
-                      f"(best {c['best_iteration']}), {c['episodes']} episodes, {c['decisions_labelled']} decisions "
+                      f"(best on validation {c['best_iteration']}"
+                      + (f"; shipped: iteration {c['shipped_iteration']}, chosen on held-out missions"
+                         if "shipped_iteration" in c else "") + f"), {c['episodes']} episodes, {c['decisions_labelled']} decisions "
                       f"labelled, {c['updates']} updates, {c['wall_time_s']:.0f} s wall on {c['hardware']}, "
                       f"seed {c['seed']}",
                       f"- maps: {', '.join(c['maps'])}",
@@ -344,8 +364,9 @@ def ship(plan: ShipPlan) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m mjexplore.learning.ship", description=__doc__.split("\n")[0])
     ap.add_argument("--work", type=Path, default=None, help="folder of the training runs (resumed if present)")
-    ap.add_argument("--dagger-runs", type=Path, nargs="+", default=None, metavar="DIR",
-                    help="instead: ship the students of these finished `mjexplore train dagger` runs")
+    ap.add_argument("--dagger-runs", nargs="+", default=None, metavar="DIR[@N]",
+                    help="instead: ship the students of these finished `mjexplore train dagger` runs (DIR@N: the "
+                         "weights of iteration N instead of best.pt)")
     ap.add_argument("--dmedrl-runs", type=Path, nargs="+", default=None, metavar="DIR",
                     help="instead: ship the actors of these `mjexplore train dmedrl` runs (one per team size)")
     ap.add_argument("--out", type=Path, default=ShipPlan.out, help="where the checkpoints go (default: mjexplore/checkpoints)")
