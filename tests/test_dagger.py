@@ -555,3 +555,11 @@ def test_every_shipped_dagger_config_loads_with_its_maps_and_expert(path):
     config = load_config(path, DaggerConfig)
     assert config.iterations >= 1 and config.training_maps()
     make_selector(config.expert)
+
+
+def test_a_cards_wall_time_adds_up_the_processes_of_a_resumed_run():
+    from mjexplore.learning.ship import _wall_time_over_resumes
+
+    # Each process's clock starts at zero: 200 s until the interruption, then 150 s more.
+    assert _wall_time_over_resumes([100.0, 200.0, 50.0, 150.0]) == 350.0
+    assert _wall_time_over_resumes([100.0, 200.0]) == 200.0 and _wall_time_over_resumes([]) == 0.0

@@ -178,12 +178,18 @@ def dagger_card(run: Path, shipped: Path, iteration: int | None = None) -> dict:
             "decisions_labelled": labels_collected(run, iterations),
             "episodes": iterations * dc["episodes_per_iteration"],
             "updates": sum(int(r["updates"]) for r in rows),
-            "wall_time_s": float(rows[-1]["wall_time_s"]) if rows else 0.0,
+            "wall_time_s": _wall_time_over_resumes([float(r["wall_time_s"]) for r in rows]),
             "best_validation_completion_time_s": float(best["best"]["score"]),
             "expert_validation_completion_time_s": expert["completion_s"], "seed": dc["seed"],
             "validation_curve": [{"epoch": r["iteration"], "train_loss": r["train_loss"],
                                   "train_accuracy": r["train_accuracy"], "val_completion_time_s": r["val_completion_s"]}
                                  for r in rows]}
+
+
+def _wall_time_over_resumes(clock: list[float]) -> float:
+    """A run's wall time from its log's clock, which each resumed process restarts from zero."""
+    ends = [t for t, after in zip(clock, clock[1:]) if after < t]
+    return round(sum(ends) + (clock[-1] if clock else 0.0), 1)
 
 
 def dagger_run_spec(spec: str | Path) -> tuple[Path, int | None]:
