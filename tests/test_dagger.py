@@ -5,6 +5,7 @@ resumes exactly, refuses a changed config, and its students explore through ``--
 import dataclasses
 import hashlib
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -131,6 +132,11 @@ def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
     b = torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=True)
     for key in a["students"][0]:
         torch.testing.assert_close(a["students"][0][key], b["students"][0][key], rtol=0, atol=0)
+    # The resumed run kept each iteration's weights, as the uninterrupted one did.
+    for k in (1, 2):
+        kept_a = torch.load(iteration_checkpoint(tmp_path / "whole", k), weights_only=True)["students"][0]
+        kept_b = torch.load(iteration_checkpoint(tmp_path / "part", k), weights_only=True)["students"][0]
+        assert all(torch.equal(kept_a[key], kept_b[key]) for key in kept_a)
     rows = (tmp_path / "part" / "dagger_log.csv").read_text().splitlines()
     assert [r.split(",")[0] for r in rows[1:]] == ["1", "2"]
     scores = ["collect_completion_s", "samples", "train_loss", "val_completion_s", "val_completed"]
@@ -166,12 +172,18 @@ def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
     # RUN@N ships the weights the run kept after iteration N, and the card says so.
     (card,) = ship_dagger([f"{tmp_path / 'whole'}@1"], tmp_path / "ck1")
     assert card["shipped_iteration"] == 1 and card["best_iteration"] == whole.best_iteration
+    assert card["shipped_validation_completion_time_s"] == float(read_rows(tmp_path / "whole" / "dagger_log.csv")[0]
+                                                                 ["val_completion_s"])
     first = torch.load(iteration_checkpoint(tmp_path / "whole", 1), weights_only=True)["students"][0]
     shipped = torch.load(tmp_path / "ck1" / "student-v1-2robots.pt", weights_only=True)["students"][0]
     assert all(torch.equal(first[k], shipped[k]) for k in first)
-    assert "shipped: iteration 1, chosen on held-out missions" in (tmp_path / "ck1" / "MODEL_CARD.md").read_text()
+    assert "shipped: iteration 1, " in (tmp_path / "ck1" / "MODEL_CARD.md").read_text()
+    assert ship_dagger([f"{tmp_path / 'whole'}@2/"], tmp_path / "ck1")[0]["shipped_iteration"] == 2
+    # Weights past the log's iterations (left by an interrupted process) are refused.
+    shutil.copy(iteration_checkpoint(tmp_path / "whole", 2), iteration_checkpoint(tmp_path / "whole", 3))
     for bad, match in ((f"{tmp_path / 'whole'}@3", "kept no weights of iteration 3"),
-                       (f"{tmp_path / 'whole'}@x", "RUN@N names iteration N")):
+                       (f"{tmp_path / 'whole'}@x", "RUN@N names iteration N"),
+                       (f"{tmp_path / 'whole'}@\u00b2", "RUN@N names iteration N")):
         with pytest.raises(MjexploreError, match=match):
             ship_dagger([bad], tmp_path / "ck2")
 
@@ -546,11 +558,15 @@ def test_table1_finishes_a_variant_whose_training_was_interrupted(tmp_path):
     assert torch.load(run_dir / "checkpoint.pt", weights_only=True)["iteration"] == 2  # trained to the end first
 
 
-_CONFIGS = Path("mjexplore/learning/configs")
+_CONFIGS = Path(__file__).resolve().parents[1] / "mjexplore" / "learning" / "configs"
+_DAGGER_CONFIGS = sorted([*_CONFIGS.glob("dagger*.yaml"), _CONFIGS / "table1_dagger.yaml"])
 
 
-@pytest.mark.parametrize("path", sorted([*_CONFIGS.glob("dagger*.yaml"), _CONFIGS / "table1_dagger.yaml"]),
-                         ids=lambda p: p.name)
+def test_the_dagger_configs_are_found():
+    assert len(_DAGGER_CONFIGS) >= 10
+
+
+@pytest.mark.parametrize("path", _DAGGER_CONFIGS, ids=lambda p: p.name)
 def test_every_shipped_dagger_config_loads_with_its_maps_and_expert(path):
     config = load_config(path, DaggerConfig)
     assert config.iterations >= 1 and config.training_maps()
@@ -560,6 +576,11 @@ def test_every_shipped_dagger_config_loads_with_its_maps_and_expert(path):
 def test_a_cards_wall_time_adds_up_the_processes_of_a_resumed_run():
     from mjexplore.learning.ship import _wall_time_over_resumes
 
+    def rows(*clock_and_phases):
+        return [{"wall_time_s": c, "collect_s": p, "train_s": 0.0, "validate_s": 0.0} for c, p in clock_and_phases]
+
     # Each process's clock starts at zero: 200 s until the interruption, then 150 s more.
-    assert _wall_time_over_resumes([100.0, 200.0, 50.0, 150.0]) == 350.0
-    assert _wall_time_over_resumes([100.0, 200.0]) == 200.0 and _wall_time_over_resumes([]) == 0.0
+    assert _wall_time_over_resumes(rows((100.0, 90.0), (200.0, 100.0), (50.0, 40.0), (150.0, 100.0))) == 350.0
+    # A first iteration after the resume longer than all before it is still seen as a new process.
+    assert _wall_time_over_resumes(rows((245.0, 240.0), (551.0, 300.0), (600.0, 590.0))) == 1151.0
+    assert _wall_time_over_resumes(rows((100.0, 90.0), (200.0, 100.0))) == 200.0 and _wall_time_over_resumes([]) == 0.0

@@ -201,11 +201,13 @@ def test_adaptive_is_minpos_in_narrow_space_and_information_gain_in_open_space()
     edge = make_selector("adaptive:1.3")
     edge.reset(2, np.random.default_rng(0))
     assert edge.choose(_with_map(v, narrow)).xy == (2.0, 0.0)
-    # With narrow=, information gain with those weights replaces MinPos in narrow space.
-    both = make_selector("adaptive:1.5,1,1,1,narrow=1,2,2")
+    # With narrow=, information gain with those weights replaces MinPos in narrow space. Here the narrow weights
+    # take (2, 0), where MinPos would not, and the open ones (coordination weighed 10 times) leave it to the teammate.
+    both = make_selector("adaptive:1.5,1,0,10,narrow=1,2,2")
     both.reset(2, np.random.default_rng(0))
-    assert both.choose(_with_map(v, narrow)).xy == tuned.choose(v).xy == (2.0, 0.0)
-    assert both.narrow.weights == InfoGainWeights(1.0, 2.0, 2.0) and both.open.weights == InfoGainWeights(1.0, 1.0, 1.0)
+    assert both.choose(_with_map(v, narrow)).xy == (2.0, 0.0)
+    assert both.choose(_with_map(v, open_)).xy == (-5.0, 0.0)
+    assert both.narrow.weights == InfoGainWeights(1.0, 2.0, 2.0) and both.open.weights == InfoGainWeights(1.0, 0.0, 10.0)
     for bad in ("adaptive:", "adaptive:x", "adaptive:-1", "adaptive:1,2", "adaptive:1,narrow=", "adaptive:1,narrow=1,2",
                 "adaptive:1,narrow=1,2,x"):
         with pytest.raises(MjexploreError, match="adaptive takes M"):

@@ -174,11 +174,13 @@ def dagger_card(run: Path, shipped: Path, iteration: int | None = None) -> dict:
             **({"starts_from": cfg["starts_from"]} if "starts_from" in cfg else {}),
             "maps": list(dc["maps"]) + procedural,
             "iterations": iterations, "best_iteration": int(best["best"]["iteration"]),
-            **({"shipped_iteration": iteration} if iteration is not None else {}),
+            **({"shipped_iteration": iteration,
+                "shipped_validation_completion_time_s": float(rows[iteration - 1]["val_completion_s"])}
+               if iteration is not None else {}),
             "decisions_labelled": labels_collected(run, iterations),
             "episodes": iterations * dc["episodes_per_iteration"],
             "updates": sum(int(r["updates"]) for r in rows),
-            "wall_time_s": _wall_time_over_resumes([float(r["wall_time_s"]) for r in rows]),
+            "wall_time_s": _wall_time_over_resumes(rows),
             "best_validation_completion_time_s": float(best["best"]["score"]),
             "expert_validation_completion_time_s": expert["completion_s"], "seed": dc["seed"],
             "validation_curve": [{"epoch": r["iteration"], "train_loss": r["train_loss"],
@@ -186,19 +188,27 @@ def dagger_card(run: Path, shipped: Path, iteration: int | None = None) -> dict:
                                  for r in rows]}
 
 
-def _wall_time_over_resumes(clock: list[float]) -> float:
-    """A run's wall time from its log's clock, which each resumed process restarts from zero."""
-    ends = [t for t, after in zip(clock, clock[1:]) if after < t]
-    return round(sum(ends) + (clock[-1] if clock else 0.0), 1)
+def _wall_time_over_resumes(rows: list[dict]) -> float:
+    """A run's wall time from its log, whose clock each resumed process restarts from zero: a row whose clock is
+    below the previous row's plus its own phases (collection, training, validation) began a new process."""
+    total, before = 0.0, 0.0
+    for r in rows:
+        clock = float(r["wall_time_s"])
+        phases = float(r["collect_s"]) + float(r["train_s"]) + float(r["validate_s"])
+        if clock < before + phases - 1.0:
+            total += before
+        before = clock
+    return round(total + before, 1)
 
 
 def dagger_run_spec(spec: str | Path) -> tuple[Path, int | None]:
-    """``RUN`` (its ``best.pt``) or ``RUN@N`` (the weights it kept after iteration N)."""
-    text = str(spec)
-    folder, sep, n = text.rpartition("@") if "@" in Path(text).name else (text, "", "")
-    if not sep:
+    """``RUN`` (its ``best.pt``) or ``RUN@N`` (the weights it kept after iteration N; the last ``@`` of the last
+    path part counts)."""
+    text = str(spec).rstrip("/")
+    if "@" not in Path(text).name:
         return Path(text), None
-    if not n.isdigit() or int(n) < 1:
+    folder, _, n = text.rpartition("@")
+    if not n.isdecimal() or int(n) < 1:
         raise MjexploreError(f"{text}: RUN@N names iteration N >= 1 of a DAgger run, got {n!r}")
     return Path(folder), int(n)
 
@@ -212,8 +222,10 @@ def ship_dagger(runs: list[Path | str], out: Path) -> list[dict]:
         if not (run / "best.pt").exists() or not (run / "dagger_log.csv").exists():
             raise MjexploreError(f"{run}: not a DAgger run with a finished iteration (no best.pt or dagger_log.csv)")
         weights = run / "best.pt" if iteration is None else iteration_checkpoint(run, iteration)
-        if not weights.exists():
-            raise MjexploreError(f"{weights}: the run kept no weights of iteration {iteration}")
+        logged = len(read_rows(run / "dagger_log.csv"))
+        if iteration is not None and (iteration > logged or not weights.exists()):
+            raise MjexploreError(f"{weights}: the run kept no weights of iteration {iteration} "
+                                 f"(its log has {logged} iterations)")
         dc = json.loads((run / "config.json").read_text())["dagger_config"]
         teacher = dc.get("network") == "teacher"
         name = f"mrsac-{dc['robots']}robots" if teacher else f"student-v{dc['variant']}-{dc['robots']}robots"
@@ -277,6 +289,14 @@ def write_model_card(out: Path) -> None:
     atomic_write_text(out / "MODEL_CARD.md", model_card([c for c in every if c.get("kind")]))
 
 
+def _shipped(card: dict) -> str:
+    """The card's note on weights shipped from an iteration other than the run's best on validation."""
+    if "shipped_iteration" not in card:
+        return ""
+    return (f"; shipped: iteration {card['shipped_iteration']}, "
+            f"{_time(card['shipped_validation_completion_time_s'])} s on validation")
+
+
 def _time(value) -> str:
     """A validation completion time for the card: "unfinished" for an episode that hit a limit."""
     try:
@@ -305,9 +325,7 @@ def model_card(cards: list[dict]) -> str:
             lines += [f"## {c['file']} — {what}, {c['robots']} robots",
                       "",
                       f"- imitates `{c['expert']}` by DAgger (docs/imitation.md): {c['iterations']} iterations "
-                      f"(best on validation {c['best_iteration']}"
-                      + (f"; shipped: iteration {c['shipped_iteration']}, chosen on held-out missions"
-                         if "shipped_iteration" in c else "") + f"), {c['episodes']} episodes, {c['decisions_labelled']} decisions "
+                      f"(best on validation {c['best_iteration']}{_shipped(c)}), {c['episodes']} episodes, {c['decisions_labelled']} decisions "
                       f"labelled, {c['updates']} updates, {c['wall_time_s']:.0f} s wall on {c['hardware']}, "
                       f"seed {c['seed']}",
                       f"- maps: {', '.join(c['maps'])}",

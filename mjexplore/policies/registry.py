@@ -51,7 +51,8 @@ def make_selector(name: str, **kwargs) -> GoalSelector:
     (how sweeps pass checkpoints: ``--planners nearest student=runs/s6/best.pt``); ``"infogain:G,D,C[,T]"`` is
     information gain with weights gain G, distance D, coordination C and teammate lead T (`InfoGainWeights`);
     ``"oracle:G,D,C[,T]"`` its privileged twin (`OracleInformationGain`: gains on the true map, a demonstrator only);
-    ``"adaptive:M[,G,D,C[,T]][,narrow=G,D,C[,T]]"`` `AdaptivePlanner`; ``"rollout:K,H[,G,D,C[,T]][,futures=F]"`` `RolloutExpert`.
+    ``"adaptive:M[,G,D,C[,T]][,narrow=G,D,C[,T]]"``
+    `AdaptivePlanner`; ``"rollout:K,H[,G,D,C[,T]][,futures=F]"`` `RolloutExpert`.
 
     Raises:
         MjexploreError: unknown name, listing the valid ones.
@@ -108,18 +109,12 @@ def _adaptive(spec: str) -> GoalSelector:
     from mjexplore.decision.selectors.adaptive import AdaptivePlanner
     from mjexplore.decision.selectors.infogain import InfoGainWeights
 
-    def numbers(text: str, counts: tuple[int, ...]) -> list[float]:
-        values = [float(v) for v in text.split(",")]
-        if len(values) not in counts or not all(map(math.isfinite, values)):
-            raise ValueError
-        return values
-
     try:
         head, sep, narrow = spec.partition(":")[2].partition(",narrow=")
-        values = numbers(head, (1, 4, 5))
+        values = _numbers(head, (1, 4, 5))
         return AdaptivePlanner(values[0], InfoGainWeights(*values[1:]) if len(values) > 1 else
                                InfoGainWeights(1.0, 2.0, 2.0),
-                               InfoGainWeights(*numbers(narrow, (3, 4))) if sep else None)
+                               InfoGainWeights(*_numbers(narrow, (3, 4))) if sep else None)
     except ValueError:
         raise MjexploreError(f"planner {spec!r}: adaptive takes M (wall clearance in metres, >= 0), optionally "
                              "information gain's weights, and optionally narrow=G,D,C[,T] (information gain in "
@@ -134,14 +129,19 @@ def _weighted_infogain(spec: str) -> GoalSelector:
 
     kind, _, weights = spec.partition(":")
     try:
-        values = [float(v) for v in weights.split(",")]
-        if len(values) not in (3, 4) or not all(map(math.isfinite, values)):
-            raise ValueError
         cls = OracleInformationGain if kind == "oracle" else InformationGain
-        return cls(InfoGainWeights(*values))
+        return cls(InfoGainWeights(*_numbers(weights, (3, 4))))
     except ValueError:
         raise MjexploreError(f"planner {spec!r}: {kind} weights are three or four numbers, "
                              f"gain,distance,coordination[,teammate] (e.g. {kind}:1,2,1)") from None
+
+
+def _numbers(text: str, counts: tuple[int, ...]) -> list[float]:
+    """Comma-separated finite numbers, as many as one of ``counts``; else ValueError."""
+    values = [float(v) for v in text.split(",")]
+    if len(values) not in counts or not all(map(math.isfinite, values)):
+        raise ValueError(text)
+    return values
 
 
 __all__ = ["LEARNED", "make_selector", "planner_names", "register"]
