@@ -538,3 +538,16 @@ def test_ros_yaml_no_free_cell_names_image(tmp_path):
 
 def test_load_map_returns_gridmap(tmp_path):
     assert isinstance(load_map(write(tmp_path, "m.txt", ".")), GridMap)
+
+
+def test_the_held_out_game_crops_are_bundled_with_one_large_free_region():
+    import cv2
+
+    from mjexplore.maps.catalog import bundled_maps, resolve_map
+
+    crops = [m for m in bundled_maps() if m.startswith("crops/")]
+    assert len(crops) == 4
+    for name in crops:
+        grid = resolve_map(name)
+        n, labels = cv2.connectedComponents(grid.free.astype(np.uint8), connectivity=4)
+        assert grid.shape == (58, 58) and np.bincount(labels.ravel())[1:].max() >= 0.5 * 56 * 56
