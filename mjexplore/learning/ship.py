@@ -325,7 +325,8 @@ def model_card(cards: list[dict]) -> str:
             lines += [f"## {c['file']} — {what}, {c['robots']} robots",
                       "",
                       f"- imitates `{c['expert']}` by DAgger (docs/imitation.md): {c['iterations']} iterations "
-                      f"(best on validation {c['best_iteration']}{_shipped(c)}), {c['episodes']} episodes, {c['decisions_labelled']} decisions "
+                      f"(best on validation {c['best_iteration']}{_shipped(c)}), {c['episodes']} episodes, "
+                      f"{c['decisions_labelled']} decisions "
                       f"labelled, {c['updates']} updates, {c['wall_time_s']:.0f} s wall on {c['hardware']}, "
                       f"seed {c['seed']}",
                       f"- maps: {', '.join(c['maps'])}",

@@ -2,10 +2,10 @@
 
 Why: on training maps (event world, 3 robots) the best classic planner depends on the kind of building. In rooms
 and mazes MinPos, or information gain weighting distance and coordination twice, beats the default weights; in
-open halls and game maps information gain with even weights beats both (docs/imitation.md, "Which planner for
-which map"). A robot can tell the two kinds from what it has mapped:
-the mean distance from its known free cells to the nearest wall it has seen (about 1 m in corridors and small
-rooms, 2 m and more in halls), so the switch needs nothing privileged.
+open halls and game maps information gain with even weights beats both with full communication
+(docs/imitation.md, "Which planner for which map" and "An expert for open and narrow maps"). A robot can tell the
+two kinds from what it has mapped: the mean distance from its known free cells to the nearest wall it has seen
+(about 1 m in corridors and small rooms, 2 m and more in halls), so the switch needs nothing privileged.
 """
 
 from __future__ import annotations
