@@ -21,6 +21,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from mjexplore.fileio import atomic_write_json
 from mjexplore.maps.catalog import resolve_map
@@ -82,6 +83,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--full-comm", action="store_true", help="every link succeeds (the teacher's condition)")
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/expert_search.json"))
     args = p.parse_args(argv)
+    # One mission at a time through small networks: more torch threads only contend with other jobs (a 4-robot
+    # teacher mission took 40-70 s beside a training run with torch's default threads, 2.3 s with one).
+    torch.set_num_threads(1)
     log = args.out.with_suffix(".jsonl")
     rows = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
     rows = [r | {"full_comm": r.get("full_comm", False)} for r in rows]  # rows from before the flag: 80 % links
