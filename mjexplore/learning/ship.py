@@ -222,10 +222,11 @@ def ship_dagger(runs: list[Path | str], out: Path) -> list[dict]:
         if not (run / "best.pt").exists() or not (run / "dagger_log.csv").exists():
             raise MjexploreError(f"{run}: not a DAgger run with a finished iteration (no best.pt or dagger_log.csv)")
         weights = run / "best.pt" if iteration is None else iteration_checkpoint(run, iteration)
-        logged = len(read_rows(run / "dagger_log.csv"))
-        if iteration is not None and (iteration > logged or not weights.exists()):
-            raise MjexploreError(f"{weights}: the run kept no weights of iteration {iteration} "
-                                 f"(its log has {logged} iterations)")
+        if iteration is not None:
+            logged = len(read_rows(run / "dagger_log.csv"))
+            if iteration > logged or not weights.exists():
+                raise MjexploreError(f"{weights}: the run kept no weights of iteration {iteration} "
+                                     f"(its log has {logged} iterations)")
         dc = json.loads((run / "config.json").read_text())["dagger_config"]
         teacher = dc.get("network") == "teacher"
         name = f"mrsac-{dc['robots']}robots" if teacher else f"student-v{dc['variant']}-{dc['robots']}robots"
