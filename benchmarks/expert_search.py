@@ -1,7 +1,7 @@
 """Which classic planner makes the strongest demonstrator: information gain's weights searched on training maps.
 
-Run: ``python benchmarks/expert_search.py [--maps ...] [--robots 3] [--seeds 2] [--backend event] [--full-comm]
-[--variants infogain:1,1,0.5 infogain:1,2,0.5 minpos ...] [--out benchmarks/results/expert_search.json]``.
+Run: ``python benchmarks/expert_search.py [--maps ...] [--robots 3] [--seeds 2] [--backend event]
+[--full-comm | --comm-success 0.6] [--variants infogain:1,1,0.5 infogain:1,2,0.5 minpos ...] [--out benchmarks/results/expert_search.json]``.
 
 A variant is a planner name as ``--planner`` takes it; ``infogain:G,D,C`` is information gain with weights
 gain G, distance D, coordination C. Every variant runs the same (map, seed) missions; the maps default to
@@ -38,12 +38,13 @@ VARIANTS = ("infogain:1,1,0.5", "infogain:1,0.5,0.5", "infogain:1,2,0.5", "infog
             "minpos", "nearest")
 
 
-def run_one(spec: str, map_name: str, robots: int, seed: int, backend: str, full_comm: bool = False) -> dict:
+def run_one(spec: str, map_name: str, robots: int, seed: int, backend: str, full_comm: bool = False,
+            comm_success: float = CommConfig.success_prob) -> dict:
     world = build_world(resolve_map(map_name), robots, seed=seed)
-    config = ExploreConfig(backend=backend, comm=CommConfig(full=full_comm))
+    config = ExploreConfig(backend=backend, comm=CommConfig(success_prob=comm_success, full=full_comm))
     m = explore(Exploration(world, make_selector(spec), config, seed=seed))
     return {"variant": spec, "map": map_name, "robots": robots, "seed": seed, "backend": backend,
-            "full_comm": full_comm,
+            "full_comm": full_comm, "comm_success": comm_success,
             "completed": m["completed"], "termination_reason": m["termination_reason"],
             "completion_s": completion_or_limit_s(m),
             "sim_time_s": m["sim_time_s"], "wall_time_s": m["wall_time_s"]}
@@ -73,6 +74,13 @@ def summarise(rows: list[dict], reference: str) -> dict:
     return out
 
 
+def _probability(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a probability in [0, 1]")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--maps", nargs="+", default=list(TRAINING_MAPS))
@@ -81,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, default=2)
     p.add_argument("--backend", default="event", choices=("physics", "kinematic", "event"))
     p.add_argument("--full-comm", action="store_true", help="every link succeeds (the teacher's condition)")
+    p.add_argument("--comm-success", type=_probability, default=CommConfig.success_prob,
+                   help="a link attempt's success probability without --full-comm (the students' condition)")
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/expert_search.json"))
     args = p.parse_args(argv)
     # One mission at a time through small networks: more torch threads only contend with other jobs (a 4-robot
@@ -88,23 +98,31 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     log = args.out.with_suffix(".jsonl")
     rows = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
-    rows = [r | {"full_comm": r.get("full_comm", False)} for r in rows]  # rows from before the flag: 80 % links
-    done = {(r["variant"], r["map"], r["robots"], r["seed"], r["backend"], r["full_comm"]) for r in rows}
+    # Rows from before the flags had 80 % links.
+    rows = [{"full_comm": False, "comm_success": CommConfig.success_prob} | r for r in rows]
+    comm = 1.0 if args.full_comm else args.comm_success  # full comm ignores the probability
+    rows = [r | {"comm_success": 1.0} if r["full_comm"] else r for r in rows]
+
+    def key(r: dict) -> tuple:
+        return r["variant"], r["map"], r["robots"], r["seed"], r["backend"], r["full_comm"], r["comm_success"]
+
+    done = {key(r) for r in rows}
     log.parent.mkdir(parents=True, exist_ok=True)
     for seed in range(args.seeds):
         for map_name in args.maps:
             for spec in args.variants:
-                if (spec, map_name, args.robots, seed, args.backend, args.full_comm) in done:
+                if (spec, map_name, args.robots, seed, args.backend, args.full_comm, comm) in done:
                     continue
-                row = run_one(spec, map_name, args.robots, seed, args.backend, args.full_comm)
+                row = run_one(spec, map_name, args.robots, seed, args.backend, args.full_comm, comm)
                 with log.open("a") as f:
                     f.write(json.dumps(row) + "\n")
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     mine = [r for r in rows if r["robots"] == args.robots and r["backend"] == args.backend
-            and r["full_comm"] == args.full_comm and r["map"] in args.maps and r["variant"] in args.variants
-            and r["seed"] < args.seeds]
-    summary = {"robots": args.robots, "backend": args.backend, "full_comm": args.full_comm, "maps": args.maps,
+            and r["full_comm"] == args.full_comm and r["comm_success"] == comm and r["map"] in args.maps
+            and r["variant"] in args.variants and r["seed"] < args.seeds]
+    summary = {"robots": args.robots, "backend": args.backend, "full_comm": args.full_comm, "comm_success": comm,
+               "maps": args.maps,
                "seeds": args.seeds,
                "reference": args.variants[0], "variants": summarise(mine, args.variants[0]),
                "by_family": {fam: summarise([r for r in mine if family(r["map"]) == fam], args.variants[0])
