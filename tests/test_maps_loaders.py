@@ -546,7 +546,7 @@ def test_the_held_out_game_crops_are_bundled_with_one_large_free_region():
     from mjexplore.maps.catalog import bundled_maps, resolve_map
 
     crops = [m for m in bundled_maps() if m.startswith("crops/")]
-    assert len(crops) == 4
+    assert len(crops) == 6
     for name in crops:
         grid = resolve_map(name)
         n, labels = cv2.connectedComponents(grid.free.astype(np.uint8), connectivity=4)
