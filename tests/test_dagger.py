@@ -172,8 +172,11 @@ def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
     # RUN@N ships the weights the run kept after iteration N, and the card says so.
     (card,) = ship_dagger([f"{tmp_path / 'whole'}@1"], tmp_path / "ck1")
     assert card["shipped_iteration"] == 1 and card["best_iteration"] == whole.best_iteration
-    assert card["shipped_validation_completion_time_s"] == float(read_rows(tmp_path / "whole" / "dagger_log.csv")[0]
-                                                                 ["val_completion_s"])
+    log = read_rows(tmp_path / "whole" / "dagger_log.csv")
+    assert card["shipped_validation_completion_time_s"] == float(log[0]["val_completion_s"])
+    # The card says what iteration 1's weights learned from, beside the whole run's totals.
+    assert card["shipped_updates"] == int(log[0]["updates"]) < card["updates"]
+    assert 0 < card["shipped_decisions_labelled"] < card["decisions_labelled"]
     first = torch.load(iteration_checkpoint(tmp_path / "whole", 1), weights_only=True)["students"][0]
     shipped = torch.load(tmp_path / "ck1" / "student-v1-2robots.pt", weights_only=True)["students"][0]
     assert all(torch.equal(first[k], shipped[k]) for k in first)

@@ -175,7 +175,10 @@ def dagger_card(run: Path, shipped: Path, iteration: int | None = None) -> dict:
             "maps": list(dc["maps"]) + procedural,
             "iterations": iterations, "best_iteration": int(best["best"]["iteration"]),
             **({"shipped_iteration": iteration,
-                "shipped_validation_completion_time_s": float(rows[iteration - 1]["val_completion_s"])}
+                "shipped_validation_completion_time_s": float(rows[iteration - 1]["val_completion_s"]),
+                # What those weights learned from: the run's first ``iteration`` chunks and updates.
+                "shipped_decisions_labelled": labels_collected(run, iteration),
+                "shipped_updates": sum(int(r["updates"]) for r in rows[:iteration])}
                if iteration is not None else {}),
             "decisions_labelled": labels_collected(run, iterations),
             "episodes": iterations * dc["episodes_per_iteration"],
@@ -294,8 +297,10 @@ def _shipped(card: dict) -> str:
     """The card's note on weights shipped from an iteration other than the run's best on validation."""
     if "shipped_iteration" not in card:
         return ""
+    learned = (f", trained on {card['shipped_decisions_labelled']} decisions in {card['shipped_updates']} updates"
+               if "shipped_updates" in card else "")
     return (f"; shipped: iteration {card['shipped_iteration']}, "
-            f"{_time(card['shipped_validation_completion_time_s'])} s on validation")
+            f"{_time(card['shipped_validation_completion_time_s'])} s on validation{learned}")
 
 
 def _time(value) -> str:
