@@ -1,7 +1,8 @@
 """Which classic planner makes the strongest demonstrator: information gain's weights searched on training maps.
 
 Run: ``python benchmarks/expert_search.py [--maps ...] [--robots 3] [--seeds 2] [--backend event]
-[--full-comm | --comm-success 0.6] [--variants infogain:1,1,0.5 infogain:1,2,0.5 minpos ...] [--out benchmarks/results/expert_search.json]``.
+[--full-comm | --comm-success 0.6] [--variants infogain:1,1,0.5 infogain:1,2,0.5 minpos ...]
+[--out benchmarks/results/expert_search.json]``.
 
 A variant is a planner name as ``--planner`` takes it; ``infogain:G,D,C`` is information gain with weights
 gain G, distance D, coordination C. Every variant runs the same (map, seed) missions; the maps default to
@@ -88,8 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robots", type=int, default=3)
     p.add_argument("--seeds", type=int, default=2)
     p.add_argument("--backend", default="event", choices=("physics", "kinematic", "event"))
-    p.add_argument("--full-comm", action="store_true", help="every link succeeds (the teacher's condition)")
-    p.add_argument("--comm-success", type=_probability, default=CommConfig.success_prob,
+    comm = p.add_mutually_exclusive_group()
+    comm.add_argument("--full-comm", action="store_true", help="every link succeeds (the teacher's condition)")
+    comm.add_argument("--comm-success", type=_probability, default=CommConfig.success_prob,
                    help="a link attempt's success probability without --full-comm (the students' condition)")
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/expert_search.json"))
     args = p.parse_args(argv)

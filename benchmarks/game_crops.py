@@ -53,12 +53,19 @@ def moving_ai(free: np.ndarray) -> str:
     return "\n".join(["type octile", f"height {free.shape[0]}", f"width {free.shape[1]}", "map", *rows]) + "\n"
 
 
+def _share(text: str) -> float:
+    value = float(text)
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a share of the window in (0, 1]")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sources", type=Path, nargs="+", required=True)
     ap.add_argument("--size", type=int, default=56)
     ap.add_argument("--per-map", type=int, default=2)
-    ap.add_argument("--max-share", type=float, default=1.0,
+    ap.add_argument("--max-share", type=_share, default=1.0,
                     help="skip windows whose largest free region is a larger share than this")
     ap.add_argument("--out", type=Path, default=OUT)
     ns = ap.parse_args(argv)

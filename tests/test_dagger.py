@@ -19,7 +19,8 @@ from mjexplore.decision.selectors.infogain import InformationGain
 from mjexplore.errors import MjexploreError
 from mjexplore.learning.config import load_config
 from mjexplore.learning.csvlog import read_rows
-from mjexplore.learning.dagger import DaggerConfig, DaggerSelector, dagger, expert_pixel, iteration_checkpoint
+from mjexplore.learning.dagger import (DaggerConfig, DaggerSelector, dagger, expert_pixel, iteration_checkpoint,
+                                      labels_collected)
 from mjexplore.learning.imitation_data import ImitationData, chunk_arrays, load_chunk, save_chunk
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
@@ -176,12 +177,16 @@ def test_smoke_run_resumes_exactly_and_its_students_explore(tmp_path):
     assert card["shipped_validation_completion_time_s"] == float(log[0]["val_completion_s"])
     # The card says what iteration 1's weights learned from, beside the whole run's totals.
     assert card["shipped_updates"] == int(log[0]["updates"]) < card["updates"]
-    assert 0 < card["shipped_decisions_labelled"] < card["decisions_labelled"]
+    first_labels = labels_collected(tmp_path / "whole", 1)
+    assert 0 < card["shipped_decisions_labelled"] == first_labels < card["decisions_labelled"]
+    assert f"trained on {first_labels} decisions" in (tmp_path / "ck1" / "MODEL_CARD.md").read_text()
     first = torch.load(iteration_checkpoint(tmp_path / "whole", 1), weights_only=True)["students"][0]
     shipped = torch.load(tmp_path / "ck1" / "student-v1-2robots.pt", weights_only=True)["students"][0]
     assert all(torch.equal(first[k], shipped[k]) for k in first)
     assert "shipped: iteration 1, " in (tmp_path / "ck1" / "MODEL_CARD.md").read_text()
-    assert ship_dagger([f"{tmp_path / 'whole'}@2/"], tmp_path / "ck1")[0]["shipped_iteration"] == 2
+    (last,) = ship_dagger([f"{tmp_path / 'whole'}@2/"], tmp_path / "ck1")
+    assert last["shipped_iteration"] == 2 and last["shipped_updates"] == last["updates"]
+    assert last["shipped_decisions_labelled"] == last["decisions_labelled"]
     # Weights past the log's iterations (left by an interrupted process) are refused.
     shutil.copy(iteration_checkpoint(tmp_path / "whole", 2), iteration_checkpoint(tmp_path / "whole", 3))
     for bad, match in ((f"{tmp_path / 'whole'}@3", "kept no weights of iteration 3"),
