@@ -24,12 +24,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from mjexplore.errors import ConfigError
 from mjexplore.fileio import atomic_write_json
 from mjexplore.maps.catalog import resolve_map
 from mjexplore.mission.metrics import completion_or_limit_s
 from mjexplore.mission.comm import CommConfig
 from mjexplore.mission.runner import Exploration, ExploreConfig, explore
 from mjexplore.policies.registry import make_selector
+from mjexplore.validation import probability
 from mjexplore.world.builder import build_world
 
 TRAINING_MAPS = ("rooms:101", "rooms:102", "rooms:103", "maze:201", "maze:202", "room-64-64-8",
@@ -76,10 +78,10 @@ def summarise(rows: list[dict], reference: str) -> dict:
 
 
 def _probability(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a probability in [0, 1]")
-    return value
+    try:
+        return probability(float(text), "--comm-success")
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -89,10 +91,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robots", type=int, default=3)
     p.add_argument("--seeds", type=int, default=2)
     p.add_argument("--backend", default="event", choices=("physics", "kinematic", "event"))
-    comm = p.add_mutually_exclusive_group()
-    comm.add_argument("--full-comm", action="store_true", help="every link succeeds (the teacher's condition)")
-    comm.add_argument("--comm-success", type=_probability, default=CommConfig.success_prob,
-                   help="a link attempt's success probability without --full-comm (the students' condition)")
+    links = p.add_mutually_exclusive_group()
+    links.add_argument("--full-comm", action="store_true", help="every link succeeds (the teacher's condition)")
+    links.add_argument("--comm-success", type=_probability, default=CommConfig.success_prob,
+                       help="a link attempt's success probability (the students' condition)")
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/expert_search.json"))
     args = p.parse_args(argv)
     # One mission at a time through small networks: more torch threads only contend with other jobs (a 4-robot
@@ -100,9 +102,9 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     log = args.out.with_suffix(".jsonl")
     rows = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
-    # Rows from before the flags had 80 % links.
-    rows = [{"full_comm": False, "comm_success": CommConfig.success_prob} | r for r in rows]
     comm = 1.0 if args.full_comm else args.comm_success  # full comm ignores the probability
+    # Rows from before the flags had 80 % links; full-comm rows count as 1.0 whatever they stored.
+    rows = [{"full_comm": False, "comm_success": CommConfig.success_prob} | r for r in rows]
     rows = [r | {"comm_success": 1.0} if r["full_comm"] else r for r in rows]
 
     def key(r: dict) -> tuple:

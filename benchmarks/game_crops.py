@@ -21,8 +21,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from mjexplore.errors import ConfigError
 from mjexplore.fileio import atomic_write_text
 from mjexplore.maps.loaders import load_map
+from mjexplore.validation import within
 
 OUT = Path(__file__).resolve().parents[1] / "mjexplore" / "maps" / "bundled" / "crops"
 
@@ -54,10 +56,10 @@ def moving_ai(free: np.ndarray) -> str:
 
 
 def _share(text: str) -> float:
-    value = float(text)
-    if not 0.0 < value <= 1.0:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a share of the window in (0, 1]")
-    return value
+    try:
+        return within(float(text), "--max-share", 0.0, 1.0, low_open=True)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def main(argv: list[str] | None = None) -> int:
