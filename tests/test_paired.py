@@ -89,4 +89,8 @@ def test_pooled_ratio_is_the_geometric_mean_of_the_cells_with_an_interval():
     assert cells == 2 and gm == pytest.approx((ra * rc) ** 0.5)
     assert lo < gm < hi and hi / lo < 1.2  # narrow: the seeds barely differ
     assert pooled_ratio(rows, "s", "nobody") is None
-    assert summarise(rows, "s", ["b"])["baselines"]["b"]["geometric_mean_ci95"] == [round(lo, 3), round(hi, 3)]
+    assert summarise(rows, "s", ["b"])["baselines"]["b"]["geometric_mean_ci95"] == [round(lo, 6), round(hi, 6)]
+    # The markdown prints the pooled figures as docs/results.md does, from the unrounded ones.
+    from mjexplore.experiments.paired import markdown
+
+    assert f"geometric mean ratio {gm:.2f} [{lo:.2f}, {hi:.2f}]." in markdown(summarise(rows, "s", ["b"]))

@@ -123,8 +123,9 @@ def summarise(rows: list[dict], method: str, baselines: list[str]) -> dict:
         pooled = pooled_ratio(rows, method, base)
         result["baselines"][base] = {
             "target_ratio": target, "cells": len(cells), "cells_meeting_target": sum(c.meets_target for c in cells),
-            "geometric_mean_ratio": round(pooled[0], 3) if pooled else None,
-            "geometric_mean_ci95": [round(v, 3) for v in pooled[1]] if pooled else None,
+            # 6 digits, not 3: the markdown's 2 would otherwise round twice and differ from docs/results.md's.
+            "geometric_mean_ratio": round(pooled[0], 6) if pooled else None,
+            "geometric_mean_ci95": [round(v, 6) for v in pooled[1]] if pooled else None,
             "method_failures": sum(c.method_failures for c in cells),
             "baseline_failures": sum(c.baseline_failures for c in cells),
             "per_cell": [asdict(c) for c in cells],
