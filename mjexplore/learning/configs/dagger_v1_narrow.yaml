@@ -4,7 +4,7 @@
 # rooms and mazes its narrow weights took 0.91x nearest's completion time, where 1, 2, 2 took 1.03x; on the 45
 # held-out missions (3 robots, 80 % links) the adaptive expert took 0.84x information gain, 1, 2, 2 0.87x
 # (docs/imitation.md, "An expert for rooms and mazes"). Maps: dagger_v6_wide.yaml's.
-#   mjexplore train dagger --config mjexplore/learning/configs/dagger_v1_narrow.yaml --out runs/narrow-v1-3robots
+#   mjexplore train dagger --config mjexplore/learning/configs/dagger_v1_narrow.yaml --out runs/narrow-v1-3
 # (for --robots N set init_students to the N-robot student).
 maps: [room-32-32-4, maze-32-32-2, random-32-32-10, room-64-64-8, empty-32-32, random-64-64-10, warehouse-10-20-10-2-1,
        den312d, ht_chantry, "hall:20", "hall:21", "hall:22", "hall:23", "hall:24", "hall:25", "hall:26", "hall:27"]
