@@ -218,3 +218,62 @@ def test_a_robot_labelled_after_others_rolls_out_from_their_new_goals():
         expert.scored_choice(view1, before=[g0, g0])
     with pytest.raises(ValueError, match="goals before robot 2"):
         expert.scored_choice(exp.view(2), before=[g0])
+
+
+def _students(robots: int):
+    """DAgger's acting students (slim, untrained: a fixed deterministic policy) for a team of ``robots``."""
+    from mjexplore.learning.config import load_config
+    from mjexplore.learning.dagger import DaggerConfig, StudentNets
+
+    import torch
+
+    smoke = load_config("mjexplore/learning/configs/dagger_smoke.yaml", DaggerConfig)
+    return StudentNets(dataclasses.replace(smoke, robots=robots), torch.device("cpu"))
+
+
+@pytest.mark.usefixtures("one_torch_thread")
+def test_continued_with_the_students_it_is_never_slower_than_they_are():
+    """With ``students`` the copies continue with the students themselves (their recurrent state copied) and their
+    own choice is a candidate: the expert driving is never slower than the students alone (one step of policy
+    improvement), and the students' planner in the mission is left as it was."""
+    from mjexplore.learning.dagger import DaggerSelector
+
+    config = ExploreConfig(backend="event", time_limit_s=300.0)
+    nets = _students(2)
+    times = []
+    for seed in (1, 2, 3):
+        world = lambda: build_world(resolve_map("tiny/offices"), 2, seed=seed)  # noqa: E731
+        alone = explore(Exploration(world(), nets.acting(), config, seed=seed))
+        expert = make_selector("rollout:3,end,1,2,2,students")
+        sel = DaggerSelector(expert, nets.acting(), beta=1.0, rng=np.random.default_rng(0), episode=0)
+        assert expert._students is sel.students
+        driven = explore(Exploration(world(), sel, config, seed=seed))
+        assert sel.decisions and expert.rollouts > 0
+        times.append((alone["sim_time_s"] if alone["completed"] else np.inf,
+                      driven["sim_time_s"] if driven["completed"] else np.inf))
+    assert all(e <= s for s, e in times), times
+    assert any(e < s for s, e in times), times  # and it does look ahead
+
+
+def test_continued_with_the_students_it_needs_them_and_dagger_checks_its_use():
+    from mjexplore.learning.config import ConfigKeyError, load_config
+    from mjexplore.learning.dagger import DaggerConfig
+
+    expert = make_selector("rollout:2,end,students")
+    assert expert.needs_students and not make_selector("rollout:2,end").needs_students
+    exp = _mission(InformationGain())
+    expert.bind_exploration(exp)
+    with pytest.raises(RuntimeError, match="bind_students"):
+        expert.choose(exp.view(0))
+    for bad in ("rollout:3,60,students", "rollout:3,end,students,students", "rollout:3,end,futures=1,futures=2"):
+        with pytest.raises(MjexploreError, match="rollout takes K,H"):
+            make_selector(bad)
+    assert make_selector("rollout:3,end,1,2,2,futures=2,students").fresh_draws == 2
+    assert make_selector("rollout:3,end,1,2,2,students,futures=2").needs_students
+    smoke = load_config("mjexplore/learning/configs/dagger_smoke.yaml", DaggerConfig)
+    spec = "rollout:2,end,1,2,2,students"
+    assert dataclasses.replace(smoke, expert=spec, validate_expert=False).expert == spec
+    with pytest.raises(ConfigKeyError, match="validate_expert"):
+        dataclasses.replace(smoke, expert=spec)
+    with pytest.raises(ConfigKeyError, match="labels students, not a teacher"):
+        dataclasses.replace(smoke, expert=spec, validate_expert=False, network="teacher")

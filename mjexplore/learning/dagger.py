@@ -216,6 +216,13 @@ class DaggerConfig:
         if self.soft_label_tau_s > 0 and getattr(expert, "horizon_s", None) != math.inf:
             raise ConfigKeyError("soft_label_tau_s", "needs an expert that scores its candidates in seconds "
                                  f"(rollout:K,end), not {self.expert!r}", self.soft_label_tau_s)
+        if expert.needs_students:
+            if self.network == "teacher":
+                raise ConfigKeyError("expert", "continues with the students: it labels students, not a teacher",
+                                     self.expert)
+            if self.validate_expert:
+                raise ConfigKeyError("validate_expert", f"must be false for expert {self.expert!r}: it continues "
+                                     "with the students, so it cannot run alone", self.validate_expert)
         if self.network == "teacher":
             for key, unchanged in (("soft_label_tau_s", 0.0), ("rehearse", None), ("init_students", None)):
                 if getattr(self, key) != unchanged:
@@ -276,6 +283,8 @@ class DaggerSelector(GoalSelector):
         self.label_draws = np.random.default_rng([seed, LABEL_STREAM])  # apart from the mixing draws
         self.privileged = expert.privileged  # the expert may see the true map; the students never do
         self.claim_radius_m = students.claim_radius_m = expert.claim_radius_m
+        if expert.needs_students:
+            expert.bind_students(students)
         self.decisions: list[Decision] = []
         self._steps: list[int] = []
 
@@ -297,9 +306,10 @@ class DaggerSelector(GoalSelector):
         expert_drives = self.mix.random() < self.beta
         labelled = expert_drives or self.label_fraction >= 1 or self.label_draws.random() < self.label_fraction
         soft = None
-        if labelled and self.soft_label_tau_s > 0:
-            theirs, scored = self.expert.scored_choice(view, mine)
-            soft = soft_label([(expert_pixel(cand, g), s) for g, s in scored], self.soft_label_tau_s)
+        if labelled and (self.soft_label_tau_s > 0 or self.expert.needs_students):
+            theirs, scored = self.expert.scored_choice(view, mine)  # the students' own choice is a candidate
+            if self.soft_label_tau_s > 0:
+                soft = soft_label([(expert_pixel(cand, g), s) for g, s in scored], self.soft_label_tau_s)
         else:
             theirs = self.expert.choose(view) if labelled else None
         if cand.pixel_to_frontier:  # the students acted (and stepped their state): a sample, weighted 0 without a label

@@ -137,6 +137,9 @@ class GoalSelector(ABC):
     stateless: bool = False
     """Whether a choice depends only on the view (and the bound truth or mission), not on earlier calls: such an
     expert may label a share of the decisions only (DAgger's ``label_fraction``)."""
+    needs_students: bool = False
+    """Whether it continues its simulated missions with the learners' own policy (`bind_students`): only DAgger,
+    which trains them, can drive it."""
     rules_revision: int = 0
     """Counts changes to a learned planner's rules around its network (which choices it may make): the report runs
     a planner's rows again when its revision changes, as when its checkpoint does."""
@@ -164,6 +167,10 @@ class GoalSelector(ABC):
     def bind_exploration(self, exp) -> None:
         """The mission itself (`Exploration`), given at its start to a ``privileged`` selector that simulates it
         ahead (`RolloutExpert`)."""
+
+    def bind_students(self, students) -> None:
+        """The students DAgger trains and acts with (a `StudentPlanner`, a later stage: not imported), given at a
+        mission's start to a selector that ``needs_students``; their recurrent state is the mission's."""
 
     def choose_team(self, views: Sequence[RobotView]) -> list[Goal | None]:
         return [self.choose(v) for v in views]

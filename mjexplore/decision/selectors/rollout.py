@@ -28,6 +28,13 @@ failing is worse than any delay. What is left of the expert's lead then comes fr
 present (the true map, every teammate's map, pose and goal) and the look ahead, not from knowing which messages
 will fail, which no student can learn. The guarantee is lost. docs/imitation.md, "Where the rollout's lead
 comes from".
+
+With ``by_students`` (``rollout:K,end,...,students``) the copies continue with the students DAgger trains, not
+with information gain: each copy takes a copy of their recurrent state, and the students' own choice is always a
+candidate (DAgger passes it as ``also``). The label is then one step of policy improvement over the students
+themselves (approximate policy iteration; "expert iteration"): it departs from their choice only where a copy
+finished sooner with another goal, so a student learns corrections of its own policy rather than another
+planner's. Information gain's utility still names the other K candidates.
 """
 
 from __future__ import annotations
@@ -50,7 +57,7 @@ class RolloutExpert(GoalSelector):
     """It decides on the mission itself, so only a runner's mission can drive it (not the team env's actions)."""
 
     def __init__(self, candidates: int = 3, horizon_s: float = 60.0, weights: InfoGainWeights = InfoGainWeights(),
-                 keep_course_m: float = 1.0, fresh_draws: int = 0):
+                 keep_course_m: float = 1.0, fresh_draws: int = 0, by_students: bool = False):
         if candidates < 1 or not horizon_s > 0:
             raise ValueError(f"rollout: candidates >= 1 and horizon_s > 0, got {candidates}, {horizon_s}")
         self.candidates, self.horizon_s = int(candidates), float(horizon_s)
@@ -61,6 +68,13 @@ class RolloutExpert(GoalSelector):
         if fresh_draws != int(fresh_draws) or fresh_draws < 0:
             raise ValueError(f"rollout: fresh_draws is a whole number >= 0, got {fresh_draws}")
         self.fresh_draws = int(fresh_draws)
+        self.needs_students = bool(by_students)
+        if self.needs_students and horizon_s != float("inf"):
+            raise ValueError("rollout: continuing with the students scores completion times: the horizon is 'end'")
+        self._students = None  # the students' planner (`StudentPlanner`), bound by DAgger
+
+    def bind_students(self, students) -> None:
+        self._students = students
 
     def reset(self, n_robots: int, rng: np.random.Generator) -> None:
         super().reset(n_robots, rng)
@@ -87,11 +101,17 @@ class RolloutExpert(GoalSelector):
             raise ValueError(f"rollout: {len(before)} goals before robot {view.index} (none, or one per robot before)")
         if self._exp is None:
             raise RuntimeError("RolloutExpert simulates the mission ahead: the runner binds it (bind_exploration)")
+        if self.needs_students and self._students is None:
+            raise RuntimeError("RolloutExpert continues with the students: DAgger binds them (bind_students)")
         open_, utility = self.base.utilities(view)
         if open_.size == 0:
             return None, []
         ranked = [int(k) for k in open_[np.argsort(-utility, kind="stable")[: self.candidates]]]
-        if also is not None and also.frontier is not None and also.frontier not in ranked:
+        if self.needs_students:  # the students' choice is the base: it comes first, and a kept course keeps it
+            if also is None or also.frontier is None:
+                return also, []
+            ranked = [int(also.frontier)] + [k for k in ranked if k != also.frontier]
+        elif also is not None and also.frontier is not None and also.frontier not in ranked:
             ranked.append(int(also.frontier))
         if len(ranked) == 1 or self._keeps_course(view.index, goal_at(view, ranked[0])):
             return goal_at(view, ranked[0]), []
@@ -124,8 +144,10 @@ class RolloutExpert(GoalSelector):
         end: minus the time to completion); with ``future``, in a copy whose random draws are seeded by it; with
         ``before``, robots 0.. take those goals first."""
         exp = self._exp
-        # The world is read-only; the copy decides with information gain, records nothing and films nothing.
-        memo = {id(exp.world): exp.world, id(exp.selector): self.base, id(exp.tick_hooks): []}
+        # The world is read-only; the copy decides with information gain (or the students, their state copied),
+        # records nothing and films nothing.
+        policy = self._students_copy() if self.needs_students else self.base
+        memo = {id(exp.world): exp.world, id(exp.selector): policy, id(exp.tick_hooks): []}
         sim = copy.deepcopy(exp, memo)
         self.rollouts += 1
         if future is not None:
@@ -135,7 +157,7 @@ class RolloutExpert(GoalSelector):
             sim.set_goal(k, g)
         sim.set_goal(i, goal)
         for j in range(i + 1, exp.world.n_robots):  # the rest of this decision, as the runner would make it
-            sim.set_goal(j, self.base.choose(sim.view(j)))
+            sim.set_goal(j, policy.choose(sim.view(j)))
         sim.end_decision()
         end_s = start_s + self.horizon_s
         while not sim.done:
@@ -150,3 +172,11 @@ class RolloutExpert(GoalSelector):
         if not completed:  # an early end (given up, time limit) is no quicker exploration
             elapsed = max(elapsed, self.horizon_s)
         return (sim.explored_fraction() - start_cov) / max(elapsed, 1e-6)
+
+    def _students_copy(self) -> GoalSelector:
+        """The bound students' planner with its own copy of their recurrent state and goals; the networks (and
+        their random generator, unused by deterministic students) are shared, not copied."""
+        st = self._students
+        memo = {id(net): net for net in st.students}
+        memo[id(st.generator)] = st.generator
+        return copy.deepcopy(st, memo)
