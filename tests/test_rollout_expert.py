@@ -277,3 +277,22 @@ def test_continued_with_the_students_it_needs_them_and_dagger_checks_its_use():
         dataclasses.replace(smoke, expert=spec)
     with pytest.raises(ConfigKeyError, match="labels students, not a teacher"):
         dataclasses.replace(smoke, expert=spec, validate_expert=False, network="teacher")
+
+
+def test_within_the_margin_the_base_choice_stands():
+    """``margin=S``: another goal replaces the base's choice only when its copy finished S seconds sooner, so with a
+    margin no copy can clear the expert drives the base's mission exactly; a zero margin is the plain expert."""
+    config = ExploreConfig(backend="event", time_limit_s=300.0)
+
+    def run(spec: str) -> dict:
+        return explore(Exploration(build_world(resolve_map("tiny/four_rooms"), 3, seed=1), make_selector(spec), config,
+                                   seed=1))
+
+    base, wide = run("infogain:1,2,2"), run("rollout:3,end,1,2,2,margin=1000")
+    assert (wide["sim_time_s"], wide["decisions"]) == (base["sim_time_s"], base["decisions"])
+    plain, zero = run("rollout:3,end,1,2,2"), run("rollout:3,end,1,2,2,margin=0")
+    assert plain["sim_time_s"] == zero["sim_time_s"] and plain["sim_time_s"] < base["sim_time_s"]
+    assert make_selector("rollout:3,end,margin=2.5,students").margin_s == 2.5
+    for bad in ("rollout:3,end,margin=-1", "rollout:3,end,margin=inf", "rollout:3,end,margin=1,margin=2"):
+        with pytest.raises(MjexploreError, match="rollout takes K,H"):
+            make_selector(bad)

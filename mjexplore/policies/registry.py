@@ -52,7 +52,7 @@ def make_selector(name: str, **kwargs) -> GoalSelector:
     information gain with weights gain G, distance D, coordination C and teammate lead T (`InfoGainWeights`);
     ``"oracle:G,D,C[,T]"`` its privileged twin (`OracleInformationGain`: gains on the true map, a demonstrator only);
     ``"adaptive:M[,G,D,C[,T]][,narrow=G,D,C[,T]]"``
-    `AdaptivePlanner`; ``"rollout:K,H[,G,D,C[,T]][,futures=F][,students]"`` `RolloutExpert`.
+    `AdaptivePlanner`; ``"rollout:K,H[,G,D,C[,T]][,futures=F][,margin=S][,students]"`` `RolloutExpert`.
 
     Raises:
         MjexploreError: unknown name, listing the valid ones.
@@ -77,25 +77,27 @@ def make_selector(name: str, **kwargs) -> GoalSelector:
 
 
 def _rollout(spec: str) -> GoalSelector:
-    """``rollout:K,H`` or ``rollout:K,H,G,D,C[,T]``, optionally ending in ``,futures=F`` and/or ``,students``:
+    """``rollout:K,H`` or ``rollout:K,H,G,D,C[,T]``, optionally ending in ``,futures=F``, ``,margin=S``, ``,students``:
     `RolloutExpert` scoring the K best frontiers of information gain (weights G, D, C, T; default 1, 1, 0.5, 0) by H
     simulated seconds of the mission ahead (``end``: to its end), in the mission's own future or, with F, in F fresh
-    ones (``fresh_draws``); with ``students`` the copies continue with DAgger's students (``by_students``)."""
+    ones (``fresh_draws``); another goal replaces the base's choice only when it gains S seconds (``margin_s``); with
+    ``students`` the copies continue with DAgger's students (``by_students``)."""
     from mjexplore.decision.selectors.infogain import InfoGainWeights
     from mjexplore.decision.selectors.rollout import RolloutExpert
 
     try:
         texts = spec.partition(":")[2].split(",")
-        flags = []
-        while texts and (texts[-1] == "students" or texts[-1].startswith("futures=")):
-            flags.append(texts.pop())
-        futures_flags = [f for f in flags if f != "students"]
+        flags: dict[str, str] = {}
+        while texts and (texts[-1] == "students" or texts[-1].partition("=")[0] in ("futures", "margin")):
+            key, _, value = texts.pop().partition("=")
+            if key in flags:
+                raise ValueError
+            flags[key] = value
+        futures = int(flags.get("futures", "0"))
+        margin = float(flags.get("margin", "0"))
+        if ("futures" in flags and futures < 1) or not 0 <= margin < math.inf:
+            raise ValueError
         students = "students" in flags
-        if flags.count("students") > 1 or len(futures_flags) > 1:
-            raise ValueError
-        futures = int(futures_flags[0].partition("=")[2]) if futures_flags else 0
-        if futures_flags and futures < 1:
-            raise ValueError
         values = [float("inf") if k == 1 and v == "end" else float(v) for k, v in enumerate(texts)]
         if len(values) not in (2, 5, 6) or values[0] != int(values[0]) or not all(map(math.isfinite, values[2:])) \
                 or (texts[1] != "end" and not math.isfinite(values[1])):
@@ -103,12 +105,14 @@ def _rollout(spec: str) -> GoalSelector:
         weights = InfoGainWeights(*values[2:]) if len(values) > 2 else InfoGainWeights()
         if students and values[1] != float("inf"):
             raise ValueError
-        return RolloutExpert(int(values[0]), values[1], weights, fresh_draws=futures, by_students=students)
+        return RolloutExpert(int(values[0]), values[1], weights, fresh_draws=futures, by_students=students,
+                             margin_s=margin)
     except (ValueError, OverflowError):
         raise MjexploreError(f"planner {spec!r}: rollout takes K,H (candidates, horizon in seconds or 'end') or "
                              "K,H,G,D,C[,T] (and information gain's weights), then optionally futures=F (F >= 1 fresh "
-                             "futures) and students (copies continue with DAgger's students; horizon 'end'), e.g. "
-                             "rollout:3,60 or rollout:3,end,1,2,2,futures=3") from None
+                             "futures), margin=S (seconds another goal must gain) and students (copies continue "
+                             "with DAgger's students; horizon 'end'), e.g. rollout:3,60 or rollout:3,end,1,2,2,futures=3"
+                             ) from None
 
 
 def _adaptive(spec: str) -> GoalSelector:

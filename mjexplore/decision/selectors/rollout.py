@@ -35,6 +35,11 @@ candidate (DAgger passes it as ``also``). The label is then one step of policy i
 themselves (approximate policy iteration; "expert iteration"): it departs from their choice only where a copy
 finished sooner with another goal, so a student learns corrections of its own policy rather than another
 planner's. Information gain's utility still names the other K candidates.
+
+Most rolled-out choices are near-ties that one sampled future decides (a median gap of 2-3 s between the best two
+copies in a DAgger iteration of `dagger_v1_api.yaml`). With ``margin_s`` another goal replaces the base's choice
+only when its copy finished at least that much sooner, so a label departs from the base only where the rollouts
+say it clearly should (the guarantee still holds: the choice is the base's or a faster one).
 """
 
 from __future__ import annotations
@@ -57,7 +62,7 @@ class RolloutExpert(GoalSelector):
     """It decides on the mission itself, so only a runner's mission can drive it (not the team env's actions)."""
 
     def __init__(self, candidates: int = 3, horizon_s: float = 60.0, weights: InfoGainWeights = InfoGainWeights(),
-                 keep_course_m: float = 1.0, fresh_draws: int = 0, by_students: bool = False):
+                 keep_course_m: float = 1.0, fresh_draws: int = 0, by_students: bool = False, margin_s: float = 0.0):
         if candidates < 1 or not horizon_s > 0:
             raise ValueError(f"rollout: candidates >= 1 and horizon_s > 0, got {candidates}, {horizon_s}")
         self.candidates, self.horizon_s = int(candidates), float(horizon_s)
@@ -72,6 +77,9 @@ class RolloutExpert(GoalSelector):
         if self.needs_students and horizon_s != float("inf"):
             raise ValueError("rollout: continuing with the students scores completion times: the horizon is 'end'")
         self._students = None  # the students' planner (`StudentPlanner`), bound by DAgger
+        if not 0 <= margin_s < float("inf"):
+            raise ValueError(f"rollout: margin_s is a finite number >= 0, got {margin_s}")
+        self.margin_s = float(margin_s)
 
     def bind_students(self, students) -> None:
         self._students = students
@@ -119,7 +127,11 @@ class RolloutExpert(GoalSelector):
         scored = [(goal_at(view, k),
                    float(np.mean([self._rollout(view.index, goal_at(view, k), f, before) for f in futures])))
                   for k in ranked]
-        return scored[int(np.argmax([s for _, s in scored]))][0], scored
+        scores = np.array([s for _, s in scored])
+        best = int(np.argmax(scores))
+        if not scores[best] - scores[0] >= self.margin_s:  # the base's choice (ranked first) stands within the margin
+            best = 0
+        return scored[best][0], scored
 
     def _futures(self, view: RobotView) -> list[tuple[np.random.SeedSequence, ...] | None]:
         """The futures every candidate of this choice is rolled out in: the mission's own (None), or the seeds of

@@ -1,15 +1,14 @@
-# dagger_v1_rollout_soft.yaml with the rollout expert continued by the students themselves (`,students`): each
-# labelled decision rolls the mission out to its end in copies where the students, not information gain, decide from
-# there on, for the student's own choice and information gain's top 3. A label then departs from the students' choice
-# only where a copy finished sooner: one step of policy improvement over the current students (approximate policy
-# iteration), so that they learn corrections of their own policy instead of another planner's.
-#   mjexplore train dagger --config mjexplore/learning/configs/dagger_v1_api.yaml --out runs/ft-api [--resume]
+# One step of policy improvement over the shipped v1 students (approximate policy iteration): each labelled decision
+# rolls the mission out to its end in copies where the students themselves decide from there on, for the student's
+# own choice and information gain's top 3; the label departs from the student's choice only where a copy finished at
+# least 10 s sooner (`margin=10`), else it is the student's own choice. Hard labels: soft ones over near-ties
+# (dagger_v1_api_soft.yaml, a median gap of 2-3 s between the best two copies) made the students drift.
+#   mjexplore train dagger --config mjexplore/learning/configs/dagger_v1_api.yaml --out runs/ft-api-margin [--resume]
 maps: ["hall:11", random-32-32-10, "maze:10001", "hall:12", empty-32-32, room-32-32-4, "hall:13", "rooms:10000",
        maze-32-32-2, "hall:14"]
 robots: 3
-expert: "rollout:3,end,1,2,2,students"
+expert: "rollout:3,end,1,2,2,margin=10,students"
 label_fraction: 0.3
-soft_label_tau_s: 5.0
 validate_expert: false
 explore:
   backend: event
