@@ -1,0 +1,28 @@
+# The control of dagger_v1_api.yaml: the same fine-tune of the shipped v1 students, labelled by a frozen copy of
+# those students (every decision), so that the labels are the students' own choices. What the fine-tune's
+# small map set and schedule alone do to the students, apart from the rollouts' labels.
+#   mjexplore train dagger --config mjexplore/learning/configs/dagger_v1_api_control.yaml --out runs/ft-api-control
+maps: ["hall:11", random-32-32-10, "maze:10001", "hall:12", empty-32-32, room-32-32-4, "hall:13", "rooms:10000",
+       maze-32-32-2, "hall:14"]
+robots: 3
+expert: "student=mjexplore/checkpoints/student-v1-3robots.pt"
+label_fraction: 1.0
+validate_expert: true
+explore:
+  backend: event
+  comm: {success_prob: 0.8}
+iterations: 8
+episodes_per_iteration: 10
+beta0: 0.0
+beta_decay: 0.6
+epochs_per_iteration: 2
+batch_size: 16
+seq_len: 16
+lr: 0.0003
+variant: 1
+shared: true
+validation_maps: ["rooms:1999", "maze:1998", "hall:15"]
+validation_episodes: 5
+seed: 0
+device: cpu
+init_students: mjexplore/checkpoints/student-v1-3robots.pt
