@@ -236,6 +236,8 @@ def test_continued_with_the_students_it_is_never_slower_than_they_are():
     """With ``students`` the copies continue with the students themselves (their recurrent state copied) and their
     own choice is a candidate: the expert driving is never slower than the students alone (one step of policy
     improvement), and the students' planner in the mission is left as it was."""
+    import torch
+
     from mjexplore.learning.dagger import DaggerSelector
 
     config = ExploreConfig(backend="event", time_limit_s=300.0)
@@ -247,7 +249,21 @@ def test_continued_with_the_students_it_is_never_slower_than_they_are():
         expert = make_selector("rollout:3,end,1,2,2,students")
         sel = DaggerSelector(expert, nets.acting(), beta=1.0, rng=np.random.default_rng(0), episode=0)
         assert expert._students is sel.students
-        driven = explore(Exploration(world(), sel, config, seed=seed))
+        exp = Exploration(world(), sel, config, seed=seed)
+        if seed == 1:  # scoring a choice mid-mission leaves the mission's students as they were
+            exp.decide()
+            exp.run_until_decision()
+            view = exp.view(0)
+            mine = sel.students.goal_from(view, sel.students.candidates(view))
+            before = (copy.deepcopy(sel.students.hidden), list(sel.students._goals))
+            _, scored = expert.scored_choice(view, mine)
+            assert len(scored) >= 2 and scored[0][0].frontier == mine.frontier  # the students' choice comes first
+            assert list(sel.students._goals) == before[1]
+            assert all(torch.equal(a, b) for a, b in zip(sel.students.hidden, before[0]) if a is not None)
+            with pytest.raises(RuntimeError, match="needs their choice"):
+                expert.choose(view)
+            exp = Exploration(world(), sel, config, seed=seed)
+        driven = explore(exp)
         assert sel.decisions and expert.rollouts > 0
         times.append((alone["sim_time_s"] if alone["completed"] else np.inf,
                       driven["sim_time_s"] if driven["completed"] else np.inf))
@@ -256,6 +272,7 @@ def test_continued_with_the_students_it_is_never_slower_than_they_are():
 
 
 def test_continued_with_the_students_it_needs_them_and_dagger_checks_its_use():
+    from mjexplore.decision.selectors.base import goal_at
     from mjexplore.learning.config import ConfigKeyError, load_config
     from mjexplore.learning.dagger import DaggerConfig
 
@@ -263,8 +280,11 @@ def test_continued_with_the_students_it_needs_them_and_dagger_checks_its_use():
     assert expert.needs_students and not make_selector("rollout:2,end").needs_students
     exp = _mission(InformationGain())
     expert.bind_exploration(exp)
+    view = exp.view(0)
     with pytest.raises(RuntimeError, match="bind_students"):
-        expert.choose(exp.view(0))
+        expert.scored_choice(view, goal_at(view, 0))
+    with pytest.raises(RuntimeError, match="needs their choice"):
+        expert.choose(view)
     for bad in ("rollout:3,60,students", "rollout:3,end,students,students", "rollout:3,end,futures=1,futures=2"):
         with pytest.raises(MjexploreError, match="rollout takes K,H"):
             make_selector(bad)
@@ -277,6 +297,8 @@ def test_continued_with_the_students_it_needs_them_and_dagger_checks_its_use():
         dataclasses.replace(smoke, expert=spec)
     with pytest.raises(ConfigKeyError, match="labels students, not a teacher"):
         dataclasses.replace(smoke, expert=spec, validate_expert=False, network="teacher")
+    with pytest.raises(ConfigKeyError, match="soft_label_tau_s"):
+        dataclasses.replace(smoke, expert=spec + ",margin=5", validate_expert=False, soft_label_tau_s=5.0)
 
 
 def test_within_the_margin_the_base_choice_stands():
@@ -293,6 +315,7 @@ def test_within_the_margin_the_base_choice_stands():
     plain, zero = run("rollout:3,end,1,2,2"), run("rollout:3,end,1,2,2,margin=0")
     assert plain["sim_time_s"] == zero["sim_time_s"] and plain["sim_time_s"] < base["sim_time_s"]
     assert make_selector("rollout:3,end,margin=2.5,students").margin_s == 2.5
-    for bad in ("rollout:3,end,margin=-1", "rollout:3,end,margin=inf", "rollout:3,end,margin=1,margin=2"):
+    for bad in ("rollout:3,end,margin=-1", "rollout:3,end,margin=inf", "rollout:3,end,margin=1,margin=2",
+                "rollout:3,60,margin=5"):
         with pytest.raises(MjexploreError, match="rollout takes K,H"):
             make_selector(bad)

@@ -110,7 +110,7 @@ def _rollout(spec: str) -> GoalSelector:
     except (ValueError, OverflowError):
         raise MjexploreError(f"planner {spec!r}: rollout takes K,H (candidates, horizon in seconds or 'end') or "
                              "K,H,G,D,C[,T] (and information gain's weights), then optionally futures=F (F >= 1 fresh "
-                             "futures), margin=S (seconds another goal must gain) and students (copies continue "
+                             "futures), margin=S (seconds another goal must gain; horizon 'end') and students (copies continue "
                              "with DAgger's students; horizon 'end'), e.g. rollout:3,60 or rollout:3,end,1,2,2,futures=3"
                              ) from None
 

@@ -135,8 +135,9 @@ class GoalSelector(ABC):
     needs_mission: bool = False
     """Whether it simulates the mission ahead (`bind_exploration`): a runner's mission must drive it."""
     stateless: bool = False
-    """Whether a choice depends only on the view (and the bound truth or mission), not on earlier calls: such an
-    expert may label a share of the decisions only (DAgger's ``label_fraction``)."""
+    """Whether a choice depends only on the view (and the bound truth, mission or students, whose state DAgger steps
+    at every decision), not on earlier calls: such an expert may label a share of the decisions only (DAgger's
+    ``label_fraction``)."""
     needs_students: bool = False
     """Whether it continues its simulated missions with the learners' own policy (`bind_students`): only DAgger,
     which trains them, can drive it."""

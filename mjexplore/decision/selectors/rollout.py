@@ -79,6 +79,8 @@ class RolloutExpert(GoalSelector):
         self._students = None  # the students' planner (`StudentPlanner`), bound by DAgger
         if not 0 <= margin_s < float("inf"):
             raise ValueError(f"rollout: margin_s is a finite number >= 0, got {margin_s}")
+        if margin_s > 0 and horizon_s != float("inf"):
+            raise ValueError("rollout: a margin is in seconds of completion time: the horizon is 'end'")
         self.margin_s = float(margin_s)
 
     def bind_students(self, students) -> None:
@@ -92,18 +94,25 @@ class RolloutExpert(GoalSelector):
         self._exp = exp
 
     def choose(self, view: RobotView) -> Goal | None:
+        self._refuse_without_base_choice()
         return self.scored_choice(view)[0]
 
     def choose_after(self, view: RobotView, goals_before: Sequence[Goal | None]) -> Goal | None:
         """Its copies start from ``goals_before``, not the mission's goals: labelling a team so is Bertsekas's
         one-robot-at-a-time multiagent rollout."""
+        self._refuse_without_base_choice()
         return self.scored_choice(view, before=goals_before)[0]
+
+    def _refuse_without_base_choice(self) -> None:
+        if self.needs_students:  # its base choice is the students', which only the caller knows
+            raise RuntimeError("RolloutExpert continued by the students needs their choice: scored_choice(view, also)")
 
     def scored_choice(self, view: RobotView, also: Goal | None = None, before: Sequence[Goal | None] = ()
                       ) -> tuple[Goal | None, list[tuple[Goal, float]]]:
         """The choice and the (goal, score) of every candidate rolled out (none where the base's choice stands
         without rollouts). ``also`` (e.g. a student's goal) joins the candidates where it is another frontier:
-        its score tells a student how much its own choice costs, and the choice stays at least the base's.
+        its score tells a student how much its own choice costs, and the choice stays at least the base's. With
+        ``by_students``, ``also`` is the base's choice: it is ranked first, and a ``also`` of None (stay) stands.
         ``before``: goals robots 0.. take in each copy first (`choose_after`)."""
         if len(before) not in (0, view.index):
             raise ValueError(f"rollout: {len(before)} goals before robot {view.index} (none, or one per robot before)")
@@ -111,13 +120,13 @@ class RolloutExpert(GoalSelector):
             raise RuntimeError("RolloutExpert simulates the mission ahead: the runner binds it (bind_exploration)")
         if self.needs_students and self._students is None:
             raise RuntimeError("RolloutExpert continues with the students: DAgger binds them (bind_students)")
+        if self.needs_students and (also is None or also.frontier is None):
+            return also, []  # the students stay: nothing to improve on
         open_, utility = self.base.utilities(view)
         if open_.size == 0:
-            return None, []
+            return (also if self.needs_students else None), []
         ranked = [int(k) for k in open_[np.argsort(-utility, kind="stable")[: self.candidates]]]
         if self.needs_students:  # the students' choice is the base: it comes first, and a kept course keeps it
-            if also is None or also.frontier is None:
-                return also, []
             ranked = [int(also.frontier)] + [k for k in ranked if k != also.frontier]
         elif also is not None and also.frontier is not None and also.frontier not in ranked:
             ranked.append(int(also.frontier))
@@ -189,6 +198,8 @@ class RolloutExpert(GoalSelector):
         """The bound students' planner with its own copy of their recurrent state and goals; the networks (and
         their random generator, unused by deterministic students) are shared, not copied."""
         st = self._students
+        if not st.deterministic:
+            raise RuntimeError("RolloutExpert continues with deterministic students only (their generator is shared)")
         memo = {id(net): net for net in st.students}
         memo[id(st.generator)] = st.generator
         return copy.deepcopy(st, memo)
