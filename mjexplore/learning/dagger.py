@@ -215,7 +215,8 @@ class DaggerConfig:
                                  self.expert)
         if self.soft_label_tau_s > 0 and getattr(expert, "margin_s", 0.0) > 0:
             raise ConfigKeyError("soft_label_tau_s", "must be 0 with an expert that keeps its base's choice within a "
-                                 f"margin ({self.expert!r}): soft labels spread over every score", self.soft_label_tau_s)
+                                 f"margin ({self.expert!r}): soft labels spread over every score",
+                                 self.soft_label_tau_s)
         if self.soft_label_tau_s > 0 and getattr(expert, "horizon_s", None) != math.inf:
             raise ConfigKeyError("soft_label_tau_s", "needs an expert that scores its candidates in seconds "
                                  f"(rollout:K,end), not {self.expert!r}", self.soft_label_tau_s)

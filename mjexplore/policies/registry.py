@@ -94,25 +94,22 @@ def _rollout(spec: str) -> GoalSelector:
                 raise ValueError
             flags[key] = value
         futures = int(flags.get("futures", "0"))
-        margin = float(flags.get("margin", "0"))
-        if ("futures" in flags and futures < 1) or not 0 <= margin < math.inf:
+        if "futures" in flags and futures < 1:
             raise ValueError
-        students = "students" in flags
         values = [float("inf") if k == 1 and v == "end" else float(v) for k, v in enumerate(texts)]
         if len(values) not in (2, 5, 6) or values[0] != int(values[0]) or not all(map(math.isfinite, values[2:])) \
                 or (texts[1] != "end" and not math.isfinite(values[1])):
             raise ValueError
         weights = InfoGainWeights(*values[2:]) if len(values) > 2 else InfoGainWeights()
-        if students and values[1] != float("inf"):
-            raise ValueError
-        return RolloutExpert(int(values[0]), values[1], weights, fresh_draws=futures, by_students=students,
-                             margin_s=margin)
+        # RolloutExpert refuses a bad margin, and a margin or the students with a finite horizon (ValueError).
+        return RolloutExpert(int(values[0]), values[1], weights, fresh_draws=futures, by_students="students" in flags,
+                             margin_s=float(flags.get("margin", "0")))
     except (ValueError, OverflowError):
         raise MjexploreError(f"planner {spec!r}: rollout takes K,H (candidates, horizon in seconds or 'end') or "
                              "K,H,G,D,C[,T] (and information gain's weights), then optionally futures=F (F >= 1 fresh "
-                             "futures), margin=S (seconds another goal must gain; horizon 'end') and students (copies continue "
-                             "with DAgger's students; horizon 'end'), e.g. rollout:3,60 or rollout:3,end,1,2,2,futures=3"
-                             ) from None
+                             "futures), margin=S (seconds another goal must gain; horizon 'end') and students "
+                             "(copies continue with DAgger's students; horizon 'end'), e.g. rollout:3,60 or "
+                             "rollout:3,end,1,2,2,futures=3") from None
 
 
 def _adaptive(spec: str) -> GoalSelector:
