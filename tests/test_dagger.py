@@ -244,13 +244,15 @@ class _Counting(InformationGain):
         return super().choose(view)
 
 
-def _dagger_episode(label_fraction: float, beta: float = 0.0, seed: int = 3) -> tuple[DaggerSelector, _Counting]:
+def _dagger_episode(label_fraction: float, beta: float = 0.0, seed: int = 3,
+                    label_first: int = 0) -> tuple[DaggerSelector, _Counting]:
     from mjexplore.learning.dagger_missions import run_episode
 
     torch.manual_seed(0)
     expert = _Counting()
     students = StudentPlanner(students=[Student(SMOKE.student_config())] * 2, commit=False)
-    sel = DaggerSelector(expert, students, beta, np.random.default_rng(seed), 0, label_fraction, seed)
+    sel = DaggerSelector(expert, students, beta, np.random.default_rng(seed), 0, label_fraction, seed,
+                         label_first=label_first)
     run_episode(sel, "tiny/four_rooms", SMOKE, seed)
     return sel, expert
 
@@ -274,6 +276,36 @@ def test_a_label_fraction_asks_the_expert_less_and_leaves_the_students_states_as
     driven, _ = _dagger_episode(1.0, beta=1.0)
     driven_part, _ = _dagger_episode(0.1, beta=1.0)
     assert [(d.label, d.weight) for d in driven.decisions] == [(d.label, d.weight) for d in driven_part.decisions]
+
+
+def test_labelling_only_the_first_decisions_labels_each_robots_opening_and_nothing_after():
+    full, full_expert = _dagger_episode(1.0)
+    opening, opening_expert = _dagger_episode(1.0, label_first=3)
+    assert len(opening.decisions) == len(full.decisions) >= 10  # the students drove both alike
+    for a, b in zip(full.decisions, opening.decisions):
+        np.testing.assert_array_equal(a.obs, b.obs)
+        assert (b.weight > 0) == (b.step < 3)  # each robot's first 3 decisions, whatever the other's count
+        if b.step < 3:
+            assert a.label == b.label
+    assert {d.robot for d in opening.decisions if d.weight > 0} == {0, 1}
+    assert opening_expert.calls < full_expert.calls
+    # The expert's executed decisions stay labelled after the opening.
+    driven, _ = _dagger_episode(1.0, beta=1.0)
+    driven_opening, _ = _dagger_episode(1.0, beta=1.0, label_first=2)
+    assert [(d.label, d.weight) for d in driven.decisions] == [(d.label, d.weight) for d in driven_opening.decisions]
+
+
+def test_label_first_decisions_is_refused_where_it_cannot_hold(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("label_first_decisions: -1\n")
+    with pytest.raises(MjexploreError, match=r"bad.yaml:1: .*label_first_decisions"):
+        load_config(bad, DaggerConfig)
+    bad.write_text("expert: random\nlabel_first_decisions: 4\n")
+    with pytest.raises(MjexploreError, match=r"label_first_decisions.*must be 0 for expert 'random'"):
+        load_config(bad, DaggerConfig)
+    bad.write_text("network: teacher\nlabel_first_decisions: 4\n")
+    with pytest.raises(MjexploreError, match=r"label_first_decisions.*is for students"):
+        load_config(bad, DaggerConfig)
 
 
 def test_a_run_without_the_experts_validation_logs_none_and_bad_fractions_are_refused(tmp_path):

@@ -106,6 +106,7 @@ _RUN_FILES = (DATA, "config.json", "expert_validation.json", ITERATIONS, BEST, L
 """What a run writes before its first checkpoint (its first iteration's weights, best.pt and log row come just
 before it): a fresh start in a folder holding only these continues it."""
 _ADDED_FIELDS = {"init_teacher": None, "label_fraction": 1.0, "soft_label_tau_s": 0.0, "rehearse": None,
+                 "label_first_decisions": 0,
                  "network": "students", "teacher": json.loads(json.dumps(dataclasses.asdict(TeacherNet())))}
 """Config fields added after runs were stored, at the values that keep those runs' behaviour."""
 
@@ -170,6 +171,10 @@ class DaggerConfig:
     decisions are always labelled). An expensive expert's budget then buys more episodes, hence more varied
     states; unlabelled decisions still step the recurrent state. Below 1 only for an expert whose choices do
     not depend on the calls it missed (`GoalSelector.stateless`)."""
+    label_first_decisions: int = 0
+    """Only each robot's first this many decisions of a mission may be labelled (``label_fraction`` of them),
+    where a rollout expert's choices part most from the students' (the opening split of the team); 0: every
+    decision. The expert's own executed decisions are labelled all the same. Only for a `stateless` expert."""
     soft_label_tau_s: float = 0.0
     """With an expert that scores its candidates by completion time (``rollout:K,end``): each label also spreads
     over the candidates rolled out, the student's own choice among them, as a softmax of minus their completion
@@ -193,7 +198,7 @@ class DaggerConfig:
     RULES: ClassVar[dict[str, Rule]] = {
         **{k: at_least(1) for k in ("robots", "workers", "iterations", "episodes_per_iteration",
                                     "epochs_per_iteration", "batch_size", "seq_len", "validation_episodes")},
-        "procedural_maps": at_least(0),
+        "procedural_maps": at_least(0), "label_first_decisions": at_least(0),
         "beta0": between(0, 1), "beta_decay": between(0, 1), "lr": positive(), "variant": between(1, 12),
         "label_fraction": ((lambda v: 0 < v <= 1), "must be in (0, 1]"),
         "soft_label_tau_s": ((lambda v: 0 <= v < math.inf), "must be a finite number >= 0"),
@@ -244,6 +249,12 @@ class DaggerConfig:
         if self.label_fraction < 1 and not expert.stateless:
             raise ConfigKeyError("label_fraction", f"must be 1 for expert {self.expert!r}: its choices depend on "
                                  "every call (a random stream or a recurrent state)", self.label_fraction)
+        if self.label_first_decisions and not expert.stateless:
+            raise ConfigKeyError("label_first_decisions", f"must be 0 for expert {self.expert!r}: its choices depend "
+                                 "on every call (a random stream or a recurrent state)", self.label_first_decisions)
+        if self.label_first_decisions and self.network == "teacher":
+            raise ConfigKeyError("label_first_decisions", "is for students: a teacher run labels the team's "
+                                 "decisions by label_fraction alone", self.label_first_decisions)
 
     def to_dict(self) -> dict:
         """Plain JSON values (tuples as lists, at every depth), as a checkpoint stores them."""
@@ -281,9 +292,11 @@ class DaggerSelector(GoalSelector):
     uses_info_gain = True
 
     def __init__(self, expert: GoalSelector, students: StudentPlanner, beta: float, rng: np.random.Generator,
-                 episode: int, label_fraction: float = 1.0, seed: int = 0, soft_label_tau_s: float = 0.0):
+                 episode: int, label_fraction: float = 1.0, seed: int = 0, soft_label_tau_s: float = 0.0,
+                 label_first: int = 0):
+        """``label_first``: `DaggerConfig.label_first_decisions`."""
         self.expert, self.students, self.beta, self.mix, self.episode = expert, students, beta, rng, episode
-        self.label_fraction, self.soft_label_tau_s = label_fraction, soft_label_tau_s
+        self.label_fraction, self.soft_label_tau_s, self.label_first = label_fraction, soft_label_tau_s, label_first
         self.label_draws = np.random.default_rng([seed, LABEL_STREAM])  # apart from the mixing draws
         self.privileged = expert.privileged  # the expert may see the true map; the students never do
         self.claim_radius_m = students.claim_radius_m = expert.claim_radius_m
@@ -308,7 +321,9 @@ class DaggerSelector(GoalSelector):
         cand = self.students.candidates(view)
         mine = self.students.goal_from(view, cand)
         expert_drives = self.mix.random() < self.beta
-        labelled = expert_drives or self.label_fraction >= 1 or self.label_draws.random() < self.label_fraction
+        eligible = not self.label_first or self._steps[view.index] < self.label_first
+        labelled = expert_drives or (eligible and (self.label_fraction >= 1
+                                                   or self.label_draws.random() < self.label_fraction))
         soft = None
         if labelled and (self.soft_label_tau_s > 0 or self.expert.needs_students):
             theirs, scored = self.expert.scored_choice(view, mine)  # the students' own choice is a candidate
@@ -411,7 +426,8 @@ class StudentNets:
     def collector(self, expert: GoalSelector, beta: float, rng: np.random.Generator, episode: int,
                   seed: int) -> DaggerSelector:
         c = self.config
-        return DaggerSelector(expert, self.acting(), beta, rng, episode, c.label_fraction, seed, c.soft_label_tau_s)
+        return DaggerSelector(expert, self.acting(), beta, rng, episode, c.label_fraction, seed, c.soft_label_tau_s,
+                              c.label_first_decisions)
 
     def train_epoch(self, data: ImitationData, optimizer, rng: np.random.Generator) -> tuple[float, float, int]:
         return train_epoch(self.students, data, self.config, optimizer, rng)
