@@ -9,6 +9,10 @@ Each (map, seed) mission runs twice on the event world at 80 % links: the studen
 (DAgger's selector with beta 1, so that the students' recurrent state steps along the mission as in training). A
 row per mission is appended to ``OUT`` at once; a rerun skips the rows there. Benchmarks are not tests: this
 prints figures and writes them.
+
+Each expert row also lists its rolled-out decisions (``rolled``: time, robot, the robot's decision number,
+the team's explored fraction, whether the label departs from the students' choice, and how many seconds sooner
+the chosen goal's copies finished than the students' choice's), which shows where in a mission the labels differ.
 """
 
 from __future__ import annotations
@@ -41,13 +45,44 @@ def mission_pair(networks: list, expert_spec: str, map_name: str, robots: int, s
         students = StudentPlanner(students=networks, commit=False)
         expert = make_selector(expert_spec) if name == "expert" else None
         selector = students if expert is None else DaggerSelector(expert, students, 1.0, np.random.default_rng(0), 0)
+        rolled: list[list] = []
+        if expert is not None:
+            _record_rolled(expert, selector, rolled)
         t0 = time.perf_counter()
         m = explore(Exploration(build_world(resolve_map(map_name), robots, seed=seed), selector, config, seed=seed))
         row |= {f"{name}_s": completion_or_limit_s(m), f"{name}_completed": bool(m["completed"]),
                 f"{name}_wall_s": round(time.perf_counter() - t0, 1)}
         if expert is not None:
             row["rollouts"] = expert.rollouts
+            row["rolled"] = rolled
     return row
+
+
+def _record_rolled(expert, selector: DaggerSelector, out: list[list]) -> None:
+    """Append [t_s, robot, decision, explored, departs, gain_s] to ``out`` for each choice ``expert`` rolls out."""
+    scored_choice = expert.scored_choice
+
+    def recording(view, also=None, before=()):
+        choice, scored = scored_choice(view, also, before)
+        if scored:
+            best = max(s for g, s in scored if g is choice)
+            out.append([round(view.time_s, 1), view.index, selector._steps[view.index],
+                        round(expert._exp.explored_fraction(), 3), choice is not scored[0][0],
+                        round(best - scored[0][1], 1)])
+        return choice, scored
+
+    expert.scored_choice = recording
+
+
+def _departures_by_decision(rows: list[dict]) -> str:
+    """Where the labels depart: the share of rolled-out decisions that depart, by the robot's decision number."""
+    bins = [(0, 5), (5, 10), (10, 20), (20, 10**9)]
+    parts = []
+    for lo, hi in bins:
+        cell = [r for row in rows for r in row.get("rolled", []) if lo <= r[2] < hi]
+        if cell:
+            parts.append(f"decisions {lo}-{hi - 1 if hi < 10**9 else 'on'}: {sum(r[4] for r in cell)} of {len(cell)}")
+    return "departures by the robot's decision number: " + "; ".join(parts)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     if mine:
         ratio = np.exp(np.mean([np.log(r["expert_s"] / r["students_s"]) for r in mine]))
         print(f"{len(mine)} missions: the expert takes {ratio:.3f}x the students' time (geometric mean)")
+        print(_departures_by_decision(mine))
     return 0
 
 
