@@ -319,3 +319,33 @@ def test_within_the_margin_the_base_choice_stands():
                 "rollout:3,60,margin=5"):
         with pytest.raises(MjexploreError, match="rollout takes K,H"):
             make_selector(bad)
+
+
+@pytest.mark.parametrize("spec", ["rollout:3,end,1,2,2,margin=2", "rollout:3,end,1,2,2,futures=2,margin=2"])
+def test_with_a_margin_pruned_copies_change_no_choice(spec):
+    """Copies stopped once they can no longer win leave every choice as it was with every copy run to its end."""
+    config = ExploreConfig(backend="event", time_limit_s=300.0)
+
+    def run(prune: bool) -> tuple[dict, list]:
+        expert = make_selector(spec)
+        expert.prune = prune
+        choices = []
+        scored_choice = expert.scored_choice
+
+        def recording(view, also=None, before=()):
+            choice, scored = scored_choice(view, also, before)
+            choices.append((None if choice is None else choice.xy, [s for _, s in scored]))
+            return choice, scored
+
+        expert.scored_choice = recording
+        expert.choose = lambda view: recording(view)[0]
+        m = explore(Exploration(build_world(resolve_map("tiny/four_rooms"), 3, seed=2), expert, config, seed=2))
+        return m, choices
+
+    (full, full_choices), (pruned, pruned_choices) = run(False), run(True)
+    assert (pruned["sim_time_s"], pruned["decisions"]) == (full["sim_time_s"], full["decisions"])
+    assert [c for c, _ in pruned_choices] == [c for c, _ in full_choices]
+    cut = [(a, b) for (_, fs), (_, ps) in zip(full_choices, pruned_choices) for a, b in zip(fs, ps) if a != b]
+    assert cut and all(b == -np.inf and a > -np.inf for a, b in cut)  # some copies were stopped, only losing ones
+    # The first candidate (the base's choice) is always scored in full.
+    assert all(fs[0] == ps[0] for (_, fs), (_, ps) in zip(full_choices, pruned_choices) if fs)

@@ -39,7 +39,10 @@ planner's. Information gain's utility still names the other K candidates.
 Most rolled-out choices are near-ties that one sampled future decides (a median gap of 2-3 s between the best two
 copies in a DAgger iteration of `dagger_v1_api.yaml`). With ``margin_s`` another goal replaces the base's choice
 only when its copy finished at least that much sooner, so a label departs from the base only where the rollouts
-say it clearly should (the guarantee still holds: the choice is the base's or a faster one).
+say it clearly should (the guarantee still holds: the choice is the base's or a faster one). Only the choice
+counts then, not the scores, so a candidate's copies stop as soon as their times so far rule it out (more than the
+base's mean less the margin, or no less than the best mean so far, summed over the futures): the choice is the
+same as with every copy run to its end (``prune``), and a candidate ruled out so scores minus infinity.
 """
 
 from __future__ import annotations
@@ -82,6 +85,8 @@ class RolloutExpert(GoalSelector):
         if margin_s > 0 and horizon_s != float("inf"):
             raise ValueError("rollout: a margin is in seconds of completion time: the horizon is 'end'")
         self.margin_s = float(margin_s)
+        self.prune = self.margin_s > 0
+        """Stop a candidate's copies once they cannot change the choice (see the module); with a margin only."""
 
     def bind_students(self, students) -> None:
         self._students = students
@@ -133,14 +138,33 @@ class RolloutExpert(GoalSelector):
         if len(ranked) == 1 or self._keeps_course(view.index, goal_at(view, ranked[0])):
             return goal_at(view, ranked[0]), []
         futures = self._futures(view)
-        scored = [(goal_at(view, k),
-                   float(np.mean([self._rollout(view.index, goal_at(view, k), f, before) for f in futures])))
-                  for k in ranked]
+        scored = []
+        for k in ranked:
+            goal = goal_at(view, k)
+            scored.append((goal, self._score(view.index, goal, futures, before, scored)))
         scores = np.array([s for _, s in scored])
         best = int(np.argmax(scores))
         if not scores[best] - scores[0] >= self.margin_s:  # the base's choice (ranked first) stands within the margin
             best = 0
         return scored[best][0], scored
+
+    def _score(self, i: int, goal: Goal, futures: list, before: Sequence[Goal | None],
+               scored: list[tuple[Goal, float]]) -> float:
+        """The mean score of robot i taking ``goal`` over ``futures``; with `prune`, minus infinity as soon as the
+        copies' times so far rule it out against the candidates ``scored`` before it (the base's first)."""
+        if not (self.prune and scored):
+            return float(np.mean([self._rollout(i, goal, f, before) for f in futures]))
+        n = len(futures)
+        # Chosen only with a mean time <= the base's less the margin, and < the best mean so far (argmax: the first).
+        most = n * (-scored[0][1] - self.margin_s)
+        below = n * min(-s for _, s in scored)
+        spent = 0.0
+        for f in futures:
+            elapsed = -self._rollout(i, goal, f, before, stop=lambda t: spent + t > most or spent + t >= below)
+            if not np.isfinite(elapsed):
+                return -float("inf")
+            spent += elapsed
+        return -spent / n
 
     def _futures(self, view: RobotView) -> list[tuple[np.random.SeedSequence, ...] | None]:
         """The futures every candidate of this choice is rolled out in: the mission's own (None), or the seeds of
@@ -160,10 +184,11 @@ class RolloutExpert(GoalSelector):
                 and np.hypot(best.xy[0] - current.xy[0], best.xy[1] - current.xy[1]) < self.keep_course_m)
 
     def _rollout(self, i: int, goal: Goal, future: tuple[np.random.SeedSequence, ...] | None = None,
-                 before: Sequence[Goal | None] = ()) -> float:
+                 before: Sequence[Goal | None] = (), stop=None) -> float:
         """Reachable coverage gained per simulated second when robot i takes ``goal`` now (with the horizon to the
         end: minus the time to completion); with ``future``, in a copy whose random draws are seeded by it; with
-        ``before``, robots 0.. take those goals first."""
+        ``before``, robots 0.. take those goals first. ``stop(elapsed_s)``: with the horizon to the end, a copy
+        that it stops at one of its decisions scores minus infinity (it could no longer win)."""
         exp = self._exp
         # The world is read-only; the copy decides with information gain (or the students, their state copied),
         # records nothing and films nothing.
@@ -185,6 +210,8 @@ class RolloutExpert(GoalSelector):
             sim.run_until_decision()
             if sim.done or sim.sim.time_s >= end_s:
                 break
+            if stop is not None and stop(sim.sim.time_s - start_s):
+                return -float("inf")
             sim.decide()
         elapsed = sim.sim.time_s - start_s
         completed = sim.termination_reason == "coverage"
