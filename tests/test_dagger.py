@@ -295,16 +295,15 @@ def test_labelling_only_the_first_decisions_labels_each_robots_opening_and_nothi
     assert [(d.label, d.weight) for d in driven.decisions] == [(d.label, d.weight) for d in driven_opening.decisions]
 
 
-def test_label_first_decisions_is_refused_where_it_cannot_hold(tmp_path):
+@pytest.mark.parametrize("text, error", [
+    ("label_first_decisions: -1\n", r"bad.yaml:1: .*label_first_decisions"),
+    ("expert: random\nlabel_first_decisions: 4\n", r"label_first_decisions.*must be 0 for expert 'random'"),
+    ("network: teacher\nlabel_first_decisions: 4\n", r"label_first_decisions.*is for students"),
+])
+def test_label_first_decisions_is_refused_where_it_cannot_hold(tmp_path, text, error):
     bad = tmp_path / "bad.yaml"
-    bad.write_text("label_first_decisions: -1\n")
-    with pytest.raises(MjexploreError, match=r"bad.yaml:1: .*label_first_decisions"):
-        load_config(bad, DaggerConfig)
-    bad.write_text("expert: random\nlabel_first_decisions: 4\n")
-    with pytest.raises(MjexploreError, match=r"label_first_decisions.*must be 0 for expert 'random'"):
-        load_config(bad, DaggerConfig)
-    bad.write_text("network: teacher\nlabel_first_decisions: 4\n")
-    with pytest.raises(MjexploreError, match=r"label_first_decisions.*is for students"):
+    bad.write_text(text)
+    with pytest.raises(MjexploreError, match=error):
         load_config(bad, DaggerConfig)
 
 
