@@ -441,6 +441,24 @@ def test_a_run_rehearses_another_runs_labels_beside_its_own(tmp_path):
         dagger(dataclasses.replace(cfg, rehearse=str(tmp_path / "none")), tmp_path / "fourth")
 
 
+def test_a_rehearse_share_keeps_that_share_of_the_rehearsed_labels_and_every_sequence(tmp_path):
+    from mjexplore.learning.dagger import _rehearsal_chunks
+
+    dagger(dataclasses.replace(SMOKE, iterations=1), tmp_path / "first")
+    cfg = dataclasses.replace(SMOKE, iterations=1, expert="nearest", rehearse=str(tmp_path / "first"))
+    (whole,) = _rehearsal_chunks(cfg)
+    (part,) = _rehearsal_chunks(dataclasses.replace(cfg, rehearse_share=0.5))
+    (again,) = _rehearsal_chunks(dataclasses.replace(cfg, rehearse_share=0.5))
+    labelled, kept = whole["weight"] > 0, part["weight"] > 0
+    assert labelled.sum() >= 8 and 0 < kept.sum() < labelled.sum() and not (kept & ~labelled).any()
+    np.testing.assert_array_equal(part["weight"], again["weight"])  # drawn from the run's seed
+    assert (part["label"][~kept] == 0).all() and (part["label"][kept] == whole["label"][kept]).all()
+    for key in ("obs", "episode", "step"):  # the unlabelled ones still step the recurrent state in their sequences
+        np.testing.assert_array_equal(part[key], whole[key])
+    with pytest.raises(MjexploreError, match="rehearse_share.*needs a run to rehearse"):
+        dataclasses.replace(SMOKE, rehearse_share=0.5)
+
+
 def test_resume_refuses_a_changed_config_and_a_fresh_run_refuses_a_used_folder(tmp_path):
     dagger(SMOKE, tmp_path / "run", max_iterations_here=1)
     with pytest.raises(MjexploreError, match="config differs"):

@@ -46,7 +46,7 @@ from mjexplore.learning.config import (SEED_RULE, ConfigKeyError, Rule, at_least
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.dagger_missions import Mission, MissionRunner
 from mjexplore.learning.distill import plan_windows, window_loss
-from mjexplore.learning.imitation_data import (LABEL_STREAM, N_FEATURES, Decision, ImitationData, chunk_arrays,
+from mjexplore.learning.imitation_data import (LABEL_STREAM, REHEARSE_STREAM, N_FEATURES, Decision, ImitationData, chunk_arrays,
                                                load_chunk, save_chunk, soft_label)
 from mjexplore.learning.rollout import VALIDATION_SEED_OFFSET, episode_seed
 from mjexplore.learning.sac import resolve_device
@@ -106,7 +106,7 @@ _RUN_FILES = (DATA, "config.json", "expert_validation.json", ITERATIONS, BEST, L
 """What a run writes before its first checkpoint (its first iteration's weights, best.pt and log row come just
 before it): a fresh start in a folder holding only these continues it."""
 _ADDED_FIELDS = {"init_teacher": None, "label_fraction": 1.0, "soft_label_tau_s": 0.0, "rehearse": None,
-                 "label_first_decisions": 0,
+                 "label_first_decisions": 0, "rehearse_share": 1.0,
                  "network": "students", "teacher": json.loads(json.dumps(dataclasses.asdict(TeacherNet())))}
 """Config fields added after runs were stored, at the values that keep those runs' behaviour."""
 
@@ -184,6 +184,10 @@ class DaggerConfig:
     rehearse: str | None = None
     """A DAgger run folder (the same team size) whose labelled decisions join every iteration's training set, so
     that a fine-tune by another expert keeps what the students learned from their first one."""
+    rehearse_share: float = 1.0
+    """Share of the rehearsed run's labels kept (drawn once from ``seed``); the rest stay in their sequences
+    unlabelled, stepping the recurrent state, so that a few hundred new labels are not outweighed by thousands of
+    rehearsed ones."""
     validate_expert: bool = True
     """Score the expert on the validation runs too, once per run, as the log's reference (off for an expert
     whose missions cost many student missions: the log's column is then empty)."""
@@ -201,6 +205,7 @@ class DaggerConfig:
         "procedural_maps": at_least(0), "label_first_decisions": at_least(0),
         "beta0": between(0, 1), "beta_decay": between(0, 1), "lr": positive(), "variant": between(1, 12),
         "label_fraction": ((lambda v: 0 < v <= 1), "must be in (0, 1]"),
+        "rehearse_share": ((lambda v: 0 < v <= 1), "must be in (0, 1]"),
         "soft_label_tau_s": ((lambda v: 0 <= v < math.inf), "must be a finite number >= 0"),
         "device": one_of("cpu", "cuda", "auto"), "seed": SEED_RULE, "network": one_of(*NETWORKS),
         "maps": names(allow_empty=True), "validation_maps": names(),
@@ -232,6 +237,8 @@ class DaggerConfig:
             if self.validate_expert:
                 raise ConfigKeyError("validate_expert", f"must be false for expert {self.expert!r}: it continues "
                                      "with the students, so it cannot run alone", self.validate_expert)
+        if self.rehearse_share < 1 and self.rehearse is None:
+            raise ConfigKeyError("rehearse_share", "needs a run to rehearse (rehearse: RUN)", self.rehearse_share)
         if self.network == "teacher":
             for key, unchanged in (("soft_label_tau_s", 0.0), ("rehearse", None), ("init_students", None)):
                 if getattr(self, key) != unchanged:
@@ -667,7 +674,14 @@ def _rehearsal_chunks(config: DaggerConfig) -> list[dict[str, np.ndarray]]:
     if robots != config.robots or not paths:
         raise MjexploreError(f"{run}: rehearse needs a DAgger run of {config.robots} robots with collected data "
                              f"(it has {robots} robots, {len(paths)} chunks)")
-    return [c | {"episode": -1 - c["episode"]} for c in map(load_chunk, paths)]
+    chunks = [c | {"episode": -1 - c["episode"]} for c in map(load_chunk, paths)]
+    if config.rehearse_share < 1:
+        draws = np.random.default_rng([config.seed, REHEARSE_STREAM])
+        for c in chunks:
+            drop = draws.random(len(c["weight"])) >= config.rehearse_share
+            c["weight"] = np.where(drop, 0, c["weight"]).astype(c["weight"].dtype)
+            c["label"] = np.where(drop, 0, c["label"]).astype(c["label"].dtype)
+    return chunks
 
 
 def labels_collected(out: Path, iterations: int) -> int:

@@ -25,6 +25,8 @@ from mjexplore.fileio import atomic_write_bytes
 N_FEATURES = len(FEATURE_LAYERS)
 LABEL_STREAM = 1
 """Seeds which decisions are labelled (with the episode's seed), apart from the expert/network mixing."""
+REHEARSE_STREAM = 2
+"""Seeds which of a rehearsed run's labels a run keeps (`DaggerConfig.rehearse_share`, with the run's seed)."""
 SOFT_WIDTH = 8
 """Pixels a soft label may spread over (padded with probability 0)."""
 

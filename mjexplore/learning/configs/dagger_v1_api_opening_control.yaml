@@ -28,3 +28,4 @@ seed: 0
 device: cpu
 init_students: mjexplore/checkpoints/student-v1-3robots.pt
 rehearse: runs/dagger-v1-3
+rehearse_share: 0.1
