@@ -11,8 +11,9 @@ row per mission is appended to ``OUT`` at once; a rerun skips the rows there. Be
 prints figures and writes them.
 
 Each expert row also lists its rolled-out decisions (``rolled``: time, robot, the robot's decision number,
-the team's explored fraction, whether the label departs from the students' choice, and how many seconds sooner
-the chosen goal's copies finished than the students' choice's), which shows where in a mission the labels differ.
+the team's explored fraction, whether the label departs from the base's choice, the students' with ``,students``,
+and how many seconds sooner the chosen goal's copies finished than the base's; null where the base's failed),
+which shows where in a mission the labels differ.
 """
 
 from __future__ import annotations
@@ -65,10 +66,10 @@ def _record_rolled(expert, selector: DaggerSelector, out: list[list]) -> None:
     def recording(view, also=None, before=()):
         choice, scored = scored_choice(view, also, before)
         if scored:
-            best = max(s for g, s in scored if g is choice)
-            out.append([round(view.time_s, 1), view.index, selector._steps[view.index],
+            gain = max(s for g, s in scored if g is choice) - scored[0][1] if scored[0][1] > -np.inf else None
+            out.append([round(view.time_s, 1), view.index, selector.decision_number(view.index),
                         round(expert._exp.explored_fraction(), 3), choice is not scored[0][0],
-                        round(best - scored[0][1], 1)])
+                        None if gain is None else round(gain, 1)])
         return choice, scored
 
     expert.scored_choice = recording

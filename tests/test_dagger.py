@@ -245,14 +245,14 @@ class _Counting(InformationGain):
 
 
 def _dagger_episode(label_fraction: float, beta: float = 0.0, seed: int = 3,
-                    label_first: int = 0) -> tuple[DaggerSelector, _Counting]:
+                    label_first_decisions: int = 0) -> tuple[DaggerSelector, _Counting]:
     from mjexplore.learning.dagger_missions import run_episode
 
     torch.manual_seed(0)
     expert = _Counting()
     students = StudentPlanner(students=[Student(SMOKE.student_config())] * 2, commit=False)
     sel = DaggerSelector(expert, students, beta, np.random.default_rng(seed), 0, label_fraction, seed,
-                         label_first=label_first)
+                         label_first_decisions=label_first_decisions)
     run_episode(sel, "tiny/four_rooms", SMOKE, seed)
     return sel, expert
 
@@ -280,7 +280,7 @@ def test_a_label_fraction_asks_the_expert_less_and_leaves_the_students_states_as
 
 def test_labelling_only_the_first_decisions_labels_each_robots_opening_and_nothing_after():
     full, full_expert = _dagger_episode(1.0)
-    opening, opening_expert = _dagger_episode(1.0, label_first=3)
+    opening, opening_expert = _dagger_episode(1.0, label_first_decisions=3)
     assert len(opening.decisions) == len(full.decisions) >= 10  # the students drove both alike
     for a, b in zip(full.decisions, opening.decisions):
         np.testing.assert_array_equal(a.obs, b.obs)
@@ -291,16 +291,26 @@ def test_labelling_only_the_first_decisions_labels_each_robots_opening_and_nothi
     assert opening_expert.calls < full_expert.calls
     # The expert's executed decisions stay labelled after the opening.
     driven, _ = _dagger_episode(1.0, beta=1.0)
-    driven_opening, _ = _dagger_episode(1.0, beta=1.0, label_first=2)
+    driven_opening, _ = _dagger_episode(1.0, beta=1.0, label_first_decisions=2)
     assert [(d.label, d.weight) for d in driven.decisions] == [(d.label, d.weight) for d in driven_opening.decisions]
+
+    # An expert with a state of its own is still asked at every decision, its later answers unused.
+    _Counting.stateless = False
+    try:
+        stateful, stateful_expert = _dagger_episode(1.0, label_first_decisions=3)
+    finally:
+        del _Counting.stateless
+    assert stateful_expert.calls == full_expert.calls
+    assert [(d.label, d.weight) for d in stateful.decisions] == [(d.label, d.weight) for d in opening.decisions]
 
 
 @pytest.mark.parametrize("text, error", [
     ("label_first_decisions: -1\n", r"bad.yaml:1: .*label_first_decisions"),
-    ("expert: random\nlabel_first_decisions: 4\n", r"label_first_decisions.*must be 0 for expert 'random'"),
+    ("rehearse: runs/x\nrehearse_share: 0\n", r"bad.yaml:2: .*rehearse_share"),
+    ("rehearse: runs/x\nrehearse_share: 1.5\n", r"bad.yaml:2: .*rehearse_share"),
     ("network: teacher\nlabel_first_decisions: 4\n", r"label_first_decisions.*is for students"),
 ])
-def test_label_first_decisions_is_refused_where_it_cannot_hold(tmp_path, text, error):
+def test_label_first_decisions_and_rehearse_share_are_refused_where_they_cannot_hold(tmp_path, text, error):
     bad = tmp_path / "bad.yaml"
     bad.write_text(text)
     with pytest.raises(MjexploreError, match=error):

@@ -338,7 +338,6 @@ def test_with_a_margin_pruned_copies_change_no_choice(spec):
             return choice, scored
 
         expert.scored_choice = recording
-        expert.choose = lambda view: recording(view)[0]
         m = explore(Exploration(build_world(resolve_map("tiny/four_rooms"), 3, seed=2), expert, config, seed=2))
         return m, choices
 
@@ -349,3 +348,41 @@ def test_with_a_margin_pruned_copies_change_no_choice(spec):
     assert cut and all(b == -np.inf and a > -np.inf for a, b in cut)  # some copies were stopped, only losing ones
     # The first candidate (the base's choice) is always scored in full.
     assert all(fs[0] == ps[0] for (_, fs), (_, ps) in zip(full_choices, pruned_choices) if fs)
+
+
+@pytest.mark.parametrize("futures", [0, 1, 2, 3, 8])
+def test_pruning_keeps_every_choice_on_random_completion_times(monkeypatch, futures):
+    """Against stub copies with times on the 0.5 s grid (ties and exact margins frequent) and failures: the pruned
+    choice is the unpruned one, and a pruned score is either the full one or minus infinity."""
+    from mjexplore.decision.selectors.base import Goal
+
+    rng = np.random.default_rng(futures)
+    goals = [Goal((float(k), 0.0), k) for k in range(4)]  # the base's choice first
+    draws = list(range(futures)) or [None]  # None: the mission's own future
+    for _ in range(300):
+        times = rng.integers(10, 40, size=(len(goals), len(draws))) * 0.5
+        times[rng.random(times.shape) < 0.05] = np.inf  # a failed copy
+        margin = float(rng.choice([0.5, 2.0, 5.0]))
+
+        def fake(self, i, goal, future=None, before=(), stop=None, table=times):
+            total = table[goal.frontier, 0 if future is None else future]
+            if stop is not None:  # the copy's decisions: every 0.5 s before its end
+                for t in np.arange(0.5, min(total, 100.0), 0.5):
+                    if stop(t):
+                        return -np.inf
+            return -total
+
+        monkeypatch.setattr(RolloutExpert, "_rollout", fake)
+        picks, scores = [], []
+        for prune in (False, True):
+            expert = RolloutExpert(3, float("inf"), margin_s=margin)
+            expert.prune = prune
+            scored = []
+            for g in goals:
+                scored.append((g, expert._score(0, g, draws, (), scored)))
+            s = np.array([x for _, x in scored])
+            best = int(np.argmax(s))
+            picks.append(best if s[best] > -np.inf and s[best] - s[0] >= margin else 0)
+            scores.append(s)
+        assert picks[0] == picks[1]
+        assert all(b == a or b == -np.inf for a, b in zip(*scores))

@@ -46,8 +46,8 @@ from mjexplore.learning.config import (SEED_RULE, ConfigKeyError, Rule, at_least
 from mjexplore.learning.csvlog import append_rows, trim_rows
 from mjexplore.learning.dagger_missions import Mission, MissionRunner
 from mjexplore.learning.distill import plan_windows, window_loss
-from mjexplore.learning.imitation_data import (LABEL_STREAM, REHEARSE_STREAM, N_FEATURES, Decision, ImitationData, chunk_arrays,
-                                               load_chunk, save_chunk, soft_label)
+from mjexplore.learning.imitation_data import (LABEL_STREAM, N_FEATURES, REHEARSE_STREAM, Decision, ImitationData,
+                                               chunk_arrays, load_chunk, save_chunk, soft_label)
 from mjexplore.learning.rollout import VALIDATION_SEED_OFFSET, episode_seed
 from mjexplore.learning.sac import resolve_device
 from mjexplore.mission.runner import ExploreConfig
@@ -174,7 +174,9 @@ class DaggerConfig:
     label_first_decisions: int = 0
     """Only each robot's first this many decisions of a mission may be labelled (``label_fraction`` of them),
     where a rollout expert's choices part most from the students' (the opening split of the team); 0: every
-    decision. The expert's own executed decisions are labelled all the same. Only for a `stateless` expert."""
+    decision. A decision counts where the students had candidates (a sample's ``step``). The expert's own
+    executed decisions are labelled all the same; an expert that is not `stateless` is still asked at every
+    decision, its later answers unused."""
     soft_label_tau_s: float = 0.0
     """With an expert that scores its candidates by completion time (``rollout:K,end``): each label also spreads
     over the candidates rolled out, the student's own choice among them, as a softmax of minus their completion
@@ -256,9 +258,6 @@ class DaggerConfig:
         if self.label_fraction < 1 and not expert.stateless:
             raise ConfigKeyError("label_fraction", f"must be 1 for expert {self.expert!r}: its choices depend on "
                                  "every call (a random stream or a recurrent state)", self.label_fraction)
-        if self.label_first_decisions and not expert.stateless:
-            raise ConfigKeyError("label_first_decisions", f"must be 0 for expert {self.expert!r}: its choices depend "
-                                 "on every call (a random stream or a recurrent state)", self.label_first_decisions)
         if self.label_first_decisions and self.network == "teacher":
             raise ConfigKeyError("label_first_decisions", "is for students: a teacher run labels the team's "
                                  "decisions by label_fraction alone", self.label_first_decisions)
@@ -300,10 +299,10 @@ class DaggerSelector(GoalSelector):
 
     def __init__(self, expert: GoalSelector, students: StudentPlanner, beta: float, rng: np.random.Generator,
                  episode: int, label_fraction: float = 1.0, seed: int = 0, soft_label_tau_s: float = 0.0,
-                 label_first: int = 0):
-        """``label_first``: `DaggerConfig.label_first_decisions`."""
+                 label_first_decisions: int = 0):
         self.expert, self.students, self.beta, self.mix, self.episode = expert, students, beta, rng, episode
-        self.label_fraction, self.soft_label_tau_s, self.label_first = label_fraction, soft_label_tau_s, label_first
+        self.label_fraction, self.soft_label_tau_s = label_fraction, soft_label_tau_s
+        self.label_first_decisions = label_first_decisions
         self.label_draws = np.random.default_rng([seed, LABEL_STREAM])  # apart from the mixing draws
         self.privileged = expert.privileged  # the expert may see the true map; the students never do
         self.claim_radius_m = students.claim_radius_m = expert.claim_radius_m
@@ -318,6 +317,10 @@ class DaggerSelector(GoalSelector):
         self.students.reset(n_robots, rng)
         self._steps = [0] * n_robots
 
+    def decision_number(self, robot: int) -> int:
+        """How many decisions of this mission ``robot``'s students have recorded (the next one's ``step``)."""
+        return self._steps[robot]
+
     def bind_truth(self, free: np.ndarray) -> None:
         self.expert.bind_truth(free)
 
@@ -328,9 +331,11 @@ class DaggerSelector(GoalSelector):
         cand = self.students.candidates(view)
         mine = self.students.goal_from(view, cand)
         expert_drives = self.mix.random() < self.beta
-        eligible = not self.label_first or self._steps[view.index] < self.label_first
+        eligible = not self.label_first_decisions or self.decision_number(view.index) < self.label_first_decisions
         labelled = expert_drives or (eligible and (self.label_fraction >= 1
                                                    or self.label_draws.random() < self.label_fraction))
+        if not labelled and not self.expert.stateless:
+            self.expert.choose(view)  # its state steps with every decision, as when all are labelled
         soft = None
         if labelled and (self.soft_label_tau_s > 0 or self.expert.needs_students):
             theirs, scored = self.expert.scored_choice(view, mine)  # the students' own choice is a candidate
@@ -676,11 +681,13 @@ def _rehearsal_chunks(config: DaggerConfig) -> list[dict[str, np.ndarray]]:
                              f"(it has {robots} robots, {len(paths)} chunks)")
     chunks = [c | {"episode": -1 - c["episode"]} for c in map(load_chunk, paths)]
     if config.rehearse_share < 1:
-        draws = np.random.default_rng([config.seed, REHEARSE_STREAM])
+        # A stream of its own (spawn_key): [seed, k] would be the seed of episode k (`episode_seed`).
+        draws = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(REHEARSE_STREAM,)))
         for c in chunks:
             drop = draws.random(len(c["weight"])) >= config.rehearse_share
-            c["weight"] = np.where(drop, 0, c["weight"]).astype(c["weight"].dtype)
-            c["label"] = np.where(drop, 0, c["label"]).astype(c["label"].dtype)
+            for key in ("weight", "label", "soft_p"):  # no label, hard or soft, where the weight is 0
+                if key in c:
+                    c[key] = np.where(drop.reshape((-1,) + (1,) * (c[key].ndim - 1)), 0, c[key]).astype(c[key].dtype)
     return chunks
 
 

@@ -48,7 +48,7 @@ same as with every copy run to its end (``prune``), and a candidate ruled out so
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -115,8 +115,9 @@ class RolloutExpert(GoalSelector):
     def scored_choice(self, view: RobotView, also: Goal | None = None, before: Sequence[Goal | None] = ()
                       ) -> tuple[Goal | None, list[tuple[Goal, float]]]:
         """The choice and the (goal, score) of every candidate rolled out (none where the base's choice stands
-        without rollouts). ``also`` (e.g. a student's goal) joins the candidates where it is another frontier:
-        its score tells a student how much its own choice costs, and the choice stays at least the base's. With
+        without rollouts; minus infinity for one whose copies failed or were stopped, `prune`). ``also`` (e.g. a
+        student's goal) joins the candidates where it is another frontier: its score tells a student how much its
+        own choice costs, and the choice stays at least the base's. With
         ``by_students``, ``also`` is the base's choice: it is ranked first, and a ``also`` of None (stay) stands.
         ``before``: goals robots 0.. take in each copy first (`choose_after`)."""
         if len(before) not in (0, view.index):
@@ -144,8 +145,8 @@ class RolloutExpert(GoalSelector):
             scored.append((goal, self._score(view.index, goal, futures, before, scored)))
         scores = np.array([s for _, s in scored])
         best = int(np.argmax(scores))
-        if not scores[best] - scores[0] >= self.margin_s:  # the base's choice (ranked first) stands within the margin
-            best = 0
+        if scores[best] == -np.inf or not scores[best] - scores[0] >= self.margin_s:
+            best = 0  # the base's choice (ranked first) stands within the margin, and where every copy failed
         return scored[best][0], scored
 
     def _score(self, i: int, goal: Goal, futures: list, before: Sequence[Goal | None],
@@ -158,13 +159,14 @@ class RolloutExpert(GoalSelector):
         # Chosen only with a mean time <= the base's less the margin, and < the best mean so far (argmax: the first).
         most = n * (-scored[0][1] - self.margin_s)
         below = n * min(-s for _, s in scored)
-        spent = 0.0
+        times: list[float] = []
         for f in futures:
+            spent = sum(times)
             elapsed = -self._rollout(i, goal, f, before, stop=lambda t: spent + t > most or spent + t >= below)
             if not np.isfinite(elapsed):
                 return -float("inf")
-            spent += elapsed
-        return -spent / n
+            times.append(elapsed)
+        return float(np.mean([-t for t in times]))  # as the unpruned score sums them, to the last bit
 
     def _futures(self, view: RobotView) -> list[tuple[np.random.SeedSequence, ...] | None]:
         """The futures every candidate of this choice is rolled out in: the mission's own (None), or the seeds of
@@ -184,7 +186,7 @@ class RolloutExpert(GoalSelector):
                 and np.hypot(best.xy[0] - current.xy[0], best.xy[1] - current.xy[1]) < self.keep_course_m)
 
     def _rollout(self, i: int, goal: Goal, future: tuple[np.random.SeedSequence, ...] | None = None,
-                 before: Sequence[Goal | None] = (), stop=None) -> float:
+                 before: Sequence[Goal | None] = (), stop: Callable[[float], bool] | None = None) -> float:
         """Reachable coverage gained per simulated second when robot i takes ``goal`` now (with the horizon to the
         end: minus the time to completion); with ``future``, in a copy whose random draws are seeded by it; with
         ``before``, robots 0.. take those goals first. ``stop(elapsed_s)``: with the horizon to the end, a copy

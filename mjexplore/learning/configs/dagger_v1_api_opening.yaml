@@ -2,7 +2,7 @@
 # (the team's opening split, where the student-continued rollouts depart from the students; later they mostly keep
 # course), every one of them labelled, scored over 2 fresh futures of their own (no knowledge of the mission's future
 # link draws), with a tenth of the shipped run's labels rehearsed (`rehearse_share: 0.1` of `runs/dagger-v1-3`, made
-# by `mjexplore train dagger --config mjexplore/learning/configs/dagger_v1.yaml --out runs/dagger-v1-3`, 43 minutes).
+# by `mjexplore train dagger --config mjexplore/learning/configs/dagger_v1.yaml --out runs/dagger-v1-3`).
 #   mjexplore train dagger --config mjexplore/learning/configs/dagger_v1_api_opening.yaml --out runs/ft-api-opening \
 #       [--resume]
 maps: ["hall:11", random-32-32-10, "maze:10001", "hall:12", empty-32-32, room-32-32-4, "hall:13", "rooms:10000",

@@ -1,6 +1,6 @@
 # The control of dagger_v1_api_opening.yaml: the same rehearsed fine-tune of the shipped v1 students, labelled by
-# a frozen copy of those students at every decision (a recurrent expert labels every call), so that the new labels
-# are the students' own choices: what rehearsed fine-tuning on these maps does to the students without the rollouts.
+# a frozen copy of those students (asked at every decision, its labels used on the same first 10 as there), so that
+# the new labels are the students' own choices: what the rehearsed fine-tune does to the students without rollouts.
 #   mjexplore train dagger --config mjexplore/learning/configs/dagger_v1_api_opening_control.yaml \
 #       --out runs/ft-api-opening-control [--resume]
 maps: ["hall:11", random-32-32-10, "maze:10001", "hall:12", empty-32-32, room-32-32-4, "hall:13", "rooms:10000",
@@ -8,6 +8,7 @@ maps: ["hall:11", random-32-32-10, "maze:10001", "hall:12", empty-32-32, room-32
 robots: 3
 expert: "student=mjexplore/checkpoints/student-v1-3robots.pt"
 label_fraction: 1.0
+label_first_decisions: 10
 validate_expert: true
 explore:
   backend: event
