@@ -59,6 +59,7 @@ class Case:
     config: SacConfig
     threads: int
     compile: bool = False
+    share_actor_pass: bool = True
     sac: MrSac | None = None
     batch: Batch | None = None
     times: list[float] = dataclasses.field(default_factory=list)
@@ -67,6 +68,7 @@ class Case:
     def build(self) -> None:
         torch.manual_seed(self.config.seed)
         self.sac = MrSac(self.config, *build_networks(self.config))
+        self.sac.share_actor_pass = self.share_actor_pass
         if self.compile:
             for net in (self.sac.actor, *self.sac.critics, *self.sac.targets):
                 net.forward = torch.compile(net.forward, dynamic=False)
@@ -87,7 +89,9 @@ class Case:
             "critic_params": sum(p.numel() for p in sac.critics.parameters()),
             "sequences": cfg.batch_size, "seq_len": cfg.seq_len, "decisions": cfg.batch_size * cfg.seq_len,
             "map_size": OBS_SIZE, "robots": cfg.robots, "threads": self.threads,
-            "channels_last": cfg.channels_last, "compile": self.compile,
+            "channels_last": cfg.channels_last, "compile": self.compile, "norm": cfg.norm,
+            "critic_head": cfg.critic_head, "critic_shared_head": cfg.critic_shared_head,
+            "shared_actor_pass": self.share_actor_pass and cfg.norm != "batch",
             "updates_timed": len(self.times), "update_wall_s": round(median, 4),
             "update_wall_s_min": round(min(self.times), 4), "updates_per_hour": int(3600 / median),
         }
@@ -101,6 +105,9 @@ def cases(with_compile: bool, with_two_threads: bool) -> list[Case]:
         Case("default", SacConfig(), 1),
         Case("teacher_cpu", cpu, cpu.torch_threads or 1),
         Case("teacher_cpu, NCHW", dataclasses.replace(cpu, channels_last=False), cpu.torch_threads or 1),
+        Case("teacher_cpu, two actor passes", cpu, cpu.torch_threads or 1, share_actor_pass=False),
+        *([Case("teacher_cpu, shared critic head", dataclasses.replace(cpu, critic_shared_head=True),
+                cpu.torch_threads or 1)] if cpu.critic_head == "pixel" and not cpu.critic_shared_head else []),
         *(Case(f"teacher_cpu, norm {n}", dataclasses.replace(cpu, norm=n), cpu.torch_threads or 1)
           for n in ("batch", "layer", "none") if n != cpu.norm),
         *(Case(f"teacher_cpu, {h} critic", dataclasses.replace(cpu, critic_head=h), cpu.torch_threads or 1)

@@ -36,9 +36,10 @@ def tiny_batch(config: SacConfig, seed: int = 0) -> Batch:
                  f((rng.random((b, t)) < 0.2).astype(np.float32)), f(valid))
 
 
-def run_updates(config: SacConfig, batch: Batch, n: int = 2) -> tuple[list, dict]:
+def run_updates(config: SacConfig, batch: Batch, n: int = 2, share_actor_pass: bool = True) -> tuple[list, dict]:
     torch.manual_seed(0)
     sac = MrSac(config, *build_networks(config))
+    sac.share_actor_pass = share_actor_pass
     stats = [sac.update(batch) for _ in range(n)]
     return stats, sac.state_dict()
 
@@ -148,6 +149,18 @@ def test_threads_and_layout_change_no_update_beyond_float_tolerance():
         torch.set_num_threads(before)
     assert_same_learning(reference, nchw, rtol=1e-4, atol=1e-5)
     assert_same_learning(reference, two_threads, rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("head", ["pixel", "scalar"])
+def test_one_actor_pass_for_targets_and_actor_loss_learns_as_two(head):
+    # Without batch norm a step's policy is the same in a pass over T + 1 steps as over the first T.
+    config = dataclasses.replace(TINY, norm="layer", critic_head=head, stored_hidden=True)
+    batch = tiny_batch(config)
+    h = torch.randn(config.batch_size, 2, 1, config.lstm_hidden, generator=torch.Generator().manual_seed(1))
+    batch = batch._replace(actor_hidden=h)
+    shared = run_updates(config, batch, n=3)
+    separate = run_updates(config, batch, n=3, share_actor_pass=False)
+    assert_same_learning(shared, separate, rtol=1e-4, atol=1e-5)
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")

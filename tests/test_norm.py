@@ -61,11 +61,11 @@ def test_updates_run_with_every_norm_and_old_configs_read_as_batch_norm():
         SacConfig(norm="instance")
 
 
-def _expectation_gap(head: str) -> float:
+def _expectation_gap(head: str, shared_head: bool = False) -> float:
     """|E_{a ~ p}[Q(s, one-hot a)] - Q(s, p)| for two robots on an 8 x 8 map, the expectation enumerated."""
     torch.manual_seed(0)
     cfg = CriticConfig(n_robots=2, map_size=8, encoder_channels=(4, 4), feature_dim=8, lstm_hidden=8, head=head,
-                       head_tconv_channels=(4, 4), head_conv_channels=(), norm="layer")
+                       head_tconv_channels=(4, 4), head_conv_channels=(), norm="layer", shared_head=shared_head)
     critic = Critic(cfg).eval()
     obs = (torch.rand(1, 1, 6, 8, 8) > 0.5).float()
     p = torch.softmax(3 * torch.randn(1, 1, 2, 64), dim=-1)
@@ -82,12 +82,37 @@ def _expectation_gap(head: str) -> float:
 
 def test_a_pixel_critic_gives_the_exact_expectation_of_q_under_the_policy_the_scalar_one_does_not():
     assert _expectation_gap("pixel") < 1e-5
+    assert _expectation_gap("pixel", shared_head=True) < 1e-5
     assert _expectation_gap("scalar") > 1e-4
 
 
-def test_updates_run_with_a_pixel_critic():
+def test_a_shared_q_map_head_gives_each_robot_its_own_map_with_a_third_of_the_head_weights():
+    kw = dict(n_robots=3, encoder_channels=(4, 4, 4), feature_dim=16, lstm_hidden=16, head="pixel", norm="layer",
+              head_tconv_channels=(4, 4, 4), head_conv_channels=())
+    torch.manual_seed(0)
+    shared, own = Critic(CriticConfig(shared_head=True, **kw)), Critic(CriticConfig(**kw))
+    assert len(shared.heads) == 1 and len(own.heads) == 3
+    head_weights = [sum(p.numel() for p in c.heads.parameters()) for c in (shared, own)]
+    assert head_weights[0] < 0.4 * head_weights[1]
+    obs, scale, _ = _inputs(n=3)
+    maps, _ = shared.q_maps(obs, scale)
+    assert maps.shape == (2, 3, 3, 10000)
+    # Robot i's map is output channel i of the one head: a change of that channel's weights moves map i alone.
+    with torch.no_grad():
+        shared.heads[0].up.convs[-1].bias[1] += 1.0
+        moved, _ = shared.q_maps(obs, scale)
+    delta = (moved - maps).abs().amax(dim=(0, 1, 3))
+    torch.testing.assert_close(delta, torch.tensor([0.0, 1.0, 0.0]), rtol=0, atol=1e-5)
+    with pytest.raises(ValueError, match="shared_head needs head 'pixel'"):
+        CriticConfig(n_robots=2, shared_head=True)
+    with pytest.raises(Exception, match="critic_shared_head"):
+        SacConfig(critic_shared_head=True)
+
+
+@pytest.mark.parametrize("shared_head", [False, True])
+def test_updates_run_with_a_pixel_critic(shared_head):
     cfg = SacConfig(robots=2, critic_head="pixel", norm="layer", head_tconv_channels=(4, 4, 4), head_conv_channels=(),
-                    **SMALL)
+                    critic_shared_head=shared_head, **SMALL)
     sac = MrSac(cfg, *build_networks(cfg))
     before = [p.detach().clone() for p in sac.critics.parameters()]
     stats = sac.update(_batch())

@@ -272,6 +272,8 @@ class SacConfig:
     critic_head: str = "scalar"
     """"scalar" (the paper's critic) or "pixel" (per-robot Q maps: Q of the policy's distributions is exact;
     `mjexplore.policies.networks.CriticConfig.head`)."""
+    critic_shared_head: bool = False
+    """With ``critic_head: pixel``: one upsampling head for every robot's Q map (`CriticConfig.shared_head`)."""
     norm: str = "batch"
     """The actor's and critics' encoder normalisation: "batch", "layer" or "none"
     (`mjexplore.policies.networks.NORMS`; batch norm biases an off-policy critic's TD targets)."""
@@ -337,6 +339,8 @@ class SacConfig:
         if len(self.head_tconv_channels) < len(self.encoder_channels):
             raise ConfigKeyError("head_tconv_channels", f"needs at least one width per encoder block "
                               f"({len(self.encoder_channels)})", self.head_tconv_channels)
+        if self.critic_shared_head and self.critic_head != "pixel":
+            raise ConfigKeyError("critic_shared_head", "needs critic_head: pixel", self.critic_shared_head)
 
     def training_maps(self) -> tuple[str, ...]:
         return tuple(self.maps) + tuple(f"rooms:{1000 + k}" for k in range(self.procedural_rooms))

@@ -46,7 +46,7 @@ def build_networks(config: SacConfig) -> tuple[ActorConfig, CriticConfig]:
     critic = CriticConfig(n_robots=config.robots, encoder_channels=tuple(config.encoder_channels),
                           feature_dim=config.feature_dim, lstm_hidden=config.lstm_hidden, norm=config.norm,
                           head=config.critic_head, head_tconv_channels=tuple(config.head_tconv_channels),
-                          head_conv_channels=tuple(config.head_conv_channels))
+                          head_conv_channels=tuple(config.head_conv_channels), shared_head=config.critic_shared_head)
     return actor, critic
 
 
@@ -93,6 +93,9 @@ class MrSac:
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr_actor)
         self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=config.lr_critic)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=config.lr_alpha)
+        self.share_actor_pass = True
+        """Without batch norm, one actor pass serves the targets and the actor loss (`update`); False runs the two
+        passes of batch norm's case instead (the same values up to float rounding, the reference of a test)."""
 
     @property
     def alpha(self) -> torch.Tensor:
@@ -149,8 +152,13 @@ class MrSac:
 
         # ---- critic: soft Bellman residual on the replayed one-hot actions
         self.actor.train()
+        # Without batch norm a step's policy does not depend on the other images of the batch, so one pass over the
+        # T + 1 steps (with gradients) serves the targets (detached) and the actor loss (its first T steps).
+        shared = self.share_actor_pass and self.actor.config.norm != "batch"
+        with torch.set_grad_enabled(shared):
+            _, logp_seq, p_seq, _ = self.actor(obs, scale, mask, self._actor_hidden(batch))
         with torch.no_grad():
-            _, logp_all, p_all, _ = self.actor(obs, scale, mask, self._actor_hidden(batch))
+            logp_all, p_all = logp_seq.detach(), p_seq.detach()
             entropy_all = -(p_all * logp_all).sum(-1)  # (B, T+1, n)
             q_next = torch.min(*(q(obs, scale, p_all)[0] for q in self.targets))  # (B, T+1)
             v_next = q_next[:, 1:] + (alpha * entropy_all[:, 1:]).sum(-1)
@@ -170,7 +178,10 @@ class MrSac:
         self.critic_opt.step()
 
         # ---- actor: E[sum_i alpha_i log p_i - Q(s, p)] with exact expectations over each robot's actions
-        _, logp, p, _ = self.actor(obs_t, scale[:, :t], mask[:, :t], self._actor_hidden(batch))
+        if shared:
+            logp, p = logp_seq[:, :t], p_seq[:, :t]
+        else:
+            _, logp, p, _ = self.actor(obs_t, scale[:, :t], mask[:, :t], self._actor_hidden(batch))
         entropy = -(p * logp).sum(-1)  # (B, T, n)
         if pixel:  # the maps of this update's critics, before their step: no second critic pass
             q_pi = torch.min(*((m.detach() * p).sum((-1, -2)) for m in maps))

@@ -266,10 +266,10 @@ class MapEncoder(nn.Module):
 class UpsamplingHead(nn.Module):
     """Feature grid -> one logit per map pixel: transposed convs up to S x S, optional skip concat, convs.
 
-    ``(N, in_channels, g, g) [, skip (N, skip_channels, S, S)] -> (N, S * S)``. The last transposed convs double the
+    ``(N, in_channels, g, g) [, skip (N, skip_channels, S, S)] -> (N, out_channels * S * S)`` (channel-major). The last transposed convs double the
     size (kernel 4, stride 2, ``output_padding`` 1 where the target is odd, e.g. 12 -> 25 -> 50 -> 100); any extra
     ones in front keep it (kernel 3, stride 1). Each is followed by ReLU, as is each of ``conv_channels`` (3x3 convs);
-    a final 1x1 conv gives the logit.
+    a final 1x1 conv gives the logit (``out_channels`` of them: one map each).
     """
 
     def __init__(
@@ -281,6 +281,7 @@ class UpsamplingHead(nn.Module):
         conv_channels: Sequence[int],
         skip_channels: int = 0,
         kernel_size: int = 3,
+        out_channels: int = 1,
     ) -> None:
         super().__init__()
         sizes = [map_size]
@@ -310,14 +311,14 @@ class UpsamplingHead(nn.Module):
         for width in conv_channels:
             convs += [nn.Conv2d(prev, width, kernel_size, padding=kernel_size // 2), nn.ReLU(inplace=True)]
             prev = width
-        convs.append(nn.Conv2d(prev, 1, 1))
+        convs.append(nn.Conv2d(prev, out_channels, 1))
         self.convs = nn.Sequential(*convs)
         self.skip_channels = skip_channels
         self.memory_format = CONV_MEMORY_FORMAT
         self.to(memory_format=self.memory_format)
 
     def forward(self, x: torch.Tensor, skip: Parts | None = None) -> torch.Tensor:
-        """x (N, in_channels, g, g), skip (N, skip_channels, S, S) or its channels in parts -> (N, S * S)."""
+        """x (N, in_channels, g, g), skip (N, skip_channels, S, S) or its channels in parts -> (N, out * S * S)."""
         up = self.tconvs(x.contiguous(memory_format=self.memory_format))
         parts = [up]
         if self.skip_channels:
@@ -402,14 +403,14 @@ class _TiledHead(nn.Module):
 
     def __init__(self, lstm_hidden: int, vector_channels: int, grid_channels: int, grid: int, map_size: int,
                  tconv_channels: Sequence[int], conv_channels: Sequence[int], skip_channels: int,
-                 kernel_size: int) -> None:
+                 kernel_size: int, out_channels: int = 1) -> None:
         super().__init__()
         self.vector = nn.Linear(lstm_hidden, vector_channels)
         self.up = UpsamplingHead(grid_channels + vector_channels, grid, map_size, tconv_channels, conv_channels,
-                                 skip_channels=skip_channels, kernel_size=kernel_size)
+                                 skip_channels=skip_channels, kernel_size=kernel_size, out_channels=out_channels)
 
     def forward(self, spatial: torch.Tensor, vector: torch.Tensor, skip: Parts) -> torch.Tensor:
-        """spatial (N, Ce, g, g), vector (N, H), skip (N, C, S, S) or its parts -> (N, S * S)."""
+        """spatial (N, Ce, g, g), vector (N, H), skip (N, C, S, S) or its parts -> (N, out * S * S)."""
         v = torch.relu(self.vector(vector))[:, :, None, None].expand(-1, -1, *spatial.shape[2:])
         return self.up(torch.cat([spatial, v], dim=1), skip=skip)
 
@@ -617,9 +618,14 @@ class CriticConfig(SerializableConfig):
     head_tconv_channels: tuple[int, ...] = (32, 16, 8)
     head_conv_channels: tuple[int, ...] = (8,)
     """"pixel" heads only: as `ActorConfig`'s."""
+    shared_head: bool = False
+    """"pixel" only: one upsampling head whose output channels are the robots' Q maps, instead of one head per
+    robot. The heads cost two thirds of a pixel critic's pass, so the critic costs about half as much."""
 
     def __post_init__(self) -> None:
         check_norm("CriticConfig", self.norm)
+        if self.shared_head and self.head != "pixel":
+            raise ValueError(f"CriticConfig.shared_head needs head 'pixel', got {self.head!r}")
         if self.head not in CRITIC_HEADS:
             raise ValueError(f"CriticConfig.head must be one of {CRITIC_HEADS}, got {self.head!r}")
         if self.head == "pixel" and len(self.head_tconv_channels) < len(self.encoder_channels):
@@ -654,10 +660,11 @@ class Critic(nn.Module):
                                   config.kernel_size, norm=config.norm)
         self.lstm = nn.LSTM(config.feature_dim, config.lstm_hidden, config.lstm_layers, batch_first=True)
         if pixel:
+            n_heads, maps_each = (1, config.n_robots) if config.shared_head else (config.n_robots, 1)
             self.heads = nn.ModuleList(
                 _TiledHead(config.lstm_hidden, config.head_vector_channels, self.encoder.out_channels,
                            self.encoder.grid, config.map_size, config.head_tconv_channels, config.head_conv_channels,
-                           config.obs_channels, config.kernel_size) for _ in range(config.n_robots))
+                           config.obs_channels, config.kernel_size, out_channels=maps_each) for _ in range(n_heads))
         else:
             self.q = nn.Linear(config.lstm_hidden, 1)
 
@@ -676,7 +683,7 @@ class Critic(nn.Module):
         spatial, feature = self.encoder(flat_obs, scale.flatten(0, 1))
         seq, new_hidden = self.lstm(feature.view(b, t, -1), hidden)
         vector = seq.reshape(b * t, -1)
-        maps = torch.stack([head(spatial, vector, (flat_obs,)) for head in self.heads], dim=1)
+        maps = torch.cat([head(spatial, vector, (flat_obs,)) for head in self.heads], dim=1)  # robot-major
         return maps.view(b, t, cfg.n_robots, cfg.n_actions), new_hidden
 
     def initial_hidden(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
