@@ -106,12 +106,13 @@ def cases(with_compile: bool, with_two_threads: bool) -> list[Case]:
         Case("teacher_cpu", cpu, cpu.torch_threads or 1),
         Case("teacher_cpu, NCHW", dataclasses.replace(cpu, channels_last=False), cpu.torch_threads or 1),
         Case("teacher_cpu, two actor passes", cpu, cpu.torch_threads or 1, share_actor_pass=False),
-        *([Case("teacher_cpu, shared critic head", dataclasses.replace(cpu, critic_shared_head=True),
-                cpu.torch_threads or 1)] if cpu.critic_head == "pixel" and not cpu.critic_shared_head else []),
+        *([Case("teacher_cpu, " + ("a Q-map head per robot" if cpu.critic_shared_head else "one shared Q-map head"),
+                dataclasses.replace(cpu, critic_shared_head=not cpu.critic_shared_head), cpu.torch_threads or 1)]
+          if cpu.critic_head == "pixel" else []),
         *(Case(f"teacher_cpu, norm {n}", dataclasses.replace(cpu, norm=n), cpu.torch_threads or 1)
           for n in ("batch", "layer", "none") if n != cpu.norm),
-        *(Case(f"teacher_cpu, {h} critic", dataclasses.replace(cpu, critic_head=h), cpu.torch_threads or 1)
-          for h in ("scalar", "pixel") if h != cpu.critic_head),
+        *(Case(f"teacher_cpu, {h} critic", dataclasses.replace(cpu, critic_head=h, critic_shared_head=False),
+               cpu.torch_threads or 1) for h in ("scalar", "pixel") if h != cpu.critic_head),
     ]
     if with_two_threads:
         out += [Case("teacher, 2 threads", teacher, 2), Case("teacher_cpu, 2 threads", cpu, 2)]

@@ -163,6 +163,18 @@ def test_one_actor_pass_for_targets_and_actor_loss_learns_as_two(head):
     assert_same_learning(shared, separate, rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.parametrize("head", ["pixel", "scalar"])
+def test_td_error_is_the_critic_loss_an_update_reports_before_its_step(head):
+    config = dataclasses.replace(TINY, norm="layer", critic_head=head)
+    batch = tiny_batch(config)
+    torch.manual_seed(0)
+    sac = MrSac(config, *build_networks(config))
+    before = sac.td_error(batch)
+    stats = sac.update(batch)
+    np.testing.assert_allclose(before, stats.critic_loss, rtol=1e-5)
+    assert sac.td_error(batch) != before  # the step moved the critics
+
+
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
 def test_updates_on_cuda_agree_with_the_cpu(monkeypatch):
     # TF32 convolutions and matmuls differ from float32 by about 1e-3: compare float32 with float32.

@@ -139,6 +139,37 @@ class MrSac:
         self.actor_opt.step()
         return float(loss.detach())
 
+    @torch.no_grad()
+    def _td_targets(self, batch: Batch, obs: torch.Tensor, p_all: torch.Tensor, logp_all: torch.Tensor
+                    ) -> torch.Tensor:
+        """(B, T) soft Bellman targets from the policy's (B, T+1, n, A) distributions on the batch's steps."""
+        cfg = self.config
+        entropy_all = -(p_all * logp_all).sum(-1)  # (B, T+1, n)
+        q_next = torch.min(*(q(obs, batch.scale, p_all)[0] for q in self.targets))  # (B, T+1)
+        v_next = q_next[:, 1:] + (self.alpha.detach() * entropy_all[:, 1:]).sum(-1)
+        return cfg.reward_scale * batch.reward + cfg.gamma * (1.0 - batch.done) * v_next
+
+    def _q_taken(self, batch: Batch, obs_t: torch.Tensor) -> tuple[list[torch.Tensor], list[torch.Tensor] | None]:
+        """Each critic's (B, T) Q of the executed actions, and a "pixel" critic's Q maps (None otherwise): Q of the
+        executed actions is then a gather, Q of the policy an exact sum."""
+        t = batch.action.shape[1]
+        if self.critics[0].config.head == "pixel":
+            maps = [q.q_maps(obs_t, batch.scale[:, :t])[0] for q in self.critics]
+            return [m.gather(-1, batch.action[..., None])[..., 0].sum(-1) for m in maps], maps
+        one_hot = F.one_hot(batch.action, batch.mask.shape[-1]).float()
+        return [q(obs_t, batch.scale[:, :t], one_hot)[0] for q in self.critics], None
+
+    @torch.no_grad()
+    def td_error(self, batch: Batch) -> float:
+        """The critic loss of `update` on ``batch``, without a step (held-out policy evaluation)."""
+        batch = self.to_device(batch)
+        obs, t = self._layout(batch.obs), batch.action.shape[1]
+        _, logp_all, p_all, _ = self.actor(obs, batch.scale, batch.mask, self._actor_hidden(batch))
+        y = self._td_targets(batch, obs, p_all, logp_all)
+        qs, _ = self._q_taken(batch, self._layout(batch.obs[:, :t]))
+        denom = batch.valid.sum().clamp(min=1.0)
+        return float(sum(0.5 * (((qv - y) ** 2) * batch.valid).sum() / denom for qv in qs))
+
     def update(self, batch: Batch, demo: Batch | None = None) -> UpdateStats:
         """One MR-SAC update; with ``demo`` (and ``bc_weight`` > 0) the actor also keeps imitating it."""
         cfg = self.config
@@ -157,20 +188,10 @@ class MrSac:
         shared = self.share_actor_pass and self.actor.config.norm != "batch"
         with torch.set_grad_enabled(shared):
             _, logp_seq, p_seq, _ = self.actor(obs, scale, mask, self._actor_hidden(batch))
-        with torch.no_grad():
-            logp_all, p_all = logp_seq.detach(), p_seq.detach()
-            entropy_all = -(p_all * logp_all).sum(-1)  # (B, T+1, n)
-            q_next = torch.min(*(q(obs, scale, p_all)[0] for q in self.targets))  # (B, T+1)
-            v_next = q_next[:, 1:] + (alpha * entropy_all[:, 1:]).sum(-1)
-            y = cfg.reward_scale * batch.reward + cfg.gamma * (1.0 - batch.done) * v_next
+        y = self._td_targets(batch, obs, p_seq.detach(), logp_seq.detach())
         self.critics.train()
         pixel = self.critics[0].config.head == "pixel"
-        if pixel:  # Q maps: Q of the executed actions is a gather, Q of the policy an exact sum (below)
-            maps = [q.q_maps(obs_t, scale[:, :t])[0] for q in self.critics]
-            qs = [m.gather(-1, batch.action[..., None])[..., 0].sum(-1) for m in maps]
-        else:
-            one_hot = F.one_hot(batch.action, mask.shape[-1]).float()
-            qs = [q(obs_t, scale[:, :t], one_hot)[0] for q in self.critics]
+        qs, maps = self._q_taken(batch, obs_t)
         critic_loss = sum(0.5 * (((qv - y) ** 2) * valid).sum() / denom for qv in qs)
         self.critic_opt.zero_grad()
         critic_loss.backward()
