@@ -8,8 +8,9 @@
 # - the "completion" reward: its return orders planners as their completion times do (benchmarks/reward_order.py);
 # - layer norm in the encoders (the same in training and acting: no TD-target bias) and per-robot Q maps in the
 #   critics (critic_head: pixel), so that Q of the policy's distributions is exactly their expectation;
-# - training windows start the actor's LSTM from the state it acted in (stored_hidden), not from zeros;
-# - one upsampling head for the three Q maps (critic_shared_head): an update costs two thirds as much.
+# - training windows start the actor's LSTM from the state it acted in (stored_hidden), not from zeros.
+# critic_shared_head (one upsampling head for the three Q maps) would make an update about 1.3x cheaper, but such a
+# critic fitted a fixed policy's values worse (benchmarks/critic_heads.py), so each robot keeps its own head.
 maps: [room-32-32-4, maze-32-32-2, random-32-32-10]
 procedural_rooms: 5
 validation_map: rooms:1999
@@ -37,7 +38,6 @@ episodes_per_round: 1
 overlap_rollouts: true
 norm: layer
 critic_head: pixel
-critic_shared_head: true
 stored_hidden: true
 encoder_channels: [8, 16, 16]
 feature_dim: 64
