@@ -3,9 +3,9 @@
 Run: ``python benchmarks/bench_learner.py [--updates N] [--compile] [--two-threads]``. Prints one JSON line per
 config and writes ``benchmarks/results/learner.json``. Configs: the shipped teacher (configs/teacher.yaml), the
 library default networks (``SacConfig()``), the CPU-sized teacher (configs/teacher_cpu.yaml), and variants of the
-last that change one option each (layout, the actor's passes, the critics' heads, norm, critic). Every learner is built and warmed up first, then the timed updates go round-robin over the
-configs of one thread count, so a busy machine slows them all alike: compare ratios within one run, not absolute
-figures across machines.
+last that change one option each (layout, the actor's passes, the critics' heads, norm, critic). Every learner
+is built and warmed up first, then the timed updates go round-robin over the configs of one thread count, so a
+busy machine slows them all alike: compare ratios within one run, not absolute figures across machines.
 
 The batch is synthetic (random binary layers, 20 allowed pixels per robot and step, every step valid): an
 update's cost depends on the shapes, not on the values. ``--compile`` adds torch.compile'd networks (a minute or

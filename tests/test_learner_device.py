@@ -161,6 +161,15 @@ def test_one_actor_pass_for_targets_and_actor_loss_learns_as_two(head):
     shared = run_updates(config, batch, n=3)
     separate = run_updates(config, batch, n=3, share_actor_pass=False)
     assert_same_learning(shared, separate, rtol=1e-4, atol=1e-5)
+    # The two arms did take different paths: one actor pass an update against two, and two under batch norm.
+    batch_norm = dataclasses.replace(config, norm="batch")
+    for cfg, share, passes in ((config, True, 1), (config, False, 2), (batch_norm, True, 2)):
+        sac = MrSac(cfg, *build_networks(cfg))
+        sac.share_actor_pass = share
+        calls = []
+        sac.actor.register_forward_hook(lambda *_: calls.append(1))
+        sac.update(batch)
+        assert len(calls) == passes, (cfg.norm, share)
 
 
 @pytest.mark.parametrize("head", ["pixel", "scalar"])
@@ -173,6 +182,16 @@ def test_td_error_is_the_critic_loss_an_update_reports_before_its_step(head):
     stats = sac.update(batch)
     np.testing.assert_allclose(before, stats.critic_loss, rtol=1e-5)
     assert sac.td_error(batch) != before  # the step moved the critics
+
+
+def test_td_error_leaves_batch_norm_statistics_as_they_were():
+    config = dataclasses.replace(TINY, norm="batch")
+    sac = MrSac(config, *build_networks(config))
+    before = {k: v.clone() for k, v in sac.state_dict()["critics"].items()}
+    sac.td_error(tiny_batch(config))
+    after = sac.state_dict()["critics"]
+    assert any("running_mean" in k for k in before)
+    assert all(torch.equal(before[k], after[k]) for k in before)
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")

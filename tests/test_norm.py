@@ -7,7 +7,7 @@ import pytest
 import torch
 from torch import nn
 
-from mjexplore.learning.config import SacConfig
+from mjexplore.learning.config import ConfigKeyError, SacConfig
 from mjexplore.learning.replay import Batch
 from mjexplore.learning.sac import MrSac, build_networks
 from mjexplore.policies.networks import ActorConfig, Critic, CriticConfig
@@ -105,7 +105,7 @@ def test_a_shared_q_map_head_gives_each_robot_its_own_map_with_a_third_of_the_he
     torch.testing.assert_close(delta, torch.tensor([0.0, 1.0, 0.0]), rtol=0, atol=1e-5)
     with pytest.raises(ValueError, match="shared_head needs head 'pixel'"):
         CriticConfig(n_robots=2, shared_head=True)
-    with pytest.raises(Exception, match="critic_shared_head"):
+    with pytest.raises(ConfigKeyError, match="critic_shared_head"):
         SacConfig(critic_shared_head=True)
 
 

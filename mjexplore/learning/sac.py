@@ -161,12 +161,18 @@ class MrSac:
 
     @torch.no_grad()
     def td_error(self, batch: Batch) -> float:
-        """The critic loss of `update` on ``batch``, without a step (held-out policy evaluation)."""
+        """The critic loss of `update` on ``batch``, without a step (held-out policy evaluation): the same
+        train-mode passes, and batch norm's running statistics put back as they were."""
+        kept = [b.clone() for b in (*self.actor.buffers(), *self.critics.buffers())]
         batch = self.to_device(batch)
         obs, t = self._layout(batch.obs), batch.action.shape[1]
+        self.actor.train()
+        self.critics.train()
         _, logp_all, p_all, _ = self.actor(obs, batch.scale, batch.mask, self._actor_hidden(batch))
         y = self._td_targets(batch, obs, p_all, logp_all)
         qs, _ = self._q_taken(batch, self._layout(batch.obs[:, :t]))
+        for buffer, value in zip((*self.actor.buffers(), *self.critics.buffers()), kept):
+            buffer.copy_(value)
         denom = batch.valid.sum().clamp(min=1.0)
         return float(sum(0.5 * (((qv - y) ** 2) * batch.valid).sum() / denom for qv in qs))
 

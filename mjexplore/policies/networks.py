@@ -266,9 +266,9 @@ class MapEncoder(nn.Module):
 class UpsamplingHead(nn.Module):
     """Feature grid -> one logit per map pixel: transposed convs up to S x S, optional skip concat, convs.
 
-    ``(N, in_channels, g, g) [, skip (N, skip_channels, S, S)] -> (N, out_channels * S * S)`` (channel-major). The last transposed convs double the
-    size (kernel 4, stride 2, ``output_padding`` 1 where the target is odd, e.g. 12 -> 25 -> 50 -> 100); any extra
-    ones in front keep it (kernel 3, stride 1). Each is followed by ReLU, as is each of ``conv_channels`` (3x3 convs);
+    ``(N, in_channels, g, g) [, skip (N, skip_channels, S, S)] -> (N, out_channels * S * S)`` (channel-major).
+    The last transposed convs double the size (kernel 4, stride 2, ``output_padding`` 1 where the target is odd,
+    e.g. 12 -> 25 -> 50 -> 100); any extra ones in front keep it (kernel 3, stride 1). Each is followed by ReLU, as is each of ``conv_channels`` (3x3 convs);
     a final 1x1 conv gives the logit (``out_channels`` of them: one map each).
     """
 
@@ -620,7 +620,7 @@ class CriticConfig(SerializableConfig):
     """"pixel" heads only: as `ActorConfig`'s."""
     shared_head: bool = False
     """"pixel" only: one upsampling head whose output channels are the robots' Q maps, instead of one head per
-    robot. The heads cost two thirds of a pixel critic's pass, so the critic costs about half as much."""
+    robot: a cheaper critic, since the heads work at full resolution (docs/learner.md: what it saves, how it fits)."""
 
     def __post_init__(self) -> None:
         check_norm("CriticConfig", self.norm)

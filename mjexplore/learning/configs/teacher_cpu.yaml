@@ -9,8 +9,8 @@
 # - layer norm in the encoders (the same in training and acting: no TD-target bias) and per-robot Q maps in the
 #   critics (critic_head: pixel), so that Q of the policy's distributions is exactly their expectation;
 # - training windows start the actor's LSTM from the state it acted in (stored_hidden), not from zeros.
-# critic_shared_head (one upsampling head for the three Q maps) would make an update about 1.3x cheaper, but such a
-# critic fitted a fixed policy's values worse (benchmarks/critic_heads.py), so each robot keeps its own head.
+# critic_shared_head (one upsampling head for the three Q maps) would make an update cheaper, but such a critic
+# fitted a fixed policy's values worse (benchmarks/critic_heads.py), so each robot keeps its own Q-map head.
 maps: [room-32-32-4, maze-32-32-2, random-32-32-10]
 procedural_rooms: 5
 validation_map: rooms:1999
