@@ -91,7 +91,7 @@ class Case:
             "map_size": OBS_SIZE, "robots": cfg.robots, "threads": self.threads,
             "channels_last": cfg.channels_last, "compile": self.compile, "norm": cfg.norm,
             "critic_head": cfg.critic_head, "critic_shared_head": cfg.critic_shared_head,
-            "shared_actor_pass": self.share_actor_pass and cfg.norm != "batch",
+            "shared_actor_pass": sac.actor_pass_shared,
             "updates_timed": len(self.times), "update_wall_s": round(median, 4),
             "update_wall_s_min": round(min(self.times), 4), "updates_per_hour": int(3600 / median),
         }

@@ -40,7 +40,7 @@ VARIANTS = {"a Q-map head per robot": False, "one shared Q-map head": True}
 def demonstrations(config: SacConfig, episodes: int, seed: int) -> list[tuple]:
     """``episodes`` (episode, grid shape) pairs of the config's demo planner, its training maps in turn."""
     maps = config.training_maps()
-    env = dataclasses.replace(config.env, robots=config.robots)
+    env = config.episode_env()
     out = []
     for k in range(episodes):
         episode, shape, _ = demo_episode(config.demo_planner, env, maps[k % len(maps)], seed + k)

@@ -98,6 +98,11 @@ class MrSac:
         passes of batch norm's case instead (the same values up to float rounding, the reference of a test)."""
 
     @property
+    def actor_pass_shared(self) -> bool:
+        """Whether `update` runs the actor once (`share_actor_pass`, and no batch norm in it)."""
+        return self.share_actor_pass and self.actor.config.norm != "batch"
+
+    @property
     def alpha(self) -> torch.Tensor:
         return self.log_alpha.exp()
 
@@ -173,8 +178,13 @@ class MrSac:
         qs, _ = self._q_taken(batch, self._layout(batch.obs[:, :t]))
         for buffer, value in zip((*self.actor.buffers(), *self.critics.buffers()), kept):
             buffer.copy_(value)
-        denom = batch.valid.sum().clamp(min=1.0)
-        return float(sum(0.5 * (((qv - y) ** 2) * batch.valid).sum() / denom for qv in qs))
+        return float(self._critic_loss(qs, y, batch.valid))
+
+    @staticmethod
+    def _critic_loss(qs: list[torch.Tensor], y: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        """Sum over the twin critics of half the mean squared residual on the valid steps."""
+        denom = valid.sum().clamp(min=1.0)
+        return sum(0.5 * (((qv - y) ** 2) * valid).sum() / denom for qv in qs)
 
     def update(self, batch: Batch, demo: Batch | None = None) -> UpdateStats:
         """One MR-SAC update; with ``demo`` (and ``bc_weight`` > 0) the actor also keeps imitating it."""
@@ -191,14 +201,13 @@ class MrSac:
         self.actor.train()
         # Without batch norm a step's policy does not depend on the other images of the batch, so one pass over the
         # T + 1 steps (with gradients) serves the targets (detached) and the actor loss (its first T steps).
-        shared = self.share_actor_pass and self.actor.config.norm != "batch"
+        shared = self.actor_pass_shared
         with torch.set_grad_enabled(shared):
             _, logp_seq, p_seq, _ = self.actor(obs, scale, mask, self._actor_hidden(batch))
         y = self._td_targets(batch, obs, p_seq.detach(), logp_seq.detach())
         self.critics.train()
-        pixel = self.critics[0].config.head == "pixel"
         qs, maps = self._q_taken(batch, obs_t)
-        critic_loss = sum(0.5 * (((qv - y) ** 2) * valid).sum() / denom for qv in qs)
+        critic_loss = self._critic_loss(qs, y, valid)
         self.critic_opt.zero_grad()
         critic_loss.backward()
         torch.nn.utils.clip_grad_norm_(self.critics.parameters(), cfg.grad_clip)
@@ -210,7 +219,7 @@ class MrSac:
         else:
             _, logp, p, _ = self.actor(obs_t, scale[:, :t], mask[:, :t], self._actor_hidden(batch))
         entropy = -(p * logp).sum(-1)  # (B, T, n)
-        if pixel:  # the maps of this update's critics, before their step: no second critic pass
+        if maps is not None:  # the maps of this update's critics, before their step: no second critic pass
             q_pi = torch.min(*((m.detach() * p).sum((-1, -2)) for m in maps))
         else:
             for param in self.critics.parameters():

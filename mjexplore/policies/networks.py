@@ -268,8 +268,9 @@ class UpsamplingHead(nn.Module):
 
     ``(N, in_channels, g, g) [, skip (N, skip_channels, S, S)] -> (N, out_channels * S * S)`` (channel-major).
     The last transposed convs double the size (kernel 4, stride 2, ``output_padding`` 1 where the target is odd,
-    e.g. 12 -> 25 -> 50 -> 100); any extra ones in front keep it (kernel 3, stride 1). Each is followed by ReLU, as is each of ``conv_channels`` (3x3 convs);
-    a final 1x1 conv gives the logit (``out_channels`` of them: one map each).
+    e.g. 12 -> 25 -> 50 -> 100); any extra ones in front keep it (kernel 3, stride 1). Each is followed by ReLU,
+    as is each of ``conv_channels`` (3x3 convs); a final 1x1 conv gives the logit (``out_channels`` of them: one
+    map each).
     """
 
     def __init__(
